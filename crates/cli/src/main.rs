@@ -1,0 +1,109 @@
+//! `irv`: the command line of the irv irradiance-volume toolkit.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+
+mod env_sh;
+
+#[derive(Parser)]
+#[command(
+    name = "irv",
+    version,
+    about = "Bake, inspect and query irradiance volumes"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Project an environment map into spherical harmonics and print the coefficients.
+    EnvSh(EnvShArgs),
+}
+
+/// Arguments of `irv env-sh`.
+#[derive(clap::Args)]
+struct EnvShArgs {
+    /// An equirectangular or angular `.hdr`/`.exr`/`.png`, a `.dds`/`.ktx2` cube map, or six
+    /// face images in the order +X -X +Y -Y +Z -Z.
+    #[arg(required = true, num_args = 1..=6, value_name = "ENV")]
+    env: Vec<PathBuf>,
+    /// Number of SH bands (3 = L2, 9 coefficients).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=irv_sh::basis::MAX_BANDS as i64))]
+    bands: u32,
+    /// Output irradiance coefficients (radiance convolved with the clamped cosine).
+    #[arg(long)]
+    irradiance: bool,
+    /// Window applied to the radiance before convolution.
+    #[arg(long, value_enum, default_value_t = WindowArg::None)]
+    window: WindowArg,
+    /// Coefficient convention of the output.
+    #[arg(long, value_enum, default_value_t = ConventionArg::Irv)]
+    convention: ConventionArg,
+    /// How to read a single image.
+    #[arg(long, value_enum, default_value_t = LayoutArg::Auto)]
+    layout: LayoutArg,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum WindowArg {
+    None,
+    Hann,
+    Lanczos,
+    Auto,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ConventionArg {
+    Irv,
+    Directx,
+    Ramamoorthi,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LayoutArg {
+    Auto,
+    Equirect,
+    Angular,
+    Cube,
+    Faces,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::EnvSh(args) => env_sh::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("irv: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn check_paths(paths: &[PathBuf], layout: LayoutArg) -> Result<()> {
+    match (paths.len(), layout) {
+        (6, LayoutArg::Auto | LayoutArg::Faces) | (1, _) => {}
+        (6, _) => bail!("six inputs are cube faces; --layout must be auto or faces"),
+        (n, _) => bail!("expected one environment file or six face images, got {n} paths"),
+    }
+    if paths.len() == 1 && matches!(layout, LayoutArg::Faces) {
+        bail!("--layout faces needs six face images (+X -X +Y -Y +Z -Z)");
+    }
+    for p in paths {
+        if !p.exists() {
+            return Err(std::io::Error::from(std::io::ErrorKind::NotFound))
+                .with_context(|| format!("{}", p.display()));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,82 @@
+//! Procedural assets the project makes itself (nothing in `assets/` is copied from
+//! elsewhere). `cargo xtask assets` rewrites them; `--check` (run by `cargo xtask test`)
+//! fails when a committed file differs from what the generator makes now.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+
+/// Width and height of the bundled sky (equirectangular, 2:1).
+const SKY_SIZE: (u32, u32) = (256, 128);
+
+pub(crate) fn run(root: &Path, check: bool) -> Result<()> {
+    let path = root.join("assets/env/sky.hdr");
+    let bytes = sky_hdr()?;
+    if check {
+        let current =
+            std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        if current != bytes {
+            bail!(
+                "{} is stale: run `cargo xtask assets` and commit the result",
+                path.display()
+            );
+        }
+        eprintln!("xtask: assets are current");
+        return Ok(());
+    }
+    std::fs::create_dir_all(path.parent().expect("has a parent"))?;
+    std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+    eprintln!("xtask: wrote {}", path.display());
+    Ok(())
+}
+
+/// A clear-sky environment in linear radiance units (W·sr⁻¹·m⁻² up to an overall scale):
+/// a zenith-to-horizon blue gradient, a warm ground, and a sun disc of 0.53° diameter at
+/// 35° elevation whose radiance is 20 000× the zenith's, so the sun dominates irradiance
+/// as it does outdoors and the projection must cope with a tiny, very bright source.
+/// The equirectangular layout is irv's (image centre looks along -Z, +Y up).
+fn sky_hdr() -> Result<Vec<u8>> {
+    let (w, h) = SKY_SIZE;
+    let sun_el = 35f64.to_radians();
+    let sun_az = 40f64.to_radians();
+    let sun = [
+        sun_el.cos() * sun_az.sin(),
+        sun_el.sin(),
+        -sun_el.cos() * sun_az.cos(),
+    ];
+    // At 256x128 a texel spans ~1.4°, wider than the sun: spread the sun's power over the
+    // texels within 1° so it stays visible; power, not size, is what irradiance sees.
+    let sun_radius = 1.0f64.to_radians();
+    let mut pixels = Vec::with_capacity((w * h) as usize);
+    for j in 0..h {
+        for i in 0..w {
+            let theta = std::f64::consts::PI * (j as f64 + 0.5) / h as f64;
+            let phi = 2.0 * std::f64::consts::PI * ((i as f64 + 0.5) / w as f64 - 0.5);
+            let d = [
+                theta.sin() * phi.sin(),
+                theta.cos(),
+                -theta.sin() * phi.cos(),
+            ];
+            let up = d[1];
+            let mut c = if up >= 0.0 {
+                let t = up.powf(0.5);
+                [0.9 - 0.6 * t, 1.0 - 0.45 * t, 1.2 - 0.1 * t]
+            } else {
+                [0.25, 0.2, 0.15]
+            };
+            let cos_sun = d[0] * sun[0] + d[1] * sun[1] + d[2] * sun[2];
+            if cos_sun.acos() < sun_radius {
+                // 0.53° sun at 20 000× zenith radiance, spread over the 1° disc.
+                let spread = (0.265f64.to_radians() / sun_radius).powi(2);
+                let s = 20_000.0 * spread;
+                c = [c[0] + s, c[1] + 0.95 * s, c[2] + 0.85 * s];
+            }
+            pixels.push(image::Rgb([c[0] as f32, c[1] as f32, c[2] as f32]));
+        }
+    }
+    let mut out = Vec::new();
+    image::codecs::hdr::HdrEncoder::new(&mut out)
+        .encode(&pixels, w as usize, h as usize)
+        .context("encoding the sky")?;
+    Ok(out)
+}
