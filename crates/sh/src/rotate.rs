@@ -13,14 +13,18 @@
 use glam::{Mat3, Vec3};
 
 /// Band-1 rotation matrix in the `(y, z, x)` order of `m = -1, 0, 1`, as `[row][col]`.
+///
+/// The recurrence runs in f64 and rounds once at the end: built in f32, the band matrices
+/// carry a rounding *bias* of ~1e-9 per rotation that compounds (10^4 successive rotations
+/// shrank band 2 by 9e-5); rounded once, the errors are unbiased and only random-walk.
 #[inline]
-fn band1(r: Mat3) -> [[f32; 3]; 3] {
+fn band1(r: Mat3) -> [[f64; 3]; 3] {
     const PERM: [usize; 3] = [1, 2, 0];
     let mut m = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {
             // glam is column-major: `col(j)[i]` is row i, column j.
-            m[i][j] = r.col(PERM[j])[PERM[i]];
+            m[i][j] = r.col(PERM[j])[PERM[i]] as f64;
         }
     }
     m
@@ -45,12 +49,12 @@ fn uvw(l: i32, m: i32, n: i32) -> [f64; 3] {
 }
 
 /// Builds band `l >= 2` (`out`, `(2l+1)²`, row-major) from band `l-1` (`prev`) and band 1.
-fn next_band(l: i32, r1: &[[f32; 3]; 3], prev: &[f32], uvw: &[[f32; 3]], out: &mut [f32]) {
+fn next_band(l: i32, r1: &[[f64; 3]; 3], prev: &[f64], uvw: &[[f64; 3]], out: &mut [f64]) {
     let pd = (2 * l - 1) as usize;
     let prev_at = |a: i32, b: i32| prev[(a + l - 1) as usize * pd + (b + l - 1) as usize];
     // R1(i, j) for i, j in -1..=1.
     let r = |i: i32, j: i32| r1[(i + 1) as usize][(j + 1) as usize];
-    let p = |i: i32, a: i32, b: i32| -> f32 {
+    let p = |i: i32, a: i32, b: i32| -> f64 {
         if b == l {
             r(i, 1) * prev_at(a, l - 1) - r(i, -1) * prev_at(a, -l + 1)
         } else if b == -l {
@@ -73,10 +77,10 @@ fn next_band(l: i32, r1: &[[f32; 3]; 3], prev: &[f32], uvw: &[[f32; 3]], out: &m
                     p(1, 1, n) + p(-1, -1, n)
                 } else if m > 0 {
                     let d1 = if m == 1 { 1.0 } else { 0.0 };
-                    p(1, m - 1, n) * crate::math::sqrtf(1.0 + d1) - p(-1, -m + 1, n) * (1.0 - d1)
+                    p(1, m - 1, n) * crate::math::sqrt(1.0 + d1) - p(-1, -m + 1, n) * (1.0 - d1)
                 } else {
                     let d1 = if m == -1 { 1.0 } else { 0.0 };
-                    p(1, m + 1, n) * (1.0 - d1) + p(-1, -m - 1, n) * crate::math::sqrtf(1.0 + d1)
+                    p(1, m + 1, n) * (1.0 - d1) + p(-1, -m - 1, n) * crate::math::sqrt(1.0 + d1)
                 };
                 value += cv * v;
             }
@@ -104,14 +108,15 @@ fn apply_band(matrix: &[f32], dim: usize, input: &[Vec3], out: &mut [Vec3]) {
     }
 }
 
-const UVW_L2: [[f32; 3]; 25] = {
-    const H: f32 = 0.353_553_38;
-    const S: f32 = 0.866_025_4;
-    const Q: f32 = 0.612_372_4;
-    const A: f32 = 0.577_350_26;
-    const B: f32 = 1.154_700_5;
-    const C: f32 = 0.288_675_13;
-    const G: f32 = 0.707_106_77;
+/// The `(u, v, w)` factors of band 2 (`w` vanishes there), as [`uvw`] computes them.
+const UVW_L2: [[f64; 3]; 25] = {
+    const H: f64 = 0.353_553_390_593_273_8;
+    const S: f64 = 0.866_025_403_784_438_6;
+    const Q: f64 = 0.612_372_435_695_794_5;
+    const A: f64 = 0.577_350_269_189_625_7;
+    const B: f64 = 1.154_700_538_379_251_5;
+    const C: f64 = 0.288_675_134_594_812_87;
+    const G: f64 = 0.707_106_781_186_547_6;
     [
         [0.0, 0.5, 0.0],
         [0.0, 1.0, 0.0],
@@ -161,8 +166,8 @@ impl ShRotationL2 {
         let mut b2 = [0.0; 25];
         next_band(2, &r1, &b1, &UVW_L2, &mut b2);
         Self {
-            band1: b1,
-            band2: b2,
+            band1: b1.map(|v| v as f32),
+            band2: b2.map(|v| v as f32),
         }
     }
 
@@ -215,15 +220,21 @@ mod rotator {
     pub struct ShRotator {
         bands: usize,
         /// Recurrence factors of every band >= 2, concatenated.
-        uvw: Vec<[f32; 3]>,
-        /// Band matrices `1..bands`, row-major, concatenated (band 0 is the identity).
+        uvw: Vec<[f64; 3]>,
+        /// Band matrices `0..bands` in f64 (what the recurrence reads), row-major, concatenated.
+        exact: Vec<f64>,
+        /// The same rounded to f32 (what rotation applies).
         matrices: Vec<f32>,
     }
 
     /// Offset of band `l`'s `(2l+1)²` block in the concatenated band storage.
     fn block_offset(l: usize) -> usize {
         // Σ_{k<l} (2k+1)² = l(2l-1)(2l+1)/3.
-        l * (2 * l - 1) * (2 * l + 1) / 3
+        if l == 0 {
+            0
+        } else {
+            l * (2 * l - 1) * (2 * l + 1) / 3
+        }
     }
 
     impl ShRotator {
@@ -231,21 +242,21 @@ mod rotator {
         pub fn new(bands: usize) -> Result<Self, ShError> {
             crate::coeffs::check_bands(bands)?;
             let total = block_offset(bands);
-            let mut uvw_table = vec![[0.0f32; 3]; total];
+            let mut uvw_table = vec![[0.0f64; 3]; total];
             for l in 2..bands as i32 {
                 let off = block_offset(l as usize);
                 let dim = 2 * l + 1;
                 for m in -l..=l {
                     for n in -l..=l {
                         let k = off + ((m + l) * dim + (n + l)) as usize;
-                        let f = uvw(l, m, n);
-                        uvw_table[k] = [f[0] as f32, f[1] as f32, f[2] as f32];
+                        uvw_table[k] = uvw(l, m, n);
                     }
                 }
             }
             let mut r = Self {
                 bands,
                 uvw: uvw_table,
+                exact: vec![0.0; total],
                 matrices: vec![0.0; total],
             };
             r.set_rotation(Mat3::IDENTITY);
@@ -259,22 +270,22 @@ mod rotator {
 
         /// Recomputes the band matrices for rotation `r` (orthonormal, determinant +1).
         pub fn set_rotation(&mut self, r: Mat3) {
-            if self.bands > 0 {
-                self.matrices[0] = 1.0;
+            self.exact[0] = 1.0;
+            if self.bands >= 2 {
+                let r1 = band1(r);
+                for i in 0..3 {
+                    self.exact[1 + i * 3..1 + i * 3 + 3].copy_from_slice(&r1[i]);
+                }
+                for l in 2..self.bands {
+                    let (done, rest) = self.exact.split_at_mut(block_offset(l));
+                    let prev = &done[block_offset(l - 1)..];
+                    let dim = 2 * l + 1;
+                    let uvw = &self.uvw[block_offset(l)..block_offset(l) + dim * dim];
+                    next_band(l as i32, &r1, prev, uvw, &mut rest[..dim * dim]);
+                }
             }
-            if self.bands < 2 {
-                return;
-            }
-            let r1 = band1(r);
-            for i in 0..3 {
-                self.matrices[1 + i * 3..1 + i * 3 + 3].copy_from_slice(&r1[i]);
-            }
-            for l in 2..self.bands {
-                let (done, rest) = self.matrices.split_at_mut(block_offset(l));
-                let prev = &done[block_offset(l - 1)..];
-                let dim = 2 * l + 1;
-                let uvw = &self.uvw[block_offset(l)..block_offset(l) + dim * dim];
-                next_band(l as i32, &r1, prev, uvw, &mut rest[..dim * dim]);
+            for (m, e) in self.matrices.iter_mut().zip(&self.exact) {
+                *m = *e as f32;
             }
         }
 

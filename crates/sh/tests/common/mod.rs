@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use irv_sh::glam::{DVec3, Mat3, Quat, Vec3};
+use irv_sh::glam::{DMat3, DQuat, DVec3, Mat3, Vec3};
 
 /// `../shared/` beside the repository: real data for tests. Missing data is a failure,
 /// never a skip.
@@ -42,18 +42,20 @@ impl Rng {
         DVec3::new(r * phi.cos(), r * phi.sin(), z)
     }
 
-    /// A uniformly random rotation (Shoemake's quaternion method).
+    /// A uniformly random rotation (Shoemake's quaternion method), built in f64 and
+    /// rounded once, so it is orthonormal to f32 precision (glam's f32 `from_quat` is
+    /// biased by ~1e-8 per call, which 10^4 compounded rotations would amplify).
     pub fn rotation(&mut self) -> Mat3 {
         let (u1, u2, u3) = (self.f64(), self.f64(), self.f64());
         let tau = 2.0 * std::f64::consts::PI;
-        let q = Quat::from_xyzw(
-            ((1.0 - u1).sqrt() * (tau * u2).sin()) as f32,
-            ((1.0 - u1).sqrt() * (tau * u2).cos()) as f32,
-            (u1.sqrt() * (tau * u3).sin()) as f32,
-            (u1.sqrt() * (tau * u3).cos()) as f32,
+        let q = DQuat::from_xyzw(
+            (1.0 - u1).sqrt() * (tau * u2).sin(),
+            (1.0 - u1).sqrt() * (tau * u2).cos(),
+            u1.sqrt() * (tau * u3).sin(),
+            u1.sqrt() * (tau * u3).cos(),
         )
         .normalize();
-        Mat3::from_quat(q)
+        DMat3::from_quat(q).as_mat3()
     }
 
     /// Coefficients uniform in [-1, 1) per channel.
@@ -74,5 +76,8 @@ impl Rng {
 pub fn eval(coeffs: &[Vec3], d: Vec3) -> Vec3 {
     let mut y = vec![0.0f32; coeffs.len()];
     assert!(irv_sh::basis::eval_basis(d, &mut y));
-    coeffs.iter().zip(&y).fold(Vec3::ZERO, |a, (c, y)| a + *c * *y)
+    coeffs
+        .iter()
+        .zip(&y)
+        .fold(Vec3::ZERO, |a, (c, y)| a + *c * *y)
 }
