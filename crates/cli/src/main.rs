@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
 mod env_sh;
@@ -101,8 +101,7 @@ fn check_paths(paths: &[PathBuf], layout: LayoutArg) -> Result<()> {
     }
     for p in paths {
         if !p.exists() {
-            return Err(std::io::Error::from(std::io::ErrorKind::NotFound))
-                .with_context(|| format!("{}", p.display()));
+            bail!("{}: no such file", p.display());
         }
     }
     Ok(())

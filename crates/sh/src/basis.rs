@@ -44,8 +44,83 @@ pub const fn bands_of_count(count: usize) -> Option<usize> {
     None
 }
 
+/// `⌊√n⌋` for perfect squares up to `MAX_BANDS²` (the band count of `n` coefficients).
+const fn isqrt(n: usize) -> usize {
+    match bands_of_count(n) {
+        Some(b) => b,
+        None => 0,
+    }
+}
+
+/// Bands whose recurrence factors are tabulated at compile time.
+const TABLE_BANDS: usize = 32;
+
+/// `√x` by Newton's method, usable in constants (within an ulp of `f64::sqrt`).
+const fn const_sqrt(x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    let mut g = if x > 1.0 { x } else { 1.0 };
+    let mut i = 0;
+    while i < 64 {
+        g = 0.5 * (g + x / g);
+        i += 1;
+    }
+    g
+}
+
+/// Recurrence factors for `m <= l < TABLE_BANDS` at `l(l+1)/2 + m`: for `l = m` the
+/// diagonal step `√((2m+1)/2m)`, for `l = m+1` the first step `√(2m+3)`, otherwise
+/// `(a, b)` of the three-term step. Tabulating them removes two square roots per
+/// coefficient from every evaluation above `l = 4`.
+static RECURRENCE: [(f64, f64); TABLE_BANDS * (TABLE_BANDS + 1) / 2] = {
+    let mut t = [(0.0, 0.0); TABLE_BANDS * (TABLE_BANDS + 1) / 2];
+    let mut l = 0;
+    while l < TABLE_BANDS {
+        let mut m = 0;
+        while m <= l {
+            let (a2, b2) = factors_squared(l, m);
+            t[l * (l + 1) / 2 + m] = (const_sqrt(a2), const_sqrt(b2));
+            m += 1;
+        }
+        l += 1;
+    }
+    t
+};
+
+/// The squares of the recurrence factors of `(l, m)` (rational, so exact in constants).
+const fn factors_squared(l: usize, m: usize) -> (f64, f64) {
+    let (lf, mf) = (l as f64, m as f64);
+    if l == m {
+        if m == 0 {
+            (1.0, 0.0)
+        } else {
+            ((2.0 * mf + 1.0) / (2.0 * mf), 0.0)
+        }
+    } else if l == m + 1 {
+        (2.0 * mf + 3.0, 0.0)
+    } else {
+        let lm1 = lf - 1.0;
+        (
+            (4.0 * lf * lf - 1.0) / (lf * lf - mf * mf),
+            (lm1 * lm1 - mf * mf) / (4.0 * lm1 * lm1 - 1.0),
+        )
+    }
+}
+
+/// The recurrence factors of `(l, m)`, from the table or computed.
+#[inline(always)]
+fn recurrence_factors(l: usize, m: usize) -> (f64, f64) {
+    if l < TABLE_BANDS {
+        RECURRENCE[l * (l + 1) / 2 + m]
+    } else {
+        let (a2, b2) = factors_squared(l, m);
+        (crate::math::sqrt(a2), crate::math::sqrt(b2))
+    }
+}
+
 macro_rules! impl_basis {
-    ($float:ty, $vec:ty, $eval:ident, $eval_fixed:ident, $recurrence:ident, $closed:ident) => {
+    ($float:ty, $vec:ty, $eval:ident, $eval_fixed:ident, $recurrence:ident, $recurrence_cap:ident, $closed:ident) => {
         /// Evaluates every basis function of `out.len()` coefficients (a perfect square) at
         /// the unit direction `dir`.
         ///
@@ -66,17 +141,25 @@ macro_rules! impl_basis {
             true
         }
 
-        /// Evaluates `N` basis functions (`N` a square number of at most 25 for the
-        /// closed-form path, any square otherwise) into an array.
-        #[inline]
+        /// Evaluates `N` basis functions (`N` a perfect square, checked at compile time)
+        /// into an array. The band count is a constant, so the closed-form path for
+        /// `N <= 25` is straight-line code.
+        #[inline(always)]
         pub fn $eval_fixed<const N: usize>(dir: $vec) -> [$float; N] {
+            const { assert!(bands_of_count(N).is_some(), "N must be a perfect square") };
             let mut out = [0.0; N];
-            let ok = $eval(dir, &mut out);
-            debug_assert!(ok, "N must be a perfect square");
+            if N <= 25 {
+                $closed(dir, &mut out);
+            } else {
+                $closed(dir, &mut out[..25]);
+                $recurrence(dir, isqrt(N), 5, &mut out);
+            }
             out
         }
 
         /// Closed-form polynomials for `l <= 4`; `out.len()` is 1, 4, 9, 16 or 25.
+        // One body serves f32 and f64: literals carry f64 precision and round for f32.
+        #[allow(clippy::excessive_precision)]
         #[inline(always)]
         fn $closed(d: $vec, out: &mut [$float]) {
             let (x, y, z) = (d.x, d.y, d.z);
@@ -129,46 +212,59 @@ macro_rules! impl_basis {
         /// `Q_l^m = a (z Q_{l-1}^m - b Q_{l-2}^m)` with
         /// `a = √((4l²-1)/(l²-m²))`, `b = √(((l-1)²-m²)/(4(l-1)²-1))`.
         /// Every factor is O(1), so nothing overflows or loses precision to cancellation.
+        /// Bands advance in the outer loop so the orders' independent chains overlap
+        /// (one chain at a time is latency-bound).
         fn $recurrence(d: $vec, bands: usize, first_band: usize, out: &mut [$float]) {
+            if bands <= 16 {
+                $recurrence_cap::<16>(d, bands, first_band, out)
+            } else {
+                $recurrence_cap::<MAX_BANDS>(d, bands, first_band, out)
+            }
+        }
+
+        #[allow(clippy::excessive_precision)]
+        #[inline(always)]
+        fn $recurrence_cap<const CAP: usize>(
+            d: $vec,
+            bands: usize,
+            first_band: usize,
+            out: &mut [$float],
+        ) {
             let (x, y, z) = (d.x, d.y, d.z);
             let sqrt2: $float = core::f64::consts::SQRT_2 as $float;
-            // (x + iy)^m, built incrementally.
-            let (mut cm, mut sm): ($float, $float) = (1.0, 0.0);
-            let mut qmm: $float = 0.282_094_791_773_878_14;
-            for m in 0..bands {
-                if m > 0 {
-                    let mf = m as $float;
-                    qmm *= libm_sqrt((2.0 * mf + 1.0) / (2.0 * mf));
-                    let c = x * cm - y * sm;
-                    sm = x * sm + y * cm;
-                    cm = c;
-                }
-                let mf = m as $float;
-                let mut q_prev2: $float = 0.0;
-                let mut q_prev: $float = qmm;
-                for l in m..bands {
-                    let q = if l == m {
-                        qmm
-                    } else if l == m + 1 {
-                        libm_sqrt(2.0 * mf + 3.0) * z * qmm
+            // Re/Im (x + iy)^m and Q_m^m for every order.
+            let mut cm = [0.0 as $float; CAP];
+            let mut sm = [0.0 as $float; CAP];
+            let mut qmm = [0.0 as $float; CAP];
+            cm[0] = 1.0;
+            qmm[0] = 0.282_094_791_773_878_14;
+            for m in 1..bands {
+                cm[m] = x * cm[m - 1] - y * sm[m - 1];
+                sm[m] = x * sm[m - 1] + y * cm[m - 1];
+                qmm[m] = qmm[m - 1] * recurrence_factors(m, m).0 as $float;
+            }
+            // Q_{l-1}^m and Q_{l-2}^m per order.
+            let mut p1 = [0.0 as $float; CAP];
+            let mut p2 = [0.0 as $float; CAP];
+            for l in 0..bands {
+                let center = l * (l + 1);
+                for m in 0..=l {
+                    let q = if m == l {
+                        qmm[m]
+                    } else if m + 1 == l {
+                        recurrence_factors(l, m).0 as $float * z * qmm[m]
                     } else {
-                        let lf = l as $float;
-                        let a = libm_sqrt((4.0 * lf * lf - 1.0) / (lf * lf - mf * mf));
-                        let lm1 = lf - 1.0;
-                        let b = libm_sqrt((lm1 * lm1 - mf * mf) / (4.0 * lm1 * lm1 - 1.0));
-                        a * (z * q_prev - b * q_prev2)
+                        let (a, b) = recurrence_factors(l, m);
+                        a as $float * (z * p1[m] - b as $float * p2[m])
                     };
-                    if l > m {
-                        q_prev2 = q_prev;
-                        q_prev = q;
-                    }
+                    p2[m] = p1[m];
+                    p1[m] = q;
                     if l >= first_band {
-                        let center = l * (l + 1);
                         if m == 0 {
                             out[center] = q;
                         } else {
-                            out[center + m] = sqrt2 * q * cm;
-                            out[center - m] = sqrt2 * q * sm;
+                            out[center + m] = sqrt2 * q * cm[m];
+                            out[center - m] = sqrt2 * q * sm[m];
                         }
                     }
                 }
@@ -177,33 +273,13 @@ macro_rules! impl_basis {
     };
 }
 
-#[inline(always)]
-fn libm_sqrt<F: SqrtFloat>(x: F) -> F {
-    x.sqrt_()
-}
-
-trait SqrtFloat {
-    fn sqrt_(self) -> Self;
-}
-impl SqrtFloat for f32 {
-    #[inline(always)]
-    fn sqrt_(self) -> f32 {
-        crate::math::sqrtf(self)
-    }
-}
-impl SqrtFloat for f64 {
-    #[inline(always)]
-    fn sqrt_(self) -> f64 {
-        crate::math::sqrt(self)
-    }
-}
-
 impl_basis!(
     f32,
     Vec3,
     eval_basis,
     eval_basis_fixed,
     recurrence_f32,
+    recurrence_cap_f32,
     closed_f32
 );
 impl_basis!(
@@ -212,6 +288,7 @@ impl_basis!(
     eval_basis_f64,
     eval_basis_fixed_f64,
     recurrence_f64,
+    recurrence_cap_f64,
     closed_f64
 );
 
@@ -248,6 +325,14 @@ mod tests {
                     rec[i]
                 );
             }
+        }
+    }
+
+    #[test]
+    fn const_sqrt_matches_runtime_sqrt() {
+        for &x in &[0.5, 1.5, 2.0, 3.0, 7.0 / 6.0, 4095.0, 63.0 / 62.0, 1e-3] {
+            let (c, r) = (const_sqrt(x), x.sqrt());
+            assert!((c - r).abs() <= 2.0 * f64::EPSILON * r, "{x}: {c} vs {r}");
         }
     }
 

@@ -168,16 +168,17 @@ impl<const N: usize> ShRgb<N> {
     pub fn irradiance(&self, n: Vec3) -> Vec3 {
         let y: [f32; N] = basis::eval_basis_fixed(n);
         let mut acc = Vec3::ZERO;
-        for l in 0..Self::BANDS {
-            let a = convolve::clamped_cosine_zonal_f32(l);
-            if a == 0.0 {
-                continue;
+        if N <= convolve::ZONAL_BY_INDEX.len() {
+            for i in 0..N {
+                acc += self.coeffs[i] * (y[i] * convolve::ZONAL_BY_INDEX[i]);
             }
-            let mut band = Vec3::ZERO;
-            for i in l * l..(l + 1) * (l + 1) {
-                band += self.coeffs[i] * y[i];
+        } else {
+            for l in 0..Self::BANDS {
+                let a = convolve::clamped_cosine_zonal_f32(l);
+                for i in l * l..(l + 1) * (l + 1) {
+                    acc += self.coeffs[i] * (y[i] * a);
+                }
             }
-            acc += band * a;
         }
         acc
     }

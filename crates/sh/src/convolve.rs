@@ -33,25 +33,46 @@ pub fn clamped_cosine_zonal(l: usize) -> f64 {
     }
 }
 
+/// `Â_l` for `l <= 8` in f32.
+const ZONAL_F32: [f32; 9] = {
+    use core::f32::consts::{FRAC_PI_4, PI};
+    [
+        PI,
+        2.0 * PI / 3.0,
+        FRAC_PI_4,
+        0.0,
+        -PI / 24.0,
+        0.0,
+        PI / 64.0,
+        0.0,
+        -PI / 128.0,
+    ]
+};
+
 /// [`clamped_cosine_zonal`] in f32, exact table for `l <= 8`.
 #[inline]
 pub fn clamped_cosine_zonal_f32(l: usize) -> f32 {
-    const TABLE: [f32; 9] = [
-        core::f32::consts::PI,
-        2.094_395_1,
-        0.785_398_2,
-        0.0,
-        -0.130_899_7,
-        0.0,
-        0.049_087_387,
-        0.0,
-        -0.024_543_693,
-    ];
-    match TABLE.get(l) {
+    match ZONAL_F32.get(l) {
         Some(v) => *v,
         None => clamped_cosine_zonal(l) as f32,
     }
 }
+
+/// `Â_l` per coefficient index `i = l(l+1)+m`, for `l <= 8`: lets irradiance be one
+/// multiply per coefficient with no per-band branching.
+pub(crate) static ZONAL_BY_INDEX: [f32; 81] = {
+    let mut out = [0.0f32; 81];
+    let mut l = 0;
+    while l < 9 {
+        let mut i = l * l;
+        while i < (l + 1) * (l + 1) {
+            out[i] = ZONAL_F32[l];
+            i += 1;
+        }
+        l += 1;
+    }
+    out
+};
 
 /// Multiplies band `l` of `coeffs` (any square length) by `Â_l`: radiance → irradiance.
 pub fn convolve_clamped_cosine(coeffs: &mut [Vec3]) {

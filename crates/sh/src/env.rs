@@ -152,6 +152,9 @@ pub fn load(path: &Path, layout: EnvLayout) -> Result<EnvMap, ShError> {
     }
     if is_cube_file {
         let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
+        if bytes.is_empty() {
+            return Err(decode_err(path, "the file is empty"));
+        }
         let (size, faces) = if ext == "dds" {
             parse_dds(path, &bytes)?
         } else {
@@ -232,6 +235,10 @@ fn srgb_to_linear(c: f32) -> f32 {
 }
 
 fn load_image(path: &Path) -> Result<(usize, usize, Vec<Vec3>), ShError> {
+    let len = std::fs::metadata(path).map_err(|e| io_err(path, e))?.len();
+    if len == 0 {
+        return Err(decode_err(path, "the file is empty"));
+    }
     let reader = image::ImageReader::open(path).map_err(|e| io_err(path, e))?;
     let reader = reader.with_guessed_format().map_err(|e| io_err(path, e))?;
     if reader.format().is_none() {
@@ -240,10 +247,10 @@ fn load_image(path: &Path) -> Result<(usize, usize, Vec<Vec3>), ShError> {
             "not an image format irv reads (.hdr, .exr, .png, .dds, .ktx2)",
         ));
     }
-    let img = reader.decode().map_err(|e| match e {
-        image::ImageError::IoError(io) => io_err(path, io),
-        other => decode_err(path, other.to_string()),
-    })?;
+    // The file opened and its length is known: a read error now means malformed data.
+    let img = reader
+        .decode()
+        .map_err(|e| decode_err(path, format!("not a valid image: {e}")))?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     if w == 0 || h == 0 {
         return Err(decode_err(path, "the image has zero size"));

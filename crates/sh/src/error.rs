@@ -75,7 +75,7 @@ impl fmt::Display for ShError {
                 )
             }
             #[cfg(feature = "std")]
-            ShError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            ShError::Io { path, .. } => write!(f, "{}: cannot read the file", path.display()),
             #[cfg(feature = "std")]
             ShError::Decode { path, message } => write!(f, "{}: {message}", path.display()),
             #[cfg(feature = "std")]

@@ -3,10 +3,6 @@
 #[cfg(feature = "std")]
 mod imp {
     #[inline(always)]
-    pub(crate) fn sqrtf(x: f32) -> f32 {
-        x.sqrt()
-    }
-    #[inline(always)]
     pub(crate) fn sqrt(x: f64) -> f64 {
         x.sqrt()
     }
@@ -26,10 +22,6 @@ mod imp {
 
 #[cfg(not(feature = "std"))]
 mod imp {
-    #[inline(always)]
-    pub(crate) fn sqrtf(x: f32) -> f32 {
-        libm::sqrtf(x)
-    }
     #[inline(always)]
     pub(crate) fn sqrt(x: f64) -> f64 {
         libm::sqrt(x)

@@ -48,51 +48,81 @@ fn uvw(l: i32, m: i32, n: i32) -> [f64; 3] {
     [u, v, w]
 }
 
+#[cfg(feature = "alloc")]
 /// Builds band `l >= 2` (`out`, `(2l+1)²`, row-major) from band `l-1` (`prev`) and band 1.
-fn next_band(l: i32, r1: &[[f64; 3]; 3], prev: &[f64], uvw: &[[f64; 3]], out: &mut [f64]) {
+///
+/// The recurrence's `P(i, a, b)` terms are tabulated first (`p`: 3 × (2l-1) × (2l+1)),
+/// so each output entry is a few multiply-adds over contiguous rows.
+fn next_band(
+    l: i32,
+    r1: &[[f64; 3]; 3],
+    prev: &[f64],
+    uvw: [&[f64]; 3],
+    p: &mut [f64],
+    out: &mut [f64],
+) {
     let pd = (2 * l - 1) as usize;
-    let prev_at = |a: i32, b: i32| prev[(a + l - 1) as usize * pd + (b + l - 1) as usize];
-    // R1(i, j) for i, j in -1..=1.
-    let r = |i: i32, j: i32| r1[(i + 1) as usize][(j + 1) as usize];
-    let p = |i: i32, a: i32, b: i32| -> f64 {
-        if b == l {
-            r(i, 1) * prev_at(a, l - 1) - r(i, -1) * prev_at(a, -l + 1)
-        } else if b == -l {
-            r(i, 1) * prev_at(a, -l + 1) + r(i, -1) * prev_at(a, l - 1)
-        } else {
-            r(i, 0) * prev_at(a, b)
-        }
-    };
     let dim = (2 * l + 1) as usize;
+    for i in 0..3 {
+        let (r_m1, r_0, r_1) = (r1[i][0], r1[i][1], r1[i][2]);
+        for a in 0..pd {
+            let prow = &prev[a * pd..(a + 1) * pd];
+            let dst = &mut p[(i * pd + a) * dim..(i * pd + a + 1) * dim];
+            dst[0] = r_1 * prow[0] + r_m1 * prow[pd - 1];
+            dst[dim - 1] = r_1 * prow[pd - 1] - r_m1 * prow[0];
+            for (d, v) in dst[1..dim - 1].iter_mut().zip(prow) {
+                *d = r_0 * v;
+            }
+        }
+    }
+    // Row `a` (in -(l-1)..=l-1) of P(i, a, ·) for i in -1..=1.
+    let prow = |i: i32, a: i32| -> &[f64] {
+        let k = ((i + 1) as usize * pd + (a + l - 1) as usize) * dim;
+        &p[k..k + dim]
+    };
+    let s2 = core::f64::consts::SQRT_2;
     for m in -l..=l {
-        for n in -l..=l {
-            let k = (m + l) as usize * dim + (n + l) as usize;
-            let [cu, cv, cw] = uvw[k];
-            let mut value = 0.0;
-            if cu != 0.0 {
-                value += cu * p(0, m, n);
+        let lo = (m + l) as usize * dim;
+        let row = &mut out[lo..lo + dim];
+        let (cu, cv, cw) = (
+            &uvw[0][lo..lo + dim],
+            &uvw[1][lo..lo + dim],
+            &uvw[2][lo..lo + dim],
+        );
+        // V's two P rows and their weights, and W's when it is nonzero.
+        let (va, vb, w) = if m == 0 {
+            ((1, 1, 1.0), (-1, -1, 1.0), None)
+        } else if m > 0 {
+            let d1 = m == 1;
+            let w = (m < l - 1).then_some(((1, m + 1, 1.0), (-1, -m - 1, 1.0)));
+            (
+                (1, m - 1, if d1 { s2 } else { 1.0 }),
+                (-1, -m + 1, if d1 { 0.0 } else { -1.0 }),
+                w,
+            )
+        } else {
+            let d1 = m == -1;
+            let w = (-m < l - 1).then_some(((1, m - 1, 1.0), (-1, -m + 1, -1.0)));
+            (
+                (1, m + 1, if d1 { 0.0 } else { 1.0 }),
+                (-1, -m - 1, if d1 { s2 } else { 1.0 }),
+                w,
+            )
+        };
+        let (pa, pb) = (prow(va.0, va.1), prow(vb.0, vb.1));
+        for ((r, c), (a, b)) in row.iter_mut().zip(cv).zip(pa.iter().zip(pb)) {
+            *r = c * (va.2 * a + vb.2 * b);
+        }
+        if m.abs() < l {
+            for ((r, c), u) in row.iter_mut().zip(cu).zip(prow(0, m)) {
+                *r += c * u;
             }
-            if cv != 0.0 {
-                let v = if m == 0 {
-                    p(1, 1, n) + p(-1, -1, n)
-                } else if m > 0 {
-                    let d1 = if m == 1 { 1.0 } else { 0.0 };
-                    p(1, m - 1, n) * crate::math::sqrt(1.0 + d1) - p(-1, -m + 1, n) * (1.0 - d1)
-                } else {
-                    let d1 = if m == -1 { 1.0 } else { 0.0 };
-                    p(1, m + 1, n) * (1.0 - d1) + p(-1, -m - 1, n) * crate::math::sqrt(1.0 + d1)
-                };
-                value += cv * v;
+        }
+        if let Some((wa, wb)) = w {
+            let (pa, pb) = (prow(wa.0, wa.1), prow(wb.0, wb.1));
+            for ((r, c), (a, b)) in row.iter_mut().zip(cw).zip(pa.iter().zip(pb)) {
+                *r += c * (wa.2 * a + wb.2 * b);
             }
-            if cw != 0.0 {
-                let w = if m > 0 {
-                    p(1, m + 1, n) + p(-1, -m - 1, n)
-                } else {
-                    p(1, m - 1, n) - p(-1, -m + 1, n)
-                };
-                value += cw * w;
-            }
-            out[k] = value;
         }
     }
 }
@@ -108,44 +138,6 @@ fn apply_band(matrix: &[f32], dim: usize, input: &[Vec3], out: &mut [Vec3]) {
     }
 }
 
-/// The `(u, v, w)` factors of band 2 (`w` vanishes there), as [`uvw`] computes them.
-const UVW_L2: [[f64; 3]; 25] = {
-    const H: f64 = 0.353_553_390_593_273_8;
-    const S: f64 = 0.866_025_403_784_438_6;
-    const Q: f64 = 0.612_372_435_695_794_5;
-    const A: f64 = 0.577_350_269_189_625_7;
-    const B: f64 = 1.154_700_538_379_251_5;
-    const C: f64 = 0.288_675_134_594_812_87;
-    const G: f64 = 0.707_106_781_186_547_6;
-    [
-        [0.0, 0.5, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, S, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 0.5, 0.0],
-        [0.5, H, 0.0],
-        [1.0, G, 0.0],
-        [S, Q, 0.0],
-        [1.0, G, 0.0],
-        [0.5, H, 0.0],
-        [A, -C, 0.0],
-        [B, -A, 0.0],
-        [1.0, -0.5, 0.0],
-        [B, -A, 0.0],
-        [A, -C, 0.0],
-        [0.5, H, 0.0],
-        [1.0, G, 0.0],
-        [S, Q, 0.0],
-        [1.0, G, 0.0],
-        [0.5, H, 0.0],
-        [0.0, 0.5, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, S, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 0.5, 0.0],
-    ]
-};
-
 /// Rotation matrices of bands 1 and 2: rotates L1 and L2 expansions without allocating.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ShRotationL2 {
@@ -157,17 +149,55 @@ pub struct ShRotationL2 {
 
 impl ShRotationL2 {
     /// The band matrices of rotation `r` (orthonormal, determinant +1).
+    ///
+    /// Band 2 comes from five fixed directions `n_k` instead of the recurrence: the rotated
+    /// function satisfies `g(n_k) = f(Rᵀ n_k)`, so `M₂ = A⁻¹ C` with `A_kj = Y_j(n_k)`
+    /// (constant, sparse inverse) and `C_kj = Y_j(Rᵀ n_k)`: ~200 flops, no branches.
+    /// Computed in f64 and rounded once, for the reason given at [`band1`].
     pub fn new(r: Mat3) -> Self {
         let r1 = band1(r);
-        let mut b1 = [0.0; 9];
+        let mut b1 = [0.0f32; 9];
         for i in 0..3 {
-            b1[i * 3..i * 3 + 3].copy_from_slice(&r1[i]);
+            for j in 0..3 {
+                b1[i * 3 + j] = r1[i][j] as f32;
+            }
         }
-        let mut b2 = [0.0; 25];
-        next_band(2, &r1, &b1, &UVW_L2, &mut b2);
+        let rt = r.as_dmat3().transpose();
+        let h = core::f64::consts::FRAC_1_SQRT_2;
+        // n = x, z, (x+y)/√2, (x+z)/√2, (y+z)/√2, rotated by Rᵀ.
+        let dirs = [
+            rt.x_axis,
+            rt.z_axis,
+            (rt.x_axis + rt.y_axis) * h,
+            (rt.x_axis + rt.z_axis) * h,
+            (rt.y_axis + rt.z_axis) * h,
+        ];
+        const C2: f64 = 1.092_548_430_592_079_2;
+        const C3: f64 = 0.315_391_565_252_520_05;
+        const C4: f64 = 0.546_274_215_296_039_6;
+        let y = dirs.map(|d| {
+            [
+                C2 * d.x * d.y,
+                C2 * d.y * d.z,
+                C3 * (3.0 * d.z * d.z - 1.0),
+                C2 * d.x * d.z,
+                C4 * (d.x * d.x - d.y * d.y),
+            ]
+        });
+        const K1: f64 = 1.0 / C2;
+        const K2: f64 = 2.0 / C2;
+        const K3: f64 = 1.0 / (2.0 * C3);
+        let mut b2 = [0.0f32; 25];
+        for i in 0..5 {
+            b2[i] = (K1 * y[1][i] + K2 * y[2][i]) as f32;
+            b2[5 + i] = (K1 * y[0][i] + K2 * y[4][i]) as f32;
+            b2[10 + i] = (K3 * y[1][i]) as f32;
+            b2[15 + i] = (K2 * y[3][i] - K1 * (y[0][i] + y[1][i])) as f32;
+            b2[20 + i] = (K2 * y[0][i] + K1 * y[1][i]) as f32;
+        }
         Self {
-            band1: b1.map(|v| v as f32),
-            band2: b2.map(|v| v as f32),
+            band1: b1,
+            band2: b2,
         }
     }
 
@@ -219,12 +249,14 @@ mod rotator {
     #[derive(Clone, Debug)]
     pub struct ShRotator {
         bands: usize,
-        /// Recurrence factors of every band >= 2, concatenated.
-        uvw: Vec<[f64; 3]>,
+        /// Recurrence factors `u`, `v`, `w` of every band >= 2, each concatenated.
+        uvw: [Vec<f64>; 3],
         /// Band matrices `0..bands` in f64 (what the recurrence reads), row-major, concatenated.
         exact: Vec<f64>,
         /// The same rounded to f32 (what rotation applies).
         matrices: Vec<f32>,
+        /// Scratch for the recurrence's tabulated terms.
+        scratch: Vec<f64>,
     }
 
     /// Offset of band `l`'s `(2l+1)²` block in the concatenated band storage.
@@ -242,14 +274,21 @@ mod rotator {
         pub fn new(bands: usize) -> Result<Self, ShError> {
             crate::coeffs::check_bands(bands)?;
             let total = block_offset(bands);
-            let mut uvw_table = vec![[0.0f64; 3]; total];
+            let mut uvw_table = [
+                vec![0.0f64; total],
+                vec![0.0f64; total],
+                vec![0.0f64; total],
+            ];
             for l in 2..bands as i32 {
                 let off = block_offset(l as usize);
                 let dim = 2 * l + 1;
                 for m in -l..=l {
                     for n in -l..=l {
                         let k = off + ((m + l) * dim + (n + l)) as usize;
-                        uvw_table[k] = uvw(l, m, n);
+                        let f = uvw(l, m, n);
+                        for c in 0..3 {
+                            uvw_table[c][k] = f[c];
+                        }
                     }
                 }
             }
@@ -258,6 +297,7 @@ mod rotator {
                 uvw: uvw_table,
                 exact: vec![0.0; total],
                 matrices: vec![0.0; total],
+                scratch: vec![0.0; 3 * (2 * bands) * (2 * bands + 1)],
             };
             r.set_rotation(Mat3::IDENTITY);
             Ok(r)
@@ -280,8 +320,20 @@ mod rotator {
                     let (done, rest) = self.exact.split_at_mut(block_offset(l));
                     let prev = &done[block_offset(l - 1)..];
                     let dim = 2 * l + 1;
-                    let uvw = &self.uvw[block_offset(l)..block_offset(l) + dim * dim];
-                    next_band(l as i32, &r1, prev, uvw, &mut rest[..dim * dim]);
+                    let range = block_offset(l)..block_offset(l) + dim * dim;
+                    let uvw = [
+                        &self.uvw[0][range.clone()],
+                        &self.uvw[1][range.clone()],
+                        &self.uvw[2][range],
+                    ];
+                    next_band(
+                        l as i32,
+                        &r1,
+                        prev,
+                        uvw,
+                        &mut self.scratch,
+                        &mut rest[..dim * dim],
+                    );
                 }
             }
             for (m, e) in self.matrices.iter_mut().zip(&self.exact) {

@@ -73,7 +73,7 @@ fn truncated_and_corrupt_cube_maps_are_errors() {
     let dir = temp_dir("corrupt");
     let real = std::fs::read(shared_dir().join("envmaps/rnl-cube.dds")).unwrap();
     for (name, bytes, needle) in [
-        ("empty.dds", Vec::new(), "truncated"),
+        ("empty.dds", Vec::new(), "the file is empty"),
         ("header-only.dds", real[..100].to_vec(), "truncated"),
         ("half.dds", real[..real.len() / 2].to_vec(), "truncated"),
         (

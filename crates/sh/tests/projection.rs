@@ -48,7 +48,10 @@ fn clamped_cosine_coeffs(bands: usize) -> Vec<f64> {
     out
 }
 
-fn funcs() -> [(&'static str, fn(DVec3) -> f64, fn(usize) -> Vec<f64>); 3] {
+/// A test function: name, f(ω), and its exact coefficients for a band count.
+type TestFunction = (&'static str, fn(DVec3) -> f64, fn(usize) -> Vec<f64>);
+
+fn funcs() -> [TestFunction; 3] {
     [
         ("constant", |_| 1.0, constant_coeffs),
         ("linear z", |d| d.z, linear_coeffs),
