@@ -14,11 +14,13 @@ pub enum Convention {
     #[default]
     Irv,
     /// DirectXMath `XMSH*` and D3DX `D3DXSH*`: the same orthonormal polynomials and index
-    /// order, with the Condon–Shortley phase, so `Y_DX = (-1)^m Y_irv`. Direction
-    /// vectors are taken as given: coefficients from `XMSHProjectCubeMap` of a cube map
-    /// match irv's projection of the same cube map (both use the shared D3D/Vulkan
-    /// face-direction table). A left-handed application that also mirrors z should apply
-    /// [`reflect`](crate::rotate::reflect) with [`Axis::Z`](crate::rotate::Axis::Z).
+    /// order, with the Condon–Shortley phase, so `Y_DX = (-1)^m Y_irv`. Direction vectors
+    /// are taken as given: coefficients from `XMSHProjectCubeMap` of a cube map match
+    /// irv's projection of the same cube map converted to this convention (both use the
+    /// shared D3D/Vulkan face-direction table). Direct3D worlds are left-handed: to bring
+    /// a D3D asset (such as the DirectX SDK's light-probe cube maps) into irv's
+    /// right-handed frame, also apply [`reflect`](crate::rotate::reflect) with
+    /// [`Axis::Z`](crate::rotate::Axis::Z); the Grace Cathedral test does exactly this.
     DirectX,
     /// Ramamoorthi and Hanrahan, *An Efficient Representation for Irradiance Environment
     /// Maps* (2001): the same polynomials (their `Y_lm` table, no phase), but their light

@@ -35,11 +35,18 @@
 //! - `alloc` (default, implied by `std`): run-time band counts ([`ShRgbVec`],
 //!   [`ShRotator`], [`ShAccumulator`], [`window::auto_window`]).
 //! - `image` (default): loaders for `.hdr`, `.exr`, PNG face images, DDS and KTX2 cube
-//!   maps ([`env`]).
+//!   maps ([`env`](mod@env)).
 //!
 //! # Speed
-//! Measured by `cargo xtask bench sh` (criterion, one core); see `docs/BENCHMARKS.md` for
-//! the machine and the table.
+//! Medians from `cargo xtask bench sh` (criterion, one core of the project's 2-core AMD EPYC
+//! VM, x86-64 baseline target); `docs/BENCHMARKS.md` has the machine and notes.
+//!
+//! | operation | median |
+//! |---|---|
+//! | basis per direction: L1 / L2 / L4 / L8 | 1.1 / 2.9 / 7.1 / 216 ns |
+//! | projection of a 512×256 equirect map, L2 | 3.66 ms |
+//! | rotation of L2 RGB / L6 RGB, matrices included | 76 ns / 3.6 µs |
+//! | L2 irradiance per normal | 3.4 ns |
 
 #![cfg_attr(not(feature = "std"), no_std)]
 

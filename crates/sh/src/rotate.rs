@@ -7,6 +7,10 @@
 //! Ivanic–Ruedenberg recurrence (J. Phys. Chem. 1996, with the 1998 erratum), which needs
 //! no trigonometry or Euler angles and is stable for any band count.
 //!
+//! Band matrices are computed in f64 and rounded to f32 once: built in f32 they carry a
+//! rounding *bias* of ~1e-9 per rotation that compounds (10^4 successive rotations shrank
+//! band 2 by 9e-5); rounded once, the errors are unbiased and only random-walk.
+//!
 //! [`ShRotationL2`] is the allocation-free fast path for L1/L2 (the common runtime case);
 //! [`ShRotator`] (with `alloc`) handles any band count and reuses its tables.
 
@@ -153,7 +157,7 @@ impl ShRotationL2 {
     /// Band 2 comes from five fixed directions `n_k` instead of the recurrence: the rotated
     /// function satisfies `g(n_k) = f(Rᵀ n_k)`, so `M₂ = A⁻¹ C` with `A_kj = Y_j(n_k)`
     /// (constant, sparse inverse) and `C_kj = Y_j(Rᵀ n_k)`: ~200 flops, no branches.
-    /// Computed in f64 and rounded once, for the reason given at [`band1`].
+    /// Computed in f64 and rounded once, for the reason the module docs give.
     pub fn new(r: Mat3) -> Self {
         let r1 = band1(r);
         let mut b1 = [0.0f32; 9];
@@ -381,7 +385,17 @@ mod rotator {
                     max: self.bands,
                 });
             }
-            let mut scratch = [Vec3::ZERO; 2 * crate::basis::MAX_BANDS - 1];
+            // A scratch band on the stack, sized for the common case to keep it cheap.
+            if bands <= 16 {
+                self.rotate_bands::<31>(coeffs, bands);
+            } else {
+                self.rotate_bands::<{ 2 * crate::basis::MAX_BANDS - 1 }>(coeffs, bands);
+            }
+            Ok(())
+        }
+
+        fn rotate_bands<const CAP: usize>(&self, coeffs: &mut [Vec3], bands: usize) {
+            let mut scratch = [Vec3::ZERO; CAP];
             for l in 0..bands {
                 let dim = 2 * l + 1;
                 let lo = l * l;
@@ -393,7 +407,6 @@ mod rotator {
                     &mut coeffs[lo..lo + dim],
                 );
             }
-            Ok(())
         }
     }
 }
