@@ -117,7 +117,15 @@ fn test(root: &Path) -> Result<()> {
         "--features",
         "libm,alloc",
     ]))?;
-    run(cargo().args(["build", "--quiet", "-p", "irv-runtime"]))?;
+    run(cargo().args([
+        "build",
+        "--quiet",
+        "-p",
+        "irv-runtime",
+        "--no-default-features",
+        "--features",
+        "libm",
+    ]))?;
     run(cargo().args(["test", "--workspace", "--all-targets"]))?;
     run(cargo().args(["test", "--workspace", "--doc"]))?;
     run(cargo()

@@ -146,7 +146,7 @@ mod auto {
             }
         }
         let mut overall = (f64::INFINITY, DVec3::Z);
-        let spacing = (4.0 * core::f64::consts::PI / n as f64).sqrt();
+        let spacing = crate::math::sqrt(4.0 * core::f64::consts::PI / n as f64);
         for (mut v, mut d) in best {
             let mut step = spacing;
             while step > 1e-7 {
@@ -211,7 +211,7 @@ mod auto {
         }
         let mut found = (lo_min, lo_dir);
         for _ in 0..24 {
-            let mid = (lo * hi).sqrt();
+            let mid = crate::math::sqrt((lo * hi) as f64) as f32;
             let (m, d) = try_width(mid)?;
             if m >= 0.0 {
                 lo = mid;
