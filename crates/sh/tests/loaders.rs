@@ -194,3 +194,81 @@ fn cube_faces_must_agree_in_size() {
     let want = ((200.0f32 / 255.0 + 0.055) / 1.055).powf(2.4);
     assert!((faces[0][0].x - want).abs() < 1e-6);
 }
+
+#[test]
+fn exr_maps_load_as_linear_float_and_reject_nan() {
+    let dir = temp_dir("exr");
+    let (w, h) = (16u32, 8u32);
+    let mut img = image::Rgb32FImage::from_fn(w, h, |x, y| {
+        image::Rgb([x as f32 * 0.5, y as f32 * 2.0, 1e4])
+    });
+    let ok = dir.join("ok.exr");
+    img.save(&ok).unwrap();
+    let EnvMap::Equirect {
+        width,
+        height,
+        texels,
+    } = env::load(&ok, EnvLayout::Auto).unwrap()
+    else {
+        panic!("a 2:1 EXR is equirectangular")
+    };
+    assert_eq!((width, height), (16, 8));
+    // Float images are linear: no sRGB decoding, values above 1 kept.
+    assert_eq!(texels[3 * 16 + 5], Vec3::new(2.5, 6.0, 1e4));
+    img.put_pixel(7, 2, image::Rgb([f32::NAN, 0.0, 0.0]));
+    let bad = dir.join("nan.exr");
+    img.save(&bad).unwrap();
+    expect_decode_error(&bad, EnvLayout::Auto, "NaN or infinite");
+}
+
+/// The same cube in a DX10-header DDS (DXGI_FORMAT_R16G16B16A16_FLOAT = 10) and a legacy
+/// one (D3DFMT_A16B16G16R16F = 113) decode identically.
+#[test]
+fn dds_dx10_header_and_half_floats() {
+    let dir = temp_dir("dx10");
+    let size = 4u32;
+    let half = |v: f32| irv_sh::half::f32_to_f16_saturating(v).to_le_bytes();
+    let mut legacy = vec![0u8; 128];
+    let mut dx10 = vec![0u8; 148];
+    let put = |h: &mut Vec<u8>, at: usize, v: u32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    for h in [&mut legacy, &mut dx10] {
+        h[0..4].copy_from_slice(b"DDS ");
+        put(h, 4, 124);
+        put(h, 12, size);
+        put(h, 16, size);
+        put(h, 28, 1);
+        put(h, 76, 32);
+        put(h, 80, 0x4);
+        put(h, 112, 0x200 | 0xFC00);
+    }
+    put(&mut legacy, 84, 113);
+    put(&mut dx10, 84, u32::from_le_bytes(*b"DX10"));
+    put(&mut dx10, 128, 10); // DXGI_FORMAT_R16G16B16A16_FLOAT
+    put(&mut dx10, 132, 3); // TEXTURE2D
+    put(&mut dx10, 136, 0x4); // TEXTURECUBE
+    put(&mut dx10, 140, 1); // one cube
+    for face in 0..6 {
+        for k in 0..(size * size) as usize {
+            for v in [face as f32 + 0.25, k as f32, 0.5, 1.0] {
+                legacy.extend_from_slice(&half(v));
+                dx10.extend_from_slice(&half(v));
+            }
+        }
+    }
+    let (a, b) = (dir.join("legacy.dds"), dir.join("dx10.dds"));
+    std::fs::write(&a, &legacy).unwrap();
+    std::fs::write(&b, &dx10).unwrap();
+    let (ma, mb) = (
+        env::load(&a, EnvLayout::Auto).unwrap(),
+        env::load(&b, EnvLayout::Auto).unwrap(),
+    );
+    assert_eq!(ma, mb);
+    let EnvMap::Cube { faces, .. } = ma else {
+        panic!("not a cube")
+    };
+    assert_eq!(faces[5][15], Vec3::new(5.25, 15.0, 0.5));
+    // A DX10 file that is not a cube is refused.
+    put(&mut dx10, 136, 0);
+    std::fs::write(&b, &dx10).unwrap();
+    expect_decode_error(&b, EnvLayout::Auto, "not a cube map");
+}

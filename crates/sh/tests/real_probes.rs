@@ -273,16 +273,29 @@ fn grace_cathedral_matches_ramamoorthi_hanrahan_table() {
     }
 }
 
-/// Writes six faces as a KTX2 cube map (RGBA32F, one level), following the KTX 2.0
-/// specification's layout: header, index, level index, then level 0 (faces in order).
-fn write_ktx2(size: usize, faces: &[Vec<Vec3>; 6]) -> Vec<u8> {
+/// Writes six faces as a KTX2 cube map (RGBA32F, or RGBA16F with `half`, one level),
+/// following the KTX 2.0 specification's layout: header, index, level index, then level 0
+/// (faces in order).
+fn write_ktx2(size: usize, faces: &[Vec<Vec3>; 6], half: bool) -> Vec<u8> {
     let mut out = Vec::new();
     out.extend_from_slice(&[
         0xAB, b'K', b'T', b'X', b' ', b'2', b'0', 0xBB, b'\r', b'\n', 0x1A, b'\n',
     ]);
     let data_offset = 112u64; // 80 (header + index) + 24 (one level entry), 16-aligned
-    let face_bytes = (size * size * 16) as u64;
-    for v in [109u32, 4, size as u32, size as u32, 0, 0, 6, 1, 0] {
+    let texel_bytes = if half { 8 } else { 16 };
+    let face_bytes = (size * size * texel_bytes) as u64;
+    let (vk_format, type_size) = if half { (97u32, 2u32) } else { (109, 4) };
+    for v in [
+        vk_format,
+        type_size,
+        size as u32,
+        size as u32,
+        0,
+        0,
+        6,
+        1,
+        0,
+    ] {
         out.extend_from_slice(&v.to_le_bytes());
     }
     // dfd, kvd (empty), sgd (none)
@@ -298,7 +311,11 @@ fn write_ktx2(size: usize, faces: &[Vec<Vec3>; 6]) -> Vec<u8> {
     for f in faces {
         for t in f {
             for v in [t.x, t.y, t.z, 1.0] {
-                out.extend_from_slice(&v.to_le_bytes());
+                if half {
+                    out.extend_from_slice(&irv_sh::half::f32_to_f16_saturating(v).to_le_bytes());
+                } else {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
             }
         }
     }
@@ -318,9 +335,12 @@ fn ktx2_and_dds_of_the_same_cube_project_identically() {
     let dir = std::env::temp_dir().join(format!("irv-sh-ktx2-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("stpeters.ktx2");
-    std::fs::write(&path, write_ktx2(*size, faces)).unwrap();
+    std::fs::write(&path, write_ktx2(*size, faces, false)).unwrap();
     let ktx = env::load(&path, EnvLayout::Auto).unwrap();
     assert_eq!(ktx, map, "the KTX2 copy must decode to the same texels");
     assert_eq!(ktx.project(4).unwrap(), map.project(4).unwrap());
+    // The DDS holds half floats already, so a half-float KTX2 copy is exact too.
+    std::fs::write(&path, write_ktx2(*size, faces, true)).unwrap();
+    assert_eq!(env::load(&path, EnvLayout::Auto).unwrap(), map);
     std::fs::remove_dir_all(&dir).ok();
 }
