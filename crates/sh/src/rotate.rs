@@ -14,7 +14,7 @@
 //! [`ShRotationL2`] is the allocation-free fast path for L1/L2 (the common runtime case);
 //! [`ShRotator`] (with `alloc`) handles any band count and reuses its tables.
 
-use glam::{Mat3, Vec3};
+use glam::{Mat3, Vec3, Vec3A};
 
 /// Band-1 rotation matrix in the `(y, z, x)` order of `m = -1, 0, 1`, as `[row][col]`.
 ///
@@ -131,6 +131,24 @@ fn next_band(
     }
 }
 
+/// `matrix · input` for one band of fixed size: constant bounds let the compiler unroll
+/// it completely (the run-time-sized [`apply_band`] is ~4x slower for L2).
+#[inline(always)]
+fn apply_fixed<const D: usize, const DD: usize>(
+    matrix: &[f32; DD],
+    input: &[Vec3; D],
+) -> [Vec3; D] {
+    // RGB in one SIMD register per coefficient (Vec3A): one multiply-add per matrix entry.
+    let v: [Vec3A; D] = core::array::from_fn(|i| Vec3A::from(input[i]));
+    core::array::from_fn(|row| {
+        let mut acc = Vec3A::ZERO;
+        for col in 0..D {
+            acc += v[col] * matrix[row * D + col];
+        }
+        Vec3::from(acc)
+    })
+}
+
 #[inline]
 fn apply_band(matrix: &[f32], dim: usize, input: &[Vec3], out: &mut [Vec3]) {
     for (row, o) in out.iter_mut().enumerate().take(dim) {
@@ -209,29 +227,32 @@ impl ShRotationL2 {
     /// above 2) are left untouched, so callers rotating higher bands use [`ShRotator`].
     pub fn rotate_in_place(&self, coeffs: &mut [Vec3]) {
         if coeffs.len() >= 4 {
-            let input = [coeffs[1], coeffs[2], coeffs[3]];
-            apply_band(&self.band1, 3, &input, &mut coeffs[1..4]);
+            let band: &mut [Vec3; 3] = (&mut coeffs[1..4]).try_into().expect("three coefficients");
+            *band = apply_fixed::<3, 9>(&self.band1, band);
         }
         if coeffs.len() >= 9 {
-            let input = [coeffs[4], coeffs[5], coeffs[6], coeffs[7], coeffs[8]];
-            apply_band(&self.band2, 5, &input, &mut coeffs[4..9]);
+            let band: &mut [Vec3; 5] = (&mut coeffs[4..9]).try_into().expect("five coefficients");
+            *band = apply_fixed::<5, 25>(&self.band2, band);
         }
     }
 
     /// Rotates an L2 expansion.
     #[inline]
     pub fn rotate(&self, sh: &crate::ShRgbL2) -> crate::ShRgbL2 {
-        let mut out = *sh;
-        self.rotate_in_place(&mut out.coeffs);
-        out
+        // Reads `sh` and writes a fresh value: copying first and rotating in place makes
+        // the loads wait on the copy's stores (a store-forwarding stall, ~2x slower).
+        let c = &sh.coeffs;
+        let b1 = apply_fixed::<3, 9>(&self.band1, &[c[1], c[2], c[3]]);
+        let b2 = apply_fixed::<5, 25>(&self.band2, &[c[4], c[5], c[6], c[7], c[8]]);
+        crate::ShRgbL2::new([c[0], b1[0], b1[1], b1[2], b2[0], b2[1], b2[2], b2[3], b2[4]])
     }
 
     /// Rotates an L1 expansion.
     #[inline]
     pub fn rotate_l1(&self, sh: &crate::ShRgbL1) -> crate::ShRgbL1 {
-        let mut out = *sh;
-        self.rotate_in_place(&mut out.coeffs);
-        out
+        let c = &sh.coeffs;
+        let b1 = apply_fixed::<3, 9>(&self.band1, &[c[1], c[2], c[3]]);
+        crate::ShRgbL1::new([c[0], b1[0], b1[1], b1[2]])
     }
 }
 
