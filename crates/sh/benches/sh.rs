@@ -74,12 +74,24 @@ fn rotation(c: &mut Criterion) {
     c.bench_function("rotate L2 RGB (matrices + apply)", |b| {
         b.iter(|| black_box(ShRotationL2::new(black_box(r)).rotate(black_box(&l2))))
     });
+    let prepared = ShRotationL2::new(r);
+    c.bench_function("rotate L2 RGB (apply a prepared rotation)", |b| {
+        b.iter(|| black_box(black_box(&prepared).rotate(black_box(&l2))))
+    });
     let mut rot = ShRotator::new(7).unwrap();
     let mut coeffs: Vec<Vec3> = (0..49).map(|i| Vec3::splat(i as f32 * 0.01)).collect();
     c.bench_function("rotate L6 RGB (matrices + apply)", |b| {
         b.iter(|| {
             rot.set_rotation(black_box(r));
             rot.rotate_in_place(black_box(&mut coeffs)).unwrap();
+        })
+    });
+    rot.set_rotation(r);
+    c.bench_function("rotate L6 RGB (apply a prepared rotation)", |b| {
+        b.iter(|| {
+            black_box(&rot)
+                .rotate_in_place(black_box(&mut coeffs))
+                .unwrap()
         })
     });
 }

@@ -150,13 +150,13 @@ fn apply_fixed<const D: usize, const DD: usize>(
 }
 
 #[inline]
-fn apply_band(matrix: &[f32], dim: usize, input: &[Vec3], out: &mut [Vec3]) {
-    for (row, o) in out.iter_mut().enumerate().take(dim) {
-        let mut acc = Vec3::ZERO;
-        for (col, c) in input.iter().enumerate().take(dim) {
-            acc += *c * matrix[row * dim + col];
+fn apply_band(matrix: &[f32], dim: usize, input: &[Vec3A], out: &mut [Vec3]) {
+    for (o, m) in out.iter_mut().zip(matrix.chunks_exact(dim)) {
+        let mut acc = Vec3A::ZERO;
+        for (c, w) in input.iter().zip(m) {
+            acc += *c * *w;
         }
-        *o = acc;
+        *o = Vec3::from(acc);
     }
 }
 
@@ -264,7 +264,7 @@ mod rotator {
     use alloc::vec;
     use alloc::vec::Vec;
 
-    use glam::{Mat3, Vec3};
+    use glam::{Mat3, Vec3, Vec3A};
 
     use super::{apply_band, band1, next_band, uvw};
     use crate::ShError;
@@ -382,17 +382,8 @@ mod rotator {
                     found: out.len(),
                 });
             }
-            for l in 0..bands {
-                let dim = 2 * l + 1;
-                let lo = l * l;
-                apply_band(
-                    self.band_matrix(l),
-                    dim,
-                    &input[lo..lo + dim],
-                    &mut out[lo..lo + dim],
-                );
-            }
-            Ok(())
+            out.copy_from_slice(input);
+            self.rotate_in_place(out)
         }
 
         /// Rotates in place, band by band through a scratch band on the stack.
@@ -416,11 +407,13 @@ mod rotator {
         }
 
         fn rotate_bands<const CAP: usize>(&self, coeffs: &mut [Vec3], bands: usize) {
-            let mut scratch = [Vec3::ZERO; CAP];
+            let mut scratch = [Vec3A::ZERO; CAP];
             for l in 0..bands {
                 let dim = 2 * l + 1;
                 let lo = l * l;
-                scratch[..dim].copy_from_slice(&coeffs[lo..lo + dim]);
+                for (s, c) in scratch.iter_mut().zip(&coeffs[lo..lo + dim]) {
+                    *s = Vec3A::from(*c);
+                }
                 apply_band(
                     self.band_matrix(l),
                     dim,
