@@ -43,10 +43,11 @@
 //!
 //! | operation | median |
 //! |---|---|
-//! | basis per direction: L1 / L2 / L4 / L8 | 1.1 / 2.9 / 7.1 / 216 ns |
+//! | basis per direction: L1 / L2 / L4 / L8 | 1.1 / 2.9 / 7.1 / 209 ns |
 //! | projection of a 512×256 equirect map, L2 | 3.66 ms |
-//! | rotation of L2 RGB / L6 RGB, matrices included | 76 ns / 3.6 µs |
-//! | L2 irradiance per normal | 3.4 ns |
+//! | rotation of L2 RGB: build matrices + apply / apply prepared | 56 / 24.6 ns |
+//! | rotation of L6 RGB: build matrices + apply / apply prepared | 2.34 µs / 371 ns |
+//! | L2 irradiance per normal | 3.5 ns |
 
 #![cfg_attr(not(feature = "std"), no_std)]
 
