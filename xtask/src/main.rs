@@ -99,33 +99,21 @@ fn test(root: &Path) -> Result<()> {
         "warnings",
     ]))?;
     // The runtime-facing crates must build without std.
-    run(cargo().args([
-        "build",
-        "--quiet",
-        "-p",
-        "irv-sh",
-        "--no-default-features",
-        "--features",
-        "libm",
-    ]))?;
-    run(cargo().args([
-        "build",
-        "--quiet",
-        "-p",
-        "irv-sh",
-        "--no-default-features",
-        "--features",
-        "libm,alloc",
-    ]))?;
-    run(cargo().args([
-        "build",
-        "--quiet",
-        "-p",
-        "irv-runtime",
-        "--no-default-features",
-        "--features",
-        "libm",
-    ]))?;
+    for (package, features) in [
+        ("irv-sh", "libm"),
+        ("irv-sh", "libm,alloc"),
+        ("irv-runtime", "libm"),
+    ] {
+        run(cargo().args([
+            "build",
+            "--quiet",
+            "-p",
+            package,
+            "--no-default-features",
+            "--features",
+            features,
+        ]))?;
+    }
     run(cargo().args(["test", "--workspace", "--all-targets"]))?;
     run(cargo().args(["test", "--workspace", "--doc"]))?;
     run(cargo()
