@@ -1,6 +1,36 @@
 //! The irv volume file format (`.irv`).
 //!
-//! Planned (issue 3): the byte-level spec in `docs/FORMAT.md`, a deterministic atomic
-//! writer and a validating zero-copy reader. The crate holds no code yet; it exists so the
-//! workspace layout and the dependency invariants in `ARCHITECTURE.md` hold from the start.
+//! A baked irradiance volume ships inside games, sometimes from mod folders or downloads,
+//! so the reader is built like the best image loaders: [`Volume::from_bytes`] validates
+//! every length, offset, alignment, CRC, index and float before it hands out a view, never
+//! panics, allocates at most a byte per octree node besides the parsed metadata, and then
+//! reads nodes, samples and coefficients in place. [`to_bytes`] writes deterministically;
+//! [`write_atomic`] never leaves a partial file. The byte-level specification with its
+//! rationale is `docs/FORMAT.md`; [`layout`] mirrors it in code.
+//!
+//! `no_std` + `alloc` (without the `std` feature); the zero-copy reader needs a
+//! little-endian target, as every platform games ship on is.
+
 #![cfg_attr(not(feature = "std"), no_std)]
+
+#[cfg(target_endian = "big")]
+compile_error!("irv-format reads files in place and needs a little-endian target");
+
+extern crate alloc;
+
+mod crc;
+pub mod encoding;
+mod error;
+pub mod layout;
+mod read;
+mod volume;
+mod write;
+
+pub use crc::crc32c;
+pub use encoding::{Coefficients, EncodeReport, Encoding};
+pub use error::FormatError;
+pub use read::{AlignedBytes, Volume};
+pub use volume::{Gradients, Metadata, PathSamples, VolumeData};
+pub use write::to_bytes;
+#[cfg(feature = "std")]
+pub use write::write_atomic;

@@ -1,0 +1,541 @@
+//! The validating zero-copy reader.
+
+use alloc::vec;
+use alloc::vec::Vec;
+
+use crate::FormatError;
+use crate::crc::crc32c;
+use crate::encoding::{Coefficients, Encoding, RawCoefficients, decode_sample};
+use crate::layout::*;
+use crate::volume::{Gradients, Metadata, PathSamples, VolumeData};
+
+/// A validated volume borrowing the file's bytes: nodes, links, positions and
+/// coefficients are read in place.
+#[derive(Clone, Debug)]
+pub struct Volume<'a> {
+    version: (u16, u16),
+    sections: &'a [SectionEntry],
+    record: &'a VolumeRecord,
+    nodes: &'a [Node],
+    links: &'a [Link],
+    positions: &'a [[f32; 3]],
+    coeffs: RawCoefficients<'a>,
+    gradients: Option<GradientsView<'a>>,
+    validity: &'a [u8],
+    metadata: Metadata,
+    path: Option<PathView<'a>>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct GradientsView<'a> {
+    bitmap: &'a [u32],
+    rank: &'a [u32],
+    values: &'a [f32],
+}
+
+#[derive(Clone, Copy, Debug)]
+struct PathView<'a> {
+    bands: u32,
+    times: &'a [f32],
+    positions: &'a [[f32; 3]],
+    coefficients: &'a [f32],
+    gradients: Option<&'a [f32]>,
+}
+
+/// A 16-byte-aligned copy of a byte buffer, for input whose address is not aligned
+/// (the zero-copy reader needs 16).
+#[derive(Clone, Debug)]
+pub struct AlignedBytes {
+    words: Vec<u128>,
+    len: usize,
+}
+
+impl AlignedBytes {
+    /// Copies `bytes` into aligned storage.
+    pub fn copy_from(bytes: &[u8]) -> Self {
+        let mut words = vec![0u128; bytes.len().div_ceil(16)];
+        bytemuck::cast_slice_mut::<u128, u8>(&mut words)[..bytes.len()].copy_from_slice(bytes);
+        Self { words, len: bytes.len() }
+    }
+
+    /// The bytes.
+    pub fn as_bytes(&self) -> &[u8] {
+        &bytemuck::cast_slice::<u128, u8>(&self.words)[..self.len]
+    }
+}
+
+fn get<'a>(bytes: &'a [u8], at: u64, len: u64) -> Result<&'a [u8], FormatError> {
+    let end = at.checked_add(len).ok_or(FormatError::CountOverflow { what: "section extent" })?;
+    if end > bytes.len() as u64 {
+        return Err(FormatError::Truncated { needed: end, found: bytes.len() as u64 });
+    }
+    Ok(&bytes[at as usize..end as usize])
+}
+
+fn mul(a: u64, b: u64, what: &'static str) -> Result<u64, FormatError> {
+    a.checked_mul(b).ok_or(FormatError::CountOverflow { what })
+}
+
+fn add(a: u64, b: u64, what: &'static str) -> Result<u64, FormatError> {
+    a.checked_add(b).ok_or(FormatError::CountOverflow { what })
+}
+
+fn cast<T: bytemuck::Pod>(b: &[u8]) -> &[T] {
+    // Offsets are multiples of 16 from a 16-aligned base and lengths are exact multiples,
+    // both checked before any cast.
+    bytemuck::cast_slice(b)
+}
+
+fn check_finite(values: &[f32], what: &'static str) -> Result<(), FormatError> {
+    // Branch-free scan first (fast path); locate only on failure.
+    if values.iter().fold(true, |ok, v| ok & v.is_finite()) {
+        return Ok(());
+    }
+    let index = values.iter().position(|v| !v.is_finite()).unwrap_or(0) as u64;
+    Err(FormatError::NonFinite { what, index })
+}
+
+fn check_finite_f16(values: &[u16], what: &'static str) -> Result<(), FormatError> {
+    let bad = |h: &u16| h & 0x7c00 == 0x7c00;
+    if !values.iter().fold(false, |any, h| any | bad(h)) {
+        return Ok(());
+    }
+    let index = values.iter().position(bad).unwrap_or(0) as u64;
+    Err(FormatError::NonFinite { what, index })
+}
+
+fn size_check(kind: SectionKind, expected: u64, found: usize) -> Result<(), FormatError> {
+    if expected != found as u64 {
+        return Err(FormatError::SectionSize { kind: kind as u32, expected, found: found as u64 });
+    }
+    Ok(())
+}
+
+impl<'a> Volume<'a> {
+    /// Validates `bytes` completely and returns a view of them. `bytes` must start at a
+    /// 16-byte-aligned address (a `Vec<u8>` from the allocator usually is; otherwise use
+    /// [`AlignedBytes`]). Never panics; allocation is bounded by the input length (a
+    /// byte per octree node and the parsed metadata).
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, FormatError> {
+        if bytes.as_ptr() as usize % 16 != 0 {
+            return Err(FormatError::Misaligned { index: u32::MAX });
+        }
+        let header = get(bytes, 0, HEADER_SIZE as u64)?;
+        if header[0..8] != MAGIC {
+            return Err(FormatError::BadMagic);
+        }
+        let u16_at = |o: usize| u16::from_le_bytes([header[o], header[o + 1]]);
+        let u32_at = |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
+        let (major, minor) = (u16_at(8), u16_at(10));
+        if major > VERSION_MAJOR {
+            return Err(FormatError::NewerMajorVersion { found: major, supported: VERSION_MAJOR });
+        }
+        if major == 0 {
+            return Err(FormatError::InvalidField { what: "major version 0" });
+        }
+        let declared = u64::from_le_bytes(header[16..24].try_into().expect("8 bytes"));
+        if declared > bytes.len() as u64 {
+            return Err(FormatError::Truncated { needed: declared, found: bytes.len() as u64 });
+        }
+        if declared != bytes.len() as u64 {
+            return Err(FormatError::LengthMismatch { declared, actual: bytes.len() as u64 });
+        }
+        let count = u32_at(24);
+        if count > MAX_SECTIONS {
+            return Err(FormatError::CountOverflow { what: "section count" });
+        }
+        let table_end = HEADER_SIZE as u64 + SECTION_ENTRY_SIZE as u64 * count as u64;
+        let head = get(bytes, 0, table_end)?;
+        if crate::write::header_crc(head) != u32_at(28) {
+            return Err(FormatError::HeaderCrc);
+        }
+        let sections: &[SectionEntry] = cast(&head[HEADER_SIZE..]);
+
+        let mut found: [Option<&'a [u8]>; 8] = [None; 8];
+        let mut prev_end = table_end;
+        for (i, e) in sections.iter().enumerate() {
+            let index = i as u32;
+            if e.alignment < 16 || !e.alignment.is_power_of_two() || e.alignment > 1 << 16 {
+                return Err(FormatError::Misaligned { index });
+            }
+            if e.offset % e.alignment as u64 != 0 {
+                return Err(FormatError::Misaligned { index });
+            }
+            let end = e.offset.checked_add(e.length).ok_or(FormatError::SectionBounds { index })?;
+            if e.offset < prev_end || end > bytes.len() as u64 {
+                return Err(FormatError::SectionBounds { index });
+            }
+            prev_end = end;
+            let payload = &bytes[e.offset as usize..end as usize];
+            if crc32c(payload) != e.crc32c {
+                return Err(FormatError::SectionCrc { kind: e.kind });
+            }
+            if let Some(kind) = SectionKind::from_u32(e.kind) {
+                let slot = &mut found[kind as usize];
+                if slot.is_some() {
+                    return Err(FormatError::DuplicateSection { kind: e.kind });
+                }
+                *slot = Some(payload);
+            }
+            // Unknown kinds: skipped, so newer minor versions stay readable.
+        }
+        for kind in SectionKind::ALL {
+            if kind.required() && found[kind as usize].is_none() {
+                return Err(FormatError::MissingSection { kind: kind as u32 });
+            }
+        }
+        let section = |k: SectionKind| found[k as usize].unwrap_or(&[]);
+
+        // Volume description.
+        let vb = section(SectionKind::Volume);
+        size_check(SectionKind::Volume, 64, vb.len())?;
+        let record: &VolumeRecord = &cast::<VolumeRecord>(vb)[0];
+        validate_record(record)?;
+        let n = record.sample_count as u64;
+        let bands = record.bands as u64;
+        let encoding = Encoding::from_u8(record.encoding).ok_or(FormatError::InvalidField { what: "unknown encoding" })?;
+
+        // Octree.
+        let ob = section(SectionKind::Octree);
+        let node_bytes = mul(record.node_count as u64, 48, "node count")?;
+        let link_bytes = mul(record.link_count as u64, 16, "link count")?;
+        size_check(SectionKind::Octree, add(node_bytes, link_bytes, "octree size")?, ob.len())?;
+        let nodes: &[Node] = cast(&ob[..node_bytes as usize]);
+        let links: &[Link] = cast(&ob[node_bytes as usize..]);
+        validate_octree(record, nodes, links)?;
+
+        // Samples.
+        let sb = section(SectionKind::Samples);
+        let pos_bytes = mul(n, 12, "sample count")?;
+        let pos_padded = pos_bytes.div_ceil(16) * 16;
+        let coeff_bytes = mul(n, encoding.bytes_per_sample(bands as u32), "sample count")?;
+        size_check(SectionKind::Samples, add(pos_padded, coeff_bytes, "samples size")?, sb.len())?;
+        let positions: &[[f32; 3]] = cast(&sb[..pos_bytes as usize]);
+        check_finite(bytemuck::cast_slice(positions), "sample position component")?;
+        let cb = &sb[pos_padded as usize..];
+        let coeffs = match encoding {
+            Encoding::F32 => {
+                let c: &[f32] = cast(cb);
+                check_finite(c, "sample coefficient")?;
+                RawCoefficients::F32(c)
+            }
+            Encoding::F16 => {
+                let c: &[u16] = cast(cb);
+                check_finite_f16(c, "sample coefficient")?;
+                RawCoefficients::F16(c)
+            }
+            Encoding::Unorm8 => {
+                let l0_bytes = (n * 6) as usize;
+                let l0: &[u16] = cast(&cb[..l0_bytes]);
+                check_finite_f16(l0, "sample L0 term")?;
+                RawCoefficients::Unorm8 { l0, rest: &cb[l0_bytes..] }
+            }
+        };
+
+        let validity = section(SectionKind::Validity);
+        size_check(SectionKind::Validity, n, validity.len())?;
+
+        let text = core::str::from_utf8(section(SectionKind::Metadata)).map_err(|_| FormatError::Metadata)?;
+        let metadata: Metadata = serde_json::from_str(text).map_err(|_| FormatError::Metadata)?;
+
+        let gradients = match found[SectionKind::Gradients as usize] {
+            None => None,
+            Some(gb) => Some(validate_gradients(gb, n, bands)?),
+        };
+        let path = match found[SectionKind::PathSamples as usize] {
+            None => None,
+            Some(pb) => Some(validate_path(pb)?),
+        };
+
+        Ok(Volume {
+            version: (major, minor),
+            sections,
+            record,
+            nodes,
+            links,
+            positions,
+            coeffs,
+            gradients,
+            validity,
+            metadata,
+            path,
+        })
+    }
+
+    /// `(major, minor)` of the file.
+    pub fn version(&self) -> (u16, u16) {
+        self.version
+    }
+
+    /// The section table, as stored (unknown kinds included).
+    pub fn sections(&self) -> &'a [SectionEntry] {
+        self.sections
+    }
+
+    /// The volume description.
+    pub fn record(&self) -> &'a VolumeRecord {
+        self.record
+    }
+
+    /// SH bands per sample.
+    pub fn bands(&self) -> u32 {
+        self.record.bands as u32
+    }
+
+    /// Coefficient encoding.
+    pub fn encoding(&self) -> Encoding {
+        Encoding::from_u8(self.record.encoding).expect("validated")
+    }
+
+    /// Number of samples.
+    pub fn sample_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Octree nodes (validated: a forest of trees rooted at the first `root_dims` product).
+    pub fn nodes(&self) -> &'a [Node] {
+        self.nodes
+    }
+
+    /// Face/edge links.
+    pub fn links(&self) -> &'a [Link] {
+        self.links
+    }
+
+    /// Sample positions.
+    pub fn positions(&self) -> &'a [[f32; 3]] {
+        self.positions
+    }
+
+    /// Decodes the coefficients of sample `s` into `out` (`bands² · 3` floats; returns
+    /// `false` if `s` or `out` is out of range).
+    pub fn sample_coefficients(&self, s: usize, out: &mut [f32]) -> bool {
+        let per = (self.bands() * self.bands()) as usize * 3;
+        if s >= self.sample_count() || out.len() < per {
+            return false;
+        }
+        decode_sample(self.coeffs, self.encoding(), self.bands(), self.sample_count(), s, out);
+        true
+    }
+
+    /// The gradients of sample `s` (`bands² · 9` floats), if it has any.
+    pub fn gradient(&self, s: usize) -> Option<&'a [f32]> {
+        let g = self.gradients?;
+        let (w, b) = (s / 32, s % 32);
+        let word = *g.bitmap.get(w)?;
+        if word & (1 << b) == 0 {
+            return None;
+        }
+        let rank = g.rank[w] as usize + (word & ((1u32 << b) - 1)).count_ones() as usize;
+        let per = (self.bands() * self.bands()) as usize * 9;
+        g.values.get(rank * per..(rank + 1) * per)
+    }
+
+    /// Number of samples with gradients.
+    pub fn gradient_count(&self) -> usize {
+        self.gradients.map(|g| g.values.len() / ((self.bands() * self.bands()) as usize * 9)).unwrap_or(0)
+    }
+
+    /// Per-sample validity flags.
+    pub fn validity(&self) -> &'a [u8] {
+        self.validity
+    }
+
+    /// Bake provenance.
+    pub fn metadata(&self) -> &Metadata {
+        &self.metadata
+    }
+
+    /// Number of path samples (0 without a path section).
+    pub fn path_sample_count(&self) -> usize {
+        self.path.map(|p| p.times.len()).unwrap_or(0)
+    }
+
+    /// Copies everything into an owned [`VolumeData`] (which writes back to the same bytes).
+    pub fn to_owned_data(&self) -> VolumeData {
+        let coefficients = match self.coeffs {
+            RawCoefficients::F32(c) => Coefficients::F32(c.to_vec()),
+            RawCoefficients::F16(c) => Coefficients::F16(c.to_vec()),
+            RawCoefficients::Unorm8 { l0, rest } => Coefficients::Unorm8 { l0: l0.to_vec(), rest: rest.to_vec() },
+        };
+        let gradients = self.gradients.map(|g| Gradients {
+            samples: (0..self.sample_count() as u32)
+                .filter(|s| g.bitmap[*s as usize / 32] & (1 << (s % 32)) != 0)
+                .collect(),
+            values: g.values.to_vec(),
+        });
+        let r = self.record;
+        VolumeData {
+            bounds_min: r.bounds_min,
+            bounds_max: r.bounds_max,
+            root_dims: r.root_dims,
+            min_level: r.min_level,
+            max_level: r.max_level,
+            bands: r.bands,
+            nodes: self.nodes.to_vec(),
+            links: self.links.to_vec(),
+            positions: self.positions.to_vec(),
+            coefficients,
+            gradients,
+            validity: self.validity.to_vec(),
+            metadata: self.metadata.clone(),
+            path: self.path.map(|p| PathSamples {
+                bands: p.bands,
+                times: p.times.to_vec(),
+                positions: p.positions.to_vec(),
+                coefficients: p.coefficients.to_vec(),
+                gradients: p.gradients.map(<[f32]>::to_vec),
+            }),
+        }
+    }
+}
+
+fn validate_record(r: &VolumeRecord) -> Result<(), FormatError> {
+    for a in 0..3 {
+        if !r.bounds_min[a].is_finite() || !r.bounds_max[a].is_finite() {
+            return Err(FormatError::NonFinite { what: "bounds component", index: a as u64 });
+        }
+        if r.bounds_min[a] >= r.bounds_max[a] {
+            return Err(FormatError::InvalidField { what: "bounds: min must be below max on every axis" });
+        }
+        if r.root_dims[a] == 0 {
+            return Err(FormatError::InvalidField { what: "root grid: zero cells on an axis" });
+        }
+    }
+    if r.bands == 0 || r.bands > MAX_BANDS {
+        return Err(FormatError::InvalidField { what: "band count outside 1..=16" });
+    }
+    if r.min_level > r.max_level || r.max_level > MAX_LEVEL {
+        return Err(FormatError::InvalidField { what: "levels: need min <= max <= 20" });
+    }
+    let roots = r.root_dims.iter().try_fold(1u64, |a, d| a.checked_mul(*d as u64));
+    match roots {
+        Some(roots) if roots <= r.node_count as u64 => Ok(()),
+        _ => Err(FormatError::InvalidField { what: "root grid has more cells than the octree has nodes" }),
+    }
+}
+
+fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(), FormatError> {
+    let roots = (r.root_dims[0] as u64 * r.root_dims[1] as u64 * r.root_dims[2] as u64) as usize;
+    let n = r.sample_count as u64;
+    // One byte per node: how many parents point at it (the allocation is bounded by the
+    // octree section, 48 bytes per node).
+    let mut parents = vec![0u8; nodes.len()];
+    for (i, node) in nodes.iter().enumerate() {
+        let id = i as u32;
+        if i < roots && node.level != 0 {
+            return Err(FormatError::OctreeDepth { node: id, level: node.level });
+        }
+        if i >= roots && parents[i] != 1 {
+            return Err(FormatError::OctreeStructure { node: id });
+        }
+        for &c in &node.corners {
+            if c as u64 >= n {
+                return Err(FormatError::IndexOutOfRange { what: "corner sample", index: c as u64, limit: n });
+            }
+        }
+        let link_end = node.first_link as u64 + node.link_count as u64;
+        if link_end > links.len() as u64 {
+            return Err(FormatError::IndexOutOfRange {
+                what: "link range end",
+                index: link_end,
+                limit: links.len() as u64,
+            });
+        }
+        if node.first_child != NO_CHILD {
+            let fc = node.first_child as usize;
+            // Children strictly after their parent and never roots: the graph is acyclic.
+            if fc <= i || fc < roots || fc as u64 + 8 > nodes.len() as u64 {
+                return Err(FormatError::OctreeStructure { node: id });
+            }
+            if node.level >= r.max_level {
+                return Err(FormatError::OctreeDepth { node: id, level: node.level });
+            }
+            for c in fc..fc + 8 {
+                if parents[c] != 0 {
+                    return Err(FormatError::OctreeStructure { node: c as u32 });
+                }
+                parents[c] = 1;
+                if nodes[c].level != node.level + 1 {
+                    return Err(FormatError::OctreeDepth { node: c as u32, level: nodes[c].level });
+                }
+            }
+        }
+    }
+    for (i, l) in links.iter().enumerate() {
+        if l.sample as u64 >= n {
+            return Err(FormatError::IndexOutOfRange { what: "link sample", index: l.sample as u64, limit: n });
+        }
+        let _ = i;
+    }
+    Ok(())
+}
+
+fn validate_gradients<'a>(gb: &'a [u8], n: u64, bands: u64) -> Result<GradientsView<'a>, FormatError> {
+    if gb.len() < 16 {
+        return Err(FormatError::SectionSize { kind: SectionKind::Gradients as u32, expected: 16, found: gb.len() as u64 });
+    }
+    let rec: &GradientsRecord = &cast::<GradientsRecord>(&gb[..16])[0];
+    let words = n.div_ceil(32);
+    let per = mul(bands * bands, 9 * 4, "gradient size")?;
+    let values_bytes = mul(rec.present_count as u64, per, "gradient count")?;
+    let expected = add(16 + words * 8, values_bytes, "gradients size")?;
+    size_check(SectionKind::Gradients, expected, gb.len())?;
+    let w = words as usize;
+    let bitmap: &[u32] = cast(&gb[16..16 + 4 * w]);
+    let rank: &[u32] = cast(&gb[16 + 4 * w..16 + 8 * w]);
+    let values: &[f32] = cast(&gb[16 + 8 * w..]);
+    let mut acc = 0u32;
+    for (i, (word, r)) in bitmap.iter().zip(rank).enumerate() {
+        if *r != acc {
+            return Err(FormatError::Gradients);
+        }
+        // Bits past the last sample must be clear.
+        let valid_bits = (n - 32 * i as u64).min(32) as u32;
+        if valid_bits < 32 && word >> valid_bits != 0 {
+            return Err(FormatError::Gradients);
+        }
+        acc += word.count_ones();
+    }
+    if acc != rec.present_count {
+        return Err(FormatError::Gradients);
+    }
+    check_finite(values, "gradient value")?;
+    Ok(GradientsView { bitmap, rank, values })
+}
+
+fn validate_path<'a>(pb: &'a [u8]) -> Result<PathView<'a>, FormatError> {
+    let kind = SectionKind::PathSamples as u32;
+    if pb.len() < 16 {
+        return Err(FormatError::SectionSize { kind, expected: 16, found: pb.len() as u64 });
+    }
+    let rec: &PathRecord = &cast::<PathRecord>(&pb[..16])[0];
+    if rec.bands == 0 || rec.bands > MAX_BANDS as u32 || rec.has_gradients > 1 {
+        return Err(FormatError::PathSamples { what: "band count or gradient flag out of range" });
+    }
+    let c = rec.count as u64;
+    let nb = (rec.bands * rec.bands) as u64;
+    let times = mul(c, 4, "path count")?;
+    let pos = mul(c, 12, "path count")?;
+    let coeffs = mul(c, nb * 12, "path count")?;
+    let grads = if rec.has_gradients == 1 { mul(c, nb * 36, "path count")? } else { 0 };
+    let expected = [times, pos, coeffs, grads].iter().try_fold(16u64, |a, b| a.checked_add(*b));
+    let expected = expected.ok_or(FormatError::CountOverflow { what: "path size" })?;
+    size_check(SectionKind::PathSamples, expected, pb.len())?;
+    // Payload starts at 16, and times, positions, coefficients are all 4-byte multiples.
+    let floats: &[f32] = cast(&pb[16..]);
+    check_finite(floats, "path value")?;
+    let (t, rest) = floats.split_at(c as usize);
+    if t.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(FormatError::PathSamples { what: "times must be strictly increasing" });
+    }
+    let (p, rest) = rest.split_at(3 * c as usize);
+    let (k, g) = rest.split_at((nb * 3 * c) as usize);
+    Ok(PathView {
+        bands: rec.bands,
+        times: t,
+        positions: bytemuck::cast_slice(p),
+        coefficients: k,
+        gradients: (rec.has_gradients == 1).then_some(g),
+    })
+}

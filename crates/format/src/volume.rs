@@ -1,0 +1,86 @@
+//! The owned, in-memory volume: what a baker fills in and [`crate::to_bytes`] writes.
+
+use alloc::collections::BTreeMap;
+use alloc::string::String;
+use alloc::vec::Vec;
+
+use serde::{Deserialize, Serialize};
+
+use crate::encoding::Coefficients;
+use crate::layout::{Link, Node};
+
+/// A complete volume.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeData {
+    /// World-space minimum corner (metres, glTF frame).
+    pub bounds_min: [f32; 3],
+    /// World-space maximum corner.
+    pub bounds_max: [f32; 3],
+    /// Root cells per axis.
+    pub root_dims: [u32; 3],
+    /// Shallowest leaf level.
+    pub min_level: u8,
+    /// Deepest level.
+    pub max_level: u8,
+    /// SH bands per sample.
+    pub bands: u8,
+    /// Octree nodes: the `root_dims` product of root cells first (x fastest), children after
+    /// their parents in groups of 8.
+    pub nodes: Vec<Node>,
+    /// Face/edge links the nodes refer to.
+    pub links: Vec<Link>,
+    /// Sample positions.
+    pub positions: Vec<[f32; 3]>,
+    /// Radiance SH of every sample (irv convention), encoded.
+    pub coefficients: Coefficients,
+    /// Sparse translational gradients.
+    pub gradients: Option<Gradients>,
+    /// One [`crate::layout::validity`] flag byte per sample.
+    pub validity: Vec<u8>,
+    /// Bake settings and provenance.
+    pub metadata: Metadata,
+    /// Samples along an animation path.
+    pub path: Option<PathSamples>,
+}
+
+/// Gradients of the samples that need them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gradients {
+    /// Indices of the samples that carry gradients, strictly increasing.
+    pub samples: Vec<u32>,
+    /// Per listed sample, `bands² · 3` RGB coefficients × 3 axes: for coefficient `i`,
+    /// channel `c`, the three floats `∂/∂x, ∂/∂y, ∂/∂z` (per metre) at
+    /// `(i · 3 + c) · 3`.
+    pub values: Vec<f32>,
+}
+
+/// Lighting sampled along an animation path, parameterised by time (the talk's
+/// *Ruby: Dangerous Curves* stored its characters' lighting this way).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PathSamples {
+    /// SH bands per sample.
+    pub bands: u32,
+    /// Sample times in seconds, strictly increasing.
+    pub times: Vec<f32>,
+    /// Position on the path at each time.
+    pub positions: Vec<[f32; 3]>,
+    /// `times.len() · bands² · 3` radiance coefficients (f32).
+    pub coefficients: Vec<f32>,
+    /// Optional gradients for offsets from the path, laid out as in [`Gradients::values`].
+    pub gradients: Option<Vec<f32>>,
+}
+
+/// Bake provenance, stored as JSON.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct Metadata {
+    /// What wrote the file, e.g. `irv 0.1.0`.
+    pub generator: String,
+    /// Hash of the scene inputs (hex), so a stale bake can be detected.
+    pub scene_hash: String,
+    /// Bake settings by name (sorted, so the bytes are deterministic).
+    #[serde(default)]
+    pub settings: BTreeMap<String, serde_json::Value>,
+    /// Fields written by newer versions, kept so a rewrite preserves them.
+    #[serde(flatten)]
+    pub extra: BTreeMap<String, serde_json::Value>,
+}
