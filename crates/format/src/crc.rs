@@ -103,7 +103,11 @@ mod tests {
     fn portable_and_hardware_paths_agree() {
         let data: [u8; 1003] = core::array::from_fn(|i| (i * 7 + 3) as u8);
         for len in [0, 1, 7, 8, 9, 100, 1003] {
-            assert_eq!(!update_portable(!0, &data[..len]), crc32c(&data[..len]), "len {len}");
+            assert_eq!(
+                !update_portable(!0, &data[..len]),
+                crc32c(&data[..len]),
+                "len {len}"
+            );
         }
     }
 }

@@ -93,9 +93,29 @@ fn band_of(i: usize) -> usize {
     l
 }
 
+/// `√(2l+1)` for `l < 16` (the format's band limit), as a table so `no_std` needs no libm.
+const SQRT_2L_PLUS_1: [f32; 16] = [
+    1.0,
+    1.732_050_8,
+    2.236_068,
+    2.645_751_3,
+    3.0,
+    3.316_624_8,
+    3.605_551_2,
+    3.872_983_4,
+    4.123_105_6,
+    4.358_899,
+    4.582_576,
+    4.795_831_4,
+    5.0,
+    5.196_152_4,
+    5.385_164_8,
+    5.567_764,
+];
+
 /// The normalisation `√(2l+1)` of coefficient index `i`.
 fn unorm_scale(i: usize) -> f32 {
-    ((2 * band_of(i) + 1) as f32).sqrt()
+    SQRT_2L_PLUS_1[band_of(i).min(15)]
 }
 
 impl Coefficients {
@@ -134,17 +154,23 @@ impl Coefficients {
                     let base: [f32; 3] = core::array::from_fn(|c| {
                         let h = f32_to_f16_saturating(s[c]);
                         l0.push(h);
-                        report.max_abs_error = report.max_abs_error.max((f16_to_f32(h) - s[c]).abs());
+                        report.max_abs_error =
+                            report.max_abs_error.max((f16_to_f32(h) - s[c]).abs());
                         f16_to_f32(h)
                     });
                     for (k, v) in s[3..].iter().enumerate() {
                         let (i, c) = (1 + k / 3, k % 3);
-                        let scale = if base[c] > 0.0 { unorm_scale(i) * base[c] } else { 0.0 };
+                        let scale = if base[c] > 0.0 {
+                            unorm_scale(i) * base[c]
+                        } else {
+                            0.0
+                        };
                         let r = if scale > 0.0 { v / scale } else { 0.0 };
                         if r.abs() > 1.0 || (scale == 0.0 && *v != 0.0) {
                             report.saturated += 1;
                         }
-                        let q = (128.0 + (r.clamp(-1.0, 1.0) * 127.0).round()) as u8;
+                        // x + 128.5 is in [1.5, 255.5]: truncation rounds half up.
+                        let q = (r.clamp(-1.0, 1.0) * 127.0 + 128.5) as u8;
                         rest.push(q);
                         let back = (q as f32 - 128.0) / 127.0 * scale;
                         if r.abs() <= 1.0 {
@@ -160,7 +186,14 @@ impl Coefficients {
 
     /// Decodes sample `s` into `out` (`bands² · 3` floats).
     pub fn decode_sample(&self, bands: u32, s: usize, out: &mut [f32]) {
-        decode_sample(self.raw(), self.encoding(), bands, self.sample_count(bands), s, out)
+        decode_sample(
+            self.raw(),
+            self.encoding(),
+            bands,
+            self.sample_count(bands),
+            s,
+            out,
+        )
     }
 
     /// Number of samples held.
@@ -212,7 +245,11 @@ pub(crate) fn decode_sample(
             let stride = per - 3;
             for (k, q) in rest[s * stride..(s + 1) * stride].iter().enumerate() {
                 let (i, c) = (1 + k / 3, k % 3);
-                let scale = if base[c] > 0.0 { unorm_scale(i) * base[c] } else { 0.0 };
+                let scale = if base[c] > 0.0 {
+                    unorm_scale(i) * base[c]
+                } else {
+                    0.0
+                };
                 out[3 + k] = (*q as f32 - 128.0) / 127.0 * scale;
             }
         }

@@ -158,7 +158,9 @@ impl FormatError {
 }
 
 fn kind_name(kind: u32) -> &'static str {
-    crate::layout::SectionKind::from_u32(kind).map(|k| k.name()).unwrap_or("unknown")
+    crate::layout::SectionKind::from_u32(kind)
+        .map(|k| k.name())
+        .unwrap_or("unknown")
 }
 
 impl fmt::Display for FormatError {
@@ -175,18 +177,33 @@ impl fmt::Display for FormatError {
                  (a newer irv wrote it: update irv)"
             ),
             FormatError::LengthMismatch { declared, actual } => {
-                write!(f, "the header declares {declared} bytes but the input has {actual}")
+                write!(
+                    f,
+                    "the header declares {declared} bytes but the input has {actual}"
+                )
             }
-            FormatError::HeaderCrc => write!(f, "the header or section table is corrupt (CRC mismatch)"),
+            FormatError::HeaderCrc => {
+                write!(f, "the header or section table is corrupt (CRC mismatch)")
+            }
             FormatError::SectionBounds { index } => {
-                write!(f, "section {index} lies outside the file, overlaps another or is out of order")
+                write!(
+                    f,
+                    "section {index} lies outside the file, overlaps another or is out of order"
+                )
             }
             FormatError::Misaligned { index: u32::MAX } => {
-                write!(f, "the input buffer is not 16-byte aligned (copy it into AlignedBytes)")
+                write!(
+                    f,
+                    "the input buffer is not 16-byte aligned (copy it into AlignedBytes)"
+                )
             }
             FormatError::Misaligned { index } => write!(f, "section {index} is misaligned"),
             FormatError::SectionCrc { kind } => {
-                write!(f, "the {} section is corrupt (CRC mismatch)", kind_name(*kind))
+                write!(
+                    f,
+                    "the {} section is corrupt (CRC mismatch)",
+                    kind_name(*kind)
+                )
             }
             FormatError::MissingSection { kind } => {
                 write!(f, "the required {} section is missing", kind_name(*kind))
@@ -194,25 +211,41 @@ impl fmt::Display for FormatError {
             FormatError::DuplicateSection { kind } => {
                 write!(f, "the {} section appears more than once", kind_name(*kind))
             }
-            FormatError::SectionSize { kind, expected, found } => write!(
+            FormatError::SectionSize {
+                kind,
+                expected,
+                found,
+            } => write!(
                 f,
                 "the {} section holds {found} bytes where its counts require {expected}",
                 kind_name(*kind)
             ),
             FormatError::CountOverflow { what } => write!(f, "{what} is too large"),
             FormatError::InvalidField { what } => write!(f, "invalid volume description: {what}"),
-            FormatError::NonFinite { what, index } => write!(f, "{what} {index} is NaN or infinite"),
+            FormatError::NonFinite { what, index } => {
+                write!(f, "{what} {index} is NaN or infinite")
+            }
             FormatError::IndexOutOfRange { what, index, limit } => {
                 write!(f, "{what} {index} is out of range (there are {limit})")
             }
             FormatError::OctreeStructure { node } => {
-                write!(f, "octree node {node}: not a tree (child before parent, two parents, or unreachable)")
+                write!(
+                    f,
+                    "octree node {node}: not a tree (child before parent, two parents, or unreachable)"
+                )
             }
             FormatError::OctreeDepth { node, level } => {
-                write!(f, "octree node {node}: level {level} is not its depth or exceeds the maximum")
+                write!(
+                    f,
+                    "octree node {node}: level {level} is not its depth or exceeds the maximum"
+                )
             }
-            FormatError::Metadata => write!(f, "the metadata is not valid JSON of the expected shape"),
-            FormatError::Gradients => write!(f, "the gradient presence bitmap disagrees with its counts"),
+            FormatError::Metadata => {
+                write!(f, "the metadata is not valid JSON of the expected shape")
+            }
+            FormatError::Gradients => {
+                write!(f, "the gradient presence bitmap disagrees with its counts")
+            }
             FormatError::PathSamples { what } => write!(f, "path samples: {what}"),
             #[cfg(feature = "std")]
             FormatError::Io { path, .. } => write!(f, "{}: input/output error", path.display()),

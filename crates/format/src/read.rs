@@ -55,7 +55,10 @@ impl AlignedBytes {
     pub fn copy_from(bytes: &[u8]) -> Self {
         let mut words = vec![0u128; bytes.len().div_ceil(16)];
         bytemuck::cast_slice_mut::<u128, u8>(&mut words)[..bytes.len()].copy_from_slice(bytes);
-        Self { words, len: bytes.len() }
+        Self {
+            words,
+            len: bytes.len(),
+        }
     }
 
     /// The bytes.
@@ -65,9 +68,14 @@ impl AlignedBytes {
 }
 
 fn get<'a>(bytes: &'a [u8], at: u64, len: u64) -> Result<&'a [u8], FormatError> {
-    let end = at.checked_add(len).ok_or(FormatError::CountOverflow { what: "section extent" })?;
+    let end = at.checked_add(len).ok_or(FormatError::CountOverflow {
+        what: "section extent",
+    })?;
     if end > bytes.len() as u64 {
-        return Err(FormatError::Truncated { needed: end, found: bytes.len() as u64 });
+        return Err(FormatError::Truncated {
+            needed: end,
+            found: bytes.len() as u64,
+        });
     }
     Ok(&bytes[at as usize..end as usize])
 }
@@ -106,7 +114,11 @@ fn check_finite_f16(values: &[u16], what: &'static str) -> Result<(), FormatErro
 
 fn size_check(kind: SectionKind, expected: u64, found: usize) -> Result<(), FormatError> {
     if expected != found as u64 {
-        return Err(FormatError::SectionSize { kind: kind as u32, expected, found: found as u64 });
+        return Err(FormatError::SectionSize {
+            kind: kind as u32,
+            expected,
+            found: found as u64,
+        });
     }
     Ok(())
 }
@@ -125,24 +137,38 @@ impl<'a> Volume<'a> {
             return Err(FormatError::BadMagic);
         }
         let u16_at = |o: usize| u16::from_le_bytes([header[o], header[o + 1]]);
-        let u32_at = |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
+        let u32_at =
+            |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
         let (major, minor) = (u16_at(8), u16_at(10));
         if major > VERSION_MAJOR {
-            return Err(FormatError::NewerMajorVersion { found: major, supported: VERSION_MAJOR });
+            return Err(FormatError::NewerMajorVersion {
+                found: major,
+                supported: VERSION_MAJOR,
+            });
         }
         if major == 0 {
-            return Err(FormatError::InvalidField { what: "major version 0" });
+            return Err(FormatError::InvalidField {
+                what: "major version 0",
+            });
         }
         let declared = u64::from_le_bytes(header[16..24].try_into().expect("8 bytes"));
         if declared > bytes.len() as u64 {
-            return Err(FormatError::Truncated { needed: declared, found: bytes.len() as u64 });
+            return Err(FormatError::Truncated {
+                needed: declared,
+                found: bytes.len() as u64,
+            });
         }
         if declared != bytes.len() as u64 {
-            return Err(FormatError::LengthMismatch { declared, actual: bytes.len() as u64 });
+            return Err(FormatError::LengthMismatch {
+                declared,
+                actual: bytes.len() as u64,
+            });
         }
         let count = u32_at(24);
         if count > MAX_SECTIONS {
-            return Err(FormatError::CountOverflow { what: "section count" });
+            return Err(FormatError::CountOverflow {
+                what: "section count",
+            });
         }
         let table_end = HEADER_SIZE as u64 + SECTION_ENTRY_SIZE as u64 * count as u64;
         let head = get(bytes, 0, table_end)?;
@@ -161,7 +187,10 @@ impl<'a> Volume<'a> {
             if e.offset % e.alignment as u64 != 0 {
                 return Err(FormatError::Misaligned { index });
             }
-            let end = e.offset.checked_add(e.length).ok_or(FormatError::SectionBounds { index })?;
+            let end = e
+                .offset
+                .checked_add(e.length)
+                .ok_or(FormatError::SectionBounds { index })?;
             if e.offset < prev_end || end > bytes.len() as u64 {
                 return Err(FormatError::SectionBounds { index });
             }
@@ -193,13 +222,19 @@ impl<'a> Volume<'a> {
         validate_record(record)?;
         let n = record.sample_count as u64;
         let bands = record.bands as u64;
-        let encoding = Encoding::from_u8(record.encoding).ok_or(FormatError::InvalidField { what: "unknown encoding" })?;
+        let encoding = Encoding::from_u8(record.encoding).ok_or(FormatError::InvalidField {
+            what: "unknown encoding",
+        })?;
 
         // Octree.
         let ob = section(SectionKind::Octree);
         let node_bytes = mul(record.node_count as u64, 48, "node count")?;
         let link_bytes = mul(record.link_count as u64, 16, "link count")?;
-        size_check(SectionKind::Octree, add(node_bytes, link_bytes, "octree size")?, ob.len())?;
+        size_check(
+            SectionKind::Octree,
+            add(node_bytes, link_bytes, "octree size")?,
+            ob.len(),
+        )?;
         let nodes: &[Node] = cast(&ob[..node_bytes as usize]);
         let links: &[Link] = cast(&ob[node_bytes as usize..]);
         validate_octree(record, nodes, links)?;
@@ -209,7 +244,11 @@ impl<'a> Volume<'a> {
         let pos_bytes = mul(n, 12, "sample count")?;
         let pos_padded = pos_bytes.div_ceil(16) * 16;
         let coeff_bytes = mul(n, encoding.bytes_per_sample(bands as u32), "sample count")?;
-        size_check(SectionKind::Samples, add(pos_padded, coeff_bytes, "samples size")?, sb.len())?;
+        size_check(
+            SectionKind::Samples,
+            add(pos_padded, coeff_bytes, "samples size")?,
+            sb.len(),
+        )?;
         let positions: &[[f32; 3]] = cast(&sb[..pos_bytes as usize]);
         check_finite(bytemuck::cast_slice(positions), "sample position component")?;
         let cb = &sb[pos_padded as usize..];
@@ -228,14 +267,18 @@ impl<'a> Volume<'a> {
                 let l0_bytes = (n * 6) as usize;
                 let l0: &[u16] = cast(&cb[..l0_bytes]);
                 check_finite_f16(l0, "sample L0 term")?;
-                RawCoefficients::Unorm8 { l0, rest: &cb[l0_bytes..] }
+                RawCoefficients::Unorm8 {
+                    l0,
+                    rest: &cb[l0_bytes..],
+                }
             }
         };
 
         let validity = section(SectionKind::Validity);
         size_check(SectionKind::Validity, n, validity.len())?;
 
-        let text = core::str::from_utf8(section(SectionKind::Metadata)).map_err(|_| FormatError::Metadata)?;
+        let text = core::str::from_utf8(section(SectionKind::Metadata))
+            .map_err(|_| FormatError::Metadata)?;
         let metadata: Metadata = serde_json::from_str(text).map_err(|_| FormatError::Metadata)?;
 
         let gradients = match found[SectionKind::Gradients as usize] {
@@ -314,7 +357,14 @@ impl<'a> Volume<'a> {
         if s >= self.sample_count() || out.len() < per {
             return false;
         }
-        decode_sample(self.coeffs, self.encoding(), self.bands(), self.sample_count(), s, out);
+        decode_sample(
+            self.coeffs,
+            self.encoding(),
+            self.bands(),
+            self.sample_count(),
+            s,
+            out,
+        );
         true
     }
 
@@ -333,7 +383,9 @@ impl<'a> Volume<'a> {
 
     /// Number of samples with gradients.
     pub fn gradient_count(&self) -> usize {
-        self.gradients.map(|g| g.values.len() / ((self.bands() * self.bands()) as usize * 9)).unwrap_or(0)
+        self.gradients
+            .map(|g| g.values.len() / ((self.bands() * self.bands()) as usize * 9))
+            .unwrap_or(0)
     }
 
     /// Per-sample validity flags.
@@ -356,7 +408,10 @@ impl<'a> Volume<'a> {
         let coefficients = match self.coeffs {
             RawCoefficients::F32(c) => Coefficients::F32(c.to_vec()),
             RawCoefficients::F16(c) => Coefficients::F16(c.to_vec()),
-            RawCoefficients::Unorm8 { l0, rest } => Coefficients::Unorm8 { l0: l0.to_vec(), rest: rest.to_vec() },
+            RawCoefficients::Unorm8 { l0, rest } => Coefficients::Unorm8 {
+                l0: l0.to_vec(),
+                rest: rest.to_vec(),
+            },
         };
         let gradients = self.gradients.map(|g| Gradients {
             samples: (0..self.sample_count() as u32)
@@ -393,25 +448,41 @@ impl<'a> Volume<'a> {
 fn validate_record(r: &VolumeRecord) -> Result<(), FormatError> {
     for a in 0..3 {
         if !r.bounds_min[a].is_finite() || !r.bounds_max[a].is_finite() {
-            return Err(FormatError::NonFinite { what: "bounds component", index: a as u64 });
+            return Err(FormatError::NonFinite {
+                what: "bounds component",
+                index: a as u64,
+            });
         }
         if r.bounds_min[a] >= r.bounds_max[a] {
-            return Err(FormatError::InvalidField { what: "bounds: min must be below max on every axis" });
+            return Err(FormatError::InvalidField {
+                what: "bounds: min must be below max on every axis",
+            });
         }
         if r.root_dims[a] == 0 {
-            return Err(FormatError::InvalidField { what: "root grid: zero cells on an axis" });
+            return Err(FormatError::InvalidField {
+                what: "root grid: zero cells on an axis",
+            });
         }
     }
     if r.bands == 0 || r.bands > MAX_BANDS {
-        return Err(FormatError::InvalidField { what: "band count outside 1..=16" });
+        return Err(FormatError::InvalidField {
+            what: "band count outside 1..=16",
+        });
     }
     if r.min_level > r.max_level || r.max_level > MAX_LEVEL {
-        return Err(FormatError::InvalidField { what: "levels: need min <= max <= 20" });
+        return Err(FormatError::InvalidField {
+            what: "levels: need min <= max <= 20",
+        });
     }
-    let roots = r.root_dims.iter().try_fold(1u64, |a, d| a.checked_mul(*d as u64));
+    let roots = r
+        .root_dims
+        .iter()
+        .try_fold(1u64, |a, d| a.checked_mul(*d as u64));
     match roots {
         Some(roots) if roots <= r.node_count as u64 => Ok(()),
-        _ => Err(FormatError::InvalidField { what: "root grid has more cells than the octree has nodes" }),
+        _ => Err(FormatError::InvalidField {
+            what: "root grid has more cells than the octree has nodes",
+        }),
     }
 }
 
@@ -424,14 +495,21 @@ fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(
     for (i, node) in nodes.iter().enumerate() {
         let id = i as u32;
         if i < roots && node.level != 0 {
-            return Err(FormatError::OctreeDepth { node: id, level: node.level });
+            return Err(FormatError::OctreeDepth {
+                node: id,
+                level: node.level,
+            });
         }
         if i >= roots && parents[i] != 1 {
             return Err(FormatError::OctreeStructure { node: id });
         }
         for &c in &node.corners {
             if c as u64 >= n {
-                return Err(FormatError::IndexOutOfRange { what: "corner sample", index: c as u64, limit: n });
+                return Err(FormatError::IndexOutOfRange {
+                    what: "corner sample",
+                    index: c as u64,
+                    limit: n,
+                });
             }
         }
         let link_end = node.first_link as u64 + node.link_count as u64;
@@ -449,7 +527,10 @@ fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(
                 return Err(FormatError::OctreeStructure { node: id });
             }
             if node.level >= r.max_level {
-                return Err(FormatError::OctreeDepth { node: id, level: node.level });
+                return Err(FormatError::OctreeDepth {
+                    node: id,
+                    level: node.level,
+                });
             }
             for c in fc..fc + 8 {
                 if parents[c] != 0 {
@@ -457,23 +538,38 @@ fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(
                 }
                 parents[c] = 1;
                 if nodes[c].level != node.level + 1 {
-                    return Err(FormatError::OctreeDepth { node: c as u32, level: nodes[c].level });
+                    return Err(FormatError::OctreeDepth {
+                        node: c as u32,
+                        level: nodes[c].level,
+                    });
                 }
             }
         }
     }
     for (i, l) in links.iter().enumerate() {
         if l.sample as u64 >= n {
-            return Err(FormatError::IndexOutOfRange { what: "link sample", index: l.sample as u64, limit: n });
+            return Err(FormatError::IndexOutOfRange {
+                what: "link sample",
+                index: l.sample as u64,
+                limit: n,
+            });
         }
         let _ = i;
     }
     Ok(())
 }
 
-fn validate_gradients<'a>(gb: &'a [u8], n: u64, bands: u64) -> Result<GradientsView<'a>, FormatError> {
+fn validate_gradients<'a>(
+    gb: &'a [u8],
+    n: u64,
+    bands: u64,
+) -> Result<GradientsView<'a>, FormatError> {
     if gb.len() < 16 {
-        return Err(FormatError::SectionSize { kind: SectionKind::Gradients as u32, expected: 16, found: gb.len() as u64 });
+        return Err(FormatError::SectionSize {
+            kind: SectionKind::Gradients as u32,
+            expected: 16,
+            found: gb.len() as u64,
+        });
     }
     let rec: &GradientsRecord = &cast::<GradientsRecord>(&gb[..16])[0];
     let words = n.div_ceil(32);
@@ -501,25 +597,41 @@ fn validate_gradients<'a>(gb: &'a [u8], n: u64, bands: u64) -> Result<GradientsV
         return Err(FormatError::Gradients);
     }
     check_finite(values, "gradient value")?;
-    Ok(GradientsView { bitmap, rank, values })
+    Ok(GradientsView {
+        bitmap,
+        rank,
+        values,
+    })
 }
 
 fn validate_path<'a>(pb: &'a [u8]) -> Result<PathView<'a>, FormatError> {
     let kind = SectionKind::PathSamples as u32;
     if pb.len() < 16 {
-        return Err(FormatError::SectionSize { kind, expected: 16, found: pb.len() as u64 });
+        return Err(FormatError::SectionSize {
+            kind,
+            expected: 16,
+            found: pb.len() as u64,
+        });
     }
     let rec: &PathRecord = &cast::<PathRecord>(&pb[..16])[0];
     if rec.bands == 0 || rec.bands > MAX_BANDS as u32 || rec.has_gradients > 1 {
-        return Err(FormatError::PathSamples { what: "band count or gradient flag out of range" });
+        return Err(FormatError::PathSamples {
+            what: "band count or gradient flag out of range",
+        });
     }
     let c = rec.count as u64;
     let nb = (rec.bands * rec.bands) as u64;
     let times = mul(c, 4, "path count")?;
     let pos = mul(c, 12, "path count")?;
     let coeffs = mul(c, nb * 12, "path count")?;
-    let grads = if rec.has_gradients == 1 { mul(c, nb * 36, "path count")? } else { 0 };
-    let expected = [times, pos, coeffs, grads].iter().try_fold(16u64, |a, b| a.checked_add(*b));
+    let grads = if rec.has_gradients == 1 {
+        mul(c, nb * 36, "path count")?
+    } else {
+        0
+    };
+    let expected = [times, pos, coeffs, grads]
+        .iter()
+        .try_fold(16u64, |a, b| a.checked_add(*b));
     let expected = expected.ok_or(FormatError::CountOverflow { what: "path size" })?;
     size_check(SectionKind::PathSamples, expected, pb.len())?;
     // Payload starts at 16, and times, positions, coefficients are all 4-byte multiples.
@@ -527,7 +639,9 @@ fn validate_path<'a>(pb: &'a [u8]) -> Result<PathView<'a>, FormatError> {
     check_finite(floats, "path value")?;
     let (t, rest) = floats.split_at(c as usize);
     if t.windows(2).any(|w| w[1] <= w[0]) {
-        return Err(FormatError::PathSamples { what: "times must be strictly increasing" });
+        return Err(FormatError::PathSamples {
+            what: "times must be strictly increasing",
+        });
     }
     let (p, rest) = rest.split_at(3 * c as usize);
     let (k, g) = rest.split_at((nb * 3 * c) as usize);

@@ -27,11 +27,13 @@ fn pad_to(out: &mut Vec<u8>, align: usize) {
 /// before it is returned, so a file this function produces always loads.
 pub fn to_bytes(v: &VolumeData) -> Result<Vec<u8>, FormatError> {
     let n = v.positions.len();
-    let sample_count = u32::try_from(n).map_err(|_| FormatError::CountOverflow { what: "sample count" })?;
-    let node_count =
-        u32::try_from(v.nodes.len()).map_err(|_| FormatError::CountOverflow { what: "node count" })?;
-    let link_count =
-        u32::try_from(v.links.len()).map_err(|_| FormatError::CountOverflow { what: "link count" })?;
+    let sample_count = u32::try_from(n).map_err(|_| FormatError::CountOverflow {
+        what: "sample count",
+    })?;
+    let node_count = u32::try_from(v.nodes.len())
+        .map_err(|_| FormatError::CountOverflow { what: "node count" })?;
+    let link_count = u32::try_from(v.links.len())
+        .map_err(|_| FormatError::CountOverflow { what: "link count" })?;
     let encoding = v.coefficients.encoding();
     let mut payloads: Vec<(SectionKind, Vec<u8>)> = Vec::new();
 
@@ -89,7 +91,13 @@ pub fn to_bytes(v: &VolumeData) -> Result<Vec<u8>, FormatError> {
             acc += w.count_ones();
         }
         let mut out = Vec::new();
-        push_pod(&mut out, &GradientsRecord { present_count: g.samples.len() as u32, reserved: [0; 3] });
+        push_pod(
+            &mut out,
+            &GradientsRecord {
+                present_count: g.samples.len() as u32,
+                reserved: [0; 3],
+            },
+        );
         push_slice(&mut out, &bitmap);
         push_slice(&mut out, &rank);
         push_slice(&mut out, &g.values);
@@ -176,7 +184,10 @@ pub fn write_atomic(path: &std::path::Path, v: &VolumeData) -> Result<(), Format
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
@@ -186,7 +197,9 @@ pub fn write_atomic(path: &std::path::Path, v: &VolumeData) -> Result<(), Format
         std::fs::rename(&tmp, path).map_err(io(path))?;
         // Make the rename itself durable.
         #[cfg(unix)]
-        std::fs::File::open(&dir).and_then(|d| d.sync_all()).map_err(io(&dir))?;
+        std::fs::File::open(&dir)
+            .and_then(|d| d.sync_all())
+            .map_err(io(&dir))?;
         Ok(())
     })();
     if result.is_err() {

@@ -149,6 +149,7 @@ fn apply_fixed<const D: usize, const DD: usize>(
     })
 }
 
+#[cfg(feature = "alloc")]
 #[inline]
 fn apply_band(matrix: &[f32], dim: usize, input: &[Vec3A], out: &mut [Vec3]) {
     for (o, m) in out.iter_mut().zip(matrix.chunks_exact(dim)) {

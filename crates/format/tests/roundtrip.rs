@@ -1,0 +1,112 @@
+//! Write → read → write is bit-identical; encodings stay within their stated bounds.
+
+mod common;
+
+use irv_format::{AlignedBytes, Coefficients, Encoding, Volume, to_bytes};
+use proptest::prelude::*;
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn write_read_write_is_bit_identical(seed in any::<u64>(), enc in 0usize..3) {
+        let encoding = Encoding::ALL[enc];
+        let v = common::volume(seed, encoding);
+        let bytes = to_bytes(&v).unwrap();
+        prop_assert_eq!(&to_bytes(&v).unwrap(), &bytes, "the writer must be deterministic");
+        let aligned = AlignedBytes::copy_from(&bytes);
+        let vol = Volume::from_bytes(aligned.as_bytes()).unwrap();
+        prop_assert_eq!(vol.sample_count(), v.positions.len());
+        prop_assert_eq!(vol.encoding(), encoding);
+        let back = vol.to_owned_data();
+        prop_assert_eq!(&back, &v);
+        prop_assert_eq!(to_bytes(&back).unwrap(), bytes);
+    }
+
+    #[test]
+    fn encodings_stay_within_their_bounds(seed in any::<u64>(), bands in 1u32..6) {
+        let mut rng = common::Rng(seed);
+        let samples = 16;
+        let values = common::random_coefficients(&mut rng, samples, bands);
+        let per = (bands * bands) as usize * 3;
+        for encoding in [Encoding::F16, Encoding::Unorm8] {
+            let (c, report) = Coefficients::encode(&values, bands, encoding);
+            prop_assert_eq!(report.saturated, 0);
+            let mut out = vec![0.0f32; per];
+            for s in 0..samples {
+                c.decode_sample(bands, s, &mut out);
+                for (k, (got, want)) in out.iter().zip(&values[s * per..(s + 1) * per]).enumerate() {
+                    let (i, ch) = (k / 3, k % 3);
+                    let l = (i as f32).sqrt().floor();
+                    let l0 = values[s * per + ch];
+                    // The bounds docs/FORMAT.md states.
+                    let bound = match encoding {
+                        Encoding::F16 => want.abs() * 2f32.powi(-11) + 6e-8,
+                        _ if i == 0 => l0 * 2f32.powi(-11),
+                        // Byte step plus the f16 error of L0 carried through the scale.
+                        _ => (2.0 * l + 1.0).sqrt() * l0 * (1.0 / 254.0 + 2f32.powi(-11)) * 1.0001,
+                    };
+                    prop_assert!((got - want).abs() <= bound,
+                        "{:?} sample {} coefficient {} channel {}: {} vs {} (bound {})", encoding, s, i, ch, got, want, bound);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn misaligned_input_is_refused_and_aligned_copy_loads() {
+    let bytes = to_bytes(&common::volume(7, Encoding::F32)).unwrap();
+    let mut shifted = vec![0u8; bytes.len() + 1];
+    shifted[1..].copy_from_slice(&bytes);
+    let view = &shifted[1..];
+    if view.as_ptr() as usize % 16 != 0 {
+        assert_eq!(Volume::from_bytes(view).unwrap_err().code(), 7);
+    }
+    assert!(Volume::from_bytes(AlignedBytes::copy_from(view).as_bytes()).is_ok());
+}
+
+#[test]
+fn gradients_are_found_by_rank() {
+    let v = (0..50)
+        .map(|s| common::volume(s, Encoding::F32))
+        .find(|v| v.gradients.as_ref().is_some_and(|g| g.samples.len() > 2))
+        .unwrap();
+    let bytes = AlignedBytes::copy_from(&to_bytes(&v).unwrap());
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let g = v.gradients.as_ref().unwrap();
+    let per = (v.bands as usize).pow(2) * 9;
+    for s in 0..v.positions.len() as u32 {
+        match g.samples.iter().position(|x| *x == s) {
+            Some(k) => assert_eq!(
+                vol.gradient(s as usize).unwrap(),
+                &g.values[k * per..(k + 1) * per]
+            ),
+            None => assert!(vol.gradient(s as usize).is_none()),
+        }
+    }
+}
+
+#[test]
+fn atomic_write_replaces_the_file_and_leaves_no_temporaries() {
+    let dir = std::env::temp_dir().join(format!("irv-format-atomic-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("v.irv");
+    let a = common::volume(1, Encoding::F16);
+    let b = common::volume(2, Encoding::Unorm8);
+    irv_format::write_atomic(&path, &a).unwrap();
+    irv_format::write_atomic(&path, &b).unwrap();
+    assert_eq!(std::fs::read(&path).unwrap(), to_bytes(&b).unwrap());
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 1, "temporaries left behind: {names:?}");
+    // A target that cannot be replaced (a directory) fails cleanly and keeps nothing.
+    let blocked = dir.join("blocked.irv");
+    std::fs::create_dir_all(blocked.join("inside")).unwrap();
+    let err = irv_format::write_atomic(&blocked, &a).unwrap_err();
+    assert_eq!(err.code(), 21);
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
+    std::fs::remove_dir_all(&dir).ok();
+}
