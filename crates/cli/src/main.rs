@@ -7,6 +7,7 @@ use anyhow::{Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
 mod env_sh;
+mod volume_cmds;
 
 #[derive(Parser)]
 #[command(
@@ -23,6 +24,19 @@ struct Cli {
 enum Command {
     /// Project an environment map into spherical harmonics and print the coefficients.
     EnvSh(EnvShArgs),
+    /// Check a volume file completely; prints the verdict and, when invalid, the error code.
+    Validate {
+        /// The `.irv` file.
+        file: PathBuf,
+    },
+    /// Summarise a volume file: samples, levels, bands, encoding, sections, bake settings.
+    Info {
+        /// The `.irv` file.
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Arguments of `irv env-sh`.
@@ -80,6 +94,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::EnvSh(args) => env_sh::run(&args),
+        Command::Validate { file } => match volume_cmds::validate(&file) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::FAILURE,
+            Err(e) => Err(e),
+        },
+        Command::Info { file, json } => volume_cmds::info(&file, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,7 +7,13 @@
 use irv_format::layout::{NO_CHILD, Node, validity};
 use irv_format::{Coefficients, Encoding, Gradients, Metadata, VolumeData, to_bytes};
 
-fn scene(samples: usize, dims: [u32; 3], extra_nodes: usize, bands: u8, encoding: Encoding) -> VolumeData {
+fn scene(
+    samples: usize,
+    dims: [u32; 3],
+    extra_nodes: usize,
+    bands: u8,
+    encoding: Encoding,
+) -> VolumeData {
     let roots = (dims[0] * dims[1] * dims[2]) as usize;
     let leaf = |i: usize, level: u8| Node {
         first_child: NO_CHILD,
@@ -30,7 +36,9 @@ fn scene(samples: usize, dims: [u32; 3], extra_nodes: usize, bands: u8, encoding
         i += 1;
     }
     let nb = (bands as usize).pow(2);
-    let values: Vec<f32> = (0..samples * nb * 3).map(|k| if k % (nb * 3) < 3 { 1.0 } else { 0.01 }).collect();
+    let values: Vec<f32> = (0..samples * nb * 3)
+        .map(|k| if k % (nb * 3) < 3 { 1.0 } else { 0.01 })
+        .collect();
     let (coefficients, _) = Coefficients::encode(&values, bands as u32, encoding);
     VolumeData {
         bounds_min: [0.0; 3],
@@ -43,9 +51,16 @@ fn scene(samples: usize, dims: [u32; 3], extra_nodes: usize, bands: u8, encoding
         links: Vec::new(),
         positions: vec![[1.0, 2.0, 3.0]; samples],
         coefficients,
-        gradients: Some(Gradients { samples: (0..samples as u32).collect(), values: vec![0.001; samples * nb * 9] }),
+        gradients: Some(Gradients {
+            samples: (0..samples as u32).collect(),
+            values: vec![0.001; samples * nb * 9],
+        }),
         validity: vec![validity::VALID; samples],
-        metadata: Metadata { generator: "irv-format sizes example".into(), scene_hash: "0".repeat(16), ..Default::default() },
+        metadata: Metadata {
+            generator: "irv-format sizes example".into(),
+            scene_hash: "0".repeat(16),
+            ..Default::default()
+        },
         path: None,
     }
 }
@@ -53,7 +68,10 @@ fn scene(samples: usize, dims: [u32; 3], extra_nodes: usize, bands: u8, encoding
 fn main() {
     println!("| scene | bands | encoding | file bytes | MB (10^6) | bytes per sample |");
     println!("|---|---|---|---|---|---|");
-    for (name, samples, dims, extra) in [("uniform 17³", 4913usize, [16u32, 16, 16], 0usize), ("adaptive", 2301, [4, 4, 4], 2305)] {
+    for (name, samples, dims, extra) in [
+        ("uniform 17³", 4913usize, [16u32, 16, 16], 0usize),
+        ("adaptive", 2301, [4, 4, 4], 2305),
+    ] {
         for bands in [3u8, 6] {
             for enc in Encoding::ALL {
                 let v = scene(samples, dims, extra, bands, enc);

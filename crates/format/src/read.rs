@@ -61,6 +61,25 @@ impl AlignedBytes {
         }
     }
 
+    /// Reads a whole file into aligned storage (one copy, from the kernel).
+    #[cfg(feature = "std")]
+    pub fn read_file(path: &std::path::Path) -> Result<Self, FormatError> {
+        use std::io::Read;
+        let io = |source| FormatError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut f = std::fs::File::open(path).map_err(io)?;
+        let len = f.metadata().map_err(io)?.len();
+        let len = usize::try_from(len).map_err(|_| FormatError::CountOverflow {
+            what: "file length",
+        })?;
+        let mut words = vec![0u128; len.div_ceil(16)];
+        f.read_exact(&mut bytemuck::cast_slice_mut::<u128, u8>(&mut words)[..len])
+            .map_err(io)?;
+        Ok(Self { words, len })
+    }
+
     /// The bytes.
     pub fn as_bytes(&self) -> &[u8] {
         &bytemuck::cast_slice::<u128, u8>(&self.words)[..self.len]

@@ -1,0 +1,155 @@
+//! `irv validate` and `irv info`: check and summarise volume files.
+
+use std::path::Path;
+
+use anyhow::Result;
+use irv_format::layout::{NO_CHILD, SectionKind};
+use irv_format::{AlignedBytes, FormatError, Volume};
+use serde::Serialize;
+
+fn load(path: &Path) -> Result<AlignedBytes, FormatError> {
+    AlignedBytes::read_file(path)
+}
+
+/// Prints the verdict; returns whether the file is valid.
+pub(crate) fn validate(path: &Path) -> Result<bool> {
+    let verdict =
+        load(path).and_then(|b| Volume::from_bytes(b.as_bytes()).map(|v| summary_line(&v)));
+    match verdict {
+        Ok(line) => {
+            println!("{}: valid ({line})", path.display());
+            Ok(true)
+        }
+        Err(e) => {
+            println!("{}: invalid: {e}", path.display());
+            println!("code: {}", e.code());
+            Ok(false)
+        }
+    }
+}
+
+fn summary_line(v: &Volume<'_>) -> String {
+    let (major, minor) = v.version();
+    format!(
+        "format {major}.{minor}, {} samples, {} nodes, L{} {}",
+        v.sample_count(),
+        v.nodes().len(),
+        v.bands() - 1,
+        v.encoding().name()
+    )
+}
+
+#[derive(Serialize)]
+struct Info {
+    file: String,
+    format_version: [u16; 2],
+    bytes: usize,
+    bounds_min: [f32; 3],
+    bounds_max: [f32; 3],
+    root_dims: [u32; 3],
+    root_cell_size: [f32; 3],
+    min_level: u8,
+    max_level: u8,
+    bands: u32,
+    encoding: &'static str,
+    samples: usize,
+    samples_with_gradients: usize,
+    valid_samples: usize,
+    nodes: usize,
+    leaves_per_level: Vec<usize>,
+    links: usize,
+    path_samples: usize,
+    sections: Vec<SectionInfo>,
+    metadata: serde_json::Value,
+}
+
+#[derive(Serialize)]
+struct SectionInfo {
+    kind: String,
+    offset: u64,
+    bytes: u64,
+}
+
+pub(crate) fn info(path: &Path, json: bool) -> Result<()> {
+    let bytes = load(path)?;
+    let v = Volume::from_bytes(bytes.as_bytes())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let r = v.record();
+    let mut leaves = vec![0usize; r.max_level as usize + 1];
+    for n in v.nodes().iter().filter(|n| n.first_child == NO_CHILD) {
+        leaves[n.level as usize] += 1;
+    }
+    let info = Info {
+        file: path.display().to_string(),
+        format_version: [v.version().0, v.version().1],
+        bytes: bytes.as_bytes().len(),
+        bounds_min: r.bounds_min,
+        bounds_max: r.bounds_max,
+        root_dims: r.root_dims,
+        root_cell_size: std::array::from_fn(|a| {
+            (r.bounds_max[a] - r.bounds_min[a]) / r.root_dims[a] as f32
+        }),
+        min_level: r.min_level,
+        max_level: r.max_level,
+        bands: v.bands(),
+        encoding: v.encoding().name(),
+        samples: v.sample_count(),
+        samples_with_gradients: v.gradient_count(),
+        valid_samples: v
+            .validity()
+            .iter()
+            .filter(|f| *f & irv_format::layout::validity::VALID != 0)
+            .count(),
+        nodes: v.nodes().len(),
+        leaves_per_level: leaves,
+        links: v.links().len(),
+        path_samples: v.path_sample_count(),
+        sections: v
+            .sections()
+            .iter()
+            .map(|e| SectionInfo {
+                kind: SectionKind::from_u32(e.kind)
+                    .map(|k| k.name().to_owned())
+                    .unwrap_or_else(|| format!("unknown ({})", e.kind)),
+                offset: e.offset,
+                bytes: e.length,
+            })
+            .collect(),
+        metadata: serde_json::to_value(v.metadata())?,
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+        return Ok(());
+    }
+    println!(
+        "{}: irv volume format {}.{}, {} bytes",
+        info.file, info.format_version[0], info.format_version[1], info.bytes
+    );
+    println!("bounds      {:?} .. {:?}", info.bounds_min, info.bounds_max);
+    println!(
+        "root grid   {:?} cells of {:?} m",
+        info.root_dims, info.root_cell_size
+    );
+    println!(
+        "levels      {}..={}, leaves per level {:?}",
+        info.min_level, info.max_level, info.leaves_per_level
+    );
+    println!(
+        "samples     {} ({} valid, {} with gradients), L{} {}",
+        info.samples,
+        info.valid_samples,
+        info.samples_with_gradients,
+        info.bands - 1,
+        info.encoding
+    );
+    println!("octree      {} nodes, {} links", info.nodes, info.links);
+    if info.path_samples > 0 {
+        println!("path        {} samples", info.path_samples);
+    }
+    println!("sections");
+    for s in &info.sections {
+        println!("  {:<14} {:>12} bytes at {}", s.kind, s.bytes, s.offset);
+    }
+    println!("metadata    {}", serde_json::to_string(&info.metadata)?);
+    Ok(())
+}
