@@ -25,7 +25,7 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh] | assets [--check]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|all] | assets [--check]>\n\n\
                  bake    bake the bundled scene (today: project assets/env/sky.hdr into SH)\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
@@ -127,7 +127,7 @@ fn test(root: &Path) -> Result<()> {
 }
 
 fn bench(args: &[String]) -> Result<()> {
-    let which = args.first().map(String::as_str).unwrap_or("sh");
+    let which = args.first().map(String::as_str).unwrap_or("all");
     match which {
         "sh" => run(cargo()
             .args(["bench", "-p", "irv-sh", "--bench", "sh"])

@@ -1,0 +1,94 @@
+//! `irv validate` and `irv info` on files of the format's committed corpus.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn corpus(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../format/tests/corpus")
+        .join(name)
+}
+
+fn irv(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_irv"))
+        .args(args)
+        .output()
+        .expect("irv runs")
+}
+
+#[test]
+fn validate_reports_the_verdict_and_code() {
+    let ok = corpus("valid-f16.irv");
+    let out = irv(&["validate", ok.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("valid (format 1.0"), "{text}");
+
+    for (file, code) in [
+        ("flip-samples-0.irv", 8),
+        ("newer-major.irv", 3),
+        ("octree-self-cycle.irv", 16),
+    ] {
+        let out = irv(&["validate", corpus(file).to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(!out.status.success(), "{file} must be reported invalid");
+        assert!(text.contains(&format!("code: {code}")), "{file}: {text}");
+        assert!(text.contains(&format!("E{code:03}")), "{file}: {text}");
+    }
+    let out = irv(&["validate", "/nonexistent/volume.irv"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("code: 21"));
+}
+
+#[test]
+fn info_summarises_as_text_and_json() {
+    let f = corpus("valid-f32.irv");
+    let out = irv(&["info", f.to_str().unwrap(), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["encoding"], "f32");
+    assert_eq!(v["format_version"], serde_json::json!([1, 0]));
+    assert!(v["samples"].as_u64().unwrap() > 0);
+    assert!(v["samples_with_gradients"].as_u64().unwrap() > 0);
+    assert!(v["path_samples"].as_u64().unwrap() > 0);
+    let kinds: Vec<&str> = v["sections"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            "volume",
+            "octree",
+            "samples",
+            "gradients",
+            "validity",
+            "metadata",
+            "path samples"
+        ]
+    );
+    assert_eq!(v["metadata"]["generator"], "irv-format tests");
+    let leaves: u64 = v["leaves_per_level"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .sum();
+    assert!(leaves > 0 && leaves < v["nodes"].as_u64().unwrap() + 1);
+
+    let out = irv(&["info", f.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("sections") && text.contains("path samples"),
+        "{text}"
+    );
+    let bad = irv(&["info", corpus("metadata-not-json.irv").to_str().unwrap()]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("E018"));
+}
