@@ -22,13 +22,15 @@ fn main() -> Result<()> {
         Some("bake") => bake(&root),
         Some("test") => test(&root),
         Some("bench") => bench(&args[1..]),
+        Some("fuzz") => fuzz(&root, &args[1..]),
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|all] | assets [--check]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|all] | fuzz [--seconds N] | assets [--check]>\n\n\
                  bake    bake the bundled scene (today: project assets/env/sky.hdr into SH)\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
+                 fuzz    fuzz the volume reader (cargo-fuzz; default 60 s)\n\
                  assets  regenerate the procedural assets (--check: fail if they are stale)"
             );
             bail!("no or unknown verb");
@@ -102,6 +104,7 @@ fn test(root: &Path) -> Result<()> {
     for (package, features) in [
         ("irv-sh", "libm"),
         ("irv-sh", "libm,alloc"),
+        ("irv-format", "libm"),
         ("irv-runtime", "libm"),
     ] {
         run(cargo().args([
@@ -124,6 +127,47 @@ fn test(root: &Path) -> Result<()> {
         started.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// Fuzzes the volume reader with cargo-fuzz, seeding the corpus with the valid and
+/// malformed files of `crates/format/tests/corpus`. Not part of `cargo xtask test`.
+fn fuzz(root: &Path, args: &[String]) -> Result<()> {
+    let seconds = match args {
+        [] => 60,
+        [flag, n] if flag == "--seconds" => n.parse().context("--seconds takes a whole number")?,
+        _ => bail!("usage: cargo xtask fuzz [--seconds N]"),
+    };
+    let fuzz_dir = root.join("crates/format/fuzz");
+    let corpus = fuzz_dir.join("corpus/load");
+    std::fs::create_dir_all(&corpus)?;
+    for entry in std::fs::read_dir(root.join("crates/format/tests/corpus"))? {
+        let path = entry?.path();
+        if path.extension().is_some_and(|e| e == "irv") {
+            std::fs::copy(&path, corpus.join(path.file_name().expect("a file")))?;
+        }
+    }
+    if Command::new("cargo")
+        .args(["fuzz", "--version"])
+        .output()
+        .map(|o| !o.status.success())
+        .unwrap_or(true)
+    {
+        bail!("cargo-fuzz is not installed: cargo install cargo-fuzz");
+    }
+    // cargo-fuzz passes nightly-only sanitizer flags; RUSTC_BOOTSTRAP lets the stable
+    // toolchain (the only one these machines have) accept them.
+    run(Command::new("cargo")
+        .current_dir(&fuzz_dir)
+        .env("RUSTC_BOOTSTRAP", "1")
+        .args([
+            "fuzz",
+            "run",
+            "load",
+            "corpus/load",
+            "--",
+            &format!("-max_total_time={seconds}"),
+            "-rss_limit_mb=1024",
+        ]))
 }
 
 fn bench(args: &[String]) -> Result<()> {

@@ -106,9 +106,9 @@ const SQRT_2L_PLUS_1: [f32; 16] = [
     4.123_105_6,
     4.358_899,
     4.582_576,
-    4.795_831_4,
+    4.795_831_5,
     5.0,
-    5.196_152_4,
+    5.196_152,
     5.385_164_8,
     5.567_764,
 ];
@@ -147,7 +147,7 @@ impl Coefficients {
                 Coefficients::F16(out)
             }
             Encoding::Unorm8 => {
-                let n = if per == 0 { 0 } else { values.len() / per };
+                let n = values.len().checked_div(per).unwrap_or(0);
                 let mut l0 = Vec::with_capacity(n * 3);
                 let mut rest = Vec::with_capacity(n * (per - 3));
                 for s in values.chunks_exact(per) {

@@ -86,7 +86,7 @@ impl AlignedBytes {
     }
 }
 
-fn get<'a>(bytes: &'a [u8], at: u64, len: u64) -> Result<&'a [u8], FormatError> {
+fn get(bytes: &[u8], at: u64, len: u64) -> Result<&[u8], FormatError> {
     let end = at.checked_add(len).ok_or(FormatError::CountOverflow {
         what: "section extent",
     })?;
@@ -148,7 +148,7 @@ impl<'a> Volume<'a> {
     /// [`AlignedBytes`]). Never panics; allocation is bounded by the input length (a
     /// byte per octree node and the parsed metadata).
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, FormatError> {
-        if bytes.as_ptr() as usize % 16 != 0 {
+        if !(bytes.as_ptr() as usize).is_multiple_of(16) {
             return Err(FormatError::Misaligned { index: u32::MAX });
         }
         let header = get(bytes, 0, HEADER_SIZE as u64)?;
@@ -203,7 +203,7 @@ impl<'a> Volume<'a> {
             if e.alignment < 16 || !e.alignment.is_power_of_two() || e.alignment > 1 << 16 {
                 return Err(FormatError::Misaligned { index });
             }
-            if e.offset % e.alignment as u64 != 0 {
+            if !e.offset.is_multiple_of(e.alignment as u64) {
                 return Err(FormatError::Misaligned { index });
             }
             let end = e

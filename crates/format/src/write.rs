@@ -17,7 +17,7 @@ fn push_slice<T: bytemuck::Pod>(out: &mut Vec<u8>, v: &[T]) {
 }
 
 fn pad_to(out: &mut Vec<u8>, align: usize) {
-    while out.len() % align != 0 {
+    while !out.len().is_multiple_of(align) {
         out.push(0);
     }
 }

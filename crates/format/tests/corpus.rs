@@ -75,7 +75,7 @@ fn cases() -> Vec<Case> {
         .map(|s| common::volume(s, Encoding::F32))
         .find(|v| {
             v.gradients.is_some()
-                && v.path.is_some()
+                && v.path.as_ref().is_some_and(|p| p.times.len() >= 2)
                 && !v.links.is_empty()
                 && (16..80).contains(&v.nodes.len())
                 && v.bands <= 2
@@ -512,18 +512,9 @@ fn cases() -> Vec<Case> {
     add(
         "path-times-decreasing",
         edit(&base, PathSamples, |p| {
-            let count = u32_at(p, 0) as usize;
-            if count >= 2 {
-                p[20..24].copy_from_slice(&f32_bits(-1.0));
-            } else {
-                put_u32(p, 4, 0);
-            }
+            p[20..24].copy_from_slice(&f32_bits(-1.0))
         }),
-        if rich.path.as_ref().unwrap().times.len() >= 2 {
-            20
-        } else {
-            20
-        },
+        20,
     );
     add(
         "path-bands-zero",

@@ -57,12 +57,12 @@ proptest! {
 #[test]
 fn misaligned_input_is_refused_and_aligned_copy_loads() {
     let bytes = to_bytes(&common::volume(7, Encoding::F32)).unwrap();
-    let mut shifted = vec![0u8; bytes.len() + 1];
-    shifted[1..].copy_from_slice(&bytes);
-    let view = &shifted[1..];
-    if view.as_ptr() as usize % 16 != 0 {
-        assert_eq!(Volume::from_bytes(view).unwrap_err().code(), 7);
-    }
+    // One byte into a 16-aligned buffer is misaligned by construction.
+    let mut padded = vec![0u8; bytes.len() + 1];
+    padded[1..].copy_from_slice(&bytes);
+    let storage = AlignedBytes::copy_from(&padded);
+    let view = &storage.as_bytes()[1..];
+    assert_eq!(Volume::from_bytes(view).unwrap_err().code(), 7);
     assert!(Volume::from_bytes(AlignedBytes::copy_from(view).as_bytes()).is_ok());
 }
 
