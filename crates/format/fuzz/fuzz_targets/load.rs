@@ -7,6 +7,47 @@ use irv_format::{AlignedBytes, Volume};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
+    check(data);
+    // Random mutations almost always break a CRC, which stops validation early; repair
+    // the CRCs too so the mutations reach the structural checks behind them.
+    if let Some(repaired) = repair_crcs(data) {
+        check(&repaired);
+    }
+});
+
+fn u32_at(b: &[u8], o: usize) -> u32 {
+    u32::from_le_bytes(b[o..o + 4].try_into().unwrap())
+}
+
+fn u64_at(b: &[u8], o: usize) -> u64 {
+    u64::from_le_bytes(b[o..o + 8].try_into().unwrap())
+}
+
+fn repair_crcs(data: &[u8]) -> Option<Vec<u8>> {
+    let mut b = data.to_vec();
+    if b.len() < 64 {
+        return None;
+    }
+    let count = u32_at(&b, 24) as usize;
+    let table_end = 64 + 32 * count.min(64);
+    if table_end > b.len() {
+        return None;
+    }
+    for e in (64..table_end).step_by(32) {
+        let (off, len) = (u64_at(&b, e + 8), u64_at(&b, e + 16));
+        if let Some(end) = off.checked_add(len).filter(|end| *end <= b.len() as u64) {
+            let crc = irv_format::crc32c(&b[off as usize..end as usize]);
+            b[e + 24..e + 28].copy_from_slice(&crc.to_le_bytes());
+        }
+    }
+    let mut head = b[..28].to_vec();
+    head.extend_from_slice(&b[32..table_end]);
+    let crc = irv_format::crc32c(&head);
+    b[28..32].copy_from_slice(&crc.to_le_bytes());
+    Some(b)
+}
+
+fn check(data: &[u8]) {
     let bytes = AlignedBytes::copy_from(data);
     let Ok(v) = Volume::from_bytes(bytes.as_bytes()) else { return };
     let per = (v.bands() * v.bands()) as usize * 3;
@@ -34,4 +75,4 @@ fuzz_target!(|data: &[u8]| {
     }
     assert_eq!(visited, v.nodes().len(), "every node is reachable from a root");
     let _ = irv_format::to_bytes(&v.to_owned_data());
-});
+}
