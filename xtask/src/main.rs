@@ -118,6 +118,17 @@ fn test(root: &Path) -> Result<()> {
         ]))?;
     }
     run(cargo().args(["test", "--workspace", "--all-targets"]))?;
+    // Optional features with their own code paths.
+    run(cargo().args([
+        "test",
+        "--quiet",
+        "-p",
+        "irv-format",
+        "--features",
+        "mmap",
+        "--test",
+        "roundtrip",
+    ]))?;
     run(cargo().args(["test", "--workspace", "--doc"]))?;
     run(cargo()
         .args(["doc", "--workspace", "--no-deps", "--quiet"])

@@ -8,8 +8,10 @@
 //! [`write_atomic`] never leaves a partial file. The byte-level specification with its
 //! rationale is `docs/FORMAT.md`; [`layout`] mirrors it in code.
 //!
-//! `no_std` + `alloc` (without the `std` feature); the zero-copy reader needs a
-//! little-endian target, as every platform games ship on is.
+//! Features: `std` (default: file I/O, `write_atomic`, `AlignedBytes::read_file`, hardware
+//! CRC detection); without it the crate is `no_std` + `alloc` (enable `libm`); `mmap`:
+//! [`map_file`] (memmap2). The zero-copy reader needs a little-endian target, as every
+//! platform games ship on is.
 
 #![cfg_attr(not(feature = "std"), no_std)]
 
@@ -29,6 +31,8 @@ mod write;
 pub use crc::crc32c;
 pub use encoding::{Coefficients, EncodeReport, Encoding};
 pub use error::FormatError;
+#[cfg(feature = "mmap")]
+pub use read::map_file;
 pub use read::{AlignedBytes, Volume};
 pub use volume::{Gradients, Metadata, PathSamples, VolumeData};
 pub use write::to_bytes;

@@ -86,6 +86,21 @@ impl AlignedBytes {
     }
 }
 
+/// Memory-maps a volume file (feature `mmap`). Pages are aligned far beyond the 16 bytes
+/// [`Volume::from_bytes`] needs, so the map is read in place:
+/// `Volume::from_bytes(&map_file(path)?)`. The file must not change while mapped.
+#[cfg(feature = "mmap")]
+pub fn map_file(path: &std::path::Path) -> Result<memmap2::Mmap, FormatError> {
+    let io = |source| FormatError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    // SAFETY: the map is read-only; the caller keeps the file unchanged while it is mapped
+    // (documented above), which is the contract every memory-mapped loader has.
+    unsafe { memmap2::Mmap::map(&file) }.map_err(io)
+}
+
 fn get(bytes: &[u8], at: u64, len: u64) -> Result<&[u8], FormatError> {
     let end = at.checked_add(len).ok_or(FormatError::CountOverflow {
         what: "section extent",

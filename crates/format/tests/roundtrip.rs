@@ -110,3 +110,18 @@ fn atomic_write_replaces_the_file_and_leaves_no_temporaries() {
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[cfg(feature = "mmap")]
+#[test]
+fn memory_mapped_files_validate_in_place() {
+    let dir = std::env::temp_dir().join(format!("irv-format-mmap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.irv");
+    let v = common::volume(11, Encoding::Unorm8);
+    irv_format::write_atomic(&path, &v).unwrap();
+    let map = irv_format::map_file(&path).unwrap();
+    let vol = Volume::from_bytes(&map).unwrap();
+    assert_eq!(vol.to_owned_data(), v);
+    drop(map);
+    std::fs::remove_dir_all(&dir).ok();
+}

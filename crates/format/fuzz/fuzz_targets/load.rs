@@ -49,11 +49,18 @@ fn repair_crcs(data: &[u8]) -> Option<Vec<u8>> {
 
 fn check(data: &[u8]) {
     let bytes = AlignedBytes::copy_from(data);
-    let Ok(v) = Volume::from_bytes(bytes.as_bytes()) else { return };
+    let Ok(v) = Volume::from_bytes(bytes.as_bytes()) else {
+        return;
+    };
     let per = (v.bands() * v.bands()) as usize * 3;
     let mut coeffs = vec![0.0f32; per];
     // Walk every node from the roots, touching corners, links and coefficients.
-    let roots = v.record().root_dims.iter().map(|d| *d as usize).product::<usize>();
+    let roots = v
+        .record()
+        .root_dims
+        .iter()
+        .map(|d| *d as usize)
+        .product::<usize>();
     let mut stack: Vec<usize> = (0..roots).collect();
     let mut visited = 0usize;
     while let Some(i) = stack.pop() {
@@ -65,7 +72,8 @@ fn check(data: &[u8]) {
             assert!(coeffs.iter().all(|x| x.is_finite()));
             let _ = v.gradient(c as usize);
         }
-        let links = &v.links()[node.first_link as usize..node.first_link as usize + node.link_count as usize];
+        let links = &v.links()
+            [node.first_link as usize..node.first_link as usize + node.link_count as usize];
         for l in links {
             assert!((l.sample as usize) < v.sample_count());
         }
@@ -73,6 +81,10 @@ fn check(data: &[u8]) {
             stack.extend(node.first_child as usize..node.first_child as usize + 8);
         }
     }
-    assert_eq!(visited, v.nodes().len(), "every node is reachable from a root");
+    assert_eq!(
+        visited,
+        v.nodes().len(),
+        "every node is reachable from a root"
+    );
     let _ = irv_format::to_bytes(&v.to_owned_data());
 }
