@@ -10,7 +10,7 @@
 //!
 //! Features: `std` (default: file I/O, `write_atomic`, `AlignedBytes::read_file`, hardware
 //! CRC detection); without it the crate is `no_std` + `alloc` (enable `libm`); `mmap`:
-//! [`map_file`] (memmap2). The zero-copy reader needs a little-endian target, as every
+//! `map_file` (memmap2). The zero-copy reader needs a little-endian target, as every
 //! platform games ship on is.
 
 #![cfg_attr(not(feature = "std"), no_std)]
