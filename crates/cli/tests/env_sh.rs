@@ -226,3 +226,38 @@ fn bad_input_is_a_clear_error() {
         &["convention"],
     );
 }
+
+#[test]
+fn angular_light_probes_are_read_with_layout_angular() {
+    // A uniform angular probe: the disc is the whole sphere, so L00 = 2√π L and the
+    // higher coefficients vanish (up to the texel-centre rule at the rim).
+    let dir = std::env::temp_dir().join(format!("irv-cli-angular-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("probe.hdr");
+    let n = 256;
+    write_hdr(&p, &vec![[0.5, 0.5, 0.5]; n * n], n, n);
+    let v = json(&irv(&[
+        "env-sh",
+        p.to_str().unwrap(),
+        "--layout",
+        "angular",
+        "--bands",
+        "2",
+        "--json",
+    ]));
+    let c = coefficients(&v);
+    let want = 2.0 * std::f64::consts::PI.sqrt() * 0.5;
+    assert!((c[0][0] - want).abs() < 0.01 * want, "{:?}", c[0]);
+    for k in 1..4 {
+        assert!(c[k][0].abs() < 0.01 * want, "coefficient {k}: {:?}", c[k]);
+    }
+    // Auto layout takes a square image as an angular probe too.
+    let auto = coefficients(&json(&irv(&[
+        "env-sh",
+        p.to_str().unwrap(),
+        "--bands",
+        "2",
+        "--json",
+    ])));
+    assert_eq!(auto, c);
+}
