@@ -186,14 +186,7 @@ impl Coefficients {
 
     /// Decodes sample `s` into `out` (`bands² · 3` floats).
     pub fn decode_sample(&self, bands: u32, s: usize, out: &mut [f32]) {
-        decode_sample(
-            self.raw(),
-            self.encoding(),
-            bands,
-            self.sample_count(bands),
-            s,
-            out,
-        )
+        decode_sample(self.raw(), bands, s, out)
     }
 
     /// Number of samples held.
@@ -223,14 +216,7 @@ pub(crate) enum RawCoefficients<'a> {
     Unorm8 { l0: &'a [u16], rest: &'a [u8] },
 }
 
-pub(crate) fn decode_sample(
-    raw: RawCoefficients<'_>,
-    _encoding: Encoding,
-    bands: u32,
-    _n: usize,
-    s: usize,
-    out: &mut [f32],
-) {
+pub(crate) fn decode_sample(raw: RawCoefficients<'_>, bands: u32, s: usize, out: &mut [f32]) {
     let per = (bands * bands) as usize * 3;
     match raw {
         RawCoefficients::F32(v) => out[..per].copy_from_slice(&v[s * per..(s + 1) * per]),

@@ -391,14 +391,7 @@ impl<'a> Volume<'a> {
         if s >= self.sample_count() || out.len() < per {
             return false;
         }
-        decode_sample(
-            self.coeffs,
-            self.encoding(),
-            self.bands(),
-            self.sample_count(),
-            s,
-            out,
-        );
+        decode_sample(self.coeffs, self.bands(), s, out);
         true
     }
 
@@ -580,7 +573,7 @@ fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(
             }
         }
     }
-    for (i, l) in links.iter().enumerate() {
+    for l in links {
         if l.sample as u64 >= n {
             return Err(FormatError::IndexOutOfRange {
                 what: "link sample",
@@ -588,7 +581,6 @@ fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(
                 limit: n,
             });
         }
-        let _ = i;
     }
     Ok(())
 }
