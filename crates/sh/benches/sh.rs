@@ -86,6 +86,20 @@ fn rotation(c: &mut Criterion) {
             rot.rotate_in_place(black_box(&mut coeffs)).unwrap();
         })
     });
+    c.bench_function("rotate L6 RGB (direct: Euler angles, no matrices)", |b| {
+        b.iter(|| {
+            rot.rotate_direct(black_box(r), black_box(&mut coeffs))
+                .unwrap()
+        })
+    });
+    let rot2 = ShRotator::new(3).unwrap();
+    let mut c2: Vec<Vec3> = l2.coeffs.to_vec();
+    c.bench_function("rotate L2 RGB (direct: Euler angles, no matrices)", |b| {
+        b.iter(|| {
+            rot2.rotate_direct(black_box(r), black_box(&mut c2))
+                .unwrap()
+        })
+    });
     rot.set_rotation(r);
     c.bench_function("rotate L6 RGB (apply a prepared rotation)", |b| {
         b.iter(|| {

@@ -265,7 +265,7 @@ mod rotator {
     use alloc::vec;
     use alloc::vec::Vec;
 
-    use glam::{Mat3, Vec3, Vec3A};
+    use glam::{DVec3, Mat3, Vec3, Vec3A};
 
     use super::{apply_band, band1, next_band, uvw};
     use crate::ShError;
@@ -283,6 +283,11 @@ mod rotator {
         matrices: Vec<f32>,
         /// Scratch for the recurrence's tabulated terms.
         scratch: Vec<f64>,
+        /// Nonzero entries `(row, col, value)` of the quarter turn about x, `M(Rx(90°))`,
+        /// per band (about half of each block is zero), for [`ShRotator::rotate_direct`].
+        quarter: Vec<(u16, u16, f32)>,
+        /// Range of `quarter` belonging to each band.
+        quarter_bands: Vec<(usize, usize)>,
     }
 
     /// Offset of band `l`'s `(2l+1)²` block in the concatenated band storage.
@@ -324,7 +329,23 @@ mod rotator {
                 exact: vec![0.0; total],
                 matrices: vec![0.0; total],
                 scratch: vec![0.0; 3 * (2 * bands) * (2 * bands + 1)],
+                quarter: Vec::new(),
+                quarter_bands: Vec::new(),
             };
+            // Exactly a quarter turn (y → z, z → -y): f32 cos(π/2) would be -4.4e-8.
+            r.set_rotation(Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y));
+            for l in 0..bands {
+                let dim = 2 * l + 1;
+                let block = &r.exact[block_offset(l)..block_offset(l) + dim * dim];
+                let start = r.quarter.len();
+                for (k, v) in block.iter().enumerate() {
+                    if v.abs() > 1e-9 {
+                        r.quarter
+                            .push(((k / dim) as u16, (k % dim) as u16, *v as f32));
+                    }
+                }
+                r.quarter_bands.push((start, r.quarter.len()));
+            }
             r.set_rotation(Mat3::IDENTITY);
             Ok(r)
         }
@@ -407,6 +428,98 @@ mod rotator {
             Ok(())
         }
 
+        /// Rotates `coeffs` by `r` without building band matrices: `R = Rz(α) Ry(β) Rz(γ)`
+        /// with `Ry(β) = Rx(-90°) Rz(β) Rx(90°)`, so each band needs three rotations about
+        /// z (cosines and sines of `mθ`) and two applications of the fixed, half-empty
+        /// quarter-turn matrix. Several times faster than [`set_rotation`](Self::set_rotation)
+        /// + [`rotate_in_place`](Self::rotate_in_place) for a single expansion, and as
+        /// accurate: the Euler angles are extracted so that near-gimbal rotations stay
+        /// within rounding of `r`, and each band's per-channel norm (which a rotation
+        /// preserves) is restored afterwards, so the f32 rounding of the quarter turn
+        /// cannot compound into a gain or loss over many rotations.
+        pub fn rotate_direct(&self, r: Mat3, coeffs: &mut [Vec3]) -> Result<(), ShError> {
+            let bands = crate::basis::bands_of_count(coeffs.len()).ok_or(ShError::NotSquare {
+                count: coeffs.len(),
+            })?;
+            if bands > self.bands {
+                return Err(ShError::BandCount {
+                    bands,
+                    max: self.bands,
+                });
+            }
+            if bands <= 8 {
+                self.rotate_direct_bands::<16>(r, coeffs, bands);
+            } else if bands <= 16 {
+                self.rotate_direct_bands::<31>(r, coeffs, bands);
+            } else {
+                self.rotate_direct_bands::<{ 2 * crate::basis::MAX_BANDS - 1 }>(r, coeffs, bands);
+            }
+            Ok(())
+        }
+
+        fn rotate_direct_bands<const CAP: usize>(
+            &self,
+            r: Mat3,
+            coeffs: &mut [Vec3],
+            bands: usize,
+        ) {
+            let [alpha, beta, gamma] = zyz_cos_sin(r);
+            // cos/sin of mθ by the Chebyshev recurrence in f64.
+            let trig = |[c1, s1]: [f64; 2]| -> [[f32; 2]; CAP] {
+                let mut t = [[0.0f32; 2]; CAP];
+                let (mut c_prev, mut s_prev, mut c, mut s) = (1.0f64, 0.0f64, c1, s1);
+                t[0] = [1.0, 0.0];
+                for m in 1..bands.min(CAP) {
+                    t[m] = [c as f32, s as f32];
+                    let (cn, sn) = (2.0 * c1 * c - c_prev, 2.0 * c1 * s - s_prev);
+                    (c_prev, s_prev, c, s) = (c, s, cn, sn);
+                }
+                t
+            };
+            let (ta, tb, tg) = (trig(alpha), trig(beta), trig(gamma));
+            let mut a = [Vec3A::ZERO; CAP];
+            let mut b = [Vec3A::ZERO; CAP];
+            for l in 0..bands {
+                let dim = 2 * l + 1;
+                let lo = l * l;
+                let mut before = DVec3::ZERO;
+                for (x, c) in a.iter_mut().zip(&coeffs[lo..lo + dim]) {
+                    *x = Vec3A::from(*c);
+                    before += c.as_dvec3() * c.as_dvec3();
+                }
+                let q = &self.quarter[self.quarter_bands[l].0..self.quarter_bands[l].1];
+                rotate_z(&mut a[..dim], l, &tg);
+                b[..dim].fill(Vec3A::ZERO);
+                for &(row, col, v) in q {
+                    b[row as usize] += a[col as usize] * v;
+                }
+                rotate_z(&mut b[..dim], l, &tb);
+                a[..dim].fill(Vec3A::ZERO);
+                for &(row, col, v) in q {
+                    a[col as usize] += b[row as usize] * v;
+                }
+                rotate_z(&mut a[..dim], l, &ta);
+                // Rotation preserves each band's norm per channel; restoring it removes
+                // the bias f32 rounding of the quarter turn would otherwise compound.
+                // Norms in f64: an f32 sum of squares is itself biased at this level.
+                let after = a[..dim].iter().fold(DVec3::ZERO, |acc, x| {
+                    let d = Vec3::from(*x).as_dvec3();
+                    acc + d * d
+                });
+                let ratio = DVec3::select(after.cmpgt(DVec3::ZERO), before / after, DVec3::ONE);
+                let scale = DVec3::new(
+                    crate::math::sqrt(ratio.x),
+                    crate::math::sqrt(ratio.y),
+                    crate::math::sqrt(ratio.z),
+                );
+                // Scale in f64 and round once: an f32 scale factor is quantised more finely
+                // below 1 than above it, which would itself shrink the norm over time.
+                for (c, x) in coeffs[lo..lo + dim].iter_mut().zip(&a[..dim]) {
+                    *c = (Vec3::from(*x).as_dvec3() * scale).as_vec3();
+                }
+            }
+        }
+
         fn rotate_bands<const CAP: usize>(&self, coeffs: &mut [Vec3], bands: usize) {
             let mut scratch = [Vec3A::ZERO; CAP];
             for l in 0..bands {
@@ -423,6 +536,44 @@ mod rotator {
                 );
             }
         }
+    }
+
+    /// Rotation about z of one band (`v[l + m]` holds order `m`) by the angle whose
+    /// cosines and sines of `mθ` are `t[m]`: the `(m, -m)` pair turns like `(x + iy)^m`.
+    #[inline(always)]
+    fn rotate_z(v: &mut [Vec3A], l: usize, t: &[[f32; 2]]) {
+        for m in 1..=l {
+            let [c, s] = t[m];
+            let (p, n) = (v[l + m], v[l - m]);
+            v[l + m] = p * c - n * s;
+            v[l - m] = p * s + n * c;
+        }
+    }
+
+    /// Cosines and sines of the ZYZ Euler angles `(α, β, γ)` with `r = Rz(α) Ry(β) Rz(γ)`,
+    /// found algebraically (no trigonometry). `α + γ` (or `α - γ` near β = π) comes from
+    /// the well-conditioned combinations `(1 ± cos β)(cos, sin)(α ± γ)`, so near gimbal
+    /// lock the angles reproduce `r` to rounding instead of amplifying it.
+    pub(super) fn zyz_cos_sin(r: Mat3) -> [[f64; 2]; 3] {
+        let m = r.as_dmat3();
+        let e = |i: usize, j: usize| m.col(j)[i];
+        let unit = |c: f64, s: f64| {
+            let n = crate::math::sqrt(c * c + s * s);
+            if n > 0.0 { [c / n, s / n] } else { [1.0, 0.0] }
+        };
+        let sb = crate::math::sqrt(e(0, 2) * e(0, 2) + e(1, 2) * e(1, 2));
+        let beta = unit(e(2, 2), sb);
+        let alpha = unit(e(0, 2), e(1, 2));
+        let gamma = if e(2, 2) >= 0.0 {
+            // σ = α + γ, then γ = σ - α.
+            let [cs, ss] = unit(e(0, 0) + e(1, 1), e(1, 0) - e(0, 1));
+            [cs * alpha[0] + ss * alpha[1], ss * alpha[0] - cs * alpha[1]]
+        } else {
+            // δ = α - γ, then γ = α - δ.
+            let [cd, sd] = unit(-(e(0, 0) - e(1, 1)), -(e(1, 0) + e(0, 1)));
+            [alpha[0] * cd + alpha[1] * sd, alpha[1] * cd - alpha[0] * sd]
+        };
+        [alpha, beta, gamma]
     }
 }
 

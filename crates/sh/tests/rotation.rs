@@ -204,3 +204,61 @@ fn band2_closed_form_for_quarter_turn_about_x() {
         }
     }
 }
+
+#[test]
+fn direct_rotation_matches_the_band_matrices() {
+    // Random rotations and the gimbal cases the Euler extraction must survive.
+    let mut rng = Rng(21);
+    let tiny = Mat3::from_rotation_y(1e-6) * Mat3::from_rotation_z(0.4);
+    let mut cases: Vec<Mat3> = (0..40).map(|_| rng.rotation()).collect();
+    cases.extend([
+        Mat3::IDENTITY,
+        Mat3::from_rotation_z(1.3),
+        tiny,
+        Mat3::from_rotation_y(std::f32::consts::PI),
+        Mat3::from_rotation_y(std::f32::consts::PI) * Mat3::from_rotation_z(-2.0),
+        Mat3::from_rotation_y(std::f32::consts::PI - 1e-6) * Mat3::from_rotation_z(0.7),
+        Mat3::from_rotation_x(std::f32::consts::FRAC_PI_2),
+        Mat3::from_rotation_y(1e-3) * Mat3::from_rotation_z(2.9),
+    ]);
+    let bands = 9;
+    let mut rot = ShRotator::new(bands).unwrap();
+    for r in cases {
+        let f = rng.coeffs(bands * bands);
+        rot.set_rotation(r);
+        let mut want = f.clone();
+        rot.rotate_in_place(&mut want).unwrap();
+        let mut got = f.clone();
+        rot.rotate_direct(r, &mut got).unwrap();
+        for (i, (a, b)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                (*a - *b).abs().max_element() < 2e-5,
+                "rotation {r}: coefficient {i}: {a} vs {b}"
+            );
+        }
+    }
+}
+
+#[test]
+fn compounded_direct_rotations_keep_the_norm() {
+    let mut rng = Rng(22);
+    let bands = 7;
+    let rot = ShRotator::new(bands).unwrap();
+    let f0 = rng.coeffs(bands * bands);
+    let mut f = f0.clone();
+    for _ in 0..10_000 {
+        rot.rotate_direct(rng.rotation(), &mut f).unwrap();
+    }
+    for l in 0..bands {
+        let norm = |c: &[Vec3]| {
+            c[l * l..(l + 1) * (l + 1)]
+                .iter()
+                .map(|v| v.length_squared() as f64)
+                .sum::<f64>()
+                .sqrt()
+        };
+        let drift = (norm(&f) - norm(&f0)).abs() / norm(&f0);
+        println!("direct, band {l}: relative norm drift after 10^4 rotations {drift:e}");
+        assert!(drift < 3e-5, "band {l}: drift {drift:e}");
+    }
+}
