@@ -74,6 +74,9 @@ fn rotation(c: &mut Criterion) {
     c.bench_function("rotate L2 RGB (matrices + apply)", |b| {
         b.iter(|| black_box(ShRotationL2::new(black_box(r)).rotate(black_box(&l2))))
     });
+    c.bench_function("rotate L2 RGB (rotate_l2, one pass)", |b| {
+        b.iter(|| black_box(irv_sh::rotate::rotate_l2(black_box(r), black_box(&l2))))
+    });
     let prepared = ShRotationL2::new(r);
     c.bench_function("rotate L2 RGB (apply a prepared rotation)", |b| {
         b.iter(|| black_box(black_box(&prepared).rotate(black_box(&l2))))

@@ -257,6 +257,61 @@ impl ShRotationL2 {
     }
 }
 
+/// Rotates an L2 expansion by `r` in one pass, without forming band matrices: the fastest
+/// way to rotate one expansion once ([`ShRotationL2`] pays off when one rotation is
+/// applied to several). Band 1 turns like a vector; band 2 is evaluated at five rotated
+/// directions and mapped back through the constant, sparse inverse of its values there.
+///
+/// All f32, and still unbiased over many compounded rotations: the basis constants only
+/// appear paired with their reciprocals, so they are scaled by a common factor (which
+/// cancels) chosen so that every f32 constant times its f32 reciprocal is 1 within 4e-11;
+/// the off-axis directions are left unnormalised (`|d|² = 2`, undone by exact halving) and
+/// the polynomials written homogeneously, so no rounded `1/√2` enters.
+pub fn rotate_l2(r: Mat3, sh: &crate::ShRgbL2) -> crate::ShRgbL2 {
+    // λ·C2, λ·C2/2 and λ·C3 (C3 = C2/2√3) for λ = 1.0559..., found by
+    // `crates/sh/tools/l2_rotation_constants.py`, and the
+    // reciprocals 1/(λC2) and 1/(2λC3).
+    const C2: f32 = 1.153_652_5;
+    const C4: f32 = C2 / 2.0;
+    const C3: f32 = 0.333_030_8;
+    const K1: f32 = 0.866_812_1;
+    const K3: f32 = 1.501_362_7;
+    let c = &sh.coeffs;
+    let v: [Vec3A; 9] = core::array::from_fn(|i| Vec3A::from(c[i]));
+    // Band 1: the (y, z, x) coefficients form a vector that turns with r.
+    let (x, y, z) = (v[3], v[1], v[2]);
+    let (cx, cy, cz) = (r.x_axis, r.y_axis, r.z_axis);
+    let b1x = x * cx.x + y * cy.x + z * cz.x;
+    let b1y = x * cx.y + y * cy.y + z * cz.y;
+    let b1z = x * cx.z + y * cy.z + z * cz.z;
+    // Band 2: h_k = f(Rᵀ n_k) for n = x, z, x+y, x+z, y+z (the last three of norm √2).
+    let rt = r.transpose();
+    let dirs = [
+        rt.x_axis,
+        rt.z_axis,
+        rt.x_axis + rt.y_axis,
+        rt.x_axis + rt.z_axis,
+        rt.y_axis + rt.z_axis,
+    ];
+    let hk = dirs.map(|d| {
+        v[4] * (C2 * d.x * d.y)
+            + v[5] * (C2 * d.y * d.z)
+            + v[6] * (C3 * (2.0 * d.z * d.z - d.x * d.x - d.y * d.y))
+            + v[7] * (C2 * d.x * d.z)
+            + v[8] * (C4 * (d.x * d.x - d.y * d.y))
+    });
+    // g = A⁻¹ h, with the factor 2 of the unnormalised directions folded in exactly.
+    let b2 = [
+        (hk[1] + hk[2]) * K1,
+        (hk[0] + hk[4]) * K1,
+        hk[1] * K3,
+        (hk[3] - hk[0] - hk[1]) * K1,
+        (hk[0] * 2.0 + hk[1]) * K1,
+    ];
+    let [b4, b5, b6, b7, b8] = b2.map(Vec3::from);
+    crate::ShRgbL2::new([c[0], b1y.into(), b1z.into(), b1x.into(), b4, b5, b6, b7, b8])
+}
+
 #[cfg(feature = "alloc")]
 pub use rotator::ShRotator;
 

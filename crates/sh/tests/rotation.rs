@@ -262,3 +262,39 @@ fn compounded_direct_rotations_keep_the_norm() {
         assert!(drift < 3e-5, "band {l}: drift {drift:e}");
     }
 }
+
+#[test]
+fn one_pass_l2_rotation_matches_and_keeps_the_norm() {
+    let mut rng = Rng(23);
+    for _ in 0..100 {
+        let r = rng.rotation();
+        let sh = ShRgbL2::new(rng.coeffs(9).try_into().unwrap());
+        let want = ShRotationL2::new(r).rotate(&sh);
+        let got = irv_sh::rotate::rotate_l2(r, &sh);
+        for i in 0..9 {
+            assert!(
+                (got[i] - want[i]).abs().max_element() < 2e-6,
+                "coefficient {i}: {} vs {}",
+                got[i],
+                want[i]
+            );
+        }
+    }
+    let f0 = ShRgbL2::new(rng.coeffs(9).try_into().unwrap());
+    let mut f = f0;
+    for _ in 0..10_000 {
+        f = irv_sh::rotate::rotate_l2(rng.rotation(), &f);
+    }
+    for l in 0..3 {
+        let norm = |c: &ShRgbL2| {
+            c.band(l)
+                .iter()
+                .map(|v| v.length_squared() as f64)
+                .sum::<f64>()
+                .sqrt()
+        };
+        let drift = (norm(&f) - norm(&f0)).abs() / norm(&f0);
+        println!("rotate_l2, band {l}: relative norm drift after 10^4 rotations {drift:e}");
+        assert!(drift < 3e-5, "band {l}: drift {drift:e}");
+    }
+}
