@@ -338,11 +338,13 @@ mod rotator {
         matrices: Vec<f32>,
         /// Scratch for the recurrence's tabulated terms.
         scratch: Vec<f64>,
-        /// Nonzero entries `(row, col, value)` of the quarter turn about x, `M(Rx(90°))`,
-        /// per band (about half of each block is zero), for [`ShRotator::rotate_direct`].
-        quarter: Vec<(u16, u16, f32)>,
-        /// Range of `quarter` belonging to each band.
-        quarter_bands: Vec<(usize, usize)>,
+        /// The quarter turn about x, `M(Rx(90°))`, per band as compressed rows (about
+        /// half of each block is zero), for [`ShRotator::rotate_direct`]: `(column, value)`.
+        quarter: Vec<(u16, f32)>,
+        /// Its transpose, the same way.
+        quarter_t: Vec<(u16, f32)>,
+        /// Per band, the start of each row in `quarter` / `quarter_t` (`2l + 2` offsets).
+        quarter_rows: Vec<Vec<(u32, u32)>>,
     }
 
     /// Offset of band `l`'s `(2l+1)²` block in the concatenated band storage.
@@ -385,21 +387,29 @@ mod rotator {
                 matrices: vec![0.0; total],
                 scratch: vec![0.0; 3 * (2 * bands) * (2 * bands + 1)],
                 quarter: Vec::new(),
-                quarter_bands: Vec::new(),
+                quarter_t: Vec::new(),
+                quarter_rows: Vec::new(),
             };
             // Exactly a quarter turn (y → z, z → -y): f32 cos(π/2) would be -4.4e-8.
             r.set_rotation(Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y));
             for l in 0..bands {
                 let dim = 2 * l + 1;
-                let block = &r.exact[block_offset(l)..block_offset(l) + dim * dim];
-                let start = r.quarter.len();
-                for (k, v) in block.iter().enumerate() {
-                    if v.abs() > 1e-9 {
-                        r.quarter
-                            .push(((k / dim) as u16, (k % dim) as u16, *v as f32));
+                let block = r.exact[block_offset(l)..block_offset(l) + dim * dim].to_vec();
+                let mut rows = Vec::with_capacity(dim + 1);
+                for i in 0..dim {
+                    rows.push((r.quarter.len() as u32, r.quarter_t.len() as u32));
+                    for j in 0..dim {
+                        if block[i * dim + j].abs() > 1e-9 {
+                            r.quarter.push((j as u16, block[i * dim + j] as f32));
+                        }
+                        // Row i of the transpose is column i of the block.
+                        if block[j * dim + i].abs() > 1e-9 {
+                            r.quarter_t.push((j as u16, block[j * dim + i] as f32));
+                        }
                     }
                 }
-                r.quarter_bands.push((start, r.quarter.len()));
+                rows.push((r.quarter.len() as u32, r.quarter_t.len() as u32));
+                r.quarter_rows.push(rows);
             }
             r.set_rotation(Mat3::IDENTITY);
             Ok(r)
@@ -542,16 +552,22 @@ mod rotator {
                     *x = Vec3A::from(*c);
                     before += c.as_dvec3() * c.as_dvec3();
                 }
-                let q = &self.quarter[self.quarter_bands[l].0..self.quarter_bands[l].1];
+                let rows = &self.quarter_rows[l];
                 rotate_z(&mut a[..dim], l, &tg);
-                b[..dim].fill(Vec3A::ZERO);
-                for &(row, col, v) in q {
-                    b[row as usize] += a[col as usize] * v;
+                // Each output row accumulates in a register (a scatter-add would stall on
+                // its own stores).
+                for i in 0..dim {
+                    let (s0, s1) = (rows[i].0 as usize, rows[i + 1].0 as usize);
+                    b[i] = self.quarter[s0..s1]
+                        .iter()
+                        .fold(Vec3A::ZERO, |acc, &(j, v)| acc + a[j as usize] * v);
                 }
                 rotate_z(&mut b[..dim], l, &tb);
-                a[..dim].fill(Vec3A::ZERO);
-                for &(row, col, v) in q {
-                    a[col as usize] += b[row as usize] * v;
+                for i in 0..dim {
+                    let (s0, s1) = (rows[i].1 as usize, rows[i + 1].1 as usize);
+                    a[i] = self.quarter_t[s0..s1]
+                        .iter()
+                        .fold(Vec3A::ZERO, |acc, &(j, v)| acc + b[j as usize] * v);
                 }
                 rotate_z(&mut a[..dim], l, &ta);
                 // Rotation preserves each band's norm per channel; restoring it removes
