@@ -43,10 +43,10 @@
 //!
 //! | operation | median |
 //! |---|---|
-//! | basis per direction: L1 / L2 / L4 / L8 | 1.1 / 2.9 / 7.1 / 209 ns |
-//! | projection of a 512×256 equirect map, L2 | 3.66 ms |
-//! | rotation of L2 RGB: build matrices + apply / apply prepared | 56 / 24.6 ns |
-//! | rotation of L6 RGB: build matrices + apply / apply prepared | 2.34 µs / 371 ns |
+//! | basis per direction: L1 / L2 / L4 / L8 | 1.1 / 2.9 / 7.2 / 212 ns |
+//! | projection of a 512×256 equirect map, L2 | 3.68 ms |
+//! | rotation of L2 RGB: [`rotate::rotate_l2`] / prepared [`ShRotationL2`] | 43 / 25 ns |
+//! | rotation of L6 RGB: [`ShRotator::rotate_direct`] / prepared band matrices | 848 / 369 ns |
 //! | L2 irradiance per normal | 3.5 ns |
 
 #![cfg_attr(not(feature = "std"), no_std)]

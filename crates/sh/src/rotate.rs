@@ -11,6 +11,13 @@
 //! rounding *bias* of ~1e-9 per rotation that compounds (10^4 successive rotations shrank
 //! band 2 by 9e-5); rounded once, the errors are unbiased and only random-walk.
 //!
+//! Three ways to rotate, all allocation-free per rotation:
+//! - [`rotate_l2`]: one L2 expansion, one pass (fastest for a single L2 rotation);
+//! - [`ShRotationL2`]: L1/L2 band matrices, reused across many expansions;
+//! - [`ShRotator`] (with `alloc`): any band count, either by band matrices
+//!   ([`ShRotator::set_rotation`], reusable) or directly by Euler angles
+//!   ([`ShRotator::rotate_direct`], fastest for a single expansion).
+//!
 //! [`ShRotationL2`] is the allocation-free fast path for L1/L2 (the common runtime case);
 //! [`ShRotator`] (with `alloc`) handles any band count and reuses its tables.
 
