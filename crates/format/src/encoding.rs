@@ -216,20 +216,25 @@ pub(crate) enum RawCoefficients<'a> {
     Unorm8 { l0: &'a [u16], rest: &'a [u8] },
 }
 
+/// Decodes the first `min(out.len(), bands² · 3)` floats of sample `s` (a prefix: the
+/// lowest bands), so a caller wanting fewer bands decodes no more than it uses.
 pub(crate) fn decode_sample(raw: RawCoefficients<'_>, bands: u32, s: usize, out: &mut [f32]) {
     let per = (bands * bands) as usize * 3;
+    let n = out.len().min(per);
+    let out = &mut out[..n];
     match raw {
-        RawCoefficients::F32(v) => out[..per].copy_from_slice(&v[s * per..(s + 1) * per]),
+        RawCoefficients::F32(v) => out.copy_from_slice(&v[s * per..s * per + n]),
         RawCoefficients::F16(v) => {
-            for (o, h) in out.iter_mut().zip(&v[s * per..(s + 1) * per]) {
+            for (o, h) in out.iter_mut().zip(&v[s * per..s * per + n]) {
                 *o = f16_to_f32(*h);
             }
         }
         RawCoefficients::Unorm8 { l0, rest } => {
             let base: [f32; 3] = core::array::from_fn(|c| f16_to_f32(l0[s * 3 + c]));
-            out[..3].copy_from_slice(&base);
+            let head = n.min(3);
+            out[..head].copy_from_slice(&base[..head]);
             let stride = per - 3;
-            for (k, q) in rest[s * stride..(s + 1) * stride].iter().enumerate() {
+            for (k, q) in rest[s * stride..s * stride + (n - head)].iter().enumerate() {
                 let (i, c) = (1 + k / 3, k % 3);
                 let scale = if base[c] > 0.0 {
                     unorm_scale(i) * base[c]

@@ -384,11 +384,11 @@ impl<'a> Volume<'a> {
         self.positions
     }
 
-    /// Decodes the coefficients of sample `s` into `out` (`bands² · 3` floats; returns
-    /// `false` if `s` or `out` is out of range).
+    /// Decodes the coefficients of sample `s` into `out`: the first
+    /// `min(out.len(), bands² · 3)` floats (a shorter `out` gets the lowest bands only).
+    /// Returns `false` if `s` is out of range.
     pub fn sample_coefficients(&self, s: usize, out: &mut [f32]) -> bool {
-        let per = (self.bands() * self.bands()) as usize * 3;
-        if s >= self.sample_count() || out.len() < per {
+        if s >= self.sample_count() {
             return false;
         }
         decode_sample(self.coeffs, self.bands(), s, out);

@@ -1,6 +1,277 @@
-//! Run-time queries of baked irradiance volumes.
+//! Run-time queries of baked irradiance volumes: what games embed.
 //!
-//! Planned (issue 4): octree descent, nearest / trilinear / inverse-distance / Taylor /
-//! tricubic sampling without popping across levels, per-object lighting. Depends only on
-//! `irv-sh` and `irv-format` and never on the baker, Vulkan or wgpu. No code yet.
+//! [`Volume`] wraps a validated `.irv` file in place (zero-copy), descends its octree to
+//! the leaf holding a point and interpolates the leaf's corner samples. It is `no_std` +
+//! `alloc` capable, `Send + Sync`, and allocates nothing per query.
+//!
+//! Status (issue 4, in progress): point location, nearest / trilinear / inverse-distance
+//! / Taylor-extrapolated trilinear sampling, clamping and a fallback outside the bounds,
+//! and exclusion of invalid samples. Not yet: crack-free interpolation across levels via
+//! the face/edge links, tricubic Hermite, `ObjectLighting`, the batch API, the WGSL module
+//! and `irv query`.
+//!
+//! # Conventions
+//! Points are world-space metres in the glTF frame; results are radiance SH in irv's
+//! convention (see `irv-sh`); `irradiance` convolves with the clamped cosine.
+
 #![cfg_attr(not(feature = "std"), no_std)]
+
+use core::fmt;
+
+use irv_format::layout::{NO_CHILD, validity};
+use irv_sh::ShRgb;
+use irv_sh::glam::Vec3;
+
+/// How samples are combined at a point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+#[non_exhaustive]
+pub enum Mode {
+    /// The leaf corner nearest to the point.
+    Nearest,
+    /// Trilinear interpolation of the leaf's eight corners (seven lerps).
+    #[default]
+    Trilinear,
+    /// Corners weighted by inverse squared distance from the point to each sample.
+    InverseDistance,
+    /// Trilinear, with each corner first extrapolated to the point by its stored gradient
+    /// (first-order Taylor); corners without gradients are used as they are.
+    Taylor,
+}
+
+/// Errors of the runtime crate.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum RuntimeError {
+    /// The file is not a valid volume.
+    Format(irv_format::FormatError),
+}
+
+impl fmt::Display for RuntimeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RuntimeError::Format(e) => write!(f, "invalid volume file: {e}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for RuntimeError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            RuntimeError::Format(e) => Some(e),
+        }
+    }
+}
+
+/// The leaf cell holding a point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Leaf {
+    /// Node index in the octree.
+    pub node: u32,
+    /// World-space minimum corner of the cell.
+    pub min: Vec3,
+    /// Cell size.
+    pub size: Vec3,
+    /// Position of the (clamped) point inside the cell, each component in [0, 1].
+    pub local: Vec3,
+}
+
+/// Radiance used outside the volume's bounds, blended in over a distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fallback<const N: usize> {
+    /// The lighting far outside, e.g. the sky's SH.
+    pub sh: ShRgb<N>,
+    /// Distance outside the bounds (metres) over which the clamped boundary sample blends
+    /// linearly into `sh`; at the boundary the volume's value is used unchanged.
+    pub blend_distance: f32,
+}
+
+/// A validated volume, read in place.
+#[derive(Clone, Debug)]
+pub struct Volume<'a> {
+    file: irv_format::Volume<'a>,
+    min: Vec3,
+    max: Vec3,
+    root_cell: Vec3,
+    dims: [u32; 3],
+}
+
+const _: () = {
+    const fn send_sync<T: Send + Sync>() {}
+    send_sync::<Volume<'static>>();
+};
+
+/// Most coefficients a query decodes per sample (bands <= 16): sizes the stack buffers.
+const MAX_FLOATS: usize = 16 * 16 * 3;
+
+impl<'a> Volume<'a> {
+    /// Validates `bytes` (16-byte aligned; see `irv_format::AlignedBytes`) and wraps them.
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, RuntimeError> {
+        irv_format::Volume::from_bytes(bytes)
+            .map(Self::new)
+            .map_err(RuntimeError::Format)
+    }
+
+    /// Wraps an already validated file.
+    pub fn new(file: irv_format::Volume<'a>) -> Self {
+        let r = file.record();
+        let min = Vec3::from_array(r.bounds_min);
+        let max = Vec3::from_array(r.bounds_max);
+        let dims = r.root_dims;
+        let root_cell = (max - min) / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        Self {
+            file,
+            min,
+            max,
+            root_cell,
+            dims,
+        }
+    }
+
+    /// The underlying file view.
+    pub fn file(&self) -> &irv_format::Volume<'a> {
+        &self.file
+    }
+
+    /// World-space bounds.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        (self.min, self.max)
+    }
+
+    /// Finds the leaf holding `p` (clamped to the bounds first).
+    pub fn locate(&self, p: Vec3) -> Leaf {
+        let p = p.clamp(self.min, self.max);
+        let g = (p - self.min) / self.root_cell;
+        let idx = |a: usize| (g[a].max(0.0) as u32).min(self.dims[a] - 1);
+        let (ix, iy, iz) = (idx(0), idx(1), idx(2));
+        let mut node = ix + self.dims[0] * (iy + self.dims[1] * iz);
+        let mut min = self.min + self.root_cell * Vec3::new(ix as f32, iy as f32, iz as f32);
+        let mut size = self.root_cell;
+        let nodes = self.file.nodes();
+        // Depth is bounded by the validated maximum level (<= 20).
+        loop {
+            let n = &nodes[node as usize];
+            if n.first_child == NO_CHILD {
+                break;
+            }
+            size *= 0.5;
+            let mid = min + size;
+            let mut octant = 0;
+            for a in 0..3 {
+                if p[a] >= mid[a] {
+                    octant |= 1 << a;
+                    min[a] = mid[a];
+                }
+            }
+            node = n.first_child + octant;
+        }
+        let local = ((p - min) / size).clamp(Vec3::ZERO, Vec3::ONE);
+        Leaf {
+            node,
+            min,
+            size,
+            local,
+        }
+    }
+
+    /// Radiance SH at `p` with `N` coefficients (bands beyond the file's are zero).
+    /// Points outside the bounds use the boundary value.
+    pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
+        let leaf = self.locate(p);
+        let node = &self.file.nodes()[leaf.node as usize];
+        let p = p.clamp(self.min, self.max);
+        let positions = self.file.positions();
+        let flags = self.file.validity();
+        let t = leaf.local;
+        let mut weights = [0.0f32; 8];
+        for (k, w) in weights.iter_mut().enumerate() {
+            let pick = |bit: usize, a: usize| {
+                if k & (1 << bit) != 0 {
+                    t[a]
+                } else {
+                    1.0 - t[a]
+                }
+            };
+            *w = pick(0, 0) * pick(1, 1) * pick(2, 2);
+        }
+        match mode {
+            Mode::Nearest => {
+                let best = (0..8).fold(0, |b, k| if weights[k] > weights[b] { k } else { b });
+                weights = [0.0; 8];
+                weights[best] = 1.0;
+            }
+            Mode::InverseDistance => {
+                for k in 0..8 {
+                    let d2 = (Vec3::from_array(positions[node.corners[k] as usize]) - p)
+                        .length_squared();
+                    if d2 < 1e-12 {
+                        weights = [0.0; 8];
+                        weights[k] = 1.0;
+                        break;
+                    }
+                    weights[k] = 1.0 / d2;
+                }
+            }
+            Mode::Trilinear | Mode::Taylor => {}
+        }
+        // Invalid samples never contribute: drop them and renormalise.
+        let mut total = 0.0;
+        for k in 0..8 {
+            if flags[node.corners[k] as usize] & validity::VALID == 0 {
+                weights[k] = 0.0;
+            }
+            total += weights[k];
+        }
+        let mut out = ShRgb::<N>::ZERO;
+        if total <= 0.0 {
+            return out;
+        }
+        let per = (self.file.bands() as usize).pow(2).min(N) * 3;
+        let mut buf = [0.0f32; MAX_FLOATS];
+        for k in 0..8 {
+            if weights[k] == 0.0 {
+                continue;
+            }
+            let w = weights[k] / total;
+            let s = node.corners[k] as usize;
+            self.file.sample_coefficients(s, &mut buf[..per]);
+            if mode == Mode::Taylor
+                && let Some(g) = self.file.gradient(s)
+            {
+                let d = p - Vec3::from_array(positions[s]);
+                for (i, c) in buf[..per].iter_mut().enumerate() {
+                    *c += g[3 * i] * d.x + g[3 * i + 1] * d.y + g[3 * i + 2] * d.z;
+                }
+            }
+            for i in 0..per / 3 {
+                out.coeffs[i] += Vec3::new(buf[3 * i], buf[3 * i + 1], buf[3 * i + 2]) * w;
+            }
+        }
+        out
+    }
+
+    /// Like [`sample`](Self::sample), blending into `fallback` outside the bounds.
+    pub fn sample_with_fallback<const N: usize>(
+        &self,
+        p: Vec3,
+        mode: Mode,
+        fallback: &Fallback<N>,
+    ) -> ShRgb<N> {
+        let inside = self.sample::<N>(p, mode);
+        let outside = (p - p.clamp(self.min, self.max)).length();
+        if outside <= 0.0 {
+            return inside;
+        }
+        let t = if fallback.blend_distance > 0.0 {
+            (outside / fallback.blend_distance).min(1.0)
+        } else {
+            1.0
+        };
+        inside.lerp(&fallback.sh, t)
+    }
+
+    /// Irradiance at `p` for a surface with unit normal `n`, from L2 (or fewer) bands.
+    pub fn irradiance(&self, p: Vec3, n: Vec3, mode: Mode) -> Vec3 {
+        self.sample::<9>(p, mode).irradiance(n)
+    }
+}
