@@ -7,6 +7,7 @@ use anyhow::{Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
 mod env_sh;
+mod query;
 mod volume_cmds;
 
 #[derive(Parser)]
@@ -29,6 +30,8 @@ enum Command {
         /// The `.irv` file.
         file: PathBuf,
     },
+    /// Sample a volume at points read from a CSV file (`x,y,z` per line).
+    Query(QueryArgs),
     /// Summarise a volume file: samples, levels, bands, encoding, sections, bake settings.
     Info {
         /// The `.irv` file.
@@ -37,6 +40,33 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Arguments of `irv query`.
+#[derive(clap::Args)]
+struct QueryArgs {
+    /// The `.irv` file.
+    file: PathBuf,
+    /// Points, one `x,y,z` per line (blank lines and `#` comments skipped).
+    #[arg(long)]
+    points: PathBuf,
+    /// Normals, one `x,y,z` per line, one per point: adds irradiance to the output.
+    #[arg(long)]
+    normals: Option<PathBuf>,
+    /// Interpolation mode (tricubic is not implemented yet).
+    #[arg(long, value_enum, default_value_t = ModeArg::Trilinear)]
+    mode: ModeArg,
+    /// Print JSON: `[{"p": [x,y,z], "sh": [[r,g,b], ...], "irradiance": [r,g,b]}, ...]`.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ModeArg {
+    Nearest,
+    Trilinear,
+    Idw,
+    Taylor,
 }
 
 /// Arguments of `irv env-sh`.
@@ -100,6 +130,7 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Info { file, json } => volume_cmds::info(&file, json),
+        Command::Query(args) => query::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -92,3 +92,65 @@ fn info_summarises_as_text_and_json() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("E018"));
 }
+
+#[test]
+fn query_samples_points_from_csv() {
+    let dir = std::env::temp_dir().join(format!("irv-cli-query-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let points = dir.join("p.csv");
+    std::fs::write(&points, "# x,y,z\n0.5, 1.0, 0.2\n\n3.0,2.0,1.0\n-50,0,0\n").unwrap();
+    let normals = dir.join("n.csv");
+    std::fs::write(&normals, "0,1,0\n1,0,0\n0,0,-1\n").unwrap();
+    let f = corpus("valid-f32.irv");
+    let args = [
+        "query",
+        f.to_str().unwrap(),
+        "--points",
+        points.to_str().unwrap(),
+    ];
+    let out = irv(&[
+        &args[..],
+        &[
+            "--normals",
+            normals.to_str().unwrap(),
+            "--mode",
+            "taylor",
+            "--json",
+        ],
+    ]
+    .concat());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = v.as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    let info: serde_json::Value =
+        serde_json::from_slice(&irv(&["info", f.to_str().unwrap(), "--json"]).stdout).unwrap();
+    let bands = info["bands"].as_u64().unwrap() as usize;
+    for r in rows {
+        assert_eq!(r["sh"].as_array().unwrap().len(), bands * bands);
+        assert_eq!(r["irradiance"].as_array().unwrap().len(), 3);
+    }
+    assert_eq!(rows[0]["p"], serde_json::json!([0.5, 1.0, 0.2]));
+    // Without normals there is no irradiance; every mode runs.
+    for mode in ["nearest", "trilinear", "idw", "taylor"] {
+        let out = irv(&[&args[..], &["--mode", mode, "--json"]].concat());
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert!(v[0].get("irradiance").is_none(), "{mode}");
+    }
+    // Bad input names the file and line.
+    std::fs::write(&points, "1,2,3\n1,2\n").unwrap();
+    let out = irv(&args);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("p.csv:2"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::write(&points, "1,2,3\n").unwrap();
+    let out = irv(&[&args[..], &["--normals", normals.to_str().unwrap()]].concat());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("3 normals for 1 points"));
+}

@@ -7,8 +7,8 @@
 //! Status (issue 4, in progress): point location, nearest / trilinear / inverse-distance
 //! / Taylor-extrapolated trilinear sampling, clamping and a fallback outside the bounds,
 //! and exclusion of invalid samples. Not yet: crack-free interpolation across levels via
-//! the face/edge links, tricubic Hermite, `ObjectLighting`, the batch API, the WGSL module
-//! and `irv query`.
+//! the face/edge links, tricubic Hermite, `ObjectLighting`, the batch API and the WGSL
+//! module. `irv query` samples files from the command line.
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's

@@ -1,0 +1,122 @@
+//! `irv query`: sample a volume at points from a CSV file.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use irv_format::AlignedBytes;
+use irv_runtime::{Mode, Volume};
+use irv_sh::glam::Vec3;
+use serde::Serialize;
+
+use crate::QueryArgs;
+
+#[derive(Serialize)]
+struct Row {
+    p: [f32; 3],
+    sh: Vec<[f32; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    irradiance: Option<[f32; 3]>,
+}
+
+/// Reads `x,y,z` lines (blank lines and `#` comments skipped); errors name the line.
+fn read_vectors(path: &Path) -> Result<Vec<Vec3>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f32> = line
+            .split(',')
+            .map(|f| f.trim().parse::<f32>())
+            .collect::<Result<_, _>>()
+            .with_context(|| {
+                format!(
+                    "{}:{}: expected x,y,z numbers, found `{line}`",
+                    path.display(),
+                    i + 1
+                )
+            })?;
+        if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
+            bail!(
+                "{}:{}: expected three finite numbers x,y,z, found `{line}`",
+                path.display(),
+                i + 1
+            );
+        }
+        out.push(Vec3::new(v[0], v[1], v[2]));
+    }
+    Ok(out)
+}
+
+macro_rules! sample_dyn {
+    ($vol:expr, $p:expr, $mode:expr, $bands:expr, $($b:literal => $n:literal),*) => {
+        match $bands {
+            $($b => {
+                $vol.sample::<$n>($p, $mode).coeffs.iter().map(|c| c.to_array()).collect::<Vec<_>>()
+            })*
+            other => bail!("unsupported band count {other}"),
+        }
+    };
+}
+
+pub(crate) fn run(args: &QueryArgs) -> Result<()> {
+    let bytes = AlignedBytes::read_file(&args.file)?;
+    let vol = Volume::from_bytes(bytes.as_bytes())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.file.display()))?;
+    let points = read_vectors(&args.points)?;
+    let normals = match &args.normals {
+        Some(n) => {
+            let v = read_vectors(n)?;
+            if v.len() != points.len() {
+                bail!(
+                    "{} holds {} normals for {} points",
+                    n.display(),
+                    v.len(),
+                    points.len()
+                );
+            }
+            Some(v)
+        }
+        None => None,
+    };
+    let mode = match args.mode {
+        crate::ModeArg::Nearest => Mode::Nearest,
+        crate::ModeArg::Trilinear => Mode::Trilinear,
+        crate::ModeArg::Idw => Mode::InverseDistance,
+        crate::ModeArg::Taylor => Mode::Taylor,
+    };
+    let bands = vol.file().bands();
+    let mut rows = Vec::with_capacity(points.len());
+    for (i, p) in points.iter().enumerate() {
+        let sh = sample_dyn!(vol, *p, mode, bands,
+            1 => 1, 2 => 4, 3 => 9, 4 => 16, 5 => 25, 6 => 36, 7 => 49, 8 => 64,
+            9 => 81, 10 => 100, 11 => 121, 12 => 144, 13 => 169, 14 => 196, 15 => 225, 16 => 256);
+        let irradiance = normals.as_ref().map(|n| {
+            let n = n[i].normalize_or_zero();
+            // Irradiance from every stored band (the clamped cosine's odd bands vanish).
+            let full: Vec<Vec3> = sh.iter().map(|c| Vec3::from_array(*c)).collect();
+            irv_sh::ShRgbVec::from_coeffs(full)
+                .map(|s| s.irradiance(n).to_array())
+                .unwrap_or([0.0; 3])
+        });
+        rows.push(Row {
+            p: p.to_array(),
+            sh,
+            irradiance,
+        });
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        for r in &rows {
+            match r.irradiance {
+                Some(e) => println!("{:?}: irradiance {:?}", r.p, e),
+                None => println!("{:?}: L0 {:?}", r.p, r.sh[0]),
+            }
+        }
+    }
+    Ok(())
+}
