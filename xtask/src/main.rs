@@ -26,7 +26,7 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|all] | fuzz [--seconds N] | assets [--check]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|runtime|all] | fuzz [--seconds N] | assets [--check]>\n\n\
                  bake    bake the bundled scene (today: project assets/env/sky.hdr into SH)\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\

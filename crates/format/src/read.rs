@@ -395,6 +395,42 @@ impl<'a> Volume<'a> {
         true
     }
 
+    /// The coefficients of sample `s` in place (`bands² · 3` floats) when the encoding is
+    /// f32; `None` otherwise or when `s` is out of range.
+    #[inline]
+    pub fn coefficients_f32(&self, s: usize) -> Option<&'a [f32]> {
+        let per = (self.record.bands as usize).pow(2) * 3;
+        match self.coeffs {
+            RawCoefficients::F32(v) => v.get(s * per..(s + 1) * per),
+            _ => None,
+        }
+    }
+
+    /// Coefficient `i` (RGB) of sample `s`, decoded; `None` when either is out of range.
+    /// The per-query path of the runtime: no buffer, one branch on the encoding.
+    #[inline]
+    pub fn coefficient(&self, s: usize, i: usize) -> Option<[f32; 3]> {
+        let nb = (self.record.bands as usize).pow(2);
+        if i >= nb || s >= self.sample_count() {
+            return None;
+        }
+        let k = (s * nb + i) * 3;
+        Some(match self.coeffs {
+            RawCoefficients::F32(v) => [v[k], v[k + 1], v[k + 2]],
+            RawCoefficients::F16(v) => {
+                use irv_sh::half::f16_to_f32;
+                [f16_to_f32(v[k]), f16_to_f32(v[k + 1]), f16_to_f32(v[k + 2])]
+            }
+            RawCoefficients::Unorm8 { .. } => {
+                let mut out = [0.0f32; 3];
+                let mut full = [0.0f32; 3 * 256];
+                decode_sample(self.coeffs, self.bands(), s, &mut full[..(i + 1) * 3]);
+                out.copy_from_slice(&full[i * 3..i * 3 + 3]);
+                out
+            }
+        })
+    }
+
     /// The gradients of sample `s` (`bands² · 9` floats), if it has any.
     pub fn gradient(&self, s: usize) -> Option<&'a [f32]> {
         let g = self.gradients?;

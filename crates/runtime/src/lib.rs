@@ -20,7 +20,7 @@ use core::fmt;
 
 use irv_format::layout::{NO_CHILD, validity};
 use irv_sh::ShRgb;
-use irv_sh::glam::Vec3;
+use irv_sh::glam::{Vec3, Vec3A};
 
 /// How samples are combined at a point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -100,9 +100,6 @@ const _: () = {
     const fn send_sync<T: Send + Sync>() {}
     send_sync::<Volume<'static>>();
 };
-
-/// Most coefficients a query decodes per sample (bands <= 16): sizes the stack buffers.
-const MAX_FLOATS: usize = 16 * 16 * 3;
 
 impl<'a> Volume<'a> {
     /// Validates `bytes` (16-byte aligned; see `irv_format::AlignedBytes`) and wraps them.
@@ -226,26 +223,52 @@ impl<'a> Volume<'a> {
         if total <= 0.0 {
             return out;
         }
-        let per = (self.file.bands() as usize).pow(2).min(N) * 3;
-        let mut buf = [0.0f32; MAX_FLOATS];
+        let count = (self.file.bands() as usize).pow(2).min(N);
+        // Per corner: normalised weight, its coefficients in place (f32 files), gradient
+        // (Taylor) and offset to p. Then each output coefficient is accumulated over the
+        // corners in a register and stored once (accumulating in `out` corner by corner
+        // stalls on its own stores).
+        let mut w = [0.0f32; 8];
+        let mut direct: [Option<&[f32]>; 8] = [None; 8];
+        let mut grad: [Option<&[f32]>; 8] = [None; 8];
+        let mut offset = [Vec3::ZERO; 8];
+        let mut used = 0;
+        let mut corner = [0usize; 8];
         for k in 0..8 {
             if weights[k] == 0.0 {
                 continue;
             }
-            let w = weights[k] / total;
             let s = node.corners[k] as usize;
-            self.file.sample_coefficients(s, &mut buf[..per]);
-            if mode == Mode::Taylor
-                && let Some(g) = self.file.gradient(s)
-            {
-                let d = p - Vec3::from_array(positions[s]);
-                for (i, c) in buf[..per].iter_mut().enumerate() {
-                    *c += g[3 * i] * d.x + g[3 * i + 1] * d.y + g[3 * i + 2] * d.z;
+            w[used] = weights[k] / total;
+            corner[used] = s;
+            direct[used] = self.file.coefficients_f32(s);
+            if mode == Mode::Taylor {
+                grad[used] = self.file.gradient(s);
+                offset[used] = p - Vec3::from_array(positions[s]);
+            }
+            used += 1;
+        }
+        for i in 0..count {
+            let mut acc = Vec3A::ZERO;
+            for k in 0..used {
+                // Corner indices were validated against the sample count.
+                let mut c = match direct[k] {
+                    Some(v) => Vec3A::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]),
+                    None => {
+                        Vec3A::from_array(self.file.coefficient(corner[k], i).unwrap_or_default())
+                    }
+                };
+                if let Some(g) = grad[k] {
+                    let (g, d) = (&g[9 * i..9 * i + 9], offset[k]);
+                    c += Vec3A::new(
+                        g[0] * d.x + g[1] * d.y + g[2] * d.z,
+                        g[3] * d.x + g[4] * d.y + g[5] * d.z,
+                        g[6] * d.x + g[7] * d.y + g[8] * d.z,
+                    );
                 }
+                acc += c * w[k];
             }
-            for i in 0..per / 3 {
-                out.coeffs[i] += Vec3::new(buf[3 * i], buf[3 * i + 1], buf[3 * i + 2]) * w;
-            }
+            out.coeffs[i] = Vec3::from(acc);
         }
         out
     }
