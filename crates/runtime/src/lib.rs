@@ -76,6 +76,17 @@ pub struct Leaf {
     pub local: Vec3,
 }
 
+/// The samples a point is interpolated from (see [`Volume::corner_weights`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CornerWeights {
+    /// The leaf node.
+    pub node: u32,
+    /// Sample index at each corner, in octant order.
+    pub samples: [u32; 8],
+    /// Normalised weight of each corner (0 for invalid samples).
+    pub weights: [f32; 8],
+}
+
 /// Radiance used outside the volume's bounds, blended in over a distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fallback<const N: usize> {
@@ -171,9 +182,11 @@ impl<'a> Volume<'a> {
         }
     }
 
-    /// Radiance SH at `p` with `N` coefficients (bands beyond the file's are zero).
-    /// Points outside the bounds use the boundary value.
-    pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
+    /// The samples `p` is interpolated from and their weights under `mode`: the leaf's
+    /// eight corners, with invalid samples at weight 0 and the rest normalised to sum to 1
+    /// (all zero when no corner is valid). What [`sample`](Self::sample) blends; also
+    /// useful for debug views.
+    pub fn corner_weights(&self, p: Vec3, mode: Mode) -> CornerWeights {
         let leaf = self.locate(p);
         let node = &self.file.nodes()[leaf.node as usize];
         let p = p.clamp(self.min, self.max);
@@ -219,6 +232,26 @@ impl<'a> Volume<'a> {
             }
             total += weights[k];
         }
+        if total > 0.0 {
+            for w in &mut weights {
+                *w /= total;
+            }
+        }
+        CornerWeights {
+            node: leaf.node,
+            samples: node.corners,
+            weights,
+        }
+    }
+
+    /// Radiance SH at `p` with `N` coefficients (bands beyond the file's are zero).
+    /// Points outside the bounds use the boundary value.
+    pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
+        let cw = self.corner_weights(p, mode);
+        let p = p.clamp(self.min, self.max);
+        let positions = self.file.positions();
+        let weights = cw.weights;
+        let total: f32 = weights.iter().sum();
         let mut out = ShRgb::<N>::ZERO;
         if total <= 0.0 {
             return out;
@@ -238,8 +271,8 @@ impl<'a> Volume<'a> {
             if weights[k] == 0.0 {
                 continue;
             }
-            let s = node.corners[k] as usize;
-            w[used] = weights[k] / total;
+            let s = cw.samples[k] as usize;
+            w[used] = weights[k];
             corner[used] = s;
             direct[used] = self.file.coefficients_f32(s);
             if mode == Mode::Taylor {

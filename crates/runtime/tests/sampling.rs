@@ -366,3 +366,54 @@ fn half_float_volumes_sample_within_their_precision() {
         }
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, failure_persistence: None, ..Default::default() })]
+
+    /// On random octrees: every point inside lies in exactly one leaf (the one `locate`
+    /// returns), corner weights are non-negative and sum to one in every mode, and samples
+    /// are finite.
+    #[test]
+    fn random_octrees_locate_and_weigh_consistently(seed in proptest::prelude::any::<u64>()) {
+        let refine = move |level: u8, min: Vec3| {
+            let h = (min.x * 73.0 + min.y * 151.0 + min.z * 313.0) as i64 as u64 ^ seed ^ (level as u64 * 0x9E37);
+            h.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 62 == 0
+        };
+        let data = build(refine, linear, Encoding::F16);
+        let bytes = load(&data);
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        // Leaf boxes, recomputed independently by walking the tree.
+        let mut boxes = Vec::new();
+        let mut stack: Vec<(u32, Vec3, f32)> = (0..2).map(|i| (i, MIN + Vec3::X * ROOT_CELL * i as f32, ROOT_CELL)).collect();
+        while let Some((i, min, size)) = stack.pop() {
+            let n = vol.file().nodes()[i as usize];
+            if n.first_child == NO_CHILD {
+                boxes.push((i, min, size));
+            } else {
+                for k in 0..8u32 {
+                    let o = Vec3::new((k & 1) as f32, ((k >> 1) & 1) as f32, ((k >> 2) & 1) as f32) * size / 2.0;
+                    stack.push((n.first_child + k, min + o, size / 2.0));
+                }
+            }
+        }
+        for p in points(64, seed) {
+            let containing: Vec<u32> = boxes
+                .iter()
+                .filter(|(_, min, size)| p.cmpgt(*min).all() && p.cmplt(*min + *size).all())
+                .map(|b| b.0)
+                .collect();
+            let leaf = vol.locate(p);
+            proptest::prop_assert!(containing.len() <= 1);
+            if containing.len() == 1 {
+                proptest::prop_assert_eq!(containing[0], leaf.node);
+            }
+            for mode in [Mode::Nearest, Mode::Trilinear, Mode::InverseDistance, Mode::Taylor] {
+                let cw = vol.corner_weights(p, mode);
+                let sum: f32 = cw.weights.iter().sum();
+                proptest::prop_assert!(cw.weights.iter().all(|w| *w >= 0.0 && w.is_finite()));
+                proptest::prop_assert!((sum - 1.0).abs() < 1e-5, "{:?}: weights sum to {}", mode, sum);
+                proptest::prop_assert!(vol.sample::<4>(p, mode).is_finite());
+            }
+        }
+    }
+}
