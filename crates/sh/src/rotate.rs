@@ -480,8 +480,8 @@ mod rotator {
             self.rotate_in_place(out)
         }
 
-        /// Rotates in place, band by band through a scratch band on the stack.
-        pub fn rotate_in_place(&self, coeffs: &mut [Vec3]) -> Result<(), ShError> {
+        /// The band count of `coeffs`, if it is a whole number of bands this rotator handles.
+        fn bands_of(&self, coeffs: &[Vec3]) -> Result<usize, ShError> {
             let bands = crate::basis::bands_of_count(coeffs.len()).ok_or(ShError::NotSquare {
                 count: coeffs.len(),
             })?;
@@ -491,6 +491,12 @@ mod rotator {
                     max: self.bands,
                 });
             }
+            Ok(bands)
+        }
+
+        /// Rotates in place, band by band through a scratch band on the stack.
+        pub fn rotate_in_place(&self, coeffs: &mut [Vec3]) -> Result<(), ShError> {
+            let bands = self.bands_of(coeffs)?;
             // A scratch band on the stack, sized for the common case to keep it cheap.
             if bands <= 16 {
                 self.rotate_bands::<31>(coeffs, bands);
@@ -505,20 +511,13 @@ mod rotator {
         /// z (cosines and sines of `mθ`) and two applications of the fixed, half-empty
         /// quarter-turn matrix. For a single expansion this is 2.6x faster than
         /// [`set_rotation`](Self::set_rotation) followed by
-        /// [`rotate_in_place`](Self::rotate_in_place) at L6, and as accurate: the Euler angles are extracted so that near-gimbal rotations stay
-        /// within rounding of `r`, and each band's per-channel norm (which a rotation
-        /// preserves) is restored afterwards, so the f32 rounding of the quarter turn
-        /// cannot compound into a gain or loss over many rotations.
+        /// [`rotate_in_place`](Self::rotate_in_place) at L6, and as accurate: the Euler
+        /// angles are extracted so that near-gimbal rotations stay within rounding of `r`,
+        /// and each band's per-channel norm (which a rotation preserves) is restored
+        /// afterwards, so the f32 rounding of the quarter turn cannot compound into a gain
+        /// or loss over many rotations.
         pub fn rotate_direct(&self, r: Mat3, coeffs: &mut [Vec3]) -> Result<(), ShError> {
-            let bands = crate::basis::bands_of_count(coeffs.len()).ok_or(ShError::NotSquare {
-                count: coeffs.len(),
-            })?;
-            if bands > self.bands {
-                return Err(ShError::BandCount {
-                    bands,
-                    max: self.bands,
-                });
-            }
+            let bands = self.bands_of(coeffs)?;
             if bands <= 8 {
                 self.rotate_direct_bands::<16>(r, coeffs, bands);
             } else if bands <= 16 {
