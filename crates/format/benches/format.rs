@@ -25,7 +25,8 @@ fn big_volume() -> VolumeData {
             link_count: 0,
             level: 0,
             flags: 0,
-            reserved: 0,
+            junctions: 0,
+            reserved: [0; 3],
         })
         .collect();
     let values: Vec<f32> = (0..samples * nb * 3)

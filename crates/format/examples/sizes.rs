@@ -22,7 +22,8 @@ fn scene(
         link_count: 0,
         level,
         flags: 0,
-        reserved: 0,
+        junctions: 0,
+        reserved: [0; 3],
     };
     let mut nodes: Vec<Node> = (0..roots).map(|i| leaf(i, 0)).collect();
     // Refine roots in order until the node budget is spent (8 children each).

@@ -117,6 +117,15 @@ pub enum FormatError {
         /// What is wrong.
         what: &'static str,
     },
+    /// A face/edge link is malformed (off the cell's boundary, on a corner, deeper than
+    /// the maximum level, out of depth order, on an inner node), or, when deriving links,
+    /// two leaves disagree on the sample at one position. Code 22.
+    OctreeLinks {
+        /// The node.
+        node: u32,
+        /// What is wrong.
+        what: &'static str,
+    },
     /// A file could not be read or written. Code 21.
     #[cfg(feature = "std")]
     Io {
@@ -151,6 +160,7 @@ impl FormatError {
             FormatError::Metadata => 18,
             FormatError::Gradients => 19,
             FormatError::PathSamples { .. } => 20,
+            FormatError::OctreeLinks { .. } => 22,
             #[cfg(feature = "std")]
             FormatError::Io { .. } => 21,
         }
@@ -247,6 +257,9 @@ impl fmt::Display for FormatError {
                 write!(f, "the gradient presence bitmap disagrees with its counts")
             }
             FormatError::PathSamples { what } => write!(f, "path samples: {what}"),
+            FormatError::OctreeLinks { node, what } => {
+                write!(f, "octree node {node}: face/edge links: {what}")
+            }
             #[cfg(feature = "std")]
             FormatError::Io { path, .. } => write!(f, "{}: input/output error", path.display()),
         }

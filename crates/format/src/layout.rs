@@ -145,23 +145,45 @@ pub struct Node {
     pub level: u8,
     /// Bit 0: the cell contains geometry. Other bits reserved (ignored).
     pub flags: u8,
+    /// Bit `k` set: corner `k` is a level junction, a point where leaves of different
+    /// levels meet (or where it hangs on a coarser leaf's face or edge). Tricubic
+    /// interpolation blends to the linear scheme there so that it stays continuous.
+    /// Derived from the tree by [`crate::link_octree`].
+    pub junctions: u8,
     /// Zero.
-    pub reserved: u32,
+    pub reserved: [u8; 3],
 }
 
-/// A face/edge link (16 bytes): a sample lying on the boundary of a coarser cell, where
+/// A face/edge link (16 bytes): a sample lying on the boundary of a coarser leaf, where
 /// a finer neighbour put it. Interpolating with it keeps lighting continuous across levels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
 #[repr(C)]
 pub struct Link {
     /// The sample.
     pub sample: u32,
-    /// Its position in the cell, fixed point: 0 = min corner, 65535 = max corner.
-    pub local: [u16; 3],
-    /// Bit 0: on a face (else an edge). Other bits reserved.
-    pub flags: u16,
-    /// Zero.
-    pub reserved: u32,
+    /// Its exact position in the cell in units of 2⁻²⁰ of the cell's size
+    /// (0 = min face, [`LINK_ONE`] = max face): on the boundary, never a corner.
+    pub local: [u32; 3],
+}
+
+/// Bits of fixed point in [`Link::local`]: levels are at most [`MAX_LEVEL`] deep, so
+/// every point of the finest grid is exact.
+pub const LINK_BITS: u32 = 20;
+/// [`Link::local`] of the cell's max face.
+pub const LINK_ONE: u32 = 1 << LINK_BITS;
+
+impl Link {
+    /// How many levels finer than the cell the link's grid is: the smallest `d >= 1` with
+    /// every coordinate a multiple of `2^(20 - d)` (its tent function spans `2^-d` of the
+    /// cell on each side). 0 for a corner; meaningful when coordinates are `<= LINK_ONE`.
+    pub fn depth(&self) -> u32 {
+        let tz = self
+            .local
+            .iter()
+            .map(|&c| c.trailing_zeros().min(LINK_BITS))
+            .min();
+        LINK_BITS - tz.unwrap_or(LINK_BITS)
+    }
 }
 
 /// Header of the gradients section (16 bytes), followed by the presence bitmap, its rank

@@ -24,6 +24,7 @@ mod crc;
 pub mod encoding;
 mod error;
 pub mod layout;
+mod octree;
 mod read;
 mod volume;
 mod write;
@@ -31,6 +32,7 @@ mod write;
 pub use crc::crc32c;
 pub use encoding::{Coefficients, EncodeReport, Encoding};
 pub use error::FormatError;
+pub use octree::{BuiltOctree, LinkSummary, build_octree, link_octree};
 #[cfg(feature = "mmap")]
 pub use read::map_file;
 pub use read::{AlignedBytes, Volume};

@@ -508,7 +508,7 @@ impl<'a> Volume<'a> {
     }
 }
 
-fn validate_record(r: &VolumeRecord) -> Result<(), FormatError> {
+pub(crate) fn validate_record(r: &VolumeRecord) -> Result<(), FormatError> {
     for a in 0..3 {
         if !r.bounds_min[a].is_finite() || !r.bounds_max[a].is_finite() {
             return Err(FormatError::NonFinite {
@@ -549,7 +549,11 @@ fn validate_record(r: &VolumeRecord) -> Result<(), FormatError> {
     }
 }
 
-fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(), FormatError> {
+pub(crate) fn validate_octree(
+    r: &VolumeRecord,
+    nodes: &[Node],
+    links: &[Link],
+) -> Result<(), FormatError> {
     let roots = (r.root_dims[0] as u64 * r.root_dims[1] as u64 * r.root_dims[2] as u64) as usize;
     let n = r.sample_count as u64;
     // One byte per node: how many parents point at it (the allocation is bounded by the
@@ -617,6 +621,50 @@ fn validate_octree(r: &VolumeRecord, nodes: &[Node], links: &[Link]) -> Result<(
                 limit: n,
             });
         }
+    }
+    for (i, node) in nodes.iter().enumerate() {
+        validate_links(r, i as u32, node, links)?;
+    }
+    Ok(())
+}
+
+/// Links sit on the boundary of a leaf, not on a corner, no deeper than the maximum
+/// level, sorted by depth (the runtime resolves them coarse to fine).
+fn validate_links(
+    r: &VolumeRecord,
+    id: u32,
+    node: &Node,
+    links: &[Link],
+) -> Result<(), FormatError> {
+    if node.link_count == 0 {
+        return Ok(());
+    }
+    let bad = |what| Err(FormatError::OctreeLinks { node: id, what });
+    if node.first_child != NO_CHILD {
+        return bad("an inner node has links (only leaves interpolate)");
+    }
+    // The range was checked against the link count above.
+    let start = node.first_link as usize;
+    let mut last_depth = 1;
+    for l in &links[start..start + node.link_count as usize] {
+        if l.local.iter().any(|&c| c > LINK_ONE) {
+            return bad("position outside the cell");
+        }
+        let on_bound = l.local.iter().filter(|&&c| c == 0 || c == LINK_ONE).count();
+        if on_bound == 0 {
+            return bad("position inside the cell, not on a face or edge");
+        }
+        if on_bound == 3 {
+            return bad("position on a corner");
+        }
+        let depth = l.depth();
+        if node.level as u32 + depth > r.max_level as u32 {
+            return bad("finer than the maximum level");
+        }
+        if depth < last_depth {
+            return bad("not sorted by depth");
+        }
+        last_depth = depth;
     }
     Ok(())
 }

@@ -408,6 +408,57 @@ fn cases() -> Vec<Case> {
         17,
     );
 
+    // Face/edge links.
+    let link = |j: usize| 48 * nodes + 16 * j;
+    let linked = (0..nodes)
+        .find(|&i| rich.nodes[i].link_count > 0)
+        .expect("a leaf with links");
+    let first = rich.nodes[linked].first_link as usize;
+    let put_local = |p: &mut [u8], j: usize, local: [u32; 3]| {
+        for a in 0..3 {
+            put_u32(p, link(j) + 4 + 4 * a, local[a]);
+        }
+    };
+    let one = irv_format::layout::LINK_ONE;
+    for (name, local) in [
+        ("link-inside-cell", [one / 2, one / 2, one / 4]),
+        ("link-on-corner", [0, one, 0]),
+        ("link-outside-cell", [one + 1, 0, one / 2]),
+        ("link-too-deep", [0, 1, one / 2]),
+    ] {
+        add(
+            name,
+            edit(&base, Octree, |p| put_local(p, first, local)),
+            22,
+        );
+    }
+    add(
+        "link-on-inner-node",
+        edit(&base, Octree, |p| {
+            put_u32(p, node(parent) + 36, first as u32);
+            p[node(parent) + 40..node(parent) + 42].copy_from_slice(&1u16.to_le_bytes());
+        }),
+        22,
+    );
+    let shallow = (0..nodes)
+        .find(|&i| {
+            let n = &rich.nodes[i];
+            n.link_count > 0
+                && n.level + 2 <= rich.max_level
+                && (n.first_link as usize) + 1 < rich.links.len()
+        })
+        .expect("a linked leaf two levels above the maximum");
+    let sf = rich.nodes[shallow].first_link as usize;
+    add(
+        "link-unsorted",
+        edit(&base, Octree, |p| {
+            p[node(shallow) + 40..node(shallow) + 42].copy_from_slice(&2u16.to_le_bytes());
+            put_local(p, sf, [0, one / 4, 0]);
+            put_local(p, sf + 1, [0, one / 2, 0]);
+        }),
+        22,
+    );
+
     // Non-finite payloads.
     add(
         "position-nan",

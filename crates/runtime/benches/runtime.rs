@@ -32,7 +32,8 @@ fn grid() -> VolumeData {
                     link_count: 0,
                     level: 0,
                     flags: 0,
-                    reserved: 0,
+                    junctions: 0,
+                    reserved: [0; 3],
                 });
             }
         }

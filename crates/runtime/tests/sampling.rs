@@ -70,7 +70,8 @@ fn build(
             link_count: 0,
             level: 0,
             flags: 0,
-            reserved: 0,
+            junctions: 0,
+            reserved: [0; 3],
         });
     }
     let mut i = 0;
@@ -89,7 +90,8 @@ fn build(
                     link_count: 0,
                     level: level + 1,
                     flags: 0,
-                    reserved: 0,
+                    junctions: 0,
+                    reserved: [0; 3],
                 });
             }
         }

@@ -1,7 +1,7 @@
 //! Random but valid volumes for the format tests.
 #![allow(dead_code, unreachable_pub)]
 
-use irv_format::layout::{Link, NO_CHILD, Node, validity};
+use irv_format::layout::{LINK_BITS, Link, NO_CHILD, Node, validity};
 use irv_format::{Coefficients, Encoding, Gradients, Metadata, PathSamples, VolumeData};
 
 /// SplitMix64.
@@ -69,20 +69,36 @@ pub fn volume(seed: u64, encoding: Encoding) -> VolumeData {
         }
         i += 1;
     }
-    let link_count = rng.below(20) as usize;
-    let links: Vec<Link> = (0..link_count)
-        .map(|_| Link {
-            sample: rng.below(samples as u64) as u32,
-            local: [rng.next() as u16, rng.next() as u16, rng.next() as u16],
-            flags: (rng.next() & 1) as u16,
-            reserved: 0,
-        })
-        .collect();
-    for n in nodes.iter_mut() {
-        if link_count > 0 && rng.below(4) == 0 {
-            n.first_link = rng.below(link_count as u64) as u32;
-            n.link_count = rng.below((link_count as u64 - n.first_link as u64) + 1) as u16;
+    // Links on random leaves that could have finer neighbours: on the boundary, never a
+    // corner, no deeper than the maximum level, sorted by depth.
+    let mut links: Vec<Link> = Vec::new();
+    for i in 0..nodes.len() {
+        let level = nodes[i].level;
+        if nodes[i].first_child != NO_CHILD || level >= max_level || rng.below(3) != 0 {
+            continue;
         }
+        let first = links.len();
+        for _ in 0..1 + rng.below(4) {
+            let depth = 1 + rng.below((max_level - level) as u64) as u32;
+            let face = rng.below(3) as usize;
+            let mut u = [0u32; 3];
+            loop {
+                for a in 0..3 {
+                    u[a] = rng.below((1 << depth) + 1) as u32;
+                }
+                u[face] = if rng.below(2) == 0 { 0 } else { 1 << depth };
+                if u.iter().any(|&c| c != 0 && c != 1 << depth) {
+                    break;
+                }
+            }
+            links.push(Link {
+                sample: rng.below(samples as u64) as u32,
+                local: u.map(|c| c << (LINK_BITS - depth)),
+            });
+        }
+        links[first..].sort_by_key(|l| l.depth());
+        nodes[i].first_link = first as u32;
+        nodes[i].link_count = (links.len() - first) as u16;
     }
     let positions: Vec<[f32; 3]> = (0..samples)
         .map(|_| [rng.f32() * 10.0, rng.f32() * 3.0, rng.f32() * 5.0])
@@ -160,6 +176,7 @@ fn leaf(rng: &mut Rng, samples: usize, level: u8) -> Node {
         link_count: 0,
         level,
         flags: (rng.next() & 1) as u8,
-        reserved: 0,
+        junctions: rng.next() as u8,
+        reserved: [0; 3],
     }
 }
