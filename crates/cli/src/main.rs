@@ -53,7 +53,7 @@ struct QueryArgs {
     /// Normals, one `x,y,z` per line, one per point: adds irradiance to the output.
     #[arg(long)]
     normals: Option<PathBuf>,
-    /// Interpolation mode (tricubic is not implemented yet).
+    /// Interpolation mode.
     #[arg(long, value_enum, default_value_t = ModeArg::Trilinear)]
     mode: ModeArg,
     /// Print JSON: `[{"p": [x,y,z], "sh": [[r,g,b], ...], "irradiance": [r,g,b]}, ...]`.
@@ -67,6 +67,7 @@ enum ModeArg {
     Trilinear,
     Idw,
     Taylor,
+    Tricubic,
 }
 
 /// Arguments of `irv env-sh`.

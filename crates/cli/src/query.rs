@@ -87,6 +87,7 @@ pub(crate) fn run(args: &QueryArgs) -> Result<()> {
         crate::ModeArg::Trilinear => Mode::Trilinear,
         crate::ModeArg::Idw => Mode::InverseDistance,
         crate::ModeArg::Taylor => Mode::Taylor,
+        crate::ModeArg::Tricubic => Mode::Tricubic,
     };
     let bands = vol.file().bands();
     let mut rows = Vec::with_capacity(points.len());

@@ -136,7 +136,7 @@ fn query_samples_points_from_csv() {
     }
     assert_eq!(rows[0]["p"], serde_json::json!([0.5, 1.0, 0.2]));
     // Without normals there is no irradiance; every mode runs.
-    for mode in ["nearest", "trilinear", "idw", "taylor"] {
+    for mode in ["nearest", "trilinear", "idw", "taylor", "tricubic"] {
         let out = irv(&[&args[..], &["--mode", mode, "--json"]].concat());
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert!(v[0].get("irradiance").is_none(), "{mode}");

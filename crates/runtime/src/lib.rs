@@ -4,10 +4,13 @@
 //! the leaf holding a point and interpolates the leaf's corner samples. It is `no_std` +
 //! `alloc` capable, `Send + Sync`, and allocates nothing per query.
 //!
-//! Status (issue 4, in progress): point location, nearest / trilinear / inverse-distance
-//! / Taylor-extrapolated trilinear sampling, clamping and a fallback outside the bounds,
-//! and exclusion of invalid samples. Not yet: crack-free interpolation across levels via
-//! the face/edge links, tricubic Hermite, `ObjectLighting`, the batch API and the WGSL
+//! Every mode except [`Mode::Nearest`] is continuous everywhere in the volume, across
+//! octree levels too: a leaf next to finer leaves interpolates with the samples they put
+//! on its faces and edges (the file's links), as the talk prescribes, through a
+//! hierarchical tent basis that makes the result exactly the fine side's on every shared
+//! face (see [`Stencil`]). Invalid samples never contribute.
+//!
+//! Status (issue 4, in progress): not yet `ObjectLighting`, the batch API and the WGSL
 //! module. `irv query` samples files from the command line.
 //!
 //! # Conventions
@@ -18,7 +21,12 @@
 
 use core::fmt;
 
-use irv_format::layout::{NO_CHILD, validity};
+mod hermite;
+mod stencil;
+
+pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
+
+use irv_format::layout::NO_CHILD;
 use irv_sh::ShRgb;
 use irv_sh::glam::{Vec3, Vec3A};
 
@@ -26,16 +34,24 @@ use irv_sh::glam::{Vec3, Vec3A};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 #[non_exhaustive]
 pub enum Mode {
-    /// The leaf corner nearest to the point.
+    /// The nearest of the samples the point is interpolated from (piecewise constant,
+    /// so it jumps between cells by design).
     Nearest,
-    /// Trilinear interpolation of the leaf's eight corners (seven lerps).
+    /// Trilinear interpolation of the leaf's eight corners (seven lerps), corrected by the
+    /// samples finer neighbours put on its faces and edges.
     #[default]
     Trilinear,
-    /// Corners weighted by inverse squared distance from the point to each sample.
+    /// The samples weighted by inverse squared distance, windowed by their trilinear
+    /// weight so the result is continuous (plain Shepard weighting over a cell's corners
+    /// jumps at every face).
     InverseDistance,
-    /// Trilinear, with each corner first extrapolated to the point by its stored gradient
-    /// (first-order Taylor); corners without gradients are used as they are.
+    /// Trilinear, with each sample first extrapolated to the point by its stored gradient
+    /// (first-order Taylor); samples without gradients are used as they are.
     Taylor,
+    /// Tricubic Hermite from the corners' values and gradients (the secant along an edge
+    /// where a corner has none), blended to [`Mode::Taylor`] towards level junctions so it
+    /// stays continuous. Exact for cubics along the axes away from level changes.
+    Tricubic,
 }
 
 /// Errors of the runtime crate.
@@ -74,17 +90,6 @@ pub struct Leaf {
     pub size: Vec3,
     /// Position of the (clamped) point inside the cell, each component in [0, 1].
     pub local: Vec3,
-}
-
-/// The samples a point is interpolated from (see [`Volume::corner_weights`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CornerWeights {
-    /// The leaf node.
-    pub node: u32,
-    /// Sample index at each corner, in octant order.
-    pub samples: [u32; 8],
-    /// Normalised weight of each corner (0 for invalid samples).
-    pub weights: [f32; 8],
 }
 
 /// Radiance used outside the volume's bounds, blended in over a distance.
@@ -182,124 +187,87 @@ impl<'a> Volume<'a> {
         }
     }
 
-    /// The samples `p` is interpolated from and their weights under `mode`: the leaf's
-    /// eight corners, with invalid samples at weight 0 and the rest normalised to sum to 1
-    /// (all zero when no corner is valid). What [`sample`](Self::sample) blends; also
-    /// useful for debug views.
-    pub fn corner_weights(&self, p: Vec3, mode: Mode) -> CornerWeights {
+    /// The samples `p` is interpolated from under `mode` and their weights: the leaf's
+    /// corners and the links whose tents reach `p`. What [`sample`](Self::sample)
+    /// applies; also useful for debug views.
+    pub fn stencil(&self, p: Vec3, mode: Mode) -> Stencil {
         let leaf = self.locate(p);
+        self.build::<MAX_STENCIL>(&leaf, p, mode)
+    }
+
+    fn build<const C: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> StencilOf<C> {
         let node = &self.file.nodes()[leaf.node as usize];
+        let file = &self.file;
+        let has_gradient = |s: u32| file.gradient(s as usize).is_some();
+        let inputs = stencil::Inputs {
+            positions: file.positions(),
+            validity: file.validity(),
+            links: file.links(),
+            has_gradient: &has_gradient,
+        };
         let p = p.clamp(self.min, self.max);
-        let positions = self.file.positions();
-        let flags = self.file.validity();
-        let t = leaf.local;
-        let mut weights = [0.0f32; 8];
-        for (k, w) in weights.iter_mut().enumerate() {
-            let pick = |bit: usize, a: usize| {
-                if k & (1 << bit) != 0 {
-                    t[a]
-                } else {
-                    1.0 - t[a]
-                }
-            };
-            *w = pick(0, 0) * pick(1, 1) * pick(2, 2);
-        }
-        match mode {
-            Mode::Nearest => {
-                let best = (0..8).fold(0, |b, k| if weights[k] > weights[b] { k } else { b });
-                weights = [0.0; 8];
-                weights[best] = 1.0;
-            }
-            Mode::InverseDistance => {
-                for k in 0..8 {
-                    let d2 = (Vec3::from_array(positions[node.corners[k] as usize]) - p)
-                        .length_squared();
-                    if d2 < 1e-12 {
-                        weights = [0.0; 8];
-                        weights[k] = 1.0;
-                        break;
-                    }
-                    weights[k] = 1.0 / d2;
-                }
-            }
-            Mode::Trilinear | Mode::Taylor => {}
-        }
-        // Invalid samples never contribute: drop them and renormalise.
-        let mut total = 0.0;
-        for k in 0..8 {
-            if flags[node.corners[k] as usize] & validity::VALID == 0 {
-                weights[k] = 0.0;
-            }
-            total += weights[k];
-        }
-        if total > 0.0 {
-            for w in &mut weights {
-                *w /= total;
-            }
-        }
-        CornerWeights {
-            node: leaf.node,
-            samples: node.corners,
-            weights,
-        }
+        StencilOf::<C>::build(&inputs, leaf.node, node, leaf.local, leaf.size, p, mode)
     }
 
     /// Radiance SH at `p` with `N` coefficients (bands beyond the file's are zero).
     /// Points outside the bounds use the boundary value.
     pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
-        let cw = self.corner_weights(p, mode);
-        let p = p.clamp(self.min, self.max);
-        let positions = self.file.positions();
-        let weights = cw.weights;
-        let total: f32 = weights.iter().sum();
-        let mut out = ShRgb::<N>::ZERO;
-        if total <= 0.0 {
-            return out;
+        let leaf = self.locate(p);
+        // Most leaves have no links: their stencil is the eight corners.
+        if self.file.nodes()[leaf.node as usize].link_count == 0 {
+            self.apply(&self.build::<8>(&leaf, p, mode))
+        } else {
+            self.apply(&self.build::<MAX_STENCIL>(&leaf, p, mode))
         }
+    }
+
+    /// Applies a stencil: `Σ w·value + Σ g·∇value` per coefficient.
+    pub fn apply<const N: usize, const C: usize>(&self, st: &StencilOf<C>) -> ShRgb<N> {
         let count = (self.file.bands() as usize).pow(2).min(N);
-        // Per corner: normalised weight, its coefficients in place (f32 files), gradient
-        // (Taylor) and offset to p. Then each output coefficient is accumulated over the
-        // corners in a register and stored once (accumulating in `out` corner by corner
-        // stalls on its own stores).
-        let mut w = [0.0f32; 8];
-        let mut direct: [Option<&[f32]>; 8] = [None; 8];
-        let mut grad: [Option<&[f32]>; 8] = [None; 8];
-        let mut offset = [Vec3::ZERO; 8];
+        // Per entry: its weights, its coefficients in place (f32 files) and gradient.
+        // Then each output coefficient is accumulated over the entries in a register and
+        // stored once (accumulating in `out` entry by entry stalls on its own stores).
+        let mut w = [0.0f32; C];
+        let mut gw = [Vec3::ZERO; C];
+        let mut direct: [Option<&[f32]>; C] = [None; C];
+        let mut grad: [Option<&[f32]>; C] = [None; C];
+        let mut sample = [0usize; C];
         let mut used = 0;
-        let mut corner = [0usize; 8];
-        for k in 0..8 {
-            if weights[k] == 0.0 {
+        for j in 0..st.len.min(C) {
+            let has_gw = st.gradient_weights[j] != Vec3::ZERO;
+            if st.weights[j] == 0.0 && !has_gw {
                 continue;
             }
-            let s = cw.samples[k] as usize;
-            w[used] = weights[k];
-            corner[used] = s;
+            let s = st.samples[j] as usize;
+            w[used] = st.weights[j];
+            sample[used] = s;
             direct[used] = self.file.coefficients_f32(s);
-            if mode == Mode::Taylor {
+            if has_gw {
+                gw[used] = st.gradient_weights[j];
                 grad[used] = self.file.gradient(s);
-                offset[used] = p - Vec3::from_array(positions[s]);
             }
             used += 1;
         }
+        let mut out = ShRgb::<N>::ZERO;
         for i in 0..count {
             let mut acc = Vec3A::ZERO;
             for k in 0..used {
-                // Corner indices were validated against the sample count.
-                let mut c = match direct[k] {
+                // Sample indices were validated against the sample count.
+                let c = match direct[k] {
                     Some(v) => Vec3A::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]),
                     None => {
-                        Vec3A::from_array(self.file.coefficient(corner[k], i).unwrap_or_default())
+                        Vec3A::from_array(self.file.coefficient(sample[k], i).unwrap_or_default())
                     }
                 };
+                acc += c * w[k];
                 if let Some(g) = grad[k] {
-                    let (g, d) = (&g[9 * i..9 * i + 9], offset[k]);
-                    c += Vec3A::new(
+                    let (g, d) = (&g[9 * i..9 * i + 9], gw[k]);
+                    acc += Vec3A::new(
                         g[0] * d.x + g[1] * d.y + g[2] * d.z,
                         g[3] * d.x + g[4] * d.y + g[5] * d.z,
                         g[6] * d.x + g[7] * d.y + g[8] * d.z,
                     );
                 }
-                acc += c * w[k];
             }
             out.coeffs[i] = Vec3::from(acc);
         }

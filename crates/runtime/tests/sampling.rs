@@ -1,8 +1,6 @@
 //! Point location and sampling on octrees built from analytic fields.
 
-use std::collections::HashMap;
-
-use irv_format::layout::{NO_CHILD, Node, validity};
+use irv_format::layout::{NO_CHILD, validity};
 use irv_format::{AlignedBytes, Coefficients, Encoding, Gradients, Metadata, VolumeData, to_bytes};
 use irv_runtime::{Fallback, Mode, Volume};
 use irv_sh::ShRgbL1;
@@ -13,6 +11,13 @@ const MIN: Vec3 = Vec3::new(-1.0, 0.0, 2.0);
 const ROOT_CELL: f32 = 2.0;
 const DIMS: [u32; 3] = [2, 1, 1];
 const MAX_LEVEL: u8 = 3;
+const ALL_MODES: [Mode; 5] = [
+    Mode::Nearest,
+    Mode::Trilinear,
+    Mode::InverseDistance,
+    Mode::Taylor,
+    Mode::Tricubic,
+];
 
 /// A linear field per coefficient and channel: value = a + b·p.
 fn linear(p: Vec3) -> Vec<f32> {
@@ -30,73 +35,22 @@ fn linear_gradient() -> Vec<f32> {
 }
 
 /// Builds an octree over the root grid, refining cells for which `refine(level, min)` is
-/// true, with corner samples shared through a lattice at the finest level.
+/// true, with shared corners, links and junctions from `irv_format::build_octree`.
 fn build(
     refine: impl Fn(u8, Vec3) -> bool,
     field: impl Fn(Vec3) -> Vec<f32>,
     encoding: Encoding,
 ) -> VolumeData {
-    let finest = ROOT_CELL / (1 << MAX_LEVEL) as f32;
-    let mut lattice: HashMap<[i32; 3], u32> = HashMap::new();
-    let mut positions: Vec<[f32; 3]> = Vec::new();
-    let mut sample_at = |p: Vec3| -> u32 {
-        let q = ((p - MIN) / finest).round();
-        let key = [q.x as i32, q.y as i32, q.z as i32];
-        *lattice.entry(key).or_insert_with(|| {
-            positions.push(p.to_array());
-            positions.len() as u32 - 1
-        })
-    };
-    let mut nodes: Vec<Node> = Vec::new();
-    let mut cells: Vec<(Vec3, f32)> = Vec::new();
-    for z in 0..DIMS[2] {
-        for y in 0..DIMS[1] {
-            for x in 0..DIMS[0] {
-                cells.push((
-                    MIN + Vec3::new(x as f32, y as f32, z as f32) * ROOT_CELL,
-                    ROOT_CELL,
-                ));
-            }
-        }
-    }
-    let corner = |min: Vec3, size: f32, k: usize| {
-        min + Vec3::new((k & 1) as f32, ((k >> 1) & 1) as f32, ((k >> 2) & 1) as f32) * size
-    };
-    for &(min, size) in &cells {
-        nodes.push(Node {
-            first_child: NO_CHILD,
-            corners: std::array::from_fn(|k| sample_at(corner(min, size, k))),
-            first_link: 0,
-            link_count: 0,
-            level: 0,
-            flags: 0,
-            junctions: 0,
-            reserved: [0; 3],
-        });
-    }
-    let mut i = 0;
-    while i < nodes.len() {
-        let (min, size) = cells[i];
-        let level = nodes[i].level;
-        if level < MAX_LEVEL && refine(level, min) {
-            nodes[i].first_child = nodes.len() as u32;
-            for k in 0..8 {
-                let cmin = corner(min, size / 2.0, k);
-                cells.push((cmin, size / 2.0));
-                nodes.push(Node {
-                    first_child: NO_CHILD,
-                    corners: std::array::from_fn(|c| sample_at(corner(cmin, size / 2.0, c))),
-                    first_link: 0,
-                    link_count: 0,
-                    level: level + 1,
-                    flags: 0,
-                    junctions: 0,
-                    reserved: [0; 3],
-                });
-            }
-        }
-        i += 1;
-    }
+    let max = MIN + Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
+    let tree = irv_format::build_octree(
+        MIN.to_array(),
+        max.to_array(),
+        DIMS,
+        MAX_LEVEL,
+        |l, min, _| refine(l, Vec3::from_array(min)),
+    )
+    .unwrap();
+    let (nodes, links, positions) = (tree.nodes, tree.links, tree.positions);
     let values: Vec<f32> = positions
         .iter()
         .flat_map(|p| field(Vec3::from_array(*p)))
@@ -112,7 +66,7 @@ fn build(
         max_level: MAX_LEVEL,
         bands: BANDS as u8,
         nodes,
-        links: Vec::new(),
+        links,
         positions,
         coefficients,
         gradients: Some(Gradients {
@@ -208,9 +162,9 @@ fn trilinear_and_taylor_reproduce_linear_fields_exactly() {
 }
 
 #[test]
-fn taylor_extrapolates_each_corner_by_its_own_gradient() {
-    // With per-sample gradients that vary, Taylor mode is trilinear plus
-    // Σ_k w_k ∇c_k · (p - x_k); recompute that sum here from the leaf's corners.
+fn taylor_extrapolates_each_sample_by_its_own_gradient() {
+    // With per-sample gradients that vary, Taylor mode is the linear scheme plus
+    // Σ_j w_j ∇c_j · (p - x_j) over the samples it uses; recompute that sum here.
     let mut data = build(mixed, linear, Encoding::F32);
     let per = (BANDS * BANDS * 9) as usize;
     let n = data.positions.len();
@@ -223,21 +177,18 @@ fn taylor_extrapolates_each_corner_by_its_own_gradient() {
     });
     let bytes = load(&data);
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let mut linked = 0;
     for p in points(300, 6) {
-        let leaf = vol.locate(p);
-        let node = vol.file().nodes()[leaf.node as usize];
-        let t = leaf.local;
+        let st = vol.stencil(p, Mode::Trilinear);
+        linked += (st.len > 8) as usize;
         let mut want = vol.sample::<4>(p, Mode::Trilinear);
-        for k in 0..8 {
-            let w = (if k & 1 != 0 { t.x } else { 1.0 - t.x })
-                * (if k & 2 != 0 { t.y } else { 1.0 - t.y })
-                * (if k & 4 != 0 { t.z } else { 1.0 - t.z });
-            let s = node.corners[k] as usize;
+        for j in 0..st.len {
+            let s = st.samples[j] as usize;
             let d = p - Vec3::from_array(vol.file().positions()[s]);
             for i in 0..4 {
                 for c in 0..3 {
                     let g = |a: usize| grad(s, (i * 3 + c) * 3 + a);
-                    want[i][c] += w * (g(0) * d.x + g(1) * d.y + g(2) * d.z);
+                    want[i][c] += st.weights[j] * (g(0) * d.x + g(1) * d.y + g(2) * d.z);
                 }
             }
         }
@@ -251,6 +202,10 @@ fn taylor_extrapolates_each_corner_by_its_own_gradient() {
             );
         }
     }
+    assert!(
+        linked > 10,
+        "the walk must reach leaves with links: {linked}"
+    );
 }
 
 #[test]
@@ -259,28 +214,28 @@ fn nearest_and_inverse_distance_return_sample_values_and_convex_blends() {
     let bytes = load(&data);
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     for p in points(500, 3) {
-        let leaf = vol.locate(p);
-        let node = vol.file().nodes()[leaf.node as usize];
-        let corner_values: Vec<ShRgbL1> = node
-            .corners
+        let st = vol.stencil(p, Mode::Trilinear);
+        let values: Vec<ShRgbL1> = st.samples[..st.len]
             .iter()
             .map(|&s| field_at(Vec3::from_array(vol.file().positions()[s as usize])))
             .collect();
         let near = vol.sample::<4>(p, Mode::Nearest);
         assert!(
-            corner_values
+            values
                 .iter()
                 .any(|c| (c[0] - near[0]).abs().max_element() < 1e-5),
-            "nearest is a corner value"
+            "nearest is a sample value"
         );
-        // Inverse distance is a convex combination: within the corners' range per channel.
+        // Inverse distance is a convex combination: within the samples' range per channel.
+        let idw = vol.stencil(p, Mode::InverseDistance);
+        assert!(idw.weights.iter().all(|w| *w >= 0.0));
         let idw = vol.sample::<4>(p, Mode::InverseDistance);
         for ch in 0..3 {
-            let lo = corner_values
+            let lo = values
                 .iter()
                 .map(|c| c[0][ch])
                 .fold(f32::INFINITY, f32::min);
-            let hi = corner_values
+            let hi = values
                 .iter()
                 .map(|c| c[0][ch])
                 .fold(f32::NEG_INFINITY, f32::max);
@@ -312,6 +267,7 @@ fn invalid_samples_never_contribute() {
             Mode::Trilinear,
             Mode::InverseDistance,
             Mode::Taylor,
+            Mode::Tricubic,
         ] {
             let got = vol.sample::<4>(p, mode);
             assert!(
@@ -409,13 +365,273 @@ proptest::proptest! {
             if containing.len() == 1 {
                 proptest::prop_assert_eq!(containing[0], leaf.node);
             }
-            for mode in [Mode::Nearest, Mode::Trilinear, Mode::InverseDistance, Mode::Taylor] {
-                let cw = vol.corner_weights(p, mode);
-                let sum: f32 = cw.weights.iter().sum();
-                proptest::prop_assert!(cw.weights.iter().all(|w| *w >= 0.0 && w.is_finite()));
+            for mode in ALL_MODES {
+                let st = vol.stencil(p, mode);
+                let sum: f32 = st.weights[..st.len].iter().sum();
+                proptest::prop_assert!(st.weights.iter().all(|w| w.is_finite()));
                 proptest::prop_assert!((sum - 1.0).abs() < 1e-5, "{:?}: weights sum to {}", mode, sum);
                 proptest::prop_assert!(vol.sample::<4>(p, mode).is_finite());
             }
+        }
+    }
+}
+
+/// Random refinement from a seed: the roots always split, then 40% of the cells per level.
+fn random_refine(seed: u64) -> impl Fn(u8, Vec3) -> bool {
+    move |level: u8, min: Vec3| {
+        let mut h = ((min.x * 64.0) as i64 as u64) << 8
+            ^ ((min.y * 64.0) as i64 as u64) << 24
+            ^ ((min.z * 64.0) as i64 as u64) << 40
+            ^ seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ level as u64;
+        // SplitMix64 finaliser.
+        h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        level == 0 || (h ^ (h >> 31)) % 5 < 2
+    }
+}
+
+/// Values with no structure at all: a hash of the position per coefficient and channel.
+fn rough(p: Vec3) -> Vec<f32> {
+    let key =
+        (p.x.to_bits() as u64) << 1 ^ (p.y.to_bits() as u64) << 21 ^ (p.z.to_bits() as u64) << 41;
+    (0..(BANDS * BANDS * 3) as u64)
+        .map(|k| {
+            let h =
+                (key ^ k.wrapping_mul(0xD6E8_FEB8_6659_FD93)).wrapping_mul(0x2545_F491_4F6C_DD1D);
+            0.5 + (h >> 40) as f32 / (1u64 << 24) as f32
+        })
+        .collect()
+}
+
+/// Rough values, with rough gradients on two samples in three.
+fn rough_volume(seed: u64) -> VolumeData {
+    let mut data = build(random_refine(seed), rough, Encoding::F32);
+    let per = (BANDS * BANDS * 9) as usize;
+    let chosen: Vec<u32> = (0..data.positions.len() as u32)
+        .filter(|s| s % 3 != 0)
+        .collect();
+    data.gradients = Some(Gradients {
+        values: chosen
+            .iter()
+            .flat_map(|&s| {
+                (0..per).map(move |j| ((s as usize * 37 + j * 11) % 17) as f32 * 0.1 - 0.8)
+            })
+            .collect(),
+        samples: chosen,
+    });
+    data
+}
+
+/// The largest change between consecutive points along `lines`, `steps` per line.
+fn largest_jump(vol: &Volume<'_>, mode: Mode, lines: &[(Vec3, Vec3)], steps: usize) -> f32 {
+    let mut worst = 0.0f32;
+    for &(a, b) in lines {
+        let mut prev = vol.sample::<4>(a, mode);
+        for k in 1..=steps {
+            let cur = vol.sample::<4>(a.lerp(b, k as f32 / steps as f32), mode);
+            for i in 0..4 {
+                worst = worst.max((cur[i] - prev[i]).abs().max_element());
+            }
+            prev = cur;
+        }
+    }
+    worst
+}
+
+fn random_lines(seed: u64, n: usize) -> Vec<(Vec3, Vec3)> {
+    let p = points(2 * n, seed);
+    (0..n).map(|i| (p[2 * i], p[2 * i + 1])).collect()
+}
+
+#[test]
+fn no_popping_across_levels_in_every_continuous_mode() {
+    // Steps 8x smaller must give jumps about 8x smaller: the signature of a continuous
+    // function. A discontinuity keeps the largest jump near its height.
+    for seed in [1u64, 2, 3] {
+        let data = rough_volume(seed);
+        let levels: std::collections::BTreeSet<u8> = data.nodes.iter().map(|n| n.level).collect();
+        assert!(levels.len() >= 3, "mixed levels needed: {levels:?}");
+        assert!(!data.links.is_empty());
+        let bytes = load(&data);
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        let lines = random_lines(seed + 100, 12);
+        for mode in [
+            Mode::Trilinear,
+            Mode::InverseDistance,
+            Mode::Taylor,
+            Mode::Tricubic,
+        ] {
+            let coarse = largest_jump(&vol, mode, &lines, 500);
+            let fine = largest_jump(&vol, mode, &lines, 4000);
+            println!(
+                "seed {seed} {mode:?}: largest jump {coarse:.2e} at 1/500, {fine:.2e} at 1/4000"
+            );
+            assert!(
+                coarse > 0.0 && fine < 0.3 * coarse,
+                "{mode:?} pops: {coarse} then {fine}"
+            );
+        }
+    }
+}
+
+#[test]
+fn without_links_or_junctions_the_same_walk_pops() {
+    // The check above can fail: strip the links and trilinear jumps at level changes
+    // (nearest always does).
+    let mut data = rough_volume(1);
+    data.links.clear();
+    for n in &mut data.nodes {
+        n.link_count = 0;
+        n.first_link = 0;
+    }
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let lines = random_lines(101, 12);
+    for mode in [Mode::Trilinear, Mode::Nearest] {
+        let coarse = largest_jump(&vol, mode, &lines, 500);
+        let fine = largest_jump(&vol, mode, &lines, 4000);
+        assert!(fine > 0.5 * coarse, "{mode:?}: {coarse} then {fine}");
+    }
+    // With links but without junction bits, tricubic's Hermite part pops where levels meet.
+    let mut data = rough_volume(1);
+    data.nodes.iter_mut().for_each(|n| n.junctions = 0);
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let coarse = largest_jump(&vol, Mode::Tricubic, &lines, 500);
+    let fine = largest_jump(&vol, Mode::Tricubic, &lines, 4000);
+    assert!(fine > 0.5 * coarse, "tricubic without junctions: {coarse} then {fine}");
+}
+
+/// Cubic along each axis plus trilinear cross terms, per coefficient and channel, with
+/// its exact gradient.
+fn axis_cubic(p: Vec3) -> Vec<f32> {
+    (0..(BANDS * BANDS * 3) as usize)
+        .map(|k| {
+            let c = 0.1 * (k as f32 + 1.0);
+            let q = p - MIN;
+            1.0 + c * q.x * q.x * q.x - 0.3 * q.y * q.y * q.y + 0.2 * c * q.z * q.z * q.z
+                - 0.5 * q.x * q.x
+                + c * q.x * q.y * q.z
+                - 0.2 * q.y * q.z
+        })
+        .collect()
+}
+
+fn axis_cubic_gradient(p: Vec3) -> Vec<f32> {
+    let q = p - MIN;
+    (0..(BANDS * BANDS * 3) as usize)
+        .flat_map(|k| {
+            let c = 0.1 * (k as f32 + 1.0);
+            [
+                3.0 * c * q.x * q.x - q.x + c * q.y * q.z,
+                -0.9 * q.y * q.y + c * q.x * q.z - 0.2 * q.z,
+                0.6 * c * q.z * q.z + c * q.x * q.y - 0.2 * q.y,
+            ]
+        })
+        .collect()
+}
+
+fn with_exact_gradients(mut data: VolumeData, g: impl Fn(Vec3) -> Vec<f32>) -> VolumeData {
+    let n = data.positions.len();
+    data.gradients = Some(Gradients {
+        samples: (0..n as u32).collect(),
+        values: data
+            .positions
+            .iter()
+            .flat_map(|p| g(Vec3::from_array(*p)))
+            .collect(),
+    });
+    data
+}
+
+fn values_at(p: Vec3, f: &impl Fn(Vec3) -> Vec<f32>) -> ShRgbL1 {
+    let v = f(p);
+    ShRgbL1::new(std::array::from_fn(|i| {
+        Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2])
+    }))
+}
+
+#[test]
+fn tricubic_is_exact_for_cubics_along_axes() {
+    // A uniform level-2 grid: no junctions anywhere.
+    let data = with_exact_gradients(
+        build(|l, _| l < 2, axis_cubic, Encoding::F32),
+        axis_cubic_gradient,
+    );
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let mut trilinear_err = 0.0f32;
+    for p in points(1000, 7) {
+        let want = values_at(p, &axis_cubic);
+        let got = vol.sample::<4>(p, Mode::Tricubic);
+        let lin = vol.sample::<4>(p, Mode::Trilinear);
+        for i in 0..4 {
+            let scale = 1.0 + want[i].abs().max_element();
+            assert!(
+                (got[i] - want[i]).abs().max_element() < 2e-5 * scale,
+                "at {p}: {} vs {}",
+                got[i],
+                want[i]
+            );
+            trilinear_err = trilinear_err.max((lin[i] - want[i]).abs().max_element() / scale);
+        }
+    }
+    assert!(
+        trilinear_err > 1e-3,
+        "the field must not be trilinear: {trilinear_err}"
+    );
+
+    // On a mixed tree: exact in leaves that touch no level change, linear-exact everywhere.
+    let data = with_exact_gradients(build(mixed, axis_cubic, Encoding::F32), axis_cubic_gradient);
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let mut checked = 0;
+    for p in points(2000, 8) {
+        let node = vol.file().nodes()[vol.locate(p).node as usize];
+        if node.junctions != 0 || node.link_count != 0 {
+            continue;
+        }
+        checked += 1;
+        let want = values_at(p, &axis_cubic);
+        let got = vol.sample::<4>(p, Mode::Tricubic);
+        for i in 0..4 {
+            assert!(
+                (got[i] - want[i]).abs().max_element() < 2e-5 * (1.0 + want[i].abs().max_element())
+            );
+        }
+    }
+    assert!(checked > 200, "{checked}");
+    let data = build(mixed, linear, Encoding::F32);
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    for p in points(1000, 9) {
+        let want = field_at(p);
+        let got = vol.sample::<4>(p, Mode::Tricubic);
+        for i in 0..4 {
+            assert!((got[i] - want[i]).abs().max_element() < 1e-4, "{p}");
+        }
+    }
+}
+
+#[test]
+fn tricubic_without_gradients_is_trilinear() {
+    // Secants for missing gradients and twists from the corner values reproduce the
+    // trilinear interpolant exactly, whatever the values.
+    let mut data = build(|l, _| l < 1, rough, Encoding::F32);
+    data.gradients = None;
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    for p in points(500, 10) {
+        let a = vol.sample::<4>(p, Mode::Tricubic);
+        let b = vol.sample::<4>(p, Mode::Trilinear);
+        for i in 0..4 {
+            assert!(
+                (a[i] - b[i]).abs().max_element() < 1e-5,
+                "{p}: {} vs {}",
+                a[i],
+                b[i]
+            );
         }
     }
 }

@@ -1,0 +1,285 @@
+//! The weights a query combines: which samples, with what weight on their values and on
+//! their gradients. Every mode is linear in the stored data, so a query is a stencil
+//! (computed from the leaf's geometry, links and flags) applied to the coefficients.
+
+use irv_format::layout::{LINK_ONE, Node, validity};
+use irv_sh::glam::Vec3;
+
+use crate::Mode;
+
+/// Most links of one leaf a query resolves (the ones whose tents can reach the point;
+/// more only happen where neighbours are many levels finer, and the finest are dropped).
+pub const MAX_LINKS: usize = 32;
+/// Capacity of a [`Stencil`]: the eight corners plus [`MAX_LINKS`].
+pub const MAX_STENCIL: usize = 8 + MAX_LINKS;
+
+/// The samples a point is interpolated from and their weights (see
+/// [`Volume::stencil`](crate::Volume::stencil)). The result is
+/// `Σ weights[j] · value[j] + Σ gradient_weights[j] · ∇value[j]` over the first `len`
+/// entries.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StencilOf<const C: usize> {
+    /// The leaf node.
+    pub node: u32,
+    /// Entries in use: the 8 corners first (octant order), then links.
+    pub len: usize,
+    /// Sample index of each entry.
+    pub samples: [u32; C],
+    /// Weight of each sample's value; invalid samples weigh 0. The weights of a valid
+    /// neighbourhood sum to 1 (some may be negative where links correct a coarse cell).
+    pub weights: [f32; C],
+    /// Weight of each sample's gradient (∂/∂x, ∂/∂y, ∂/∂z); zero for samples without
+    /// gradients and in modes that ignore them.
+    pub gradient_weights: [Vec3; C],
+}
+
+/// The stencil [`Volume::stencil`](crate::Volume::stencil) returns.
+pub type Stencil = StencilOf<MAX_STENCIL>;
+
+/// What the stencil builder needs to know about the volume.
+pub(crate) struct Inputs<'v> {
+    pub(crate) positions: &'v [[f32; 3]],
+    pub(crate) validity: &'v [u8],
+    pub(crate) links: &'v [irv_format::layout::Link],
+    pub(crate) has_gradient: &'v dyn Fn(u32) -> bool,
+}
+
+#[inline]
+fn trilinear_all(t: Vec3) -> [f32; 8] {
+    let (x0, y0, z0) = (1.0 - t.x, 1.0 - t.y, 1.0 - t.z);
+    let xy = [x0 * y0, t.x * y0, x0 * t.y, t.x * t.y];
+    [
+        xy[0] * z0,
+        xy[1] * z0,
+        xy[2] * z0,
+        xy[3] * z0,
+        xy[0] * t.z,
+        xy[1] * t.z,
+        xy[2] * t.z,
+        xy[3] * t.z,
+    ]
+}
+
+/// A link's tent at local position `t`: 1 at the link, 0 one finer-cell away.
+#[inline]
+fn tent(t: Vec3, at: Vec3, inv_width: f32) -> f32 {
+    let d = (Vec3::ONE - (t - at).abs() * inv_width).max(Vec3::ZERO);
+    d.x * d.y * d.z
+}
+
+impl<const C: usize> StencilOf<C> {
+    /// Builds the stencil of `p` (clamped, world space) in leaf `node` at local `t`.
+    pub(crate) fn build(
+        inputs: &Inputs<'_>,
+        node_index: u32,
+        node: &Node,
+        t: Vec3,
+        size: Vec3,
+        p: Vec3,
+        mode: Mode,
+    ) -> Self {
+        let mut s = StencilOf {
+            node: node_index,
+            len: 8,
+            samples: [0; C],
+            weights: [0.0; C],
+            gradient_weights: [Vec3::ZERO; C],
+        };
+        s.samples[..8].copy_from_slice(&node.corners);
+        s.weights[..8].copy_from_slice(&trilinear_all(t));
+        if C > 8 && node.link_count > 0 {
+            s.add_links(inputs, node, t);
+        }
+        // Invalid samples never contribute: drop them and renormalise the rest.
+        let mut total = 0.0;
+        let mut all_valid = true;
+        for j in 0..s.len {
+            if inputs.validity[s.samples[j] as usize] & validity::VALID == 0 {
+                s.weights[j] = 0.0;
+                all_valid = false;
+            }
+            total += s.weights[j];
+        }
+        if !all_valid {
+            if total > 1e-6 {
+                let inv = 1.0 / total;
+                s.weights[..s.len].iter_mut().for_each(|w| *w *= inv);
+            } else {
+                s.weights = [0.0; C];
+                return s;
+            }
+        }
+        match mode {
+            Mode::Trilinear => {}
+            Mode::Taylor => s.add_taylor(inputs, p),
+            Mode::Tricubic => {
+                s.add_taylor(inputs, p);
+                if all_valid {
+                    s.add_hermite(inputs, node, t, size, p);
+                }
+            }
+            Mode::InverseDistance => s.inverse_distance(inputs, p, size),
+            Mode::Nearest => s.nearest(inputs, p),
+        }
+        s
+    }
+
+    /// Hierarchical correction by the leaf's links (the talk's "samples on the faces of
+    /// subdivided neighbours"). Every sample carries a tent function at its own grid
+    /// level, scaled by its surplus over the interpolation of the coarser levels; the sum
+    /// is continuous everywhere and interpolates every sample. Inside this leaf it is the
+    /// trilinear blend of the corners plus the tents of the links, with surpluses that
+    /// resolve coarse to fine; here the same linear map is applied transposed, fine to
+    /// coarse, to get one weight per sample.
+    fn add_links(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3) {
+        let first = node.first_link as usize;
+        let links = &inputs.links[first..first + node.link_count as usize];
+        // Candidates: a chain of corrections from p to a link of depth d stays within
+        // twice its tent, so nothing farther can get a weight.
+        let mut at = [Vec3::ZERO; MAX_LINKS];
+        let mut inv_width = [0.0f32; MAX_LINKS];
+        let mut n = 0;
+        for l in links {
+            let width = 1.0 / (1u32 << l.depth()) as f32;
+            let u = Vec3::new(l.local[0] as f32, l.local[1] as f32, l.local[2] as f32)
+                * (1.0 / LINK_ONE as f32);
+            if (t - u).abs().max_element() >= 2.0 * width
+                || inputs.validity[l.sample as usize] & validity::VALID == 0
+            {
+                continue;
+            }
+            if n == MAX_LINKS || self.len == C {
+                break;
+            }
+            at[n] = u;
+            inv_width[n] = 1.0 / width;
+            self.samples[self.len] = l.sample;
+            self.weights[self.len] = tent(t, u, 1.0 / width);
+            self.len += 1;
+            n += 1;
+        }
+        // Links are sorted by depth: walk fine to coarse, pushing each weight onto the
+        // coarser links and the corners that the surplus subtracts.
+        for j in (0..n).rev() {
+            let beta = self.weights[8 + j];
+            if beta == 0.0 {
+                continue;
+            }
+            for k in 0..j {
+                if inv_width[k] < inv_width[j] {
+                    self.weights[8 + k] -= beta * tent(at[j], at[k], inv_width[k]);
+                }
+            }
+            let corners = trilinear_all(at[j]);
+            for c in 0..8 {
+                self.weights[c] -= beta * corners[c];
+            }
+        }
+    }
+
+    /// First-order Taylor: each sample extrapolated to `p` by its gradient.
+    fn add_taylor(&mut self, inputs: &Inputs<'_>, p: Vec3) {
+        for j in 0..self.len {
+            let s = self.samples[j];
+            if self.weights[j] != 0.0 && (inputs.has_gradient)(s) {
+                self.gradient_weights[j] =
+                    self.weights[j] * (p - Vec3::from_array(inputs.positions[s as usize]));
+            }
+        }
+    }
+
+    /// Tricubic Hermite on the leaf (values, gradients, and twists estimated from the
+    /// corner values), blended in with `B(t)`, the trilinear blend of "this corner is not
+    /// a level junction". `B` vanishes wherever leaves of different levels meet, so there
+    /// the result is the continuous Taylor scheme, and between equal-level leaves the
+    /// Hermite parts match because each face's trace depends only on that face's data.
+    fn add_hermite(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3, size: Vec3, p: Vec3) {
+        let tri = trilinear_all(t);
+        let mut blend = 0.0;
+        for (k, w) in tri.iter().enumerate() {
+            if node.junctions >> k & 1 == 0 {
+                blend += w;
+            }
+        }
+        if blend <= 0.0 {
+            return;
+        }
+        let h = crate::hermite::Hermite::new(t);
+        let mut values = h.value_weights();
+        let mut gradients = [Vec3::ZERO; 8];
+        for c in 0..8 {
+            let s = node.corners[c];
+            let g = h.gradient_weights(c);
+            if (inputs.has_gradient)(s) {
+                // Local derivative = world gradient × cell size.
+                gradients[c] = g * size;
+            } else {
+                // No gradient: the secant along each of the corner's edges, which makes
+                // the Hermite linear where gradients were not worth storing.
+                for a in 0..3 {
+                    let (lo, hi) = (c & !(1 << a), c | (1 << a));
+                    values[hi] += g[a];
+                    values[lo] -= g[a];
+                }
+            }
+        }
+        // Replace the trilinear-Taylor part of the corners by the Hermite one, scaled by B.
+        for c in 0..8 {
+            self.weights[c] += blend * (values[c] - tri[c]);
+            let s = node.corners[c];
+            let taylor = if (inputs.has_gradient)(s) {
+                tri[c] * (p - Vec3::from_array(inputs.positions[s as usize]))
+            } else {
+                Vec3::ZERO
+            };
+            self.gradient_weights[c] += blend * (gradients[c] - taylor);
+        }
+    }
+
+    /// Inverse squared distance over the samples with positive interpolation weight,
+    /// windowed by that weight, so it is continuous across cells and levels.
+    fn inverse_distance(&mut self, inputs: &Inputs<'_>, p: Vec3, size: Vec3) {
+        let eps = 1e-12 * size.length_squared();
+        let mut total = 0.0;
+        for j in 0..self.len {
+            let w = self.weights[j].max(0.0);
+            if w == 0.0 {
+                self.weights[j] = 0.0;
+                continue;
+            }
+            let d2 =
+                (Vec3::from_array(inputs.positions[self.samples[j] as usize]) - p).length_squared();
+            if d2 <= eps {
+                self.weights = [0.0; C];
+                self.weights[j] = 1.0;
+                return;
+            }
+            self.weights[j] = w / d2;
+            total += self.weights[j];
+        }
+        if total > 0.0 {
+            let inv = 1.0 / total;
+            self.weights[..self.len].iter_mut().for_each(|w| *w *= inv);
+        }
+    }
+
+    /// The nearest of the samples with positive interpolation weight.
+    fn nearest(&mut self, inputs: &Inputs<'_>, p: Vec3) {
+        let mut best = None;
+        let mut best_d2 = f32::INFINITY;
+        for j in 0..self.len {
+            if self.weights[j] > 0.0 {
+                let d2 = (Vec3::from_array(inputs.positions[self.samples[j] as usize]) - p)
+                    .length_squared();
+                if d2 < best_d2 {
+                    best_d2 = d2;
+                    best = Some(j);
+                }
+            }
+        }
+        self.weights = [0.0; C];
+        if let Some(j) = best {
+            self.weights[j] = 1.0;
+        }
+    }
+}
