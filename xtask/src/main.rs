@@ -12,6 +12,7 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 
 mod assets;
+mod benchtable;
 mod prereq;
 
 fn main() -> Result<()> {
@@ -183,10 +184,25 @@ fn fuzz(root: &Path, args: &[String]) -> Result<()> {
 
 fn bench(args: &[String]) -> Result<()> {
     let which = args.first().map(String::as_str).unwrap_or("all");
-    match which {
-        "sh" => run(cargo()
-            .args(["bench", "-p", "irv-sh", "--bench", "sh"])
-            .args(&args[1..])),
-        other => bail!("unknown benchmark suite `{other}` (known: sh)"),
+    let suites: &[(&str, &str)] = match which {
+        "sh" => &[("irv-sh", "sh")],
+        "format" => &[("irv-format", "format")],
+        "runtime" => &[("irv-runtime", "runtime")],
+        "all" => &[
+            ("irv-sh", "sh"),
+            ("irv-format", "format"),
+            ("irv-runtime", "runtime"),
+        ],
+        other => bail!("unknown benchmark suite `{other}` (known: sh, format, runtime, all)"),
+    };
+    let extra = if args.is_empty() { &[][..] } else { &args[1..] };
+    for (package, name) in suites {
+        run(cargo()
+            .args(["bench", "-p", package, "--bench", name])
+            .args(extra))?;
     }
+    if suites.iter().any(|(_, n)| *n == "runtime") {
+        benchtable::print_runtime(&project_root().join("target/criterion"))?;
+    }
+    Ok(())
 }

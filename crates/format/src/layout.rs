@@ -176,6 +176,7 @@ impl Link {
     /// How many levels finer than the cell the link's grid is: the smallest `d >= 1` with
     /// every coordinate a multiple of `2^(20 - d)` (its tent function spans `2^-d` of the
     /// cell on each side). 0 for a corner; meaningful when coordinates are `<= LINK_ONE`.
+    #[inline]
     pub fn depth(&self) -> u32 {
         let tz = self
             .local

@@ -350,36 +350,43 @@ impl<'a> Volume<'a> {
     }
 
     /// The volume description.
+    #[inline]
     pub fn record(&self) -> &'a VolumeRecord {
         self.record
     }
 
     /// SH bands per sample.
+    #[inline]
     pub fn bands(&self) -> u32 {
         self.record.bands as u32
     }
 
     /// Coefficient encoding.
+    #[inline]
     pub fn encoding(&self) -> Encoding {
         Encoding::from_u8(self.record.encoding).expect("validated")
     }
 
     /// Number of samples.
+    #[inline]
     pub fn sample_count(&self) -> usize {
         self.positions.len()
     }
 
     /// Octree nodes (validated: a forest of trees rooted at the first `root_dims` product).
+    #[inline]
     pub fn nodes(&self) -> &'a [Node] {
         self.nodes
     }
 
     /// Face/edge links.
+    #[inline]
     pub fn links(&self) -> &'a [Link] {
         self.links
     }
 
     /// Sample positions.
+    #[inline]
     pub fn positions(&self) -> &'a [[f32; 3]] {
         self.positions
     }
@@ -432,6 +439,7 @@ impl<'a> Volume<'a> {
     }
 
     /// The gradients of sample `s` (`bands² · 9` floats), if it has any.
+    #[inline]
     pub fn gradient(&self, s: usize) -> Option<&'a [f32]> {
         let g = self.gradients?;
         let (w, b) = (s / 32, s % 32);
@@ -452,6 +460,7 @@ impl<'a> Volume<'a> {
     }
 
     /// Per-sample validity flags.
+    #[inline]
     pub fn validity(&self) -> &'a [u8] {
         self.validity
     }

@@ -48,9 +48,9 @@ pub struct VolumeData {
 pub struct Gradients {
     /// Indices of the samples that carry gradients, strictly increasing.
     pub samples: Vec<u32>,
-    /// Per listed sample, `bands² · 3` RGB coefficients × 3 axes: for coefficient `i`,
-    /// channel `c`, the three floats `∂/∂x, ∂/∂y, ∂/∂z` (per metre) at
-    /// `(i · 3 + c) · 3`.
+    /// Per listed sample, `9 · bands²` floats: one block per axis (x, y, z) laid out like
+    /// the coefficients, so `∂/∂a` of coefficient `i`, channel `c` (per metre) is at
+    /// `(a · bands² + i) · 3 + c`.
     pub values: Vec<f32>,
 }
 

@@ -1,65 +1,58 @@
-//! Criterion benchmarks of point queries (`cargo xtask bench runtime`).
+//! Criterion benchmarks of point queries (`cargo xtask bench runtime`, which also prints
+//! the per-query table).
 //!
-//! Goals from issue 4 (one core): trilinear L2 <= 25 ns, Taylor <= 60 ns per query.
-//! The volume is a 64³ grid (274 625 L2 samples with gradients, ~120 MB), larger than the
-//! CPU caches; queries are random points (cache-hostile) and a walk along a line
-//! (coherent, like a moving object).
+//! Goals from issue 4 (one core): trilinear L2 <= 25 ns, Taylor <= 60 ns, tricubic
+//! <= 200 ns per query; the batch API >= 2x the scalar throughput.
+//!
+//! Every volume has about 64³ leaves (~275 000 L2 samples with gradients, ~120 MB, far
+//! larger than the CPU caches): at depth `d` the root grid has (64 / 2^d)³ cells, each
+//! refined `d` times, and past depth 6 a single root is refined to depth `d` only in the
+//! corner region that holds 64³ leaves of that depth. So the memory footprint stays the
+//! same and the depth changes only the descent. Queries are 4096 random points in the
+//! deepest region (cache-hostile) or a walk along a line there (coherent, like a moving
+//! object). `locate` is compared with a linear scan over the leaves.
 
 use std::hint::black_box;
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use irv_format::layout::{NO_CHILD, Node, validity};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use irv_format::layout::{NO_CHILD, validity};
 use irv_format::{AlignedBytes, Coefficients, Encoding, Gradients, Metadata, VolumeData, to_bytes};
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
 
-const N: u32 = 64;
+const SIDE: f32 = 64.0;
+const QUERIES: usize = 4096;
 
-fn grid() -> VolumeData {
-    let s = N + 1;
-    let idx = |x: u32, y: u32, z: u32| x + s * (y + s * z);
-    let mut nodes = Vec::with_capacity((N * N * N) as usize);
-    for z in 0..N {
-        for y in 0..N {
-            for x in 0..N {
-                nodes.push(Node {
-                    first_child: NO_CHILD,
-                    corners: std::array::from_fn(|k| {
-                        let k = k as u32;
-                        idx(x + (k & 1), y + ((k >> 1) & 1), z + ((k >> 2) & 1))
-                    }),
-                    first_link: 0,
-                    link_count: 0,
-                    level: 0,
-                    flags: 0,
-                    junctions: 0,
-                    reserved: [0; 3],
-                });
-            }
-        }
-    }
-    let samples = (s * s * s) as usize;
-    let positions: Vec<[f32; 3]> = (0..samples as u32)
-        .map(|i| [(i % s) as f32, ((i / s) % s) as f32, (i / (s * s)) as f32])
-        .collect();
+/// Leaves of depth `depth` filling a cube of `leaves_per_axis` leaves at the minimum
+/// corner of a 64 m volume (the whole volume when that fits).
+fn volume(depth: u8, leaves_per_axis: u32) -> (VolumeData, f32) {
+    let roots = (leaves_per_axis >> depth.min(6)).max(1);
+    let region = SIDE * (leaves_per_axis as f32 / (roots << depth) as f32).min(1.0);
+    let tree = irv_format::build_octree([0.0; 3], [SIDE; 3], [roots; 3], depth, |level, min, _| {
+        level < depth && min.iter().all(|&m| m < region)
+    })
+    .unwrap();
+    let samples = tree.positions.len();
     let values: Vec<f32> = (0..samples * 27)
         .map(|k| 0.2 + (k % 17) as f32 * 0.01)
         .collect();
     let (coefficients, _) = Coefficients::encode(&values, 3, Encoding::F32);
-    VolumeData {
+    let data = VolumeData {
         bounds_min: [0.0; 3],
-        bounds_max: [N as f32; 3],
-        root_dims: [N; 3],
+        bounds_max: [SIDE; 3],
+        root_dims: [roots; 3],
         min_level: 0,
-        max_level: 0,
+        max_level: depth,
         bands: 3,
-        nodes,
-        links: Vec::new(),
-        positions,
+        nodes: tree.nodes,
+        links: tree.links,
+        positions: tree.positions,
         coefficients,
         gradients: Some(Gradients {
             samples: (0..samples as u32).collect(),
-            values: vec![0.001; samples * 81],
+            values: (0..samples * 81)
+                .map(|k| 0.001 * (k % 7) as f32 - 0.003)
+                .collect(),
         }),
         validity: vec![validity::VALID; samples],
         metadata: Metadata {
@@ -68,46 +61,136 @@ fn grid() -> VolumeData {
             ..Default::default()
         },
         path: None,
+    };
+    (data, region)
+}
+
+fn random_points(region: f32, seed: u64) -> Vec<Vec3> {
+    let mut s = seed;
+    let mut r = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    };
+    (0..QUERIES)
+        .map(|_| Vec3::new(r(), r(), r()) * region * 0.999)
+        .collect()
+}
+
+/// A walk along a line across the region: ~4 steps per leaf.
+fn walk_points(region: f32) -> Vec<Vec3> {
+    let dir = Vec3::new(1.0, 0.4, 0.2).normalize();
+    let start = Vec3::splat(region * 0.05);
+    let step = region * 0.9 / QUERIES as f32;
+    (0..QUERIES)
+        .map(|i| start + dir * (i as f32 * step))
+        .collect()
+}
+
+const MODES: [(&str, Mode); 5] = [
+    ("nearest", Mode::Nearest),
+    ("trilinear", Mode::Trilinear),
+    ("idw", Mode::InverseDistance),
+    ("taylor", Mode::Taylor),
+    ("tricubic", Mode::Tricubic),
+];
+
+/// Depths to run: `IRV_BENCH_DEPTHS=0,4` limits them (building each volume takes a few
+/// seconds, whatever criterion's filter says).
+fn depths() -> Vec<u8> {
+    match std::env::var("IRV_BENCH_DEPTHS") {
+        Ok(v) => v.split(',').filter_map(|d| d.trim().parse().ok()).collect(),
+        Err(_) => (0..=8).collect(),
     }
 }
 
 fn queries(c: &mut Criterion) {
-    let bytes = AlignedBytes::copy_from(&to_bytes(&grid()).unwrap());
-    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
-    let mut seed = 1u64;
-    let mut r = move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 40) as f32 / (1u64 << 24) as f32
-    };
-    let random: Vec<Vec3> = (0..4096)
-        .map(|_| Vec3::new(r(), r(), r()) * N as f32)
-        .collect();
-    let walk: Vec<Vec3> = (0..4096)
-        .map(|i| Vec3::new(3.0, 5.0, 7.0) + Vec3::new(1.0, 0.4, 0.2) * (i as f32 * 0.01))
-        .collect();
-    let mut g = c.benchmark_group("query L2");
-    g.throughput(Throughput::Elements(4096));
-    for (name, pts) in [("random", &random), ("walk", &walk)] {
-        for (mname, mode) in [
-            ("trilinear", Mode::Trilinear),
-            ("taylor", Mode::Taylor),
-            ("nearest", Mode::Nearest),
+    for depth in depths() {
+        let (data, region) = volume(depth, 64);
+        let bytes = AlignedBytes::copy_from(&to_bytes(&data).unwrap());
+        drop(data);
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        let mut g = c.benchmark_group(format!("query L2 depth {depth}"));
+        g.throughput(Throughput::Elements(QUERIES as u64));
+        for (name, pts) in [
+            ("random", random_points(region, 1)),
+            ("walk", walk_points(region)),
         ] {
-            g.bench_function(format!("{mname} {name}"), |b| {
-                b.iter(|| {
-                    let mut acc = Vec3::ZERO;
-                    for p in pts.iter() {
-                        acc += vol.sample::<9>(black_box(*p), mode).coeffs[4];
-                    }
-                    black_box(acc)
-                })
-            });
+            for (mname, mode) in MODES {
+                g.bench_function(format!("{mname} {name}"), |b| {
+                    b.iter(|| {
+                        let mut acc = Vec3::ZERO;
+                        for p in pts.iter() {
+                            acc += vol.sample::<9>(black_box(*p), mode).coeffs[4];
+                        }
+                        black_box(acc)
+                    })
+                });
+            }
         }
+        g.finish();
+    }
+}
+
+/// Point location: the octree's descent against a linear scan over the leaves, on
+/// uniform trees of 8³ to 64³ leaves (a single root refined 3 to 6 times).
+fn locate(c: &mut Criterion) {
+    let mut g = c.benchmark_group("locate");
+    g.throughput(Throughput::Elements(256));
+    for depth in 3..=6u8 {
+        let (data, region) = volume(depth, 1 << depth);
+        let bytes = AlignedBytes::copy_from(&to_bytes(&data).unwrap());
+        drop(data);
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        let pts = &random_points(region, 2)[..256];
+        // Leaf boxes for the scan, from the file's own positions (corner 0 and 7).
+        let nodes = vol.file().nodes();
+        let positions = vol.file().positions();
+        let boxes: Vec<(u32, Vec3, Vec3)> = (0..nodes.len())
+            .filter(|&i| nodes[i].first_child == NO_CHILD)
+            .map(|i| {
+                let n = &nodes[i];
+                (
+                    i as u32,
+                    Vec3::from_array(positions[n.corners[0] as usize]),
+                    Vec3::from_array(positions[n.corners[7] as usize]),
+                )
+            })
+            .collect();
+        let leaves = boxes.len();
+        g.bench_with_input(BenchmarkId::new("octree", leaves), &pts, |b, pts| {
+            b.iter(|| {
+                let mut acc = 0u32;
+                for p in pts.iter() {
+                    acc = acc.wrapping_add(vol.locate(black_box(*p)).node);
+                }
+                black_box(acc)
+            })
+        });
+        g.bench_with_input(BenchmarkId::new("linear scan", leaves), &pts, |b, pts| {
+            b.iter(|| {
+                let mut acc = 0u32;
+                for p in pts.iter() {
+                    let p = black_box(*p);
+                    let hit = boxes
+                        .iter()
+                        .find(|(_, lo, hi)| p.cmpge(*lo).all() && p.cmplt(*hi).all());
+                    acc = acc.wrapping_add(hit.map_or(0, |h| h.0));
+                }
+                black_box(acc)
+            })
+        });
     }
     g.finish();
 }
 
-criterion_group!(benches, queries);
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(std::time::Duration::from_millis(300))
+        .measurement_time(std::time::Duration::from_millis(800));
+    targets = queries, locate
+}
 criterion_main!(benches);

@@ -28,7 +28,7 @@ pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
 
 use irv_format::layout::NO_CHILD;
 use irv_sh::ShRgb;
-use irv_sh::glam::{Vec3, Vec3A};
+use irv_sh::glam::Vec3;
 
 /// How samples are combined at a point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -109,8 +109,13 @@ pub struct Volume<'a> {
     min: Vec3,
     max: Vec3,
     root_cell: Vec3,
+    inv_root_cell: Vec3,
     dims: [u32; 3],
 }
+
+/// Bits of the fixed-point lattice `locate` descends on: one per possible level.
+const LATTICE_BITS: u32 = irv_format::layout::MAX_LEVEL as u32;
+const LATTICE: u32 = 1 << LATTICE_BITS;
 
 const _: () = {
     const fn send_sync<T: Send + Sync>() {}
@@ -137,6 +142,7 @@ impl<'a> Volume<'a> {
             min,
             max,
             root_cell,
+            inv_root_cell: root_cell.recip(),
             dims,
         }
     }
@@ -152,33 +158,44 @@ impl<'a> Volume<'a> {
     }
 
     /// Finds the leaf holding `p` (clamped to the bounds first).
+    #[inline]
     pub fn locate(&self, p: Vec3) -> Leaf {
         let p = p.clamp(self.min, self.max);
-        let g = (p - self.min) / self.root_cell;
-        let idx = |a: usize| (g[a].max(0.0) as u32).min(self.dims[a] - 1);
-        let (ix, iy, iz) = (idx(0), idx(1), idx(2));
-        let mut node = ix + self.dims[0] * (iy + self.dims[1] * iz);
-        let mut min = self.min + self.root_cell * Vec3::new(ix as f32, iy as f32, iz as f32);
-        let mut size = self.root_cell;
+        // Position in root cells, then a fixed-point lattice 2^20 finer (levels are at
+        // most 20 deep): the descent reads one bit per axis and level, no float compares.
+        let g = (p - self.min) * self.inv_root_cell;
+        let mut q = [0u32; 3];
+        let mut root = [0u32; 3];
+        for a in 0..3 {
+            // `as` saturates (NaN to 0); the bounds clamp keeps g in [0, dims].
+            let r = (g[a] as u32).min(self.dims[a] - 1);
+            root[a] = r;
+            let frac = ((g[a] - r as f32) * LATTICE as f32) as u32;
+            q[a] = frac.min(LATTICE - 1);
+        }
+        let mut node = root[0] + self.dims[0] * (root[1] + self.dims[1] * root[2]);
         let nodes = self.file.nodes();
+        let mut level = 0;
         // Depth is bounded by the validated maximum level (<= 20).
         loop {
-            let n = &nodes[node as usize];
-            if n.first_child == NO_CHILD {
+            let first = nodes[node as usize].first_child;
+            if first == NO_CHILD {
                 break;
             }
-            size *= 0.5;
-            let mid = min + size;
-            let mut octant = 0;
-            for a in 0..3 {
-                if p[a] >= mid[a] {
-                    octant |= 1 << a;
-                    min[a] = mid[a];
-                }
-            }
-            node = n.first_child + octant;
+            let shift = LATTICE_BITS - 1 - level;
+            let octant = (q[0] >> shift & 1) | (q[1] >> shift & 1) << 1 | (q[2] >> shift & 1) << 2;
+            node = first + octant;
+            level += 1;
         }
-        let local = ((p - min) / size).clamp(Vec3::ZERO, Vec3::ONE);
+        let scale = (1u32 << level) as f32;
+        // 2^-level exactly, without a division.
+        let size = self.root_cell * f32::from_bits((127 - level) << 23);
+        let mut cell = Vec3::ZERO;
+        for a in 0..3 {
+            cell[a] = (root[a] as f32) * scale + (q[a] >> (LATTICE_BITS - level)) as f32;
+        }
+        let min = self.min + cell * size;
+        let local = (g * scale - cell).clamp(Vec3::ZERO, Vec3::ONE);
         Leaf {
             node,
             min,
@@ -213,8 +230,51 @@ impl<'a> Volume<'a> {
     /// Points outside the bounds use the boundary value.
     pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
         let leaf = self.locate(p);
-        // Most leaves have no links: their stencil is the eight corners.
-        if self.file.nodes()[leaf.node as usize].link_count == 0 {
+        let node = &self.file.nodes()[leaf.node as usize];
+        // Most leaves have no links and eight valid corners: blend them directly (the
+        // same weights the stencil would give, without building one).
+        if node.link_count == 0 && matches!(mode, Mode::Trilinear | Mode::Taylor | Mode::Tricubic) {
+            let validity = self.file.validity();
+            if node
+                .corners
+                .iter()
+                .all(|&c| validity[c as usize] & irv_format::layout::validity::VALID != 0)
+            {
+                let mut w = stencil::trilinear_all(leaf.local);
+                if mode == Mode::Trilinear {
+                    return self.accumulate(&node.corners, &w, None);
+                }
+                let p = p.clamp(self.min, self.max);
+                let corners = stencil::corner_positions(self.file.positions(), node);
+                let mut gw = [Vec3::ZERO; 8];
+                for k in 0..8 {
+                    gw[k] = w[k] * (p - corners[k]);
+                }
+                if mode == Mode::Tricubic {
+                    let mut with_gradient = 0u8;
+                    for (k, &s) in node.corners.iter().enumerate() {
+                        if self.file.gradient(s as usize).is_some() {
+                            with_gradient |= 1 << k;
+                        }
+                    }
+                    if let Some((dv, dg)) = stencil::hermite_correction(
+                        leaf.local,
+                        leaf.size,
+                        p,
+                        node.junctions,
+                        with_gradient,
+                        &corners,
+                    ) {
+                        for k in 0..8 {
+                            w[k] += dv[k];
+                            gw[k] += dg[k];
+                        }
+                    }
+                }
+                return self.accumulate(&node.corners, &w, Some(&gw));
+            }
+        }
+        if node.link_count == 0 {
             self.apply(&self.build::<8>(&leaf, p, mode))
         } else {
             self.apply(&self.build::<MAX_STENCIL>(&leaf, p, mode))
@@ -223,55 +283,117 @@ impl<'a> Volume<'a> {
 
     /// Applies a stencil: `Σ w·value + Σ g·∇value` per coefficient.
     pub fn apply<const N: usize, const C: usize>(&self, st: &StencilOf<C>) -> ShRgb<N> {
-        let count = (self.file.bands() as usize).pow(2).min(N);
-        // Per entry: its weights, its coefficients in place (f32 files) and gradient.
-        // Then each output coefficient is accumulated over the entries in a register and
-        // stored once (accumulating in `out` entry by entry stalls on its own stores).
-        let mut w = [0.0f32; C];
-        let mut gw = [Vec3::ZERO; C];
-        let mut direct: [Option<&[f32]>; C] = [None; C];
-        let mut grad: [Option<&[f32]>; C] = [None; C];
-        let mut sample = [0usize; C];
-        let mut used = 0;
-        for j in 0..st.len.min(C) {
-            let has_gw = st.gradient_weights[j] != Vec3::ZERO;
-            if st.weights[j] == 0.0 && !has_gw {
-                continue;
-            }
-            let s = st.samples[j] as usize;
-            w[used] = st.weights[j];
-            sample[used] = s;
-            direct[used] = self.file.coefficients_f32(s);
-            if has_gw {
-                gw[used] = st.gradient_weights[j];
-                grad[used] = self.file.gradient(s);
-            }
-            used += 1;
-        }
+        let len = st.len.min(C);
+        let gradients = st.gradient_weights[..len].iter().any(|g| *g != Vec3::ZERO);
+        self.accumulate(
+            &st.samples[..len],
+            &st.weights[..len],
+            gradients.then_some(&st.gradient_weights[..len]),
+        )
+    }
+
+    /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples.
+    #[inline]
+    fn accumulate<const N: usize>(
+        &self,
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+    ) -> ShRgb<N> {
+        let nb = (self.file.bands() as usize).pow(2);
+        let fast = nb >= N
+            && samples
+                .first()
+                .is_some_and(|&s| self.file.coefficients_f32(s as usize).is_some());
+        let acc = if fast {
+            self.accumulate_f32::<N>(samples, weights, gradient_weights, nb)
+        } else {
+            self.accumulate_any::<N>(samples, weights, gradient_weights, nb)
+        };
         let mut out = ShRgb::<N>::ZERO;
-        for i in 0..count {
-            let mut acc = Vec3A::ZERO;
-            for k in 0..used {
-                // Sample indices were validated against the sample count.
-                let c = match direct[k] {
-                    Some(v) => Vec3A::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]),
-                    None => {
-                        Vec3A::from_array(self.file.coefficient(sample[k], i).unwrap_or_default())
-                    }
-                };
-                acc += c * w[k];
-                if let Some(g) = grad[k] {
-                    let (g, d) = (&g[9 * i..9 * i + 9], gw[k]);
-                    acc += Vec3A::new(
-                        g[0] * d.x + g[1] * d.y + g[2] * d.z,
-                        g[3] * d.x + g[4] * d.y + g[5] * d.z,
-                        g[6] * d.x + g[7] * d.y + g[8] * d.z,
-                    );
-                }
-            }
-            out.coeffs[i] = Vec3::from(acc);
+        for (o, a) in out.coeffs.iter_mut().zip(&acc) {
+            *o = Vec3::from_array(*a);
         }
         out
+    }
+
+    /// f32 files with at least `N` coefficients: every index below is a constant after
+    /// unrolling, so the accumulators live in registers and the loads vectorise.
+    #[inline]
+    fn accumulate_f32<const N: usize>(
+        &self,
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+        nb: usize,
+    ) -> [[f32; 3]; N] {
+        let mut acc = [[0.0f32; 3]; N];
+        for (j, (&s, &w)) in samples.iter().zip(weights).enumerate() {
+            let s = s as usize;
+            if w != 0.0
+                && let Some(v) = self.file.coefficients_f32(s)
+            {
+                let v = &v[..3 * N];
+                for i in 0..N {
+                    for c in 0..3 {
+                        acc[i][c] += w * v[3 * i + c];
+                    }
+                }
+            }
+            if let Some(gw) = gradient_weights
+                && let Some(g) = self.file.gradient(s)
+            {
+                // One block per axis, laid out like the coefficients.
+                let d = gw[j];
+                let (gx, gy, gz) = (
+                    &g[..3 * N],
+                    &g[3 * nb..3 * nb + 3 * N],
+                    &g[6 * nb..6 * nb + 3 * N],
+                );
+                for i in 0..N {
+                    for c in 0..3 {
+                        let k = 3 * i + c;
+                        acc[i][c] += d.x * gx[k] + d.y * gy[k] + d.z * gz[k];
+                    }
+                }
+            }
+        }
+        acc
+    }
+
+    /// Any encoding and band count: decode coefficient by coefficient.
+    fn accumulate_any<const N: usize>(
+        &self,
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+        nb: usize,
+    ) -> [[f32; 3]; N] {
+        let count = nb.min(N);
+        let mut acc = [[0.0f32; 3]; N];
+        for (j, (&s, &w)) in samples.iter().zip(weights).enumerate() {
+            let s = s as usize;
+            if w != 0.0 {
+                for (i, a) in acc.iter_mut().enumerate().take(count) {
+                    let c = self.file.coefficient(s, i).unwrap_or_default();
+                    for k in 0..3 {
+                        a[k] += w * c[k];
+                    }
+                }
+            }
+            if let Some(gw) = gradient_weights
+                && let Some(g) = self.file.gradient(s)
+            {
+                let d = gw[j];
+                for (i, a) in acc.iter_mut().enumerate().take(count) {
+                    for c in 0..3 {
+                        let k = 3 * i + c;
+                        a[c] += d.x * g[k] + d.y * g[3 * nb + k] + d.z * g[6 * nb + k];
+                    }
+                }
+            }
+        }
+        acc
     }
 
     /// Like [`sample`](Self::sample), blending into `fallback` outside the bounds.

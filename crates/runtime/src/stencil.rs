@@ -28,8 +28,8 @@ pub struct StencilOf<const C: usize> {
     /// Weight of each sample's value; invalid samples weigh 0. The weights of a valid
     /// neighbourhood sum to 1 (some may be negative where links correct a coarse cell).
     pub weights: [f32; C],
-    /// Weight of each sample's gradient (∂/∂x, ∂/∂y, ∂/∂z); zero for samples without
-    /// gradients and in modes that ignore them.
+    /// Weight of each sample's gradient (∂/∂x, ∂/∂y, ∂/∂z); zero in modes that ignore
+    /// gradients, and unused for samples that have none.
     pub gradient_weights: [Vec3; C],
 }
 
@@ -44,8 +44,9 @@ pub(crate) struct Inputs<'v> {
     pub(crate) has_gradient: &'v dyn Fn(u32) -> bool,
 }
 
+/// Trilinear weights of the eight corners (octant order) at local position `t`.
 #[inline]
-fn trilinear_all(t: Vec3) -> [f32; 8] {
+pub(crate) fn trilinear_all(t: Vec3) -> [f32; 8] {
     let (x0, y0, z0) = (1.0 - t.x, 1.0 - t.y, 1.0 - t.z);
     let xy = [x0 * y0, t.x * y0, x0 * t.y, t.x * t.y];
     [
@@ -179,9 +180,11 @@ impl<const C: usize> StencilOf<C> {
 
     /// First-order Taylor: each sample extrapolated to `p` by its gradient.
     fn add_taylor(&mut self, inputs: &Inputs<'_>, p: Vec3) {
+        // Set for every weighted sample; samples without gradients ignore it when the
+        // stencil is applied (looking that up once, there, is cheaper).
         for j in 0..self.len {
             let s = self.samples[j];
-            if self.weights[j] != 0.0 && (inputs.has_gradient)(s) {
+            if self.weights[j] != 0.0 {
                 self.gradient_weights[j] =
                     self.weights[j] * (p - Vec3::from_array(inputs.positions[s as usize]));
             }
@@ -194,45 +197,20 @@ impl<const C: usize> StencilOf<C> {
     /// the result is the continuous Taylor scheme, and between equal-level leaves the
     /// Hermite parts match because each face's trace depends only on that face's data.
     fn add_hermite(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3, size: Vec3, p: Vec3) {
-        let tri = trilinear_all(t);
-        let mut blend = 0.0;
-        for (k, w) in tri.iter().enumerate() {
-            if node.junctions >> k & 1 == 0 {
-                blend += w;
-            }
-        }
-        if blend <= 0.0 {
-            return;
-        }
-        let h = crate::hermite::Hermite::new(t);
-        let mut values = h.value_weights();
-        let mut gradients = [Vec3::ZERO; 8];
-        for c in 0..8 {
-            let s = node.corners[c];
-            let g = h.gradient_weights(c);
+        let mut with_gradient = 0u8;
+        for (c, &s) in node.corners.iter().enumerate() {
             if (inputs.has_gradient)(s) {
-                // Local derivative = world gradient × cell size.
-                gradients[c] = g * size;
-            } else {
-                // No gradient: the secant along each of the corner's edges, which makes
-                // the Hermite linear where gradients were not worth storing.
-                for a in 0..3 {
-                    let (lo, hi) = (c & !(1 << a), c | (1 << a));
-                    values[hi] += g[a];
-                    values[lo] -= g[a];
-                }
+                with_gradient |= 1 << c;
             }
         }
-        // Replace the trilinear-Taylor part of the corners by the Hermite one, scaled by B.
-        for c in 0..8 {
-            self.weights[c] += blend * (values[c] - tri[c]);
-            let s = node.corners[c];
-            let taylor = if (inputs.has_gradient)(s) {
-                tri[c] * (p - Vec3::from_array(inputs.positions[s as usize]))
-            } else {
-                Vec3::ZERO
-            };
-            self.gradient_weights[c] += blend * (gradients[c] - taylor);
+        let corners = corner_positions(inputs.positions, node);
+        if let Some((dv, dg)) =
+            hermite_correction(t, size, p, node.junctions, with_gradient, &corners)
+        {
+            for c in 0..8 {
+                self.weights[c] += dv[c];
+                self.gradient_weights[c] += dg[c];
+            }
         }
     }
 
@@ -282,4 +260,56 @@ impl<const C: usize> StencilOf<C> {
             self.weights[j] = 1.0;
         }
     }
+}
+
+/// World positions of a leaf's corners.
+#[inline]
+pub(crate) fn corner_positions(positions: &[[f32; 3]], node: &Node) -> [Vec3; 8] {
+    node.corners
+        .map(|s| Vec3::from_array(positions[s as usize]))
+}
+
+/// What tricubic adds to the trilinear-Taylor weights of a leaf's corners: `B(t) · (H −
+/// T)`, with `H` the Hermite weights (secants for corners without gradients, twists from
+/// the corner values), `T` the trilinear-Taylor ones and `B` the trilinear blend of "not a
+/// level junction". `None` when `B = 0` (every corner a junction: plain Taylor).
+#[inline]
+pub(crate) fn hermite_correction(
+    t: Vec3,
+    size: Vec3,
+    p: Vec3,
+    junctions: u8,
+    with_gradient: u8,
+    corners: &[Vec3; 8],
+) -> Option<([f32; 8], [Vec3; 8])> {
+    let tri = trilinear_all(t);
+    let mut blend = 0.0;
+    for (k, w) in tri.iter().enumerate() {
+        if junctions >> k & 1 == 0 {
+            blend += w;
+        }
+    }
+    if blend <= 0.0 {
+        return None;
+    }
+    // The Hermite interpolant is linear in its data, and with secants for every slope it
+    // is exactly trilinear (twists come from the values either way). So H − T is the
+    // slope basis times (stored slope − secant), for the corners that store gradients.
+    let h = crate::hermite::Hermite::new(t);
+    let mut values = [0.0f32; 8];
+    let mut gradients = [Vec3::ZERO; 8];
+    for c in 0..8 {
+        if with_gradient >> c & 1 == 0 {
+            continue;
+        }
+        let g = h.gradient_weights(c);
+        // Local slope = world gradient × cell size; minus the Taylor part already in.
+        gradients[c] = blend * (g * size - tri[c] * (p - corners[c]));
+        for a in 0..3 {
+            let (lo, hi) = (c & !(1 << a), c | (1 << a));
+            values[hi] -= blend * g[a];
+            values[lo] += blend * g[a];
+        }
+    }
+    Some((values, gradients))
 }

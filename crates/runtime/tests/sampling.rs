@@ -28,10 +28,13 @@ fn linear(p: Vec3) -> Vec<f32> {
         .collect()
 }
 
+/// Its gradient, one block per axis (the file's layout).
 fn linear_gradient() -> Vec<f32> {
-    (0..(BANDS * BANDS * 3) as usize)
-        .flat_map(|k| [0.3, -0.2 + 0.01 * k as f32, 0.05 * k as f32])
-        .collect()
+    let k = 0..(BANDS * BANDS * 3) as usize;
+    let x = k.clone().map(|_| 0.3);
+    let y = k.clone().map(|k| -0.2 + 0.01 * k as f32);
+    let z = k.map(|k| 0.05 * k as f32);
+    x.chain(y).chain(z).collect()
 }
 
 /// Builds an octree over the root grid, refining cells for which `refine(level, min)` is
@@ -187,7 +190,7 @@ fn taylor_extrapolates_each_sample_by_its_own_gradient() {
             let d = p - Vec3::from_array(vol.file().positions()[s]);
             for i in 0..4 {
                 for c in 0..3 {
-                    let g = |a: usize| grad(s, (i * 3 + c) * 3 + a);
+                    let g = |a: usize| grad(s, (a * (BANDS * BANDS) as usize + i) * 3 + c);
                     want[i][c] += st.weights[j] * (g(0) * d.x + g(1) * d.y + g(2) * d.z);
                 }
             }
@@ -500,7 +503,10 @@ fn without_links_or_junctions_the_same_walk_pops() {
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     let coarse = largest_jump(&vol, Mode::Tricubic, &lines, 500);
     let fine = largest_jump(&vol, Mode::Tricubic, &lines, 4000);
-    assert!(fine > 0.5 * coarse, "tricubic without junctions: {coarse} then {fine}");
+    assert!(
+        fine > 0.5 * coarse,
+        "tricubic without junctions: {coarse} then {fine}"
+    );
 }
 
 /// Cubic along each axis plus trilinear cross terms, per coefficient and channel, with
@@ -520,16 +526,17 @@ fn axis_cubic(p: Vec3) -> Vec<f32> {
 
 fn axis_cubic_gradient(p: Vec3) -> Vec<f32> {
     let q = p - MIN;
-    (0..(BANDS * BANDS * 3) as usize)
-        .flat_map(|k| {
+    let per_axis = |a: usize| {
+        (0..(BANDS * BANDS * 3) as usize).map(move |k| {
             let c = 0.1 * (k as f32 + 1.0);
             [
                 3.0 * c * q.x * q.x - q.x + c * q.y * q.z,
                 -0.9 * q.y * q.y + c * q.x * q.z - 0.2 * q.z,
                 0.6 * c * q.z * q.z + c * q.x * q.y - 0.2 * q.y,
-            ]
+            ][a]
         })
-        .collect()
+    };
+    per_axis(0).chain(per_axis(1)).chain(per_axis(2)).collect()
 }
 
 fn with_exact_gradients(mut data: VolumeData, g: impl Fn(Vec3) -> Vec<f32>) -> VolumeData {
