@@ -240,7 +240,7 @@ pub struct BuiltOctree {
     pub nodes: Vec<Node>,
     /// The links the nodes refer to.
     pub links: Vec<Link>,
-    /// One position per distinct corner, in order of first use.
+    /// One position per distinct corner, in Morton order of position (for locality).
     pub positions: Vec<[f32; 3]>,
     /// What [`link_octree`] found.
     pub summary: LinkSummary,
@@ -248,8 +248,8 @@ pub struct BuiltOctree {
 
 /// Builds an octree over `root_dims` root cells spanning the bounds, splitting a cell
 /// when `refine(level, min, size)` says so (never past `max_level`), with one sample per
-/// distinct corner position, then links it. Positions are computed in f64 from the
-/// integer lattice, so shared corners are bit-identical.
+/// distinct corner position (numbered in Morton order), then links it. Positions are
+/// computed in f64 from the integer lattice, so shared corners are bit-identical.
 pub fn build_octree(
     bounds_min: [f32; 3],
     bounds_max: [f32; 3],
@@ -344,6 +344,26 @@ pub fn build_octree(
         }
         i += 1;
     }
+    // Renumber the samples in Morton order of their lattice positions: the corners of a
+    // cell, and of neighbouring cells, then sit close together in memory, which is what
+    // a query walking through the volume touches (first-use order puts y and z
+    // neighbours whole rows apart, and on large grids those strides alias in the cache).
+    let mut order: Vec<(u128, u32)> = sample_of.iter().map(|(p, &s)| (morton(*p), s)).collect();
+    order.sort_unstable();
+    let mut renumber = alloc::vec![0u32; positions.len()];
+    for (new, &(_, old)) in order.iter().enumerate() {
+        renumber[old as usize] = new as u32;
+    }
+    let mut sorted = alloc::vec![[0.0f32; 3]; positions.len()];
+    for (old, p) in positions.iter().enumerate() {
+        sorted[renumber[old] as usize] = *p;
+    }
+    let positions = sorted;
+    for n in &mut nodes {
+        for c in &mut n.corners {
+            *c = renumber[*c as usize];
+        }
+    }
     record.sample_count = positions.len() as u32;
     record.node_count = nodes.len() as u32;
     let (links, summary) = link_nodes(&record, &mut nodes)?;
@@ -353,4 +373,15 @@ pub fn build_octree(
         positions,
         summary,
     })
+}
+
+/// Interleaves the bits of three lattice coordinates (x lowest), 42 bits each.
+fn morton(p: [u64; 3]) -> u128 {
+    let mut code = 0u128;
+    for bit in 0..42 {
+        for (a, &c) in p.iter().enumerate() {
+            code |= ((c >> bit & 1) as u128) << (3 * bit + a);
+        }
+    }
+    code
 }

@@ -10,7 +10,8 @@
 //! corner region that holds 64³ leaves of that depth. So the memory footprint stays the
 //! same and the depth changes only the descent. Queries are 4096 random points in the
 //! deepest region (cache-hostile) or a walk along a line there (coherent, like a moving
-//! object). `locate` is compared with a linear scan over the leaves.
+//! object). `batch ...` rows query the same points through `sample_batch`. `locate` is
+//! compared with a linear scan over the leaves.
 
 use std::hint::black_box;
 
@@ -18,6 +19,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use irv_format::layout::{NO_CHILD, validity};
 use irv_format::{AlignedBytes, Coefficients, Encoding, Gradients, Metadata, VolumeData, to_bytes};
 use irv_runtime::{Mode, Volume};
+use irv_sh::ShRgbL2;
 use irv_sh::glam::Vec3;
 
 const SIDE: f32 = 64.0;
@@ -125,6 +127,22 @@ fn queries(c: &mut Criterion) {
                             acc += vol.sample::<9>(black_box(*p), mode).coeffs[4];
                         }
                         black_box(acc)
+                    })
+                });
+            }
+            let x: Vec<f32> = pts.iter().map(|p| p.x).collect();
+            let y: Vec<f32> = pts.iter().map(|p| p.y).collect();
+            let z: Vec<f32> = pts.iter().map(|p| p.z).collect();
+            let mut out = vec![ShRgbL2::ZERO; QUERIES];
+            for (mname, mode) in [
+                ("batch trilinear", Mode::Trilinear),
+                ("batch taylor", Mode::Taylor),
+            ] {
+                g.bench_function(format!("{mname} {name}"), |b| {
+                    b.iter(|| {
+                        vol.sample_batch(black_box(&x), &y, &z, mode, &mut out)
+                            .unwrap();
+                        black_box(out[7].coeffs[4])
                     })
                 });
             }

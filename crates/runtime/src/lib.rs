@@ -22,13 +22,15 @@
 use core::fmt;
 
 mod hermite;
+mod object;
 mod stencil;
 
+pub use object::{ObjectConstants, ObjectLighting};
 pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
 
 use irv_format::layout::NO_CHILD;
 use irv_sh::ShRgb;
-use irv_sh::glam::Vec3;
+use irv_sh::glam::{Vec3, Vec4};
 
 /// How samples are combined at a point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -60,12 +62,27 @@ pub enum Mode {
 pub enum RuntimeError {
     /// The file is not a valid volume.
     Format(irv_format::FormatError),
+    /// The slices given to [`Volume::sample_batch`] differ in length.
+    BatchLength {
+        /// Length of the x coordinates.
+        x: usize,
+        /// Of the y coordinates.
+        y: usize,
+        /// Of the z coordinates.
+        z: usize,
+        /// Of the output.
+        out: usize,
+    },
 }
 
 impl fmt::Display for RuntimeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             RuntimeError::Format(e) => write!(f, "invalid volume file: {e}"),
+            RuntimeError::BatchLength { x, y, z, out } => write!(
+                f,
+                "batch slices differ in length: {x} x, {y} y, {z} z and {out} outputs"
+            ),
         }
     }
 }
@@ -75,6 +92,7 @@ impl std::error::Error for RuntimeError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             RuntimeError::Format(e) => Some(e),
+            _ => None,
         }
     }
 }
@@ -158,7 +176,7 @@ impl<'a> Volume<'a> {
     }
 
     /// Finds the leaf holding `p` (clamped to the bounds first).
-    #[inline]
+    #[inline(always)]
     pub fn locate(&self, p: Vec3) -> Leaf {
         let p = p.clamp(self.min, self.max);
         // Position in root cells, then a fixed-point lattice 2^20 finer (levels are at
@@ -230,6 +248,12 @@ impl<'a> Volume<'a> {
     /// Points outside the bounds use the boundary value.
     pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
         let leaf = self.locate(p);
+        self.sample_in::<N>(&leaf, p, mode)
+    }
+
+    /// [`sample`](Self::sample) for a point already located in `leaf`.
+    #[inline]
+    fn sample_in<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> ShRgb<N> {
         let node = &self.file.nodes()[leaf.node as usize];
         // Most leaves have no links and eight valid corners: blend them directly (the
         // same weights the stencil would give, without building one).
@@ -274,10 +298,19 @@ impl<'a> Volume<'a> {
                 return self.accumulate(&node.corners, &w, Some(&gw));
             }
         }
+        self.sample_general(leaf, p, mode)
+    }
+
+    /// Leaves with links or invalid corners, and the nearest and inverse-distance modes:
+    /// through a stencil. Kept out of line so its large stack frame does not burden the
+    /// fast path above.
+    #[inline(never)]
+    fn sample_general<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> ShRgb<N> {
+        let node = &self.file.nodes()[leaf.node as usize];
         if node.link_count == 0 {
-            self.apply(&self.build::<8>(&leaf, p, mode))
+            self.apply(&self.build::<8>(leaf, p, mode))
         } else {
-            self.apply(&self.build::<MAX_STENCIL>(&leaf, p, mode))
+            self.apply(&self.build::<MAX_STENCIL>(leaf, p, mode))
         }
     }
 
@@ -317,8 +350,9 @@ impl<'a> Volume<'a> {
         out
     }
 
-    /// f32 files with at least `N` coefficients: every index below is a constant after
-    /// unrolling, so the accumulators live in registers and the loads vectorise.
+    /// f32 files with at least `N` coefficients: the `3N` floats as `vec4` chunks (SSE /
+    /// NEON registers) with constant trip counts, so the accumulators stay in registers
+    /// whatever the inliner decides.
     #[inline]
     fn accumulate_f32<const N: usize>(
         &self,
@@ -327,17 +361,21 @@ impl<'a> Volume<'a> {
         gradient_weights: Option<&[Vec3]>,
         nb: usize,
     ) -> [[f32; 3]; N] {
-        let mut acc = [[0.0f32; 3]; N];
+        let mut acc = [Vec4::ZERO; N];
+        let full = 3 * N / 4;
+        let tail = 3 * N - 4 * full;
         for (j, (&s, &w)) in samples.iter().zip(weights).enumerate() {
             let s = s as usize;
             if w != 0.0
                 && let Some(v) = self.file.coefficients_f32(s)
             {
                 let v = &v[..3 * N];
-                for i in 0..N {
-                    for c in 0..3 {
-                        acc[i][c] += w * v[3 * i + c];
-                    }
+                let w4 = Vec4::splat(w);
+                for k in 0..full {
+                    acc[k] += Vec4::from_slice(&v[4 * k..4 * k + 4]) * w4;
+                }
+                for r in 0..tail {
+                    acc[full][r] += w * v[4 * full + r];
                 }
             }
             if let Some(gw) = gradient_weights
@@ -350,15 +388,28 @@ impl<'a> Volume<'a> {
                     &g[3 * nb..3 * nb + 3 * N],
                     &g[6 * nb..6 * nb + 3 * N],
                 );
-                for i in 0..N {
-                    for c in 0..3 {
-                        let k = 3 * i + c;
-                        acc[i][c] += d.x * gx[k] + d.y * gy[k] + d.z * gz[k];
-                    }
+                let (dx, dy, dz) = (Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z));
+                for k in 0..full {
+                    let r = 4 * k..4 * k + 4;
+                    acc[k] += Vec4::from_slice(&gx[r.clone()]) * dx
+                        + Vec4::from_slice(&gy[r.clone()]) * dy
+                        + Vec4::from_slice(&gz[r]) * dz;
+                }
+                for r in 0..tail {
+                    let k = 4 * full + r;
+                    acc[full][r] += d.x * gx[k] + d.y * gy[k] + d.z * gz[k];
                 }
             }
         }
-        acc
+        let mut out = [[0.0f32; 3]; N];
+        let flat = out.as_flattened_mut();
+        for k in 0..full {
+            flat[4 * k..4 * k + 4].copy_from_slice(&acc[k].to_array());
+        }
+        for r in 0..tail {
+            flat[4 * full + r] = acc[full][r];
+        }
+        out
     }
 
     /// Any encoding and band count: decode coefficient by coefficient.
@@ -420,4 +471,131 @@ impl<'a> Volume<'a> {
     pub fn irradiance(&self, p: Vec3, n: Vec3, mode: Mode) -> Vec3 {
         self.sample::<9>(p, mode).irradiance(n)
     }
+
+    /// Samples many points at once, given as structure-of-arrays coordinates, into
+    /// `out` (all four slices the same length). The same results as [`sample`]
+    /// (Self::sample) per point, faster where memory is the limit: points are located a
+    /// block ahead (reusing the previous leaf while the next point is still in it, as
+    /// along a path) and that block's sample data is prefetched while the current block
+    /// is computed, so the cache misses of random points overlap instead of adding up.
+    pub fn sample_batch<const N: usize>(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        mode: Mode,
+        out: &mut [ShRgb<N>],
+    ) -> Result<(), RuntimeError> {
+        let n = out.len();
+        if x.len() != n || y.len() != n || z.len() != n {
+            return Err(RuntimeError::BatchLength {
+                x: x.len(),
+                y: y.len(),
+                z: z.len(),
+                out: n,
+            });
+        }
+        const BLOCK: usize = 8;
+        let empty = Leaf {
+            node: 0,
+            min: Vec3::ZERO,
+            size: Vec3::ZERO,
+            local: Vec3::ZERO,
+        };
+        let mut blocks = [[empty; BLOCK]; 2];
+        let mut prev: Option<Leaf> = None;
+        let gradients = matches!(mode, Mode::Taylor | Mode::Tricubic);
+        let mut locate_block = |start: usize, slot: &mut [Leaf; BLOCK]| {
+            for i in start..(start + BLOCK).min(n) {
+                let p = Vec3::new(x[i], y[i], z[i]);
+                let leaf = match prev {
+                    Some(l) if p.cmpge(l.min).all() && p.cmplt(l.min + l.size).all() => Leaf {
+                        local: ((p - l.min) / l.size).clamp(Vec3::ZERO, Vec3::ONE),
+                        ..l
+                    },
+                    _ => {
+                        let leaf = self.locate(p);
+                        // A new leaf: its data is likely cold.
+                        if prev.is_none_or(|l| l.node != leaf.node) {
+                            self.prefetch(leaf.node, gradients);
+                        }
+                        leaf
+                    }
+                };
+                prev = Some(leaf);
+                slot[i - start] = leaf;
+            }
+        };
+        if n > 0 {
+            locate_block(0, &mut blocks[0]);
+        }
+        for (b, start) in (0..n).step_by(BLOCK).enumerate() {
+            let (cur, next) = blocks.split_at_mut(1);
+            let (cur, next) = if b % 2 == 0 {
+                (&cur[0], &mut next[0])
+            } else {
+                (&next[0], &mut cur[0])
+            };
+            if start + BLOCK < n {
+                locate_block(start + BLOCK, next);
+            }
+            for i in start..(start + BLOCK).min(n) {
+                let p = Vec3::new(x[i], y[i], z[i]);
+                out[i] = self.sample_in::<N>(&cur[i - start], p, mode);
+            }
+        }
+        Ok(())
+    }
+
+    /// Asks for the cache lines a query in `node` will read (a hint: it never faults).
+    #[inline]
+    fn prefetch(&self, node: u32, gradients: bool) {
+        let Some(n) = self.file.nodes().get(node as usize) else {
+            return;
+        };
+        let validity = self.file.validity();
+        for &s in &n.corners {
+            let s = s as usize;
+            if let Some(v) = self.file.coefficients_f32(s) {
+                prefetch_slice(v);
+            }
+            if let Some(f) = validity.get(s) {
+                prefetch_slice(core::slice::from_ref(f));
+            }
+            if gradients {
+                if let Some(g) = self.file.gradient(s) {
+                    prefetch_slice(g);
+                }
+                if let Some(p) = self.file.positions().get(s) {
+                    prefetch_slice(p);
+                }
+            }
+        }
+    }
+}
+
+/// Prefetches every cache line of `data` into L1 (no-op off x86-64).
+#[inline(always)]
+fn prefetch_slice<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let start = data.as_ptr().cast::<i8>();
+        let bytes = core::mem::size_of_val(data);
+        let mut offset = 0;
+        while offset < bytes {
+            // SAFETY: a prefetch is a hint that never faults and reads nothing
+            // architecturally; the address lies inside `data` anyway. SSE is part of the
+            // x86-64 baseline.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(offset)) };
+            offset += 64;
+        }
+        if bytes > 0 {
+            // The last line, when `data` does not start on a line boundary.
+            // SAFETY: as above.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(bytes - 1)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
 }

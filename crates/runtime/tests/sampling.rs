@@ -642,3 +642,124 @@ fn tricubic_without_gradients_is_trilinear() {
         }
     }
 }
+
+#[test]
+fn batch_matches_scalar_queries() {
+    let data = rough_volume(4);
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    // Random points, a walk (leaf reuse), and points outside the bounds.
+    let mut pts = points(300, 11);
+    pts.extend(
+        (0..300).map(|i| {
+            MIN + Vec3::new(0.01, 0.3, 0.7) + Vec3::new(1.0, 0.3, 0.2) * (i as f32 * 0.013)
+        }),
+    );
+    pts.extend([
+        Vec3::splat(-50.0),
+        Vec3::splat(50.0),
+        Vec3::new(f32::NAN, 0.0, 1.0),
+    ]);
+    let (x, y, z): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+        pts.iter().map(|p| p.x).collect(),
+        pts.iter().map(|p| p.y).collect(),
+        pts.iter().map(|p| p.z).collect(),
+    );
+    for mode in ALL_MODES {
+        let mut out = vec![ShRgbL1::ZERO; pts.len()];
+        vol.sample_batch(&x, &y, &z, mode, &mut out).unwrap();
+        for (p, got) in pts.iter().zip(&out) {
+            let want = vol.sample::<4>(*p, mode);
+            assert!(got.is_finite(), "{mode:?} {p}");
+            for i in 0..4 {
+                assert!(
+                    (got[i] - want[i]).abs().max_element()
+                        < 1e-4 * (1.0 + want[i].abs().max_element()),
+                    "{mode:?} at {p}: {} vs {}",
+                    got[i],
+                    want[i]
+                );
+            }
+        }
+    }
+    let mut out = vec![ShRgbL1::ZERO; 3];
+    let e = vol
+        .sample_batch(&x[..3], &y[..2], &z[..3], Mode::Trilinear, &mut out)
+        .unwrap_err();
+    assert!(e.to_string().contains("2 y"), "{e}");
+}
+
+#[test]
+fn object_lighting_extrapolates_linear_fields_exactly() {
+    let data = build(mixed, linear, Encoding::F32);
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let g = linear_gradient();
+    let per_axis = (BANDS * BANDS * 3) as usize;
+    for (k, c) in points(50, 12).into_iter().enumerate() {
+        let mode = [Mode::Trilinear, Mode::Taylor, Mode::Tricubic][k % 3];
+        let obj = vol.object_lighting::<4>(c, mode);
+        let want = field_at(c);
+        for i in 0..4 {
+            assert!((obj.sh[i] - want[i]).abs().max_element() < 1e-4);
+            for a in 0..3 {
+                let exact = Vec3::from_slice(&g[a * per_axis + 3 * i..a * per_axis + 3 * i + 3]);
+                assert!(
+                    (obj.gradient[a][i] - exact).abs().max_element() < 2e-3,
+                    "{mode:?} at {c}: d/d{a} of {i}: {} vs {exact}",
+                    obj.gradient[a][i]
+                );
+            }
+        }
+        // A vertex half a metre away: the extrapolation is the field there.
+        let v = c + Vec3::new(0.3, -0.2, 0.4);
+        let ext = obj.extrapolate(v);
+        let want = field_at(v);
+        for i in 0..4 {
+            assert!((ext[i] - want[i]).abs().max_element() < 2e-3);
+        }
+    }
+}
+
+#[test]
+fn object_constants_evaluate_like_the_sh() {
+    // L2 volume with a linear field: the packed constants, extrapolated to a vertex and
+    // evaluated as the shader does, give the SH irradiance of the field at that vertex.
+    let mut data = build(mixed, linear, Encoding::F32);
+    let l2: Vec<f32> = data
+        .positions
+        .iter()
+        .flat_map(|p| {
+            let p = Vec3::from_array(*p);
+            (0..27).map(move |k| {
+                1.0 + 0.02 * k as f32 + 0.1 * p.x - 0.05 * (k % 5) as f32 * p.y + 0.03 * p.z
+            })
+        })
+        .collect();
+    data.bands = 3;
+    data.coefficients = Coefficients::encode(&l2, 3, Encoding::F32).0;
+    data.gradients = None;
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    for c in points(20, 13) {
+        let obj = vol.object_lighting::<9>(c, Mode::Trilinear);
+        let k = obj.constants();
+        let floats = k.to_floats();
+        assert_eq!(floats.len(), 116);
+        assert_eq!(
+            &floats[..3],
+            &c.clamp(MIN, MIN + Vec3::new(4.0, 2.0, 2.0)).to_array()
+        );
+        for (v, nrm) in [
+            (c + Vec3::new(0.2, 0.1, -0.3), Vec3::Y),
+            (c, Vec3::new(0.6, 0.0, -0.8)),
+        ] {
+            let want = obj.extrapolate(v).irradiance(nrm);
+            let got = k.irradiance(v, nrm);
+            assert!(
+                (got - want).abs().max_element() < 1e-4 * (1.0 + want.abs().max_element()),
+                "{got} vs {want}"
+            );
+        }
+    }
+}
