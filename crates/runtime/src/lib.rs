@@ -473,8 +473,8 @@ impl<'a> Volume<'a> {
     }
 
     /// Samples many points at once, given as structure-of-arrays coordinates, into
-    /// `out` (all four slices the same length). The same results as [`sample`]
-    /// (Self::sample) per point, faster where memory is the limit: points are located a
+    /// `out` (all four slices the same length). The same results as
+    /// [`sample`](Self::sample) per point, faster where memory is the limit: points are located a
     /// block ahead (reusing the previous leaf while the next point is still in it, as
     /// along a path) and that block's sample data is prefetched while the current block
     /// is computed, so the cache misses of random points overlap instead of adding up.
