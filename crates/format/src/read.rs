@@ -413,6 +413,16 @@ impl<'a> Volume<'a> {
         }
     }
 
+    /// Every sample's coefficients (`bands² · 3` floats each, sample-major) when the
+    /// encoding is f32.
+    #[inline]
+    pub fn all_coefficients_f32(&self) -> Option<&'a [f32]> {
+        match self.coeffs {
+            RawCoefficients::F32(v) => Some(v),
+            _ => None,
+        }
+    }
+
     /// Coefficient `i` (RGB) of sample `s`, decoded; `None` when either is out of range.
     /// The per-query path of the runtime: no buffer, one branch on the encoding.
     #[inline]

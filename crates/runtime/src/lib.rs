@@ -30,7 +30,7 @@ pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
 
 use irv_format::layout::NO_CHILD;
 use irv_sh::ShRgb;
-use irv_sh::glam::{Vec3, Vec4};
+use irv_sh::glam::Vec3;
 
 /// How samples are combined at a point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -128,6 +128,10 @@ pub struct Volume<'a> {
     max: Vec3,
     root_cell: Vec3,
     inv_root_cell: Vec3,
+    /// The coefficients in place when the file is f32 (the fast kernel's input).
+    coefficients_f32: Option<&'a [f32]>,
+    /// Coefficients per sample.
+    coefficient_count: usize,
     dims: [u32; 3],
 }
 
@@ -155,12 +159,16 @@ impl<'a> Volume<'a> {
         let max = Vec3::from_array(r.bounds_max);
         let dims = r.root_dims;
         let root_cell = (max - min) / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        let coefficients_f32 = file.all_coefficients_f32();
+        let coefficient_count = (r.bands as usize).pow(2);
         Self {
             file,
             min,
             max,
             root_cell,
             inv_root_cell: root_cell.recip(),
+            coefficients_f32,
+            coefficient_count,
             dims,
         }
     }
@@ -333,15 +341,12 @@ impl<'a> Volume<'a> {
         weights: &[f32],
         gradient_weights: Option<&[Vec3]>,
     ) -> ShRgb<N> {
-        let nb = (self.file.bands() as usize).pow(2);
-        let fast = nb >= N
-            && samples
-                .first()
-                .is_some_and(|&s| self.file.coefficients_f32(s as usize).is_some());
-        let acc = if fast {
-            self.accumulate_f32::<N>(samples, weights, gradient_weights, nb)
-        } else {
-            self.accumulate_any::<N>(samples, weights, gradient_weights, nb)
+        let nb = self.coefficient_count;
+        let acc = match self.coefficients_f32 {
+            Some(all) if nb >= N => {
+                self.accumulate_f32::<N>(all, samples, weights, gradient_weights, nb)
+            }
+            _ => self.accumulate_any::<N>(samples, weights, gradient_weights, nb),
         };
         let mut out = ShRgb::<N>::ZERO;
         for (o, a) in out.coeffs.iter_mut().zip(&acc) {
@@ -356,26 +361,30 @@ impl<'a> Volume<'a> {
     #[inline]
     fn accumulate_f32<const N: usize>(
         &self,
+        all: &[f32],
         samples: &[u32],
         weights: &[f32],
         gradient_weights: Option<&[Vec3]>,
         nb: usize,
     ) -> [[f32; 3]; N] {
-        let mut acc = [Vec4::ZERO; N];
-        let full = 3 * N / 4;
-        let tail = 3 * N - 4 * full;
+        // Chunks of 8 floats with constant trip counts: two SSE or one AVX register each.
+        let mut acc = [[0.0f32; 8]; N];
+        let full = 3 * N / 8;
+        let tail = 3 * N - 8 * full;
         for (j, (&s, &w)) in samples.iter().zip(weights).enumerate() {
             let s = s as usize;
+            // Sample indices were validated against the sample count.
             if w != 0.0
-                && let Some(v) = self.file.coefficients_f32(s)
+                && let Some(v) = all.get(s * 3 * nb..s * 3 * nb + 3 * N)
             {
-                let v = &v[..3 * N];
-                let w4 = Vec4::splat(w);
                 for k in 0..full {
-                    acc[k] += Vec4::from_slice(&v[4 * k..4 * k + 4]) * w4;
+                    let c: &[f32; 8] = v[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
+                    for l in 0..8 {
+                        acc[k][l] += w * c[l];
+                    }
                 }
                 for r in 0..tail {
-                    acc[full][r] += w * v[4 * full + r];
+                    acc[full][r] += w * v[8 * full + r];
                 }
             }
             if let Some(gw) = gradient_weights
@@ -388,15 +397,16 @@ impl<'a> Volume<'a> {
                     &g[3 * nb..3 * nb + 3 * N],
                     &g[6 * nb..6 * nb + 3 * N],
                 );
-                let (dx, dy, dz) = (Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z));
                 for k in 0..full {
-                    let r = 4 * k..4 * k + 4;
-                    acc[k] += Vec4::from_slice(&gx[r.clone()]) * dx
-                        + Vec4::from_slice(&gy[r.clone()]) * dy
-                        + Vec4::from_slice(&gz[r]) * dz;
+                    let x: &[f32; 8] = gx[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
+                    let y: &[f32; 8] = gy[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
+                    let z: &[f32; 8] = gz[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
+                    for l in 0..8 {
+                        acc[k][l] += d.x * x[l] + d.y * y[l] + d.z * z[l];
+                    }
                 }
                 for r in 0..tail {
-                    let k = 4 * full + r;
+                    let k = 8 * full + r;
                     acc[full][r] += d.x * gx[k] + d.y * gy[k] + d.z * gz[k];
                 }
             }
@@ -404,10 +414,10 @@ impl<'a> Volume<'a> {
         let mut out = [[0.0f32; 3]; N];
         let flat = out.as_flattened_mut();
         for k in 0..full {
-            flat[4 * k..4 * k + 4].copy_from_slice(&acc[k].to_array());
+            flat[8 * k..8 * k + 8].copy_from_slice(&acc[k]);
         }
         for r in 0..tail {
-            flat[4 * full + r] = acc[full][r];
+            flat[8 * full + r] = acc[full][r];
         }
         out
     }
