@@ -91,6 +91,21 @@ pub(crate) fn print_runtime(dir: &Path) -> Result<()> {
             }
         }
     }
+    let apply: Vec<String> = ["trilinear walk", "taylor walk"]
+        .iter()
+        .filter_map(|f| {
+            m.get(&("apply L2".to_owned(), (*f).to_owned(), String::new()))
+                .map(|v| format!("| {f} | {} |", fmt_ns(*v)))
+        })
+        .collect();
+    if !apply.is_empty() {
+        println!("\nthe blend alone (`apply` on prepared stencils, depth 0), ns per query:\n");
+        println!("| mode, points | apply |");
+        println!("|---|---|");
+        for row in apply {
+            println!("{row}");
+        }
+    }
     let mut locate: BTreeMap<u64, BTreeMap<String, f64>> = BTreeMap::new();
     for ((g, f, v), ns) in &m {
         if g == "locate" {

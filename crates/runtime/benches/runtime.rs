@@ -148,6 +148,29 @@ fn queries(c: &mut Criterion) {
             }
         }
         g.finish();
+        if depth == 0 {
+            // The blend alone: stencils prepared up front, only `apply` timed.
+            let mut g = c.benchmark_group("apply L2");
+            g.throughput(Throughput::Elements(QUERIES as u64));
+            for (mname, mode) in [("trilinear", Mode::Trilinear), ("taylor", Mode::Taylor)] {
+                let stencils: Vec<_> = walk_points(region)
+                    .iter()
+                    .map(|p| vol.stencil(*p, mode))
+                    .collect();
+                g.bench_function(format!("{mname} walk"), |b| {
+                    b.iter(|| {
+                        let mut acc = Vec3::ZERO;
+                        for st in &stencils {
+                            acc += vol
+                                .apply::<9, { irv_runtime::MAX_STENCIL }>(black_box(st))
+                                .coeffs[4];
+                        }
+                        black_box(acc)
+                    })
+                });
+            }
+            g.finish();
+        }
     }
 }
 

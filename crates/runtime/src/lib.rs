@@ -10,8 +10,32 @@
 //! hierarchical tent basis that makes the result exactly the fine side's on every shared
 //! face (see [`Stencil`]). Invalid samples never contribute.
 //!
-//! Status (issue 4, in progress): not yet `ObjectLighting`, the batch API and the WGSL
-//! module. `irv query` samples files from the command line.
+//! Moving objects: [`Volume::object_lighting`] samples once at the centroid with the
+//! gradient there and packs both into the 29 `vec4` of [`ObjectConstants`] for per-vertex
+//! extrapolation, as the talk's demo lit its characters. Many points:
+//! [`Volume::sample_batch`]. On the GPU: `shaders/irv_sample.wgsl` computes the same
+//! queries (checked against this crate by `irv-render`'s tests). From the command line:
+//! `irv query`.
+//!
+//! # Performance
+//! `cargo xtask bench runtime` (criterion, one core of a 2.0 GHz EPYC VM, x86-64
+//! baseline; the full table by depth is in `docs/BENCHMARKS.md`). L2 f32 samples with
+//! gradients, ~275 000 of them (~120 MB), ns per query, depth 0 and 8:
+//!
+//! | mode | walk (coherent) | random points |
+//! |---|---|---|
+//! | trilinear | 66 / 94 | 356 / 566 |
+//! | Taylor | 193 / 219 | 1173 / 1421 |
+//! | tricubic | 326 / 358 | 1304 / 1559 |
+//! | nearest | 106 / 133 | 290 / 453 |
+//! | inverse distance | 149 / 176 | 551 / 793 |
+//! | `sample_batch`, trilinear | 60 / 62 | 324 / 541 |
+//!
+//! `locate` costs ~6 ns per level (19 ns for 512 leaves, 38 ns for 262 144; a linear scan
+//! over the leaves takes 0.6 µs and 194 µs). Issue 4's goals (trilinear 25 ns, Taylor 60,
+//! tricubic 200, batch 2x) are not met on this machine: the blend of eight corners is
+//! multiply-add bound (216 of them for trilinear L2, 864 with gradients) and random points
+//! are bandwidth-bound (a Taylor query reads ~4 KB).
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
@@ -325,11 +349,10 @@ impl<'a> Volume<'a> {
     /// Applies a stencil: `Σ w·value + Σ g·∇value` per coefficient.
     pub fn apply<const N: usize, const C: usize>(&self, st: &StencilOf<C>) -> ShRgb<N> {
         let len = st.len.min(C);
-        let gradients = st.gradient_weights[..len].iter().any(|g| *g != Vec3::ZERO);
         self.accumulate(
             &st.samples[..len],
             &st.weights[..len],
-            gradients.then_some(&st.gradient_weights[..len]),
+            st.uses_gradients.then_some(&st.gradient_weights[..len]),
         )
     }
 

@@ -31,6 +31,8 @@ pub struct StencilOf<const C: usize> {
     /// Weight of each sample's gradient (∂/∂x, ∂/∂y, ∂/∂z); zero in modes that ignore
     /// gradients, and unused for samples that have none.
     pub gradient_weights: [Vec3; C],
+    /// Whether any gradient weight may be non-zero (Taylor and tricubic).
+    pub uses_gradients: bool,
 }
 
 /// The stencil [`Volume::stencil`](crate::Volume::stencil) returns.
@@ -85,6 +87,7 @@ impl<const C: usize> StencilOf<C> {
             samples: [0; C],
             weights: [0.0; C],
             gradient_weights: [Vec3::ZERO; C],
+            uses_gradients: false,
         };
         s.samples[..8].copy_from_slice(&node.corners);
         s.weights[..8].copy_from_slice(&trilinear_all(t));
@@ -180,6 +183,7 @@ impl<const C: usize> StencilOf<C> {
 
     /// First-order Taylor: each sample extrapolated to `p` by its gradient.
     fn add_taylor(&mut self, inputs: &Inputs<'_>, p: Vec3) {
+        self.uses_gradients = true;
         // Set for every weighted sample; samples without gradients ignore it when the
         // stencil is applied (looking that up once, there, is cheaper).
         for j in 0..self.len {
