@@ -2,12 +2,15 @@
 //!
 //! Today: [`Scene`], glTF import into world-space triangles, Lambertian materials,
 //! punctual lights and a bake box, with the units and bad-input rules documented in
-//! [`scene`]. To come (issues 5-7): the BVH, the path-traced probe integrator on the CPU
+//! [`scene`]; [`Bvh`], the flattened BVH with watertight closest- and any-hit queries and
+//! self-intersection-free ray offsets. To come (issues 5-7): the path-traced probe integrator on the CPU
 //! and in Vulkan compute (ash), adaptive octree subdivision with SH gradients.
 
+pub mod bvh;
 mod error;
 pub mod scene;
 
+pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin};
 pub use error::BakeError;
 pub use scene::{
     Aabb, Alpha, ImportReport, Light, Material, Scene, Texture, TextureRef, Triangle, Wrap,

@@ -1,0 +1,292 @@
+//! The BVH the path tracer walks: built by `obvhs` (PLOC with parallel reinsertion, a
+//! well-kept pure-Rust builder whose trees are as good as a binned SAH build and much
+//! faster to make), then flattened into two plain arrays that the CPU traverses here and
+//! the Vulkan backend uploads unchanged.
+//!
+//! # Layout (`repr(C)`, little-endian, 32 + 48 bytes)
+//! - [`BvhNode`]: `min: [f32; 3], count: u32, max: [f32; 3], first: u32`. `count == 0`:
+//!   an inner node whose children are `nodes[first]` and `nodes[first + 1]`; otherwise a
+//!   leaf holding `triangles[first .. first + count]`. The root is `nodes[0]`.
+//! - [`BvhTriangle`]: `v0, material, v1, source, v2, pad`: world-space vertices, the
+//!   material index and the index of the triangle in the scene's list.
+//!
+//! Intersection is watertight (Woop, Benthin and Wald 2013, with an f64 fallback for
+//! rays through edges): a ray through a shared edge or vertex hits one of the triangles,
+//! never neither. Secondary rays start at [`offset_ray_origin`] (Wächter and Binder,
+//! *Ray Tracing Gems* ch. 6), an offset in units in the last place, so there is no
+//! self-intersection at any distance from the origin.
+
+use bytemuck::{Pod, Zeroable};
+use irv_sh::glam::Vec3;
+
+use crate::scene::Triangle;
+
+/// A node (32 bytes).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C)]
+pub struct BvhNode {
+    /// Bounds minimum.
+    pub min: [f32; 3],
+    /// Triangles in a leaf; 0 for an inner node.
+    pub count: u32,
+    /// Bounds maximum.
+    pub max: [f32; 3],
+    /// First child (inner) or first triangle (leaf).
+    pub first: u32,
+}
+
+/// A triangle in BVH order (48 bytes).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C)]
+pub struct BvhTriangle {
+    /// First vertex.
+    pub v0: [f32; 3],
+    /// Material index.
+    pub material: u32,
+    /// Second vertex.
+    pub v1: [f32; 3],
+    /// Index in the scene's triangle list.
+    pub source: u32,
+    /// Third vertex.
+    pub v2: [f32; 3],
+    /// Zero.
+    pub pad: u32,
+}
+
+/// A ray's closest intersection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance along the (not necessarily unit) direction.
+    pub t: f32,
+    /// Index into [`Bvh::triangles`].
+    pub triangle: u32,
+    /// Barycentric weights of `v1` and `v2` (that of `v0` is `1 − b1 − b2`).
+    pub b1: f32,
+    /// See `b1`.
+    pub b2: f32,
+}
+
+/// The flattened BVH.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Bvh {
+    /// Nodes, root first.
+    pub nodes: Vec<BvhNode>,
+    /// Triangles in leaf order.
+    pub triangles: Vec<BvhTriangle>,
+}
+
+const STACK: usize = 64;
+
+impl Bvh {
+    /// Builds over `triangles` (any count, including none).
+    pub fn build(triangles: &[Triangle]) -> Self {
+        if triangles.is_empty() {
+            return Self::default();
+        }
+        let tris: Vec<obvhs::triangle::Triangle> = triangles
+            .iter()
+            .map(|t| {
+                // obvhs speaks glam 0.33; its Triangle is three padded Vec3A (Pod).
+                let [a, b, c] = t.p;
+                bytemuck::cast::<[f32; 12], obvhs::triangle::Triangle>([
+                    a.x, a.y, a.z, 0.0, b.x, b.y, b.z, 0.0, c.x, c.y, c.z, 0.0,
+                ])
+            })
+            .collect();
+        let bvh = obvhs::bvh2::builder::build_bvh2_from_tris(
+            &tris,
+            obvhs::BvhBuildParams::medium_build(),
+            &mut std::time::Duration::default(),
+        );
+        let out_tris: Vec<BvhTriangle> = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                let t = &triangles[i as usize];
+                BvhTriangle {
+                    v0: t.p[0].to_array(),
+                    material: t.material,
+                    v1: t.p[1].to_array(),
+                    source: i,
+                    v2: t.p[2].to_array(),
+                    pad: 0,
+                }
+            })
+            .collect();
+        let nodes = bvh
+            .nodes
+            .iter()
+            .map(|n| BvhNode {
+                min: n.aabb.min.to_array(),
+                count: n.prim_count,
+                max: n.aabb.max.to_array(),
+                first: n.first_index,
+            })
+            .collect();
+        Self {
+            nodes,
+            triangles: out_tris,
+        }
+    }
+
+    /// The nearest hit with `0 < t <= t_max`.
+    pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        let mut t_best = t_max;
+        self.traverse(origin, dir, |i, tri| {
+            if let Some(h) = intersect(origin, dir, tri, t_best) {
+                t_best = h.0;
+                best = Some(Hit {
+                    t: h.0,
+                    triangle: i,
+                    b1: h.1,
+                    b2: h.2,
+                });
+            }
+            (false, t_best)
+        });
+        best
+    }
+
+    /// Whether anything lies on the ray with `0 < t < t_max` (shadow rays).
+    pub fn any_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+        let mut hit = false;
+        self.traverse(origin, dir, |_, tri| {
+            hit = intersect(origin, dir, tri, t_max).is_some_and(|h| h.0 < t_max);
+            (hit, t_max)
+        });
+        hit
+    }
+
+    /// Stack traversal, nearer child first; `visit` returns (stop, current t_max).
+    fn traverse(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        mut visit: impl FnMut(u32, &BvhTriangle) -> (bool, f32),
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let inv = dir.recip();
+        let mut t_max = f32::INFINITY;
+        let mut stack = [0u32; STACK];
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let node = &self.nodes[stack[sp] as usize];
+            if node.count > 0 {
+                for i in node.first..node.first + node.count {
+                    let (stop, t) = visit(i, &self.triangles[i as usize]);
+                    t_max = t;
+                    if stop {
+                        return;
+                    }
+                }
+                continue;
+            }
+            let a = node.first as usize;
+            let ta = slab(&self.nodes[a], origin, inv, t_max);
+            let tb = slab(&self.nodes[a + 1], origin, inv, t_max);
+            let (near, far, tn, tf) = if ta <= tb {
+                (a, a + 1, ta, tb)
+            } else {
+                (a + 1, a, tb, ta)
+            };
+            // Push far first so near is popped first; a full stack (a degenerate tree
+            // deeper than 64) skips the far subtree rather than overflowing.
+            if tf.is_finite() && sp < STACK {
+                stack[sp] = far as u32;
+                sp += 1;
+            }
+            if tn.is_finite() && sp < STACK {
+                stack[sp] = near as u32;
+                sp += 1;
+            }
+        }
+    }
+}
+
+/// Entry distance into a node's box, or infinity for a miss.
+#[inline]
+fn slab(n: &BvhNode, origin: Vec3, inv: Vec3, t_max: f32) -> f32 {
+    let t0 = (Vec3::from_array(n.min) - origin) * inv;
+    let t1 = (Vec3::from_array(n.max) - origin) * inv;
+    // `min`/`max` ignore the NaN of 0 · ∞ (a ray in a box's plane).
+    let near = t0.min(t1).max_element().max(0.0);
+    let far = t0.max(t1).min_element().min(t_max);
+    if near <= far * 1.000_000_2 {
+        near
+    } else {
+        f32::INFINITY
+    }
+}
+
+/// Watertight ray–triangle test: `(t, b1, b2)` for `0 < t <= t_max`.
+#[inline]
+pub fn intersect(
+    origin: Vec3,
+    dir: Vec3,
+    tri: &BvhTriangle,
+    t_max: f32,
+) -> Option<(f32, f32, f32)> {
+    let kz = dir.abs().max_position();
+    let mut kx = (kz + 1) % 3;
+    let mut ky = (kx + 1) % 3;
+    if dir[kz] < 0.0 {
+        core::mem::swap(&mut kx, &mut ky);
+    }
+    let (sx, sy, sz) = (dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
+    let a = Vec3::from_array(tri.v0) - origin;
+    let b = Vec3::from_array(tri.v1) - origin;
+    let c = Vec3::from_array(tri.v2) - origin;
+    let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
+    let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
+    let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
+    let mut u = cx * by - cy * bx;
+    let mut v = ax * cy - ay * cx;
+    let mut w = bx * ay - by * ax;
+    if u == 0.0 || v == 0.0 || w == 0.0 {
+        // On an edge in f32: decide in f64 so neighbours agree.
+        let d = |p: f32, q: f32, r: f32, s: f32| (p as f64 * q as f64 - r as f64 * s as f64) as f32;
+        u = d(cx, by, cy, bx);
+        v = d(ax, cy, ay, cx);
+        w = d(bx, ay, by, ax);
+    }
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        return None;
+    }
+    let t_scaled = u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz]);
+    if (det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
+        || (det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det))
+    {
+        return None;
+    }
+    let rcp = 1.0 / det;
+    Some((t_scaled * rcp, v * rcp, w * rcp))
+}
+
+/// A secondary ray's origin: `p` moved off its surface along `n` (the geometric normal
+/// on the side the ray leaves towards) by a few units in the last place, scaled to the
+/// magnitude of `p` (Wächter and Binder 2019). Works at any distance from the origin.
+pub fn offset_ray_origin(p: Vec3, n: Vec3) -> Vec3 {
+    const ORIGIN: f32 = 1.0 / 32.0;
+    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
+    const INT_SCALE: f32 = 256.0;
+    let mut out = p;
+    for a in 0..3 {
+        let of = (INT_SCALE * n[a]) as i32;
+        let bits = p[a].to_bits() as i32;
+        let moved = f32::from_bits(bits.wrapping_add(if p[a] < 0.0 { -of } else { of }) as u32);
+        out[a] = if p[a].abs() < ORIGIN {
+            p[a] + FLOAT_SCALE * n[a]
+        } else {
+            moved
+        };
+    }
+    out
+}
