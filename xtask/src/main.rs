@@ -3,7 +3,7 @@
 //! - `bake`: the main job on the bundled scene (until the baker lands: project the bundled
 //!   sky into SH and print it).
 //! - `test`: make prerequisites present, then formatting, lints, every test.
-//! - `bench [sh]`: criterion benchmarks.
+//! - `bench [sh|format|runtime|tracer|all]`: criterion benchmarks (runtime also prints its table).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
 
 use std::path::{Path, PathBuf};
@@ -27,7 +27,7 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|runtime|all] | fuzz [--seconds N] | assets [--check]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|all] | fuzz [--seconds N] | assets [--check]>\n\n\
                  bake    bake the bundled scene (today: project assets/env/sky.hdr into SH)\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
@@ -188,12 +188,16 @@ fn bench(args: &[String]) -> Result<()> {
         "sh" => &[("irv-sh", "sh")],
         "format" => &[("irv-format", "format")],
         "runtime" => &[("irv-runtime", "runtime")],
+        "tracer" => &[("irv-bake", "tracer")],
         "all" => &[
             ("irv-sh", "sh"),
             ("irv-format", "format"),
             ("irv-runtime", "runtime"),
+            ("irv-bake", "tracer"),
         ],
-        other => bail!("unknown benchmark suite `{other}` (known: sh, format, runtime, all)"),
+        other => {
+            bail!("unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, all)")
+        }
     };
     let extra = if args.is_empty() { &[][..] } else { &args[1..] };
     for (package, name) in suites {

@@ -1,0 +1,99 @@
+//! Criterion benchmarks of the tracer's building blocks (`cargo xtask bench tracer`):
+//! BVH build time and incoherent closest-hit rays on the real Cornell box (from
+//! `../shared`, when present) and on a 1M-triangle soup.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use irv_bake::{Bvh, Scene, Triangle};
+use irv_sh::glam::{Vec2, Vec3};
+
+struct Rng(u64);
+
+impl Rng {
+    fn f32(&mut self) -> f32 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn vec(&mut self) -> Vec3 {
+        Vec3::new(self.f32(), self.f32(), self.f32())
+    }
+}
+
+/// A million small triangles scattered through a 100 m cube (a dense, incoherent case).
+fn soup(n: usize) -> Vec<Triangle> {
+    let mut rng = Rng(7);
+    (0..n)
+        .map(|_| {
+            let c = rng.vec() * 100.0;
+            Triangle {
+                p: [c, c + rng.vec() - 0.5, c + rng.vec() - 0.5],
+                uv: [Vec2::ZERO; 3],
+                material: 0,
+            }
+        })
+        .collect()
+}
+
+fn rays(bounds_min: Vec3, bounds_max: Vec3, n: usize) -> Vec<(Vec3, Vec3)> {
+    let mut rng = Rng(11);
+    (0..n)
+        .map(|_| {
+            let o = bounds_min + (bounds_max - bounds_min) * rng.vec();
+            let d = (rng.vec() * 2.0 - 1.0).normalize_or(Vec3::X);
+            (o, d)
+        })
+        .collect()
+}
+
+fn tracer(c: &mut Criterion) {
+    let mut scenes: Vec<(String, Vec<Triangle>)> = Vec::new();
+    let cornell = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/scenes/cornell-vinc3r/cornellBox-2.80-Eevee-gltf.gltf");
+    if let Ok(s) = Scene::load(&cornell) {
+        scenes.push((
+            format!("cornell box ({} triangles)", s.triangles.len()),
+            s.triangles,
+        ));
+    }
+    scenes.push(("soup (1M triangles)".into(), soup(1_000_000)));
+    let mut g = c.benchmark_group("bvh build");
+    g.sample_size(10);
+    for (name, tris) in &scenes {
+        g.throughput(Throughput::Elements(tris.len() as u64));
+        g.bench_function(name.as_str(), |b| b.iter(|| black_box(Bvh::build(tris))));
+    }
+    g.finish();
+    let mut g = c.benchmark_group("closest hit, incoherent");
+    g.sample_size(10);
+    const RAYS: usize = 10_000;
+    g.throughput(Throughput::Elements(RAYS as u64));
+    for (name, tris) in &scenes {
+        let bvh = Bvh::build(tris);
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for t in tris {
+            for p in t.p {
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+        }
+        let rays = rays(lo, hi, RAYS);
+        g.bench_function(name.as_str(), |b| {
+            b.iter(|| {
+                let mut hits = 0u32;
+                for &(o, d) in &rays {
+                    hits += bvh.closest_hit(o, d, f32::INFINITY).is_some() as u32;
+                }
+                black_box(hits)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, tracer);
+criterion_main!(benches);
