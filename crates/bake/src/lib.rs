@@ -3,11 +3,13 @@
 //! Today: [`Scene`], glTF import into world-space triangles, Lambertian materials,
 //! punctual lights and a bake box, with the units and bad-input rules documented in
 //! [`scene`]; [`Bvh`], the flattened BVH with watertight closest- and any-hit queries and
-//! self-intersection-free ray offsets. To come (issues 5-7): the path-traced probe integrator on the CPU
+//! self-intersection-free ray offsets; [`probe`], what a probe sees directly projected to
+//! SH. To come (issues 5-7): bounces, the path-traced probe integrator on the CPU
 //! and in Vulkan compute (ash), adaptive octree subdivision with SH gradients.
 
 pub mod bvh;
 mod error;
+pub mod probe;
 pub mod scene;
 
 pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin};
