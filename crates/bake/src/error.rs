@@ -56,6 +56,11 @@ pub enum BakeError {
         /// The decoder's message.
         message: String,
     },
+    /// A bake setting is out of range.
+    Settings {
+        /// Which, and why.
+        what: String,
+    },
     /// The scene has nothing to bake.
     EmptyScene {
         /// The file.
@@ -82,6 +87,7 @@ impl fmt::Display for BakeError {
             ),
             BakeError::NonFinite { item } => write!(f, "{item} is NaN or infinite"),
             BakeError::Image { item, message } => write!(f, "image {item}: {message}"),
+            BakeError::Settings { what } => write!(f, "bake settings: {what}"),
             BakeError::EmptyScene { path } => write!(
                 f,
                 "{}: the scene has no triangles to bake (no meshes in the default scene)",

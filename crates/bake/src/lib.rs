@@ -4,11 +4,13 @@
 //! punctual lights and a bake box, with the units and bad-input rules documented in
 //! [`scene`]; [`Bvh`], the flattened BVH with watertight closest- and any-hit queries and
 //! self-intersection-free ray offsets; [`probe`], what a probe sees directly projected to
-//! SH. To come (issues 5-7): bounces, the path-traced probe integrator on the CPU
+//! SH; [`grid`], a uniform grid of such probes written as an `irv-format` volume. To
+//! come (issues 5-7): bounces, the path-traced probe integrator on the CPU
 //! and in Vulkan compute (ash), adaptive octree subdivision with SH gradients.
 
 pub mod bvh;
 mod error;
+pub mod grid;
 pub mod probe;
 pub mod scene;
 

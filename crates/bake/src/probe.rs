@@ -71,13 +71,36 @@ pub fn direct_radiance<const N: usize>(
     probe: u64,
     settings: &ProbeSettings,
 ) -> ShRgb<N> {
+    trace_probe(scene, bvh, position, probe, settings).sh
+}
+
+/// A traced probe: its radiance SH and how many of its rays hit a back face.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProbeResult<const N: usize> {
+    /// Radiance SH.
+    pub sh: ShRgb<N>,
+    /// Fraction of rays whose first surface was the back of a single-sided one: near 1
+    /// inside closed geometry, where the probe must not be used.
+    pub back_face_fraction: f32,
+}
+
+/// [`direct_radiance`] plus the back-face statistics validity needs.
+pub fn trace_probe<const N: usize>(
+    scene: &Scene,
+    bvh: &Bvh,
+    position: Vec3,
+    probe: u64,
+    settings: &ProbeSettings,
+) -> ProbeResult<N> {
     let n = settings.rays.max(1);
     let rot = probe_rotation(settings.seed, probe);
     let weight = 4.0 * core::f64::consts::PI / n as f64;
     let mut acc = [DVec3::ZERO; N];
+    let mut back = 0u32;
     for i in 0..n {
         let dir = rot * project::spherical_fibonacci(i, n);
-        let radiance = first_hit_emission(scene, bvh, position, dir, settings.sky);
+        let (radiance, back_face) = first_hit_emission(scene, bvh, position, dir, settings.sky);
+        back += back_face as u32;
         if radiance == Vec3::ZERO {
             continue;
         }
@@ -86,20 +109,30 @@ pub fn direct_radiance<const N: usize>(
             acc[k] += radiance.as_dvec3() * (y[k] as f64 * weight);
         }
     }
-    let mut out = ShRgb::<N>::ZERO;
+    let mut sh = ShRgb::<N>::ZERO;
     for k in 0..N {
-        out.coeffs[k] = acc[k].as_vec3();
+        sh.coeffs[k] = acc[k].as_vec3();
     }
-    out
+    ProbeResult {
+        sh,
+        back_face_fraction: back as f32 / n as f32,
+    }
 }
 
-/// Emission seen along a ray (alpha-masked surfaces let it through).
-fn first_hit_emission(scene: &Scene, bvh: &Bvh, origin: Vec3, dir: Vec3, sky: Vec3) -> Vec3 {
+/// Emission seen along a ray (alpha-masked surfaces let it through), and whether the
+/// surface found was the back of a single-sided one.
+fn first_hit_emission(
+    scene: &Scene,
+    bvh: &Bvh,
+    origin: Vec3,
+    dir: Vec3,
+    sky: Vec3,
+) -> (Vec3, bool) {
     let mut o = origin;
     // A bounded number of alpha-masked surfaces passed through.
     for _ in 0..16 {
         let Some(hit) = bvh.closest_hit(o, dir, f32::INFINITY) else {
-            return sky;
+            return (sky, false);
         };
         let bt = &bvh.triangles[hit.triangle as usize];
         let tri = &scene.triangles[bt.source as usize];
@@ -121,9 +154,9 @@ fn first_hit_emission(scene: &Scene, bvh: &Bvh, origin: Vec3, dir: Vec3, sky: Ve
         }
         let front = ng.dot(dir) < 0.0;
         if !front && !m.double_sided {
-            return Vec3::ZERO;
+            return (Vec3::ZERO, true);
         }
-        return m.emissive * texel(m.emissive_texture).truncate();
+        return (m.emissive * texel(m.emissive_texture).truncate(), false);
     }
-    Vec3::ZERO
+    (Vec3::ZERO, false)
 }

@@ -1,53 +1,12 @@
 //! Probes that see emitters directly, against the analytic solid angle of a rectangle.
 
-use std::path::PathBuf;
+mod common;
 
+use common::emitter_scene;
+use irv_bake::Bvh;
 use irv_bake::probe::{ProbeSettings, direct_radiance, probe_rotation};
-use irv_bake::scene::{Aabb, Alpha, ImportReport, Material};
-use irv_bake::{Bvh, Scene, Triangle};
 use irv_sh::ShRgbL1;
-use irv_sh::glam::{Vec2, Vec3, Vec4};
-
-/// A `w × w` emitter of radiance 1 at height `h`, facing down (−y), single-sided.
-fn emitter_scene(w: f32, h: f32) -> Scene {
-    let (a, b, c, d) = (
-        Vec3::new(-w / 2.0, h, -w / 2.0),
-        Vec3::new(w / 2.0, h, -w / 2.0),
-        Vec3::new(w / 2.0, h, w / 2.0),
-        Vec3::new(-w / 2.0, h, w / 2.0),
-    );
-    // Counter-clockwise seen from below: the front faces −y.
-    let t = |p: [Vec3; 3]| Triangle {
-        p,
-        uv: [Vec2::ZERO; 3],
-        material: 0,
-    };
-    let triangles = vec![t([a, b, c]), t([a, c, d])];
-    let mut bounds = Aabb::EMPTY;
-    for tri in &triangles {
-        for p in tri.p {
-            bounds.extend(p);
-        }
-    }
-    Scene {
-        path: PathBuf::from("emitter"),
-        triangles,
-        materials: vec![Material {
-            name: "emitter".into(),
-            base_color: Vec4::ONE,
-            base_color_texture: None,
-            emissive: Vec3::ONE,
-            emissive_texture: None,
-            double_sided: false,
-            alpha: Alpha::Opaque,
-        }],
-        textures: Vec::new(),
-        lights: Vec::new(),
-        bake_box: None,
-        bounds,
-        report: ImportReport::default(),
-    }
-}
+use irv_sh::glam::Vec3;
 
 #[test]
 fn a_probe_sees_an_emitter_with_its_solid_angle() {

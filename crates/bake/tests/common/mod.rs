@@ -1,0 +1,81 @@
+//! Hand-made scenes for the baker's tests.
+#![allow(dead_code, unreachable_pub)]
+
+use std::path::PathBuf;
+
+use irv_bake::scene::{Aabb, Alpha, ImportReport, Material};
+use irv_bake::{Scene, Triangle};
+use irv_sh::glam::{Vec2, Vec3, Vec4};
+
+fn scene(triangles: Vec<Triangle>, emissive: Vec3) -> Scene {
+    let mut bounds = Aabb::EMPTY;
+    for tri in &triangles {
+        for p in tri.p {
+            bounds.extend(p);
+        }
+    }
+    Scene {
+        path: PathBuf::from("test scene"),
+        triangles,
+        materials: vec![Material {
+            name: "surface".into(),
+            base_color: Vec4::ONE,
+            base_color_texture: None,
+            emissive,
+            emissive_texture: None,
+            double_sided: false,
+            alpha: Alpha::Opaque,
+        }],
+        textures: Vec::new(),
+        lights: Vec::new(),
+        bake_box: None,
+        bounds,
+        report: ImportReport::default(),
+    }
+}
+
+fn t(p: [Vec3; 3]) -> Triangle {
+    Triangle {
+        p,
+        uv: [Vec2::ZERO; 3],
+        material: 0,
+    }
+}
+
+/// A `w × w` emitter of radiance 1 at height `h`, facing down (−y), single-sided.
+pub fn emitter_scene(w: f32, h: f32) -> Scene {
+    let (a, b, c, d) = (
+        Vec3::new(-w / 2.0, h, -w / 2.0),
+        Vec3::new(w / 2.0, h, -w / 2.0),
+        Vec3::new(w / 2.0, h, w / 2.0),
+        Vec3::new(-w / 2.0, h, w / 2.0),
+    );
+    // Counter-clockwise seen from below: the front faces −y.
+    scene(vec![t([a, b, c]), t([a, c, d])], Vec3::ONE)
+}
+
+/// A closed, single-sided, non-emitting box from `min` to `max`, faces pointing out.
+pub fn closed_box(min: Vec3, max: Vec3) -> Scene {
+    let c = |k: usize| {
+        Vec3::new(
+            if k & 1 == 0 { min.x } else { max.x },
+            if k & 2 == 0 { min.y } else { max.y },
+            if k & 4 == 0 { min.z } else { max.z },
+        )
+    };
+    // Each face as four corner indices, counter-clockwise seen from outside.
+    let faces = [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+    ];
+    let mut tris = Vec::new();
+    for f in faces {
+        tris.push(t([c(f[0]), c(f[1]), c(f[2])]));
+        tris.push(t([c(f[0]), c(f[2]), c(f[3])]));
+    }
+    scene(tris, Vec3::ZERO)
+}

@@ -1,0 +1,114 @@
+//! Grid bakes: the written volume loads, reproduces its probes through the runtime, and
+//! marks probes inside closed geometry invalid.
+
+mod common;
+
+use irv_bake::grid::{GridSettings, bake_grid};
+use irv_bake::probe::{ProbeSettings, trace_probe};
+use irv_bake::{Aabb, Bvh};
+use irv_format::AlignedBytes;
+use irv_format::layout::validity;
+use irv_runtime::{Mode, Volume};
+use irv_sh::ShRgbL2;
+use irv_sh::glam::Vec3;
+
+#[test]
+fn a_grid_bake_round_trips_through_the_runtime() {
+    let scene = common::emitter_scene(1.0, 1.5);
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = GridSettings {
+        spacing: 0.5,
+        bands: 3,
+        probe: ProbeSettings {
+            rays: 512,
+            sky: Vec3::new(0.1, 0.2, 0.3),
+            seed: 9,
+        },
+        ..Default::default()
+    };
+    let bounds = Aabb {
+        min: Vec3::new(-1.0, 0.0, -1.0),
+        max: Vec3::new(1.0, 1.2, 1.0),
+    };
+    let bake = bake_grid(&scene, &bvh, bounds, &settings).unwrap();
+    // 1.2 m in y rounds up to 3 cells of 0.5 m: 5 x 4 x 5 probes.
+    assert_eq!(bake.probes, 5 * 4 * 5);
+    assert_eq!(bake.invalid, 0);
+    let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&bake.volume).unwrap());
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    assert_eq!(vol.file().metadata().settings["rays_per_probe"], 512);
+    for (s, p) in vol.file().positions().iter().enumerate() {
+        let p = Vec3::from_array(*p);
+        let want: ShRgbL2 = trace_probe(&scene, &bvh, p, s as u64, &settings.probe).sh;
+        // At a probe, nearest and trilinear return that probe exactly.
+        assert_eq!(vol.sample::<9>(p, Mode::Nearest), want, "probe {s} at {p}");
+        let tri = vol.sample::<9>(p, Mode::Trilinear);
+        for i in 0..9 {
+            assert!((tri[i] - want[i]).abs().max_element() < 1e-6);
+        }
+    }
+    // The emitter is overhead: upward-facing irradiance exceeds downward-facing.
+    let up = vol.irradiance(Vec3::new(0.0, 1.0, 0.0), Vec3::Y, Mode::Trilinear);
+    let down = vol.irradiance(Vec3::new(0.0, 1.0, 0.0), -Vec3::Y, Mode::Trilinear);
+    assert!(up.x > 2.0 * down.x, "{up} vs {down}");
+}
+
+#[test]
+fn probes_inside_closed_geometry_are_invalid() {
+    // A closed box from (0.3, 0.3, 0.3) to (1.7, 1.7, 1.7) in a 2 m grid of 0.5 m: the
+    // probes strictly inside see only back faces.
+    let scene = common::closed_box(Vec3::splat(0.3), Vec3::splat(1.7));
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = GridSettings {
+        spacing: 0.5,
+        bands: 2,
+        probe: ProbeSettings {
+            rays: 256,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let bounds = Aabb {
+        min: Vec3::ZERO,
+        max: Vec3::splat(2.0),
+    };
+    let bake = bake_grid(&scene, &bvh, bounds, &settings).unwrap();
+    let inside = |p: [f32; 3]| p.iter().all(|&c| c > 0.3 && c < 1.7);
+    let mut n_inside = 0;
+    for (p, f) in bake.volume.positions.iter().zip(&bake.volume.validity) {
+        if inside(*p) {
+            n_inside += 1;
+            assert_eq!(*f, validity::INSIDE_GEOMETRY, "{p:?}");
+        } else {
+            assert_eq!(*f, validity::VALID, "{p:?}");
+        }
+    }
+    assert_eq!(n_inside, 27);
+    assert_eq!(bake.invalid, 27);
+}
+
+#[test]
+fn absurd_settings_are_errors() {
+    let scene = common::emitter_scene(1.0, 1.5);
+    let bvh = Bvh::build(&scene.triangles);
+    let bounds = Aabb {
+        min: Vec3::ZERO,
+        max: Vec3::splat(1000.0),
+    };
+    let msg = |s: GridSettings| bake_grid(&scene, &bvh, bounds, &s).unwrap_err().to_string();
+    let tiny = GridSettings {
+        spacing: 0.01,
+        ..Default::default()
+    };
+    assert!(msg(tiny).contains("raise the spacing"));
+    let nan = GridSettings {
+        spacing: f32::NAN,
+        ..Default::default()
+    };
+    assert!(msg(nan).contains("positive length"));
+    let bands = GridSettings {
+        bands: 9,
+        ..Default::default()
+    };
+    assert!(msg(bands).contains("bands 9"));
+}
