@@ -763,3 +763,60 @@ fn object_constants_evaluate_like_the_sh() {
         }
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, failure_persistence: None, ..Default::default() })]
+
+    /// Files can be valid yet inconsistent: links that no finer neighbour put there,
+    /// wrong junction bits, links naming far-away samples. Every mode must still return
+    /// finite values without panicking.
+    #[test]
+    fn inconsistent_links_and_junctions_never_panic(seed in proptest::prelude::any::<u64>()) {
+        let mut data = rough_volume(seed % 7);
+        let mut s = seed;
+        let mut next = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s >> 16
+        };
+        let n = data.positions.len() as u64;
+        let one = irv_format::layout::LINK_ONE;
+        let mut links = Vec::new();
+        for node in data.nodes.iter_mut() {
+            node.junctions = next() as u8;
+            if node.first_child != NO_CHILD || node.level >= MAX_LEVEL || next() % 3 != 0 {
+                node.link_count = 0;
+                node.first_link = 0;
+                continue;
+            }
+            let first = links.len();
+            // Up to MAX_LINKS + 8 links, so the cap is exercised too.
+            let count = next() % (irv_runtime::MAX_LINKS as u64 + 8);
+            for _ in 0..count {
+                let depth = 1 + (next() % (MAX_LEVEL - node.level) as u64) as u32;
+                let cells = 1u64 << depth;
+                let face = (next() % 3) as usize;
+                let mut local = [0u32; 3];
+                for (a, c) in local.iter_mut().enumerate() {
+                    let k = if a == face { if next() % 2 == 0 { 0 } else { cells } } else { 1 + next() % (cells - 1).max(1) };
+                    *c = (k.min(cells) * (one as u64 / cells)) as u32;
+                }
+                links.push(irv_format::layout::Link { sample: (next() % n) as u32, local });
+            }
+            links[first..].sort_by_key(|l| l.depth());
+            node.first_link = first as u32;
+            node.link_count = (links.len() - first) as u16;
+        }
+        data.links = links;
+        proptest::prop_assert!(data.links.len() > 8, "the case must have links: {}", data.links.len());
+        // Every link obeys the format's rules (on a face, never a corner, within the
+        // maximum level, sorted), so the file is valid, just inconsistent.
+        let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap());
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        for p in points(48, seed) {
+            for mode in ALL_MODES {
+                let sh = vol.sample::<4>(p, mode);
+                proptest::prop_assert!(sh.is_finite(), "{:?} at {}", mode, p);
+            }
+        }
+    }
+}
