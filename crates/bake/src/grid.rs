@@ -16,7 +16,7 @@ use crate::scene::{Aabb, Scene};
 pub const MAX_PROBES: u64 = 1 << 24;
 
 /// How to lay out and bake a grid.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct GridSettings {
     /// Distance between neighbouring probes (metres).
     pub spacing: f32,

@@ -13,9 +13,11 @@ mod error;
 pub mod grid;
 pub mod probe;
 pub mod scene;
+pub mod sky;
 
 pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin};
 pub use error::BakeError;
 pub use scene::{
     Aabb, Alpha, ImportReport, Light, Material, Scene, Texture, TextureRef, Triangle, Wrap,
 };
+pub use sky::Sky;

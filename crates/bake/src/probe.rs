@@ -5,7 +5,7 @@
 //! counter-based hash of (seed, probe), so neighbouring probes do not share their
 //! sampling pattern and a probe's result does not depend on which thread baked it.
 //! Each direction carries the weight 4π / N; the radiance it finds (emission of the
-//! first surface hit, seen from its emitting side, or the sky) is projected onto the SH
+//! first surface hit, seen from its emitting side, or the [`Sky`]) is projected onto the SH
 //! basis and summed in f64 in direction order.
 
 use irv_sh::glam::{DVec3, Mat3, Quat, Vec2, Vec3};
@@ -13,15 +13,15 @@ use irv_sh::{ShRgb, basis, project};
 
 use crate::bvh::{Bvh, offset_ray_origin};
 use crate::scene::{Alpha, Scene};
+use crate::sky::Sky;
 
 /// What a probe bake needs beyond the scene.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ProbeSettings {
     /// Directions per probe.
     pub rays: u32,
-    /// Radiance of the sky where rays escape (cd/m², linear RGB); an environment map
-    /// replaces it later.
-    pub sky: Vec3,
+    /// What rays that escape the scene see.
+    pub sky: Sky,
     /// Seed of the per-probe rotations.
     pub seed: u64,
 }
@@ -30,7 +30,7 @@ impl Default for ProbeSettings {
     fn default() -> Self {
         Self {
             rays: 1024,
-            sky: Vec3::ZERO,
+            sky: Sky::default(),
             seed: 0,
         }
     }
@@ -99,7 +99,7 @@ pub fn trace_probe<const N: usize>(
     let mut back = 0u32;
     for i in 0..n {
         let dir = rot * project::spherical_fibonacci(i, n);
-        let (radiance, back_face) = first_hit_emission(scene, bvh, position, dir, settings.sky);
+        let (radiance, back_face) = first_hit_emission(scene, bvh, position, dir, &settings.sky);
         back += back_face as u32;
         if radiance == Vec3::ZERO {
             continue;
@@ -126,13 +126,13 @@ fn first_hit_emission(
     bvh: &Bvh,
     origin: Vec3,
     dir: Vec3,
-    sky: Vec3,
+    sky: &Sky,
 ) -> (Vec3, bool) {
     let mut o = origin;
     // A bounded number of alpha-masked surfaces passed through.
     for _ in 0..16 {
         let Some(hit) = bvh.closest_hit(o, dir, f32::INFINITY) else {
-            return (sky, false);
+            return (sky.radiance(dir), false);
         };
         let bt = &bvh.triangles[hit.triangle as usize];
         let tri = &scene.triangles[bt.source as usize];

@@ -21,7 +21,7 @@ fn a_grid_bake_round_trips_through_the_runtime() {
         bands: 3,
         probe: ProbeSettings {
             rays: 512,
-            sky: Vec3::new(0.1, 0.2, 0.3),
+            sky: irv_bake::Sky::Constant(Vec3::new(0.1, 0.2, 0.3)),
             seed: 9,
         },
         ..Default::default()

@@ -37,7 +37,7 @@ fn a_probe_sees_an_emitter_with_its_solid_angle() {
     assert_eq!(above[0], Vec3::ZERO);
     // The sky fills what the emitter does not cover.
     let sky = ProbeSettings {
-        sky: Vec3::splat(2.0),
+        sky: irv_bake::Sky::Constant(Vec3::splat(2.0)),
         ..settings
     };
     let open: ShRgbL1 = direct_radiance(&scene, &bvh, Vec3::ZERO, 0, &sky);
