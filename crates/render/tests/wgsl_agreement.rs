@@ -84,6 +84,11 @@ fn volume() -> VolumeData {
     }
 }
 
+/// The test volume, serialised and aligned for `Volume::from_bytes`.
+fn volume_bytes() -> AlignedBytes {
+    AlignedBytes::copy_from(&irv_format::to_bytes(&volume()).unwrap())
+}
+
 const ENTRY: &str = r#"
 @group(1) @binding(0) var<storage, read> irv_test_queries: array<vec4<f32>>;
 @group(1) @binding(1) var<storage, read_write> irv_test_out: array<vec4<f32>>;
@@ -151,8 +156,7 @@ fn wgsl_matches_the_runtime_in_every_mode() {
     let Some((device, queue, name)) = device() else {
         return;
     };
-    let data = volume();
-    let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap());
+    let bytes = volume_bytes();
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     let gpu = GpuVolume::new(&device, &vol).unwrap();
 
@@ -304,8 +308,7 @@ fn wgsl_object_lighting_matches_the_cpu_constants() {
     let Some((device, queue, name)) = device() else {
         return;
     };
-    let data = volume();
-    let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap());
+    let bytes = volume_bytes();
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     let gpu = GpuVolume::new(&device, &vol).unwrap();
     let k = vol

@@ -264,16 +264,8 @@ impl<'a> Volume<'a> {
 
     fn build<const C: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> StencilOf<C> {
         let node = &self.file.nodes()[leaf.node as usize];
-        let file = &self.file;
-        let has_gradient = |s: u32| file.gradient(s as usize).is_some();
-        let inputs = stencil::Inputs {
-            positions: file.positions(),
-            validity: file.validity(),
-            links: file.links(),
-            has_gradient: &has_gradient,
-        };
         let p = p.clamp(self.min, self.max);
-        StencilOf::<C>::build(&inputs, leaf.node, node, leaf.local, leaf.size, p, mode)
+        StencilOf::<C>::build(&self.file, leaf.node, node, leaf.local, leaf.size, p, mode)
     }
 
     /// Radiance SH at `p` with `N` coefficients (bands beyond the file's are zero).
@@ -307,12 +299,7 @@ impl<'a> Volume<'a> {
                     gw[k] = w[k] * (p - corners[k]);
                 }
                 if mode == Mode::Tricubic {
-                    let mut with_gradient = 0u8;
-                    for (k, &s) in node.corners.iter().enumerate() {
-                        if self.file.gradient(s as usize).is_some() {
-                            with_gradient |= 1 << k;
-                        }
-                    }
+                    let with_gradient = stencil::gradient_mask(&self.file, node);
                     if let Some((dv, dg)) = stencil::hermite_correction(
                         leaf.local,
                         leaf.size,

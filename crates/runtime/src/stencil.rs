@@ -38,12 +38,19 @@ pub struct StencilOf<const C: usize> {
 /// The stencil [`Volume::stencil`](crate::Volume::stencil) returns.
 pub type Stencil = StencilOf<MAX_STENCIL>;
 
-/// What the stencil builder needs to know about the volume.
-pub(crate) struct Inputs<'v> {
-    pub(crate) positions: &'v [[f32; 3]],
-    pub(crate) validity: &'v [u8],
-    pub(crate) links: &'v [irv_format::layout::Link],
-    pub(crate) has_gradient: &'v dyn Fn(u32) -> bool,
+/// The file the stencil builder reads (validity, positions, links, gradients).
+pub(crate) type Inputs<'v> = irv_format::Volume<'v>;
+
+/// Bit `k` set when corner `k` of `node` stores gradients.
+#[inline]
+pub(crate) fn gradient_mask(file: &Inputs<'_>, node: &Node) -> u8 {
+    let mut mask = 0u8;
+    for (k, &s) in node.corners.iter().enumerate() {
+        if file.gradient(s as usize).is_some() {
+            mask |= 1 << k;
+        }
+    }
+    mask
 }
 
 /// Trilinear weights of the eight corners (octant order) at local position `t`.
@@ -98,7 +105,7 @@ impl<const C: usize> StencilOf<C> {
         let mut total = 0.0;
         let mut all_valid = true;
         for j in 0..s.len {
-            if inputs.validity[s.samples[j] as usize] & validity::VALID == 0 {
+            if inputs.validity()[s.samples[j] as usize] & validity::VALID == 0 {
                 s.weights[j] = 0.0;
                 all_valid = false;
             }
@@ -137,7 +144,7 @@ impl<const C: usize> StencilOf<C> {
     /// coarse, to get one weight per sample.
     fn add_links(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3) {
         let first = node.first_link as usize;
-        let links = &inputs.links[first..first + node.link_count as usize];
+        let links = &inputs.links()[first..first + node.link_count as usize];
         // Candidates: a chain of corrections from p to a link of depth d stays within
         // twice its tent, so nothing farther can get a weight.
         let mut at = [Vec3::ZERO; MAX_LINKS];
@@ -148,7 +155,7 @@ impl<const C: usize> StencilOf<C> {
             let u = Vec3::new(l.local[0] as f32, l.local[1] as f32, l.local[2] as f32)
                 * (1.0 / LINK_ONE as f32);
             if (t - u).abs().max_element() >= 2.0 * width
-                || inputs.validity[l.sample as usize] & validity::VALID == 0
+                || inputs.validity()[l.sample as usize] & validity::VALID == 0
             {
                 continue;
             }
@@ -190,7 +197,7 @@ impl<const C: usize> StencilOf<C> {
             let s = self.samples[j];
             if self.weights[j] != 0.0 {
                 self.gradient_weights[j] =
-                    self.weights[j] * (p - Vec3::from_array(inputs.positions[s as usize]));
+                    self.weights[j] * (p - Vec3::from_array(inputs.positions()[s as usize]));
             }
         }
     }
@@ -201,13 +208,8 @@ impl<const C: usize> StencilOf<C> {
     /// the result is the continuous Taylor scheme, and between equal-level leaves the
     /// Hermite parts match because each face's trace depends only on that face's data.
     fn add_hermite(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3, size: Vec3, p: Vec3) {
-        let mut with_gradient = 0u8;
-        for (c, &s) in node.corners.iter().enumerate() {
-            if (inputs.has_gradient)(s) {
-                with_gradient |= 1 << c;
-            }
-        }
-        let corners = corner_positions(inputs.positions, node);
+        let with_gradient = gradient_mask(inputs, node);
+        let corners = corner_positions(inputs.positions(), node);
         if let Some((dv, dg)) =
             hermite_correction(t, size, p, node.junctions, with_gradient, &corners)
         {
@@ -229,8 +231,8 @@ impl<const C: usize> StencilOf<C> {
                 self.weights[j] = 0.0;
                 continue;
             }
-            let d2 =
-                (Vec3::from_array(inputs.positions[self.samples[j] as usize]) - p).length_squared();
+            let d2 = (Vec3::from_array(inputs.positions()[self.samples[j] as usize]) - p)
+                .length_squared();
             if d2 <= eps {
                 self.weights = [0.0; C];
                 self.weights[j] = 1.0;
@@ -251,7 +253,7 @@ impl<const C: usize> StencilOf<C> {
         let mut best_d2 = f32::INFINITY;
         for j in 0..self.len {
             if self.weights[j] > 0.0 {
-                let d2 = (Vec3::from_array(inputs.positions[self.samples[j] as usize]) - p)
+                let d2 = (Vec3::from_array(inputs.positions()[self.samples[j] as usize]) - p)
                     .length_squared();
                 if d2 < best_d2 {
                     best_d2 = d2;
