@@ -5,7 +5,9 @@
 //! every length, offset, alignment, CRC, index and float before it hands out a view, never
 //! panics, allocates at most a byte per octree node besides the parsed metadata, and then
 //! reads nodes, samples and coefficients in place. [`to_bytes`] writes deterministically;
-//! [`write_atomic`] never leaves a partial file. The byte-level specification with its
+//! [`write_atomic`] never leaves a partial file. Writers build trees with
+//! [`build_octree`] or derive links and junction bits for their own with [`link_octree`].
+//! The byte-level specification with its
 //! rationale is `docs/FORMAT.md`; [`layout`] mirrors it in code.
 //!
 //! Features: `std` (default: file I/O, `write_atomic`, `AlignedBytes::read_file`, hardware
