@@ -107,9 +107,18 @@ fn depths() -> Vec<u8> {
     }
 }
 
+/// Leaves per axis of the query volumes: `IRV_BENCH_SIDE=16` makes them small enough for
+/// the L2 cache (64 by default, ~120 MB).
+fn leaves_per_axis() -> u32 {
+    std::env::var("IRV_BENCH_SIDE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(64)
+}
+
 fn queries(c: &mut Criterion) {
     for depth in depths() {
-        let (data, region) = volume(depth, 64);
+        let (data, region) = volume(depth, leaves_per_axis());
         let bytes = AlignedBytes::copy_from(&to_bytes(&data).unwrap());
         drop(data);
         let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();

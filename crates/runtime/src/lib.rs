@@ -157,6 +157,8 @@ pub struct Volume<'a> {
     /// Coefficients per sample.
     coefficient_count: usize,
     dims: [u32; 3],
+    /// The CPU has AVX2 and FMA: the blend runs in 8-wide fused multiply-adds.
+    fused: bool,
 }
 
 /// Bits of the fixed-point lattice `locate` descends on: one per possible level.
@@ -194,7 +196,22 @@ impl<'a> Volume<'a> {
             coefficients_f32,
             coefficient_count,
             dims,
+            fused: fused_available(),
         }
+    }
+
+    /// The same volume, blending with the portable kernel even where the CPU has AVX2
+    /// and FMA (the fused kernel rounds each multiply-add once, so results differ in the
+    /// last bits). For comparisons and tests.
+    pub fn with_portable_kernel(mut self) -> Self {
+        self.fused = false;
+        self
+    }
+
+    /// Whether queries blend with the AVX2 + FMA kernel (x86-64 with `std`, detected at
+    /// construction).
+    pub fn uses_fused_kernel(&self) -> bool {
+        self.fused
     }
 
     /// The underlying file view.
@@ -353,8 +370,15 @@ impl<'a> Volume<'a> {
     ) -> ShRgb<N> {
         let nb = self.coefficient_count;
         let acc = match self.coefficients_f32 {
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            Some(all) if nb >= N && self.fused => {
+                // SAFETY: `fused` is set only where the CPU reports AVX2 and FMA.
+                unsafe {
+                    self.accumulate_f32_fused::<N>(all, samples, weights, gradient_weights, nb)
+                }
+            }
             Some(all) if nb >= N => {
-                self.accumulate_f32::<N>(all, samples, weights, gradient_weights, nb)
+                self.accumulate_f32::<N, Plain>(all, samples, weights, gradient_weights, nb)
             }
             _ => self.accumulate_any::<N>(samples, weights, gradient_weights, nb),
         };
@@ -365,11 +389,26 @@ impl<'a> Volume<'a> {
         out
     }
 
-    /// f32 files with at least `N` coefficients: the `3N` floats as `vec4` chunks (SSE /
-    /// NEON registers) with constant trip counts, so the accumulators stay in registers
-    /// whatever the inliner decides.
-    #[inline]
-    fn accumulate_f32<const N: usize>(
+    /// [`accumulate_f32`](Self::accumulate_f32) compiled for AVX2 + FMA (x86-64-v3): the
+    /// same loop in half the instructions, each multiply-add fused.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma")]
+    fn accumulate_f32_fused<const N: usize>(
+        &self,
+        all: &[f32],
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+        nb: usize,
+    ) -> [[f32; 3]; N] {
+        self.accumulate_f32::<N, Fused>(all, samples, weights, gradient_weights, nb)
+    }
+
+    /// f32 files with at least `N` coefficients: the `3N` floats as 8-float chunks (two
+    /// SSE / NEON registers or one AVX register) with constant trip counts, so the
+    /// accumulators stay in registers whatever the inliner decides.
+    #[inline(always)]
+    fn accumulate_f32<const N: usize, A: MulAdd>(
         &self,
         all: &[f32],
         samples: &[u32],
@@ -390,11 +429,11 @@ impl<'a> Volume<'a> {
                 for k in 0..full {
                     let c: &[f32; 8] = v[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
                     for l in 0..8 {
-                        acc[k][l] += w * c[l];
+                        acc[k][l] = A::mul_add(w, c[l], acc[k][l]);
                     }
                 }
                 for r in 0..tail {
-                    acc[full][r] += w * v[8 * full + r];
+                    acc[full][r] = A::mul_add(w, v[8 * full + r], acc[full][r]);
                 }
             }
             if let Some(gw) = gradient_weights
@@ -412,12 +451,16 @@ impl<'a> Volume<'a> {
                     let y: &[f32; 8] = gy[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
                     let z: &[f32; 8] = gz[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
                     for l in 0..8 {
-                        acc[k][l] += d.x * x[l] + d.y * y[l] + d.z * z[l];
+                        let a = A::mul_add(d.x, x[l], acc[k][l]);
+                        let a = A::mul_add(d.y, y[l], a);
+                        acc[k][l] = A::mul_add(d.z, z[l], a);
                     }
                 }
                 for r in 0..tail {
                     let k = 8 * full + r;
-                    acc[full][r] += d.x * gx[k] + d.y * gy[k] + d.z * gz[k];
+                    let a = A::mul_add(d.x, gx[k], acc[full][r]);
+                    let a = A::mul_add(d.y, gy[k], a);
+                    acc[full][r] = A::mul_add(d.z, gz[k], a);
                 }
             }
         }
@@ -592,6 +635,44 @@ impl<'a> Volume<'a> {
             }
         }
     }
+}
+
+/// `a·b + c`, rounded once or twice: the blend kernel is generic over it so that the
+/// portable build never calls a software `fma`.
+trait MulAdd {
+    fn mul_add(a: f32, b: f32, c: f32) -> f32;
+}
+
+/// Multiply, then add (any CPU).
+struct Plain;
+
+impl MulAdd for Plain {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a * b + c
+    }
+}
+
+/// The hardware's fused multiply-add (only inside `#[target_feature(enable = "fma")]`).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+struct Fused;
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+impl MulAdd for Fused {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
+}
+
+/// Whether this CPU runs the fused kernel (AVX2 and FMA, detected once per volume).
+fn fused_available() -> bool {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+    false
 }
 
 /// Prefetches every cache line of `data` into L1 (no-op off x86-64).

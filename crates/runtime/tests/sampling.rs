@@ -644,6 +644,30 @@ fn tricubic_without_gradients_is_trilinear() {
 }
 
 #[test]
+fn fused_and_portable_kernels_agree() {
+    let data = rough_volume(6);
+    let bytes = load(&data);
+    let fused = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let portable = fused.clone().with_portable_kernel();
+    assert!(!portable.uses_fused_kernel());
+    // Where the CPU has no AVX2 both run the portable kernel and agree exactly.
+    for mode in ALL_MODES {
+        for p in points(500, 21) {
+            let (a, b) = (fused.sample::<4>(p, mode), portable.sample::<4>(p, mode));
+            for i in 0..4 {
+                let scale = 1.0 + b[i].abs().max_element();
+                assert!(
+                    (a[i] - b[i]).abs().max_element() <= 1e-5 * scale,
+                    "{mode:?} at {p}: {} vs {}",
+                    a[i],
+                    b[i]
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn batch_matches_scalar_queries() {
     let data = rough_volume(4);
     let bytes = load(&data);
