@@ -231,14 +231,15 @@ impl<'a> Volume<'a> {
         // Position in root cells, then a fixed-point lattice 2^20 finer (levels are at
         // most 20 deep): the descent reads one bit per axis and level, no float compares.
         let g = (p - self.min) * self.inv_root_cell;
-        let mut q = [0u32; 3];
-        let mut root = [0u32; 3];
+        // The bounds clamp keeps g in [0, dims] (NaN clamps to 0), so truncation is floor.
+        let mut root = trunc_non_negative(g);
         for a in 0..3 {
-            // `as` saturates (NaN to 0); the bounds clamp keeps g in [0, dims].
-            let r = (g[a] as u32).min(self.dims[a] - 1);
-            root[a] = r;
-            let frac = ((g[a] - r as f32) * LATTICE as f32) as u32;
-            q[a] = frac.min(LATTICE - 1);
+            root[a] = root[a].min(self.dims[a] - 1);
+        }
+        let r = Vec3::new(root[0] as f32, root[1] as f32, root[2] as f32);
+        let mut q = trunc_non_negative((g - r) * LATTICE as f32);
+        for q in &mut q {
+            *q = (*q).min(LATTICE - 1);
         }
         let mut node = root[0] + self.dims[0] * (root[1] + self.dims[1] * root[2]);
         let nodes = self.file.nodes();
@@ -635,6 +636,29 @@ impl<'a> Volume<'a> {
             }
         }
     }
+}
+
+/// `v as u32` per component for `v` in `[0, 2^31)`, in one SSE2 conversion on x86-64
+/// instead of three saturating ones (a quarter of `locate`'s instructions otherwise).
+#[inline(always)]
+fn trunc_non_negative(v: Vec3) -> [u32; 3] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{
+            _mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_setr_ps, _mm_shuffle_epi32,
+        };
+        // SAFETY: SSE and SSE2 are part of the x86-64 baseline; these touch no memory.
+        unsafe {
+            let i = _mm_cvttps_epi32(_mm_setr_ps(v.x, v.y, v.z, 0.0));
+            [
+                _mm_cvtsi128_si32(i) as u32,
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<0b01_01_01_01>(i)) as u32,
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<0b10_10_10_10>(i)) as u32,
+            ]
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    [v.x as u32, v.y as u32, v.z as u32]
 }
 
 /// `a·b + c`, rounded once or twice: the blend kernel is generic over it so that the
