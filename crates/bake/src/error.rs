@@ -66,6 +66,8 @@ pub enum BakeError {
         /// The file.
         path: PathBuf,
     },
+    /// The bake was cancelled (Ctrl-C) before it finished; nothing was written.
+    Cancelled,
 }
 
 impl fmt::Display for BakeError {
@@ -93,6 +95,7 @@ impl fmt::Display for BakeError {
                 "{}: the scene has no triangles to bake (no meshes in the default scene)",
                 path.display()
             ),
+            BakeError::Cancelled => write!(f, "the bake was cancelled"),
         }
     }
 }

@@ -1,19 +1,47 @@
-//! A uniform grid of probes over a box, written as an `irv-format` volume (issue 5's
-//! first end-to-end bake; for now with what each probe sees directly, `bounces = 0`).
+//! A uniform grid of probes over a box, written as an `irv-format` volume.
+//!
+//! Probes are traced in parallel in fixed chunks; each probe's result depends only on its
+//! index and position (counter-based random numbers), and results are stored by index,
+//! so the file is bit-identical for any thread count. Probes inside geometry are then
+//! relocated out of it (virtual offset) and/or filled from valid neighbours (dilation),
+//! as [`InvalidProbes`] says; their flags go into the file.
 
 use std::collections::BTreeMap;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
 
 use irv_format::layout::validity;
 use irv_format::{Coefficients, Encoding, Metadata, VolumeData, build_octree};
-use irv_sh::ShRgb;
+use irv_sh::glam::Vec3;
 
 use crate::BakeError;
 use crate::bvh::Bvh;
-use crate::probe::{ProbeSettings, hash64, trace_probe};
+use crate::integrator::{ProbeResult, Tracer, hash64};
+use crate::probe::ProbeSettings;
 use crate::scene::{Aabb, Scene};
 
 /// Most probes one grid may hold (a 256³ grid); more is almost certainly a unit mistake.
 pub const MAX_PROBES: u64 = 1 << 24;
+
+/// Probes per work chunk: small enough to balance two threads, large enough that the
+/// shared counter is not contended.
+const CHUNK: usize = 8;
+
+/// What to do with probes inside geometry (most of their rays hit back faces).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum InvalidProbes {
+    /// Mark them invalid; the runtime interpolates around them.
+    Keep,
+    /// Move each out through the nearest back face it saw (at most
+    /// [`GridSettings::max_relocation`] × spacing) and bake it there (flag `RELOCATED`).
+    Relocate,
+    /// Fill each from the mean of its valid grid neighbours, repeatedly (flag `DILATED`).
+    Dilate,
+    /// Relocate; fill those that cannot be relocated by dilation.
+    #[default]
+    RelocateThenDilate,
+}
 
 /// How to lay out and bake a grid.
 #[derive(Clone, Debug, PartialEq)]
@@ -24,9 +52,15 @@ pub struct GridSettings {
     pub bands: u8,
     /// Per-probe settings.
     pub probe: ProbeSettings,
-    /// A probe whose rays hit back faces more often than this is inside geometry and
-    /// marked invalid (the runtime never uses it).
+    /// A probe whose rays hit back faces more often than this is inside geometry.
     pub max_back_face_fraction: f32,
+    /// What to do with such probes.
+    pub invalid: InvalidProbes,
+    /// Furthest a probe may be relocated, in units of the spacing.
+    pub max_relocation: f32,
+    /// Dilation passes: a probe is filled only if a valid probe lies within this many
+    /// grid steps.
+    pub dilation_passes: u32,
 }
 
 impl Default for GridSettings {
@@ -35,20 +69,71 @@ impl Default for GridSettings {
             spacing: 0.5,
             bands: 3,
             probe: ProbeSettings::default(),
-            max_back_face_fraction: 0.5,
+            max_back_face_fraction: 0.25,
+            invalid: InvalidProbes::default(),
+            max_relocation: 0.5,
+            dilation_passes: 2,
         }
     }
 }
 
-/// A baked grid.
+/// How a long bake runs: threads, progress, cancellation.
+#[derive(Clone, Copy, Default)]
+pub struct BakeControl<'a> {
+    /// Worker threads; 0 = one per available core. The result does not depend on it.
+    pub threads: usize,
+    /// Called from the calling thread about ten times a second while probes are traced.
+    pub progress: Option<&'a dyn Fn(Progress)>,
+    /// Set (e.g. by a Ctrl-C handler) to stop early with [`BakeError::Cancelled`].
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+impl core::fmt::Debug for BakeControl<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("BakeControl")
+            .field("threads", &self.threads)
+            .field("progress", &self.progress.is_some())
+            .field("cancel", &self.cancel)
+            .finish()
+    }
+}
+
+/// Where a bake stands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Which pass: "probes" or "relocation".
+    pub stage: &'static str,
+    /// Probes finished.
+    pub done: usize,
+    /// Probes in this pass.
+    pub total: usize,
+    /// Rays traced so far in this pass (shadow rays included).
+    pub rays: u64,
+    /// Time in this pass.
+    pub elapsed: Duration,
+}
+
+/// What a grid bake did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GridBake {
     /// The volume, ready for `irv_format::to_bytes`.
     pub volume: VolumeData,
     /// Probes baked.
     pub probes: usize,
-    /// Probes marked invalid (inside geometry).
+    /// Probes inside geometry that stayed invalid.
     pub invalid: usize,
+    /// Probes moved out of geometry and baked there.
+    pub relocated: usize,
+    /// Probes filled from their neighbours.
+    pub dilated: usize,
+    /// Rays traced, shadow rays included.
+    pub rays: u64,
+    /// Share of the traced energy the firefly clamp removed (0 without a clamp).
+    pub clamped_fraction: f64,
+    /// Time tracing probes.
+    pub trace_time: Duration,
+    /// Time relocating and dilating.
+    pub fix_time: Duration,
 }
 
 /// Bakes probes at the corners of a grid of `spacing` covering `bounds` (the box grows to
@@ -58,6 +143,7 @@ pub fn bake_grid(
     bvh: &Bvh,
     bounds: Aabb,
     settings: &GridSettings,
+    control: BakeControl<'_>,
 ) -> Result<GridBake, BakeError> {
     let bad = |what: String| BakeError::Settings { what };
     if !(settings.spacing.is_finite() && settings.spacing > 0.0) {
@@ -69,13 +155,14 @@ pub fn bake_grid(
     if !(1..=5).contains(&settings.bands) {
         return Err(bad(format!("bands {} outside 1..=5", settings.bands)));
     }
+    if settings.probe.rays == 0 {
+        return Err(bad("rays per probe must be at least 1".into()));
+    }
     if bounds.is_empty() || !bounds.min.is_finite() || !bounds.max.is_finite() {
         return Err(bad("the bake box is empty or not finite".into()));
     }
     let extent = bounds.max - bounds.min;
-    let cells = (extent / settings.spacing)
-        .ceil()
-        .max(irv_sh::glam::Vec3::ONE);
+    let cells = (extent / settings.spacing).ceil().max(Vec3::ONE);
     let probes = (cells + 1.0)
         .to_array()
         .iter()
@@ -93,42 +180,146 @@ pub fn bake_grid(
         false
     })
     .map_err(|e| bad(format!("grid layout: {e}")))?;
-    let n = tree.positions.len();
+    let positions: Vec<Vec3> = tree
+        .positions
+        .iter()
+        .map(|p| Vec3::from_array(*p))
+        .collect();
+    let tracer = settings.probe.tracer(scene, bvh);
+    let rays = settings.probe.rays;
+
+    let start = Instant::now();
+    let traced = parallel_probes(&positions, control, "probes", |s, p| {
+        trace(&tracer, settings.bands, p, s as u64, rays)
+    })?;
+    let trace_time = start.elapsed();
+
+    let start = Instant::now();
     let nb = (settings.bands as usize).pow(2);
-    let mut values = Vec::with_capacity(n * nb * 3);
-    let mut flags = Vec::with_capacity(n);
-    let mut invalid = 0;
-    for (s, p) in tree.positions.iter().enumerate() {
-        let p = irv_sh::glam::Vec3::from_array(*p);
-        let (coeffs, back) = match settings.bands {
-            1 => probe::<1>(scene, bvh, p, s, settings),
-            2 => probe::<4>(scene, bvh, p, s, settings),
-            3 => probe::<9>(scene, bvh, p, s, settings),
-            4 => probe::<16>(scene, bvh, p, s, settings),
-            _ => probe::<25>(scene, bvh, p, s, settings),
-        };
-        if coeffs.iter().any(|c| !c.is_finite()) {
-            return Err(BakeError::NonFinite {
-                item: format!("probe {s} at {p}"),
-            });
-        }
-        values.extend(coeffs);
-        if back > settings.max_back_face_fraction {
-            flags.push(validity::INSIDE_GEOMETRY);
-            invalid += 1;
+    let mut values: Vec<f32> = Vec::with_capacity(positions.len() * nb * 3);
+    let mut flags = Vec::with_capacity(positions.len());
+    let (mut total_rays, mut clamped, mut energy) = (0u64, 0.0f64, 0.0f64);
+    for (s, t) in traced.iter().enumerate() {
+        check_finite(&t.coeffs, s, positions[s])?;
+        values.extend(&t.coeffs);
+        total_rays += t.rays;
+        clamped += t.clamped;
+        energy += t.energy;
+        flags.push(if t.back_face_fraction > settings.max_back_face_fraction {
+            validity::INSIDE_GEOMETRY
         } else {
-            flags.push(validity::VALID);
+            validity::VALID
+        });
+    }
+
+    // Relocation: bake each invalid probe again, moved through the nearest back face.
+    let mut relocated = 0;
+    if matches!(
+        settings.invalid,
+        InvalidProbes::Relocate | InvalidProbes::RelocateThenDilate
+    ) {
+        let limit = settings.max_relocation * settings.spacing;
+        // A little past the face, so the moved probe does not sit on it.
+        let push = 0.05 * settings.spacing;
+        let moves: Vec<(usize, Vec3)> = flags
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| **f == validity::INSIDE_GEOMETRY)
+            .filter_map(|(s, _)| {
+                let (t, dir) = traced[s].nearest_back_face?;
+                (t + push <= limit).then(|| (s, positions[s] + dir * (t + push)))
+            })
+            .collect();
+        let moved_positions: Vec<Vec3> = moves.iter().map(|m| m.1).collect();
+        let again = parallel_probes(&moved_positions, control, "relocation", |k, p| {
+            trace(&tracer, settings.bands, p, moves[k].0 as u64, rays)
+        })?;
+        for ((s, p), t) in moves.iter().zip(&again) {
+            total_rays += t.rays;
+            if t.back_face_fraction <= settings.max_back_face_fraction {
+                check_finite(&t.coeffs, *s, *p)?;
+                values[s * nb * 3..(s + 1) * nb * 3].copy_from_slice(&t.coeffs);
+                flags[*s] = validity::VALID | validity::RELOCATED;
+                relocated += 1;
+            }
         }
     }
+
+    // Dilation: fill from the mean of valid face neighbours, pass by pass.
+    let mut dilated = 0;
+    if matches!(
+        settings.invalid,
+        InvalidProbes::Dilate | InvalidProbes::RelocateThenDilate
+    ) {
+        let grid = |p: Vec3| -> [u32; 3] {
+            ((p - bounds.min) / settings.spacing)
+                .round()
+                .to_array()
+                .map(|c| c as u32)
+        };
+        let side = dims.map(|d| d + 1);
+        let mut index = vec![u32::MAX; positions.len()];
+        for (s, p) in positions.iter().enumerate() {
+            let g = grid(*p);
+            index[(g[0] + side[0] * (g[1] + side[1] * g[2])) as usize] = s as u32;
+        }
+        for _ in 0..settings.dilation_passes {
+            let mut fills = Vec::new();
+            for (s, f) in flags.iter().enumerate() {
+                if *f & validity::VALID != 0 {
+                    continue;
+                }
+                let g = grid(positions[s]);
+                let mut sum = vec![0.0f64; nb * 3];
+                let mut count = 0;
+                for (axis, step) in [(0, -1i64), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1)] {
+                    let mut q = g.map(|c| c as i64);
+                    q[axis] += step;
+                    if q[axis] < 0 || q[axis] >= side[axis] as i64 {
+                        continue;
+                    }
+                    let n = index[(q[0] + side[0] as i64 * (q[1] + side[1] as i64 * q[2])) as usize]
+                        as usize;
+                    if flags[n] & validity::VALID != 0 {
+                        for (a, v) in sum.iter_mut().zip(&values[n * nb * 3..(n + 1) * nb * 3]) {
+                            *a += *v as f64;
+                        }
+                        count += 1;
+                    }
+                }
+                if count > 0 {
+                    fills.push((
+                        s,
+                        sum.iter()
+                            .map(|a| (a / count as f64) as f32)
+                            .collect::<Vec<_>>(),
+                    ));
+                }
+            }
+            if fills.is_empty() {
+                break;
+            }
+            // Applied after the pass, so the result does not depend on the visiting order.
+            for (s, v) in fills {
+                values[s * nb * 3..(s + 1) * nb * 3].copy_from_slice(&v);
+                flags[s] = validity::VALID | validity::DILATED;
+                dilated += 1;
+            }
+        }
+    }
+    let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
+    let fix_time = start.elapsed();
+
     let (coefficients, _) = Coefficients::encode(&values, settings.bands as u32, Encoding::F32);
     let mut meta = BTreeMap::new();
-    meta.insert("bounces".to_owned(), serde_json::json!(0));
-    meta.insert(
-        "rays_per_probe".to_owned(),
-        serde_json::json!(settings.probe.rays),
-    );
+    let path = &settings.probe.path;
+    meta.insert("bounces".to_owned(), serde_json::json!(path.bounces));
+    meta.insert("rays_per_probe".to_owned(), serde_json::json!(rays));
     meta.insert("seed".to_owned(), serde_json::json!(settings.probe.seed));
     meta.insert("spacing".to_owned(), serde_json::json!(settings.spacing));
+    if let Some(c) = path.firefly_clamp {
+        meta.insert("firefly_clamp".to_owned(), serde_json::json!(c));
+    }
     Ok(GridBake {
         volume: VolumeData {
             bounds_min: bounds.min.to_array(),
@@ -151,24 +342,141 @@ pub fn bake_grid(
             },
             path: None,
         },
-        probes: n,
+        probes: positions.len(),
         invalid,
+        relocated,
+        dilated,
+        rays: total_rays,
+        clamped_fraction: if energy > 0.0 { clamped / energy } else { 0.0 },
+        trace_time,
+        fix_time,
     })
 }
 
-fn probe<const N: usize>(
-    scene: &Scene,
-    bvh: &Bvh,
-    p: irv_sh::glam::Vec3,
-    s: usize,
-    settings: &GridSettings,
-) -> (Vec<f32>, f32) {
-    let r = trace_probe::<N>(scene, bvh, p, s as u64, &settings.probe);
-    let sh: ShRgb<N> = r.sh;
-    (
-        sh.coeffs.iter().flat_map(|c| c.to_array()).collect(),
-        r.back_face_fraction,
-    )
+/// One traced probe, flattened.
+#[derive(Clone, Debug, Default)]
+struct Traced {
+    coeffs: Vec<f32>,
+    back_face_fraction: f32,
+    nearest_back_face: Option<(f32, Vec3)>,
+    rays: u64,
+    clamped: f64,
+    energy: f64,
+}
+
+fn trace(tracer: &Tracer<'_>, bands: u8, p: Vec3, probe: u64, rays: u32) -> Traced {
+    fn flat<const N: usize>(r: ProbeResult<N>) -> Traced {
+        Traced {
+            coeffs: r.sh.coeffs.iter().flat_map(|c| c.to_array()).collect(),
+            back_face_fraction: r.back_face_fraction,
+            nearest_back_face: r.nearest_back_face,
+            rays: r.rays_traced,
+            clamped: r.clamped_energy,
+            energy: r.total_energy,
+        }
+    }
+    match bands {
+        1 => flat(tracer.trace_probe::<1>(p, probe, rays)),
+        2 => flat(tracer.trace_probe::<4>(p, probe, rays)),
+        3 => flat(tracer.trace_probe::<9>(p, probe, rays)),
+        4 => flat(tracer.trace_probe::<16>(p, probe, rays)),
+        _ => flat(tracer.trace_probe::<25>(p, probe, rays)),
+    }
+}
+
+fn check_finite(coeffs: &[f32], s: usize, p: Vec3) -> Result<(), BakeError> {
+    if coeffs.iter().all(|c| c.is_finite()) {
+        Ok(())
+    } else {
+        Err(BakeError::NonFinite {
+            item: format!("probe {s} at {p}"),
+        })
+    }
+}
+
+/// Runs `f(index, position)` for every position on `control.threads` threads in fixed
+/// chunks, reporting progress from the calling thread; results in index order.
+fn parallel_probes(
+    positions: &[Vec3],
+    control: BakeControl<'_>,
+    stage: &'static str,
+    f: impl Fn(usize, Vec3) -> Traced + Sync,
+) -> Result<Vec<Traced>, BakeError> {
+    let n = positions.len();
+    let threads = match control.threads {
+        0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
+        t => t,
+    }
+    .min(n.div_ceil(CHUNK))
+    .max(1);
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let rays = AtomicU64::new(0);
+    let stop = AtomicBool::new(false);
+    let results: Mutex<Vec<(usize, Vec<Traced>)>> = Mutex::new(Vec::new());
+    let start = Instant::now();
+    let cancelled = || control.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
+    std::thread::scope(|scope| {
+        let main = std::thread::current();
+        let mut workers = Vec::with_capacity(threads);
+        for _ in 0..threads {
+            let main = main.clone();
+            workers.push(scope.spawn(|| {
+                let main = main;
+                let mut mine = Vec::new();
+                loop {
+                    if stop.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let c = next.fetch_add(1, Ordering::Relaxed);
+                    let first = c * CHUNK;
+                    if first >= n {
+                        break;
+                    }
+                    let chunk: Vec<Traced> = (first..(first + CHUNK).min(n))
+                        .map(|s| {
+                            let t = f(s, positions[s]);
+                            rays.fetch_add(t.rays, Ordering::Relaxed);
+                            t
+                        })
+                        .collect();
+                    done.fetch_add(chunk.len(), Ordering::Relaxed);
+                    mine.push((first, chunk));
+                }
+                results
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .extend(mine);
+                main.unpark();
+            }));
+        }
+        loop {
+            if cancelled() {
+                stop.store(true, Ordering::Relaxed);
+            }
+            if let Some(report) = control.progress {
+                report(Progress {
+                    stage,
+                    done: done.load(Ordering::Relaxed),
+                    total: n,
+                    rays: rays.load(Ordering::Relaxed),
+                    elapsed: start.elapsed(),
+                });
+            }
+            if workers.iter().all(|w| w.is_finished()) {
+                break;
+            }
+            std::thread::park_timeout(Duration::from_millis(100));
+        }
+    });
+    if stop.load(Ordering::Relaxed) {
+        return Err(BakeError::Cancelled);
+    }
+    let mut chunks = results.into_inner().unwrap_or_else(|e| e.into_inner());
+    chunks.sort_by_key(|c| c.0);
+    let out: Vec<Traced> = chunks.into_iter().flat_map(|c| c.1).collect();
+    debug_assert_eq!(out.len(), n);
+    Ok(out)
 }
 
 /// A hash of what the bake depends on (geometry and emission), so a stale volume can be
@@ -188,6 +496,9 @@ fn scene_hash(scene: &Scene) -> u64 {
             .to_array()
             .iter()
             .for_each(|v| mix(v.to_bits()));
+    }
+    for l in &scene.lights {
+        format!("{l:?}").bytes().for_each(|b| mix(b as u32));
     }
     h
 }

@@ -11,6 +11,7 @@
 pub mod bvh;
 mod error;
 pub mod grid;
+pub mod integrator;
 pub mod probe;
 pub mod scene;
 pub mod sky;

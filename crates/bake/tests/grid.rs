@@ -3,7 +3,7 @@
 
 mod common;
 
-use irv_bake::grid::{GridSettings, bake_grid};
+use irv_bake::grid::{BakeControl, GridSettings, InvalidProbes, bake_grid};
 use irv_bake::probe::{ProbeSettings, trace_probe};
 use irv_bake::{Aabb, Bvh};
 use irv_format::AlignedBytes;
@@ -23,6 +23,7 @@ fn a_grid_bake_round_trips_through_the_runtime() {
             rays: 512,
             sky: irv_bake::Sky::Constant(Vec3::new(0.1, 0.2, 0.3)),
             seed: 9,
+            ..Default::default()
         },
         ..Default::default()
     };
@@ -30,7 +31,7 @@ fn a_grid_bake_round_trips_through_the_runtime() {
         min: Vec3::new(-1.0, 0.0, -1.0),
         max: Vec3::new(1.0, 1.2, 1.0),
     };
-    let bake = bake_grid(&scene, &bvh, bounds, &settings).unwrap();
+    let bake = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
     // 1.2 m in y rounds up to 3 cells of 0.5 m: 5 x 4 x 5 probes.
     assert_eq!(bake.probes, 5 * 4 * 5);
     assert_eq!(bake.invalid, 0);
@@ -66,13 +67,14 @@ fn probes_inside_closed_geometry_are_invalid() {
             rays: 256,
             ..Default::default()
         },
+        invalid: InvalidProbes::Keep,
         ..Default::default()
     };
     let bounds = Aabb {
         min: Vec3::ZERO,
         max: Vec3::splat(2.0),
     };
-    let bake = bake_grid(&scene, &bvh, bounds, &settings).unwrap();
+    let bake = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
     let inside = |p: [f32; 3]| p.iter().all(|&c| c > 0.3 && c < 1.7);
     let mut n_inside = 0;
     for (p, f) in bake.volume.positions.iter().zip(&bake.volume.validity) {
@@ -95,7 +97,11 @@ fn absurd_settings_are_errors() {
         min: Vec3::ZERO,
         max: Vec3::splat(1000.0),
     };
-    let msg = |s: GridSettings| bake_grid(&scene, &bvh, bounds, &s).unwrap_err().to_string();
+    let msg = |s: GridSettings| {
+        bake_grid(&scene, &bvh, bounds, &s, BakeControl::default())
+            .unwrap_err()
+            .to_string()
+    };
     let tiny = GridSettings {
         spacing: 0.01,
         ..Default::default()
@@ -111,4 +117,121 @@ fn absurd_settings_are_errors() {
         ..Default::default()
     };
     assert!(msg(bands).contains("bands 9"));
+}
+
+#[test]
+fn output_is_bit_identical_for_any_thread_count() {
+    // A furnace-like room with an emitter and bounces, so paths are long and varied.
+    let mut scene = common::furnace_box(Vec3::splat(-1.0), Vec3::splat(1.0), 0.7, 0.0);
+    scene
+        .triangles
+        .extend(common::emitter_scene(0.6, 0.9).triangles);
+    scene.materials[0].emissive = Vec3::ZERO;
+    let mut emitter = scene.materials[0].clone();
+    emitter.emissive = Vec3::splat(5.0);
+    scene.materials.push(emitter);
+    let n = scene.triangles.len();
+    scene.triangles[n - 2].material = 1;
+    scene.triangles[n - 1].material = 1;
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = GridSettings {
+        spacing: 0.4,
+        bands: 3,
+        probe: ProbeSettings {
+            rays: 64,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let bounds = Aabb {
+        min: Vec3::splat(-0.9),
+        max: Vec3::splat(0.8),
+    };
+    let bake = |threads| {
+        let control = BakeControl {
+            threads,
+            ..Default::default()
+        };
+        irv_format::to_bytes(
+            &bake_grid(&scene, &bvh, bounds, &settings, control)
+                .unwrap()
+                .volume,
+        )
+        .unwrap()
+    };
+    let one = bake(1);
+    assert_eq!(one, bake(2), "1 vs 2 threads");
+    assert_eq!(one, bake(3), "1 vs 3 threads");
+}
+
+#[test]
+fn probes_inside_geometry_are_relocated_or_dilated() {
+    // A solid block from (0.3, 0.3, 0.3) to (1.7, 1.7, 1.7) under a sky: probes 0.2 m
+    // inside are moved out through the nearest face (limit 0.25 m); the centre probe,
+    // 0.7 m deep, cannot be and is filled from its relocated neighbours.
+    let scene = common::closed_box(Vec3::splat(0.3), Vec3::splat(1.7));
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = |invalid| GridSettings {
+        spacing: 0.5,
+        bands: 2,
+        probe: ProbeSettings {
+            rays: 256,
+            sky: irv_bake::Sky::Constant(Vec3::ONE),
+            ..Default::default()
+        },
+        invalid,
+        ..Default::default()
+    };
+    let bounds = Aabb {
+        min: Vec3::ZERO,
+        max: Vec3::splat(2.0),
+    };
+    let run = |invalid| {
+        bake_grid(
+            &scene,
+            &bvh,
+            bounds,
+            &settings(invalid),
+            BakeControl::default(),
+        )
+        .unwrap()
+    };
+    let centre = |p: &[f32; 3]| p.iter().all(|&c| c == 1.0);
+    let inside = |p: &[f32; 3]| p.iter().all(|&c| c > 0.3 && c < 1.7);
+
+    let both = run(InvalidProbes::RelocateThenDilate);
+    assert_eq!((both.relocated, both.dilated, both.invalid), (26, 1, 0));
+    let mut sh = [0.0f32; 12];
+    for (s, (p, f)) in both
+        .volume
+        .positions
+        .iter()
+        .zip(&both.volume.validity)
+        .enumerate()
+    {
+        let want = if centre(p) {
+            validity::VALID | validity::DILATED
+        } else if inside(p) {
+            validity::VALID | validity::RELOCATED
+        } else {
+            validity::VALID
+        };
+        assert_eq!(*f, want, "{p:?}");
+        // Relocated probes see the sky around the block: positive L0.
+        both.volume.coefficients.decode_sample(2, s, &mut sh);
+        assert!(!inside(p) || sh[0] > 0.1, "{p:?}: {}", sh[0]);
+    }
+
+    let relocate = run(InvalidProbes::Relocate);
+    assert_eq!(
+        (relocate.relocated, relocate.dilated, relocate.invalid),
+        (26, 0, 1)
+    );
+    let dilate = run(InvalidProbes::Dilate);
+    // 27 inside: the 26 next to the outside are filled in the first pass, the centre in
+    // the second.
+    assert_eq!(
+        (dilate.relocated, dilate.dilated, dilate.invalid),
+        (0, 27, 0)
+    );
 }

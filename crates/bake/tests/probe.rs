@@ -4,7 +4,7 @@ mod common;
 
 use common::emitter_scene;
 use irv_bake::Bvh;
-use irv_bake::probe::{ProbeSettings, direct_radiance, probe_rotation};
+use irv_bake::probe::{PathSettings, ProbeSettings, probe_radiance, probe_rotation};
 use irv_sh::ShRgbL1;
 use irv_sh::glam::Vec3;
 
@@ -17,11 +17,16 @@ fn a_probe_sees_an_emitter_with_its_solid_angle() {
     let (a, d) = (w as f64, h as f64);
     let omega = 4.0 * ((a * a) / ((a * a + 4.0 * d * d) * (a * a + 4.0 * d * d)).sqrt()).asin();
     let want_l0 = omega / (2.0 * core::f64::consts::PI.sqrt());
+    // What the probe sees directly: no light reflected off the emitter's front.
     let settings = ProbeSettings {
         rays: 16384,
+        path: PathSettings {
+            bounces: 0,
+            ..Default::default()
+        },
         ..Default::default()
     };
-    let below: ShRgbL1 = direct_radiance(&scene, &bvh, Vec3::ZERO, 0, &settings);
+    let below: ShRgbL1 = probe_radiance(&scene, &bvh, Vec3::ZERO, 0, &settings);
     let got = below[0].x as f64;
     println!(
         "L0 {got:.5}, analytic {want_l0:.5}, relative error {:.2e}",
@@ -33,14 +38,14 @@ fn a_probe_sees_an_emitter_with_its_solid_angle() {
     assert!(below[3].x.abs() < 0.01 * got as f32 && below[2].x.abs() < 0.01 * got as f32);
     assert!(below[1].x > 0.0);
     // From above, the emitter shows its back: single-sided, so nothing.
-    let above: ShRgbL1 = direct_radiance(&scene, &bvh, Vec3::new(0.0, 2.0, 0.0), 0, &settings);
+    let above: ShRgbL1 = probe_radiance(&scene, &bvh, Vec3::new(0.0, 2.0, 0.0), 0, &settings);
     assert_eq!(above[0], Vec3::ZERO);
     // The sky fills what the emitter does not cover.
     let sky = ProbeSettings {
         sky: irv_bake::Sky::Constant(Vec3::splat(2.0)),
         ..settings
     };
-    let open: ShRgbL1 = direct_radiance(&scene, &bvh, Vec3::ZERO, 0, &sky);
+    let open: ShRgbL1 = probe_radiance(&scene, &bvh, Vec3::ZERO, 0, &sky);
     let want = 2.0 * (4.0 * core::f64::consts::PI - omega) / (2.0 * core::f64::consts::PI.sqrt())
         + want_l0;
     assert!((open[0].x as f64 - want).abs() < 0.01 * want);
@@ -54,8 +59,8 @@ fn probe_results_are_deterministic_and_rotations_differ_per_probe() {
         rays: 256,
         ..Default::default()
     };
-    let a: ShRgbL1 = direct_radiance(&scene, &bvh, Vec3::ZERO, 5, &s);
-    let b: ShRgbL1 = direct_radiance(&scene, &bvh, Vec3::ZERO, 5, &s);
+    let a: ShRgbL1 = probe_radiance(&scene, &bvh, Vec3::ZERO, 5, &s);
+    let b: ShRgbL1 = probe_radiance(&scene, &bvh, Vec3::ZERO, 5, &s);
     assert_eq!(a, b);
     let r5 = probe_rotation(0, 5);
     let r6 = probe_rotation(0, 6);

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use irv_bake::probe::{ProbeSettings, direct_radiance};
+use irv_bake::probe::{ProbeSettings, probe_radiance};
 use irv_bake::scene::{Aabb, ImportReport};
 use irv_bake::{Bvh, Scene, Sky};
 use irv_sh::ShRgbL1;
@@ -104,8 +104,9 @@ fn a_probe_under_a_half_lit_sky() {
             texels,
         })),
         seed: 1,
+        ..Default::default()
     };
-    let sh: ShRgbL1 = direct_radiance(&scene, &Bvh::build(&[]), Vec3::ZERO, 0, &settings);
+    let sh: ShRgbL1 = probe_radiance(&scene, &Bvh::build(&[]), Vec3::ZERO, 0, &settings);
     let pi = std::f32::consts::PI;
     assert!(
         (sh[0].x - pi.sqrt()).abs() < 2e-3 * pi.sqrt(),

@@ -79,3 +79,30 @@ pub fn closed_box(min: Vec3, max: Vec3) -> Scene {
     }
     scene(tris, Vec3::ZERO)
 }
+
+/// The inside of a closed box: faces pointing in, every one of albedo `albedo` emitting
+/// `emission` (a white furnace).
+pub fn furnace_box(min: Vec3, max: Vec3, albedo: f32, emission: f32) -> Scene {
+    let mut s = closed_box(min, max);
+    for t in &mut s.triangles {
+        t.p.swap(1, 2);
+    }
+    s.materials[0].base_color = Vec4::new(albedo, albedo, albedo, 1.0);
+    s.materials[0].emissive = Vec3::splat(emission);
+    s
+}
+
+/// A square of side `side` at height 0, facing up, of albedo `albedo`, not emitting.
+pub fn ground_plane(side: f32, albedo: f32) -> Scene {
+    let h = side / 2.0;
+    let (a, b, c, d) = (
+        Vec3::new(-h, 0.0, -h),
+        Vec3::new(h, 0.0, -h),
+        Vec3::new(h, 0.0, h),
+        Vec3::new(-h, 0.0, h),
+    );
+    // Counter-clockwise seen from above: the front faces +y.
+    let mut s = scene(vec![t([a, c, b]), t([a, d, c])], Vec3::ZERO);
+    s.materials[0].base_color = Vec4::new(albedo, albedo, albedo, 1.0);
+    s
+}

@@ -1,0 +1,672 @@
+//! The path tracer behind every probe: unidirectional paths from the probe with next-event
+//! estimation and multiple importance sampling.
+//!
+//! A probe's radiance SH is `Σ_i (4π/N) L(ω_i) Y(ω_i)` over its `N` low-discrepancy
+//! directions `ω_i`, plus the punctual lights it sees, projected exactly (a point light
+//! of `I` cd at distance `d` adds the delta `I/d²` lux in its direction; the sun its
+//! illuminance). `L(ω_i)` is estimated by one path:
+//!
+//! * the first surface's emission (or the sky) is counted in full: the direction is the
+//!   quadrature's, not a random one;
+//! * at each of up to `bounces` diffuse vertices: next-event estimation towards every
+//!   punctual light (one shadow ray each), one emissive triangle chosen by power and a
+//!   point on it, and one sky direction drawn from a luminance table; then a
+//!   cosine-weighted continuation whose emission or sky hit is weighted against the light
+//!   samples by the power heuristic (MIS);
+//! * Russian roulette from vertex [`PathSettings::russian_roulette_from`] on, survival
+//!   by throughput.
+//!
+//! Random numbers come from a counter-based hash of (seed, probe, ray, vertex, purpose),
+//! so a probe's result never depends on which thread traced it or in which order.
+
+use irv_sh::glam::{DVec3, Mat3, Vec2, Vec3, Vec4};
+use irv_sh::{ShRgb, basis, project};
+
+use crate::bvh::{Bvh, Hit, offset_ray_origin};
+use crate::scene::{Alpha, Light, Scene};
+use crate::sky::Sky;
+
+use core::f32::consts::PI;
+
+/// How paths are traced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathSettings {
+    /// Diffuse reflections after the first surface a probe ray finds (0: only what the
+    /// probe sees directly).
+    pub bounces: u32,
+    /// First vertex at which Russian roulette may end a path (1 = the first surface).
+    pub russian_roulette_from: u32,
+    /// Largest radiance (cd/m², per channel) one probe ray may contribute; brighter
+    /// rays are scaled down and the energy removed is reported. `None`: unbiased.
+    pub firefly_clamp: Option<f32>,
+}
+
+impl Default for PathSettings {
+    fn default() -> Self {
+        Self {
+            bounces: 3,
+            russian_roulette_from: 3,
+            firefly_clamp: None,
+        }
+    }
+}
+
+/// A probe's traced radiance and the statistics the bake reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProbeResult<const N: usize> {
+    /// Radiance SH (irv convention).
+    pub sh: ShRgb<N>,
+    /// Fraction of rays whose first surface was the back of a single-sided one: near 1
+    /// inside closed geometry, where the probe must not be used.
+    pub back_face_fraction: f32,
+    /// Energy the firefly clamp removed (Σ over rays of the luminance cut, × 4π/N).
+    pub clamped_energy: f64,
+    /// Energy found before clamping (same measure).
+    pub total_energy: f64,
+    /// Rays traced, shadow rays included.
+    pub rays_traced: u64,
+    /// The nearest back face the probe's rays found: its distance and the ray's unit
+    /// direction (moving the probe that far along it, and a little more, leaves the
+    /// geometry it is in).
+    pub nearest_back_face: Option<(f32, Vec3)>,
+}
+
+/// Emissive triangles, chosen in proportion to their power.
+#[derive(Clone, Debug, Default)]
+struct Emitters {
+    /// Scene triangle of each entry.
+    triangle: Vec<u32>,
+    /// Cumulative selection probability (last = 1).
+    cdf: Vec<f32>,
+    /// Selection probability of each entry.
+    pick: Vec<f32>,
+    /// For each scene triangle, its entry or `u32::MAX`.
+    entry_of: Vec<u32>,
+}
+
+/// The sky as a table of equal-area cells (uniform in `cos θ` and `φ` about +Y) for
+/// drawing directions by luminance, mixed with uniform sampling so every direction keeps
+/// a positive density (a sun smaller than the table's probes still gets found).
+#[derive(Clone, Debug)]
+struct SkyTable {
+    cdf: Vec<f32>,
+    pdf_cell: Vec<f32>,
+}
+
+const SKY_Z: usize = 32;
+const SKY_PHI: usize = 64;
+const SKY_UNIFORM: f32 = 0.1;
+
+/// Traces probes in one scene (the emitter and sky tables are built once).
+#[derive(Debug)]
+pub struct Tracer<'a> {
+    scene: &'a Scene,
+    bvh: &'a Bvh,
+    sky: &'a Sky,
+    path: PathSettings,
+    seed: u64,
+    emitters: Emitters,
+    sky_table: Option<SkyTable>,
+}
+
+/// SplitMix64 finaliser: a counter-based hash (same input, same output, any thread).
+pub fn hash64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A uniformly distributed rotation for `(seed, probe)` (Shoemake's method).
+pub fn probe_rotation(seed: u64, probe: u64) -> Mat3 {
+    let h = |k: u64| {
+        (hash64(seed ^ hash64(probe.wrapping_mul(3).wrapping_add(k))) >> 11) as f64
+            / (1u64 << 53) as f64
+    };
+    let (u1, u2, u3) = (h(0), h(1), h(2));
+    let tau = core::f64::consts::TAU;
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    let q = irv_sh::glam::Quat::from_xyzw(
+        (a * (tau * u2).sin()) as f32,
+        (a * (tau * u2).cos()) as f32,
+        (b * (tau * u3).sin()) as f32,
+        (b * (tau * u3).cos()) as f32,
+    );
+    Mat3::from_quat(q.normalize())
+}
+
+/// Uniform numbers in [0, 1) for one path vertex, drawn by counter.
+struct Rng {
+    key: u64,
+    next: u64,
+}
+
+impl Rng {
+    fn new(seed: u64, probe: u64, ray: u32, vertex: u32) -> Self {
+        let key = hash64(seed ^ hash64(probe ^ hash64(((ray as u64) << 8) | vertex as u64)));
+        Self { key, next: 0 }
+    }
+
+    fn uniform(&mut self) -> f32 {
+        self.next += 1;
+        // 24 bits: exactly representable, strictly below 1.
+        (hash64(self.key.wrapping_add(self.next)) >> 40) as f32 * (1.0 / 16_777_216.0)
+    }
+}
+
+fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+/// An orthonormal basis around unit `n` (Duff et al. 2017).
+fn basis_around(n: Vec3) -> (Vec3, Vec3) {
+    let sign = 1.0f32.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (
+        Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+        Vec3::new(b, sign + n.y * n.y * a, -n.y),
+    )
+}
+
+fn cosine_hemisphere(n: Vec3, u1: f32, u2: f32) -> Vec3 {
+    let r = u1.sqrt();
+    let phi = 2.0 * PI * u2;
+    let (t, b) = basis_around(n);
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
+}
+
+fn power_heuristic(a: f32, b: f32) -> f32 {
+    let (a2, b2) = (a * a, b * b);
+    if a2 + b2 > 0.0 { a2 / (a2 + b2) } else { 0.0 }
+}
+
+/// What a ray found at a surface.
+struct SurfaceHit {
+    p: Vec3,
+    /// Geometric normal, unit, facing the incoming ray.
+    n: Vec3,
+    /// Emitted radiance towards the ray (zero from the back of a single-sided surface).
+    emission: Vec3,
+    /// Lambertian albedo, each channel in [0, 1].
+    albedo: Vec3,
+    /// The back of a single-sided surface (inside geometry).
+    back_face: bool,
+    /// The hit scene triangle.
+    triangle: u32,
+    /// Distance along the unit direction.
+    t: f32,
+}
+
+impl<'a> Tracer<'a> {
+    /// Prepares to trace `scene` (whose BVH is `bvh`) under `sky`.
+    pub fn new(
+        scene: &'a Scene,
+        bvh: &'a Bvh,
+        sky: &'a Sky,
+        path: PathSettings,
+        seed: u64,
+    ) -> Self {
+        Self {
+            scene,
+            bvh,
+            sky,
+            path,
+            seed,
+            emitters: Emitters::build(scene),
+            sky_table: SkyTable::build(sky),
+        }
+    }
+
+    /// Radiance SH at `position` from `rays` directions, the spherical Fibonacci set
+    /// rotated by [`probe_rotation`]`(seed, probe)`.
+    pub fn trace_probe<const N: usize>(
+        &self,
+        position: Vec3,
+        probe: u64,
+        rays: u32,
+    ) -> ProbeResult<N> {
+        let n = rays.max(1);
+        let rot = probe_rotation(self.seed, probe);
+        let weight = 4.0 * core::f64::consts::PI / n as f64;
+        let mut acc = [DVec3::ZERO; N];
+        let mut back = 0u32;
+        let mut nearest_back: Option<(f32, Vec3)> = None;
+        let mut traced = 0u64;
+        let (mut clamped, mut total) = (0.0f64, 0.0f64);
+        for i in 0..n {
+            let dir = rot * project::spherical_fibonacci(i, n);
+            let (mut radiance, back_face, count) = self.radiance(position, dir, probe, i);
+            traced += count;
+            if let Some(t) = back_face {
+                back += 1;
+                if nearest_back.is_none_or(|(best, _)| t < best) {
+                    nearest_back = Some((t, dir));
+                }
+            }
+            if radiance == Vec3::ZERO {
+                continue;
+            }
+            let lum = luminance(radiance) as f64;
+            total += lum * weight;
+            if let Some(limit) = self.path.firefly_clamp {
+                let peak = radiance.max_element();
+                if peak > limit {
+                    radiance *= limit / peak;
+                    clamped += (lum - luminance(radiance) as f64) * weight;
+                }
+            }
+            let y: [f32; N] = basis::eval_basis_fixed(dir);
+            for k in 0..N {
+                acc[k] += radiance.as_dvec3() * (y[k] as f64 * weight);
+            }
+        }
+        // Punctual lights the probe sees: deltas, projected exactly.
+        for light in &self.scene.lights {
+            traced += 1;
+            if let Some((to_light, e)) = self.punctual_irradiance(light, position, None) {
+                let y: [f32; N] = basis::eval_basis_fixed(to_light);
+                for k in 0..N {
+                    acc[k] += e.as_dvec3() * y[k] as f64;
+                }
+            }
+        }
+        let mut sh = ShRgb::<N>::ZERO;
+        for k in 0..N {
+            sh.coeffs[k] = acc[k].as_vec3();
+        }
+        ProbeResult {
+            sh,
+            back_face_fraction: back as f32 / n as f32,
+            clamped_energy: clamped,
+            total_energy: total,
+            rays_traced: traced,
+            nearest_back_face: nearest_back,
+        }
+    }
+
+    /// Radiance arriving at `origin` from `dir`, the distance to the first surface when
+    /// that was a back face, and the rays traced for it.
+    fn radiance(&self, origin: Vec3, dir: Vec3, probe: u64, ray: u32) -> (Vec3, Option<f32>, u64) {
+        let mut traced = 1u64;
+        let Some(first) = self.hit(origin, dir, &mut traced) else {
+            return (self.sky.radiance(dir), None, traced);
+        };
+        if first.back_face {
+            return (Vec3::ZERO, Some(first.t), traced);
+        }
+        let mut total = first.emission;
+        let mut throughput = Vec3::ONE;
+        let mut at = first;
+        for vertex in 1..=self.path.bounces {
+            let mut rng = Rng::new(self.seed, probe, ray, vertex);
+            throughput *= at.albedo;
+            if throughput == Vec3::ZERO {
+                break;
+            }
+            if vertex >= self.path.russian_roulette_from {
+                let survive = throughput.max_element().min(0.95);
+                if rng.uniform() >= survive {
+                    break;
+                }
+                throughput /= survive;
+            }
+            let o = offset_ray_origin(at.p, at.n);
+            // Next-event estimation: f = albedo / π, applied through `throughput`.
+            total += throughput * self.light_samples(o, at.n, &mut rng, &mut traced) / PI;
+            // Continue by cosine sampling (pdf cos/π: the albedo is the whole weight).
+            let next_dir = cosine_hemisphere(at.n, rng.uniform(), rng.uniform());
+            let pdf_bsdf = next_dir.dot(at.n).max(0.0) / PI;
+            match self.hit(o, next_dir, &mut traced) {
+                None => {
+                    let w = self
+                        .sky_pdf(next_dir)
+                        .map_or(1.0, |pdf_sky| power_heuristic(pdf_bsdf, pdf_sky));
+                    total += throughput * self.sky.radiance(next_dir) * w;
+                    break;
+                }
+                Some(h) if h.back_face => break,
+                Some(h) => {
+                    if h.emission != Vec3::ZERO {
+                        let pdf_light = self.emitter_pdf(h.triangle, h.t, next_dir, h.n);
+                        total += throughput * h.emission * power_heuristic(pdf_bsdf, pdf_light);
+                    }
+                    at = h;
+                }
+            }
+        }
+        let total = if total.is_finite() { total } else { Vec3::ZERO };
+        (total, None, traced)
+    }
+
+    /// `Σ Le · cos / pdf · w` over the light samples at a surface point `o` with normal
+    /// `n`: the punctual lights, one emitter point, one sky direction.
+    fn light_samples(&self, o: Vec3, n: Vec3, rng: &mut Rng, traced: &mut u64) -> Vec3 {
+        let mut sum = Vec3::ZERO;
+        for light in &self.scene.lights {
+            *traced += 1;
+            if let Some((_, e)) = self.punctual_irradiance(light, o, Some(n)) {
+                // Irradiance already includes the cosine; × π cancels the caller's 1/π
+                // for a delta light: L_out = albedo/π · E.
+                sum += e;
+            }
+        }
+        let (u0, u1, u2) = (rng.uniform(), rng.uniform(), rng.uniform());
+        if let Some((entry, pick)) = self.emitters.choose(u0) {
+            let tri = &self.scene.triangles[self.emitters.triangle[entry] as usize];
+            let su = u1.sqrt();
+            let (b1, b2) = (su * (1.0 - u2), su * u2);
+            let q = tri.p[0] * (1.0 - b1 - b2) + tri.p[1] * b1 + tri.p[2] * b2;
+            let to = q - o;
+            let d2 = to.length_squared();
+            let cross = (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]);
+            let area = 0.5 * cross.length();
+            if d2 > 0.0 && area > 0.0 {
+                let d = d2.sqrt();
+                let w = to / d;
+                let cos_x = w.dot(n);
+                let ng = cross / (2.0 * area);
+                let m = &self.scene.materials[tri.material as usize];
+                let cos_l = -w.dot(ng);
+                let facing = cos_l > 0.0 || m.double_sided;
+                if cos_x > 0.0 && facing {
+                    *traced += 1;
+                    if !self.bvh.any_hit(o, w, d * (1.0 - 1e-4)) {
+                        let uv = tri.uv[0] * (1.0 - b1 - b2) + tri.uv[1] * b1 + tri.uv[2] * b2;
+                        let le = m.emissive * self.texel(m.emissive_texture, uv).truncate();
+                        let pdf_light = pick / area * d2 / cos_l.abs().max(1e-8);
+                        let pdf_bsdf = cos_x / PI;
+                        sum += le * (cos_x / pdf_light * power_heuristic(pdf_light, pdf_bsdf));
+                    }
+                }
+            }
+        }
+        if let Some(table) = &self.sky_table {
+            let (w, pdf_sky) = table.sample(rng.uniform(), rng.uniform(), rng.uniform());
+            let cos_x = w.dot(n);
+            if cos_x > 0.0 && pdf_sky > 0.0 {
+                *traced += 1;
+                if !self.bvh.any_hit(o, w, f32::INFINITY) {
+                    let pdf_bsdf = cos_x / PI;
+                    sum += self.sky.radiance(w)
+                        * (cos_x / pdf_sky * power_heuristic(pdf_sky, pdf_bsdf));
+                }
+            }
+        }
+        sum
+    }
+
+    /// Direction to `light` from `p` and the irradiance it gives there (on a surface of
+    /// normal `n`, cosine included; at a probe, `None`: the full delta), if unoccluded.
+    fn punctual_irradiance(&self, light: &Light, p: Vec3, n: Option<Vec3>) -> Option<(Vec3, Vec3)> {
+        let (dir, dist, e) = match *light {
+            Light::Directional {
+                direction,
+                illuminance,
+            } => (-direction, f32::INFINITY, illuminance),
+            Light::Point {
+                position,
+                intensity,
+                range,
+            } => {
+                let to = position - p;
+                let d2 = to.length_squared();
+                let d = d2.sqrt();
+                (to / d, d, intensity * (range_falloff(d, range) / d2))
+            }
+            Light::Spot {
+                position,
+                direction,
+                intensity,
+                range,
+                inner_cone,
+                outer_cone,
+            } => {
+                let to = position - p;
+                let d2 = to.length_squared();
+                let d = d2.sqrt();
+                let w = to / d;
+                // KHR_lights_punctual's recommended angular falloff.
+                let (ci, co) = (inner_cone.cos(), outer_cone.cos());
+                let scale = 1.0 / (ci - co).max(0.001);
+                let t = ((-w).dot(direction) * scale - co * scale).clamp(0.0, 1.0);
+                (w, d, intensity * (t * t * range_falloff(d, range) / d2))
+            }
+        };
+        let cos = n.map_or(1.0, |n| dir.dot(n));
+        if cos.is_nan() || cos <= 0.0 || e == Vec3::ZERO || !e.is_finite() || !dir.is_finite() {
+            return None;
+        }
+        let t_max = if dist.is_finite() {
+            dist * (1.0 - 1e-4)
+        } else {
+            f32::INFINITY
+        };
+        if self.bvh.any_hit(p, dir, t_max) {
+            return None;
+        }
+        Some((dir, e * cos))
+    }
+
+    /// Solid-angle density with which [`light_samples`](Self::light_samples) would have
+    /// chosen the point `t` along `dir` on scene triangle `triangle` (normal `n` facing
+    /// the ray).
+    fn emitter_pdf(&self, triangle: u32, t: f32, dir: Vec3, n: Vec3) -> f32 {
+        let Some(&entry) = self.emitters.entry_of.get(triangle as usize) else {
+            return 0.0;
+        };
+        if entry == u32::MAX {
+            return 0.0;
+        }
+        let tri = &self.scene.triangles[triangle as usize];
+        let area = 0.5 * (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]).length();
+        let cos_l = (-dir).dot(n).abs().max(1e-8);
+        self.emitters.pick[entry as usize] / area * t * t / cos_l
+    }
+
+    fn sky_pdf(&self, dir: Vec3) -> Option<f32> {
+        self.sky_table.as_ref().map(|t| t.pdf(dir))
+    }
+
+    fn texel(&self, t: Option<crate::scene::TextureRef>, uv: Vec2) -> Vec4 {
+        t.and_then(|t| self.scene.textures.get(t.texture as usize))
+            .map_or(Vec4::ONE, |tex| tex.sample(uv))
+    }
+
+    /// The first opaque surface along `dir` (alpha-masked cut-outs are passed through).
+    fn hit(&self, origin: Vec3, dir: Vec3, traced: &mut u64) -> Option<SurfaceHit> {
+        let mut o = origin;
+        let mut travelled = 0.0;
+        // A bounded number of alpha-masked surfaces passed through.
+        for _ in 0..16 {
+            let hit: Hit = self.bvh.closest_hit(o, dir, f32::INFINITY)?;
+            let bt = &self.bvh.triangles[hit.triangle as usize];
+            let tri = &self.scene.triangles[bt.source as usize];
+            let m = &self.scene.materials[tri.material as usize];
+            let b0 = 1.0 - hit.b1 - hit.b2;
+            let uv: Vec2 = tri.uv[0] * b0 + tri.uv[1] * hit.b1 + tri.uv[2] * hit.b2;
+            // From the barycentrics, not `o + t·dir`: on a large triangle `t` carries an
+            // error proportional to the triangle's size, which would put the point below
+            // the surface; the interpolated point lies on it to rounding.
+            let p = tri.p[0] * b0 + tri.p[1] * hit.b1 + tri.p[2] * hit.b2;
+            let ng = (tri.p[1] - tri.p[0])
+                .cross(tri.p[2] - tri.p[0])
+                .normalize_or_zero();
+            let front = ng.dot(dir) < 0.0;
+            let n = if front { ng } else { -ng };
+            let base = m.base_color * self.texel(m.base_color_texture, uv);
+            if let Alpha::Mask(cutoff) = m.alpha
+                && base.w < cutoff
+            {
+                // Continue on the far side of the cut-out surface.
+                travelled += hit.t;
+                o = offset_ray_origin(p, -n);
+                *traced += 1;
+                continue;
+            }
+            let back_face = !front && !m.double_sided;
+            let emission = if back_face {
+                Vec3::ZERO
+            } else {
+                m.emissive * self.texel(m.emissive_texture, uv).truncate()
+            };
+            return Some(SurfaceHit {
+                p,
+                n,
+                emission,
+                albedo: base.truncate().clamp(Vec3::ZERO, Vec3::ONE),
+                back_face,
+                triangle: bt.source,
+                t: travelled + hit.t,
+            });
+        }
+        None
+    }
+}
+
+/// KHR_lights_punctual's recommended window towards the range: `clamp(1 − (d/r)⁴, 0, 1)`
+/// (the 1/d² is applied by the caller).
+fn range_falloff(d: f32, range: Option<f32>) -> f32 {
+    match range {
+        Some(r) if r > 0.0 => (1.0 - (d / r).powi(4)).clamp(0.0, 1.0),
+        _ => 1.0,
+    }
+}
+
+impl Emitters {
+    fn build(scene: &Scene) -> Self {
+        let mut triangle = Vec::new();
+        let mut power = Vec::new();
+        let mut entry_of = vec![u32::MAX; scene.triangles.len()];
+        // Mean emission of each material (its texture averaged once).
+        let mean: Vec<f32> = scene
+            .materials
+            .iter()
+            .map(|m| {
+                let tex = m
+                    .emissive_texture
+                    .and_then(|t| scene.textures.get(t.texture as usize))
+                    .map_or(Vec3::ONE, |t| {
+                        let sum: Vec3 = t.texels.iter().map(|c| c.truncate()).sum();
+                        sum / t.texels.len().max(1) as f32
+                    });
+                let sides = if m.double_sided { 2.0 } else { 1.0 };
+                luminance(m.emissive * tex).max(0.0) * sides
+            })
+            .collect();
+        for (i, t) in scene.triangles.iter().enumerate() {
+            let e = mean.get(t.material as usize).copied().unwrap_or(0.0);
+            let area = 0.5 * (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]).length();
+            let p = e as f64 * area as f64 * core::f64::consts::PI;
+            if p > 0.0 && p.is_finite() {
+                entry_of[i] = triangle.len() as u32;
+                triangle.push(i as u32);
+                power.push(p);
+            }
+        }
+        let sum: f64 = power.iter().sum();
+        let mut acc = 0.0;
+        let mut cdf = Vec::with_capacity(power.len());
+        let mut pick = Vec::with_capacity(power.len());
+        for p in &power {
+            acc += p;
+            cdf.push((acc / sum) as f32);
+            pick.push((p / sum) as f32);
+        }
+        if let Some(last) = cdf.last_mut() {
+            *last = 1.0;
+        }
+        Self {
+            triangle,
+            cdf,
+            pick,
+            entry_of,
+        }
+    }
+
+    /// The entry for uniform `u` and its probability.
+    fn choose(&self, u: f32) -> Option<(usize, f32)> {
+        if self.cdf.is_empty() {
+            return None;
+        }
+        let i = self
+            .cdf
+            .partition_point(|&c| c <= u)
+            .min(self.cdf.len() - 1);
+        Some((i, self.pick[i]))
+    }
+}
+
+impl SkyTable {
+    /// `None` for a black sky (nothing to sample).
+    fn build(sky: &Sky) -> Option<Self> {
+        let mut weight = Vec::with_capacity(SKY_Z * SKY_PHI);
+        for j in 0..SKY_Z {
+            for i in 0..SKY_PHI {
+                // Mean luminance over a 4 × 4 grid of probes in the cell.
+                let mut sum = 0.0f64;
+                for a in 0..4 {
+                    for b in 0..4 {
+                        let z = (j as f32 + (a as f32 + 0.5) / 4.0) / SKY_Z as f32;
+                        let phi = (i as f32 + (b as f32 + 0.5) / 4.0) / SKY_PHI as f32;
+                        sum += luminance(sky.radiance(cell_direction(z, phi))).max(0.0) as f64;
+                    }
+                }
+                weight.push(if sum.is_finite() { sum } else { 0.0 });
+            }
+        }
+        let total: f64 = weight.iter().sum();
+        if total.is_nan() || total <= 0.0 {
+            return None;
+        }
+        let cells = weight.len() as f64;
+        let mut acc = 0.0;
+        let mut cdf = Vec::with_capacity(weight.len());
+        let mut pdf_cell = Vec::with_capacity(weight.len());
+        for w in &weight {
+            // Mixed with uniform so that no direction has density zero.
+            let p = (1.0 - SKY_UNIFORM as f64) * w / total + SKY_UNIFORM as f64 / cells;
+            acc += p;
+            cdf.push(acc as f32);
+            pdf_cell.push(p as f32);
+        }
+        if let Some(last) = cdf.last_mut() {
+            *last = 1.0;
+        }
+        Some(Self { cdf, pdf_cell })
+    }
+
+    /// A direction and its solid-angle density.
+    fn sample(&self, u0: f32, u1: f32, u2: f32) -> (Vec3, f32) {
+        let c = self
+            .cdf
+            .partition_point(|&x| x <= u0)
+            .min(self.cdf.len() - 1);
+        let (j, i) = (c / SKY_PHI, c % SKY_PHI);
+        let z = (j as f32 + u1) / SKY_Z as f32;
+        let phi = (i as f32 + u2) / SKY_PHI as f32;
+        let cell_solid_angle = 4.0 * PI / (SKY_Z * SKY_PHI) as f32;
+        (cell_direction(z, phi), self.pdf_cell[c] / cell_solid_angle)
+    }
+
+    fn pdf(&self, d: Vec3) -> f32 {
+        let z = (0.5 * (1.0 - d.y)).clamp(0.0, 1.0);
+        let mut phi = d.z.atan2(d.x) / (2.0 * PI);
+        if phi < 0.0 {
+            phi += 1.0;
+        }
+        let j = ((z * SKY_Z as f32) as usize).min(SKY_Z - 1);
+        let i = ((phi * SKY_PHI as f32) as usize).min(SKY_PHI - 1);
+        let cell_solid_angle = 4.0 * PI / (SKY_Z * SKY_PHI) as f32;
+        self.pdf_cell[j * SKY_PHI + i] / cell_solid_angle
+    }
+}
+
+/// The direction at fractional cell coordinates: `z` from +Y (0) to −Y (1) uniformly in
+/// `cos θ`, `phi` around Y from +X towards +Z.
+fn cell_direction(z: f32, phi: f32) -> Vec3 {
+    let y = 1.0 - 2.0 * z;
+    let r = (1.0 - y * y).max(0.0).sqrt();
+    let a = 2.0 * PI * phi;
+    Vec3::new(r * a.cos(), y, r * a.sin())
+}
