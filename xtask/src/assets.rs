@@ -6,27 +6,102 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
+use crate::scenes;
+
 /// Width and height of the bundled sky (equirectangular, 2:1).
 const SKY_SIZE: (u32, u32) = (256, 128);
 
+/// The bake settings that go with each scene (`assets/scenes/NAME.toml`).
+const CORNELL_TOML: &str = "\
+# The Cornell box: a closed interior lit by its ceiling light (no sky).
+[grid]
+spacing = 0.5
+
+[probes]
+rays = 1024
+bounces = 4
+";
+
+const DOORWAY_TOML: &str = "\
+# The doorway room: sunlight (a KHR directional light in the scene) and a blue sky
+# outside; the interior is lit through the doorway only.
+[grid]
+spacing = 0.4
+
+[probes]
+rays = 1024
+bounces = 3
+
+[sky]
+color = [3000.0, 4500.0, 7000.0]
+";
+
+const YARD_TOML: &str = "\
+# The open yard: sun (in the scene) and the bundled sky map, mostly empty space.
+[grid]
+spacing = 2.0
+
+[probes]
+rays = 512
+bounces = 2
+
+[sky]
+map = \"../env/sky.hdr\"
+intensity = 300.0
+";
+
+/// Every generated file: path relative to the root, contents.
+fn files() -> Result<Vec<(&'static str, Vec<u8>)>> {
+    Ok(vec![
+        ("assets/env/sky.hdr", sky_hdr()?),
+        (
+            "assets/scenes/cornell-box.gltf",
+            scenes::cornell_box().into_bytes(),
+        ),
+        (
+            "assets/scenes/cornell-box.toml",
+            CORNELL_TOML.as_bytes().to_vec(),
+        ),
+        (
+            "assets/scenes/doorway-room.gltf",
+            scenes::doorway_room().into_bytes(),
+        ),
+        (
+            "assets/scenes/doorway-room.toml",
+            DOORWAY_TOML.as_bytes().to_vec(),
+        ),
+        (
+            "assets/scenes/open-yard.gltf",
+            scenes::open_yard().into_bytes(),
+        ),
+        (
+            "assets/scenes/open-yard.toml",
+            YARD_TOML.as_bytes().to_vec(),
+        ),
+    ])
+}
+
 pub(crate) fn run(root: &Path, check: bool) -> Result<()> {
-    let path = root.join("assets/env/sky.hdr");
-    let bytes = sky_hdr()?;
-    if check {
-        let current =
-            std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-        if current != bytes {
-            bail!(
-                "{} is stale: run `cargo xtask assets` and commit the result",
-                path.display()
-            );
+    for (rel, bytes) in files()? {
+        let path = root.join(rel);
+        if check {
+            let current =
+                std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+            if current != bytes {
+                bail!(
+                    "{} is stale: run `cargo xtask assets` and commit the result",
+                    path.display()
+                );
+            }
+            continue;
         }
-        eprintln!("xtask: assets are current");
-        return Ok(());
+        std::fs::create_dir_all(path.parent().expect("has a parent"))?;
+        std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("xtask: wrote {}", path.display());
     }
-    std::fs::create_dir_all(path.parent().expect("has a parent"))?;
-    std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
-    eprintln!("xtask: wrote {}", path.display());
+    if check {
+        eprintln!("xtask: assets are current");
+    }
     Ok(())
 }
 

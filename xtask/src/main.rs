@@ -1,7 +1,7 @@
 //! `cargo xtask <verb>`: everything a contributor or CI runs.
 //!
-//! - `bake`: the main job on the bundled scene (until the baker lands: project the bundled
-//!   sky into SH and print it).
+//! - `bake [SCENE] [irv bake options]`: the main job, `irv bake` on a bundled scene
+//!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`.
 //! - `test`: make prerequisites present, then formatting, lints, every test.
 //! - `bench [sh|format|runtime|tracer|all]`: criterion benchmarks (runtime also prints its table).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
@@ -14,13 +14,14 @@ use anyhow::{Context, Result, bail};
 mod assets;
 mod benchtable;
 mod prereq;
+mod scenes;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let root = project_root();
     std::env::set_current_dir(&root)?;
     match args.first().map(String::as_str) {
-        Some("bake") => bake(&root),
+        Some("bake") => bake(&root, &args[1..]),
         Some("test") => test(&root),
         Some("bench") => bench(&args[1..]),
         Some("fuzz") => fuzz(&root, &args[1..]),
@@ -28,7 +29,7 @@ fn main() -> Result<()> {
         _ => {
             eprintln!(
                 "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|all] | fuzz [--seconds N] | assets [--check]>\n\n\
-                 bake    bake the bundled scene (today: project assets/env/sky.hdr into SH)\n\
+                 bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
                  fuzz    fuzz the volume reader (cargo-fuzz; default 60 s)\n\
@@ -71,20 +72,52 @@ fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
-fn bake(root: &Path) -> Result<()> {
-    let sky = root.join("assets/env/sky.hdr");
-    eprintln!(
-        "xtask: the scene baker is not built yet (issues 5-7); projecting the bundled sky {}",
-        sky.display()
-    );
+/// Bakes a bundled scene (`cornell-box` by default) with its settings to
+/// `target/irv/NAME.irv`.
+fn bake(root: &Path, args: &[String]) -> Result<()> {
+    // `cargo xtask bake [SCENE] [irv bake options, e.g. --rays 256]`.
+    let (name, rest) = match args.split_first() {
+        Some((n, rest)) if !n.starts_with('-') => (n.as_str(), rest),
+        _ => ("cornell-box", args),
+    };
+    let scenes = root.join("assets/scenes");
+    let scene = scenes.join(format!("{name}.gltf"));
+    if !scene.exists() {
+        let known: Vec<String> = std::fs::read_dir(&scenes)
+            .map(|d| {
+                d.flatten()
+                    .filter_map(|e| {
+                        e.file_name()
+                            .to_str()?
+                            .strip_suffix(".gltf")
+                            .map(str::to_owned)
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        anyhow::bail!(
+            "no scene {}; the bundled ones are: {}",
+            scene.display(),
+            known.join(", ")
+        );
+    }
+    let out_dir = root.join("target/irv");
+    std::fs::create_dir_all(&out_dir)?;
+    let out = out_dir.join(format!("{name}.irv"));
+    let mut cmd = cargo();
+    cmd.args(["run", "--quiet", "--release", "-p", "irv", "--", "bake"])
+        .arg(&scene)
+        .arg("-o")
+        .arg(&out);
+    let config = scenes.join(format!("{name}.toml"));
+    if config.exists() {
+        cmd.arg("--config").arg(&config);
+    }
+    cmd.args(rest);
+    run(&mut cmd)?;
     run(cargo()
-        .args(["run", "--quiet", "--release", "-p", "irv", "--", "env-sh"])
-        .arg(&sky)
-        .args(["--bands", "3"]))?;
-    run(cargo()
-        .args(["run", "--quiet", "--release", "-p", "irv", "--", "env-sh"])
-        .arg(&sky)
-        .args(["--bands", "3", "--irradiance", "--window", "auto"]))
+        .args(["run", "--quiet", "--release", "-p", "irv", "--", "info"])
+        .arg(&out))
 }
 
 fn test(root: &Path) -> Result<()> {

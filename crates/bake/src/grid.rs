@@ -353,6 +353,36 @@ pub fn bake_grid(
     })
 }
 
+/// Radiance SH at arbitrary points, no volume: `bands²` RGB coefficients per point
+/// (flattened, coefficient-major), point `i` traced as probe `i`. What `irv reference`
+/// prints: the ground truth interpolation is measured against.
+pub fn trace_points(
+    tracer: &Tracer<'_>,
+    points: &[Vec3],
+    bands: u8,
+    rays: u32,
+    control: BakeControl<'_>,
+) -> Result<Vec<Vec<f32>>, BakeError> {
+    if !(1..=5).contains(&bands) {
+        return Err(BakeError::Settings {
+            what: format!("bands {bands} outside 1..=5"),
+        });
+    }
+    if let Some((i, p)) = points.iter().enumerate().find(|(_, p)| !p.is_finite()) {
+        return Err(BakeError::NonFinite {
+            item: format!("point {i} ({p})"),
+        });
+    }
+    let traced = parallel_probes(points, control, "points", |s, p| {
+        trace(tracer, bands, p, s as u64, rays.max(1))
+    })?;
+    traced
+        .into_iter()
+        .enumerate()
+        .map(|(s, t)| check_finite(&t.coeffs, s, points[s]).map(|()| t.coeffs))
+        .collect()
+}
+
 /// One traced probe, flattened.
 #[derive(Clone, Debug, Default)]
 struct Traced {

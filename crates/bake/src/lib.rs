@@ -9,6 +9,7 @@
 //! and in Vulkan compute (ash), adaptive octree subdivision with SH gradients.
 
 pub mod bvh;
+pub mod config;
 mod error;
 pub mod grid;
 pub mod integrator;
@@ -17,6 +18,7 @@ pub mod scene;
 pub mod sky;
 
 pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin};
+pub use config::BakeConfig;
 pub use error::BakeError;
 pub use scene::{
     Aabb, Alpha, ImportReport, Light, Material, Scene, Texture, TextureRef, Triangle, Wrap,

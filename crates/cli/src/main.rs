@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod bake;
 mod env_sh;
 mod query;
 mod volume_cmds;
@@ -23,6 +24,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Bake a glTF scene into a volume: a uniform grid of path-traced SH probes.
+    Bake(bake::BakeArgs),
+    /// Brute-force radiance SH at points (`x,y,z` per line), no volume: the ground truth
+    /// that baked volumes are measured against.
+    Reference(bake::ReferenceArgs),
     /// Project an environment map into spherical harmonics and print the coefficients.
     EnvSh(EnvShArgs),
     /// Check a volume file completely; prints the verdict and, when invalid, the error code.
@@ -124,6 +130,8 @@ enum LayoutArg {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Bake(args) => bake::run_bake(&args),
+        Command::Reference(args) => bake::run_reference(&args),
         Command::EnvSh(args) => env_sh::run(&args),
         Command::Validate { file } => match volume_cmds::validate(&file) {
             Ok(true) => Ok(()),

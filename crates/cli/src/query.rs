@@ -10,16 +10,17 @@ use serde::Serialize;
 
 use crate::QueryArgs;
 
+/// One output row of `irv query` and `irv reference`.
 #[derive(Serialize)]
-struct Row {
-    p: [f32; 3],
-    sh: Vec<[f32; 3]>,
+pub(crate) struct Row {
+    pub(crate) p: [f32; 3],
+    pub(crate) sh: Vec<[f32; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    irradiance: Option<[f32; 3]>,
+    pub(crate) irradiance: Option<[f32; 3]>,
 }
 
 /// Reads `x,y,z` lines (blank lines and `#` comments skipped); errors name the line.
-fn read_vectors(path: &Path) -> Result<Vec<Vec3>> {
+pub(crate) fn read_vectors(path: &Path) -> Result<Vec<Vec3>> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
     let mut out = Vec::new();

@@ -1,0 +1,358 @@
+//! The bake configuration file (TOML). Every key is optional; what is left out takes the
+//! default shown here, which is also what `irv bake` uses without `--config`:
+//!
+//! ```toml
+//! [grid]
+//! spacing = 0.5          # metres between probes
+//! bands = 3              # SH bands, 1..=5 (3 = L2, 9 coefficients)
+//!
+//! [probes]
+//! rays = 1024            # directions per probe
+//! bounces = 3            # diffuse bounces after the first surface (0 = direct only)
+//! russian_roulette_from = 3
+//! seed = 0
+//! # firefly_clamp = 100.0  # cd/m² per ray; off unless given
+//!
+//! [validity]
+//! max_back_face_fraction = 0.25  # above this a probe is inside geometry
+//! invalid = "relocate-then-dilate"  # or "keep", "relocate", "dilate"
+//! max_relocation = 0.5   # in units of the spacing
+//! dilation_passes = 2
+//!
+//! [sky]
+//! color = [0.0, 0.0, 0.0]  # cd/m², used when no map is given
+//! # map = "sky.hdr"        # equirect/angular .hdr/.exr or a .dds/.ktx2 cube,
+//! #                        # relative to this file
+//! intensity = 1.0          # scales the map or the colour
+//!
+//! # The box to fill with probes: from here, else from a glTF node whose extras hold
+//! # "irv_bake_box": true (its world-space bounds), else the scene's bounds.
+//! # [bake_box]
+//! # min = [-1.0, 0.0, -1.0]
+//! # max = [1.0, 2.0, 1.0]
+//!
+//! [run]
+//! threads = 0            # 0 = every core; the output does not depend on it
+//! ```
+//!
+//! Unknown keys are errors (a misspelt key would otherwise be silently ignored).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use irv_sh::glam::Vec3;
+use serde::Deserialize;
+
+use crate::BakeError;
+use crate::grid::{GridSettings, InvalidProbes};
+use crate::integrator::PathSettings;
+use crate::probe::ProbeSettings;
+use crate::scene::{Aabb, Scene};
+use crate::sky::Sky;
+
+/// A parsed bake configuration; see the module docs for the file format.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BakeConfig {
+    /// Grid layout.
+    pub grid: GridConfig,
+    /// Per-probe tracing.
+    pub probes: ProbesConfig,
+    /// Probes inside geometry.
+    pub validity: ValidityConfig,
+    /// What escaping rays see.
+    pub sky: SkyConfig,
+    /// The box to fill (overrides the scene's).
+    pub bake_box: Option<BoxConfig>,
+    /// How the bake runs.
+    pub run: RunConfig,
+    /// Directory relative paths are resolved against (the config file's).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// `[grid]`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GridConfig {
+    /// Metres between probes.
+    pub spacing: f32,
+    /// SH bands, 1..=5.
+    pub bands: u8,
+}
+
+/// `[probes]`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProbesConfig {
+    /// Directions per probe.
+    pub rays: u32,
+    /// Diffuse bounces.
+    pub bounces: u32,
+    /// First vertex Russian roulette may end a path at.
+    pub russian_roulette_from: u32,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Per-ray radiance limit, off when absent.
+    pub firefly_clamp: Option<f32>,
+}
+
+/// `[validity]`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ValidityConfig {
+    /// Above this share of back-face hits a probe is inside geometry.
+    pub max_back_face_fraction: f32,
+    /// What to do with such probes.
+    pub invalid: InvalidConfig,
+    /// Furthest relocation, in spacings.
+    pub max_relocation: f32,
+    /// Dilation passes.
+    pub dilation_passes: u32,
+}
+
+/// `invalid = "..."`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InvalidConfig {
+    /// [`InvalidProbes::Keep`].
+    Keep,
+    /// [`InvalidProbes::Relocate`].
+    Relocate,
+    /// [`InvalidProbes::Dilate`].
+    Dilate,
+    /// [`InvalidProbes::RelocateThenDilate`].
+    #[default]
+    RelocateThenDilate,
+}
+
+/// `[sky]`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SkyConfig {
+    /// Constant radiance (cd/m²) when there is no map.
+    pub color: [f32; 3],
+    /// Environment map, relative to the config file.
+    pub map: Option<PathBuf>,
+    /// Scale of the map or colour.
+    pub intensity: f32,
+}
+
+/// `[bake_box]`.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxConfig {
+    /// Minimum corner.
+    pub min: [f32; 3],
+    /// Maximum corner.
+    pub max: [f32; 3],
+}
+
+/// `[run]`.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Worker threads, 0 = all cores.
+    pub threads: usize,
+}
+
+impl Default for GridConfig {
+    fn default() -> Self {
+        let g = GridSettings::default();
+        Self {
+            spacing: g.spacing,
+            bands: g.bands,
+        }
+    }
+}
+
+impl Default for ProbesConfig {
+    fn default() -> Self {
+        let (p, path) = (ProbeSettings::default(), PathSettings::default());
+        Self {
+            rays: p.rays,
+            bounces: path.bounces,
+            russian_roulette_from: path.russian_roulette_from,
+            seed: p.seed,
+            firefly_clamp: path.firefly_clamp,
+        }
+    }
+}
+
+impl Default for ValidityConfig {
+    fn default() -> Self {
+        let g = GridSettings::default();
+        Self {
+            max_back_face_fraction: g.max_back_face_fraction,
+            invalid: InvalidConfig::default(),
+            max_relocation: g.max_relocation,
+            dilation_passes: g.dilation_passes,
+        }
+    }
+}
+
+impl Default for SkyConfig {
+    fn default() -> Self {
+        Self {
+            color: [0.0; 3],
+            map: None,
+            intensity: 1.0,
+        }
+    }
+}
+
+impl BakeConfig {
+    /// Reads and parses a config file; relative paths in it resolve against its directory.
+    pub fn load(path: &Path) -> Result<Self, BakeError> {
+        let text = std::fs::read_to_string(path).map_err(|source| BakeError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new("")).to_path_buf();
+        Self::parse(&text, base).map_err(|e| match e {
+            BakeError::Settings { what } => BakeError::Settings {
+                what: format!("{}: {what}", path.display()),
+            },
+            e => e,
+        })
+    }
+
+    /// Parses config text; `base_dir` is where relative paths point from.
+    pub fn parse(text: &str, base_dir: PathBuf) -> Result<Self, BakeError> {
+        let mut c: BakeConfig = toml::from_str(text).map_err(|e| BakeError::Settings {
+            what: e.to_string().trim_end().to_owned(),
+        })?;
+        c.base_dir = base_dir;
+        c.check()?;
+        Ok(c)
+    }
+
+    fn check(&self) -> Result<(), BakeError> {
+        let bad = |what: String| Err(BakeError::Settings { what });
+        let s = &self.sky;
+        if !s.color.iter().all(|c| c.is_finite() && *c >= 0.0) {
+            return bad(format!(
+                "sky.color {:?} must be finite and non-negative",
+                s.color
+            ));
+        }
+        if !(s.intensity.is_finite() && s.intensity >= 0.0) {
+            return bad(format!(
+                "sky.intensity {} must be finite and non-negative",
+                s.intensity
+            ));
+        }
+        if let Some(c) = self.probes.firefly_clamp
+            && !(c.is_finite() && c > 0.0)
+        {
+            return bad(format!(
+                "probes.firefly_clamp {c} must be a positive radiance"
+            ));
+        }
+        let v = &self.validity;
+        if !(0.0..=1.0).contains(&v.max_back_face_fraction) {
+            return bad(format!(
+                "validity.max_back_face_fraction {} outside 0..=1",
+                v.max_back_face_fraction
+            ));
+        }
+        if !(v.max_relocation.is_finite() && v.max_relocation >= 0.0) {
+            return bad(format!(
+                "validity.max_relocation {} must be >= 0",
+                v.max_relocation
+            ));
+        }
+        if let Some(b) = &self.bake_box {
+            let (min, max) = (Vec3::from_array(b.min), Vec3::from_array(b.max));
+            if !(min.is_finite() && max.is_finite() && min.cmplt(max).all()) {
+                return bad(format!(
+                    "bake_box min {min} must be below max {max} on every axis"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The sky this config describes (loads the map).
+    pub fn sky(&self) -> Result<Sky, BakeError> {
+        let k = self.sky.intensity;
+        match &self.sky.map {
+            None => Ok(Sky::Constant(Vec3::from_array(self.sky.color) * k)),
+            Some(rel) => {
+                let path = self.base_dir.join(rel);
+                let mut map =
+                    irv_sh::env::load(&path, irv_sh::env::EnvLayout::Auto).map_err(|e| {
+                        BakeError::Image {
+                            item: path.display().to_string(),
+                            message: e.to_string(),
+                        }
+                    })?;
+                if k != 1.0 {
+                    scale_map(&mut map, k);
+                }
+                Ok(Sky::Map(Arc::new(map)))
+            }
+        }
+    }
+
+    /// The grid settings, with `sky` (from [`sky`](Self::sky)).
+    pub fn grid_settings(&self, sky: Sky) -> GridSettings {
+        let p = &self.probes;
+        let v = &self.validity;
+        GridSettings {
+            spacing: self.grid.spacing,
+            bands: self.grid.bands,
+            probe: ProbeSettings {
+                rays: p.rays,
+                sky,
+                seed: p.seed,
+                path: PathSettings {
+                    bounces: p.bounces,
+                    russian_roulette_from: p.russian_roulette_from,
+                    firefly_clamp: p.firefly_clamp,
+                },
+            },
+            max_back_face_fraction: v.max_back_face_fraction,
+            invalid: match v.invalid {
+                InvalidConfig::Keep => InvalidProbes::Keep,
+                InvalidConfig::Relocate => InvalidProbes::Relocate,
+                InvalidConfig::Dilate => InvalidProbes::Dilate,
+                InvalidConfig::RelocateThenDilate => InvalidProbes::RelocateThenDilate,
+            },
+            max_relocation: v.max_relocation,
+            dilation_passes: v.dilation_passes,
+        }
+    }
+
+    /// The box to fill and where it came from: this config, the scene's marked node, or
+    /// the scene's bounds.
+    pub fn bake_box(&self, scene: &Scene) -> (Aabb, &'static str) {
+        if let Some(b) = &self.bake_box {
+            let aabb = Aabb {
+                min: Vec3::from_array(b.min),
+                max: Vec3::from_array(b.max),
+            };
+            return (aabb, "the config");
+        }
+        match scene.bake_box {
+            Some(b) => (b, "the glTF node marked irv_bake_box"),
+            None => (scene.bounds, "the scene's bounds"),
+        }
+    }
+}
+
+fn scale_map(map: &mut irv_sh::env::EnvMap, k: f32) {
+    use irv_sh::env::EnvMap;
+    match map {
+        EnvMap::Equirect { texels, .. } | EnvMap::Angular { texels, .. } => {
+            texels.iter_mut().for_each(|t| *t *= k);
+        }
+        EnvMap::Cube { faces, .. } => faces
+            .iter_mut()
+            .flat_map(|f| f.iter_mut())
+            .for_each(|t| *t *= k),
+        // Layouts irv-sh adds later are not scaled until taught here.
+        #[allow(unreachable_patterns)]
+        _ => {}
+    }
+}

@@ -1,0 +1,329 @@
+//! `irv bake` and `irv reference`: glTF scenes in, probes out.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use irv_bake::grid::{BakeControl, Progress, bake_grid, trace_points};
+use irv_bake::{BakeConfig, BakeError, Bvh, Scene};
+use irv_sh::glam::Vec3;
+
+use crate::query::{Row, read_vectors};
+
+/// Which backend traces the probes.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum BackendArg {
+    /// Vulkan where a device exists, else the CPU.
+    Auto,
+    /// The CPU path tracer.
+    Cpu,
+    /// Vulkan compute.
+    Vulkan,
+}
+
+/// Arguments of `irv bake`.
+#[derive(clap::Args)]
+pub(crate) struct BakeArgs {
+    /// The scene (`.gltf` or `.glb`).
+    scene: PathBuf,
+    /// Where to write the volume.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Bake settings (TOML; every key optional, see `irv_bake::config`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Which backend traces the probes.
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    backend: BackendArg,
+    /// Overrides `grid.spacing` (metres).
+    #[arg(long)]
+    spacing: Option<f32>,
+    /// Overrides `probes.rays`.
+    #[arg(long)]
+    rays: Option<u32>,
+    /// Overrides `probes.bounces`.
+    #[arg(long)]
+    bounces: Option<u32>,
+    /// Overrides `run.threads` (0 = every core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress line.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Arguments of `irv reference`.
+#[derive(clap::Args)]
+pub(crate) struct ReferenceArgs {
+    /// The scene (`.gltf` or `.glb`).
+    scene: PathBuf,
+    /// Points, one `x,y,z` per line.
+    #[arg(long)]
+    points: PathBuf,
+    /// Rays per point.
+    #[arg(long, default_value_t = 16384)]
+    rays: u32,
+    /// Overrides `probes.bounces`.
+    #[arg(long)]
+    bounces: Option<u32>,
+    /// SH bands of the output.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=5))]
+    bands: u8,
+    /// Sky, seed and path settings (the grid keys are ignored).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Print JSON (same layout as `irv query --json`).
+    #[arg(long)]
+    json: bool,
+}
+
+fn load_config(path: Option<&Path>) -> Result<BakeConfig> {
+    Ok(match path {
+        Some(p) => BakeConfig::load(p)?,
+        None => BakeConfig::default(),
+    })
+}
+
+fn load_scene(path: &Path) -> Result<(Scene, Bvh, Duration, Duration)> {
+    let t = Instant::now();
+    let scene = Scene::load(path)?;
+    let load = t.elapsed();
+    let t = Instant::now();
+    let bvh = Bvh::build(&scene.triangles);
+    Ok((scene, bvh, load, t.elapsed()))
+}
+
+/// A Ctrl-C flag: the first press stops the bake cleanly.
+fn interrupt_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    // Fails only if a handler is already set (not in this binary): then Ctrl-C just
+    // kills the process, which still writes nothing partial (see `write_atomically`).
+    let _ = ctrlc::set_handler(move || f.store(true, Ordering::Relaxed));
+    flag
+}
+
+/// Prints a progress line: probes done, rays/s, ETA (redrawn in place on a terminal,
+/// one line per 10 % otherwise).
+struct ProgressPrinter {
+    tty: bool,
+    quiet: bool,
+    last_decile: std::cell::Cell<usize>,
+}
+
+impl ProgressPrinter {
+    fn report(&self, p: Progress) {
+        if self.quiet || p.total == 0 {
+            return;
+        }
+        let frac = p.done as f64 / p.total as f64;
+        let secs = p.elapsed.as_secs_f64();
+        let rate = if secs > 0.0 {
+            p.rays as f64 / secs
+        } else {
+            0.0
+        };
+        let eta = if p.done > 0 {
+            format!("{:.0} s", secs * (1.0 - frac) / frac)
+        } else {
+            "-".to_owned()
+        };
+        let line = format!(
+            "{}: {}/{} ({:.1} %), {:.2} M rays/s, ETA {eta}",
+            p.stage,
+            p.done,
+            p.total,
+            100.0 * frac,
+            rate / 1e6
+        );
+        if self.tty {
+            eprint!("\r{line}    ");
+            if p.done == p.total {
+                eprintln!();
+            }
+        } else {
+            let decile = (frac * 10.0) as usize;
+            if decile != self.last_decile.get() {
+                self.last_decile.set(decile);
+                eprintln!("{line}");
+            }
+        }
+        let _ = std::io::stderr().flush();
+    }
+}
+
+/// Writes through a temporary file in the same directory and renames it into place, so
+/// an interrupted or failed write never leaves a partial `path`.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .context("the output path has no file name")?;
+    let tmp = dir.join(format!(
+        ".{}.partial-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .with_context(|| format!("writing {}", path.display()));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn secs(d: Duration) -> String {
+    format!("{:.2} s", d.as_secs_f64())
+}
+
+pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
+    let total = Instant::now();
+    let mut config = load_config(args.config.as_deref())?;
+    if let Some(s) = args.spacing {
+        config.grid.spacing = s;
+    }
+    if let Some(r) = args.rays {
+        config.probes.rays = r;
+    }
+    if let Some(b) = args.bounces {
+        config.probes.bounces = b;
+    }
+    if let Some(t) = args.threads {
+        config.run.threads = t;
+    }
+    match args.backend {
+        BackendArg::Vulkan => {
+            bail!("the Vulkan backend is not built yet (issue 6); use --backend cpu or auto")
+        }
+        BackendArg::Auto => eprintln!("backend: cpu (auto; the Vulkan backend is not built yet)"),
+        BackendArg::Cpu => eprintln!("backend: cpu"),
+    }
+    let (scene, bvh, load_time, bvh_time) = load_scene(&args.scene)?;
+    let r = &scene.report;
+    eprintln!(
+        "scene: {} triangles from {} mesh instances, {} materials, {} lights{}",
+        scene.triangles.len(),
+        r.mesh_instances,
+        scene.materials.len(),
+        scene.lights.len(),
+        if r.degenerate_triangles + r.non_triangle_primitives > 0 {
+            format!(
+                " ({} degenerate triangles and {} non-triangle primitives dropped)",
+                r.degenerate_triangles, r.non_triangle_primitives
+            )
+        } else {
+            String::new()
+        }
+    );
+    let sky = config.sky()?;
+    let settings = config.grid_settings(sky);
+    let (bounds, from) = config.bake_box(&scene);
+    eprintln!(
+        "bake box: {} to {} (from {from}); spacing {} m, {} rays, {} bounces, L{}",
+        bounds.min,
+        bounds.max,
+        settings.spacing,
+        settings.probe.rays,
+        settings.probe.path.bounces,
+        settings.bands - 1
+    );
+    let cancel = interrupt_flag();
+    let printer = ProgressPrinter {
+        tty: std::io::stderr().is_terminal(),
+        quiet: args.quiet,
+        last_decile: std::cell::Cell::new(usize::MAX),
+    };
+    let report = |p: Progress| printer.report(p);
+    let control = BakeControl {
+        threads: config.run.threads,
+        progress: Some(&report),
+        cancel: Some(&cancel),
+    };
+    let bake = match bake_grid(&scene, &bvh, bounds, &settings, control) {
+        Err(BakeError::Cancelled) => {
+            eprintln!();
+            bail!("cancelled: nothing was written");
+        }
+        r => r?,
+    };
+    let t = Instant::now();
+    let bytes = irv_format::to_bytes(&bake.volume).context("encoding the volume")?;
+    write_atomically(&args.output, &bytes)?;
+    let write_time = t.elapsed();
+    let rays_per_s = bake.rays as f64 / bake.trace_time.as_secs_f64().max(1e-9);
+    println!("wrote {} ({} bytes)", args.output.display(), bytes.len());
+    println!(
+        "probes: {} ({} x {} x {}), {} relocated, {} dilated, {} invalid",
+        bake.probes,
+        bake.volume.root_dims[0] + 1,
+        bake.volume.root_dims[1] + 1,
+        bake.volume.root_dims[2] + 1,
+        bake.relocated,
+        bake.dilated,
+        bake.invalid
+    );
+    println!(
+        "rays: {} ({:.2} M rays/s, {:.0} probes/s)",
+        bake.rays,
+        rays_per_s / 1e6,
+        bake.probes as f64 / bake.trace_time.as_secs_f64().max(1e-9)
+    );
+    if settings.probe.path.firefly_clamp.is_some() {
+        println!(
+            "firefly clamp removed {:.3} % of the energy",
+            100.0 * bake.clamped_fraction
+        );
+    }
+    println!(
+        "time: load {}, bvh {}, trace {}, relocate/dilate {}, write {}, total {}",
+        secs(load_time),
+        secs(bvh_time),
+        secs(bake.trace_time),
+        secs(bake.fix_time),
+        secs(write_time),
+        secs(total.elapsed())
+    );
+    Ok(())
+}
+
+pub(crate) fn run_reference(args: &ReferenceArgs) -> Result<()> {
+    let mut config = load_config(args.config.as_deref())?;
+    if let Some(b) = args.bounces {
+        config.probes.bounces = b;
+    }
+    let (scene, bvh, _, _) = load_scene(&args.scene)?;
+    let points = read_vectors(&args.points)?;
+    let settings = config.grid_settings(config.sky()?);
+    let tracer = settings.probe.tracer(&scene, &bvh);
+    let cancel = interrupt_flag();
+    let control = BakeControl {
+        threads: config.run.threads,
+        progress: None,
+        cancel: Some(&cancel),
+    };
+    let sh = trace_points(&tracer, &points, args.bands, args.rays, control)?;
+    let rows: Vec<Row> = points
+        .iter()
+        .zip(sh)
+        .map(|(p, c)| Row {
+            p: p.to_array(),
+            sh: c.chunks_exact(3).map(|v| [v[0], v[1], v[2]]).collect(),
+            irradiance: None,
+        })
+        .collect();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        for r in &rows {
+            println!("{:?}: L0 {:?}", Vec3::from_array(r.p), r.sh[0]);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,492 @@
+//! The bundled test scenes, generated as glTF 2.0 (JSON with an embedded buffer):
+//!
+//! - `cornell-box`: the classic Cornell box (Goral et al. 1984; the Cornell program's
+//!   published geometry, its millimetres read as centimetres, so 5.56 m across), a
+//!   ceiling light and two blocks. Tests colour bleeding and a closed interior.
+//! - `doorway-room`: a closed room of thick walls with one doorway, sunlight and sky
+//!   outside. Irradiance changes sharply at the threshold (the talk's example).
+//! - `open-yard`: a 40 m yard with a few boxes under sun and sky: mostly empty space,
+//!   what an adaptive bake should leave coarse.
+//!
+//! Units follow `irv_bake::scene`: emission in cd/m², directional lights in lux.
+
+use serde_json::{Value, json};
+
+/// A triangle soup per material, written as one glTF mesh per material.
+pub(crate) struct SceneBuilder {
+    materials: Vec<Value>,
+    /// Per material: positions (x, y, z) of its triangles, counter-clockwise from the front.
+    tris: Vec<Vec<[f32; 3]>>,
+    extra_nodes: Vec<Value>,
+    lights: Vec<Value>,
+}
+
+type P = [f32; 3];
+
+fn sub(a: P, b: P) -> P {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn cross(a: P, b: P) -> P {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn dot(a: P, b: P) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl SceneBuilder {
+    pub(crate) fn new() -> Self {
+        Self {
+            materials: Vec::new(),
+            tris: Vec::new(),
+            extra_nodes: Vec::new(),
+            lights: Vec::new(),
+        }
+    }
+
+    /// A Lambertian material; returns its index.
+    pub(crate) fn material(&mut self, name: &str, base: P, emissive: Option<(P, f32)>) -> usize {
+        let mut m = json!({
+            "name": name,
+            "pbrMetallicRoughness": {
+                "baseColorFactor": [base[0], base[1], base[2], 1.0],
+                "metallicFactor": 0.0,
+                "roughnessFactor": 1.0
+            }
+        });
+        if let Some((color, strength)) = emissive {
+            m["emissiveFactor"] = json!(color);
+            m["extensions"] = json!({
+                "KHR_materials_emissive_strength": { "emissiveStrength": strength }
+            });
+        }
+        self.materials.push(m);
+        self.tris.push(Vec::new());
+        self.materials.len() - 1
+    }
+
+    /// A planar quad (corners in order around it), its front turned towards `towards`.
+    pub(crate) fn quad_facing(&mut self, material: usize, q: [P; 4], towards: P) {
+        let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
+        let centre = [
+            (q[0][0] + q[1][0] + q[2][0] + q[3][0]) / 4.0,
+            (q[0][1] + q[1][1] + q[2][1] + q[3][1]) / 4.0,
+            (q[0][2] + q[1][2] + q[2][2] + q[3][2]) / 4.0,
+        ];
+        let flip = dot(n, sub(towards, centre)) < 0.0;
+        let t = &mut self.tris[material];
+        if flip {
+            t.extend([q[0], q[2], q[1], q[0], q[3], q[2]]);
+        } else {
+            t.extend([q[0], q[1], q[2], q[0], q[2], q[3]]);
+        }
+    }
+
+    /// A quad whose front faces along `normal`.
+    pub(crate) fn quad_normal(&mut self, material: usize, q: [P; 4], normal: P) {
+        let c = q[0];
+        self.quad_facing(
+            material,
+            q,
+            [c[0] + normal[0], c[1] + normal[1], c[2] + normal[2]],
+        );
+    }
+
+    /// A solid axis-aligned box, faces pointing out; `skip_bottom` leaves the face on the
+    /// ground out (never seen).
+    pub(crate) fn solid_box(&mut self, material: usize, min: P, max: P, skip_bottom: bool) {
+        let c = |k: usize| {
+            [
+                if k & 1 == 0 { min[0] } else { max[0] },
+                if k & 2 == 0 { min[1] } else { max[1] },
+                if k & 4 == 0 { min[2] } else { max[2] },
+            ]
+        };
+        let faces: [([usize; 4], P); 6] = [
+            ([0, 4, 6, 2], [-1.0, 0.0, 0.0]),
+            ([1, 3, 7, 5], [1.0, 0.0, 0.0]),
+            ([0, 1, 5, 4], [0.0, -1.0, 0.0]),
+            ([2, 6, 7, 3], [0.0, 1.0, 0.0]),
+            ([0, 2, 3, 1], [0.0, 0.0, -1.0]),
+            ([4, 5, 7, 6], [0.0, 0.0, 1.0]),
+        ];
+        for (k, (f, n)) in faces.iter().enumerate() {
+            if skip_bottom && k == 2 {
+                continue;
+            }
+            self.quad_normal(material, [c(f[0]), c(f[1]), c(f[2]), c(f[3])], *n);
+        }
+    }
+
+    /// A quad of an arbitrary solid (a block's face), pointing away from `inside`.
+    pub(crate) fn quad_away(&mut self, material: usize, q: [P; 4], inside: P) {
+        let centre = [
+            (q[0][0] + q[2][0]) / 2.0,
+            (q[0][1] + q[2][1]) / 2.0,
+            (q[0][2] + q[2][2]) / 2.0,
+        ];
+        let away = [
+            2.0 * centre[0] - inside[0],
+            2.0 * centre[1] - inside[1],
+            2.0 * centre[2] - inside[2],
+        ];
+        self.quad_facing(material, q, away);
+    }
+
+    /// A `KHR_lights_punctual` directional light travelling along `direction` (unit).
+    pub(crate) fn sun(&mut self, direction: P, color: P, lux: f32) {
+        let index = self.lights.len();
+        self.lights.push(json!({
+            "type": "directional", "color": color, "intensity": lux, "name": "sun"
+        }));
+        // glTF lights shine along the node's -Z: rotate -Z onto `direction`.
+        let q = rotation_between([0.0, 0.0, -1.0], direction);
+        self.extra_nodes.push(json!({
+            "name": "sun",
+            "rotation": q,
+            "extensions": { "KHR_lights_punctual": { "light": index } }
+        }));
+    }
+
+    /// The bake box: a node whose [-1, 1]³ cube, scaled and moved, is the box.
+    pub(crate) fn bake_box(&mut self, min: P, max: P) {
+        self.extra_nodes.push(json!({
+            "name": "irv bake box",
+            "translation": [(min[0] + max[0]) / 2.0, (min[1] + max[1]) / 2.0, (min[2] + max[2]) / 2.0],
+            "scale": [(max[0] - min[0]) / 2.0, (max[1] - min[1]) / 2.0, (max[2] - min[2]) / 2.0],
+            "extras": { "irv_bake_box": true }
+        }));
+    }
+
+    /// The glTF JSON.
+    pub(crate) fn finish(self, generator: &str) -> String {
+        let mut bin: Vec<u8> = Vec::new();
+        let mut accessors = Vec::new();
+        let mut views = Vec::new();
+        let mut meshes = Vec::new();
+        let mut nodes = Vec::new();
+        for (m, tris) in self.tris.iter().enumerate() {
+            if tris.is_empty() {
+                continue;
+            }
+            let offset = bin.len();
+            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            for p in tris {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                    bin.extend(p[a].to_le_bytes());
+                }
+            }
+            views.push(json!({
+                "buffer": 0, "byteOffset": offset, "byteLength": tris.len() * 12, "target": 34962
+            }));
+            accessors.push(json!({
+                "bufferView": views.len() - 1, "componentType": 5126, "count": tris.len(),
+                "type": "VEC3", "min": lo, "max": hi
+            }));
+            meshes.push(json!({
+                "name": self.materials[m]["name"],
+                "primitives": [{ "attributes": { "POSITION": accessors.len() - 1 }, "material": m }]
+            }));
+            nodes.push(json!({ "name": self.materials[m]["name"], "mesh": meshes.len() - 1 }));
+        }
+        nodes.extend(self.extra_nodes);
+        let mut used = vec!["KHR_materials_emissive_strength"];
+        let mut doc = json!({
+            "asset": { "version": "2.0", "generator": generator },
+            "scene": 0,
+            "scenes": [{ "nodes": (0..nodes.len()).collect::<Vec<_>>() }],
+            "nodes": nodes,
+            "meshes": meshes,
+            "materials": self.materials,
+            "accessors": accessors,
+            "bufferViews": views,
+            "buffers": [{
+                "byteLength": bin.len(),
+                "uri": format!("data:application/octet-stream;base64,{}", base64(&bin))
+            }]
+        });
+        if !self.lights.is_empty() {
+            used.push("KHR_lights_punctual");
+            doc["extensions"] = json!({ "KHR_lights_punctual": { "lights": self.lights } });
+        }
+        doc["extensionsUsed"] = json!(used);
+        let mut s = serde_json::to_string_pretty(&doc).expect("JSON values serialise");
+        s.push('\n');
+        s
+    }
+}
+
+/// The unit quaternion (x, y, z, w) turning unit `a` onto unit `b`.
+fn rotation_between(a: P, b: P) -> [f32; 4] {
+    let c = cross(a, b);
+    let w = 1.0 + dot(a, b);
+    if w < 1e-6 {
+        // Opposite: half a turn about any axis perpendicular to a.
+        return [1.0, 0.0, 0.0, 0.0];
+    }
+    let n = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2] + w * w).sqrt();
+    [c[0] / n, c[1] / n, c[2] / n, w / n]
+}
+
+fn base64(data: &[u8]) -> String {
+    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(data.len().div_ceil(3) * 4);
+    for chunk in data.chunks(3) {
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        for k in 0..4 {
+            if k <= chunk.len() {
+                out.push(T[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
+fn normalize(v: P) -> P {
+    let l = dot(v, v).sqrt();
+    [v[0] / l, v[1] / l, v[2] / l]
+}
+
+/// The Cornell box, from the Cornell program's published data (mm, read as cm).
+pub(crate) fn cornell_box() -> String {
+    let s = |p: [f32; 3]| [p[0] / 100.0, p[1] / 100.0, p[2] / 100.0];
+    let q = |a: [[f32; 3]; 4]| a.map(s);
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", [0.725, 0.71, 0.68], None);
+    let red = b.material("red", [0.63, 0.065, 0.05], None);
+    let green = b.material("green", [0.14, 0.45, 0.091], None);
+    // The light's spectrum summarised as RGB, in cd/m² up to the strength.
+    let light = b.material("light", [0.78, 0.78, 0.78], Some(([1.0, 0.71, 0.24], 17.0)));
+    let centre = s([278.0, 274.4, 279.6]);
+    b.quad_facing(
+        white,
+        q([
+            [552.8, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 559.2],
+            [549.6, 0.0, 559.2],
+        ]),
+        centre,
+    );
+    b.quad_facing(
+        white,
+        q([
+            [556.0, 548.8, 0.0],
+            [556.0, 548.8, 559.2],
+            [0.0, 548.8, 559.2],
+            [0.0, 548.8, 0.0],
+        ]),
+        centre,
+    );
+    b.quad_facing(
+        white,
+        q([
+            [549.6, 0.0, 559.2],
+            [0.0, 0.0, 559.2],
+            [0.0, 548.8, 559.2],
+            [556.0, 548.8, 559.2],
+        ]),
+        centre,
+    );
+    b.quad_facing(
+        green,
+        q([
+            [0.0, 0.0, 559.2],
+            [0.0, 0.0, 0.0],
+            [0.0, 548.8, 0.0],
+            [0.0, 548.8, 559.2],
+        ]),
+        centre,
+    );
+    b.quad_facing(
+        red,
+        q([
+            [552.8, 0.0, 0.0],
+            [549.6, 0.0, 559.2],
+            [556.0, 548.8, 559.2],
+            [556.0, 548.8, 0.0],
+        ]),
+        centre,
+    );
+    // Just below the ceiling, facing down.
+    b.quad_normal(
+        light,
+        q([
+            [343.0, 548.7, 227.0],
+            [343.0, 548.7, 332.0],
+            [213.0, 548.7, 332.0],
+            [213.0, 548.7, 227.0],
+        ]),
+        [0.0, -1.0, 0.0],
+    );
+    let short = [
+        [
+            [130.0, 165.0, 65.0],
+            [82.0, 165.0, 225.0],
+            [240.0, 165.0, 272.0],
+            [290.0, 165.0, 114.0],
+        ],
+        [
+            [290.0, 0.0, 114.0],
+            [290.0, 165.0, 114.0],
+            [240.0, 165.0, 272.0],
+            [240.0, 0.0, 272.0],
+        ],
+        [
+            [130.0, 0.0, 65.0],
+            [130.0, 165.0, 65.0],
+            [290.0, 165.0, 114.0],
+            [290.0, 0.0, 114.0],
+        ],
+        [
+            [82.0, 0.0, 225.0],
+            [82.0, 165.0, 225.0],
+            [130.0, 165.0, 65.0],
+            [130.0, 0.0, 65.0],
+        ],
+        [
+            [240.0, 0.0, 272.0],
+            [240.0, 165.0, 272.0],
+            [82.0, 165.0, 225.0],
+            [82.0, 0.0, 225.0],
+        ],
+    ];
+    for f in short {
+        b.quad_away(white, q(f), s([185.5, 82.5, 169.0]));
+    }
+    let tall = [
+        [
+            [423.0, 330.0, 247.0],
+            [265.0, 330.0, 296.0],
+            [314.0, 330.0, 456.0],
+            [472.0, 330.0, 406.0],
+        ],
+        [
+            [423.0, 0.0, 247.0],
+            [423.0, 330.0, 247.0],
+            [472.0, 330.0, 406.0],
+            [472.0, 0.0, 406.0],
+        ],
+        [
+            [472.0, 0.0, 406.0],
+            [472.0, 330.0, 406.0],
+            [314.0, 330.0, 456.0],
+            [314.0, 0.0, 456.0],
+        ],
+        [
+            [314.0, 0.0, 456.0],
+            [314.0, 330.0, 456.0],
+            [265.0, 330.0, 296.0],
+            [265.0, 0.0, 296.0],
+        ],
+        [
+            [265.0, 0.0, 296.0],
+            [265.0, 330.0, 296.0],
+            [423.0, 330.0, 247.0],
+            [423.0, 0.0, 247.0],
+        ],
+    ];
+    for f in tall {
+        b.quad_away(white, q(f), s([368.5, 165.0, 351.5]));
+    }
+    // 11 x 10 x 11 cells of 0.5 m inside the walls.
+    b.bake_box([0.03, 0.03, 0.03], [5.53, 5.03, 5.53]);
+    b.finish("irv xtask assets: cornell-box")
+}
+
+/// A 6 × 3 × 4 m room of 0.2 m walls with a 1.2 × 2.2 m doorway in the +z wall, on a
+/// 30 m ground, the sun shining in through the doorway.
+pub(crate) fn doorway_room() -> String {
+    let mut b = SceneBuilder::new();
+    let plaster = b.material("plaster", [0.7, 0.68, 0.65], None);
+    let floor = b.material("floor", [0.45, 0.35, 0.25], None);
+    let ground = b.material("ground", [0.3, 0.32, 0.22], None);
+    let (w, h, d, t) = (6.0f32, 3.0f32, 4.0f32, 0.2f32);
+    // Interior: x in [0, w], y in [0, h], z in [0, d]; walls outside that.
+    b.solid_box(floor, [-t, -t, -t], [w + t, 0.0, d + t], false);
+    b.solid_box(plaster, [-t, h, -t], [w + t, h + t, d + t], false);
+    b.solid_box(plaster, [-t, 0.0, -t], [0.0, h, d + t], true);
+    b.solid_box(plaster, [w, 0.0, -t], [w + t, h, d + t], true);
+    b.solid_box(plaster, [0.0, 0.0, -t], [w, h, 0.0], true);
+    // The doorway wall at z in [d, d + t], opening x in [2.4, 3.6], y in [0, 2.2].
+    let (x0, x1, top) = (2.4f32, 3.6f32, 2.2f32);
+    b.solid_box(plaster, [0.0, 0.0, d], [x0, h, d + t], true);
+    b.solid_box(plaster, [x1, 0.0, d], [w, h, d + t], true);
+    b.solid_box(plaster, [x0, top, d], [x1, h, d + t], false);
+    // The ground outside, just below the floor slab's underside level with its top.
+    let g = 15.0;
+    b.quad_normal(
+        ground,
+        [
+            [-g, -t, -g],
+            [g + w, -t, -g],
+            [g + w, -t, g + d],
+            [-g, -t, g + d],
+        ],
+        [0.0, 1.0, 0.0],
+    );
+    // Sun from the +z side, 40° above the horizon, slightly from +x.
+    let dir = normalize([-0.25, -(40f32.to_radians().tan()), -1.0]);
+    b.sun(dir, [1.0, 0.95, 0.85], 100_000.0);
+    // The room and 2 m outside the doorway.
+    b.bake_box([0.1, 0.1, 0.1], [w - 0.1, h - 0.1, d + t + 2.0]);
+    b.finish("irv xtask assets: doorway-room")
+}
+
+/// A 40 × 40 m yard with a wall, a pillar and two crates, under sun and sky.
+pub(crate) fn open_yard() -> String {
+    let mut b = SceneBuilder::new();
+    let ground = b.material("ground", [0.35, 0.33, 0.3], None);
+    let stone = b.material("stone", [0.55, 0.55, 0.52], None);
+    let wood = b.material("wood", [0.5, 0.35, 0.2], None);
+    b.quad_normal(
+        ground,
+        [
+            [-20.0, 0.0, -20.0],
+            [20.0, 0.0, -20.0],
+            [20.0, 0.0, 20.0],
+            [-20.0, 0.0, 20.0],
+        ],
+        [0.0, 1.0, 0.0],
+    );
+    b.solid_box(stone, [-8.0, 0.0, -2.0], [4.0, 3.0, -1.5], true);
+    b.solid_box(stone, [6.0, 0.0, 5.0], [6.8, 5.0, 5.8], true);
+    b.solid_box(wood, [-3.0, 0.0, 4.0], [-2.0, 1.0, 5.0], true);
+    b.solid_box(wood, [-2.9, 1.0, 4.1], [-2.2, 1.7, 4.8], false);
+    let dir = normalize([0.5, -1.2, 0.7]);
+    b.sun(dir, [1.0, 0.95, 0.85], 100_000.0);
+    b.bake_box([-18.0, 0.1, -18.0], [18.0, 6.0, 18.0]);
+    b.finish("irv xtask assets: open-yard")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn base64_matches_rfc_4648_vectors() {
+        for (input, want) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(super::base64(input.as_bytes()), want);
+        }
+    }
+}
