@@ -1,38 +1,9 @@
 //! The bake configuration file (TOML). Every key is optional; what is left out takes the
-//! default shown here, which is also what `irv bake` uses without `--config`:
+//! default shown here (`crates/bake/default-bake.toml`, which a test checks against the
+//! code), and that is also what `irv bake` uses without `--config`:
 //!
 //! ```toml
-//! [grid]
-//! spacing = 0.5          # metres between probes
-//! bands = 3              # SH bands, 1..=5 (3 = L2, 9 coefficients)
-//!
-//! [probes]
-//! rays = 1024            # directions per probe
-//! bounces = 3            # diffuse bounces after the first surface (0 = direct only)
-//! russian_roulette_from = 3
-//! seed = 0
-//! # firefly_clamp = 100.0  # cd/m² per ray; off unless given
-//!
-//! [validity]
-//! max_back_face_fraction = 0.25  # above this a probe is inside geometry
-//! invalid = "relocate-then-dilate"  # or "keep", "relocate", "dilate"
-//! max_relocation = 0.5   # in units of the spacing
-//! dilation_passes = 2
-//!
-//! [sky]
-//! color = [0.0, 0.0, 0.0]  # cd/m², used when no map is given
-//! # map = "sky.hdr"        # equirect/angular .hdr/.exr or a .dds/.ktx2 cube,
-//! #                        # relative to this file
-//! intensity = 1.0          # scales the map or the colour
-//!
-//! # The box to fill with probes: from here, else from a glTF node whose extras hold
-//! # "irv_bake_box": true (its world-space bounds), else the scene's bounds.
-//! # [bake_box]
-//! # min = [-1.0, 0.0, -1.0]
-//! # max = [1.0, 2.0, 1.0]
-//!
-//! [run]
-//! threads = 0            # 0 = every core; the output does not depend on it
+#![doc = include_str!("../default-bake.toml")]
 //! ```
 //!
 //! Unknown keys are errors (a misspelt key would otherwise be silently ignored).

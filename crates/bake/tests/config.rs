@@ -1,0 +1,83 @@
+//! The TOML bake configuration: documented defaults, clear errors, paths.
+
+use std::path::{Path, PathBuf};
+
+use irv_bake::config::InvalidConfig;
+use irv_bake::grid::GridSettings;
+use irv_bake::{BakeConfig, Sky};
+
+#[test]
+fn the_documented_defaults_are_the_defaults() {
+    let text = include_str!("../default-bake.toml");
+    let parsed = BakeConfig::parse(text, PathBuf::new()).unwrap();
+    assert_eq!(parsed, BakeConfig::default());
+    let empty = BakeConfig::parse("", PathBuf::new()).unwrap();
+    assert_eq!(empty, BakeConfig::default());
+    // And they are the library's.
+    let settings = empty.grid_settings(Sky::default());
+    assert_eq!(settings, GridSettings::default());
+}
+
+#[test]
+fn keys_override_and_mistakes_are_named() {
+    let c = BakeConfig::parse(
+        "[grid]\nspacing = 0.25\n[probes]\nbounces = 0\nfirefly_clamp = 50.0\n\
+         [validity]\ninvalid = \"dilate\"\n[bake_box]\nmin = [0, 0, 0]\nmax = [1, 2, 3]\n",
+        PathBuf::new(),
+    )
+    .unwrap();
+    assert_eq!(c.grid.spacing, 0.25);
+    assert_eq!(c.probes.bounces, 0);
+    assert_eq!(c.probes.firefly_clamp, Some(50.0));
+    assert_eq!(c.validity.invalid, InvalidConfig::Dilate);
+    let s = c.grid_settings(Sky::default());
+    assert_eq!(s.probe.path.firefly_clamp, Some(50.0));
+    assert_eq!(s.invalid, irv_bake::grid::InvalidProbes::Dilate);
+
+    let err = |text: &str| {
+        BakeConfig::parse(text, PathBuf::new())
+            .unwrap_err()
+            .to_string()
+    };
+    let e = err("[grid]\nspaceing = 0.25\n");
+    assert!(e.contains("spaceing"), "{e}");
+    let e = err("[probes]\nrays = -4\n");
+    assert!(e.contains("rays"), "{e}");
+    let e = err("[sky]\ncolor = [1.0, nan, 0.0]\n");
+    assert!(e.contains("sky.color"), "{e}");
+    let e = err("[validity]\ninvalid = \"hide\"\n");
+    assert!(e.contains("hide"), "{e}");
+    let e = err("[bake_box]\nmin = [0, 0, 0]\nmax = [1, 0, 1]\n");
+    assert!(e.contains("bake_box"), "{e}");
+    let e = err("[probes]\nfirefly_clamp = 0.0\n");
+    assert!(e.contains("firefly_clamp"), "{e}");
+}
+
+#[test]
+fn sky_maps_resolve_against_the_config_file() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let config = root.join("assets/scenes/open-yard.toml");
+    let c = BakeConfig::load(&config).unwrap();
+    let Sky::Map(map) = c.sky().unwrap() else {
+        panic!("open-yard uses the bundled sky map");
+    };
+    assert!(map.texel_count() > 0);
+    // Intensity scales the map: the yard's config says 300.
+    let plain = irv_sh::env::load(
+        &root.join("assets/env/sky.hdr"),
+        irv_sh::env::EnvLayout::Auto,
+    )
+    .unwrap();
+    let d = irv_sh::glam::Vec3::Y;
+    let scaled = Sky::Map(map).radiance(d);
+    let unscaled = Sky::Map(std::sync::Arc::new(plain)).radiance(d);
+    assert!((scaled - unscaled * 300.0).abs().max_element() < 1e-3 * scaled.max_element());
+
+    let missing = BakeConfig::parse("[sky]\nmap = \"nope.hdr\"\n", root.clone()).unwrap();
+    let e = missing.sky().unwrap_err().to_string();
+    assert!(e.contains("nope.hdr"), "{e}");
+    let e = BakeConfig::load(&root.join("no-such.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no-such.toml"), "{e}");
+}

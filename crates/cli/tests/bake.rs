@@ -1,0 +1,183 @@
+//! `irv bake` and `irv reference` end to end on a bundled scene.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use irv_format::AlignedBytes;
+use irv_runtime::{Mode, Volume};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn irv(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_irv"))
+        .args(args)
+        .output()
+        .expect("irv runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("irv-cli-bake-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn bake_writes_a_volume_whose_probes_equal_the_reference_tracer() {
+    let scene = root().join("assets/scenes/cornell-box.gltf");
+    let out = scratch("cornell.irv");
+    let args = [
+        "bake",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--spacing",
+        "1.0",
+        "--rays",
+        "64",
+        "--bounces",
+        "2",
+        "--quiet",
+    ];
+    let run = irv(&args);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stdout}\n{stderr}");
+    for word in ["wrote", "probes:", "rays/s", "time: load"] {
+        assert!(stdout.contains(word), "{word} missing from\n{stdout}");
+    }
+    assert!(stderr.contains("backend: cpu"), "{stderr}");
+    let bytes = AlignedBytes::read_file(&out).unwrap();
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    assert_eq!(vol.file().metadata().settings["bounces"], 2);
+
+    // `irv reference` at the probe positions, point i traced as probe i: the same
+    // estimator and random numbers as the bake, so every probe that was neither moved nor
+    // filled is reproduced bit for bit.
+    let positions = vol.file().positions();
+    let csv: String = positions
+        .iter()
+        .map(|p| format!("{},{},{}\n", p[0], p[1], p[2]))
+        .collect();
+    let points = scratch("probes.csv");
+    std::fs::write(&points, csv).unwrap();
+    let run = irv(&[
+        "reference",
+        scene.to_str().unwrap(),
+        "--points",
+        points.to_str().unwrap(),
+        "--rays",
+        "64",
+        "--bounces",
+        "2",
+        "--json",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), positions.len());
+    let mut compared = 0;
+    for (s, row) in rows.iter().enumerate() {
+        if vol.file().validity()[s] != irv_format::layout::validity::VALID {
+            continue;
+        }
+        let p = irv_sh::glam::Vec3::from_array(positions[s]);
+        let baked = vol.sample::<9>(p, Mode::Nearest);
+        let sh = row["sh"].as_array().unwrap();
+        for k in 0..9 {
+            for c in 0..3 {
+                let want = sh[k][c].as_f64().unwrap() as f32;
+                assert_eq!(baked[k][c], want, "probe {s}, coefficient {k}");
+            }
+        }
+        compared += 1;
+    }
+    assert!(
+        compared > positions.len() / 2,
+        "{compared} of {}",
+        positions.len()
+    );
+}
+
+#[test]
+fn bad_input_is_a_clear_error_and_writes_nothing() {
+    let out = scratch("never.irv");
+    let scene = root().join("assets/scenes/cornell-box.gltf");
+    let run = irv(&["bake", "no-such.gltf", "-o", out.to_str().unwrap()]);
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("no-such.gltf"));
+    let run = irv(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--spacing",
+        "0.001",
+    ]);
+    assert!(!run.status.success());
+    assert!(
+        String::from_utf8_lossy(&run.stderr).contains("raise the spacing"),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let run = irv(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--backend",
+        "vulkan",
+    ]);
+    assert!(!run.status.success());
+    assert!(!out.exists());
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_the_bake_and_leaves_no_output() {
+    let scene = root().join("assets/scenes/cornell-box.gltf");
+    let out = scratch("interrupted.irv");
+    // Long enough to still be tracing after a second.
+    let child = Command::new(env!("CARGO_BIN_EXE_irv"))
+        .args([
+            "bake",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--spacing",
+            "0.1",
+            "--rays",
+            "4096",
+            "--quiet",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("cancelled: nothing was written"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+    let dir = out.parent().unwrap();
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains("interrupted.irv"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
