@@ -1,12 +1,14 @@
-//! Criterion benchmarks of the tracer's building blocks (`cargo xtask bench tracer`):
-//! BVH build time and incoherent closest-hit rays on the real Cornell box (from
-//! `../shared`, when present) and on a 1M-triangle soup.
+//! Criterion benchmarks of the tracer (`cargo xtask bench tracer`): BVH build time and
+//! incoherent closest-hit rays on the bundled scenes, the real Cornell box (from
+//! `../shared`, when present) and a 1M-triangle soup; probes per second on the bundled
+//! scenes at 256 / 1024 / 4096 rays per probe (one thread, their bake settings' bounces
+//! and sky).
 
 use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use irv_bake::{Bvh, Scene, Triangle};
+use irv_bake::{BakeConfig, Bvh, Scene, Triangle};
 use irv_sh::glam::{Vec2, Vec3};
 
 struct Rng(u64);
@@ -49,6 +51,14 @@ fn rays(bounds_min: Vec3, bounds_max: Vec3, n: usize) -> Vec<(Vec3, Vec3)> {
 
 fn tracer(c: &mut Criterion) {
     let mut scenes: Vec<(String, Vec<Triangle>)> = Vec::new();
+    let assets = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    for name in BUNDLED {
+        let s = Scene::load(&assets.join(format!("{name}.gltf"))).expect("bundled scene");
+        scenes.push((
+            format!("{name} ({} triangles)", s.triangles.len()),
+            s.triangles,
+        ));
+    }
     let cornell = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/scenes/cornell-vinc3r/cornellBox-2.80-Eevee-gltf.gltf");
     if let Ok(s) = Scene::load(&cornell) {
@@ -92,5 +102,41 @@ fn tracer(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, tracer);
+const BUNDLED: [&str; 3] = ["cornell-box", "doorway-room", "open-yard"];
+
+/// Whole probes: the integrator with its bounces, NEE and MIS, at the bake box's centre
+/// region (probe positions spread over the box).
+fn probes(c: &mut Criterion) {
+    let assets = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    let mut g = c.benchmark_group("probes");
+    g.sample_size(10);
+    const PROBES: usize = 16;
+    g.throughput(Throughput::Elements(PROBES as u64));
+    for name in BUNDLED {
+        let scene = Scene::load(&assets.join(format!("{name}.gltf"))).expect("bundled scene");
+        let config = BakeConfig::load(&assets.join(format!("{name}.toml"))).expect("config");
+        let settings = config.grid_settings(config.sky().expect("sky"));
+        let bvh = Bvh::build(&scene.triangles);
+        let tracer = settings.probe.tracer(&scene, &bvh);
+        let (bounds, _) = config.bake_box(&scene);
+        let mut rng = Rng(3);
+        let points: Vec<Vec3> = (0..PROBES)
+            .map(|_| bounds.min + (bounds.max - bounds.min) * rng.vec())
+            .collect();
+        for rays in [256u32, 1024, 4096] {
+            g.bench_function(format!("{name} {rays} rays"), |b| {
+                b.iter(|| {
+                    let mut acc = 0.0;
+                    for (i, p) in points.iter().enumerate() {
+                        acc += tracer.trace_probe::<9>(*p, i as u64, rays).sh[0].x;
+                    }
+                    black_box(acc)
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, tracer, probes);
 criterion_main!(benches);

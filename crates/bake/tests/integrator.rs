@@ -226,3 +226,108 @@ fn error_falls_at_least_as_one_over_sqrt_n() {
     // The slope's own uncertainty with 64 probes per point is about ±0.05.
     assert!(slope < -0.45, "slope {slope}");
 }
+
+#[test]
+fn spot_and_directional_lights_follow_the_khr_falloff_and_shadows() {
+    use std::f32::consts::PI;
+    let mut scene = common::ground_plane(1.0, 0.0);
+    scene.triangles.clear();
+    // A spot at the origin pointing down −y, full inside 20°, zero outside 30°.
+    scene.lights.push(Light::Spot {
+        position: Vec3::ZERO,
+        direction: -Vec3::Y,
+        intensity: Vec3::splat(100.0),
+        range: None,
+        inner_cone: 20f32.to_radians(),
+        outer_cone: 30f32.to_radians(),
+    });
+    let s = settings(16, 0, Sky::default());
+    let at = |angle_deg: f32| {
+        let a = angle_deg.to_radians();
+        let p = Vec3::new(a.sin(), -a.cos(), 0.0) * 2.0;
+        trace(&scene, &s, p, 0)[0].x as f64
+    };
+    let full = 100.0 / 4.0 * 0.5 / SQRT_PI; // I/d² · Y00
+    assert!((at(10.0) - full).abs() < 1e-5 * full, "{}", at(10.0));
+    assert_eq!(at(31.0), 0.0);
+    // Between the cones: the spec's squared linear ramp in cos.
+    let (ci, co) = ((20f32.to_radians()).cos(), (30f32.to_radians()).cos());
+    let t = ((25f32.to_radians().cos() - co) / (ci - co)).clamp(0.0, 1.0);
+    let want = full * (t * t) as f64;
+    assert!(
+        (at(25.0) - want).abs() < 1e-4 * full,
+        "{} vs {want}",
+        at(25.0)
+    );
+
+    // The sun over a ground plane: a probe above it gets the illuminance as a delta; a
+    // probe below the (single-sided, but opaque both ways) plane gets nothing.
+    let mut ground = common::ground_plane(10.0, 0.5);
+    let dir = Vec3::new(0.3, -1.0, 0.2).normalize();
+    ground.lights.push(Light::Directional {
+        direction: dir,
+        illuminance: Vec3::splat(1000.0),
+    });
+    let above = trace(
+        &ground,
+        &settings(64, 0, Sky::default()),
+        Vec3::new(0.0, 1.0, 0.0),
+        0,
+    );
+    let y: [f32; 4] = basis::eval_basis_fixed(-dir);
+    assert!((above[0].x - 1000.0 * y[0]).abs() < 1e-3 * 1000.0 * y[0]);
+    let below = trace(
+        &ground,
+        &settings(64, 0, Sky::default()),
+        Vec3::new(0.0, -1.0, 0.0),
+        0,
+    );
+    assert_eq!(below[0], Vec3::ZERO);
+    // One bounce: the lit ground (albedo 0.5) has radiance a·E·cosθ/π everywhere, and a
+    // probe just above it sees it fill the lower hemisphere: L0 of the bounce light alone
+    // (one bounce minus direct) is √π times that radiance.
+    let p = Vec3::new(0.0, 0.01, 0.0);
+    let direct = trace(&ground, &settings(4096, 0, Sky::default()), p, 0);
+    let bounced = trace(&ground, &settings(4096, 1, Sky::default()), p, 0);
+    let radiance = 0.5 * 1000.0 * (-dir.y) as f64 / PI as f64;
+    let got = (bounced[0].x - direct[0].x) as f64;
+    let want = SQRT_PI * radiance;
+    assert!((got - want).abs() < 0.01 * want, "{got} vs {want}");
+}
+
+#[test]
+fn the_firefly_clamp_removes_and_reports_only_the_excess() {
+    // A tiny, very bright emitter seen only after a bounce, inside a dim furnace room.
+    let mut scene = common::furnace_box(Vec3::splat(-1.0), Vec3::splat(1.0), 0.5, 0.1);
+    let mut hot = scene.materials[0].clone();
+    hot.emissive = Vec3::splat(1.0e5);
+    scene.materials.push(hot);
+    let mut spark = common::emitter_scene(0.02, 0.99);
+    for t in &mut spark.triangles {
+        t.material = 1;
+    }
+    scene.triangles.extend(spark.triangles);
+    let bvh = Bvh::build(&scene.triangles);
+    let p = Vec3::new(0.0, -0.5, 0.0);
+    let run = |clamp: Option<f32>| {
+        let mut s = settings(1024, 2, Sky::default());
+        s.path.firefly_clamp = clamp;
+        Tracer::new(&scene, &bvh, &s.sky, s.path, s.seed).trace_probe::<1>(p, 0, s.rays)
+    };
+    let free = run(None);
+    assert_eq!(free.clamped_energy, 0.0);
+    let clamped = run(Some(1.0));
+    assert!(clamped.clamped_energy > 0.0);
+    assert!(clamped.sh[0].x < free.sh[0].x);
+    // What was removed is exactly the L0 difference (luminance of a grey field × Y00).
+    let removed = (free.sh[0].x - clamped.sh[0].x) as f64;
+    let reported = clamped.clamped_energy * 0.5 / SQRT_PI;
+    assert!(
+        (removed - reported).abs() < 1e-3 * removed,
+        "{removed} vs {reported}"
+    );
+    assert!((clamped.total_energy - free.total_energy).abs() < 1e-9 * free.total_energy);
+    // A clamp above every ray's radiance changes nothing.
+    let loose = run(Some(1.0e9));
+    assert_eq!(loose.sh, free.sh);
+}

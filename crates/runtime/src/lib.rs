@@ -18,24 +18,25 @@
 //! `irv query`.
 //!
 //! # Performance
-//! `cargo xtask bench runtime` (criterion, one core of a 2.0 GHz EPYC VM, x86-64
-//! baseline; the full table by depth is in `docs/BENCHMARKS.md`). L2 f32 samples with
-//! gradients, ~275 000 of them (~120 MB), ns per query, depth 0 and 8:
+//! `cargo xtask bench runtime` (criterion, one core of a 2-core ~3.1 GHz Xeon VM, default
+//! build; the blend runs in AVX2 + FMA where the CPU has them, detected per volume; the
+//! full table by depth is in `docs/BENCHMARKS.md`). L2 f32 samples with gradients,
+//! ~275 000 of them (~120 MB), ns per query, depth 0 and 8:
 //!
 //! | mode | walk (coherent) | random points |
 //! |---|---|---|
-//! | trilinear | 66 / 94 | 356 / 566 |
-//! | Taylor | 193 / 219 | 1173 / 1421 |
-//! | tricubic | 326 / 358 | 1304 / 1559 |
-//! | nearest | 106 / 133 | 290 / 453 |
-//! | inverse distance | 149 / 176 | 551 / 793 |
-//! | `sample_batch`, trilinear | 60 / 62 | 324 / 541 |
+//! | trilinear | 42 / 62 | 128 / 316 |
+//! | Taylor | 97 / 116 | 477 / 673 |
+//! | tricubic | 163 / 190 | 596 / 832 |
+//! | nearest | 65 / 90 | 176 / 288 |
+//! | inverse distance | 97 / 119 | 231 / 428 |
+//! | `sample_batch`, trilinear | 34 / 35 | 136 / 255 |
 //!
-//! `locate` costs ~6 ns per level (19 ns for 512 leaves, 38 ns for 262 144; a linear scan
-//! over the leaves takes 0.6 µs and 194 µs). Issue 4's goals (trilinear 25 ns, Taylor 60,
-//! tricubic 200, batch 2x) are not met on this machine: the blend of eight corners is
-//! multiply-add bound (216 of them for trilinear L2, 864 with gradients) and random points
-//! are bandwidth-bound (a Taylor query reads ~4 KB).
+//! `locate` costs 31 ns for 512 leaves and 110 ns for 262 144 (a linear scan over the
+//! leaves takes 0.28 µs and 265 µs). Issue 4's tricubic goal (200 ns) is met; trilinear
+//! (25 ns), Taylor (60 ns) and the batch's 2x are not on this machine: walks stay
+//! instruction-bound in a cache-sized volume too, and random points miss L2 at every
+//! corner.
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
