@@ -181,3 +181,50 @@ fn ctrl_c_stops_the_bake_and_leaves_no_output() {
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
+
+#[test]
+fn the_real_cornell_box_bakes_to_a_plausible_volume() {
+    // The Blender-exported Cornell box in ../shared (emissive ceiling lamp, no punctual
+    // lights). In CI the shared data is always there; elsewhere say so and stop.
+    let scene = root().join("../shared/scenes/cornell-vinc3r/cornellBox-2.80-Eevee-gltf.gltf");
+    if !scene.exists() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "{} is missing in CI",
+            scene.display()
+        );
+        eprintln!("skipping: {} not found", scene.display());
+        return;
+    }
+    let out = scratch("vinc3r.irv");
+    let run = irv(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--rays",
+        "256",
+        "--bounces",
+        "2",
+        "--quiet",
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let bytes = AlignedBytes::read_file(&out).unwrap();
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let up = irv_sh::glam::Vec3::Y;
+    // Under the lamp (at y = 3), upward-facing irradiance beats downward-facing, and
+    // everything is finite and non-negative where it faces the light.
+    let p = irv_sh::glam::Vec3::new(0.0, 2.5, 0.5);
+    let e_up = vol.irradiance(p, up, Mode::Trilinear);
+    let e_down = vol.irradiance(p, -up, Mode::Trilinear);
+    assert!(e_up.is_finite() && e_down.is_finite());
+    assert!(e_up.min_element() > 0.0 && e_up.x > 2.0 * e_down.x, "{e_up} vs {e_down}");
+    // The red wall is at -x: light bounced off it is redder than light from +x.
+    let q = irv_sh::glam::Vec3::new(0.0, 1.0, 0.5);
+    let from_red = vol.irradiance(q, -irv_sh::glam::Vec3::X, Mode::Trilinear);
+    let from_green = vol.irradiance(q, irv_sh::glam::Vec3::X, Mode::Trilinear);
+    assert!(
+        from_red.x / from_red.y > from_green.x / from_green.y,
+        "{from_red} vs {from_green}"
+    );
+}
