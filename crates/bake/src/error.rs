@@ -68,6 +68,18 @@ pub enum BakeError {
     },
     /// The bake was cancelled (Ctrl-C) before it finished; nothing was written.
     Cancelled,
+    /// A Vulkan call failed.
+    Vulkan {
+        /// What was being done.
+        stage: &'static str,
+        /// The driver's result or the loader's message.
+        message: String,
+    },
+    /// The device was lost (a reset, a driver crash) or a dispatch timed out.
+    DeviceLost {
+        /// What was being done.
+        stage: &'static str,
+    },
 }
 
 impl fmt::Display for BakeError {
@@ -96,6 +108,8 @@ impl fmt::Display for BakeError {
                 path.display()
             ),
             BakeError::Cancelled => write!(f, "the bake was cancelled"),
+            BakeError::Vulkan { stage, message } => write!(f, "Vulkan: {stage}: {message}"),
+            BakeError::DeviceLost { stage } => write!(f, "Vulkan device lost: {stage}"),
         }
     }
 }

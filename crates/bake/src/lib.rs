@@ -16,6 +16,7 @@ pub mod integrator;
 pub mod probe;
 pub mod scene;
 pub mod sky;
+pub mod vulkan;
 
 pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin};
 pub use config::BakeConfig;

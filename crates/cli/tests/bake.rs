@@ -208,7 +208,11 @@ fn the_real_cornell_box_bakes_to_a_plausible_volume() {
         "2",
         "--quiet",
     ]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let bytes = AlignedBytes::read_file(&out).unwrap();
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     let up = irv_sh::glam::Vec3::Y;
@@ -218,7 +222,10 @@ fn the_real_cornell_box_bakes_to_a_plausible_volume() {
     let e_up = vol.irradiance(p, up, Mode::Trilinear);
     let e_down = vol.irradiance(p, -up, Mode::Trilinear);
     assert!(e_up.is_finite() && e_down.is_finite());
-    assert!(e_up.min_element() > 0.0 && e_up.x > 2.0 * e_down.x, "{e_up} vs {e_down}");
+    assert!(
+        e_up.min_element() > 0.0 && e_up.x > 2.0 * e_down.x,
+        "{e_up} vs {e_down}"
+    );
     // The red wall is at -x: light bounced off it is redder than light from +x.
     let q = irv_sh::glam::Vec3::new(0.0, 1.0, 0.5);
     let from_red = vol.irradiance(q, -irv_sh::glam::Vec3::X, Mode::Trilinear);

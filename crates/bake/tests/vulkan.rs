@@ -1,0 +1,142 @@
+//! The Vulkan backend on whatever device is here (lavapipe in CI) with the Khronos
+//! validation layer on: any validation message fails the test. With `CI=true` a missing
+//! device or layer is a failure; elsewhere the tests say so and stop.
+
+mod common;
+
+use irv_bake::vulkan::{Gpu, GpuTracer, VulkanOptions};
+use irv_bake::{Bvh, Scene};
+use irv_sh::glam::Vec3;
+
+fn gpu() -> Option<Gpu> {
+    match Gpu::new(&VulkanOptions {
+        device: None,
+        validation: true,
+    }) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true and no Vulkan device with validation (install mesa-vulkan-drivers \
+                 vulkan-validationlayers): {e}"
+            );
+            eprintln!("skipping: {e}; CI=true makes this a failure");
+            None
+        }
+    }
+}
+
+fn assert_no_validation_messages(gpu: &Gpu) {
+    let m = gpu.validation_messages();
+    assert!(m.is_empty(), "validation layer reported:\n{}", m.join("\n"));
+}
+
+struct Rng(u64);
+
+impl Rng {
+    fn f32(&mut self) -> f32 {
+        self.0 = self.0.wrapping_add(1);
+        (irv_bake::probe::hash64(self.0) >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+#[test]
+fn devices_are_listed_and_chosen_by_kind_or_name() {
+    let Some(gpu) = gpu() else { return };
+    let list = Gpu::list().unwrap();
+    assert!(!list.is_empty());
+    // The best kind comes first and is what `Gpu::new` picks by default.
+    assert_eq!(gpu.info().kind, list[0].kind);
+    let named = Gpu::new(&VulkanOptions {
+        device: Some(list[0].name.clone()),
+        validation: true,
+    })
+    .unwrap();
+    assert_eq!(named.info().name, list[0].name);
+    let missing = Gpu::new(&VulkanOptions {
+        device: Some("no such device name".into()),
+        validation: false,
+    })
+    .unwrap_err();
+    assert!(
+        missing.to_string().contains("no such device name"),
+        "{missing}"
+    );
+    assert_no_validation_messages(&gpu);
+    assert_no_validation_messages(&named);
+}
+
+#[test]
+fn gpu_traversal_finds_the_cpu_hits() {
+    let Some(gpu) = gpu() else { return };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut scenes = vec![Scene::load(&root.join("assets/scenes/cornell-box.gltf")).unwrap()];
+    let shared = root.join("../shared/scenes/cornell-vinc3r/cornellBox-2.80-Eevee-gltf.gltf");
+    if let Ok(s) = Scene::load(&shared) {
+        scenes.push(s);
+    }
+    for scene in &scenes {
+        let bvh = Bvh::build(&scene.triangles);
+        let tracer = GpuTracer::new(&gpu, &bvh).unwrap();
+        let (lo, hi) = (scene.bounds.min, scene.bounds.max);
+        let mut rng = Rng(5);
+        // More rays than one dispatch holds, so batching is exercised.
+        let rays: Vec<(Vec3, Vec3, f32)> = (0..70_000)
+            .map(|i| {
+                let o = lo + (hi - lo) * Vec3::new(rng.f32(), rng.f32(), rng.f32());
+                let d =
+                    (Vec3::new(rng.f32(), rng.f32(), rng.f32()) * 2.0 - 1.0).normalize_or(Vec3::Y);
+                // Every eighth ray is short, to check t_max.
+                let t = if i % 8 == 0 { 0.5 } else { f32::INFINITY };
+                (o, d, t)
+            })
+            .collect();
+        let out = tracer.closest_hits(&rays).unwrap();
+        assert_eq!(out.dispatches, 2, "70 000 rays in dispatches of 65 536");
+        if let Some(t) = out.gpu_time {
+            assert!(t.as_nanos() > 0, "{t:?}");
+        }
+        let got = out.hits;
+        let mut differ = 0;
+        for (k, ((o, d, t), g)) in rays.iter().zip(&got).enumerate() {
+            let want = bvh.closest_hit(*o, *d, *t);
+            match (want, g) {
+                (None, None) => {}
+                (Some(w), Some(g)) if w.triangle == g.triangle => {
+                    assert!(
+                        (w.t - g.t).abs() <= 1e-5 * w.t.max(1.0),
+                        "ray {k}: {w:?} vs {g:?}"
+                    );
+                    assert!((w.b1 - g.b1).abs() < 1e-4 && (w.b2 - g.b2).abs() < 1e-4);
+                }
+                // The GPU may round a hit through an edge to the neighbour (no f64
+                // fallback), or fuse multiply-adds differently: allowed only where the
+                // distances agree.
+                (Some(w), Some(g)) if (w.t - g.t).abs() <= 1e-5 * w.t.max(1.0) => differ += 1,
+                (w, g) => panic!("ray {k} {o} {d} {t}: CPU {w:?}, GPU {g:?}"),
+            }
+        }
+        println!(
+            "{} rays, {differ} hit a different triangle at the same distance",
+            rays.len()
+        );
+        // Edge cases are rare.
+        assert!(
+            differ * 1000 < rays.len(),
+            "{differ} rays hit a different triangle"
+        );
+    }
+    assert_no_validation_messages(&gpu);
+}
+
+#[test]
+fn the_debug_messenger_canary_is_heard() {
+    // The messenger the other tests rely on really records messages: one injected at
+    // validation severity must show up (the layer itself is required at instance
+    // creation, so its reports go through this same path).
+    let Some(gpu) = gpu() else { return };
+    assert_no_validation_messages(&gpu);
+    gpu.inject_test_message();
+    let m = gpu.validation_messages();
+    assert!(m.iter().any(|m| m.contains("irv canary")), "{m:?}");
+}
