@@ -135,22 +135,40 @@ pub fn probe_rotation(seed: u64, probe: u64) -> Mat3 {
     Mat3::from_quat(q.normalize())
 }
 
-/// Uniform numbers in [0, 1) for one path vertex, drawn by counter.
+/// A 32-bit integer hash (Wellons' lowbias32). The path random numbers use only 32-bit
+/// arithmetic so that the Vulkan kernel (WGSL has no 64-bit integers) draws the very same
+/// sequence.
+pub fn hash32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^ (x >> 16)
+}
+
+/// The seed folded to the 32 bits the path random numbers start from.
+pub fn seed32(seed: u64) -> u32 {
+    hash32(seed as u32 ^ hash32((seed >> 32) as u32))
+}
+
+/// Uniform numbers in [0, 1) for one path vertex, drawn by counter (a Weyl sequence
+/// through [`hash32`]).
 struct Rng {
-    key: u64,
-    next: u64,
+    key: u32,
+    next: u32,
 }
 
 impl Rng {
-    fn new(seed: u64, probe: u64, ray: u32, vertex: u32) -> Self {
-        let key = hash64(seed ^ hash64(probe ^ hash64(((ray as u64) << 8) | vertex as u64)));
+    fn new(seed32: u32, probe: u32, ray: u32, vertex: u32) -> Self {
+        let key = hash32(hash32(hash32(seed32 ^ hash32(probe)) ^ ray) ^ vertex);
         Self { key, next: 0 }
     }
 
     fn uniform(&mut self) -> f32 {
-        self.next += 1;
+        self.next = self.next.wrapping_add(1);
+        let h = hash32(self.key.wrapping_add(self.next.wrapping_mul(0x9e37_79b9)));
         // 24 bits: exactly representable, strictly below 1.
-        (hash64(self.key.wrapping_add(self.next)) >> 40) as f32 * (1.0 / 16_777_216.0)
+        (h >> 8) as f32 * (1.0 / 16_777_216.0)
     }
 }
 
@@ -226,17 +244,40 @@ impl<'a> Tracer<'a> {
         probe: u64,
         rays: u32,
     ) -> ProbeResult<N> {
+        self.project_probe(position, probe, rays, |dir, i| {
+            self.radiance(position, dir, probe, i)
+        })
+    }
+
+    /// The directions a probe's rays take: [`probe_rotation`] applied to the spherical
+    /// Fibonacci set (what both backends trace).
+    pub fn probe_directions(&self, probe: u64, rays: u32) -> impl Iterator<Item = Vec3> {
         let n = rays.max(1);
         let rot = probe_rotation(self.seed, probe);
+        (0..n).map(move |i| rot * project::spherical_fibonacci(i, n))
+    }
+
+    /// [`trace_probe`](Self::trace_probe) with the per-ray radiance from elsewhere (the
+    /// Vulkan backend): `ray(dir, i)` gives ray `i`'s radiance, the distance to the back
+    /// face it hit first (if any) and the rays it traced. The firefly clamp, the
+    /// projection in f64 in ray order and the punctual lights seen by the probe are the
+    /// same code for both backends.
+    pub fn project_probe<const N: usize>(
+        &self,
+        position: Vec3,
+        probe: u64,
+        rays: u32,
+        mut ray: impl FnMut(Vec3, u32) -> (Vec3, Option<f32>, u64),
+    ) -> ProbeResult<N> {
+        let n = rays.max(1);
         let weight = 4.0 * core::f64::consts::PI / n as f64;
         let mut acc = [DVec3::ZERO; N];
         let mut back = 0u32;
         let mut nearest_back: Option<(f32, Vec3)> = None;
         let mut traced = 0u64;
         let (mut clamped, mut total) = (0.0f64, 0.0f64);
-        for i in 0..n {
-            let dir = rot * project::spherical_fibonacci(i, n);
-            let (mut radiance, back_face, count) = self.radiance(position, dir, probe, i);
+        for (i, dir) in self.probe_directions(probe, n).enumerate() {
+            let (mut radiance, back_face, count) = ray(dir, i as u32);
             traced += count;
             if let Some(t) = back_face {
                 back += 1;
@@ -244,7 +285,7 @@ impl<'a> Tracer<'a> {
                     nearest_back = Some((t, dir));
                 }
             }
-            if radiance == Vec3::ZERO {
+            if radiance == Vec3::ZERO || !radiance.is_finite() {
                 continue;
             }
             let lum = luminance(radiance) as f64;
@@ -285,9 +326,16 @@ impl<'a> Tracer<'a> {
         }
     }
 
-    /// Radiance arriving at `origin` from `dir`, the distance to the first surface when
-    /// that was a back face, and the rays traced for it.
-    fn radiance(&self, origin: Vec3, dir: Vec3, probe: u64, ray: u32) -> (Vec3, Option<f32>, u64) {
+    /// Radiance arriving at `origin` from `dir` along one path (ray `ray` of probe
+    /// `probe`, which key its random numbers), the distance to the first surface when that
+    /// was a back face, and the rays traced for it.
+    pub fn radiance(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        probe: u64,
+        ray: u32,
+    ) -> (Vec3, Option<f32>, u64) {
         let mut traced = 1u64;
         let Some(first) = self.hit(origin, dir, &mut traced) else {
             return (self.sky.radiance(dir), None, traced);
@@ -299,7 +347,7 @@ impl<'a> Tracer<'a> {
         let mut throughput = Vec3::ONE;
         let mut at = first;
         for vertex in 1..=self.path.bounces {
-            let mut rng = Rng::new(self.seed, probe, ray, vertex);
+            let mut rng = Rng::new(seed32(self.seed), probe as u32, ray, vertex);
             throughput *= at.albedo;
             if throughput == Vec3::ZERO {
                 break;
