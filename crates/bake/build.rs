@@ -9,17 +9,26 @@
 
 use std::path::PathBuf;
 
-/// The shaders, by file stem in `shaders/`.
-const SHADERS: &[&str] = &["bake_trace"];
+/// Each kernel and the files in `shaders/` it is made of, concatenated in order (WGSL has
+/// no includes; the BVH code is written once and shared).
+const SHADERS: &[(&str, &[&str])] = &[
+    ("bake_trace", &["bake_bvh.wgsl", "bake_trace.wgsl"]),
+    ("bake_probe", &["bake_bvh.wgsl", "bake_probe.wgsl"]),
+];
 
 fn main() {
     let shaders = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap()).join("../../shaders");
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap());
-    for name in SHADERS {
-        let path = shaders.join(format!("{name}.wgsl"));
-        println!("cargo:rerun-if-changed={}", path.display());
-        let source =
-            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    for (name, parts) in SHADERS {
+        let mut source = String::new();
+        for part in *parts {
+            let file = shaders.join(part);
+            println!("cargo:rerun-if-changed={}", file.display());
+            source += &std::fs::read_to_string(&file)
+                .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        }
+        // Errors name the kernel; line numbers count through the concatenation.
+        let path = shaders.join(format!("{name} ({})", parts.join(" + ")));
         let module = naga::front::wgsl::parse_str(&source).unwrap_or_else(|e| {
             panic!(
                 "{}",

@@ -71,6 +71,15 @@ pub struct ProbeResult<const N: usize> {
     pub nearest_back_face: Option<(f32, Vec3)>,
 }
 
+/// See [`Tracer::light_tables`].
+pub(crate) struct LightTables<'a> {
+    pub(crate) emitter_triangle: &'a [u32],
+    pub(crate) emitter_cdf: &'a [f32],
+    pub(crate) emitter_pick: &'a [f32],
+    pub(crate) entry_of: &'a [u32],
+    pub(crate) sky: Option<(&'a [f32], &'a [f32])>,
+}
+
 /// Emissive triangles, chosen in proportion to their power.
 #[derive(Clone, Debug, Default)]
 struct Emitters {
@@ -236,6 +245,43 @@ impl<'a> Tracer<'a> {
         }
     }
 
+    /// The scene traced.
+    pub fn scene(&self) -> &Scene {
+        self.scene
+    }
+
+    /// The sky.
+    pub fn sky(&self) -> &Sky {
+        self.sky
+    }
+
+    /// The path settings.
+    pub fn path(&self) -> PathSettings {
+        self.path
+    }
+
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The light-sampling tables, for the Vulkan backend to upload unchanged: per
+    /// emitter entry its scene triangle, cumulative and own selection probability; per
+    /// scene triangle its entry or `u32::MAX`; the sky's per-cell cumulative and own
+    /// probabilities (32 rows of 64 equal-area cells) where the sky is not black.
+    pub(crate) fn light_tables(&self) -> LightTables<'_> {
+        LightTables {
+            emitter_triangle: &self.emitters.triangle,
+            emitter_cdf: &self.emitters.cdf,
+            emitter_pick: &self.emitters.pick,
+            entry_of: &self.emitters.entry_of,
+            sky: self
+                .sky_table
+                .as_ref()
+                .map(|t| (t.cdf.as_slice(), t.pdf_cell.as_slice())),
+        }
+    }
+
     /// Radiance SH at `position` from `rays` directions, the spherical Fibonacci set
     /// rotated by [`probe_rotation`]`(seed, probe)`.
     pub fn trace_probe<const N: usize>(
@@ -336,7 +382,7 @@ impl<'a> Tracer<'a> {
         probe: u64,
         ray: u32,
     ) -> (Vec3, Option<f32>, u64) {
-        let mut traced = 1u64;
+        let mut traced = 0u64;
         let Some(first) = self.hit(origin, dir, &mut traced) else {
             return (self.sky.radiance(dir), None, traced);
         };
@@ -527,6 +573,7 @@ impl<'a> Tracer<'a> {
         let mut travelled = 0.0;
         // A bounded number of alpha-masked surfaces passed through.
         for _ in 0..16 {
+            *traced += 1;
             let hit: Hit = self.bvh.closest_hit(o, dir, f32::INFINITY)?;
             let bt = &self.bvh.triangles[hit.triangle as usize];
             let tri = &self.scene.triangles[bt.source as usize];
@@ -549,7 +596,6 @@ impl<'a> Tracer<'a> {
                 // Continue on the far side of the cut-out surface.
                 travelled += hit.t;
                 o = offset_ray_origin(p, -n);
-                *traced += 1;
                 continue;
             }
             let back_face = !front && !m.double_sided;

@@ -1128,3 +1128,535 @@ impl Drop for GpuTracer<'_> {
         self.triangles.destroy(&self.gpu.device);
     }
 }
+
+/// SPIR-V of `shaders/bake_probe.wgsl`.
+const BAKE_PROBE_SPV: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/bake_probe.spv"));
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct ProbeParams {
+    ray_count: u32,
+    first_ray: u32,
+    bounces: u32,
+    rr_from: u32,
+    seed32: u32,
+    light_count: u32,
+    emitter_count: u32,
+    sky_kind: u32,
+    sky_width: u32,
+    sky_height: u32,
+    sky_offset: u32,
+    sky_table: u32,
+    sky_color: [f32; 3],
+    pad: f32,
+}
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct GpuMaterial {
+    base: [f32; 4],
+    emissive: [f32; 3],
+    flags: u32,
+    cutoff: f32,
+    base_tex: i32,
+    emissive_tex: i32,
+    pad: u32,
+}
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct GpuTexInfo {
+    offset: u32,
+    width: u32,
+    height: u32,
+    wrap: u32,
+}
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct GpuLight {
+    kind: u32,
+    range: f32,
+    cos_inner: f32,
+    cos_outer: f32,
+    position: [f32; 3],
+    p0: f32,
+    direction: [f32; 3],
+    p1: f32,
+    intensity: [f32; 3],
+    p2: f32,
+}
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct GpuEmitter {
+    triangle: u32,
+    cdf: f32,
+    pick: f32,
+    pad: u32,
+}
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct GpuPrimary {
+    origin: [f32; 3],
+    probe: u32,
+    dir: [f32; 3],
+    ray: u32,
+}
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct GpuRayResult {
+    radiance: [f32; 3],
+    back_t: f32,
+    traced: u32,
+    pad: [u32; 3],
+}
+
+/// How long one dispatch may take before the device counts as lost.
+const DISPATCH_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Bindings of the probe kernel: the uniform and twelve storage buffers.
+const PROBE_BINDINGS: u32 = 13;
+
+/// Aim for dispatches of this length (the watchdog limit on desktops is ~2 s; the issue
+/// asks for ≤ 100 ms).
+const TARGET_DISPATCH: Duration = Duration::from_millis(50);
+
+/// The probe integrator on the device: the scene uploaded once, probes traced in
+/// dispatches sized to stay near [`TARGET_DISPATCH`].
+pub struct GpuProbeTracer<'g, 't> {
+    gpu: &'g Gpu,
+    tracer: &'t crate::integrator::Tracer<'t>,
+    kernel: Kernel,
+    /// Bindings 1..=10: nodes, triangles, uvs, materials, texels, textures, lights,
+    /// emitters, entry_of, sky cells.
+    scene: Vec<Buffer>,
+    params: ProbeParams,
+    /// Rays per dispatch, adapted from the timestamps.
+    batch: std::cell::Cell<usize>,
+}
+
+impl core::fmt::Debug for GpuProbeTracer<'_, '_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("GpuProbeTracer")
+            .field("device", &self.gpu.info)
+            .finish_non_exhaustive()
+    }
+}
+
+/// What tracing a set of probes cost on the device.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GpuStats {
+    /// Device time of the dispatches, where timestamps exist.
+    pub gpu_time: Option<Duration>,
+    /// Dispatches.
+    pub dispatches: usize,
+    /// Rays traced (shadow rays included), as the device counted them.
+    pub rays: u64,
+}
+
+impl<'g, 't> GpuProbeTracer<'g, 't> {
+    /// Uploads `bvh` (built over `tracer`'s scene), the materials, textures, lights and
+    /// light-sampling tables.
+    pub fn new(
+        gpu: &'g Gpu,
+        tracer: &'t crate::integrator::Tracer<'t>,
+        bvh: &Bvh,
+    ) -> Result<Self, BakeError> {
+        use crate::scene::{Alpha, Light, Wrap};
+        use crate::sky::Sky;
+        let scene = tracer.scene();
+        // SAFETY: a plain query.
+        let limits = unsafe { gpu.instance.get_physical_device_properties(gpu.physical) }.limits;
+        if limits.max_per_stage_descriptor_storage_buffers < PROBE_BINDINGS - 1 {
+            return Err(BakeError::Vulkan {
+                stage: "checking limits",
+                message: format!(
+                    "the probe kernel needs {} storage buffers per stage; {} has {}",
+                    PROBE_BINDINGS - 1,
+                    gpu.info.name,
+                    limits.max_per_stage_descriptor_storage_buffers
+                ),
+            });
+        }
+        let mut uv = Vec::with_capacity(scene.triangles.len() * 2);
+        for t in &scene.triangles {
+            uv.push([t.uv[0].x, t.uv[0].y, t.uv[1].x, t.uv[1].y]);
+            uv.push([t.uv[2].x, t.uv[2].y, 0.0, 0.0]);
+        }
+        let materials: Vec<GpuMaterial> = scene
+            .materials
+            .iter()
+            .map(|m| GpuMaterial {
+                base: m.base_color.to_array(),
+                emissive: m.emissive.to_array(),
+                flags: m.double_sided as u32 | (matches!(m.alpha, Alpha::Mask(_)) as u32) << 1,
+                cutoff: match m.alpha {
+                    Alpha::Mask(c) => c,
+                    _ => 0.0,
+                },
+                base_tex: m.base_color_texture.map_or(-1, |t| t.texture as i32),
+                emissive_tex: m.emissive_texture.map_or(-1, |t| t.texture as i32),
+                pad: 0,
+            })
+            .collect();
+        let mut texels: Vec<[f32; 4]> = Vec::new();
+        let wrap = |w: Wrap| match w {
+            Wrap::Repeat => 0u32,
+            Wrap::Clamp => 1,
+            Wrap::Mirror => 2,
+        };
+        let mut textures = Vec::with_capacity(scene.textures.len());
+        for t in &scene.textures {
+            textures.push(GpuTexInfo {
+                offset: texels.len() as u32,
+                width: t.width,
+                height: t.height,
+                wrap: wrap(t.wrap_s) | wrap(t.wrap_t) << 8,
+            });
+            texels.extend(t.texels.iter().map(|c| c.to_array()));
+        }
+        let sky_offset = texels.len() as u32;
+        let (sky_kind, sky_width, sky_height, sky_color) = match tracer.sky() {
+            Sky::Constant(c) => (0u32, 0u32, 0u32, *c),
+            Sky::Map(map) => {
+                use irv_sh::env::EnvMap;
+                match &**map {
+                    EnvMap::Equirect {
+                        width,
+                        height,
+                        texels: t,
+                    } => {
+                        texels.extend(t.iter().map(|c| c.extend(0.0).to_array()));
+                        (1, *width as u32, *height as u32, Vec3::ZERO)
+                    }
+                    EnvMap::Cube { size, faces } => {
+                        for f in faces.iter() {
+                            texels.extend(f.iter().map(|c| c.extend(0.0).to_array()));
+                        }
+                        (2, *size as u32, *size as u32, Vec3::ZERO)
+                    }
+                    EnvMap::Angular { size, texels: t } => {
+                        texels.extend(t.iter().map(|c| c.extend(0.0).to_array()));
+                        (3, *size as u32, *size as u32, Vec3::ZERO)
+                    }
+                    #[allow(unreachable_patterns)]
+                    _ => {
+                        return Err(BakeError::Vulkan {
+                            stage: "uploading the sky",
+                            message: "an environment layout the Vulkan backend does not know"
+                                .into(),
+                        });
+                    }
+                }
+            }
+        };
+        let lights: Vec<GpuLight> = scene
+            .lights
+            .iter()
+            .map(|l| {
+                let mut g = GpuLight::zeroed();
+                match *l {
+                    Light::Point {
+                        position,
+                        intensity,
+                        range,
+                    } => {
+                        g.kind = 0;
+                        g.position = position.to_array();
+                        g.intensity = intensity.to_array();
+                        g.range = range.unwrap_or(0.0);
+                    }
+                    Light::Spot {
+                        position,
+                        direction,
+                        intensity,
+                        range,
+                        inner_cone,
+                        outer_cone,
+                    } => {
+                        g.kind = 1;
+                        g.position = position.to_array();
+                        g.direction = direction.to_array();
+                        g.intensity = intensity.to_array();
+                        g.range = range.unwrap_or(0.0);
+                        g.cos_inner = inner_cone.cos();
+                        g.cos_outer = outer_cone.cos();
+                    }
+                    Light::Directional {
+                        direction,
+                        illuminance,
+                    } => {
+                        g.kind = 2;
+                        g.direction = direction.to_array();
+                        g.intensity = illuminance.to_array();
+                    }
+                }
+                g
+            })
+            .collect();
+        let tables = tracer.light_tables();
+        let emitters: Vec<GpuEmitter> = (0..tables.emitter_triangle.len())
+            .map(|i| GpuEmitter {
+                triangle: tables.emitter_triangle[i],
+                cdf: tables.emitter_cdf[i],
+                pick: tables.emitter_pick[i],
+                pad: 0,
+            })
+            .collect();
+        // Per scene triangle its emitter entry, then its index in the BVH's order.
+        let mut entry_of = tables.entry_of.to_vec();
+        let mut bvh_index = vec![0u32; scene.triangles.len()];
+        for (i, t) in bvh.triangles.iter().enumerate() {
+            if let Some(slot) = bvh_index.get_mut(t.source as usize) {
+                *slot = i as u32;
+            }
+        }
+        entry_of.extend(bvh_index);
+        let sky_cells: Vec<[f32; 2]> = match tables.sky {
+            Some((cdf, pdf)) => cdf.iter().zip(pdf).map(|(c, p)| [*c, *p]).collect(),
+            None => vec![[1.0, 0.0]],
+        };
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let mut buffers = Vec::new();
+        let uploads: [&[u8]; 10] = [
+            bytemuck::cast_slice(&bvh.nodes),
+            bytemuck::cast_slice(&bvh.triangles),
+            bytemuck::cast_slice(&uv),
+            bytemuck::cast_slice(&materials),
+            bytemuck::cast_slice(&texels),
+            bytemuck::cast_slice(&textures),
+            bytemuck::cast_slice(&lights),
+            bytemuck::cast_slice(&emitters),
+            bytemuck::cast_slice(&entry_of),
+            bytemuck::cast_slice(&sky_cells),
+        ];
+        for bytes in uploads {
+            match gpu.upload(bytes, storage) {
+                Ok(b) => buffers.push(b),
+                Err(e) => {
+                    buffers.iter().for_each(|b| b.destroy(&gpu.device));
+                    return Err(e);
+                }
+            }
+        }
+        let kernel = match Kernel::new(gpu, BAKE_PROBE_SPV, PROBE_BINDINGS) {
+            Ok(k) => k,
+            Err(e) => {
+                buffers.iter().for_each(|b| b.destroy(&gpu.device));
+                return Err(e);
+            }
+        };
+        let path = tracer.path();
+        let params = ProbeParams {
+            ray_count: 0,
+            first_ray: 0,
+            bounces: path.bounces,
+            rr_from: path.russian_roulette_from,
+            seed32: crate::integrator::seed32(tracer.seed()),
+            light_count: lights.len() as u32,
+            emitter_count: emitters.len() as u32,
+            sky_kind,
+            sky_width,
+            sky_height,
+            sky_offset,
+            sky_table: tables.sky.is_some() as u32,
+            sky_color: sky_color.to_array(),
+            pad: 0.0,
+        };
+        Ok(Self {
+            gpu,
+            tracer,
+            kernel,
+            scene: buffers,
+            params,
+            // Small first: a CPU device (lavapipe) may be a thousand times slower than a
+            // GPU; the timestamps grow it from there.
+            batch: std::cell::Cell::new(1024),
+        })
+    }
+
+    /// Traces probe `ids[k]` at `positions[k]` with `rays` rays each; the same results
+    /// as [`Tracer::trace_probe`](crate::integrator::Tracer::trace_probe) up to float
+    /// rounding (fused multiply-adds, transcendental functions).
+    pub fn trace_probes<const N: usize>(
+        &self,
+        positions: &[Vec3],
+        ids: &[u64],
+        rays: u32,
+    ) -> Result<(Vec<crate::integrator::ProbeResult<N>>, GpuStats), BakeError> {
+        let gpu = self.gpu;
+        let rays = rays.max(1);
+        if positions.len() != ids.len() {
+            return Err(BakeError::Settings {
+                what: format!("{} positions for {} probe ids", positions.len(), ids.len()),
+            });
+        }
+        let mut primary = Vec::with_capacity(positions.len() * rays as usize);
+        for (p, &id) in positions.iter().zip(ids) {
+            for (i, d) in self.tracer.probe_directions(id, rays).enumerate() {
+                primary.push(GpuPrimary {
+                    origin: p.to_array(),
+                    probe: id as u32,
+                    dir: d.to_array(),
+                    ray: i as u32,
+                });
+            }
+        }
+        let n = primary.len();
+        let mut stats = GpuStats {
+            gpu_time: Some(Duration::ZERO),
+            ..Default::default()
+        };
+        if n == 0 {
+            return Ok((Vec::new(), stats));
+        }
+        let timer = Timer::new(gpu)?;
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let mut owned = Vec::new();
+        let result = (|| {
+            owned.push(gpu.upload(bytemuck::cast_slice(&primary), storage)?);
+            let out_bytes = (n * size_of::<GpuRayResult>()) as u64;
+            owned.push(gpu.buffer(
+                out_bytes,
+                storage | vk::BufferUsageFlags::TRANSFER_SRC,
+                false,
+            )?);
+            owned.push(gpu.buffer(out_bytes, vk::BufferUsageFlags::TRANSFER_DST, true)?);
+            owned.push(gpu.buffer(
+                size_of::<ProbeParams>() as u64,
+                vk::BufferUsageFlags::UNIFORM_BUFFER,
+                true,
+            )?);
+            let (prim_b, out_b, readback, params_b) = (&owned[0], &owned[1], &owned[2], &owned[3]);
+            let mut bind: Vec<&Buffer> = vec![params_b];
+            bind.extend(self.scene.iter());
+            bind.push(prim_b);
+            bind.push(out_b);
+            self.kernel.bind(gpu, &bind);
+            let mut first = 0;
+            while first < n {
+                let count = (n - first).min(self.batch.get());
+                let p = ProbeParams {
+                    ray_count: count as u32,
+                    first_ray: first as u32,
+                    ..self.params
+                };
+                gpu.write_host(params_b, bytemuck::bytes_of(&p))?;
+                // Dispatches aim at 50 ms; far past that the device is hung or lost.
+                gpu.submit(DISPATCH_TIMEOUT, |cmd| {
+                    gpu.barrier(
+                        cmd,
+                        (
+                            vk::PipelineStageFlags::TRANSFER
+                                | vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE,
+                        ),
+                        (
+                            vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
+                        ),
+                    );
+                    timer.start(cmd);
+                    // SAFETY: recording into a live command buffer with live objects.
+                    unsafe {
+                        gpu.device.cmd_bind_pipeline(
+                            cmd,
+                            vk::PipelineBindPoint::COMPUTE,
+                            self.kernel.pipeline,
+                        );
+                        gpu.device.cmd_bind_descriptor_sets(
+                            cmd,
+                            vk::PipelineBindPoint::COMPUTE,
+                            self.kernel.layout,
+                            0,
+                            &[self.kernel.set],
+                            &[],
+                        );
+                        gpu.device
+                            .cmd_dispatch(cmd, (count as u32).div_ceil(64), 1, 1);
+                    }
+                    timer.stop(cmd);
+                })?;
+                stats.dispatches += 1;
+                let took = timer.elapsed();
+                stats.gpu_time = match (stats.gpu_time, took) {
+                    (Some(a), Some(b)) => Some(a + b),
+                    _ => None,
+                };
+                // Size the next dispatch to take about TARGET_DISPATCH.
+                if let Some(t) = took.filter(|t| !t.is_zero()) {
+                    let scale = TARGET_DISPATCH.as_secs_f64() / t.as_secs_f64();
+                    let next = (count as f64 * scale.clamp(0.25, 4.0)) as usize;
+                    self.batch.set(next.clamp(1024, 1 << 22));
+                }
+                first += count;
+            }
+            gpu.submit(Duration::from_secs(10), |cmd| {
+                let copy = [vk::BufferCopy::default().size(out_bytes)];
+                gpu.barrier(
+                    cmd,
+                    (
+                        vk::PipelineStageFlags::COMPUTE_SHADER,
+                        vk::AccessFlags::SHADER_WRITE,
+                    ),
+                    (
+                        vk::PipelineStageFlags::TRANSFER,
+                        vk::AccessFlags::TRANSFER_READ,
+                    ),
+                );
+                // SAFETY: as above.
+                unsafe {
+                    gpu.device
+                        .cmd_copy_buffer(cmd, out_b.buffer, readback.buffer, &copy)
+                };
+                gpu.barrier(
+                    cmd,
+                    (
+                        vk::PipelineStageFlags::TRANSFER,
+                        vk::AccessFlags::TRANSFER_WRITE,
+                    ),
+                    (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
+                );
+            })?;
+            let mut out = vec![GpuRayResult::zeroed(); n];
+            gpu.read_host(readback, bytemuck::cast_slice_mut(&mut out))?;
+            Ok(out)
+        })();
+        owned.iter().for_each(|b| b.destroy(&gpu.device));
+        timer.destroy(gpu);
+        let out = result?;
+        stats.rays = out.iter().map(|r| r.traced as u64).sum();
+        let per = rays as usize;
+        let results = positions
+            .iter()
+            .zip(ids)
+            .enumerate()
+            .map(|(k, (p, &id))| {
+                let rows = &out[k * per..(k + 1) * per];
+                self.tracer.project_probe::<N>(*p, id, rays, |_, i| {
+                    let r = &rows[i as usize];
+                    (
+                        Vec3::from_array(r.radiance),
+                        (r.back_t >= 0.0).then_some(r.back_t),
+                        r.traced as u64,
+                    )
+                })
+            })
+            .collect();
+        Ok((results, stats))
+    }
+}
+
+impl Drop for GpuProbeTracer<'_, '_> {
+    fn drop(&mut self) {
+        // SAFETY: every submission was waited for.
+        unsafe {
+            let _ = self.gpu.device.device_wait_idle();
+        }
+        self.kernel.destroy(self.gpu);
+        self.scene.iter().for_each(|b| b.destroy(&self.gpu.device));
+    }
+}

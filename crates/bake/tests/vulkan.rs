@@ -140,3 +140,82 @@ fn the_debug_messenger_canary_is_heard() {
     let m = gpu.validation_messages();
     assert!(m.iter().any(|m| m.contains("irv canary")), "{m:?}");
 }
+
+#[test]
+fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
+    use irv_bake::BakeConfig;
+    use irv_bake::vulkan::GpuProbeTracer;
+    let Some(gpu) = gpu() else { return };
+    let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    for name in ["cornell-box", "doorway-room", "open-yard"] {
+        let scene = Scene::load(&assets.join(format!("{name}.gltf"))).unwrap();
+        let config = BakeConfig::load(&assets.join(format!("{name}.toml"))).unwrap();
+        let settings = config.grid_settings(config.sky().unwrap());
+        let bvh = Bvh::build(&scene.triangles);
+        let tracer = settings.probe.tracer(&scene, &bvh);
+        let device = GpuProbeTracer::new(&gpu, &tracer, &bvh).unwrap();
+        let (bounds, _) = config.bake_box(&scene);
+        let mut rng = Rng(17);
+        let positions: Vec<Vec3> = (0..24)
+            .map(|_| {
+                bounds.min + (bounds.max - bounds.min) * Vec3::new(rng.f32(), rng.f32(), rng.f32())
+            })
+            .collect();
+        let ids: Vec<u64> = (0..positions.len() as u64).map(|i| i * 7 + 3).collect();
+        let rays = 128;
+        let (got, stats) = device.trace_probes::<9>(&positions, &ids, rays).unwrap();
+        assert!(stats.rays >= positions.len() as u64 * rays as u64);
+        let (mut identical, mut worst) = (0, 0.0f64);
+        for (k, (p, &id)) in positions.iter().zip(&ids).enumerate() {
+            let want = tracer.trace_probe::<9>(*p, id, rays);
+            // The Monte Carlo standard error of L0 (per channel), from the CPU's own
+            // per-ray radiance: the GPU must agree within 4 of them.
+            let y0 = 0.5 / std::f64::consts::PI.sqrt();
+            let w = 4.0 * std::f64::consts::PI / rays as f64;
+            let samples: Vec<Vec3> = tracer
+                .probe_directions(id, rays)
+                .enumerate()
+                .map(|(i, d)| tracer.radiance(*p, d, id, i as u32).0)
+                .collect();
+            for c in 0..3 {
+                let v: Vec<f64> = samples
+                    .iter()
+                    .map(|s| s[c] as f64 * y0 * w * rays as f64)
+                    .collect();
+                let m = v.iter().sum::<f64>() / v.len() as f64;
+                let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() as f64 - 1.0);
+                let se = (var / v.len() as f64).sqrt();
+                let (a, b) = (got[k].sh[0][c] as f64, want.sh[0][c] as f64);
+                let diff = (a - b).abs();
+                assert!(
+                    diff <= 4.0 * se + 1e-5 * b.abs().max(1e-3),
+                    "{name}, probe {id} at {p}, channel {c}: GPU {a} vs CPU {b} (MC standard error {se})"
+                );
+                if se > 0.0 {
+                    worst = worst.max(diff / se);
+                }
+            }
+            assert_eq!(
+                got[k].back_face_fraction, want.back_face_fraction,
+                "{name}, probe {id}"
+            );
+            if (0..9).all(|i| {
+                (got[k].sh[i] - want.sh[i]).abs().max_element()
+                    <= 1e-4 * want.sh[0].abs().max_element().max(1e-6)
+            }) {
+                identical += 1;
+            }
+        }
+        println!(
+            "{name}: {identical}/{} probes equal to 1e-4, worst L0 difference {worst:.2} standard errors, {} dispatches",
+            positions.len(),
+            stats.dispatches
+        );
+        // Same estimator and random numbers: most probes match to rounding.
+        assert!(
+            identical * 2 >= positions.len(),
+            "{name}: only {identical} probes match"
+        );
+    }
+    assert_no_validation_messages(&gpu);
+}

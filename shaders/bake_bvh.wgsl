@@ -1,0 +1,209 @@
+// Shared by the baker's compute kernels (build.rs prepends it to each): the flattened
+// BVH irv-bake's `Bvh` builds (layout documented in crates/bake/src/bvh.rs; these structs
+// have the same offsets and strides) at bindings 1 and 2, watertight triangle tests and
+// closest- and any-hit traversal, ported from crates/bake/src/bvh.rs.
+//
+// Differences from the CPU code, by necessity: no f64 fallback for rays exactly through
+// an edge (WGSL has no f64; such rays keep the f32 decision), and zero direction
+// components are nudged to ±1e-30 so that slab tests never compute 0 · ∞.
+
+struct Node {
+    min: vec3<f32>,
+    count: u32,
+    max: vec3<f32>,
+    first: u32,
+}
+
+struct Triangle {
+    v0: vec3<f32>,
+    material: u32,
+    v1: vec3<f32>,
+    source: u32,
+    v2: vec3<f32>,
+    pad: u32,
+}
+
+@group(0) @binding(1) var<storage, read> nodes: array<Node>;
+@group(0) @binding(2) var<storage, read> triangles: array<Triangle>;
+
+// t < 0: no hit.
+struct RayHit {
+    t: f32,
+    triangle: u32,
+    b1: f32,
+    b2: f32,
+}
+
+const STACK: u32 = 64u;
+const INF: f32 = 0x1.fffffep+127f;
+
+fn slab(n: Node, origin: vec3<f32>, inv: vec3<f32>, t_max: f32) -> f32 {
+    let t0 = (n.min - origin) * inv;
+    let t1 = (n.max - origin) * inv;
+    let lo = min(t0, t1);
+    let hi = max(t0, t1);
+    let near = max(max(max(lo.x, lo.y), lo.z), 0.0);
+    let far = min(min(min(hi.x, hi.y), hi.z), t_max);
+    if near <= far * 1.0000002 {
+        return near;
+    }
+    return INF;
+}
+
+fn max_dim(v: vec3<f32>) -> u32 {
+    let a = abs(v);
+    if a.x >= a.y && a.x >= a.z {
+        return 0u;
+    }
+    if a.y >= a.z {
+        return 1u;
+    }
+    return 2u;
+}
+
+// Watertight ray–triangle test (Woop, Benthin and Wald 2013), as `bvh::intersect`:
+// vec4(t, b1, b2, 1) on a hit with 0 < t <= t_max, w = 0 otherwise.
+fn intersect(origin: vec3<f32>, dir: vec3<f32>, tri: Triangle, t_max: f32) -> vec4<f32> {
+    let kz = max_dim(dir);
+    var kx = (kz + 1u) % 3u;
+    var ky = (kx + 1u) % 3u;
+    if dir[kz] < 0.0 {
+        let k = kx;
+        kx = ky;
+        ky = k;
+    }
+    let sx = dir[kx] / dir[kz];
+    let sy = dir[ky] / dir[kz];
+    let sz = 1.0 / dir[kz];
+    let a = tri.v0 - origin;
+    let b = tri.v1 - origin;
+    let c = tri.v2 - origin;
+    let ax = a[kx] - sx * a[kz];
+    let ay = a[ky] - sy * a[kz];
+    let bx = b[kx] - sx * b[kz];
+    let by = b[ky] - sy * b[kz];
+    let cx = c[kx] - sx * c[kz];
+    let cy = c[ky] - sy * c[kz];
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return vec4<f32>(0.0);
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        return vec4<f32>(0.0);
+    }
+    let t_scaled = u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz]);
+    if (det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
+        || (det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det)) {
+        return vec4<f32>(0.0);
+    }
+    let rcp = 1.0 / det;
+    return vec4<f32>(t_scaled * rcp, v * rcp, w * rcp, 1.0);
+}
+
+fn nudge(d: f32) -> f32 {
+    if d == 0.0 {
+        return 1e-30;
+    }
+    return d;
+}
+
+fn closest_hit(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32) -> RayHit {
+    var best = RayHit(-1.0, 0u, 0.0, 0.0);
+    if arrayLength(&nodes) == 0u {
+        return best;
+    }
+    let dir = vec3<f32>(nudge(dir_in.x), nudge(dir_in.y), nudge(dir_in.z));
+    let inv = 1.0 / dir;
+    var t_max = t_limit;
+    var stack: array<u32, 64>;
+    var sp = 1u;
+    stack[0] = 0u;
+    while sp > 0u {
+        sp -= 1u;
+        let node = nodes[stack[sp]];
+        if node.count > 0u {
+            for (var i = node.first; i < node.first + node.count; i++) {
+                let h = intersect(origin, dir, triangles[i], t_max);
+                if h.w != 0.0 {
+                    t_max = h.x;
+                    best = RayHit(h.x, i, h.y, h.z);
+                }
+            }
+            continue;
+        }
+        let a = node.first;
+        let ta = slab(nodes[a], origin, inv, t_max);
+        let tb = slab(nodes[a + 1u], origin, inv, t_max);
+        var near = a;
+        var far = a + 1u;
+        var tn = ta;
+        var tf = tb;
+        if tb < ta {
+            near = a + 1u;
+            far = a;
+            tn = tb;
+            tf = ta;
+        }
+        // Push far first so near is popped first; a full stack skips the far subtree.
+        if tf < INF && sp < STACK {
+            stack[sp] = far;
+            sp += 1u;
+        }
+        if tn < INF && sp < STACK {
+            stack[sp] = near;
+            sp += 1u;
+        }
+    }
+    return best;
+}
+
+
+// Whether anything lies on the ray with 0 < t < t_max (shadow rays), as `Bvh::any_hit`.
+fn any_hit(origin: vec3<f32>, dir_in: vec3<f32>, t_max: f32) -> bool {
+    if arrayLength(&nodes) == 0u {
+        return false;
+    }
+    let dir = vec3<f32>(nudge(dir_in.x), nudge(dir_in.y), nudge(dir_in.z));
+    let inv = 1.0 / dir;
+    var stack: array<u32, 64>;
+    var sp = 1u;
+    stack[0] = 0u;
+    while sp > 0u {
+        sp -= 1u;
+        let node = nodes[stack[sp]];
+        if node.count > 0u {
+            for (var i = node.first; i < node.first + node.count; i++) {
+                let h = intersect(origin, dir, triangles[i], t_max);
+                if h.w != 0.0 && h.x < t_max {
+                    return true;
+                }
+            }
+            continue;
+        }
+        let a = node.first;
+        let ta = slab(nodes[a], origin, inv, t_max);
+        let tb = slab(nodes[a + 1u], origin, inv, t_max);
+        var near = a;
+        var far = a + 1u;
+        var tn = ta;
+        var tf = tb;
+        if tb < ta {
+            near = a + 1u;
+            far = a;
+            tn = tb;
+            tf = ta;
+        }
+        if tf < INF && sp < STACK {
+            stack[sp] = far;
+            sp += 1u;
+        }
+        if tn < INF && sp < STACK {
+            stack[sp] = near;
+            sp += 1u;
+        }
+    }
+    return false;
+}
