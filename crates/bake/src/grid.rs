@@ -86,6 +86,10 @@ pub struct BakeControl<'a> {
     pub progress: Option<&'a dyn Fn(Progress)>,
     /// Set (e.g. by a Ctrl-C handler) to stop early with [`BakeError::Cancelled`].
     pub cancel: Option<&'a AtomicBool>,
+    /// Trace on this Vulkan device instead of the CPU. If the device fails, the batch is
+    /// retried once, then the remaining probes are baked on the CPU with a warning;
+    /// finished batches are kept.
+    pub gpu: Option<&'a crate::vulkan::Gpu>,
 }
 
 impl core::fmt::Debug for BakeControl<'_> {
@@ -94,6 +98,7 @@ impl core::fmt::Debug for BakeControl<'_> {
             .field("threads", &self.threads)
             .field("progress", &self.progress.is_some())
             .field("cancel", &self.cancel)
+            .field("gpu", &self.gpu.map(|g| g.info().name.clone()))
             .finish()
     }
 }
@@ -134,6 +139,12 @@ pub struct GridBake {
     pub trace_time: Duration,
     /// Time relocating and dilating.
     pub fix_time: Duration,
+    /// What traced the probes: "cpu" or "vulkan (DEVICE)".
+    pub backend: String,
+    /// Device time of the Vulkan dispatches (timestamp queries), when they ran there.
+    pub gpu_time: Option<Duration>,
+    /// Things the user should know (a device that failed and what took over).
+    pub warnings: Vec<String>,
 }
 
 /// Bakes probes at the corners of a grid of `spacing` covering `bounds` (the box grows to
@@ -187,11 +198,33 @@ pub fn bake_grid(
         .collect();
     let tracer = settings.probe.tracer(scene, bvh);
     let rays = settings.probe.rays;
+    let mut warnings = Vec::new();
+    let device = match control.gpu {
+        Some(g) => match crate::vulkan::GpuProbeTracer::new(g, &tracer, bvh) {
+            Ok(t) => Some(t),
+            Err(e) => {
+                warnings.push(format!(
+                    "the Vulkan backend could not start on {} ({e}); baking on the CPU",
+                    g.info().name
+                ));
+                None
+            }
+        },
+        None => None,
+    };
+    let mut run = Run {
+        tracer: &tracer,
+        device: device.as_ref(),
+        control,
+        bands: settings.bands,
+        rays,
+        warnings: &mut warnings,
+        gpu_time: Some(Duration::ZERO),
+    };
 
     let start = Instant::now();
-    let traced = parallel_probes(&positions, control, "probes", |s, p| {
-        trace(&tracer, settings.bands, p, s as u64, rays)
-    })?;
+    let ids: Vec<u64> = (0..positions.len() as u64).collect();
+    let traced = run.trace(&positions, &ids, "probes")?;
     let trace_time = start.elapsed();
 
     let start = Instant::now();
@@ -231,9 +264,8 @@ pub fn bake_grid(
             })
             .collect();
         let moved_positions: Vec<Vec3> = moves.iter().map(|m| m.1).collect();
-        let again = parallel_probes(&moved_positions, control, "relocation", |k, p| {
-            trace(&tracer, settings.bands, p, moves[k].0 as u64, rays)
-        })?;
+        let moved_ids: Vec<u64> = moves.iter().map(|m| m.0 as u64).collect();
+        let again = run.trace(&moved_positions, &moved_ids, "relocation")?;
         for ((s, p), t) in moves.iter().zip(&again) {
             total_rays += t.rays;
             if t.back_face_fraction <= settings.max_back_face_fraction {
@@ -309,6 +341,11 @@ pub fn bake_grid(
     }
     let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
     let fix_time = start.elapsed();
+    let gpu_time = run.gpu_time.filter(|_| device.is_some());
+    let backend = match (&device, control.gpu) {
+        (Some(_), Some(g)) => format!("vulkan ({})", g.info().name),
+        _ => "cpu".to_owned(),
+    };
 
     let (coefficients, _) = Coefficients::encode(&values, settings.bands as u32, Encoding::F32);
     let mut meta = BTreeMap::new();
@@ -350,7 +387,124 @@ pub fn bake_grid(
         clamped_fraction: if energy > 0.0 { clamped / energy } else { 0.0 },
         trace_time,
         fix_time,
+        backend,
+        gpu_time,
+        warnings,
     })
+}
+
+/// Probes per Vulkan call: enough rays to fill several dispatches, few enough that
+/// progress and Ctrl-C stay responsive.
+fn gpu_chunk(rays: u32) -> usize {
+    ((1usize << 20) / rays.max(1) as usize).clamp(1, 4096)
+}
+
+/// One stage's tracing, on the device when there is one, else on the CPU threads.
+struct Run<'a, 't> {
+    tracer: &'a Tracer<'t>,
+    device: Option<&'a crate::vulkan::GpuProbeTracer<'a, 't>>,
+    control: BakeControl<'a>,
+    bands: u8,
+    rays: u32,
+    warnings: &'a mut Vec<String>,
+    gpu_time: Option<Duration>,
+}
+
+impl Run<'_, '_> {
+    fn trace(
+        &mut self,
+        positions: &[Vec3],
+        ids: &[u64],
+        stage: &'static str,
+    ) -> Result<Vec<Traced>, BakeError> {
+        let (tracer, bands, rays) = (self.tracer, self.bands, self.rays);
+        let Some(device) = self.device else {
+            return parallel_probes(positions, self.control, stage, |k, p| {
+                trace(tracer, bands, p, ids[k], rays)
+            });
+        };
+        let n = positions.len();
+        let mut out: Vec<Traced> = Vec::with_capacity(n);
+        let mut traced_rays = 0u64;
+        let start = Instant::now();
+        let chunk = gpu_chunk(rays);
+        while out.len() < n {
+            if self
+                .control
+                .cancel
+                .is_some_and(|c| c.load(Ordering::Relaxed))
+            {
+                return Err(BakeError::Cancelled);
+            }
+            let range = out.len()..(out.len() + chunk).min(n);
+            let attempt = || {
+                gpu_trace(
+                    device,
+                    bands,
+                    &positions[range.clone()],
+                    &ids[range.clone()],
+                    rays,
+                )
+            };
+            // A failed batch is retried once before the CPU takes over.
+            match attempt().or_else(|_| attempt()) {
+                Ok((batch, stats)) => {
+                    traced_rays += stats.rays;
+                    self.gpu_time = match (self.gpu_time, stats.gpu_time) {
+                        (Some(a), Some(b)) => Some(a + b),
+                        _ => None,
+                    };
+                    out.extend(batch);
+                }
+                Err(e) => {
+                    let done = out.len();
+                    self.warnings.push(format!(
+                        "{stage}: the Vulkan device failed ({e}) after {done} of {n} probes; the rest were baked on the CPU"
+                    ));
+                    let rest = parallel_probes(&positions[done..], self.control, stage, |k, p| {
+                        trace(tracer, bands, p, ids[done + k], rays)
+                    })?;
+                    out.extend(rest);
+                    break;
+                }
+            }
+            if let Some(report) = self.control.progress {
+                report(Progress {
+                    stage,
+                    done: out.len(),
+                    total: n,
+                    rays: traced_rays,
+                    elapsed: start.elapsed(),
+                });
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn gpu_trace(
+    device: &crate::vulkan::GpuProbeTracer<'_, '_>,
+    bands: u8,
+    positions: &[Vec3],
+    ids: &[u64],
+    rays: u32,
+) -> Result<(Vec<Traced>, crate::vulkan::GpuStats), BakeError> {
+    fn go<const N: usize>(
+        device: &crate::vulkan::GpuProbeTracer<'_, '_>,
+        positions: &[Vec3],
+        ids: &[u64],
+        rays: u32,
+    ) -> Result<(Vec<Traced>, crate::vulkan::GpuStats), BakeError> {
+        let (results, stats) = device.trace_probes::<N>(positions, ids, rays)?;
+        Ok((results.into_iter().map(flat).collect(), stats))
+    }
+    match bands {
+        1 => go::<1>(device, positions, ids, rays),
+        2 => go::<4>(device, positions, ids, rays),
+        3 => go::<9>(device, positions, ids, rays),
+        4 => go::<16>(device, positions, ids, rays),
+        _ => go::<25>(device, positions, ids, rays),
+    }
 }
 
 /// Radiance SH at arbitrary points, no volume: `bands²` RGB coefficients per point
@@ -394,17 +548,18 @@ struct Traced {
     energy: f64,
 }
 
-fn trace(tracer: &Tracer<'_>, bands: u8, p: Vec3, probe: u64, rays: u32) -> Traced {
-    fn flat<const N: usize>(r: ProbeResult<N>) -> Traced {
-        Traced {
-            coeffs: r.sh.coeffs.iter().flat_map(|c| c.to_array()).collect(),
-            back_face_fraction: r.back_face_fraction,
-            nearest_back_face: r.nearest_back_face,
-            rays: r.rays_traced,
-            clamped: r.clamped_energy,
-            energy: r.total_energy,
-        }
+fn flat<const N: usize>(r: ProbeResult<N>) -> Traced {
+    Traced {
+        coeffs: r.sh.coeffs.iter().flat_map(|c| c.to_array()).collect(),
+        back_face_fraction: r.back_face_fraction,
+        nearest_back_face: r.nearest_back_face,
+        rays: r.rays_traced,
+        clamped: r.clamped_energy,
+        energy: r.total_energy,
     }
+}
+
+fn trace(tracer: &Tracer<'_>, bands: u8, p: Vec3, probe: u64, rays: u32) -> Traced {
     match bands {
         1 => flat(tracer.trace_probe::<1>(p, probe, rays)),
         2 => flat(tracer.trace_probe::<4>(p, probe, rays)),

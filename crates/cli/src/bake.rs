@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use irv_bake::grid::{BakeControl, Progress, bake_grid, trace_points};
+use irv_bake::vulkan::{DeviceKind, Gpu, VulkanOptions};
 use irv_bake::{BakeConfig, BakeError, Bvh, Scene};
 use irv_sh::glam::Vec3;
 
@@ -35,9 +36,14 @@ pub(crate) struct BakeArgs {
     /// Bake settings (TOML; every key optional, see `irv_bake::config`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Which backend traces the probes.
+    /// Which backend traces the probes: `auto` uses a Vulkan GPU where there is one
+    /// (not a CPU implementation such as lavapipe, which the CPU backend outruns).
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
+    /// The Vulkan device to use: a substring of its name (see the names `--backend
+    /// vulkan` prints).
+    #[arg(long)]
+    device: Option<String>,
     /// Overrides `grid.spacing` (metres).
     #[arg(long)]
     spacing: Option<f32>,
@@ -183,6 +189,50 @@ fn secs(d: Duration) -> String {
     format!("{:.2} s", d.as_secs_f64())
 }
 
+/// The Vulkan device to bake on, or `None` for the CPU, saying which and why.
+fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<Gpu>> {
+    let options = VulkanOptions {
+        device: device.map(str::to_owned),
+        validation: false,
+    };
+    match backend {
+        BackendArg::Cpu => {
+            eprintln!("backend: cpu");
+            Ok(None)
+        }
+        BackendArg::Vulkan => {
+            let gpu = Gpu::new(&options).context("--backend vulkan")?;
+            eprintln!(
+                "backend: vulkan on {} ({:?})",
+                gpu.info().name,
+                gpu.info().kind
+            );
+            Ok(Some(gpu))
+        }
+        BackendArg::Auto => match Gpu::new(&options) {
+            Ok(gpu) if gpu.info().kind != DeviceKind::Cpu || device.is_some() => {
+                eprintln!(
+                    "backend: vulkan on {} ({:?}; auto)",
+                    gpu.info().name,
+                    gpu.info().kind
+                );
+                Ok(Some(gpu))
+            }
+            Ok(gpu) => {
+                eprintln!(
+                    "backend: cpu (auto: the only Vulkan device, {}, runs on the CPU and is slower than the CPU backend)",
+                    gpu.info().name
+                );
+                Ok(None)
+            }
+            Err(e) => {
+                eprintln!("backend: cpu (auto: no Vulkan device: {e})");
+                Ok(None)
+            }
+        },
+    }
+}
+
 pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     let total = Instant::now();
     let mut config = load_config(args.config.as_deref())?;
@@ -198,13 +248,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     if let Some(t) = args.threads {
         config.run.threads = t;
     }
-    match args.backend {
-        BackendArg::Vulkan => {
-            bail!("the Vulkan backend is not built yet (issue 6); use --backend cpu or auto")
-        }
-        BackendArg::Auto => eprintln!("backend: cpu (auto; the Vulkan backend is not built yet)"),
-        BackendArg::Cpu => eprintln!("backend: cpu"),
-    }
+    let gpu = choose_backend(args.backend, args.device.as_deref())?;
     let (scene, bvh, load_time, bvh_time) = load_scene(&args.scene)?;
     let r = &scene.report;
     eprintln!(
@@ -245,6 +289,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         threads: config.run.threads,
         progress: Some(&report),
         cancel: Some(&cancel),
+        gpu: gpu.as_ref(),
     };
     let bake = match bake_grid(&scene, &bvh, bounds, &settings, control) {
         Err(BakeError::Cancelled) => {
@@ -258,7 +303,16 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     write_atomically(&args.output, &bytes)?;
     let write_time = t.elapsed();
     let rays_per_s = bake.rays as f64 / bake.trace_time.as_secs_f64().max(1e-9);
+    for w in &bake.warnings {
+        eprintln!("irv: warning: {w}");
+    }
     println!("wrote {} ({} bytes)", args.output.display(), bytes.len());
+    println!(
+        "backend: {}{}",
+        bake.backend,
+        bake.gpu_time
+            .map_or(String::new(), |t| format!(", {} of device time", secs(t)))
+    );
     println!(
         "probes: {} ({} x {} x {}), {} relocated, {} dilated, {} invalid",
         bake.probes,
@@ -307,6 +361,7 @@ pub(crate) fn run_reference(args: &ReferenceArgs) -> Result<()> {
         threads: config.run.threads,
         progress: None,
         cancel: Some(&cancel),
+        gpu: None,
     };
     let sh = trace_points(&tracer, &points, args.bands, args.rays, control)?;
     let rows: Vec<Row> = points

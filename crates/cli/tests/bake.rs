@@ -132,8 +132,12 @@ fn bad_input_is_a_clear_error_and_writes_nothing() {
         out.to_str().unwrap(),
         "--backend",
         "vulkan",
+        "--device",
+        "no device has this name",
     ]);
     assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("no device has this name"), "{stderr}");
     assert!(!out.exists());
 }
 
@@ -233,5 +237,70 @@ fn the_real_cornell_box_bakes_to_a_plausible_volume() {
     assert!(
         from_red.x / from_red.y > from_green.x / from_green.y,
         "{from_red} vs {from_green}"
+    );
+}
+
+#[test]
+fn the_vulkan_backend_bakes_the_same_volume() {
+    // On lavapipe in CI (a missing device is a failure there); elsewhere whatever device
+    // exists, or a note and nothing.
+    let scene = root().join("assets/scenes/doorway-room.gltf");
+    let bake = |backend: &str, out: &PathBuf| {
+        irv(&[
+            "bake",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--spacing",
+            "1.0",
+            "--rays",
+            "64",
+            "--bounces",
+            "2",
+            "--backend",
+            backend,
+            "--quiet",
+        ])
+    };
+    let (cpu_out, gpu_out) = (scratch("doorway-cpu.irv"), scratch("doorway-vulkan.irv"));
+    let gpu_run = bake("vulkan", &gpu_out);
+    if !gpu_run.status.success() {
+        let stderr = String::from_utf8_lossy(&gpu_run.stderr);
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true: {stderr}"
+        );
+        eprintln!("skipping: {stderr}");
+        return;
+    }
+    let stdout = String::from_utf8_lossy(&gpu_run.stdout);
+    assert!(stdout.contains("backend: vulkan ("), "{stdout}");
+    assert!(bake("cpu", &cpu_out).status.success());
+    let (a, b) = (
+        AlignedBytes::read_file(&cpu_out).unwrap(),
+        AlignedBytes::read_file(&gpu_out).unwrap(),
+    );
+    let (cpu, gpu) = (
+        Volume::from_bytes(a.as_bytes()).unwrap(),
+        Volume::from_bytes(b.as_bytes()).unwrap(),
+    );
+    assert_eq!(cpu.file().validity(), gpu.file().validity());
+    let mut close = 0;
+    let positions = cpu.file().positions();
+    for p in positions {
+        let p = irv_sh::glam::Vec3::from_array(*p);
+        let (x, y) = (
+            cpu.sample::<9>(p, Mode::Nearest),
+            gpu.sample::<9>(p, Mode::Nearest),
+        );
+        let scale = x[0].abs().max_element().max(1e-3);
+        if (0..9).all(|k| (x[k] - y[k]).abs().max_element() <= 1e-3 * scale) {
+            close += 1;
+        }
+    }
+    assert!(
+        close * 10 >= positions.len() * 9,
+        "{close} of {} probes agree",
+        positions.len()
     );
 }
