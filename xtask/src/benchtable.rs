@@ -134,3 +134,46 @@ pub(crate) fn print_runtime(dir: &Path) -> Result<()> {
     }
     Ok(())
 }
+
+/// Prints the Vulkan-against-CPU table: rays/s and probes/s per scene and backend.
+pub(crate) fn print_vulkan(dir: &Path) -> Result<()> {
+    let m = medians(dir)?;
+    let mut rows: BTreeMap<String, [Option<(f64, f64)>; 2]> = BTreeMap::new();
+    for ((g, f, v), ns_per_ray) in &m {
+        if g != "probes, vulkan vs cpu" {
+            continue;
+        }
+        let rays_per_probe: f64 = v.parse().unwrap_or(f64::NAN);
+        let rays_per_s = 1e9 / ns_per_ray;
+        let (scene, backend) = f.rsplit_once(' ').unwrap_or((f.as_str(), ""));
+        let slot = match backend {
+            "cpu" => 0,
+            "vulkan" => 1,
+            _ => continue,
+        };
+        rows.entry(scene.to_owned()).or_default()[slot] =
+            Some((rays_per_s, rays_per_s / rays_per_probe));
+    }
+    println!("\nVulkan against the CPU backend (32 probes x 256 rays, medians):\n");
+    println!(
+        "| scene | CPU rays/s | CPU probes/s | Vulkan rays/s | Vulkan probes/s | Vulkan / CPU |"
+    );
+    println!("|---|---|---|---|---|---|");
+    let cell = |x: Option<(f64, f64)>| {
+        x.map_or(["-".to_owned(), "-".to_owned()], |(r, p)| {
+            [format!("{:.2} M", r / 1e6), format!("{p:.0}")]
+        })
+    };
+    for (scene, [cpu, gpu]) in &rows {
+        let ratio = match (cpu, gpu) {
+            (Some(c), Some(g)) => format!("{:.2}x", g.0 / c.0),
+            _ => "-".to_owned(),
+        };
+        let (c, g) = (cell(*cpu), cell(*gpu));
+        println!(
+            "| {scene} | {} | {} | {} | {} | {ratio} |",
+            c[0], c[1], g[0], g[1]
+        );
+    }
+    Ok(())
+}

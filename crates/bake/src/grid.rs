@@ -598,6 +598,9 @@ fn parallel_probes(
     let done = AtomicUsize::new(0);
     let rays = AtomicU64::new(0);
     let stop = AtomicBool::new(false);
+    // Counted before each worker wakes the caller, so the caller never waits on a worker
+    // that has already said it is done.
+    let finished = AtomicUsize::new(0);
     let results: Mutex<Vec<(usize, Vec<Traced>)>> = Mutex::new(Vec::new());
     let start = Instant::now();
     let cancelled = || control.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
@@ -632,6 +635,7 @@ fn parallel_probes(
                     .lock()
                     .unwrap_or_else(|e| e.into_inner())
                     .extend(mine);
+                finished.fetch_add(1, Ordering::Release);
                 main.unpark();
             }));
         }
@@ -648,7 +652,7 @@ fn parallel_probes(
                     elapsed: start.elapsed(),
                 });
             }
-            if workers.iter().all(|w| w.is_finished()) {
+            if finished.load(Ordering::Acquire) == workers.len() {
                 break;
             }
             std::thread::park_timeout(Duration::from_millis(100));
