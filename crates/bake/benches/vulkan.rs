@@ -21,11 +21,11 @@ const RAYS: u32 = 256;
 fn vulkan(c: &mut Criterion) {
     let gpu = match Gpu::new(&VulkanOptions {
         device: std::env::var("IRV_VULKAN_DEVICE").ok(),
-        validation: false,
+        ..Default::default()
     }) {
         Ok(g) => {
             eprintln!("Vulkan device: {} ({:?})", g.info().name, g.info().kind);
-            Some(g)
+            Some(std::sync::Arc::new(g))
         }
         Err(e) => {
             eprintln!("no Vulkan device ({e}): CPU rows only");
@@ -69,7 +69,7 @@ fn vulkan(c: &mut Criterion) {
             },
         );
         if let Some(gpu) = &gpu {
-            let device = GpuProbeTracer::new(gpu, &tracer, &bvh).expect("scene uploads");
+            let device = GpuProbeTracer::new(gpu.clone(), &tracer, &bvh).expect("scene uploads");
             // A first call sizes the dispatches.
             let (_, stats) = device
                 .trace_probes::<9>(&points, &ids, RAYS)

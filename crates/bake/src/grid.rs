@@ -86,10 +86,11 @@ pub struct BakeControl<'a> {
     pub progress: Option<&'a dyn Fn(Progress)>,
     /// Set (e.g. by a Ctrl-C handler) to stop early with [`BakeError::Cancelled`].
     pub cancel: Option<&'a AtomicBool>,
-    /// Trace on this Vulkan device instead of the CPU. If the device fails, the batch is
-    /// retried once, then the remaining probes are baked on the CPU with a warning;
-    /// finished batches are kept.
-    pub gpu: Option<&'a crate::vulkan::Gpu>,
+    /// Trace on the Vulkan device these options choose instead of the CPU. If the
+    /// device is lost (or a dispatch times out), it is recreated and the batch retried
+    /// once; if that fails too, the remaining probes are baked on the CPU with a warning.
+    /// Finished batches are kept.
+    pub gpu: Option<&'a crate::vulkan::VulkanOptions>,
 }
 
 impl core::fmt::Debug for BakeControl<'_> {
@@ -98,7 +99,7 @@ impl core::fmt::Debug for BakeControl<'_> {
             .field("threads", &self.threads)
             .field("progress", &self.progress.is_some())
             .field("cancel", &self.cancel)
-            .field("gpu", &self.gpu.map(|g| g.info().name.clone()))
+            .field("gpu", &self.gpu)
             .finish()
     }
 }
@@ -200,12 +201,11 @@ pub fn bake_grid(
     let rays = settings.probe.rays;
     let mut warnings = Vec::new();
     let device = match control.gpu {
-        Some(g) => match crate::vulkan::GpuProbeTracer::new(g, &tracer, bvh) {
+        Some(options) => match open_device(options, &tracer, bvh) {
             Ok(t) => Some(t),
             Err(e) => {
                 warnings.push(format!(
-                    "the Vulkan backend could not start on {} ({e}); baking on the CPU",
-                    g.info().name
+                    "the Vulkan backend could not start ({e}); baking on the CPU"
                 ));
                 None
             }
@@ -214,12 +214,14 @@ pub fn bake_grid(
     };
     let mut run = Run {
         tracer: &tracer,
-        device: device.as_ref(),
+        bvh,
+        device,
         control,
         bands: settings.bands,
         rays,
         warnings: &mut warnings,
         gpu_time: Some(Duration::ZERO),
+        device_name: None,
     };
 
     let start = Instant::now();
@@ -341,11 +343,13 @@ pub fn bake_grid(
     }
     let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
     let fix_time = start.elapsed();
-    let gpu_time = run.gpu_time.filter(|_| device.is_some());
-    let backend = match (&device, control.gpu) {
-        (Some(_), Some(g)) => format!("vulkan ({})", g.info().name),
-        _ => "cpu".to_owned(),
+    let gpu_time = run.gpu_time.filter(|_| run.device_name.is_some());
+    let backend = match &run.device_name {
+        Some(name) if run.device.is_some() => format!("vulkan ({name})"),
+        Some(name) => format!("vulkan ({name}), then cpu"),
+        None => "cpu".to_owned(),
     };
+    drop(run);
 
     let (coefficients, _) = Coefficients::encode(&values, settings.bands as u32, Encoding::F32);
     let mut meta = BTreeMap::new();
@@ -399,15 +403,27 @@ fn gpu_chunk(rays: u32) -> usize {
     ((1usize << 20) / rays.max(1) as usize).clamp(1, 4096)
 }
 
+fn open_device<'t>(
+    options: &crate::vulkan::VulkanOptions,
+    tracer: &'t Tracer<'t>,
+    bvh: &Bvh,
+) -> Result<crate::vulkan::GpuProbeTracer<'t>, BakeError> {
+    let gpu = std::sync::Arc::new(crate::vulkan::Gpu::new(options)?);
+    crate::vulkan::GpuProbeTracer::new(gpu, tracer, bvh)
+}
+
 /// One stage's tracing, on the device when there is one, else on the CPU threads.
 struct Run<'a, 't> {
-    tracer: &'a Tracer<'t>,
-    device: Option<&'a crate::vulkan::GpuProbeTracer<'a, 't>>,
+    tracer: &'t Tracer<'t>,
+    bvh: &'a Bvh,
+    device: Option<crate::vulkan::GpuProbeTracer<'t>>,
     control: BakeControl<'a>,
     bands: u8,
     rays: u32,
     warnings: &'a mut Vec<String>,
     gpu_time: Option<Duration>,
+    /// The device that traced (some of) the probes.
+    device_name: Option<String>,
 }
 
 impl Run<'_, '_> {
@@ -418,11 +434,14 @@ impl Run<'_, '_> {
         stage: &'static str,
     ) -> Result<Vec<Traced>, BakeError> {
         let (tracer, bands, rays) = (self.tracer, self.bands, self.rays);
-        let Some(device) = self.device else {
-            return parallel_probes(positions, self.control, stage, |k, p| {
-                trace(tracer, bands, p, ids[k], rays)
-            });
+        let cpu = |positions: &[Vec3], first: usize, control| {
+            parallel_probes(positions, control, stage, |k, p| {
+                trace(tracer, bands, p, ids[first + k], rays)
+            })
         };
+        if self.device.is_none() {
+            return cpu(positions, 0, self.control);
+        }
         let n = positions.len();
         let mut out: Vec<Traced> = Vec::with_capacity(n);
         let mut traced_rays = 0u64;
@@ -436,18 +455,29 @@ impl Run<'_, '_> {
             {
                 return Err(BakeError::Cancelled);
             }
-            let range = out.len()..(out.len() + chunk).min(n);
-            let attempt = || {
-                gpu_trace(
-                    device,
-                    bands,
-                    &positions[range.clone()],
-                    &ids[range.clone()],
-                    rays,
-                )
+            let done = out.len();
+            let range = done..(done + chunk).min(n);
+            let (ps, is) = (&positions[range.clone()], &ids[range]);
+            let Some(device) = &self.device else {
+                break;
             };
-            // A failed batch is retried once before the CPU takes over.
-            match attempt().or_else(|_| attempt()) {
+            self.device_name = Some(device.gpu().info().name.clone());
+            let mut result = gpu_trace(device, bands, ps, is, rays);
+            if let Err(e) = &result {
+                // A lost device stays lost: recreate it and retry the batch once.
+                self.warnings.push(format!(
+                    "{stage}: the Vulkan device failed ({e}) after {done} of {n} probes; recreated it and retried"
+                ));
+                self.device = None;
+                if let Some(options) = self.control.gpu {
+                    result = open_device(options, self.tracer, self.bvh).and_then(|d| {
+                        let r = gpu_trace(&d, bands, ps, is, rays);
+                        self.device = Some(d);
+                        r
+                    });
+                }
+            }
+            match result {
                 Ok((batch, stats)) => {
                     traced_rays += stats.rays;
                     self.gpu_time = match (self.gpu_time, stats.gpu_time) {
@@ -457,14 +487,12 @@ impl Run<'_, '_> {
                     out.extend(batch);
                 }
                 Err(e) => {
-                    let done = out.len();
+                    self.device = None;
                     self.warnings.push(format!(
-                        "{stage}: the Vulkan device failed ({e}) after {done} of {n} probes; the rest were baked on the CPU"
+                        "{stage}: the Vulkan device failed again ({e}); the remaining {} probes were baked on the CPU",
+                        n - done
                     ));
-                    let rest = parallel_probes(&positions[done..], self.control, stage, |k, p| {
-                        trace(tracer, bands, p, ids[done + k], rays)
-                    })?;
-                    out.extend(rest);
+                    out.extend(cpu(&positions[done..], done, self.control)?);
                     break;
                 }
             }
@@ -478,19 +506,22 @@ impl Run<'_, '_> {
                 });
             }
         }
+        if out.len() < n {
+            out.extend(cpu(&positions[out.len()..], out.len(), self.control)?);
+        }
         Ok(out)
     }
 }
 
 fn gpu_trace(
-    device: &crate::vulkan::GpuProbeTracer<'_, '_>,
+    device: &crate::vulkan::GpuProbeTracer<'_>,
     bands: u8,
     positions: &[Vec3],
     ids: &[u64],
     rays: u32,
 ) -> Result<(Vec<Traced>, crate::vulkan::GpuStats), BakeError> {
     fn go<const N: usize>(
-        device: &crate::vulkan::GpuProbeTracer<'_, '_>,
+        device: &crate::vulkan::GpuProbeTracer<'_>,
         positions: &[Vec3],
         ids: &[u64],
         rays: u32,

@@ -11,7 +11,8 @@
 //! name given in [`VulkanOptions::device`] picks the first device whose name contains it.
 
 use std::ffi::{CStr, CString, c_void};
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use ash::vk;
@@ -25,13 +26,27 @@ use crate::bvh::{Bvh, Hit};
 const BAKE_TRACE_SPV: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/bake_trace.spv"));
 
 /// How a device is chosen and checked.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default)]
 pub struct VulkanOptions {
     /// A substring of the device name to use (`None`: the best kind available).
     pub device: Option<String>,
     /// Enable `VK_LAYER_KHRONOS_validation` and record its messages (tests do; it is
     /// an error when the layer is missing).
     pub validation: bool,
+    /// Testing aid: make probe dispatches fail as a lost device would.
+    #[doc(hidden)]
+    pub simulate_loss: Option<SimulatedLoss>,
+}
+
+/// Testing aid: when probe dispatches report `VK_ERROR_DEVICE_LOST`.
+#[doc(hidden)]
+#[derive(Clone, Debug, Default)]
+pub struct SimulatedLoss {
+    /// Dispatches left before one device is lost, shared by every device made from the
+    /// same options (a recreated device carries on counting, so the loss happens once).
+    pub countdown: Arc<AtomicU32>,
+    /// Lose every device instead, each at its own `n`-th dispatch.
+    pub every_device_at: Option<u32>,
 }
 
 /// What kind of device, best first.
@@ -133,6 +148,9 @@ pub struct Gpu {
     /// Nanoseconds per timestamp tick; `None` where the queue has no timestamps.
     timestamp_period: Option<f32>,
     info: DeviceInfo,
+    simulate_loss: Option<SimulatedLoss>,
+    dispatches: AtomicU32,
+    lost: AtomicBool,
 }
 
 impl core::fmt::Debug for Gpu {
@@ -345,6 +363,9 @@ impl Gpu {
             memory,
             timestamp_period,
             info,
+            simulate_loss: options.simulate_loss.clone(),
+            dispatches: AtomicU32::new(0),
+            lost: AtomicBool::new(false),
         };
         // SAFETY: a live device; the pool is destroyed in `Drop`.
         gpu.pool = unsafe { gpu.device.create_command_pool(&pool_info, None) }
@@ -355,6 +376,30 @@ impl Gpu {
     /// The device in use.
     pub fn info(&self) -> &DeviceInfo {
         &self.info
+    }
+
+    /// Before a probe dispatch: whether the device is (or, simulated, just became) lost.
+    fn check_lost(&self) -> Result<(), BakeError> {
+        let n = self.dispatches.fetch_add(1, Ordering::Relaxed) + 1;
+        if let Some(sim) = &self.simulate_loss {
+            let lose = match sim.every_device_at {
+                Some(at) => n >= at,
+                None => {
+                    sim.countdown
+                        .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |c| c.checked_sub(1))
+                        == Ok(1)
+                }
+            };
+            if lose {
+                self.lost.store(true, Ordering::Relaxed);
+            }
+        }
+        if self.lost.load(Ordering::Relaxed) {
+            return Err(BakeError::DeviceLost {
+                stage: "dispatching probes (simulated)",
+            });
+        }
+        Ok(())
     }
 
     /// Every warning and error the validation layer reported so far.
@@ -1226,8 +1271,8 @@ const TARGET_DISPATCH: Duration = Duration::from_millis(50);
 
 /// The probe integrator on the device: the scene uploaded once, probes traced in
 /// dispatches sized to stay near [`TARGET_DISPATCH`].
-pub struct GpuProbeTracer<'g, 't> {
-    gpu: &'g Gpu,
+pub struct GpuProbeTracer<'t> {
+    gpu: Arc<Gpu>,
     tracer: &'t crate::integrator::Tracer<'t>,
     kernel: Kernel,
     /// Bindings 1..=10: nodes, triangles, uvs, materials, texels, textures, lights,
@@ -1238,7 +1283,14 @@ pub struct GpuProbeTracer<'g, 't> {
     batch: std::cell::Cell<usize>,
 }
 
-impl core::fmt::Debug for GpuProbeTracer<'_, '_> {
+impl GpuProbeTracer<'_> {
+    /// The device it runs on.
+    pub fn gpu(&self) -> &Gpu {
+        &self.gpu
+    }
+}
+
+impl core::fmt::Debug for GpuProbeTracer<'_> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("GpuProbeTracer")
             .field("device", &self.gpu.info)
@@ -1257,15 +1309,17 @@ pub struct GpuStats {
     pub rays: u64,
 }
 
-impl<'g, 't> GpuProbeTracer<'g, 't> {
+impl<'t> GpuProbeTracer<'t> {
     /// Uploads `bvh` (built over `tracer`'s scene), the materials, textures, lights and
     /// light-sampling tables.
     pub fn new(
-        gpu: &'g Gpu,
+        gpu: Arc<Gpu>,
         tracer: &'t crate::integrator::Tracer<'t>,
         bvh: &Bvh,
     ) -> Result<Self, BakeError> {
         use crate::scene::{Alpha, Light, Wrap};
+        let gpu_arc = gpu;
+        let gpu = &*gpu_arc;
         use crate::sky::Sky;
         let scene = tracer.scene();
         // SAFETY: a plain query.
@@ -1467,7 +1521,7 @@ impl<'g, 't> GpuProbeTracer<'g, 't> {
             pad: 0.0,
         };
         Ok(Self {
-            gpu,
+            gpu: gpu_arc.clone(),
             tracer,
             kernel,
             scene: buffers,
@@ -1487,7 +1541,7 @@ impl<'g, 't> GpuProbeTracer<'g, 't> {
         ids: &[u64],
         rays: u32,
     ) -> Result<(Vec<crate::integrator::ProbeResult<N>>, GpuStats), BakeError> {
-        let gpu = self.gpu;
+        let gpu = &*self.gpu;
         let rays = rays.max(1);
         if positions.len() != ids.len() {
             return Err(BakeError::Settings {
@@ -1545,6 +1599,7 @@ impl<'g, 't> GpuProbeTracer<'g, 't> {
                     ..self.params
                 };
                 gpu.write_host(params_b, bytemuck::bytes_of(&p))?;
+                gpu.check_lost()?;
                 // Dispatches aim at 50 ms; far past that the device is hung or lost.
                 gpu.submit(DISPATCH_TIMEOUT, |cmd| {
                     gpu.barrier(
@@ -1650,13 +1705,13 @@ impl<'g, 't> GpuProbeTracer<'g, 't> {
     }
 }
 
-impl Drop for GpuProbeTracer<'_, '_> {
+impl Drop for GpuProbeTracer<'_> {
     fn drop(&mut self) {
         // SAFETY: every submission was waited for.
         unsafe {
             let _ = self.gpu.device.device_wait_idle();
         }
-        self.kernel.destroy(self.gpu);
+        self.kernel.destroy(&self.gpu);
         self.scene.iter().for_each(|b| b.destroy(&self.gpu.device));
     }
 }

@@ -10,8 +10,8 @@ use irv_sh::glam::Vec3;
 
 fn gpu() -> Option<Gpu> {
     match Gpu::new(&VulkanOptions {
-        device: None,
         validation: true,
+        ..Default::default()
     }) {
         Ok(g) => Some(g),
         Err(e) => {
@@ -50,12 +50,13 @@ fn devices_are_listed_and_chosen_by_kind_or_name() {
     let named = Gpu::new(&VulkanOptions {
         device: Some(list[0].name.clone()),
         validation: true,
+        ..Default::default()
     })
     .unwrap();
     assert_eq!(named.info().name, list[0].name);
     let missing = Gpu::new(&VulkanOptions {
         device: Some("no such device name".into()),
-        validation: false,
+        ..Default::default()
     })
     .unwrap_err();
     assert!(
@@ -146,6 +147,7 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
     use irv_bake::BakeConfig;
     use irv_bake::vulkan::GpuProbeTracer;
     let Some(gpu) = gpu() else { return };
+    let gpu = std::sync::Arc::new(gpu);
     let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
     for name in ["cornell-box", "doorway-room", "open-yard"] {
         let scene = Scene::load(&assets.join(format!("{name}.gltf"))).unwrap();
@@ -153,7 +155,7 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
         let settings = config.grid_settings(config.sky().unwrap());
         let bvh = Bvh::build(&scene.triangles);
         let tracer = settings.probe.tracer(&scene, &bvh);
-        let device = GpuProbeTracer::new(&gpu, &tracer, &bvh).unwrap();
+        let device = GpuProbeTracer::new(gpu.clone(), &tracer, &bvh).unwrap();
         let (bounds, _) = config.bake_box(&scene);
         let mut rng = Rng(17);
         let positions: Vec<Vec3> = (0..24)
@@ -218,4 +220,96 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
         );
     }
     assert_no_validation_messages(&gpu);
+}
+
+#[test]
+fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
+    use irv_bake::grid::{BakeControl, GridSettings, bake_grid};
+    use irv_bake::probe::{PathSettings, ProbeSettings};
+    use irv_bake::vulkan::SimulatedLoss;
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicU32;
+    // Only where a device exists (CI: lavapipe).
+    if gpu().is_none() {
+        return;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let scene = Scene::load(&root.join("assets/scenes/cornell-box.gltf")).unwrap();
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = GridSettings {
+        spacing: 1.0,
+        probe: ProbeSettings {
+            rays: 64,
+            path: PathSettings {
+                bounces: 2,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let bounds = scene.bake_box.unwrap();
+    let cpu = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
+    let bake = |sim: SimulatedLoss| {
+        let options = irv_bake::vulkan::VulkanOptions {
+            simulate_loss: Some(sim),
+            ..Default::default()
+        };
+        let control = BakeControl {
+            gpu: Some(&options),
+            ..Default::default()
+        };
+        bake_grid(&scene, &bvh, bounds, &settings, control).unwrap()
+    };
+
+    // Lost once, at the second dispatch: recreated, the batch retried, all on the device.
+    let once = bake(SimulatedLoss {
+        countdown: Arc::new(AtomicU32::new(2)),
+        every_device_at: None,
+    });
+    let w = once.warnings.join("\n");
+    assert!(
+        w.contains("recreated it and retried") && !w.contains("failed again"),
+        "{w}"
+    );
+    assert!(
+        once.backend.starts_with("vulkan (") && !once.backend.contains("cpu"),
+        "{}",
+        once.backend
+    );
+    assert_eq!(once.volume.validity, cpu.volume.validity);
+    let close = once
+        .volume
+        .positions
+        .iter()
+        .enumerate()
+        .filter(|(s, _)| {
+            let (mut a, mut b) = ([0.0f32; 27], [0.0f32; 27]);
+            once.volume.coefficients.decode_sample(3, *s, &mut a);
+            cpu.volume.coefficients.decode_sample(3, *s, &mut b);
+            let scale = b[..3].iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+            a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-3 * scale)
+        })
+        .count();
+    assert!(
+        close * 10 >= cpu.probes * 9,
+        "{close} of {} probes agree",
+        cpu.probes
+    );
+
+    // Every device lost at once: after the retry fails the CPU bakes everything, and the
+    // file is the CPU bake's, bit for bit.
+    let always = bake(SimulatedLoss {
+        countdown: Arc::new(AtomicU32::new(0)),
+        every_device_at: Some(1),
+    });
+    let w = always.warnings.join("\n");
+    assert!(
+        w.contains("failed again") && w.contains("baked on the CPU"),
+        "{w}"
+    );
+    assert_eq!(
+        irv_format::to_bytes(&always.volume).unwrap(),
+        irv_format::to_bytes(&cpu.volume).unwrap()
+    );
 }

@@ -189,11 +189,12 @@ fn secs(d: Duration) -> String {
     format!("{:.2} s", d.as_secs_f64())
 }
 
-/// The Vulkan device to bake on, or `None` for the CPU, saying which and why.
-fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<Gpu>> {
+/// The Vulkan device to bake on (the options that open it), or `None` for the CPU,
+/// saying which and why.
+fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<VulkanOptions>> {
     let options = VulkanOptions {
         device: device.map(str::to_owned),
-        validation: false,
+        ..Default::default()
     };
     match backend {
         BackendArg::Cpu => {
@@ -207,7 +208,7 @@ fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<Gp
                 gpu.info().name,
                 gpu.info().kind
             );
-            Ok(Some(gpu))
+            Ok(Some(options))
         }
         BackendArg::Auto => match Gpu::new(&options) {
             Ok(gpu) if gpu.info().kind != DeviceKind::Cpu || device.is_some() => {
@@ -216,7 +217,7 @@ fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<Gp
                     gpu.info().name,
                     gpu.info().kind
                 );
-                Ok(Some(gpu))
+                Ok(Some(options))
             }
             Ok(gpu) => {
                 eprintln!(
