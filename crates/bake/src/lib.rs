@@ -1,12 +1,20 @@
-//! The offline baker.
+//! The offline baker: glTF scenes in, path-traced SH probes out.
 //!
-//! Today: [`Scene`], glTF import into world-space triangles, Lambertian materials,
-//! punctual lights and a bake box, with the units and bad-input rules documented in
-//! [`scene`]; [`Bvh`], the flattened BVH with watertight closest- and any-hit queries and
-//! self-intersection-free ray offsets; [`probe`], what a probe sees directly projected to
-//! SH; [`grid`], a uniform grid of such probes written as an `irv-format` volume. To
-//! come (issues 5-7): bounces, the path-traced probe integrator on the CPU
-//! and in Vulkan compute (ash), adaptive octree subdivision with SH gradients.
+//! - [`scene`]: glTF import into world-space triangles, Lambertian materials, punctual
+//!   lights and a bake box, with the units and bad-input rules.
+//! - [`bvh`]: the flattened BVH (layout documented; the Vulkan backend uploads it
+//!   unchanged) with watertight closest- and any-hit queries and ulp ray offsets.
+//! - [`integrator`]: the path tracer ([`integrator::Tracer`]): next-event estimation,
+//!   MIS, Russian roulette, a firefly clamp, counter-based 32-bit random numbers.
+//! - [`grid`]: uniform grid bakes ([`grid::bake_grid`]), parallel and bit-identical for
+//!   any thread count, with relocation and dilation of probes inside geometry; and
+//!   [`grid::trace_points`] for `irv reference`.
+//! - [`config`]: the TOML bake configuration ([`BakeConfig`]).
+//! - [`vulkan`]: the same integrator in Vulkan compute (ash; kernels compiled from
+//!   `shaders/bake_*.wgsl` by naga at build time).
+//! - [`sky`]: a constant sky or an environment map.
+//!
+//! To come (issue 7): adaptive octree subdivision with SH gradients.
 
 pub mod bvh;
 pub mod config;

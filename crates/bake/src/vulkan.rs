@@ -1270,7 +1270,7 @@ const PROBE_BINDINGS: u32 = 13;
 const TARGET_DISPATCH: Duration = Duration::from_millis(50);
 
 /// The probe integrator on the device: the scene uploaded once, probes traced in
-/// dispatches sized to stay near [`TARGET_DISPATCH`].
+/// dispatches sized from timestamps to take about 50 ms each.
 pub struct GpuProbeTracer<'t> {
     gpu: Arc<Gpu>,
     tracer: &'t crate::integrator::Tracer<'t>,
