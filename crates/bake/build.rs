@@ -14,6 +14,7 @@ use std::path::PathBuf;
 const SHADERS: &[(&str, &[&str])] = &[
     ("bake_trace", &["bake_bvh.wgsl", "bake_trace.wgsl"]),
     ("bake_probe", &["bake_bvh.wgsl", "bake_probe.wgsl"]),
+    ("bake_project", &["bake_project.wgsl"]),
 ];
 
 fn main() {

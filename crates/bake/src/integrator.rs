@@ -348,16 +348,7 @@ impl<'a> Tracer<'a> {
                 acc[k] += radiance.as_dvec3() * (y[k] as f64 * weight);
             }
         }
-        // Punctual lights the probe sees: deltas, projected exactly.
-        for light in &self.scene.lights {
-            traced += 1;
-            if let Some((to_light, e)) = self.punctual_irradiance(light, position, None) {
-                let y: [f32; N] = basis::eval_basis_fixed(to_light);
-                for k in 0..N {
-                    acc[k] += e.as_dvec3() * y[k] as f64;
-                }
-            }
-        }
+        traced += self.add_punctual(position, &mut acc);
         let mut sh = ShRgb::<N>::ZERO;
         for k in 0..N {
             sh.coeffs[k] = acc[k].as_vec3();
@@ -369,6 +360,57 @@ impl<'a> Tracer<'a> {
             total_energy: total,
             rays_traced: traced,
             nearest_back_face: nearest_back,
+        }
+    }
+
+    /// Adds the punctual lights the probe at `position` sees (deltas, projected exactly);
+    /// returns the shadow rays traced.
+    fn add_punctual<const N: usize>(&self, position: Vec3, acc: &mut [DVec3; N]) -> u64 {
+        for light in &self.scene.lights {
+            if let Some((to_light, e)) = self.punctual_irradiance(light, position, None) {
+                let y: [f32; N] = basis::eval_basis_fixed(to_light);
+                for k in 0..N {
+                    acc[k] += e.as_dvec3() * y[k] as f64;
+                }
+            }
+        }
+        self.scene.lights.len() as u64
+    }
+
+    /// A probe whose rays were projected elsewhere (the Vulkan backend's reduction):
+    /// `sums[k]` is `Σ L(ω_i) Y_k(ω_i)` over the `rays` directions (clamped), the
+    /// energies `Σ luminance`; the 4π/N weight and the punctual lights are added here,
+    /// as [`project_probe`](Self::project_probe) does.
+    #[allow(clippy::too_many_arguments)]
+    pub fn finish_probe<const N: usize>(
+        &self,
+        position: Vec3,
+        rays: u32,
+        sums: &[Vec3],
+        back_faces: u32,
+        nearest_back_face: Option<(f32, Vec3)>,
+        traced: u64,
+        clamped_luminance: f64,
+        total_luminance: f64,
+    ) -> ProbeResult<N> {
+        let n = rays.max(1);
+        let weight = 4.0 * core::f64::consts::PI / n as f64;
+        let mut acc = [DVec3::ZERO; N];
+        for (a, s) in acc.iter_mut().zip(sums) {
+            *a = s.as_dvec3() * weight;
+        }
+        let traced = traced + self.add_punctual(position, &mut acc);
+        let mut sh = ShRgb::<N>::ZERO;
+        for k in 0..N {
+            sh.coeffs[k] = acc[k].as_vec3();
+        }
+        ProbeResult {
+            sh,
+            back_face_fraction: back_faces as f32 / n as f32,
+            clamped_energy: clamped_luminance * weight,
+            total_energy: total_luminance * weight,
+            rays_traced: traced,
+            nearest_back_face,
         }
     }
 

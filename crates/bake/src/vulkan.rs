@@ -1176,6 +1176,22 @@ impl Drop for GpuTracer<'_> {
 
 /// SPIR-V of `shaders/bake_probe.wgsl`.
 const BAKE_PROBE_SPV: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/bake_probe.spv"));
+/// SPIR-V of `shaders/bake_project.wgsl`.
+const BAKE_PROJECT_SPV: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/bake_project.spv"));
+
+#[derive(Clone, Copy, Pod, Zeroable)]
+#[repr(C)]
+struct ProjectParams {
+    probe_count: u32,
+    rays: u32,
+    coeffs: u32,
+    clamp: f32,
+    first_probe: u32,
+    pad: [u32; 3],
+}
+
+/// vec4s per probe in the projection's output: 25 coefficients and two of statistics.
+const PROJECTED_PER_PROBE: usize = 27;
 
 #[derive(Clone, Copy, Pod, Zeroable)]
 #[repr(C)]
@@ -1275,6 +1291,8 @@ pub struct GpuProbeTracer<'t> {
     gpu: Arc<Gpu>,
     tracer: &'t crate::integrator::Tracer<'t>,
     kernel: Kernel,
+    /// The per-probe SH projection and reduction.
+    project: Kernel,
     /// Bindings 1..=10: nodes, triangles, uvs, materials, texels, textures, lights,
     /// emitters, entry_of, sky cells.
     scene: Vec<Buffer>,
@@ -1503,6 +1521,14 @@ impl<'t> GpuProbeTracer<'t> {
                 return Err(e);
             }
         };
+        let project = match Kernel::new(gpu, BAKE_PROJECT_SPV, 4) {
+            Ok(k) => k,
+            Err(e) => {
+                kernel.destroy(gpu);
+                buffers.iter().for_each(|b| b.destroy(&gpu.device));
+                return Err(e);
+            }
+        };
         let path = tracer.path();
         let params = ProbeParams {
             ray_count: 0,
@@ -1524,6 +1550,7 @@ impl<'t> GpuProbeTracer<'t> {
             gpu: gpu_arc.clone(),
             tracer,
             kernel,
+            project,
             scene: buffers,
             params,
             // Small first: a CPU device (lavapipe) may be a thousand times slower than a
@@ -1578,13 +1605,12 @@ impl<'t> GpuProbeTracer<'t> {
                 storage | vk::BufferUsageFlags::TRANSFER_SRC,
                 false,
             )?);
-            owned.push(gpu.buffer(out_bytes, vk::BufferUsageFlags::TRANSFER_DST, true)?);
             owned.push(gpu.buffer(
                 size_of::<ProbeParams>() as u64,
                 vk::BufferUsageFlags::UNIFORM_BUFFER,
                 true,
             )?);
-            let (prim_b, out_b, readback, params_b) = (&owned[0], &owned[1], &owned[2], &owned[3]);
+            let (prim_b, out_b, params_b) = (&owned[0], &owned[1], &owned[2]);
             let mut bind: Vec<&Buffer> = vec![params_b];
             bind.extend(self.scene.iter());
             bind.push(prim_b);
@@ -1649,8 +1675,70 @@ impl<'t> GpuProbeTracer<'t> {
                 }
                 first += count;
             }
+            // Projection and reduction on the device: one workgroup per probe.
+            let probes = positions.len();
+            let proj_bytes = (probes * PROJECTED_PER_PROBE * 16) as u64;
+            owned.push(gpu.buffer(
+                proj_bytes,
+                storage | vk::BufferUsageFlags::TRANSFER_SRC,
+                false,
+            )?);
+            owned.push(gpu.buffer(proj_bytes, vk::BufferUsageFlags::TRANSFER_DST, true)?);
+            owned.push(gpu.buffer(
+                size_of::<ProjectParams>() as u64,
+                vk::BufferUsageFlags::UNIFORM_BUFFER,
+                true,
+            )?);
+            let (prim_b, out_b) = (&owned[0], &owned[1]);
+            let (proj_b, proj_read, proj_params) = (&owned[3], &owned[4], &owned[5]);
+            self.project
+                .bind(gpu, &[proj_params, prim_b, out_b, proj_b]);
+            // At most 65 535 workgroups per dispatch (the Vulkan minimum limit).
+            for first_probe in (0..probes).step_by(65_535) {
+                let count = (probes - first_probe).min(65_535);
+                let pp = ProjectParams {
+                    probe_count: probes as u32,
+                    rays,
+                    coeffs: N.min(25) as u32,
+                    clamp: self.tracer.path().firefly_clamp.unwrap_or(0.0),
+                    first_probe: first_probe as u32,
+                    pad: [0; 3],
+                };
+                gpu.write_host(proj_params, bytemuck::bytes_of(&pp))?;
+                gpu.submit(DISPATCH_TIMEOUT, |cmd| {
+                    gpu.barrier(
+                        cmd,
+                        (
+                            vk::PipelineStageFlags::TRANSFER
+                                | vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE,
+                        ),
+                        (
+                            vk::PipelineStageFlags::COMPUTE_SHADER,
+                            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
+                        ),
+                    );
+                    // SAFETY: recording into a live command buffer with live objects.
+                    unsafe {
+                        gpu.device.cmd_bind_pipeline(
+                            cmd,
+                            vk::PipelineBindPoint::COMPUTE,
+                            self.project.pipeline,
+                        );
+                        gpu.device.cmd_bind_descriptor_sets(
+                            cmd,
+                            vk::PipelineBindPoint::COMPUTE,
+                            self.project.layout,
+                            0,
+                            &[self.project.set],
+                            &[],
+                        );
+                        gpu.device.cmd_dispatch(cmd, count as u32, 1, 1);
+                    }
+                })?;
+            }
             gpu.submit(Duration::from_secs(10), |cmd| {
-                let copy = [vk::BufferCopy::default().size(out_bytes)];
+                let copy = [vk::BufferCopy::default().size(proj_bytes)];
                 gpu.barrier(
                     cmd,
                     (
@@ -1665,7 +1753,7 @@ impl<'t> GpuProbeTracer<'t> {
                 // SAFETY: as above.
                 unsafe {
                     gpu.device
-                        .cmd_copy_buffer(cmd, out_b.buffer, readback.buffer, &copy)
+                        .cmd_copy_buffer(cmd, proj_b.buffer, proj_read.buffer, &copy)
                 };
                 gpu.barrier(
                     cmd,
@@ -1676,31 +1764,41 @@ impl<'t> GpuProbeTracer<'t> {
                     (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
                 );
             })?;
-            let mut out = vec![GpuRayResult::zeroed(); n];
-            gpu.read_host(readback, bytemuck::cast_slice_mut(&mut out))?;
+            let mut out = vec![[0.0f32; 4]; probes * PROJECTED_PER_PROBE];
+            gpu.read_host(proj_read, bytemuck::cast_slice_mut(&mut out))?;
             Ok(out)
         })();
         owned.iter().for_each(|b| b.destroy(&gpu.device));
         timer.destroy(gpu);
         let out = result?;
-        stats.rays = out.iter().map(|r| r.traced as u64).sum();
         let per = rays as usize;
+        let mut total_rays = 0u64;
         let results = positions
             .iter()
-            .zip(ids)
             .enumerate()
-            .map(|(k, (p, &id))| {
-                let rows = &out[k * per..(k + 1) * per];
-                self.tracer.project_probe::<N>(*p, id, rays, |_, i| {
-                    let r = &rows[i as usize];
-                    (
-                        Vec3::from_array(r.radiance),
-                        (r.back_t >= 0.0).then_some(r.back_t),
-                        r.traced as u64,
-                    )
-                })
+            .map(|(k, p)| {
+                let rows = &out[k * PROJECTED_PER_PROBE..(k + 1) * PROJECTED_PER_PROBE];
+                let sums: Vec<Vec3> = rows[..N.min(25)]
+                    .iter()
+                    .map(|c| Vec3::new(c[0], c[1], c[2]))
+                    .collect();
+                let [back, t, ray, traced] = rows[25];
+                let [clamped, total, _, _] = rows[26];
+                total_rays += traced as u64;
+                let nearest = (t >= 0.0).then(|| (t, primary[k * per + ray as usize].dir.into()));
+                self.tracer.finish_probe::<N>(
+                    *p,
+                    rays,
+                    &sums,
+                    back as u32,
+                    nearest,
+                    traced as u64,
+                    clamped as f64,
+                    total as f64,
+                )
             })
             .collect();
+        stats.rays = total_rays;
         Ok((results, stats))
     }
 }
@@ -1712,6 +1810,7 @@ impl Drop for GpuProbeTracer<'_> {
             let _ = self.gpu.device.device_wait_idle();
         }
         self.kernel.destroy(&self.gpu);
+        self.project.destroy(&self.gpu);
         self.scene.iter().for_each(|b| b.destroy(&self.gpu.device));
     }
 }
