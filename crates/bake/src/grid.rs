@@ -142,8 +142,11 @@ pub struct GridBake {
     pub fix_time: Duration,
     /// What traced the probes: "cpu" or "vulkan (DEVICE)".
     pub backend: String,
-    /// Device time of the Vulkan dispatches (timestamp queries), when they ran there.
+    /// Device time of the Vulkan path-tracing dispatches (timestamp queries), when the
+    /// probes were traced there.
     pub gpu_time: Option<Duration>,
+    /// Device time of the Vulkan projection and reduction dispatches.
+    pub gpu_project_time: Option<Duration>,
     /// Things the user should know (a device that failed and what took over).
     pub warnings: Vec<String>,
 }
@@ -221,6 +224,7 @@ pub fn bake_grid(
         rays,
         warnings: &mut warnings,
         gpu_time: Some(Duration::ZERO),
+        gpu_project_time: Some(Duration::ZERO),
         device_name: None,
     };
 
@@ -344,6 +348,7 @@ pub fn bake_grid(
     let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
     let fix_time = start.elapsed();
     let gpu_time = run.gpu_time.filter(|_| run.device_name.is_some());
+    let gpu_project_time = run.gpu_project_time.filter(|_| run.device_name.is_some());
     let backend = match &run.device_name {
         Some(name) if run.device.is_some() => format!("vulkan ({name})"),
         Some(name) => format!("vulkan ({name}), then cpu"),
@@ -393,6 +398,7 @@ pub fn bake_grid(
         fix_time,
         backend,
         gpu_time,
+        gpu_project_time,
         warnings,
     })
 }
@@ -422,6 +428,7 @@ struct Run<'a, 't> {
     rays: u32,
     warnings: &'a mut Vec<String>,
     gpu_time: Option<Duration>,
+    gpu_project_time: Option<Duration>,
     /// The device that traced (some of) the probes.
     device_name: Option<String>,
 }
@@ -480,10 +487,10 @@ impl Run<'_, '_> {
             match result {
                 Ok((batch, stats)) => {
                     traced_rays += stats.rays;
-                    self.gpu_time = match (self.gpu_time, stats.gpu_time) {
-                        (Some(a), Some(b)) => Some(a + b),
-                        _ => None,
-                    };
+                    let add =
+                        |a: Option<Duration>, b: Option<Duration>| a.zip(b).map(|(a, b)| a + b);
+                    self.gpu_time = add(self.gpu_time, stats.gpu_time);
+                    self.gpu_project_time = add(self.gpu_project_time, stats.project_time);
                     out.extend(batch);
                 }
                 Err(e) => {

@@ -1319,8 +1319,10 @@ impl core::fmt::Debug for GpuProbeTracer<'_> {
 /// What tracing a set of probes cost on the device.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct GpuStats {
-    /// Device time of the dispatches, where timestamps exist.
+    /// Device time of the path-tracing dispatches, where timestamps exist.
     pub gpu_time: Option<Duration>,
+    /// Device time of the projection and reduction dispatches.
+    pub project_time: Option<Duration>,
     /// Dispatches.
     pub dispatches: usize,
     /// Rays traced (shadow rays included), as the device counted them.
@@ -1589,6 +1591,7 @@ impl<'t> GpuProbeTracer<'t> {
         let n = primary.len();
         let mut stats = GpuStats {
             gpu_time: Some(Duration::ZERO),
+            project_time: Some(Duration::ZERO),
             ..Default::default()
         };
         if n == 0 {
@@ -1718,6 +1721,7 @@ impl<'t> GpuProbeTracer<'t> {
                             vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
                         ),
                     );
+                    timer.start(cmd);
                     // SAFETY: recording into a live command buffer with live objects.
                     unsafe {
                         gpu.device.cmd_bind_pipeline(
@@ -1735,7 +1739,12 @@ impl<'t> GpuProbeTracer<'t> {
                         );
                         gpu.device.cmd_dispatch(cmd, count as u32, 1, 1);
                     }
+                    timer.stop(cmd);
                 })?;
+                stats.project_time = match (stats.project_time, timer.elapsed()) {
+                    (Some(a), Some(b)) => Some(a + b),
+                    _ => None,
+                };
             }
             gpu.submit(Duration::from_secs(10), |cmd| {
                 let copy = [vk::BufferCopy::default().size(proj_bytes)];

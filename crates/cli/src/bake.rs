@@ -311,8 +311,15 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     println!(
         "backend: {}{}",
         bake.backend,
-        bake.gpu_time
-            .map_or(String::new(), |t| format!(", {} of device time", secs(t)))
+        match (bake.gpu_time, bake.gpu_project_time) {
+            (Some(t), Some(p)) => format!(
+                "; device time (timestamps): path tracing {}, projection {}",
+                secs(t),
+                secs(p)
+            ),
+            (Some(t), None) => format!("; device time (timestamps): path tracing {}", secs(t)),
+            _ => String::new(),
+        }
     );
     println!(
         "probes: {} ({} x {} x {}), {} relocated, {} dilated, {} invalid",
