@@ -3,9 +3,8 @@
 // crates/bake/src/integrator.rs — the same estimator (next-event estimation to punctual
 // lights, one emissive triangle chosen by power and one sky direction from the luminance
 // table; power-heuristic MIS against cosine sampling; Russian roulette) and the same
-// counter-based 32-bit random numbers. The host projects the per-ray radiance to SH in
-// ray order in f64 (`Tracer::project_probe`), exactly as the CPU backend does, so the
-// reduction is fixed-order and free of float atomics.
+// counter-based 32-bit random numbers. Per-ray radiance goes to bake_project.wgsl, which
+// projects and reduces it per probe in a fixed order (no float atomics).
 //
 // Loops are bounded: traversal by its stack, alpha-masked pass-throughs by 16, bounces
 // by the uniform `bounces`, binary searches by 32 steps.

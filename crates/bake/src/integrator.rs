@@ -303,11 +303,11 @@ impl<'a> Tracer<'a> {
         (0..n).map(move |i| rot * project::spherical_fibonacci(i, n))
     }
 
-    /// [`trace_probe`](Self::trace_probe) with the per-ray radiance from elsewhere (the
-    /// Vulkan backend): `ray(dir, i)` gives ray `i`'s radiance, the distance to the back
-    /// face it hit first (if any) and the rays it traced. The firefly clamp, the
-    /// projection in f64 in ray order and the punctual lights seen by the probe are the
-    /// same code for both backends.
+    /// [`trace_probe`](Self::trace_probe) with the per-ray radiance supplied by `ray(dir,
+    /// i)`: ray `i`'s radiance, the distance to the back face it hit first (if any) and
+    /// the rays it traced. The firefly clamp, the projection in f64 in ray order and the
+    /// punctual lights seen by the probe; the Vulkan backend does the same on the device
+    /// (`shaders/bake_project.wgsl`) and finishes with [`finish_probe`](Self::finish_probe).
     pub fn project_probe<const N: usize>(
         &self,
         position: Vec3,
