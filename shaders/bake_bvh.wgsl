@@ -110,7 +110,10 @@ fn nudge(d: f32) -> f32 {
     return d;
 }
 
-fn closest_hit(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32) -> RayHit {
+// The traversal both queries share: with `any`, the first hit with t < t_limit ends it
+// (shadow rays, as `Bvh::any_hit`); otherwise the nearest with t <= t_limit (as
+// `Bvh::closest_hit`). t < 0 in the result: no hit.
+fn traverse(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32, any: bool) -> RayHit {
     var best = RayHit(-1.0, 0u, 0.0, 0.0);
     if arrayLength(&nodes) == 0u {
         return best;
@@ -128,8 +131,14 @@ fn closest_hit(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32) -> RayHit {
             for (var i = node.first; i < node.first + node.count; i++) {
                 let h = intersect(origin, dir, triangles[i], t_max);
                 if h.w != 0.0 {
-                    t_max = h.x;
-                    best = RayHit(h.x, i, h.y, h.z);
+                    if any {
+                        if h.x < t_limit {
+                            return RayHit(h.x, i, h.y, h.z);
+                        }
+                    } else {
+                        t_max = h.x;
+                        best = RayHit(h.x, i, h.y, h.z);
+                    }
                 }
             }
             continue;
@@ -160,50 +169,11 @@ fn closest_hit(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32) -> RayHit {
     return best;
 }
 
+fn closest_hit(origin: vec3<f32>, dir: vec3<f32>, t_limit: f32) -> RayHit {
+    return traverse(origin, dir, t_limit, false);
+}
 
-// Whether anything lies on the ray with 0 < t < t_max (shadow rays), as `Bvh::any_hit`.
-fn any_hit(origin: vec3<f32>, dir_in: vec3<f32>, t_max: f32) -> bool {
-    if arrayLength(&nodes) == 0u {
-        return false;
-    }
-    let dir = vec3<f32>(nudge(dir_in.x), nudge(dir_in.y), nudge(dir_in.z));
-    let inv = 1.0 / dir;
-    var stack: array<u32, 64>;
-    var sp = 1u;
-    stack[0] = 0u;
-    while sp > 0u {
-        sp -= 1u;
-        let node = nodes[stack[sp]];
-        if node.count > 0u {
-            for (var i = node.first; i < node.first + node.count; i++) {
-                let h = intersect(origin, dir, triangles[i], t_max);
-                if h.w != 0.0 && h.x < t_max {
-                    return true;
-                }
-            }
-            continue;
-        }
-        let a = node.first;
-        let ta = slab(nodes[a], origin, inv, t_max);
-        let tb = slab(nodes[a + 1u], origin, inv, t_max);
-        var near = a;
-        var far = a + 1u;
-        var tn = ta;
-        var tf = tb;
-        if tb < ta {
-            near = a + 1u;
-            far = a;
-            tn = tb;
-            tf = ta;
-        }
-        if tf < INF && sp < STACK {
-            stack[sp] = far;
-            sp += 1u;
-        }
-        if tn < INF && sp < STACK {
-            stack[sp] = near;
-            sp += 1u;
-        }
-    }
-    return false;
+// Whether anything lies on the ray with 0 < t < t_max (shadow rays).
+fn any_hit(origin: vec3<f32>, dir: vec3<f32>, t_max: f32) -> bool {
+    return traverse(origin, dir, t_max, true).t >= 0.0;
 }

@@ -619,6 +619,39 @@ impl Gpu {
         };
     }
 
+    /// Copies `bytes` of device buffer `src` into host-visible `dst` after every earlier
+    /// dispatch, and reads them into `out`.
+    fn download(&self, src: &Buffer, dst: &Buffer, out: &mut [u8]) -> Result<(), BakeError> {
+        self.submit(Duration::from_secs(10), |cmd| {
+            let copy = [vk::BufferCopy::default().size(out.len() as u64)];
+            self.barrier(
+                cmd,
+                (
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::AccessFlags::SHADER_WRITE,
+                ),
+                (
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::AccessFlags::TRANSFER_READ,
+                ),
+            );
+            // SAFETY: both buffers are live and at least `out.len()` long.
+            unsafe {
+                self.device
+                    .cmd_copy_buffer(cmd, src.buffer, dst.buffer, &copy)
+            };
+            self.barrier(
+                cmd,
+                (
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::AccessFlags::TRANSFER_WRITE,
+                ),
+                (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
+            );
+        })?;
+        self.read_host(dst, out)
+    }
+
     /// A device-local storage buffer holding `bytes`, uploaded through a staging buffer.
     fn upload(&self, bytes: &[u8], usage: vk::BufferUsageFlags) -> Result<Buffer, BakeError> {
         let size = bytes.len() as u64;
@@ -802,6 +835,50 @@ impl Kernel {
                 }
             }
         }
+    }
+
+    /// One dispatch of `groups` workgroups in its own submission, after every earlier
+    /// upload and dispatch, timed by `timer`; waits at most `timeout`. Returns the device
+    /// time where timestamps exist.
+    fn dispatch(
+        &self,
+        gpu: &Gpu,
+        timer: &Timer,
+        groups: u32,
+        timeout: Duration,
+    ) -> Result<Option<Duration>, BakeError> {
+        gpu.submit(timeout, |cmd| {
+            // Uploads (transfer writes) and earlier dispatches happen before this
+            // dispatch's reads and writes.
+            gpu.barrier(
+                cmd,
+                (
+                    vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE,
+                ),
+                (
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
+                ),
+            );
+            timer.start(cmd);
+            // SAFETY: recording into a live command buffer with live objects.
+            unsafe {
+                gpu.device
+                    .cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);
+                gpu.device.cmd_bind_descriptor_sets(
+                    cmd,
+                    vk::PipelineBindPoint::COMPUTE,
+                    self.layout,
+                    0,
+                    &[self.set],
+                    &[],
+                );
+                gpu.device.cmd_dispatch(cmd, groups, 1, 1);
+            }
+            timer.stop(cmd);
+        })?;
+        Ok(timer.elapsed())
     }
 
     /// Points the descriptors at `buffers` (binding `i` = `buffers[i]`).
@@ -1066,77 +1143,20 @@ impl<'g> GpuTracer<'g> {
                     triangle_count: self.triangle_count,
                 };
                 gpu.write_host(params, bytemuck::bytes_of(&p))?;
-                gpu.submit(Duration::from_secs(2), |cmd| {
-                    // Uploads (transfer writes) and earlier dispatches happen before
-                    // this dispatch's reads and writes.
-                    gpu.barrier(
-                        cmd,
-                        (
-                            vk::PipelineStageFlags::TRANSFER
-                                | vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE,
-                        ),
-                        (
-                            vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
-                        ),
-                    );
-                    timer.start(cmd);
-                    // SAFETY: recording into a live command buffer with live objects.
-                    unsafe {
-                        gpu.device.cmd_bind_pipeline(
-                            cmd,
-                            vk::PipelineBindPoint::COMPUTE,
-                            self.kernel.pipeline,
-                        );
-                        gpu.device.cmd_bind_descriptor_sets(
-                            cmd,
-                            vk::PipelineBindPoint::COMPUTE,
-                            self.kernel.layout,
-                            0,
-                            &[self.kernel.set],
-                            &[],
-                        );
-                        gpu.device
-                            .cmd_dispatch(cmd, (count as u32).div_ceil(64), 1, 1);
-                    }
-                    timer.stop(cmd);
-                })?;
+                let took = self.kernel.dispatch(
+                    gpu,
+                    &timer,
+                    (count as u32).div_ceil(64),
+                    Duration::from_secs(2),
+                )?;
                 dispatches += 1;
-                gpu_time = match (gpu_time, timer.elapsed()) {
+                gpu_time = match (gpu_time, took) {
                     (Some(a), Some(b)) => Some(a + b),
                     _ => None,
                 };
             }
-            gpu.submit(Duration::from_secs(10), |cmd| {
-                let copy = [vk::BufferCopy::default().size(hit_bytes)];
-                gpu.barrier(
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::AccessFlags::SHADER_WRITE,
-                    ),
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_READ,
-                    ),
-                );
-                // SAFETY: as above.
-                unsafe {
-                    gpu.device
-                        .cmd_copy_buffer(cmd, hits_b.buffer, readback.buffer, &copy)
-                };
-                gpu.barrier(
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_WRITE,
-                    ),
-                    (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
-                );
-            })?;
             let mut hits = vec![GpuHit::zeroed(); n];
-            gpu.read_host(readback, bytemuck::cast_slice_mut(&mut hits))?;
+            gpu.download(hits_b, readback, bytemuck::cast_slice_mut(&mut hits))?;
             let hits = hits
                 .into_iter()
                 .map(|h| {
@@ -1630,42 +1650,13 @@ impl<'t> GpuProbeTracer<'t> {
                 gpu.write_host(params_b, bytemuck::bytes_of(&p))?;
                 gpu.check_lost()?;
                 // Dispatches aim at 50 ms; far past that the device is hung or lost.
-                gpu.submit(DISPATCH_TIMEOUT, |cmd| {
-                    gpu.barrier(
-                        cmd,
-                        (
-                            vk::PipelineStageFlags::TRANSFER
-                                | vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE,
-                        ),
-                        (
-                            vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
-                        ),
-                    );
-                    timer.start(cmd);
-                    // SAFETY: recording into a live command buffer with live objects.
-                    unsafe {
-                        gpu.device.cmd_bind_pipeline(
-                            cmd,
-                            vk::PipelineBindPoint::COMPUTE,
-                            self.kernel.pipeline,
-                        );
-                        gpu.device.cmd_bind_descriptor_sets(
-                            cmd,
-                            vk::PipelineBindPoint::COMPUTE,
-                            self.kernel.layout,
-                            0,
-                            &[self.kernel.set],
-                            &[],
-                        );
-                        gpu.device
-                            .cmd_dispatch(cmd, (count as u32).div_ceil(64), 1, 1);
-                    }
-                    timer.stop(cmd);
-                })?;
+                let took = self.kernel.dispatch(
+                    gpu,
+                    &timer,
+                    (count as u32).div_ceil(64),
+                    DISPATCH_TIMEOUT,
+                )?;
                 stats.dispatches += 1;
-                let took = timer.elapsed();
                 stats.gpu_time = match (stats.gpu_time, took) {
                     (Some(a), Some(b)) => Some(a + b),
                     _ => None,
@@ -1708,73 +1699,16 @@ impl<'t> GpuProbeTracer<'t> {
                     pad: [0; 3],
                 };
                 gpu.write_host(proj_params, bytemuck::bytes_of(&pp))?;
-                gpu.submit(DISPATCH_TIMEOUT, |cmd| {
-                    gpu.barrier(
-                        cmd,
-                        (
-                            vk::PipelineStageFlags::TRANSFER
-                                | vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE,
-                        ),
-                        (
-                            vk::PipelineStageFlags::COMPUTE_SHADER,
-                            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
-                        ),
-                    );
-                    timer.start(cmd);
-                    // SAFETY: recording into a live command buffer with live objects.
-                    unsafe {
-                        gpu.device.cmd_bind_pipeline(
-                            cmd,
-                            vk::PipelineBindPoint::COMPUTE,
-                            self.project.pipeline,
-                        );
-                        gpu.device.cmd_bind_descriptor_sets(
-                            cmd,
-                            vk::PipelineBindPoint::COMPUTE,
-                            self.project.layout,
-                            0,
-                            &[self.project.set],
-                            &[],
-                        );
-                        gpu.device.cmd_dispatch(cmd, count as u32, 1, 1);
-                    }
-                    timer.stop(cmd);
-                })?;
-                stats.project_time = match (stats.project_time, timer.elapsed()) {
+                let took = self
+                    .project
+                    .dispatch(gpu, &timer, count as u32, DISPATCH_TIMEOUT)?;
+                stats.project_time = match (stats.project_time, took) {
                     (Some(a), Some(b)) => Some(a + b),
                     _ => None,
                 };
             }
-            gpu.submit(Duration::from_secs(10), |cmd| {
-                let copy = [vk::BufferCopy::default().size(proj_bytes)];
-                gpu.barrier(
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::AccessFlags::SHADER_WRITE,
-                    ),
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_READ,
-                    ),
-                );
-                // SAFETY: as above.
-                unsafe {
-                    gpu.device
-                        .cmd_copy_buffer(cmd, proj_b.buffer, proj_read.buffer, &copy)
-                };
-                gpu.barrier(
-                    cmd,
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_WRITE,
-                    ),
-                    (vk::PipelineStageFlags::HOST, vk::AccessFlags::HOST_READ),
-                );
-            })?;
             let mut out = vec![[0.0f32; 4]; probes * PROJECTED_PER_PROBE];
-            gpu.read_host(proj_read, bytemuck::cast_slice_mut(&mut out))?;
+            gpu.download(proj_b, proj_read, bytemuck::cast_slice_mut(&mut out))?;
             Ok(out)
         })();
         owned.iter().for_each(|b| b.destroy(&gpu.device));
