@@ -50,6 +50,8 @@ pub struct GridConfig {
     pub spacing: f32,
     /// SH bands, 1..=5.
     pub bands: u8,
+    /// Bake SH gradients at ± this fraction of the spacing; off when absent.
+    pub gradient_step: Option<f32>,
 }
 
 /// `[probes]`.
@@ -133,6 +135,7 @@ impl Default for GridConfig {
         Self {
             spacing: g.spacing,
             bands: g.bands,
+            gradient_step: g.gradient_step,
         }
     }
 }
@@ -292,6 +295,7 @@ impl BakeConfig {
             },
             max_relocation: v.max_relocation,
             dilation_passes: v.dilation_passes,
+            gradient_step: self.grid.gradient_step,
         }
     }
 

@@ -61,6 +61,11 @@ pub struct GridSettings {
     /// Dilation passes: a probe is filled only if a valid probe lies within this many
     /// grid steps.
     pub dilation_passes: u32,
+    /// Bake per-coefficient SH gradients by central differences at ± this fraction of
+    /// the spacing along each axis (six more probes each, traced with the probe's own
+    /// rotation and random numbers so that Monte Carlo noise largely cancels in the
+    /// difference), for the runtime's Taylor and tricubic modes. `None`: no gradients.
+    pub gradient_step: Option<f32>,
 }
 
 impl Default for GridSettings {
@@ -73,6 +78,7 @@ impl Default for GridSettings {
             invalid: InvalidProbes::default(),
             max_relocation: 0.5,
             dilation_passes: 2,
+            gradient_step: None,
         }
     }
 }
@@ -140,6 +146,8 @@ pub struct GridBake {
     pub trace_time: Duration,
     /// Time relocating and dilating.
     pub fix_time: Duration,
+    /// Time tracing the gradients' extra probes.
+    pub gradient_time: Duration,
     /// What traced the probes: "cpu" or "vulkan (DEVICE)".
     pub backend: String,
     /// Device time of the Vulkan path-tracing dispatches (timestamp queries), when the
@@ -169,6 +177,13 @@ pub fn bake_grid(
     }
     if !(1..=5).contains(&settings.bands) {
         return Err(bad(format!("bands {} outside 1..=5", settings.bands)));
+    }
+    if let Some(h) = settings.gradient_step
+        && !(h.is_finite() && h > 0.0 && h <= 1.0)
+    {
+        return Err(bad(format!(
+            "gradient step {h} must be a fraction of the spacing in (0, 1]"
+        )));
     }
     if settings.probe.rays == 0 {
         return Err(bad("rays per probe must be at least 1".into()));
@@ -347,6 +362,53 @@ pub fn bake_grid(
     }
     let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
     let fix_time = start.elapsed();
+
+    // Gradients at the probes that were traced where they stand (not relocated or
+    // dilated: their values do not belong to their grid position's neighbourhood).
+    let start = Instant::now();
+    let gradients = match settings.gradient_step {
+        None => None,
+        Some(step) => {
+            let h = step * settings.spacing;
+            let chosen: Vec<u32> = (0..positions.len() as u32)
+                .filter(|&s| flags[s as usize] == validity::VALID)
+                .collect();
+            let mut at = Vec::with_capacity(chosen.len() * 6);
+            let mut at_ids = Vec::with_capacity(chosen.len() * 6);
+            for &s in &chosen {
+                for axis in 0..3 {
+                    for sign in [1.0f32, -1.0] {
+                        let mut d = Vec3::ZERO;
+                        d[axis] = sign * h;
+                        at.push(positions[s as usize] + d);
+                        // The probe's own id: the same directions and random numbers.
+                        at_ids.push(s as u64);
+                    }
+                }
+            }
+            let traced = run.trace(&at, &at_ids, "gradients")?;
+            let mut values = Vec::with_capacity(chosen.len() * nb * 9);
+            for (k, &s) in chosen.iter().enumerate() {
+                for axis in 0..3 {
+                    let (plus, minus) = (&traced[6 * k + 2 * axis], &traced[6 * k + 2 * axis + 1]);
+                    total_rays += plus.rays + minus.rays;
+                    for (a, b) in plus.coeffs.iter().zip(&minus.coeffs) {
+                        values.push((a - b) / (2.0 * h));
+                    }
+                }
+                check_finite(
+                    &values[values.len() - 9 * nb..],
+                    s as usize,
+                    positions[s as usize],
+                )?;
+            }
+            Some(irv_format::Gradients {
+                samples: chosen,
+                values,
+            })
+        }
+    };
+    let gradient_time = start.elapsed();
     let gpu_time = run.gpu_time.filter(|_| run.device_name.is_some());
     let gpu_project_time = run.gpu_project_time.filter(|_| run.device_name.is_some());
     let backend = match &run.device_name {
@@ -366,6 +428,9 @@ pub fn bake_grid(
     if let Some(c) = path.firefly_clamp {
         meta.insert("firefly_clamp".to_owned(), serde_json::json!(c));
     }
+    if let Some(h) = settings.gradient_step {
+        meta.insert("gradient_step".to_owned(), serde_json::json!(h));
+    }
     Ok(GridBake {
         volume: VolumeData {
             bounds_min: bounds.min.to_array(),
@@ -378,7 +443,7 @@ pub fn bake_grid(
             links: tree.links,
             positions: tree.positions,
             coefficients,
-            gradients: None,
+            gradients,
             validity: flags,
             metadata: Metadata {
                 generator: format!("irv-bake {}", env!("CARGO_PKG_VERSION")),
@@ -396,6 +461,7 @@ pub fn bake_grid(
         clamped_fraction: if energy > 0.0 { clamped / energy } else { 0.0 },
         trace_time,
         fix_time,
+        gradient_time,
         backend,
         gpu_time,
         gpu_project_time,

@@ -21,12 +21,13 @@ fn the_documented_defaults_are_the_defaults() {
 #[test]
 fn keys_override_and_mistakes_are_named() {
     let c = BakeConfig::parse(
-        "[grid]\nspacing = 0.25\n[probes]\nbounces = 0\nfirefly_clamp = 50.0\n\
+        "[grid]\nspacing = 0.25\ngradient_step = 0.2\n[probes]\nbounces = 0\nfirefly_clamp = 50.0\n\
          [validity]\ninvalid = \"dilate\"\n[bake_box]\nmin = [0, 0, 0]\nmax = [1, 2, 3]\n",
         PathBuf::new(),
     )
     .unwrap();
     assert_eq!(c.grid.spacing, 0.25);
+    assert_eq!(c.grid.gradient_step, Some(0.2));
     assert_eq!(c.probes.bounces, 0);
     assert_eq!(c.probes.firefly_clamp, Some(50.0));
     assert_eq!(c.validity.invalid, InvalidConfig::Dilate);

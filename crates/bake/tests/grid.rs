@@ -117,6 +117,11 @@ fn absurd_settings_are_errors() {
         ..Default::default()
     };
     assert!(msg(bands).contains("bands 9"));
+    let step = GridSettings {
+        gradient_step: Some(2.0),
+        ..Default::default()
+    };
+    assert!(msg(step).contains("gradient step 2"));
 }
 
 #[test]
@@ -234,4 +239,82 @@ fn probes_inside_geometry_are_relocated_or_dilated() {
         (dilate.relocated, dilate.dilated, dilate.invalid),
         (0, 27, 0)
     );
+}
+
+#[test]
+fn baked_gradients_match_the_analytic_field_and_make_tricubic_accurate() {
+    use irv_bake::probe::PathSettings;
+    use irv_bake::scene::Light;
+    // A point light over an empty volume: every probe's SH is the exact projection of
+    // the delta I/d² towards the light, so the gradients have a closed form:
+    // ∂L0/∂p = Y00 · I · 2 (l − p) / d⁴.
+    let mut scene = common::emitter_scene(1.0, 1.0);
+    scene.triangles.clear();
+    let light = Vec3::new(0.7, 3.0, 0.4);
+    let intensity = 100.0f32;
+    scene.lights.push(Light::Point {
+        position: light,
+        intensity: Vec3::splat(intensity),
+        range: None,
+    });
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = GridSettings {
+        spacing: 0.5,
+        bands: 3,
+        probe: ProbeSettings {
+            rays: 16,
+            path: PathSettings {
+                bounces: 0,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        gradient_step: Some(0.1),
+        ..Default::default()
+    };
+    let bounds = Aabb {
+        min: Vec3::ZERO,
+        max: Vec3::new(2.0, 1.5, 2.0),
+    };
+    let bake = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
+    let g = bake.volume.gradients.as_ref().expect("gradients baked");
+    assert_eq!(g.samples.len(), bake.probes);
+    let y00 = 0.5 / std::f32::consts::PI.sqrt();
+    for (k, &s) in g.samples.iter().enumerate() {
+        let p = Vec3::from_array(bake.volume.positions[s as usize]);
+        let to = light - p;
+        let d2 = to.length_squared();
+        let want = to * (2.0 * intensity * y00 / (d2 * d2));
+        for axis in 0..3 {
+            // ∂/∂axis of coefficient 0, red channel.
+            let got = g.values[k * 81 + (axis * 9) * 3];
+            assert!(
+                (got - want[axis]).abs() <= 0.01 * want.length(),
+                "probe {s} at {p}, axis {axis}: {got} vs {}",
+                want[axis]
+            );
+        }
+    }
+    // With exact-enough gradients tricubic Hermite beats trilinear by far on this
+    // smooth field (Taylor's first-order error is trilinear's with the sign flipped).
+    let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&bake.volume).unwrap());
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let (mut tri, mut cubic) = (0.0f64, 0.0f64);
+    let mut state = 9u64;
+    for _ in 0..500 {
+        let mut r = || {
+            state = irv_bake::probe::hash64(state);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let p = Vec3::new(r() * 2.0, r() * 1.5, r() * 2.0);
+        let want = intensity / (light - p).length_squared() * y00;
+        tri += (vol.sample::<9>(p, Mode::Trilinear)[0].x - want).abs() as f64;
+        cubic += (vol.sample::<9>(p, Mode::Tricubic)[0].x - want).abs() as f64;
+    }
+    println!(
+        "mean |error| of L0: trilinear {:.3e}, tricubic {:.3e}",
+        tri / 500.0,
+        cubic / 500.0
+    );
+    assert!(cubic < 0.25 * tri, "tricubic {cubic} vs trilinear {tri}");
 }

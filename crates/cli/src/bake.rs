@@ -343,12 +343,21 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             100.0 * bake.clamped_fraction
         );
     }
+    if let Some(g) = &bake.volume.gradients {
+        println!(
+            "gradients: {} of {} probes ({} s)",
+            g.samples.len(),
+            bake.probes,
+            secs(bake.gradient_time).trim_end_matches(" s")
+        );
+    }
     println!(
-        "time: load {}, bvh {}, trace {}, relocate/dilate {}, write {}, total {}",
+        "time: load {}, bvh {}, trace {}, relocate/dilate {}, gradients {}, write {}, total {}",
         secs(load_time),
         secs(bvh_time),
         secs(bake.trace_time),
         secs(bake.fix_time),
+        secs(bake.gradient_time),
         secs(write_time),
         secs(total.elapsed())
     );
