@@ -5,7 +5,8 @@
 //! <= 200 ns per query; the batch API >= 2x the scalar throughput.
 //!
 //! Every volume has about 64³ leaves (~275 000 L2 samples with gradients, ~120 MB, far
-//! larger than the CPU caches): at depth `d` the root grid has (64 / 2^d)³ cells, each
+//! larger than L2; `IRV_BENCH_SIDE=128` makes it ~950 MB for CPUs whose L3 holds the
+//! default): at depth `d` the root grid has (64 / 2^d)³ cells, each
 //! refined `d` times, and past depth 6 a single root is refined to depth `d` only in the
 //! corner region that holds 64³ leaves of that depth. So the memory footprint stays the
 //! same and the depth changes only the descent. Queries are 4096 random points in the
