@@ -69,13 +69,6 @@ struct Emitter {
     pad: u32,
 }
 
-struct PrimaryRay {
-    origin: vec3<f32>,
-    probe: u32,
-    dir: vec3<f32>,
-    ray: u32,
-}
-
 @group(0) @binding(0) var<uniform> params: Params;
 // Per scene triangle: (u0, v0, u1, v1), (u2, v2, 0, 0).
 @group(0) @binding(3) var<storage, read> tri_uv: array<vec4<f32>>;
@@ -89,17 +82,6 @@ struct PrimaryRay {
 // (cdf, pdf of the cell) per sky cell, 32 rows of 64.
 @group(0) @binding(10) var<storage, read> sky_cells: array<vec2<f32>>;
 @group(0) @binding(11) var<storage, read> primary: array<PrimaryRay>;
-struct RayResult {
-    radiance: vec3<f32>,
-    // Distance to the first surface when it was a back face, else -1.
-    back_t: f32,
-    // Rays traced for this path, shadow rays included (counted as the CPU counts).
-    traced: u32,
-    p0: u32,
-    p1: u32,
-    p2: u32,
-}
-
 @group(0) @binding(12) var<storage, read_write> result: array<RayResult>;
 
 var<private> traced: u32;

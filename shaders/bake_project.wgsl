@@ -20,22 +20,6 @@ struct Params {
     p2: u32,
 }
 
-struct PrimaryRay {
-    origin: vec3<f32>,
-    probe: u32,
-    dir: vec3<f32>,
-    ray: u32,
-}
-
-struct RayResult {
-    radiance: vec3<f32>,
-    back_t: f32,
-    traced: u32,
-    p0: u32,
-    p1: u32,
-    p2: u32,
-}
-
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> primary: array<PrimaryRay>;
 @group(0) @binding(2) var<storage, read> result: array<RayResult>;

@@ -13,8 +13,11 @@ use std::path::PathBuf;
 /// no includes; the BVH code is written once and shared).
 const SHADERS: &[(&str, &[&str])] = &[
     ("bake_trace", &["bake_bvh.wgsl", "bake_trace.wgsl"]),
-    ("bake_probe", &["bake_bvh.wgsl", "bake_probe.wgsl"]),
-    ("bake_project", &["bake_project.wgsl"]),
+    (
+        "bake_probe",
+        &["bake_bvh.wgsl", "bake_rays.wgsl", "bake_probe.wgsl"],
+    ),
+    ("bake_project", &["bake_rays.wgsl", "bake_project.wgsl"]),
 ];
 
 fn main() {

@@ -134,15 +134,15 @@ const VALIDATION: &CStr = c"VK_LAYER_KHRONOS_validation";
 
 /// An instance, one device and its compute queue.
 pub struct Gpu {
-    // Field order is drop order: nothing here is dropped by Rust; `Drop` destroys.
-    entry: ash::Entry,
+    // Nothing here is dropped by Rust; `Drop` destroys the handles. The entry keeps the
+    // Vulkan loader library loaded while they live.
+    _entry: ash::Entry,
     instance: ash::Instance,
     debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
     messages: Box<Messages>,
     physical: vk::PhysicalDevice,
     device: ash::Device,
     queue: vk::Queue,
-    family: u32,
     pool: vk::CommandPool,
     memory: vk::PhysicalDeviceMemoryProperties,
     /// Nanoseconds per timestamp tick; `None` where the queue has no timestamps.
@@ -239,7 +239,32 @@ fn devices(
     Ok(out)
 }
 
+/// The first device whose name contains `want`, or the best kind (stable among equals).
+fn pick<T>(
+    mut list: Vec<T>,
+    info: impl Fn(&T) -> &DeviceInfo,
+    want: Option<&str>,
+) -> Result<T, BakeError> {
+    list.sort_by_key(|d| info(d).kind);
+    let found = match want {
+        Some(w) => list.into_iter().find(|d| info(d).name.contains(w)),
+        None => list.into_iter().next(),
+    };
+    found.ok_or_else(|| BakeError::Vulkan {
+        stage: "choosing a device",
+        message: match want {
+            Some(w) => format!("no Vulkan device's name contains {w:?}"),
+            None => "no Vulkan device with a compute queue".into(),
+        },
+    })
+}
+
 impl Gpu {
+    /// The device [`Gpu::new`] would open for `options`, without opening it.
+    pub fn find(options: &VulkanOptions) -> Result<DeviceInfo, BakeError> {
+        pick(Self::list()?, |d| d, options.device.as_deref())
+    }
+
     /// The devices with a compute queue, best kind first.
     pub fn list() -> Result<Vec<DeviceInfo>, BakeError> {
         let entry = load_entry()?;
@@ -283,26 +308,8 @@ impl Gpu {
                 }
             }
         }
-        let chosen = match devices(&instance) {
-            Ok(list) => {
-                let mut list = list;
-                list.sort_by_key(|d| d.1.kind);
-                match &options.device {
-                    Some(want) => list
-                        .into_iter()
-                        .find(|d| d.1.name.contains(want.as_str()))
-                        .ok_or_else(|| BakeError::Vulkan {
-                            stage: "choosing a device",
-                            message: format!("no Vulkan device's name contains {want:?}"),
-                        }),
-                    None => list.into_iter().next().ok_or_else(|| BakeError::Vulkan {
-                        stage: "choosing a device",
-                        message: "no Vulkan device with a compute queue".into(),
-                    }),
-                }
-            }
-            Err(e) => Err(e),
-        };
+        let chosen =
+            devices(&instance).and_then(|list| pick(list, |d| &d.1, options.device.as_deref()));
         let (physical, info, family) = match chosen {
             Ok(c) => c,
             Err(e) => {
@@ -351,14 +358,13 @@ impl Gpu {
             .queue_family_index(family)
             .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER);
         let mut gpu = Self {
-            entry,
+            _entry: entry,
             instance,
             debug: gpu_debug,
             messages,
             physical,
             device,
             queue,
-            family,
             pool: vk::CommandPool::null(),
             memory,
             timestamp_period,
@@ -694,7 +700,6 @@ impl Drop for Gpu {
             }
             self.instance.destroy_instance(None);
         }
-        let _ = (&self.entry, self.physical, self.family);
     }
 }
 

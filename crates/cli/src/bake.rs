@@ -202,27 +202,20 @@ fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<Vu
             Ok(None)
         }
         BackendArg::Vulkan => {
-            let gpu = Gpu::new(&options).context("--backend vulkan")?;
-            eprintln!(
-                "backend: vulkan on {} ({:?})",
-                gpu.info().name,
-                gpu.info().kind
-            );
+            // Looked up, not opened: the bake opens it (and reopens it if it is lost).
+            let info = Gpu::find(&options).context("--backend vulkan")?;
+            eprintln!("backend: vulkan on {} ({:?})", info.name, info.kind);
             Ok(Some(options))
         }
-        BackendArg::Auto => match Gpu::new(&options) {
-            Ok(gpu) if gpu.info().kind != DeviceKind::Cpu || device.is_some() => {
-                eprintln!(
-                    "backend: vulkan on {} ({:?}; auto)",
-                    gpu.info().name,
-                    gpu.info().kind
-                );
+        BackendArg::Auto => match Gpu::find(&options) {
+            Ok(info) if info.kind != DeviceKind::Cpu || device.is_some() => {
+                eprintln!("backend: vulkan on {} ({:?}; auto)", info.name, info.kind);
                 Ok(Some(options))
             }
-            Ok(gpu) => {
+            Ok(info) => {
                 eprintln!(
                     "backend: cpu (auto: the only Vulkan device, {}, runs on the CPU and is slower than the CPU backend)",
-                    gpu.info().name
+                    info.name
                 );
                 Ok(None)
             }

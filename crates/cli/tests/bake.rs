@@ -17,6 +17,13 @@ fn irv(args: &[&str]) -> Output {
         .expect("irv runs")
 }
 
+/// `irv bake SCENE -o OUT OPTIONS...`.
+fn bake(scene: &std::path::Path, out: &std::path::Path, options: &[&str]) -> Output {
+    let mut args = vec!["bake", scene.to_str().unwrap(), "-o", out.to_str().unwrap()];
+    args.extend_from_slice(options);
+    irv(&args)
+}
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("irv-cli-bake-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -27,20 +34,19 @@ fn scratch(name: &str) -> PathBuf {
 fn bake_writes_a_volume_whose_probes_equal_the_reference_tracer() {
     let scene = root().join("assets/scenes/cornell-box.gltf");
     let out = scratch("cornell.irv");
-    let args = [
-        "bake",
-        scene.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--spacing",
-        "1.0",
-        "--rays",
-        "64",
-        "--bounces",
-        "2",
-        "--quiet",
-    ];
-    let run = irv(&args);
+    let run = bake(
+        &scene,
+        &out,
+        &[
+            "--spacing",
+            "1.0",
+            "--rays",
+            "64",
+            "--bounces",
+            "2",
+            "--quiet",
+        ],
+    );
     let stdout = String::from_utf8_lossy(&run.stdout);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stdout}\n{stderr}");
@@ -111,30 +117,18 @@ fn bad_input_is_a_clear_error_and_writes_nothing() {
     let run = irv(&["bake", "no-such.gltf", "-o", out.to_str().unwrap()]);
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("no-such.gltf"));
-    let run = irv(&[
-        "bake",
-        scene.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--spacing",
-        "0.001",
-    ]);
+    let run = bake(&scene, &out, &["--spacing", "0.001"]);
     assert!(!run.status.success());
     assert!(
         String::from_utf8_lossy(&run.stderr).contains("raise the spacing"),
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let run = irv(&[
-        "bake",
-        scene.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--backend",
-        "vulkan",
-        "--device",
-        "no device has this name",
-    ]);
+    let run = bake(
+        &scene,
+        &out,
+        &["--backend", "vulkan", "--device", "no device has this name"],
+    );
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(stderr.contains("no device has this name"), "{stderr}");
@@ -201,17 +195,11 @@ fn the_real_cornell_box_bakes_to_a_plausible_volume() {
         return;
     }
     let out = scratch("vinc3r.irv");
-    let run = irv(&[
-        "bake",
-        scene.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--rays",
-        "256",
-        "--bounces",
-        "2",
-        "--quiet",
-    ]);
+    let run = bake(
+        &scene,
+        &out,
+        &["--rays", "256", "--bounces", "2", "--quiet"],
+    );
     assert!(
         run.status.success(),
         "{}",
@@ -245,25 +233,25 @@ fn the_vulkan_backend_bakes_the_same_volume() {
     // On lavapipe in CI (a missing device is a failure there); elsewhere whatever device
     // exists, or a note and nothing.
     let scene = root().join("assets/scenes/doorway-room.gltf");
-    let bake = |backend: &str, out: &PathBuf| {
-        irv(&[
-            "bake",
-            scene.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--spacing",
-            "1.0",
-            "--rays",
-            "64",
-            "--bounces",
-            "2",
-            "--backend",
-            backend,
-            "--quiet",
-        ])
+    let bake_with = |backend: &str, out: &PathBuf| {
+        bake(
+            &scene,
+            out,
+            &[
+                "--spacing",
+                "1.0",
+                "--rays",
+                "64",
+                "--bounces",
+                "2",
+                "--backend",
+                backend,
+                "--quiet",
+            ],
+        )
     };
     let (cpu_out, gpu_out) = (scratch("doorway-cpu.irv"), scratch("doorway-vulkan.irv"));
-    let gpu_run = bake("vulkan", &gpu_out);
+    let gpu_run = bake_with("vulkan", &gpu_out);
     if !gpu_run.status.success() {
         let stderr = String::from_utf8_lossy(&gpu_run.stderr);
         assert!(
@@ -275,7 +263,7 @@ fn the_vulkan_backend_bakes_the_same_volume() {
     }
     let stdout = String::from_utf8_lossy(&gpu_run.stdout);
     assert!(stdout.contains("backend: vulkan ("), "{stdout}");
-    assert!(bake("cpu", &cpu_out).status.success());
+    assert!(bake_with("cpu", &cpu_out).status.success());
     let (a, b) = (
         AlignedBytes::read_file(&cpu_out).unwrap(),
         AlignedBytes::read_file(&gpu_out).unwrap(),
