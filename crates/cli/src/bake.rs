@@ -36,8 +36,9 @@ pub(crate) struct BakeArgs {
     /// Bake settings (TOML; every key optional, see `irv_bake::config`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Which backend traces the probes: `auto` uses a Vulkan GPU where there is one
-    /// (not a CPU implementation such as lavapipe, which the CPU backend outruns).
+    /// Which backend traces the probes: `auto` uses the best Vulkan device where there is
+    /// one (discrete > integrated > virtual > CPU implementation), else the CPU, and says
+    /// which.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
     /// The Vulkan device to use: a substring of its name (see the names `--backend
@@ -208,16 +209,19 @@ fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<Vu
             Ok(Some(options))
         }
         BackendArg::Auto => match Gpu::find(&options) {
-            Ok(info) if info.kind != DeviceKind::Cpu || device.is_some() => {
-                eprintln!("backend: vulkan on {} ({:?}; auto)", info.name, info.kind);
+            // Any device, ranked discrete > integrated > virtual > CPU. A CPU
+            // implementation (lavapipe, SwiftShader) is still picked, but said so: on such
+            // machines the CPU backend is usually faster.
+            Ok(info) if info.kind == DeviceKind::Cpu => {
+                eprintln!(
+                    "backend: vulkan on {} ({:?}; auto) -- it runs on the CPU; `--backend cpu` is usually faster on machines without a GPU",
+                    info.name, info.kind
+                );
                 Ok(Some(options))
             }
             Ok(info) => {
-                eprintln!(
-                    "backend: cpu (auto: the only Vulkan device, {}, runs on the CPU and is slower than the CPU backend)",
-                    info.name
-                );
-                Ok(None)
+                eprintln!("backend: vulkan on {} ({:?}; auto)", info.name, info.kind);
+                Ok(Some(options))
             }
             Err(e) => {
                 eprintln!("backend: cpu (auto: no Vulkan device: {e})");

@@ -44,6 +44,8 @@ fn bake_writes_a_volume_whose_probes_equal_the_reference_tracer() {
             "64",
             "--bounces",
             "2",
+            "--backend",
+            "cpu",
             "--quiet",
         ],
     );
@@ -291,4 +293,60 @@ fn the_vulkan_backend_bakes_the_same_volume() {
         "{close} of {} probes agree",
         positions.len()
     );
+}
+
+#[test]
+fn auto_uses_a_vulkan_device_where_one_exists_else_the_cpu() {
+    let scene = root().join("assets/scenes/open-yard.gltf");
+    let options = [
+        "--spacing",
+        "8.0",
+        "--rays",
+        "16",
+        "--bounces",
+        "1",
+        "--quiet",
+    ];
+    let mut args = vec!["bake", scene.to_str().unwrap(), "-o"];
+    args.extend_from_slice(&options);
+
+    // No Vulkan driver at all: the loader is pointed at a manifest that does not exist.
+    let out = scratch("yard-no-vulkan.irv");
+    let mut none = args.clone();
+    none.insert(3, out.to_str().unwrap());
+    let run = Command::new(env!("CARGO_BIN_EXE_irv"))
+        .args(&none)
+        .env("VK_ICD_FILENAMES", "/nonexistent/irv-no-driver.json")
+        .env("VK_DRIVER_FILES", "/nonexistent/irv-no-driver.json")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("backend: cpu (auto: no Vulkan device"),
+        "{stderr}"
+    );
+    assert!(out.exists());
+
+    // The machine's own drivers: lavapipe at least in CI, where it must be there.
+    let out = scratch("yard-auto.irv");
+    let run = bake(&scene, &out, &options);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    if stderr.contains("backend: cpu (auto: no Vulkan device") {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true needs a Vulkan device: {stderr}"
+        );
+        eprintln!("no Vulkan device here: only the CPU branch was checked");
+        return;
+    }
+    assert!(stderr.contains("backend: vulkan on "), "{stderr}");
+    assert!(stderr.contains("; auto)"), "{stderr}");
+    if stderr.contains("(Cpu;") {
+        assert!(
+            stderr.contains("`--backend cpu` is usually faster"),
+            "{stderr}"
+        );
+    }
 }
