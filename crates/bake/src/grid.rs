@@ -155,6 +155,9 @@ pub struct GridBake {
     pub gpu_time: Option<Duration>,
     /// Device time of the Vulkan projection and reduction dispatches.
     pub gpu_project_time: Option<Duration>,
+    /// Host time opening the Vulkan device, building its pipelines and uploading the
+    /// scene (BVH, materials, textures, light tables), when it traced.
+    pub gpu_setup_time: Option<Duration>,
     /// Things the user should know (a device that failed and what took over).
     pub warnings: Vec<String>,
 }
@@ -218,6 +221,7 @@ pub fn bake_grid(
     let tracer = settings.probe.tracer(scene, bvh);
     let rays = settings.probe.rays;
     let mut warnings = Vec::new();
+    let setup = Instant::now();
     let device = match control.gpu {
         Some(options) => match open_device(options, &tracer, bvh) {
             Ok(t) => Some(t),
@@ -240,6 +244,7 @@ pub fn bake_grid(
         warnings: &mut warnings,
         gpu_time: Some(Duration::ZERO),
         gpu_project_time: Some(Duration::ZERO),
+        gpu_setup_time: setup.elapsed(),
         device_name: None,
     };
 
@@ -411,6 +416,7 @@ pub fn bake_grid(
     let gradient_time = start.elapsed();
     let gpu_time = run.gpu_time.filter(|_| run.device_name.is_some());
     let gpu_project_time = run.gpu_project_time.filter(|_| run.device_name.is_some());
+    let gpu_setup_time = Some(run.gpu_setup_time).filter(|_| run.device_name.is_some());
     let backend = match &run.device_name {
         Some(name) if run.device.is_some() => format!("vulkan ({name})"),
         Some(name) => format!("vulkan ({name}), then cpu"),
@@ -465,6 +471,7 @@ pub fn bake_grid(
         backend,
         gpu_time,
         gpu_project_time,
+        gpu_setup_time,
         warnings,
     })
 }
@@ -495,6 +502,8 @@ struct Run<'a, 't> {
     warnings: &'a mut Vec<String>,
     gpu_time: Option<Duration>,
     gpu_project_time: Option<Duration>,
+    /// Host time opening devices, building their pipelines and uploading the scene.
+    gpu_setup_time: Duration,
     /// The device that traced (some of) the probes.
     device_name: Option<String>,
 }
@@ -543,7 +552,10 @@ impl Run<'_, '_> {
                 ));
                 self.device = None;
                 if let Some(options) = self.control.gpu {
-                    result = open_device(options, self.tracer, self.bvh).and_then(|d| {
+                    let setup = Instant::now();
+                    let reopened = open_device(options, self.tracer, self.bvh);
+                    self.gpu_setup_time += setup.elapsed();
+                    result = reopened.and_then(|d| {
                         let r = gpu_trace(&d, bands, ps, is, rays);
                         self.device = Some(d);
                         r

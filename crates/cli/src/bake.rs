@@ -306,7 +306,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     }
     println!("wrote {} ({} bytes)", args.output.display(), bytes.len());
     println!(
-        "backend: {}{}",
+        "backend: {}{}{}",
         bake.backend,
         match (bake.gpu_time, bake.gpu_project_time) {
             (Some(t), Some(p)) => format!(
@@ -316,7 +316,11 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             ),
             (Some(t), None) => format!("; device time (timestamps): path tracing {}", secs(t)),
             _ => String::new(),
-        }
+        },
+        bake.gpu_setup_time.map_or(String::new(), |t| format!(
+            "; host: device setup and uploads {}",
+            secs(t)
+        ))
     );
     println!(
         "probes: {} ({} x {} x {}), {} relocated, {} dilated, {} invalid",

@@ -265,6 +265,9 @@ fn the_vulkan_backend_bakes_the_same_volume() {
     }
     let stdout = String::from_utf8_lossy(&gpu_run.stdout);
     assert!(stdout.contains("backend: vulkan ("), "{stdout}");
+    for stage in ["path tracing", "projection", "device setup and uploads"] {
+        assert!(stdout.contains(stage), "{stage} missing from\n{stdout}");
+    }
     assert!(bake_with("cpu", &cpu_out).status.success());
     let (a, b) = (
         AlignedBytes::read_file(&cpu_out).unwrap(),
