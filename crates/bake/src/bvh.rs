@@ -148,6 +148,46 @@ impl Bvh {
         best
     }
 
+    /// Whether any triangle overlaps the closed box `[min, max]` (exact separating-axis
+    /// test per triangle; the octree bake's "cell contains geometry").
+    pub fn overlaps_box(&self, min: Vec3, max: Vec3) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let mut stack = [0u32; STACK];
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let node = &self.nodes[stack[sp] as usize];
+            if Vec3::from_array(node.min).cmpgt(max).any()
+                || Vec3::from_array(node.max).cmplt(min).any()
+            {
+                continue;
+            }
+            if node.count > 0 {
+                let tris = &self.triangles[node.first as usize..(node.first + node.count) as usize];
+                if tris.iter().any(|t| {
+                    triangle_overlaps_box(
+                        [t.v0, t.v1, t.v2].map(Vec3::from_array),
+                        (min + max) * 0.5,
+                        (max - min) * 0.5,
+                    )
+                }) {
+                    return true;
+                }
+                continue;
+            }
+            // A full stack (a tree deeper than 64) answers conservatively.
+            if sp + 2 > STACK {
+                return true;
+            }
+            stack[sp] = node.first;
+            stack[sp + 1] = node.first + 1;
+            sp += 2;
+        }
+        false
+    }
+
     /// Whether anything lies on the ray with `0 < t < t_max` (shadow rays).
     pub fn any_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
         let mut hit = false;
@@ -289,4 +329,41 @@ pub fn offset_ray_origin(p: Vec3, n: Vec3) -> Vec3 {
         };
     }
     out
+}
+
+/// Triangle–box overlap by the separating axis theorem (Akenine-Möller 2001): the box's
+/// three axes, the triangle's normal and the nine edge cross products. Touching counts
+/// as overlapping.
+pub fn triangle_overlaps_box(v: [Vec3; 3], centre: Vec3, half: Vec3) -> bool {
+    let v = v.map(|p| p - centre);
+    // Box axes: the triangle's bounds against the box.
+    for a in 0..3 {
+        let (lo, hi) = (
+            v[0][a].min(v[1][a]).min(v[2][a]),
+            v[0][a].max(v[1][a]).max(v[2][a]),
+        );
+        if lo > half[a] || hi < -half[a] {
+            return false;
+        }
+    }
+    let e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
+    let separated = |axis: Vec3| {
+        if axis.length_squared() <= f32::MIN_POSITIVE {
+            return false;
+        }
+        let p = v.map(|q| q.dot(axis));
+        let r = half.dot(axis.abs());
+        p[0].min(p[1]).min(p[2]) > r || p[0].max(p[1]).max(p[2]) < -r
+    };
+    if separated(e[0].cross(e[1])) {
+        return false;
+    }
+    for edge in e {
+        for a in [Vec3::X, Vec3::Y, Vec3::Z] {
+            if separated(a.cross(edge)) {
+                return false;
+            }
+        }
+    }
+    true
 }

@@ -17,6 +17,7 @@ use serde::Deserialize;
 use crate::BakeError;
 use crate::grid::{GridSettings, InvalidProbes};
 use crate::integrator::PathSettings;
+use crate::octree::OctreeSettings;
 use crate::probe::ProbeSettings;
 use crate::scene::{Aabb, Scene};
 use crate::sky::Sky;
@@ -27,6 +28,8 @@ use crate::sky::Sky;
 pub struct BakeConfig {
     /// Grid layout.
     pub grid: GridConfig,
+    /// Adaptive refinement (off: a uniform grid).
+    pub octree: OctreeConfig,
     /// Per-probe tracing.
     pub probes: ProbesConfig,
     /// Probes inside geometry.
@@ -52,6 +55,53 @@ pub struct GridConfig {
     pub bands: u8,
     /// Bake SH gradients at ± this fraction of the spacing; off when absent.
     pub gradient_step: Option<f32>,
+}
+
+/// `[octree]`: see [`OctreeSettings`] for what each key does.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OctreeConfig {
+    /// Levels below the root cells; 0 bakes a uniform grid.
+    pub max_level: u8,
+    /// Shallowest leaf level.
+    pub min_level: u8,
+    /// Relative irradiance error an interpolated point may have.
+    pub tolerance: f32,
+    /// Fraction of the volume's mean irradiance added to each error's denominator.
+    pub error_floor: f32,
+    /// Look deeper in cells holding geometry.
+    pub geometry: bool,
+    /// Look deeper where the harmonic mean depth is below this × the cell size.
+    pub depth_ratio: f32,
+    /// Rays per sample for the harmonic mean depth.
+    pub depth_rays: u32,
+    /// Look deeper where irradiance changes by more than this along an edge.
+    pub gradient_threshold: f32,
+    /// Remove children the parent predicts within the tolerance.
+    pub cull: bool,
+    /// Keep gradients that move interpolation by more than this × the tolerance.
+    pub gradient_gain: f32,
+    /// Keep the fewest bands whose truncation error is at most this.
+    pub band_target: Option<f32>,
+}
+
+impl Default for OctreeConfig {
+    fn default() -> Self {
+        let o = OctreeSettings::default();
+        Self {
+            max_level: 0,
+            min_level: o.min_level,
+            tolerance: o.tolerance,
+            error_floor: o.error_floor,
+            geometry: o.geometry,
+            depth_ratio: o.depth_ratio,
+            depth_rays: o.depth_rays,
+            gradient_threshold: o.gradient_threshold,
+            cull: o.cull,
+            gradient_gain: o.gradient_gain,
+            band_target: o.band_target,
+        }
+    }
 }
 
 /// `[probes]`.
@@ -297,6 +347,24 @@ impl BakeConfig {
             dilation_passes: v.dilation_passes,
             gradient_step: self.grid.gradient_step,
         }
+    }
+
+    /// The octree settings, or `None` for a uniform grid (`max_level = 0`).
+    pub fn octree_settings(&self) -> Option<OctreeSettings> {
+        let o = &self.octree;
+        (o.max_level > 0).then_some(OctreeSettings {
+            max_level: o.max_level,
+            min_level: o.min_level,
+            tolerance: o.tolerance,
+            error_floor: o.error_floor,
+            geometry: o.geometry,
+            depth_ratio: o.depth_ratio,
+            depth_rays: o.depth_rays,
+            gradient_threshold: o.gradient_threshold,
+            cull: o.cull,
+            gradient_gain: o.gradient_gain,
+            band_target: o.band_target,
+        })
     }
 
     /// The box to fill and where it came from: this config, the scene's marked node, or

@@ -221,32 +221,7 @@ pub fn bake_grid(
     let tracer = settings.probe.tracer(scene, bvh);
     let rays = settings.probe.rays;
     let mut warnings = Vec::new();
-    let setup = Instant::now();
-    let device = match control.gpu {
-        Some(options) => match open_device(options, &tracer, bvh) {
-            Ok(t) => Some(t),
-            Err(e) => {
-                warnings.push(format!(
-                    "the Vulkan backend could not start ({e}); baking on the CPU"
-                ));
-                None
-            }
-        },
-        None => None,
-    };
-    let mut run = Run {
-        tracer: &tracer,
-        bvh,
-        device,
-        control,
-        bands: settings.bands,
-        rays,
-        warnings: &mut warnings,
-        gpu_time: Some(Duration::ZERO),
-        gpu_project_time: Some(Duration::ZERO),
-        gpu_setup_time: setup.elapsed(),
-        device_name: None,
-    };
+    let mut run = Run::start(&tracer, bvh, control, settings.bands, rays, &mut warnings);
 
     let start = Instant::now();
     let ids: Vec<u64> = (0..positions.len() as u64).collect();
@@ -414,15 +389,7 @@ pub fn bake_grid(
         }
     };
     let gradient_time = start.elapsed();
-    let gpu_time = run.gpu_time.filter(|_| run.device_name.is_some());
-    let gpu_project_time = run.gpu_project_time.filter(|_| run.device_name.is_some());
-    let gpu_setup_time = Some(run.gpu_setup_time).filter(|_| run.device_name.is_some());
-    let backend = match &run.device_name {
-        Some(name) if run.device.is_some() => format!("vulkan ({name})"),
-        Some(name) => format!("vulkan ({name}), then cpu"),
-        None => "cpu".to_owned(),
-    };
-    drop(run);
+    let report = run.finish();
 
     let (coefficients, _) = Coefficients::encode(&values, settings.bands as u32, Encoding::F32);
     let mut meta = BTreeMap::new();
@@ -468,10 +435,10 @@ pub fn bake_grid(
         trace_time,
         fix_time,
         gradient_time,
-        backend,
-        gpu_time,
-        gpu_project_time,
-        gpu_setup_time,
+        backend: report.backend,
+        gpu_time: report.gpu_time,
+        gpu_project_time: report.gpu_project_time,
+        gpu_setup_time: report.gpu_setup_time,
         warnings,
     })
 }
@@ -482,7 +449,7 @@ fn gpu_chunk(rays: u32) -> usize {
     ((1usize << 20) / rays.max(1) as usize).clamp(1, 4096)
 }
 
-fn open_device<'t>(
+pub(crate) fn open_device<'t>(
     options: &crate::vulkan::VulkanOptions,
     tracer: &'t Tracer<'t>,
     bvh: &Bvh,
@@ -491,25 +458,87 @@ fn open_device<'t>(
     crate::vulkan::GpuProbeTracer::new(gpu, tracer, bvh)
 }
 
+/// What a [`Run`] reports when it is done.
+pub(crate) struct RunReport {
+    pub(crate) backend: String,
+    pub(crate) gpu_time: Option<Duration>,
+    pub(crate) gpu_project_time: Option<Duration>,
+    pub(crate) gpu_setup_time: Option<Duration>,
+}
+
+impl<'a, 't> Run<'a, 't> {
+    /// Opens the device `control.gpu` names, if any; a device that cannot start is a
+    /// warning, and the CPU traces.
+    pub(crate) fn start(
+        tracer: &'t Tracer<'t>,
+        bvh: &'a Bvh,
+        control: BakeControl<'a>,
+        bands: u8,
+        rays: u32,
+        warnings: &'a mut Vec<String>,
+    ) -> Self {
+        let setup = Instant::now();
+        let device = match control.gpu {
+            Some(options) => match open_device(options, tracer, bvh) {
+                Ok(t) => Some(t),
+                Err(e) => {
+                    warnings.push(format!(
+                        "the Vulkan backend could not start ({e}); baking on the CPU"
+                    ));
+                    None
+                }
+            },
+            None => None,
+        };
+        Run {
+            tracer,
+            bvh,
+            device,
+            control,
+            bands,
+            rays,
+            warnings,
+            gpu_time: Some(Duration::ZERO),
+            gpu_project_time: Some(Duration::ZERO),
+            gpu_setup_time: setup.elapsed(),
+            device_name: None,
+        }
+    }
+
+    pub(crate) fn finish(self) -> RunReport {
+        let used = self.device_name.is_some();
+        RunReport {
+            backend: match &self.device_name {
+                Some(name) if self.device.is_some() => format!("vulkan ({name})"),
+                Some(name) => format!("vulkan ({name}), then cpu"),
+                None => "cpu".to_owned(),
+            },
+            gpu_time: self.gpu_time.filter(|_| used),
+            gpu_project_time: self.gpu_project_time.filter(|_| used),
+            gpu_setup_time: Some(self.gpu_setup_time).filter(|_| used),
+        }
+    }
+}
+
 /// One stage's tracing, on the device when there is one, else on the CPU threads.
-struct Run<'a, 't> {
-    tracer: &'t Tracer<'t>,
-    bvh: &'a Bvh,
-    device: Option<crate::vulkan::GpuProbeTracer<'t>>,
-    control: BakeControl<'a>,
-    bands: u8,
-    rays: u32,
-    warnings: &'a mut Vec<String>,
-    gpu_time: Option<Duration>,
-    gpu_project_time: Option<Duration>,
+pub(crate) struct Run<'a, 't> {
+    pub(crate) tracer: &'t Tracer<'t>,
+    pub(crate) bvh: &'a Bvh,
+    pub(crate) device: Option<crate::vulkan::GpuProbeTracer<'t>>,
+    pub(crate) control: BakeControl<'a>,
+    pub(crate) bands: u8,
+    pub(crate) rays: u32,
+    pub(crate) warnings: &'a mut Vec<String>,
+    pub(crate) gpu_time: Option<Duration>,
+    pub(crate) gpu_project_time: Option<Duration>,
     /// Host time opening devices, building their pipelines and uploading the scene.
-    gpu_setup_time: Duration,
+    pub(crate) gpu_setup_time: Duration,
     /// The device that traced (some of) the probes.
-    device_name: Option<String>,
+    pub(crate) device_name: Option<String>,
 }
 
 impl Run<'_, '_> {
-    fn trace(
+    pub(crate) fn trace(
         &mut self,
         positions: &[Vec3],
         ids: &[u64],
@@ -655,13 +684,13 @@ pub fn trace_points(
 
 /// One traced probe, flattened.
 #[derive(Clone, Debug, Default)]
-struct Traced {
-    coeffs: Vec<f32>,
-    back_face_fraction: f32,
-    nearest_back_face: Option<(f32, Vec3)>,
-    rays: u64,
-    clamped: f64,
-    energy: f64,
+pub(crate) struct Traced {
+    pub(crate) coeffs: Vec<f32>,
+    pub(crate) back_face_fraction: f32,
+    pub(crate) nearest_back_face: Option<(f32, Vec3)>,
+    pub(crate) rays: u64,
+    pub(crate) clamped: f64,
+    pub(crate) energy: f64,
 }
 
 fn flat<const N: usize>(r: ProbeResult<N>) -> Traced {
@@ -685,7 +714,7 @@ fn trace(tracer: &Tracer<'_>, bands: u8, p: Vec3, probe: u64, rays: u32) -> Trac
     }
 }
 
-fn check_finite(coeffs: &[f32], s: usize, p: Vec3) -> Result<(), BakeError> {
+pub(crate) fn check_finite(coeffs: &[f32], s: usize, p: Vec3) -> Result<(), BakeError> {
     if coeffs.iter().all(|c| c.is_finite()) {
         Ok(())
     } else {
@@ -786,7 +815,7 @@ fn parallel_probes(
 
 /// A hash of what the bake depends on (geometry and emission), so a stale volume can be
 /// told from a current one.
-fn scene_hash(scene: &Scene) -> u64 {
+pub(crate) fn scene_hash(scene: &Scene) -> u64 {
     let mut h = 0u64;
     let mut mix = |x: u32| h = hash64(h ^ x as u64);
     for t in &scene.triangles {

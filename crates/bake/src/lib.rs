@@ -21,12 +21,13 @@ pub mod config;
 mod error;
 pub mod grid;
 pub mod integrator;
+pub mod octree;
 pub mod probe;
 pub mod scene;
 pub mod sky;
 pub mod vulkan;
 
-pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin};
+pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin, triangle_overlaps_box};
 pub use config::BakeConfig;
 pub use error::BakeError;
 pub use scene::{

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use irv_bake::grid::{BakeControl, Progress, bake_grid, trace_points};
+use irv_bake::octree::{OctreeBake, bake_octree};
 use irv_bake::vulkan::{DeviceKind, Gpu, VulkanOptions};
 use irv_bake::{BakeConfig, BakeError, Bvh, Scene};
 use irv_sh::glam::Vec3;
@@ -57,6 +58,13 @@ pub(crate) struct BakeArgs {
     /// Overrides `run.threads` (0 = every core).
     #[arg(long)]
     threads: Option<usize>,
+    /// Overrides `octree.max_level`: levels of adaptive refinement below root cells of
+    /// `spacing · 2^N` (0: a uniform grid).
+    #[arg(long)]
+    max_level: Option<u8>,
+    /// Overrides `octree.tolerance` (relative irradiance error).
+    #[arg(long)]
+    tolerance: Option<f32>,
     /// No progress line.
     #[arg(long, short)]
     quiet: bool,
@@ -246,6 +254,12 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     if let Some(t) = args.threads {
         config.run.threads = t;
     }
+    if let Some(l) = args.max_level {
+        config.octree.max_level = l;
+    }
+    if let Some(t) = args.tolerance {
+        config.octree.tolerance = t;
+    }
     let gpu = choose_backend(args.backend, args.device.as_deref())?;
     let (scene, bvh, load_time, bvh_time) = load_scene(&args.scene)?;
     let r = &scene.report;
@@ -289,7 +303,15 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         cancel: Some(&cancel),
         gpu: gpu.as_ref(),
     };
-    let bake = match bake_grid(&scene, &bvh, bounds, &settings, control) {
+    let octree_settings = config.octree_settings();
+    let result = match &octree_settings {
+        Some(o) => bake_octree(&scene, &bvh, bounds, &settings, o, control).map(|b| {
+            let grid = b.bake.clone();
+            (grid, Some(b))
+        }),
+        None => bake_grid(&scene, &bvh, bounds, &settings, control).map(|b| (b, None)),
+    };
+    let (bake, octree) = match result {
         Err(BakeError::Cancelled) => {
             eprintln!();
             bail!("cancelled: nothing was written");
@@ -322,16 +344,19 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             secs(t)
         ))
     );
-    println!(
-        "probes: {} ({} x {} x {}), {} relocated, {} dilated, {} invalid",
-        bake.probes,
-        bake.volume.root_dims[0] + 1,
-        bake.volume.root_dims[1] + 1,
-        bake.volume.root_dims[2] + 1,
-        bake.relocated,
-        bake.dilated,
-        bake.invalid
-    );
+    match &octree {
+        None => println!(
+            "probes: {} ({} x {} x {}), {} relocated, {} dilated, {} invalid",
+            bake.probes,
+            bake.volume.root_dims[0] + 1,
+            bake.volume.root_dims[1] + 1,
+            bake.volume.root_dims[2] + 1,
+            bake.relocated,
+            bake.dilated,
+            bake.invalid
+        ),
+        Some(o) => print_octree_summary(&bake, o),
+    }
     println!(
         "rays: {} ({:.2} M rays/s, {:.0} probes/s)",
         bake.rays,
@@ -352,6 +377,13 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             secs(bake.gradient_time).trim_end_matches(" s")
         );
     }
+    if let Some(o) = &octree {
+        println!(
+            "time: heuristics {}, octree {}",
+            secs(o.heuristic_time),
+            secs(o.tree_time)
+        );
+    }
     println!(
         "time: load {}, bvh {}, trace {}, relocate/dilate {}, gradients {}, write {}, total {}",
         secs(load_time),
@@ -363,6 +395,66 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         secs(total.elapsed())
     );
     Ok(())
+}
+
+fn print_octree_summary(bake: &irv_bake::grid::GridBake, o: &OctreeBake) {
+    let v = &bake.volume;
+    let list = |xs: &[usize]| {
+        xs.iter()
+            .enumerate()
+            .map(|(l, n)| format!("L{l} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "probes: {} in an octree of {} x {} x {} root cells, {} levels ({} positions traced, error tests included), {} relocated, {} dilated, {} invalid",
+        bake.probes,
+        v.root_dims[0],
+        v.root_dims[1],
+        v.root_dims[2],
+        v.max_level,
+        o.traced_samples,
+        bake.relocated,
+        bake.dilated,
+        bake.invalid
+    );
+    println!("samples per level: {}", list(&o.samples_per_level));
+    println!("leaves per level: {}", list(&o.leaves_per_level));
+    println!(
+        "estimated interpolation error (relative, at {} tested leaves' child points): mean {:.4}, max {:.4}",
+        o.tested_leaves, o.error_mean, o.error_max
+    );
+    if o.gradient_samples + o.gradients_dropped > 0 {
+        println!(
+            "gradients stored for {} samples, dropped for {} (no gain), {} evaluations shared with traced samples",
+            o.gradient_samples, o.gradients_dropped, o.gradient_shared
+        );
+    }
+    println!(
+        "bands: truncation error {} (baked {}, kept {})",
+        o.band_errors
+            .iter()
+            .enumerate()
+            .map(|(b, e)| format!("{} bands {:.4}", b + 1, e))
+            .collect::<Vec<_>>()
+            .join(", "),
+        o.baked_bands,
+        v.bands
+    );
+    let coeff_bytes = v.positions.len() * (v.bands as usize).pow(2) * 12;
+    let gradient_bytes = v
+        .gradients
+        .as_ref()
+        .map_or(0, |g| g.values.len() * 4 + g.samples.len() * 4);
+    println!(
+        "bytes: nodes {}, links {}, positions {}, coefficients {}, gradients {}, validity {}",
+        v.nodes.len() * 48,
+        v.links.len() * 16,
+        v.positions.len() * 12,
+        coeff_bytes,
+        gradient_bytes,
+        v.validity.len()
+    );
 }
 
 pub(crate) fn run_reference(args: &ReferenceArgs) -> Result<()> {
