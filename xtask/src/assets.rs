@@ -24,9 +24,14 @@ bounces = 4
 
 const DOORWAY_TOML: &str = "\
 # The doorway room: sunlight (a KHR directional light in the scene) and a blue sky
-# outside; the interior is lit through the doorway only.
+# outside; the interior is lit through the doorway only. An adaptive octree: fine at
+# the threshold, in the sunbeam and at the walls, coarse in the open air.
 [grid]
-spacing = 0.4
+spacing = 0.25
+
+[octree]
+max_level = 3
+tolerance = 0.2
 
 [probes]
 rays = 1024
@@ -37,9 +42,14 @@ color = [3000.0, 4500.0, 7000.0]
 ";
 
 const YARD_TOML: &str = "\
-# The open yard: sun (in the scene) and the bundled sky map, mostly empty space.
+# The open yard: sun (in the scene) and the bundled sky map, mostly empty space, which
+# the adaptive octree leaves coarse.
 [grid]
-spacing = 2.0
+spacing = 0.5
+
+[octree]
+max_level = 4
+tolerance = 0.2
 
 [probes]
 rays = 512

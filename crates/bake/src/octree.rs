@@ -87,10 +87,12 @@ impl Default for OctreeSettings {
         Self {
             max_level: 3,
             min_level: 0,
-            tolerance: 0.05,
+            tolerance: 0.1,
             error_floor: 0.05,
             geometry: true,
-            depth_ratio: 1.0,
+            // Off: on the bundled scenes it made the bake trace 2-6x more positions for
+            // the same tree (the error test already finds what it would).
+            depth_ratio: 0.0,
             depth_rays: 64,
             gradient_threshold: 0.5,
             cull: true,

@@ -357,11 +357,12 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         ),
         Some(o) => print_octree_summary(&bake, o),
     }
+    let traced = octree.as_ref().map_or(bake.probes, |o| o.traced_samples);
     println!(
         "rays: {} ({:.2} M rays/s, {:.0} probes/s)",
         bake.rays,
         rays_per_s / 1e6,
-        bake.probes as f64 / bake.trace_time.as_secs_f64().max(1e-9)
+        traced as f64 / bake.trace_time.as_secs_f64().max(1e-9)
     );
     if settings.probe.path.firefly_clamp.is_some() {
         println!(

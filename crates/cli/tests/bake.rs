@@ -353,3 +353,58 @@ fn auto_uses_a_vulkan_device_where_one_exists_else_the_cpu() {
         );
     }
 }
+
+#[test]
+fn an_octree_bake_reports_its_levels_and_loads_in_the_runtime() {
+    let scenes = root().join("assets/scenes");
+    let out = scratch("doorway-octree.irv");
+    let config = scenes.join("doorway-room.toml");
+    let run = bake(
+        &scenes.join("doorway-room.gltf"),
+        &out,
+        &[
+            "--config",
+            config.to_str().unwrap(),
+            "--rays",
+            "64",
+            "--bounces",
+            "1",
+            "--backend",
+            "cpu",
+            "--quiet",
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for word in [
+        "in an octree of",
+        "samples per level: L0 ",
+        "leaves per level: L0 ",
+        "estimated interpolation error",
+        "bands: truncation error",
+        "bytes: nodes ",
+        "time: heuristics",
+    ] {
+        assert!(stdout.contains(word), "{word} missing from\n{stdout}");
+    }
+    let bytes = AlignedBytes::read_file(&out).unwrap();
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let file = vol.file();
+    assert_eq!(file.record().max_level, 3);
+    assert_eq!(file.metadata().settings["layout"], "octree");
+    // Coarse somewhere, fine somewhere.
+    let levels: std::collections::BTreeSet<u8> = file
+        .nodes()
+        .iter()
+        .filter(|n| n.first_child == irv_format::layout::NO_CHILD)
+        .map(|n| n.level)
+        .collect();
+    assert!(levels.len() >= 2 && levels.contains(&3), "{levels:?}");
+    // Continuous lighting across the threshold, through the links.
+    let a = vol.sample::<9>(irv_sh::glam::Vec3::new(3.0, 1.0, 4.5), Mode::Trilinear);
+    assert!(a[0].min_element() > 0.0, "{a:?}");
+}
