@@ -3,7 +3,7 @@
 //! - `bake [SCENE] [irv bake options]`: the main job, `irv bake` on a bundled scene
 //!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`.
 //! - `test`: make prerequisites present, then formatting, lints, every test.
-//! - `bench [sh|format|runtime|tracer|vulkan|all]`: criterion benchmarks (runtime also prints its table).
+//! - `bench [sh|format|runtime|tracer|vulkan|octree|all]`: criterion benchmarks (runtime also prints its table).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
 
 use std::path::{Path, PathBuf};
@@ -28,7 +28,7 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|all] | fuzz [--seconds N] | assets [--check]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|all] | fuzz [--seconds N] | assets [--check]>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
@@ -223,16 +223,18 @@ fn bench(args: &[String]) -> Result<()> {
         "runtime" => &[("irv-runtime", "runtime")],
         "tracer" => &[("irv-bake", "tracer")],
         "vulkan" => &[("irv-bake", "vulkan")],
+        "octree" => &[("irv-bake", "octree")],
         "all" => &[
             ("irv-sh", "sh"),
             ("irv-format", "format"),
             ("irv-runtime", "runtime"),
             ("irv-bake", "tracer"),
             ("irv-bake", "vulkan"),
+            ("irv-bake", "octree"),
         ],
         other => {
             bail!(
-                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, all)"
+                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, all)"
             )
         }
     };

@@ -818,6 +818,7 @@ pub fn bake_octree(
             }
             let mut evals: Vec<Eval> = Vec::with_capacity(chosen.len() * 6);
             let mut at: Vec<Vec3> = Vec::new();
+            let mut off_lattice: HashMap<[u64; 3], usize> = HashMap::new();
             for &s in &chosen {
                 let units = h as f64 * local[s] as f64;
                 for axis in 0..3 {
@@ -838,10 +839,22 @@ pub fn bake_octree(
                                 evals.push(Eval::Stored(i));
                             }
                             None => {
-                                let mut p = ctx.world(keys[s]);
-                                p[axis] += sign as f32 * (units * step[axis]) as f32;
-                                evals.push(Eval::New(at.len()));
-                                at.push(p);
+                                // In lattice units (f64, exact for the usual steps), so two
+                                // samples' evaluations at one point are traced once.
+                                let mut q = keys[s].map(|v| v as f64);
+                                q[axis] += sign as f64 * units;
+                                let key = q.map(f64::to_bits);
+                                if let Some(&k) = off_lattice.get(&key) {
+                                    gradient_shared += 1;
+                                    evals.push(Eval::New(k));
+                                } else {
+                                    let p = Vec3::from_array(
+                                        [0, 1, 2].map(|a| (bmin[a] + q[a] * step[a]) as f32),
+                                    );
+                                    off_lattice.insert(key, at.len());
+                                    evals.push(Eval::New(at.len()));
+                                    at.push(p);
+                                }
                             }
                         }
                     }

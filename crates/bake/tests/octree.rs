@@ -9,10 +9,12 @@
 
 mod common;
 
+use common::accuracy::{Reference, errors, irradiance, mean, percentile};
+
 use std::path::Path;
 use std::sync::OnceLock;
 
-use irv_bake::grid::{BakeControl, GridSettings, trace_points};
+use irv_bake::grid::{BakeControl, GridSettings};
 use irv_bake::octree::{OctreeBake, OctreeSettings, bake_octree};
 use irv_bake::{Aabb, BakeConfig, Bvh, Scene, triangle_overlaps_box};
 use irv_format::AlignedBytes;
@@ -77,85 +79,9 @@ fn air_points(bounds: Aabb, n: usize) -> Vec<Vec3> {
     out
 }
 
-/// Irradiance in 26 directions (cube faces, edges, corners) from radiance L2 SH.
-fn irradiance(sh: &[Vec3; 9]) -> Vec<Vec3> {
-    let mut normals = Vec::new();
-    for x in -1..=1 {
-        for y in -1..=1 {
-            for z in -1..=1 {
-                if (x, y, z) != (0, 0, 0) {
-                    normals.push(Vec3::new(x as f32, y as f32, z as f32).normalize());
-                }
-            }
-        }
-    }
-    let sh = irv_sh::ShRgbL2 { coeffs: *sh };
-    let e = irv_sh::convolve::IrradianceConstants::from_radiance(&sh);
-    normals.iter().map(|&n| e.eval(n)).collect()
-}
-
-struct Reference {
-    points: Vec<Vec3>,
-    irradiance: Vec<Vec<Vec3>>,
-    mean: f32,
-}
-
 fn reference(d: &Doorway, n: usize, rays: u32) -> Reference {
-    let points = air_points(d.bounds, n);
     let tracer = d.settings.probe.tracer(&d.scene, &d.bvh);
-    let sh = trace_points(&tracer, &points, 3, rays, BakeControl::default()).unwrap();
-    let irradiance: Vec<Vec<Vec3>> = sh
-        .iter()
-        .map(|c| {
-            let mut v = [Vec3::ZERO; 9];
-            for (i, x) in v.iter_mut().enumerate() {
-                *x = Vec3::new(c[3 * i], c[3 * i + 1], c[3 * i + 2]);
-            }
-            irradiance(&v)
-        })
-        .collect();
-    let mean = irradiance
-        .iter()
-        .flat_map(|e| e.iter().map(|v| v.element_sum() / 3.0))
-        .sum::<f32>()
-        / (26 * n) as f32;
-    Reference {
-        points,
-        irradiance,
-        mean,
-    }
-}
-
-/// Per point: RMS over the 26 directions of the irradiance error (worst channel),
-/// relative to the reference's mean irradiance there plus `floor` × the overall mean.
-fn errors(volume: &irv_format::VolumeData, r: &Reference, floor: f32) -> Vec<f32> {
-    let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(volume).unwrap());
-    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
-    r.points
-        .iter()
-        .zip(&r.irradiance)
-        .map(|(&p, want)| {
-            let got = irradiance(&vol.sample::<9>(p, Mode::Trilinear).coeffs);
-            let mean = want.iter().map(|v| v.element_sum() / 3.0).sum::<f32>() / 26.0;
-            let sq = got
-                .iter()
-                .zip(want)
-                .map(|(g, w)| (*g - *w) * (*g - *w))
-                .fold(Vec3::ZERO, |a, b| a + b)
-                / 26.0;
-            sq.max_element().sqrt() / (mean.max(0.0) + floor * r.mean)
-        })
-        .collect()
-}
-
-fn mean(x: &[f32]) -> f32 {
-    x.iter().sum::<f32>() / x.len() as f32
-}
-
-fn percentile(x: &[f32], q: f32) -> f32 {
-    let mut v = x.to_vec();
-    v.sort_by(f32::total_cmp);
-    v[((v.len() - 1) as f32 * q).round() as usize]
+    Reference::trace(&tracer, air_points(d.bounds, n), rays)
 }
 
 /// Mean leaf level of the leaves whose centres satisfy `inside`, and how many there are.

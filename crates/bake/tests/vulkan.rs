@@ -313,3 +313,78 @@ fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
         irv_format::to_bytes(&cpu.volume).unwrap()
     );
 }
+
+#[test]
+fn an_octree_bake_on_the_device_builds_the_cpu_tree() {
+    use irv_bake::grid::BakeControl;
+    use irv_bake::octree::{OctreeSettings, bake_octree};
+    if gpu().is_none() {
+        return;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let scene = Scene::load(&root.join("assets/scenes/doorway-room.gltf")).unwrap();
+    let config = irv_bake::BakeConfig::load(&root.join("assets/scenes/doorway-room.toml")).unwrap();
+    let bvh = Bvh::build(&scene.triangles);
+    let (bounds, _) = config.bake_box(&scene);
+    let mut settings = config.grid_settings(config.sky().unwrap());
+    settings.spacing = 0.5;
+    settings.probe.rays = 64;
+    let octree = OctreeSettings {
+        max_level: 2,
+        tolerance: 0.2,
+        ..Default::default()
+    };
+    let cpu = bake_octree(
+        &scene,
+        &bvh,
+        bounds,
+        &settings,
+        &octree,
+        BakeControl::default(),
+    )
+    .unwrap();
+    let options = VulkanOptions {
+        validation: true,
+        ..Default::default()
+    };
+    let control = BakeControl {
+        gpu: Some(&options),
+        ..Default::default()
+    };
+    let dev = bake_octree(&scene, &bvh, bounds, &settings, &octree, control).unwrap();
+    assert!(
+        dev.bake.backend.starts_with("vulkan ("),
+        "{}",
+        dev.bake.backend
+    );
+    // The device's values agree with the CPU's to about 1e-4, so the refinement
+    // decisions are the same but for cells within that of the tolerance.
+    let (a, b) = (cpu.bake.probes as f64, dev.bake.probes as f64);
+    assert!((a - b).abs() <= 0.02 * a, "{a} against {b} samples");
+    let index: std::collections::HashMap<[u32; 3], usize> = cpu
+        .bake
+        .volume
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(s, p)| (p.map(f32::to_bits), s))
+        .collect();
+    let (mut shared, mut close) = (0, 0);
+    for (s, p) in dev.bake.volume.positions.iter().enumerate() {
+        let Some(&t) = index.get(&p.map(f32::to_bits)) else {
+            continue;
+        };
+        shared += 1;
+        let (mut x, mut y) = ([0.0f32; 27], [0.0f32; 27]);
+        dev.bake.volume.coefficients.decode_sample(3, s, &mut x);
+        cpu.bake.volume.coefficients.decode_sample(3, t, &mut y);
+        let scale = y[..3].iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        if x.iter().zip(&y).all(|(u, v)| (u - v).abs() <= 1e-3 * scale) {
+            close += 1;
+        }
+    }
+    assert!(
+        close * 10 >= shared * 9 && shared as f64 >= 0.95 * a,
+        "{close} of {shared} shared samples agree ({a} on the CPU)"
+    );
+}

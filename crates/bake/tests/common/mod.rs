@@ -1,6 +1,8 @@
 //! Hand-made scenes for the baker's tests.
 #![allow(dead_code, unreachable_pub)]
 
+pub mod accuracy;
+
 use std::path::PathBuf;
 
 use irv_bake::scene::{Aabb, Alpha, ImportReport, Material};
