@@ -77,6 +77,9 @@ pub(crate) fn print_runtime(dir: &Path) -> Result<()> {
             "tricubic",
             "batch trilinear",
             "batch taylor",
+            "cursor trilinear",
+            "cursor taylor",
+            "cursor tricubic",
         ] {
             let f = format!("{mode} {pattern}");
             let row: Vec<String> = depths

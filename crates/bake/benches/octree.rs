@@ -5,7 +5,8 @@
 //! small against the differences); the error is measured as in `tests/octree.rs`
 //! (`tests/common/accuracy.rs`). Prints a Markdown table and writes
 //! `target/irv/octree-sweep.csv` and `target/irv/octree-sweep.svg` (error against
-//! samples). `IRV_SWEEP_RAYS` overrides the scenes' rays per probe.
+//! samples). `IRV_SWEEP_RAYS` overrides the scenes' rays per probe. Under `cargo test`
+//! (no `--bench` argument) it makes a smoke run instead: one scene, 16 rays, no files.
 
 #[path = "../tests/common/accuracy.rs"]
 mod accuracy;
@@ -32,7 +33,9 @@ struct Row {
 }
 
 fn main() {
-    // `cargo bench` passes `--bench`; nothing else is understood.
+    // `cargo bench` passes `--bench`; `cargo test --all-targets` runs this without it: a
+    // smoke run then (one scene, a few rays), so the test suite stays short.
+    let smoke = !std::env::args().any(|a| a == "--bench");
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let assets = root.join("assets/scenes");
     let rays_override = std::env::var("IRV_SWEEP_RAYS")
@@ -40,11 +43,17 @@ fn main() {
         .and_then(|r| r.parse::<u32>().ok());
     let mut rows = Vec::new();
     // Scene, finest spacing, levels below the root cells.
-    for (name, finest, levels) in [
-        ("cornell-box", 0.25f32, 3u8),
-        ("doorway-room", 0.25, 3),
-        ("open-yard", 0.5, 4),
-    ] {
+    let scenes: &[(&'static str, f32, u8)] = if smoke {
+        &[("open-yard", 2.0, 3)]
+    } else {
+        &[
+            ("cornell-box", 0.25, 3),
+            ("doorway-room", 0.25, 3),
+            ("open-yard", 0.5, 4),
+        ]
+    };
+    let (points, reference_rays) = if smoke { (20, 64) } else { (200, 4096) };
+    for &(name, finest, levels) in scenes {
         let scene = Scene::load(&assets.join(format!("{name}.gltf"))).unwrap();
         let config = BakeConfig::load(&assets.join(format!("{name}.toml"))).unwrap();
         let bvh = Bvh::build(&scene.triangles);
@@ -54,10 +63,13 @@ fn main() {
         if let Some(r) = rays_override {
             grid.probe.rays = r;
         }
+        if smoke {
+            grid.probe.rays = 16;
+        }
         let tracer = grid.probe.tracer(&scene, &bvh);
         let t = Instant::now();
-        let points = open_points(&tracer, bounds.min, bounds.max, 200, 0x5eed);
-        let reference = Reference::trace(&tracer, points, 4096);
+        let points = open_points(&tracer, bounds.min, bounds.max, points, 0x5eed);
+        let reference = Reference::trace(&tracer, points, reference_rays);
         eprintln!(
             "{name}: reference at {} points in {:.1} s; {} rays per probe",
             reference.points.len(),
@@ -130,6 +142,10 @@ fn main() {
             "{},{},{},{},{},{:.3},{:.5},{:.5}",
             r.scene, r.layout, r.samples, r.traced, r.bytes, r.seconds, r.error_mean, r.error_p90
         );
+    }
+    if smoke {
+        assert_eq!(rows.len(), 7, "every layout baked");
+        return;
     }
     let out = root.join("target/irv");
     std::fs::create_dir_all(&out).unwrap();

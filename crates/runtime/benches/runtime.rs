@@ -140,6 +140,25 @@ fn queries(c: &mut Criterion) {
                     })
                 });
             }
+            // One object walking: its cursor skips the descent while it stays in a leaf.
+            for (mname, mode) in [
+                ("cursor trilinear", Mode::Trilinear),
+                ("cursor taylor", Mode::Taylor),
+                ("cursor tricubic", Mode::Tricubic),
+            ] {
+                g.bench_function(format!("{mname} {name}"), |b| {
+                    b.iter(|| {
+                        let mut cursor = irv_runtime::Cursor::default();
+                        let mut acc = Vec3::ZERO;
+                        for p in pts.iter() {
+                            acc += vol
+                                .sample_at_cursor::<9>(&mut cursor, black_box(*p), mode)
+                                .coeffs[4];
+                        }
+                        black_box(acc)
+                    })
+                });
+            }
             let x: Vec<f32> = pts.iter().map(|p| p.x).collect();
             let y: Vec<f32> = pts.iter().map(|p| p.y).collect();
             let z: Vec<f32> = pts.iter().map(|p| p.z).collect();

@@ -135,6 +135,28 @@ pub struct Leaf {
     pub local: Vec3,
 }
 
+/// The leaf of an object's last query: [`Volume::sample_at_cursor`] reuses it while the
+/// object stays inside, skipping the octree descent (a walking character stays in one
+/// leaf for many frames). One per object; `Cursor::default()` starts empty. A cursor
+/// belongs to one volume: using it with another is safe (it is checked) but useless.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Cursor {
+    leaf: Option<CursorLeaf>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct CursorLeaf {
+    node: u32,
+    /// `2^level` and the cell's lattice coordinates at its level, as `locate` computes
+    /// them, so the local coordinates come out bit for bit the same.
+    scale: f32,
+    cell: Vec3,
+    min: Vec3,
+    size: Vec3,
+    /// Which volume (its node array) the leaf belongs to.
+    nodes: usize,
+}
+
 /// Radiance used outside the volume's bounds, blended in over a distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fallback<const N: usize> {
@@ -291,6 +313,54 @@ impl<'a> Volume<'a> {
     /// Points outside the bounds use the boundary value.
     pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
         let leaf = self.locate(p);
+        self.sample_in::<N>(&leaf, p, mode)
+    }
+
+    /// [`sample`](Self::sample) through a per-object [`Cursor`]: while `p` stays in the
+    /// leaf of the cursor's last query, the descent is skipped. The result equals
+    /// `sample(p, mode)` (bit for bit away from cell faces; on a face the two sides'
+    /// values agree to rounding, as the modes are continuous).
+    #[inline]
+    pub fn sample_at_cursor<const N: usize>(
+        &self,
+        cursor: &mut Cursor,
+        p: Vec3,
+        mode: Mode,
+    ) -> ShRgb<N> {
+        let nodes = self.file.nodes().as_ptr() as usize;
+        // The address and a bounds check: a cursor from another volume (even one that
+        // reused this memory) never indexes out of range.
+        if let Some(c) = cursor.leaf
+            && c.nodes == nodes
+            && self
+                .file
+                .nodes()
+                .get(c.node as usize)
+                .is_some_and(|n| n.first_child == NO_CHILD)
+        {
+            let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
+            let local = g * c.scale - c.cell;
+            if local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all() {
+                let leaf = Leaf {
+                    node: c.node,
+                    min: c.min,
+                    size: c.size,
+                    local,
+                };
+                return self.sample_in::<N>(&leaf, p, mode);
+            }
+        }
+        let leaf = self.locate(p);
+        let level = self.file.nodes()[leaf.node as usize].level as u32;
+        let scale = (1u32 << level) as f32;
+        cursor.leaf = Some(CursorLeaf {
+            node: leaf.node,
+            scale,
+            cell: ((leaf.min - self.min) / leaf.size).round(),
+            min: leaf.min,
+            size: leaf.size,
+            nodes,
+        });
         self.sample_in::<N>(&leaf, p, mode)
     }
 

@@ -844,3 +844,44 @@ proptest::proptest! {
         }
     }
 }
+
+#[test]
+fn a_cursor_walk_equals_fresh_queries() {
+    // Rough values and gradients on a random octree: walks in small steps stay in a leaf
+    // for several queries, cross faces and levels, and leave the bounds.
+    let data = rough_volume(21);
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let other_data = rough_volume(22);
+    let other_bytes = load(&other_data);
+    let other = Volume::from_bytes(other_bytes.as_bytes()).unwrap();
+    let mut reused = 0usize;
+    for mode in [
+        Mode::Nearest,
+        Mode::Trilinear,
+        Mode::InverseDistance,
+        Mode::Taylor,
+        Mode::Tricubic,
+    ] {
+        for (a, b) in random_lines(5, 20) {
+            let (a, b) = (a * 1.2 - 0.1, b * 1.2 - 0.1);
+            let mut cursor = irv_runtime::Cursor::default();
+            for k in 0..=200 {
+                let p = a.lerp(b, k as f32 / 200.0);
+                let before = cursor;
+                let got = vol.sample_at_cursor::<4>(&mut cursor, p, mode);
+                reused += (before == cursor && k > 0) as usize;
+                let want = vol.sample::<4>(p, mode);
+                for i in 0..4 {
+                    let d = (got[i] - want[i]).abs().max_element();
+                    assert!(d <= 1e-5, "{mode:?} at {p}: coefficient {i} differs by {d}");
+                }
+            }
+            // A cursor from another volume is recognised and replaced, not trusted.
+            let p = a.lerp(b, 0.5);
+            let got = other.sample_at_cursor::<4>(&mut cursor, p, mode);
+            assert_eq!(got, other.sample::<4>(p, mode));
+        }
+    }
+    assert!(reused > 5000, "the cursor was reused {reused} times");
+}
