@@ -36,7 +36,9 @@
 //! leaves takes 0.28 µs and 265 µs). Issue 4's tricubic goal (200 ns) is met; trilinear
 //! (25 ns), Taylor (60 ns) and the batch's 2x are not on this machine: walks stay
 //! instruction-bound in a cache-sized volume too, and random points miss L2 at every
-//! corner.
+//! corner. An object that keeps a [`Cursor`] ([`Volume::sample_at_cursor`]) skips the
+//! descent while it stays in a leaf: trilinear walks 1.34x faster at depth 0 and 1.68x
+//! at depth 8 (measured on a slower VM; `docs/BENCHMARKS.md`).
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
