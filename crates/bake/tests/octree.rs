@@ -578,3 +578,96 @@ fn the_band_count_follows_the_target_error() {
         loose.bake.probes
     );
 }
+
+#[test]
+fn each_heuristic_refines_on_its_own_threshold() {
+    // A point light 2 m above a 4 m box; the error test is switched off by a huge
+    // tolerance and culling, so only the heuristic under test refines.
+    let light = Vec3::new(2.0, 6.0, 2.0);
+    let scene = point_light(light, 50.0);
+    let bvh = Bvh::build(&scene.triangles);
+    let bounds = Aabb {
+        min: Vec3::ZERO,
+        max: Vec3::splat(4.0),
+    };
+    let grid = settings(16, 0, Vec3::ZERO);
+    let quiet = OctreeSettings {
+        max_level: 3,
+        tolerance: 1e6,
+        error_floor: 0.0,
+        geometry: false,
+        depth_ratio: 0.0,
+        gradient_threshold: 0.0,
+        cull: false,
+        ..Default::default()
+    };
+    let run = |o: &OctreeSettings| {
+        bake_octree(&scene, &bvh, bounds, &grid, o, BakeControl::default()).unwrap()
+    };
+    assert_eq!(run(&quiet).leaves_per_level, vec![8, 0, 0, 0]);
+    // Irradiance changes across an edge: large near the light, small far from it. A
+    // threshold between the two refines the top and leaves the bottom coarse.
+    let o = run(&OctreeSettings {
+        gradient_threshold: 0.3,
+        ..quiet.clone()
+    });
+    let v = &o.bake.volume;
+    let (top, _) = leaf_levels(v, |p| p.y > 3.0);
+    let (bottom, _) = leaf_levels(v, |p| p.y < 1.0);
+    assert!(top > bottom, "edge change: top {top}, bottom {bottom}");
+    let o = run(&OctreeSettings {
+        gradient_threshold: 100.0,
+        ..quiet.clone()
+    });
+    assert_eq!(o.leaves_per_level, vec![8, 0, 0, 0]);
+    // A floor slab inside the box: only the cells it crosses are refined.
+    let mut floor = common::ground_plane(3.0, 0.5);
+    for t in &mut floor.triangles {
+        for p in &mut t.p {
+            *p += Vec3::new(2.0, 1.3, 2.0);
+        }
+    }
+    floor.lights = scene.lights.clone();
+    let floor_bvh = Bvh::build(&floor.triangles);
+    let o = bake_octree(
+        &floor,
+        &floor_bvh,
+        bounds,
+        &grid,
+        &OctreeSettings {
+            geometry: true,
+            ..quiet.clone()
+        },
+        BakeControl::default(),
+    )
+    .unwrap();
+    let v = &o.bake.volume;
+    let (at, n_at) = leaf_levels(v, |p| {
+        (p.y - 1.3).abs() < 0.25 && (p.x - 2.0).abs() < 1.3 && (p.z - 2.0).abs() < 1.3
+    });
+    let (away, _) = leaf_levels(v, |p| p.y > 3.0);
+    assert!(
+        n_at > 0 && at == 3.0 && away == 0.0,
+        "geometry: at {at} ({n_at}), away {away}"
+    );
+    assert!(v.nodes.iter().any(|n| n.flags & 1 != 0));
+    // Harmonic mean depth: below 1x the cell size only near the slab.
+    let o = bake_octree(
+        &floor,
+        &floor_bvh,
+        bounds,
+        &grid,
+        &OctreeSettings {
+            depth_ratio: 1.0,
+            ..quiet
+        },
+        BakeControl::default(),
+    )
+    .unwrap();
+    let v = &o.bake.volume;
+    let (near, _) = leaf_levels(v, |p| {
+        (p.y - 1.3).abs() < 0.5 && (p.x - 2.0).abs() < 1.0 && (p.z - 2.0).abs() < 1.0
+    });
+    let (far, _) = leaf_levels(v, |p| p.y > 3.0);
+    assert!(near > far, "depth: near {near}, far {far}");
+}
