@@ -162,6 +162,35 @@ pub struct GridBake {
     pub warnings: Vec<String>,
 }
 
+/// The checks every bake makes of its grid settings and box (the gradient step is a
+/// fraction of the spacing, or of the finest cell at a sample in an octree).
+pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<(), BakeError> {
+    let bad = |what: String| Err(BakeError::Settings { what });
+    if !(settings.spacing.is_finite() && settings.spacing > 0.0) {
+        return bad(format!(
+            "spacing {} must be a positive length",
+            settings.spacing
+        ));
+    }
+    if !(1..=5).contains(&settings.bands) {
+        return bad(format!("bands {} outside 1..=5", settings.bands));
+    }
+    if let Some(h) = settings.gradient_step
+        && !(h.is_finite() && h > 0.0 && h <= 1.0)
+    {
+        return bad(format!(
+            "gradient step {h} must be a fraction of the spacing in (0, 1]"
+        ));
+    }
+    if settings.probe.rays == 0 {
+        return bad("rays per probe must be at least 1".into());
+    }
+    if bounds.is_empty() || !bounds.min.is_finite() || !bounds.max.is_finite() {
+        return bad("the bake box is empty or not finite".into());
+    }
+    Ok(())
+}
+
 /// Bakes probes at the corners of a grid of `spacing` covering `bounds` (the box grows to
 /// a whole number of cells).
 pub fn bake_grid(
@@ -172,28 +201,7 @@ pub fn bake_grid(
     control: BakeControl<'_>,
 ) -> Result<GridBake, BakeError> {
     let bad = |what: String| BakeError::Settings { what };
-    if !(settings.spacing.is_finite() && settings.spacing > 0.0) {
-        return Err(bad(format!(
-            "spacing {} must be a positive length",
-            settings.spacing
-        )));
-    }
-    if !(1..=5).contains(&settings.bands) {
-        return Err(bad(format!("bands {} outside 1..=5", settings.bands)));
-    }
-    if let Some(h) = settings.gradient_step
-        && !(h.is_finite() && h > 0.0 && h <= 1.0)
-    {
-        return Err(bad(format!(
-            "gradient step {h} must be a fraction of the spacing in (0, 1]"
-        )));
-    }
-    if settings.probe.rays == 0 {
-        return Err(bad("rays per probe must be at least 1".into()));
-    }
-    if bounds.is_empty() || !bounds.min.is_finite() || !bounds.max.is_finite() {
-        return Err(bad("the bake box is empty or not finite".into()));
-    }
+    check_settings(settings, bounds)?;
     let extent = bounds.max - bounds.min;
     let cells = (extent / settings.spacing).ceil().max(Vec3::ONE);
     let probes = (cells + 1.0)

@@ -39,7 +39,8 @@ use serde_json::json;
 use crate::BakeError;
 use crate::bvh::Bvh;
 use crate::grid::{
-    BakeControl, GridBake, GridSettings, InvalidProbes, Run, Traced, check_finite, scene_hash,
+    BakeControl, GridBake, GridSettings, InvalidProbes, Run, Traced, check_finite, check_settings,
+    scene_hash,
 };
 use crate::scene::{Aabb, Scene};
 
@@ -264,15 +265,7 @@ pub fn bake_octree(
     control: BakeControl<'_>,
 ) -> Result<OctreeBake, BakeError> {
     let bad = |what: String| BakeError::Settings { what };
-    if !(settings.spacing.is_finite() && settings.spacing > 0.0) {
-        return Err(bad(format!(
-            "spacing {} must be a positive length",
-            settings.spacing
-        )));
-    }
-    if !(1..=5).contains(&settings.bands) {
-        return Err(bad(format!("bands {} outside 1..=5", settings.bands)));
-    }
+    check_settings(settings, bounds)?;
     if !(1..=MAX_LEVELS).contains(&octree.max_level) || octree.min_level > octree.max_level {
         return Err(bad(format!(
             "octree levels: need 1 <= max_level <= {MAX_LEVELS} and min_level <= max_level (got {} and {})",
@@ -297,19 +290,6 @@ pub fn bake_octree(
         && !(t.is_finite() && t >= 0.0)
     {
         return Err(bad(format!("band target {t} must be finite and >= 0")));
-    }
-    if let Some(h) = settings.gradient_step
-        && !(h.is_finite() && h > 0.0 && h <= 1.0)
-    {
-        return Err(bad(format!(
-            "gradient step {h} must be a fraction of the cell size in (0, 1]"
-        )));
-    }
-    if settings.probe.rays == 0 {
-        return Err(bad("rays per probe must be at least 1".into()));
-    }
-    if bounds.is_empty() || !bounds.min.is_finite() || !bounds.max.is_finite() {
-        return Err(bad("the bake box is empty or not finite".into()));
     }
     let levels = octree.max_level;
     let fine = 1u32 << levels;
