@@ -158,6 +158,9 @@ pub struct GridBake {
     /// Host time opening the Vulkan device, building its pipelines and uploading the
     /// scene (BVH, materials, textures, light tables), when it traced.
     pub gpu_setup_time: Option<Duration>,
+    /// Per band count `b` in `1..=bands`: the mean relative irradiance error of keeping
+    /// only bands `< b` ([`crate::octree::band_truncation_errors`], floor 0.05).
+    pub band_errors: Vec<f32>,
     /// Things the user should know (a device that failed and what took over).
     pub warnings: Vec<String>,
 }
@@ -399,6 +402,12 @@ pub fn bake_grid(
     let gradient_time = start.elapsed();
     let report = run.finish();
 
+    let band_errors = crate::octree::band_truncation_errors(
+        &values,
+        &flags,
+        settings.bands,
+        crate::octree::OctreeSettings::default().error_floor,
+    );
     let (coefficients, _) = Coefficients::encode(&values, settings.bands as u32, Encoding::F32);
     let mut meta = BTreeMap::new();
     let path = &settings.probe.path;
@@ -447,6 +456,7 @@ pub fn bake_grid(
         gpu_time: report.gpu_time,
         gpu_project_time: report.gpu_project_time,
         gpu_setup_time: report.gpu_setup_time,
+        band_errors,
         warnings,
     })
 }

@@ -242,6 +242,51 @@ fn harmonic_depth(bvh: &Bvh, p: Vec3, dirs: &[Vec3]) -> f32 {
     }
 }
 
+/// Per band count `b` in `1..=bands`: the mean over valid samples of the relative RMS
+/// irradiance error of keeping only bands `< b` (the module's error measure, with the
+/// floor `error_floor` × the mean irradiance of the valid samples). `values` holds
+/// `bands²` RGB coefficients per sample, `flags` its validity. The last entry is 0.
+pub fn band_truncation_errors(
+    values: &[f32],
+    flags: &[u8],
+    bands: u8,
+    error_floor: f32,
+) -> Vec<f32> {
+    let nb = (bands as usize).pow(2);
+    let weights: Vec<f32> = (0..nb)
+        .map(|i| clamped_cosine_zonal_f32((i as f32).sqrt() as usize).powi(2))
+        .collect();
+    let mut ctx = Ctx {
+        bmin: [0.0; 3],
+        step: [1.0; 3],
+        nb,
+        settings: &GridSettings::default(),
+        floor: 0.0,
+        weights,
+    };
+    let valid: Vec<&[f32]> = values
+        .chunks_exact(nb * 3)
+        .zip(flags)
+        .filter(|(_, f)| **f & validity::VALID != 0)
+        .map(|(c, _)| c)
+        .collect();
+    if valid.is_empty() {
+        return vec![0.0; bands as usize];
+    }
+    let mean = valid
+        .iter()
+        .map(|c| ctx.mean_irradiance(c).max(0.0) as f64)
+        .sum::<f64>()
+        / valid.len() as f64;
+    ctx.floor = error_floor * mean as f32;
+    (1..=bands as usize)
+        .map(|b| {
+            let sum: f64 = valid.iter().map(|c| ctx.relative(c, c, b) as f64).sum();
+            (sum / valid.len() as f64) as f32
+        })
+        .collect()
+}
+
 /// Stage names for progress reports, by level.
 const STAGES: [&str; MAX_LEVELS as usize + 1] = [
     "octree level 0",
@@ -919,24 +964,7 @@ pub fn bake_octree(
 
     // Bands: what truncating each sample to fewer bands costs, and the choice.
     let baked_bands = settings.bands;
-    let valid_samples: Vec<usize> = (0..keys.len())
-        .filter(|&s| flags[s] & validity::VALID != 0)
-        .collect();
-    let band_errors: Vec<f32> = (1..=baked_bands as usize)
-        .map(|b| {
-            if valid_samples.is_empty() {
-                return 0.0;
-            }
-            let sum: f64 = valid_samples
-                .iter()
-                .map(|&s| {
-                    let c = &values[s * nb * 3..(s + 1) * nb * 3];
-                    ctx.relative(c, c, b) as f64
-                })
-                .sum();
-            (sum / valid_samples.len() as f64) as f32
-        })
-        .collect();
+    let band_errors = band_truncation_errors(&values, &flags, baked_bands, octree.error_floor);
     let bands = match octree.band_target {
         Some(target) => (1..=baked_bands)
             .find(|&b| band_errors[b as usize - 1] <= target)
@@ -1053,6 +1081,7 @@ pub fn bake_octree(
             gpu_time: report.gpu_time,
             gpu_project_time: report.gpu_project_time,
             gpu_setup_time: report.gpu_setup_time,
+            band_errors: band_errors.clone(),
             warnings,
         },
         samples_per_level,

@@ -35,6 +35,12 @@ fn a_grid_bake_round_trips_through_the_runtime() {
     // 1.2 m in y rounds up to 3 cells of 0.5 m: 5 x 4 x 5 probes.
     assert_eq!(bake.probes, 5 * 4 * 5);
     assert_eq!(bake.invalid, 0);
+    // An emitter overhead: dropping L1 costs most, dropping nothing costs nothing.
+    let e = &bake.band_errors;
+    assert!(
+        e.len() == 3 && e[0] > e[1] && e[1] > 0.0 && e[2] == 0.0,
+        "{e:?}"
+    );
     let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&bake.volume).unwrap());
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     assert_eq!(vol.file().metadata().settings["rays_per_probe"], 512);

@@ -364,6 +364,18 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         rays_per_s / 1e6,
         traced as f64 / bake.trace_time.as_secs_f64().max(1e-9)
     );
+    // What dropping bands would cost: relative irradiance error of keeping fewer.
+    println!(
+        "bands: truncation error {} (baked {}, kept {})",
+        bake.band_errors
+            .iter()
+            .enumerate()
+            .map(|(b, e)| format!("{} bands {:.4}", b + 1, e))
+            .collect::<Vec<_>>()
+            .join(", "),
+        octree.as_ref().map_or(bake.volume.bands, |o| o.baked_bands),
+        bake.volume.bands
+    );
     if settings.probe.path.firefly_clamp.is_some() {
         println!(
             "firefly clamp removed {:.3} % of the energy",
@@ -431,17 +443,6 @@ fn print_octree_summary(bake: &irv_bake::grid::GridBake, o: &OctreeBake) {
             o.gradient_samples, o.gradients_dropped, o.gradient_shared
         );
     }
-    println!(
-        "bands: truncation error {} (baked {}, kept {})",
-        o.band_errors
-            .iter()
-            .enumerate()
-            .map(|(b, e)| format!("{} bands {:.4}", b + 1, e))
-            .collect::<Vec<_>>()
-            .join(", "),
-        o.baked_bands,
-        v.bands
-    );
     let coeff_bytes = v.positions.len() * (v.bands as usize).pow(2) * 12;
     let gradient_bytes = v
         .gradients

@@ -52,7 +52,13 @@ fn bake_writes_a_volume_whose_probes_equal_the_reference_tracer() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stdout}\n{stderr}");
-    for word in ["wrote", "probes:", "rays/s", "time: load"] {
+    for word in [
+        "wrote",
+        "probes:",
+        "rays/s",
+        "time: load",
+        "bands: truncation error",
+    ] {
         assert!(stdout.contains(word), "{word} missing from\n{stdout}");
     }
     assert!(stderr.contains("backend: cpu"), "{stderr}");
