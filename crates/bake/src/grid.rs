@@ -207,11 +207,11 @@ pub fn bake_grid(
     check_settings(settings, bounds)?;
     let extent = bounds.max - bounds.min;
     let cells = (extent / settings.spacing).ceil().max(Vec3::ONE);
+    // Saturating: a unit mistake can make each axis billions of cells.
     let probes = (cells + 1.0)
         .to_array()
         .iter()
-        .map(|&c| c as u64)
-        .product::<u64>();
+        .fold(1u64, |n, &c| n.saturating_mul(c as u64));
     if probes > MAX_PROBES {
         return Err(bad(format!(
             "{probes} probes at spacing {} m over a {extent} m box (limit {MAX_PROBES}); raise the spacing",

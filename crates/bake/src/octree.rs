@@ -346,7 +346,11 @@ pub fn bake_octree(
         .to_array()
         .map(|c| c as u32);
 
-    if dims.iter().any(|&d| d as u64 * fine as u64 >= 1 << 20) {
+    let root_samples = dims
+        .iter()
+        .fold(1u64, |n, &d| n.saturating_mul(d as u64 + 1));
+    if dims.iter().any(|&d| d as u64 * fine as u64 >= 1 << 20) || root_samples > MAX_SAMPLES as u64
+    {
         return Err(bad(format!(
             "{dims:?} root cells of {levels} levels over a {extent} m box: raise the spacing"
         )));

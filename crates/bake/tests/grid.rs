@@ -113,6 +113,12 @@ fn absurd_settings_are_errors() {
         ..Default::default()
     };
     assert!(msg(tiny).contains("raise the spacing"));
+    // Billions of cells per axis: the probe count saturates instead of overflowing.
+    let absurd = GridSettings {
+        spacing: 1e-7,
+        ..Default::default()
+    };
+    assert!(msg(absurd).contains("raise the spacing"));
     let nan = GridSettings {
         spacing: f32::NAN,
         ..Default::default()

@@ -671,3 +671,71 @@ fn each_heuristic_refines_on_its_own_threshold() {
     let (far, _) = leaf_levels(v, |p| p.y > 3.0);
     assert!(near > far, "depth: near {near}, far {far}");
 }
+
+#[test]
+fn bad_octree_settings_are_errors_not_panics() {
+    let scene = point_light(Vec3::new(0.0, 5.0, 0.0), 1.0);
+    let bvh = Bvh::build(&scene.triangles);
+    let grid = settings(4, 0, Vec3::ZERO);
+    let huge = Aabb {
+        min: Vec3::splat(-1e6),
+        max: Vec3::splat(1e6),
+    };
+    let cases = [
+        (
+            unit_box(),
+            OctreeSettings {
+                max_level: 0,
+                ..Default::default()
+            },
+            "max_level",
+        ),
+        (
+            unit_box(),
+            OctreeSettings {
+                max_level: 9,
+                ..Default::default()
+            },
+            "max_level",
+        ),
+        (
+            unit_box(),
+            OctreeSettings {
+                min_level: 4,
+                max_level: 3,
+                ..Default::default()
+            },
+            "min_level",
+        ),
+        (
+            unit_box(),
+            OctreeSettings {
+                tolerance: 0.0,
+                ..Default::default()
+            },
+            "tolerance",
+        ),
+        (
+            unit_box(),
+            OctreeSettings {
+                error_floor: f32::NAN,
+                ..Default::default()
+            },
+            "error_floor",
+        ),
+        (
+            huge,
+            OctreeSettings {
+                max_level: 1,
+                ..Default::default()
+            },
+            "raise the spacing",
+        ),
+    ];
+    for (bounds, octree, want) in cases {
+        let e = bake_octree(&scene, &bvh, bounds, &grid, &octree, BakeControl::default())
+            .err()
+            .unwrap_or_else(|| panic!("{octree:?} was accepted"));
+        assert!(e.to_string().contains(want), "{e} should mention {want}");
+    }
+}
