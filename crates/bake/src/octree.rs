@@ -157,15 +157,40 @@ struct Store {
     coeffs: Vec<f32>,
     flags: Vec<u8>,
     depth: Vec<f32>,
+    /// Coefficients per sample.
+    nb: usize,
+}
+
+impl Store {
+    /// Whether `p` was traced and is valid.
+    fn valid(&self, p: [u32; 3]) -> bool {
+        self.index
+            .get(&p)
+            .is_some_and(|&s| self.flags[s as usize] & validity::VALID != 0)
+    }
+
+    /// The coefficients traced at `p` (which must have been traced).
+    fn coeffs_at(&self, p: [u32; 3]) -> &[f32] {
+        let s = self.index[&p] as usize;
+        &self.coeffs[s * self.nb * 3..(s + 1) * self.nb * 3]
+    }
+}
+
+/// The module's error measure: relative RMS irradiance over the sphere.
+struct Measure {
+    /// Coefficients per sample.
+    nb: usize,
+    /// `Â_l²` per coefficient (Parseval with the clamped-cosine factors).
+    weights: Vec<f32>,
+    /// Added to each denominator: `error_floor` × a mean irradiance.
+    floor: f32,
 }
 
 struct Ctx<'s> {
     bmin: [f64; 3],
     step: [f64; 3],
-    nb: usize,
     settings: &'s GridSettings,
-    floor: f32,
-    weights: Vec<f32>,
+    measure: Measure,
 }
 
 impl Ctx<'_> {
@@ -177,6 +202,20 @@ impl Ctx<'_> {
     /// Length of `units` lattice steps (the shortest axis).
     fn length(&self, units: u32) -> f32 {
         (units as f64 * self.step[0].min(self.step[1]).min(self.step[2])) as f32
+    }
+}
+
+impl Measure {
+    fn new(bands: u8) -> Self {
+        let nb = (bands as usize).pow(2);
+        let weights = (0..nb)
+            .map(|i| clamped_cosine_zonal_f32((i as f32).sqrt() as usize).powi(2))
+            .collect();
+        Self {
+            nb,
+            weights,
+            floor: 0.0,
+        }
     }
 
     /// Mean irradiance of one RGB SH sample (average over channels).
@@ -252,18 +291,8 @@ pub fn band_truncation_errors(
     bands: u8,
     error_floor: f32,
 ) -> Vec<f32> {
-    let nb = (bands as usize).pow(2);
-    let weights: Vec<f32> = (0..nb)
-        .map(|i| clamped_cosine_zonal_f32((i as f32).sqrt() as usize).powi(2))
-        .collect();
-    let mut ctx = Ctx {
-        bmin: [0.0; 3],
-        step: [1.0; 3],
-        nb,
-        settings: &GridSettings::default(),
-        floor: 0.0,
-        weights,
-    };
+    let mut measure = Measure::new(bands);
+    let nb = measure.nb;
     let valid: Vec<&[f32]> = values
         .chunks_exact(nb * 3)
         .zip(flags)
@@ -275,13 +304,13 @@ pub fn band_truncation_errors(
     }
     let mean = valid
         .iter()
-        .map(|c| ctx.mean_irradiance(c).max(0.0) as f64)
+        .map(|c| measure.mean_irradiance(c).max(0.0) as f64)
         .sum::<f64>()
         / valid.len() as f64;
-    ctx.floor = error_floor * mean as f32;
+    measure.floor = error_floor * mean as f32;
     (1..=bands as usize)
         .map(|b| {
-            let sum: f64 = valid.iter().map(|c| ctx.relative(c, c, b) as f64).sum();
+            let sum: f64 = valid.iter().map(|c| measure.relative(c, c, b) as f64).sum();
             (sum / valid.len() as f64) as f32
         })
         .collect()
@@ -359,21 +388,13 @@ pub fn bake_octree(
     let bmax = bounds.max.to_array();
     let step: [f64; 3] =
         [0, 1, 2].map(|a| (bmax[a] as f64 - bmin[a]) / (dims[a] as f64 * fine as f64));
-    let nb = (settings.bands as usize).pow(2);
-    let weights: Vec<f32> = (0..nb)
-        .map(|i| {
-            let l = (i as f32).sqrt() as usize;
-            clamped_cosine_zonal_f32(l).powi(2)
-        })
-        .collect();
     let mut ctx = Ctx {
         bmin,
         step,
-        nb,
         settings,
-        floor: 0.0,
-        weights,
+        measure: Measure::new(settings.bands),
     };
+    let nb = ctx.measure.nb;
 
     let tracer = settings.probe.tracer(scene, bvh);
     let mut warnings = Vec::new();
@@ -391,9 +412,9 @@ pub fn bake_octree(
         coeffs: Vec::new(),
         flags: Vec::new(),
         depth: Vec::new(),
+        nb,
     };
     let (mut total_rays, mut clamped, mut energy) = (0u64, 0.0f64, 0.0f64);
-    let mut relocated = 0usize;
     let mut heuristic_time = Duration::ZERO;
     let dirs = depth_directions(octree.depth_rays.max(1));
     let trace_start = Instant::now();
@@ -468,7 +489,6 @@ pub fn bake_octree(
                     check_finite(&t.coeffs, *s, *p)?;
                     store.coeffs[s * nb * 3..(s + 1) * nb * 3].copy_from_slice(&t.coeffs);
                     store.flags[*s] = validity::VALID | validity::RELOCATED;
-                    relocated += 1;
                 }
             }
         }
@@ -502,27 +522,19 @@ pub fn bake_octree(
         .filter(|&s| store.flags[s] & validity::VALID != 0)
         .fold((0.0f64, 0usize), |(a, n), s| {
             (
-                a + ctx.mean_irradiance(&store.coeffs[s * nb * 3..]).max(0.0) as f64,
+                a + ctx
+                    .measure
+                    .mean_irradiance(&store.coeffs[s * nb * 3..])
+                    .max(0.0) as f64,
                 n + 1,
             )
         });
-    ctx.floor = octree.error_floor
+    ctx.measure.floor = octree.error_floor
         * if count > 0 {
             (sum / count as f64) as f32
         } else {
             0.0
         };
-
-    let valid = |store: &Store, p: [u32; 3]| {
-        store
-            .index
-            .get(&p)
-            .is_some_and(|&s| store.flags[s as usize] & validity::VALID != 0)
-    };
-    let coeffs_of = |store: &Store, p: [u32; 3]| -> Vec<f32> {
-        let s = store.index[&p] as usize;
-        store.coeffs[s * nb * 3..(s + 1) * nb * 3].to_vec()
-    };
 
     let mut frontier: Vec<usize> = (0..cells.len()).collect();
     for level in 0..levels {
@@ -538,7 +550,7 @@ pub fn bake_octree(
             let geometry = bvh.overlaps_box(lo, hi);
             cells[c].geometry = geometry;
             let corners: Vec<[u32; 3]> = (0..8).map(|k| corner(cell.min, size, k)).collect();
-            if !geometry && corners.iter().all(|&p| !valid(&store, p)) {
+            if !geometry && corners.iter().all(|&p| !store.valid(p)) {
                 continue; // solid: nothing to see inside
             }
             let mut forced = level < octree.min_level || (octree.geometry && geometry);
@@ -559,11 +571,11 @@ pub fn bake_octree(
                 'edges: for k in 0..8 {
                     for a in 0..3 {
                         let j = k | (1 << a);
-                        if j == k || !valid(&store, corners[k]) || !valid(&store, corners[j]) {
+                        if j == k || !store.valid(corners[k]) || !store.valid(corners[j]) {
                             continue;
                         }
-                        let (x, y) = (coeffs_of(&store, corners[k]), coeffs_of(&store, corners[j]));
-                        if ctx.error(&x, &y) > octree.gradient_threshold {
+                        let (x, y) = (store.coeffs_at(corners[k]), store.coeffs_at(corners[j]));
+                        if ctx.measure.error(x, y) > octree.gradient_threshold {
                             forced = true;
                             break 'edges;
                         }
@@ -595,9 +607,9 @@ pub fn bake_octree(
         for (c, forced) in tests {
             let min = cells[c].min;
             let corners: Vec<[u32; 3]> = (0..8).map(|k| corner(min, size, k)).collect();
-            let values: Vec<Option<Vec<f32>>> = corners
+            let values: Vec<Option<&[f32]>> = corners
                 .iter()
-                .map(|&p| valid(&store, p).then(|| coeffs_of(&store, p)))
+                .map(|&p| store.valid(p).then(|| store.coeffs_at(p)))
                 .collect();
             let mut worst = 0.0f32;
             for i in 0..27u32 {
@@ -606,7 +618,7 @@ pub fn bake_octree(
                     continue;
                 }
                 let p = [0, 1, 2].map(|a| min[a] + o[a] * half);
-                if !valid(&store, p) {
+                if !store.valid(p) {
                     continue;
                 }
                 let mut predicted = vec![0.0f32; nb * 3];
@@ -622,14 +634,14 @@ pub fn bake_octree(
                         && w > 0.0
                     {
                         total += w;
-                        for (q, x) in predicted.iter_mut().zip(v) {
+                        for (q, x) in predicted.iter_mut().zip(v.iter()) {
                             *q += w * x;
                         }
                     }
                 }
                 let e = if total > 0.0 {
                     predicted.iter_mut().for_each(|q| *q /= total);
-                    ctx.error(&coeffs_of(&store, p), &predicted)
+                    ctx.measure.error(store.coeffs_at(p), &predicted)
                 } else {
                     f32::INFINITY
                 };
@@ -756,7 +768,6 @@ pub fn bake_octree(
         .iter()
         .filter(|f| **f & validity::RELOCATED != 0)
         .count();
-    let _ = relocated;
 
     // Dilation along the leaves' edges, pass by pass.
     let fix_start = Instant::now();
@@ -946,7 +957,7 @@ pub fn bake_octree(
                                     / 8.0
                             })
                             .collect();
-                        worst = worst.max(ctx.relative(&diff, me, 0));
+                        worst = worst.max(ctx.measure.relative(&diff, me, 0));
                     }
                 }
                 if neighbours == 0 || worst > octree.gradient_gain * octree.tolerance {
