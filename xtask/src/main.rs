@@ -1,10 +1,13 @@
 //! `cargo xtask <verb>`: everything a contributor or CI runs.
 //!
 //! - `bake [SCENE] [irv bake options]`: the main job, `irv bake` on a bundled scene
-//!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`.
+//!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`, then a
+//!   preview render of it, `target/irv/SCENE.png`.
 //! - `test`: make prerequisites present, then formatting, lints, every test.
 //! - `bench [sh|format|runtime|tracer|vulkan|octree|all]`: criterion benchmarks (runtime also prints its table).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
+//! - `golden [--bless]`: bake the bundled scenes, render fixed views, compare them with
+//!   `tests/golden/*.png` (part of `test`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -13,6 +16,7 @@ use anyhow::{Context, Result, bail};
 
 mod assets;
 mod benchtable;
+mod golden;
 mod prereq;
 mod scenes;
 
@@ -25,15 +29,17 @@ fn main() -> Result<()> {
         Some("test") => test(&root),
         Some("bench") => bench(&args[1..]),
         Some("fuzz") => fuzz(&root, &args[1..]),
+        Some("golden") => golden::run(&root, args.get(1).map(String::as_str) == Some("--bless")),
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|all] | fuzz [--seconds N] | assets [--check]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
                  fuzz    fuzz the volume reader (cargo-fuzz; default 60 s)\n\
-                 assets  regenerate the procedural assets (--check: fail if they are stale)"
+                 assets  regenerate the procedural assets (--check: fail if they are stale)\n\
+                 golden  render the bundled scenes and compare with tests/golden (--bless: accept)"
             );
             bail!("no or unknown verb");
         }
@@ -73,7 +79,7 @@ fn cargo() -> Command {
 }
 
 /// Bakes a bundled scene (`cornell-box` by default) with its settings to
-/// `target/irv/NAME.irv`.
+/// `target/irv/NAME.irv` and renders a preview, `target/irv/NAME.png`.
 fn bake(root: &Path, args: &[String]) -> Result<()> {
     // `cargo xtask bake [SCENE] [irv bake options, e.g. --rays 256]`.
     let (name, rest) = match args.split_first() {
@@ -117,7 +123,18 @@ fn bake(root: &Path, args: &[String]) -> Result<()> {
     run(&mut cmd)?;
     run(cargo()
         .args(["run", "--quiet", "--release", "-p", "irv", "--", "info"])
-        .arg(&out))
+        .arg(&out))?;
+    // A look at the result: the default view (inside the bounds, looking +z).
+    let preview = out.with_extension("png");
+    run(cargo()
+        .args(["run", "--quiet", "--release", "-p", "irv", "--", "render"])
+        .arg(&scene)
+        .arg("--volume")
+        .arg(&out)
+        .arg("-o")
+        .arg(&preview))?;
+    eprintln!("xtask: preview {}", preview.display());
+    Ok(())
 }
 
 fn test(root: &Path) -> Result<()> {
@@ -167,6 +184,7 @@ fn test(root: &Path) -> Result<()> {
     run(cargo()
         .args(["doc", "--workspace", "--no-deps", "--quiet"])
         .env("RUSTDOCFLAGS", "-D warnings"))?;
+    golden::run(root, false)?;
     eprintln!(
         "xtask: all tests passed in {:.0} s",
         started.elapsed().as_secs_f64()

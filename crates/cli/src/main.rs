@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 mod bake;
 mod env_sh;
 mod query;
+mod render;
 mod volume_cmds;
 
 #[derive(Parser)]
@@ -38,6 +39,9 @@ enum Command {
     },
     /// Sample a volume at points read from a CSV file (`x,y,z` per line).
     Query(QueryArgs),
+    /// Render a baked volume lighting its scene to a PNG (headless): the lit scene, moving
+    /// objects, and the debug views (probes, cells, validity, slice).
+    Render(render::RenderArgs),
     /// Summarise a volume file: samples, levels, bands, encoding, sections, bake settings.
     Info {
         /// The `.irv` file.
@@ -140,6 +144,7 @@ fn main() -> ExitCode {
         },
         Command::Info { file, json } => volume_cmds::info(&file, json),
         Command::Query(args) => query::run(&args),
+        Command::Render(args) => render::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -63,6 +63,17 @@ macro_rules! sample_dyn {
     };
 }
 
+/// The runtime's mode for a `--mode` value.
+pub(crate) fn mode(m: crate::ModeArg) -> Mode {
+    match m {
+        crate::ModeArg::Nearest => Mode::Nearest,
+        crate::ModeArg::Trilinear => Mode::Trilinear,
+        crate::ModeArg::Idw => Mode::InverseDistance,
+        crate::ModeArg::Taylor => Mode::Taylor,
+        crate::ModeArg::Tricubic => Mode::Tricubic,
+    }
+}
+
 pub(crate) fn run(args: &QueryArgs) -> Result<()> {
     let bytes = AlignedBytes::read_file(&args.file)?;
     let vol = Volume::from_bytes(bytes.as_bytes())
@@ -83,13 +94,7 @@ pub(crate) fn run(args: &QueryArgs) -> Result<()> {
         }
         None => None,
     };
-    let mode = match args.mode {
-        crate::ModeArg::Nearest => Mode::Nearest,
-        crate::ModeArg::Trilinear => Mode::Trilinear,
-        crate::ModeArg::Idw => Mode::InverseDistance,
-        crate::ModeArg::Taylor => Mode::Taylor,
-        crate::ModeArg::Tricubic => Mode::Tricubic,
-    };
+    let mode = mode(args.mode);
     let bands = vol.file().bands();
     let mut rows = Vec::with_capacity(points.len());
     for (i, p) in points.iter().enumerate() {

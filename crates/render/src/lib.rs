@@ -1,12 +1,27 @@
-//! wgpu rendering for irv volumes.
+//! wgpu rendering for irv volumes: see what a bake did.
 //!
-//! Today: [`GpuVolume`], a volume uploaded as the storage buffers that
-//! `shaders/irv_sample.wgsl` ([`IRV_SAMPLE_WGSL`]) reads, so a wgpu engine evaluates
-//! irradiance per pixel exactly as `irv-runtime` does on the CPU (checked on random points
-//! by `tests/wgsl_agreement.rs`). The renderer, debug views and golden images follow in
-//! issue 8.
+//! - [`GpuVolume`]: a volume uploaded as the storage buffers that
+//!   `shaders/irv_sample.wgsl` ([`IRV_SAMPLE_WGSL`]) reads, so a wgpu engine evaluates
+//!   irradiance per pixel exactly as `irv-runtime` does on the CPU (checked on random
+//!   points by `tests/wgsl_agreement.rs`).
+//! - [`Renderer`]: headless frames (lavapipe is enough) of a static [`Mesh`] shaded per
+//!   pixel from the volume, moving [`Object`]s lit per vertex from their centroid (the
+//!   talk's demo) or per pixel, and the debug [`View`]s: probes, cells by level,
+//!   validity, a slice showing irradiance or its error against a reference. Every
+//!   [`Image`] comes back with its linear radiance and the objects' coverage, which the
+//!   tests and `irv render --stats` read.
 
 use std::fmt;
+
+mod camera;
+pub mod debug;
+mod mesh;
+mod renderer;
+
+pub use camera::Camera;
+pub use debug::{Slice, SliceShows};
+pub use mesh::Mesh;
+pub use renderer::{FrameSettings, Gpu, Image, Object, ObjectShading, RENDER_WGSL, Renderer, View};
 
 use irv_runtime::Volume;
 use wgpu::util::DeviceExt;
@@ -42,6 +57,21 @@ pub enum RenderError {
         /// The device's `max_storage_buffer_binding_size`.
         limit: u64,
     },
+    /// No GPU adapter (not even a software one such as lavapipe).
+    NoAdapter(String),
+    /// The adapter refused to open a device.
+    Device(String),
+    /// wgpu reported an error (validation, device loss, mapping).
+    Gpu(String),
+    /// A frame's settings cannot be rendered (image size, camera, exposure, objects).
+    BadSettings(String),
+    /// Writing an image failed.
+    Image {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        message: String,
+    },
 }
 
 impl fmt::Display for RenderError {
@@ -52,6 +82,17 @@ impl fmt::Display for RenderError {
                 "the volume's {what} need {bytes} bytes, more than this device binds in one \
                  storage buffer ({limit}); bake a coarser volume or split it"
             ),
+            RenderError::NoAdapter(e) => write!(
+                f,
+                "no GPU adapter ({e}); on a machine without a GPU install Mesa's lavapipe \
+                 (Debian: mesa-vulkan-drivers)"
+            ),
+            RenderError::Device(e) => write!(f, "the GPU adapter gave no device: {e}"),
+            RenderError::Gpu(e) => write!(f, "GPU error while rendering: {e}"),
+            RenderError::BadSettings(e) => write!(f, "cannot render this frame: {e}"),
+            RenderError::Image { path, message } => {
+                write!(f, "cannot write {}: {message}", path.display())
+            }
         }
     }
 }

@@ -1,0 +1,787 @@
+//! Headless rendering: the static scene shaded per pixel from the volume, moving objects
+//! lit per object (or per pixel), and the debug views, into an image read back to the CPU.
+
+use irv_runtime::{Mode, Volume};
+use irv_sh::glam::{Mat4, Vec3};
+use wgpu::util::DeviceExt;
+
+use crate::debug::{self, Slice};
+use crate::{Camera, GpuVolume, IRV_SAMPLE_WGSL, Mesh, RenderError, wgsl_mode};
+
+/// The renderer's passes, compiled after `irv_sample.wgsl`.
+pub const RENDER_WGSL: &str = include_str!("../../../shaders/render.wgsl");
+
+/// A wgpu device for headless rendering.
+#[derive(Debug)]
+pub struct Gpu {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Which adapter (name, driver, type), for messages and reports.
+    pub adapter: wgpu::AdapterInfo,
+}
+
+impl Gpu {
+    /// The first adapter wgpu offers (Vulkan, Metal or DX12; lavapipe where there is no
+    /// GPU). `validation` turns on the API validation layers where installed.
+    pub fn new(validation: bool) -> Result<Self, RenderError> {
+        let flags = if validation {
+            wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG
+        } else {
+            wgpu::InstanceFlags::empty()
+        };
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends: wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12,
+            flags,
+            ..wgpu::InstanceDescriptor::new_without_display_handle()
+        });
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            compatible_surface: None,
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("irv render"),
+            required_limits: wgpu::Limits {
+                max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size,
+                max_buffer_size: adapter.limits().max_buffer_size,
+                ..wgpu::Limits::default()
+            },
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+        Ok(Self {
+            device,
+            queue,
+            adapter: info,
+        })
+    }
+}
+
+/// How a moving object is lit.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ObjectShading {
+    /// The talk's demo: the volume sampled once at the centroid on the CPU with its
+    /// gradient (`irv_runtime::ObjectLighting`), extrapolated per vertex in the vertex
+    /// shader.
+    #[default]
+    PerVertex,
+    /// Like the static scene: the volume sampled per pixel.
+    PerPixel,
+}
+
+/// A moving object: a mesh in object space placed at `position`.
+#[derive(Clone, Debug)]
+pub struct Object {
+    /// The shape, centred on its origin (its centroid is where it is lit from).
+    pub mesh: Mesh,
+    /// Where the origin goes.
+    pub position: Vec3,
+    /// Per vertex from the centroid, or per pixel.
+    pub shading: ObjectShading,
+}
+
+impl Object {
+    /// A grey sphere of `radius` at `position`.
+    pub fn sphere(position: Vec3, radius: f32, shading: ObjectShading) -> Self {
+        Self {
+            mesh: Mesh::sphere(radius, 16, Vec3::splat(0.8)),
+            position,
+            shading,
+        }
+    }
+}
+
+/// What the image shows.
+#[derive(Clone, Copy, Debug)]
+pub enum View<'r> {
+    /// The scene lit by the volume.
+    Lit,
+    /// The probes as small spheres, each shaded by its own stored irradiance, over the
+    /// dimmed scene.
+    Probes,
+    /// Leaf cells as wireframe coloured by level ([`debug::level_colour`]) over the scene.
+    Cells,
+    /// The probes coloured by validity: red invalid, yellow relocated, cyan dilated,
+    /// green valid.
+    Validity,
+    /// A plane through the volume showing irradiance or its error against a reference.
+    Slice(Slice<'r>),
+}
+
+/// One frame's settings.
+#[derive(Clone, Debug)]
+pub struct FrameSettings<'r> {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// The camera.
+    pub camera: Camera,
+    /// How the volume is interpolated (scene, objects' centroids, slice).
+    pub mode: Mode,
+    /// What to show.
+    pub view: View<'r>,
+    /// Exposure (multiplies radiance before the tone curve); `None` picks
+    /// [`debug::auto_exposure`].
+    pub exposure: Option<f32>,
+    /// Moving objects.
+    pub objects: Vec<Object>,
+    /// How far above a surface the static scene samples the volume (metres), so that
+    /// samples behind a wall do not leak through it.
+    pub surface_bias: f32,
+}
+
+impl FrameSettings<'_> {
+    /// A 640 × 480 lit view from `camera` in trilinear mode, automatic exposure.
+    pub fn new(camera: Camera) -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            camera,
+            mode: Mode::Trilinear,
+            view: View::Lit,
+            exposure: None,
+            objects: Vec::new(),
+            surface_bias: 0.02,
+        }
+    }
+}
+
+/// A rendered frame, read back.
+#[derive(Clone, Debug)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// The displayed image: sRGB-encoded RGBA, row-major from the top.
+    pub rgba8: Vec<u8>,
+    /// Per pixel the linear radiance before exposure and the id of what covers it: 0
+    /// for the static scene or the background, `k + 1` for object `k`.
+    pub linear: Vec<[f32; 4]>,
+    /// The exposure used.
+    pub exposure: f32,
+}
+
+impl Image {
+    /// The mean linear radiance over the pixels object `k` covers, `None` when it covers
+    /// none.
+    pub fn object_mean(&self, k: usize) -> Option<Vec3> {
+        let id = (k + 1) as f32;
+        let (sum, count) = self
+            .linear
+            .iter()
+            .filter(|p| p[3] == id)
+            .fold((Vec3::ZERO, 0usize), |(s, c), p| {
+                (s + Vec3::new(p[0], p[1], p[2]), c + 1)
+            });
+        (count > 0).then(|| sum / count as f32)
+    }
+
+    /// Pixels object `k` covers.
+    pub fn object_pixels(&self, k: usize) -> usize {
+        let id = (k + 1) as f32;
+        self.linear.iter().filter(|p| p[3] == id).count()
+    }
+}
+
+/// Geometry on the GPU: the shader's `Vertex` records.
+#[derive(Debug)]
+struct GpuMesh {
+    vertices: wgpu::Buffer,
+    count: u32,
+}
+
+impl GpuMesh {
+    fn new(device: &wgpu::Device, mesh: &Mesh, what: &str) -> Self {
+        let data = mesh.gpu_vertices();
+        // Empty bindings are not allowed: at least one record.
+        let bytes: &[u8] = if data.is_empty() {
+            &[0u8; 64]
+        } else {
+            bytemuck::cast_slice(&data)
+        };
+        let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(what),
+            contents: bytes,
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        Self {
+            vertices,
+            count: data.len() as u32,
+        }
+    }
+}
+
+// Shading kinds (render.wgsl).
+const SHADE_VOLUME_PER_PIXEL: u32 = 0;
+const SHADE_OBJECT_PER_VERTEX: u32 = 1;
+const SHADE_UNLIT: u32 = 2;
+const SHADE_PROBE_IRRADIANCE: u32 = 3;
+const SHADE_PROBE_FLAGS: u32 = 4;
+
+const DISPLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Probe spheres' radius as a fraction of the smallest leaf side at the probe.
+const PROBE_SCALE: f32 = 0.12;
+
+/// A scene and a volume on the GPU, ready to render frames.
+#[derive(Debug)]
+pub struct Renderer {
+    volume: GpuVolume,
+    frame_layout: wgpu::BindGroupLayout,
+    draw_layout: wgpu::BindGroupLayout,
+    mesh_pipeline: wgpu::RenderPipeline,
+    probe_pipeline: wgpu::RenderPipeline,
+    line_pipeline: wgpu::RenderPipeline,
+    scene: GpuMesh,
+    probe_sphere: GpuMesh,
+    probes: wgpu::Buffer,
+    probe_count: u32,
+    cells: wgpu::Buffer,
+    cell_vertices: u32,
+    auto_exposure: f32,
+}
+
+impl Renderer {
+    /// Uploads `volume` and the static `scene`, and compiles the passes.
+    pub fn new(gpu: &Gpu, volume: &Volume<'_>, scene: &Mesh) -> Result<Self, RenderError> {
+        let device = &gpu.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let gpu_volume = GpuVolume::new(device, volume)?;
+        let uniform = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let storage = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("irv frame"),
+            entries: &[uniform(0)],
+        });
+        let draw_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("irv draw"),
+            entries: &[uniform(0), storage(1), storage(2)],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("irv render"),
+            bind_group_layouts: &[
+                Some(&gpu_volume.layout),
+                Some(&frame_layout),
+                Some(&draw_layout),
+            ],
+            immediate_size: 0,
+        });
+        let source = format!("{IRV_SAMPLE_WGSL}\n{RENDER_WGSL}");
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("irv_sample.wgsl + render.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        let targets = [
+            Some(wgpu::ColorTargetState {
+                format: DISPLAY_FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            }),
+            Some(wgpu::ColorTargetState {
+                format: LINEAR_FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            }),
+        ];
+        let pipeline = |vs: &str, fs: &str, topology| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(vs),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let mesh_pipeline = pipeline("vs_mesh", "fs_mesh", wgpu::PrimitiveTopology::TriangleList);
+        let probe_pipeline = pipeline(
+            "vs_probe",
+            "fs_probe",
+            wgpu::PrimitiveTopology::TriangleList,
+        );
+        let line_pipeline = pipeline("vs_line", "fs_line", wgpu::PrimitiveTopology::LineList);
+        let storage_buffer = |what: &str, data: &[[f32; 8]]| {
+            let bytes: &[u8] = if data.is_empty() {
+                &[0u8; 32]
+            } else {
+                bytemuck::cast_slice(data)
+            };
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(what),
+                contents: bytes,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
+        let probe_data = debug::probe_instances(volume, PROBE_SCALE);
+        let cell_data = debug::cell_lines(volume);
+        let renderer = Self {
+            volume: gpu_volume,
+            frame_layout,
+            draw_layout,
+            mesh_pipeline,
+            probe_pipeline,
+            line_pipeline,
+            scene: GpuMesh::new(device, scene, "scene"),
+            probe_sphere: GpuMesh::new(device, &Mesh::sphere(1.0, 6, Vec3::ONE), "probe sphere"),
+            probes: storage_buffer("probes", &probe_data),
+            probe_count: probe_data.len() as u32,
+            cells: storage_buffer("cells", &cell_data),
+            cell_vertices: cell_data.len() as u32,
+            auto_exposure: debug::auto_exposure(volume),
+        };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Gpu(e.to_string()));
+        }
+        Ok(renderer)
+    }
+
+    /// The exposure [`FrameSettings::exposure`] `None` stands for.
+    pub fn auto_exposure(&self) -> f32 {
+        self.auto_exposure
+    }
+
+    /// Renders one frame. `volume` must be the one the renderer was made with (objects'
+    /// lighting and the slice are computed from it on the CPU).
+    pub fn render(
+        &self,
+        gpu: &Gpu,
+        volume: &Volume<'_>,
+        frame: &FrameSettings<'_>,
+    ) -> Result<Image, RenderError> {
+        let (w, h) = (frame.width, frame.height);
+        let max = gpu.device.limits().max_texture_dimension_2d;
+        if w == 0 || h == 0 || w > max || h > max {
+            return Err(RenderError::BadSettings(format!(
+                "image size {w} x {h}: each side must be in 1..={max}"
+            )));
+        }
+        if !frame.camera.is_valid() {
+            return Err(RenderError::BadSettings(format!(
+                "camera {:?} does not define a view (eye and target apart, up not along \
+                 the view, field of view in (0, 180) degrees)",
+                frame.camera
+            )));
+        }
+        let exposure = frame.exposure.unwrap_or(self.auto_exposure);
+        if !(exposure.is_finite() && exposure > 0.0) {
+            return Err(RenderError::BadSettings(format!(
+                "exposure {exposure} must be positive"
+            )));
+        }
+        if !(frame.surface_bias.is_finite() && frame.surface_bias >= 0.0) {
+            return Err(RenderError::BadSettings(format!(
+                "surface bias {} must be a non-negative distance",
+                frame.surface_bias
+            )));
+        }
+        let device = &gpu.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let view_proj: Mat4 = frame.camera.view_proj(w as f32 / h as f32);
+        let scene_scale = match frame.view {
+            View::Lit => 1.0,
+            View::Cells => 0.6,
+            _ => 0.35,
+        };
+        let mut frame_data = [0u32; 28];
+        for (i, v) in view_proj.to_cols_array().iter().enumerate() {
+            frame_data[i] = v.to_bits();
+        }
+        for (i, v) in frame.camera.eye.extend(1.0).to_array().iter().enumerate() {
+            frame_data[16 + i] = v.to_bits();
+        }
+        frame_data[20] = wgsl_mode(frame.mode);
+        for (i, v) in [exposure, frame.surface_bias, scene_scale, 0.0]
+            .iter()
+            .enumerate()
+        {
+            frame_data[24 + i] = v.to_bits();
+        }
+        let frame_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("frame"),
+            contents: bytemuck::cast_slice(&frame_data),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("frame"),
+            layout: &self.frame_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: frame_buffer.as_entire_binding(),
+            }],
+        });
+
+        // The draws: (pipeline, bind group, vertices, instances).
+        let mut owned_meshes: Vec<GpuMesh> = Vec::new();
+        let mut draws: Vec<(&wgpu::RenderPipeline, wgpu::BindGroup, u32, u32)> = Vec::new();
+        let draw_group = |model: [f32; 4],
+                          kind: u32,
+                          id: u32,
+                          k: Option<[f32; 116]>,
+                          vertices: &wgpu::Buffer,
+                          instances: &wgpu::Buffer| {
+            let mut data = [0u32; 8 + 116];
+            for i in 0..4 {
+                data[i] = model[i].to_bits();
+            }
+            data[4] = kind;
+            data[5] = id;
+            if let Some(k) = k {
+                for (i, v) in k.iter().enumerate() {
+                    data[8 + i] = v.to_bits();
+                }
+            }
+            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("draw"),
+                contents: bytemuck::cast_slice(&data),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("draw"),
+                layout: &self.draw_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: vertices.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: instances.as_entire_binding(),
+                    },
+                ],
+            })
+        };
+        let identity = [0.0, 0.0, 0.0, 1.0];
+        draws.push((
+            &self.mesh_pipeline,
+            draw_group(
+                identity,
+                SHADE_VOLUME_PER_PIXEL,
+                0,
+                None,
+                &self.scene.vertices,
+                &self.probes,
+            ),
+            self.scene.count,
+            1,
+        ));
+        match frame.view {
+            View::Probes | View::Validity => {
+                let kind = if matches!(frame.view, View::Probes) {
+                    SHADE_PROBE_IRRADIANCE
+                } else {
+                    SHADE_PROBE_FLAGS
+                };
+                draws.push((
+                    &self.probe_pipeline,
+                    draw_group(
+                        identity,
+                        kind,
+                        0,
+                        None,
+                        &self.probe_sphere.vertices,
+                        &self.probes,
+                    ),
+                    self.probe_sphere.count,
+                    self.probe_count,
+                ));
+            }
+            View::Cells => draws.push((
+                &self.line_pipeline,
+                draw_group(
+                    identity,
+                    SHADE_UNLIT,
+                    0,
+                    None,
+                    &self.probe_sphere.vertices,
+                    &self.cells,
+                ),
+                self.cell_vertices,
+                1,
+            )),
+            View::Slice(slice) => {
+                let mesh =
+                    debug::slice_mesh(volume, &slice, frame.mode, exposure, frame.camera.eye);
+                owned_meshes.push(GpuMesh::new(device, &mesh, "slice"));
+            }
+            View::Lit => {}
+        }
+        for (k, object) in frame.objects.iter().enumerate() {
+            if !object.position.is_finite() {
+                return Err(RenderError::BadSettings(format!(
+                    "object {k} is at {}, not a finite position",
+                    object.position
+                )));
+            }
+            owned_meshes.push(GpuMesh::new(device, &object.mesh, "object"));
+        }
+        // Draws over the owned meshes, now that they no longer move.
+        let mut owned = owned_meshes.iter();
+        if let View::Slice(_) = frame.view {
+            let mesh = owned.next().expect("the slice mesh was pushed first");
+            draws.push((
+                &self.mesh_pipeline,
+                draw_group(identity, SHADE_UNLIT, 0, None, &mesh.vertices, &self.probes),
+                mesh.count,
+                1,
+            ));
+        }
+        for (k, (object, mesh)) in frame.objects.iter().zip(owned).enumerate() {
+            let (kind, constants) = match object.shading {
+                ObjectShading::PerVertex => {
+                    let lighting = volume.object_lighting::<9>(object.position, frame.mode);
+                    (
+                        SHADE_OBJECT_PER_VERTEX,
+                        Some(lighting.constants().to_floats()),
+                    )
+                }
+                ObjectShading::PerPixel => (SHADE_VOLUME_PER_PIXEL, None),
+            };
+            let p = object.position;
+            draws.push((
+                &self.mesh_pipeline,
+                draw_group(
+                    [p.x, p.y, p.z, 1.0],
+                    kind,
+                    k as u32 + 1,
+                    constants,
+                    &mesh.vertices,
+                    &self.probes,
+                ),
+                mesh.count,
+                1,
+            ));
+        }
+
+        let target = |format, usage, what| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(what),
+                size: wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let copyable = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let display = target(DISPLAY_FORMAT, copyable, "display");
+        let linear = target(LINEAR_FORMAT, copyable, "linear");
+        let depth = target(
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+            "depth",
+        );
+        let display_view = display.create_view(&Default::default());
+        let linear_view = linear.create_view(&Default::default());
+        let depth_view = depth.create_view(&Default::default());
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let background = wgpu::Color {
+                r: 0.02,
+                g: 0.02,
+                b: 0.025,
+                a: 1.0,
+            };
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("irv frame"),
+                color_attachments: &[
+                    Some(wgpu::RenderPassColorAttachment {
+                        view: &display_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(background),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    }),
+                    Some(wgpu::RenderPassColorAttachment {
+                        view: &linear_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    }),
+                ],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.volume.bind_group, &[]);
+            pass.set_bind_group(1, &frame_group, &[]);
+            for (pipeline, group, vertices, instances) in &draws {
+                if *vertices == 0 || *instances == 0 {
+                    continue;
+                }
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(2, group, &[]);
+                pass.draw(0..*vertices, 0..*instances);
+            }
+        }
+        let readback = |encoder: &mut wgpu::CommandEncoder, texture: &wgpu::Texture, bpp: u32| {
+            let row = (w * bpp).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+                * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: (row * h) as u64,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &buffer,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(row),
+                        rows_per_image: Some(h),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+            );
+            (buffer, row)
+        };
+        let (display_buf, display_row) = readback(&mut encoder, &display, 4);
+        let (linear_buf, linear_row) = readback(&mut encoder, &linear, 16);
+        gpu.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Gpu(e.to_string()));
+        }
+        let read = |buffer: &wgpu::Buffer, row: u32, bpp: u32| -> Result<Vec<u8>, RenderError> {
+            let slice = buffer.slice(..);
+            let (tx, rx) = std::sync::mpsc::channel();
+            slice.map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+            device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|e| RenderError::Gpu(e.to_string()))?;
+            rx.recv()
+                .map_err(|e| RenderError::Gpu(e.to_string()))?
+                .map_err(|e| RenderError::Gpu(e.to_string()))?;
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Gpu(e.to_string()))?;
+            let mut out = Vec::with_capacity((w * h * bpp) as usize);
+            for y in 0..h as usize {
+                let start = y * row as usize;
+                out.extend_from_slice(&view[start..start + (w * bpp) as usize]);
+            }
+            Ok(out)
+        };
+        let rgba8 = read(&display_buf, display_row, 4)?;
+        let linear_bytes = read(&linear_buf, linear_row, 16)?;
+        let float = |b: &[u8]| f32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
+        let linear = linear_bytes
+            .chunks_exact(16)
+            .map(|c| {
+                [
+                    float(&c[0..4]),
+                    float(&c[4..8]),
+                    float(&c[8..12]),
+                    float(&c[12..16]),
+                ]
+            })
+            .collect();
+        Ok(Image {
+            width: w,
+            height: h,
+            rgba8,
+            linear,
+            exposure,
+        })
+    }
+}
+
+impl Image {
+    /// Writes the displayed image as an 8-bit sRGB PNG.
+    pub fn save_png(&self, path: &std::path::Path) -> Result<(), RenderError> {
+        image::save_buffer(
+            path,
+            &self.rgba8,
+            self.width,
+            self.height,
+            image::ExtendedColorType::Rgba8,
+        )
+        .map_err(|e| RenderError::Image {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+}

@@ -1,0 +1,362 @@
+//! The renderer on analytic volumes, through wgpu (lavapipe in CI; with `CI=true` a
+//! missing adapter fails instead of skipping): what a pixel shows is what the volume and
+//! the shading model say, objects lit per vertex agree with per pixel where the Taylor
+//! step is exact, the debug views draw what they claim, frames are deterministic, and bad
+//! settings are errors.
+
+use irv_format::layout::validity;
+use irv_format::{AlignedBytes, Coefficients, Encoding, Metadata, VolumeData};
+use irv_render::{
+    Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, RenderError, Renderer, Slice,
+    SliceShows, View,
+};
+use irv_runtime::{Mode, Volume};
+use irv_sh::glam::Vec3;
+
+fn gpu() -> Option<Gpu> {
+    match Gpu::new(true) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true and no GPU adapter (install mesa-vulkan-drivers): {e}"
+            );
+            eprintln!("skipping: {e}; CI=true makes this a failure");
+            None
+        }
+    }
+}
+
+/// A 4 m cube volume, 4³ root cells, radiance SH per sample from `field(position)`;
+/// samples for which `invalid` holds are flagged invalid.
+fn volume(field: impl Fn(Vec3) -> [f32; 27], invalid: impl Fn(Vec3) -> bool) -> AlignedBytes {
+    let (min, max, dims) = ([0.0; 3], [4.0; 3], [4, 4, 4]);
+    let tree = irv_format::build_octree(min, max, dims, 0, |_, _, _| false).unwrap();
+    let values: Vec<f32> = tree
+        .positions
+        .iter()
+        .flat_map(|p| field(Vec3::from_array(*p)))
+        .collect();
+    let flags = tree
+        .positions
+        .iter()
+        .map(|p| {
+            if invalid(Vec3::from_array(*p)) {
+                0
+            } else {
+                validity::VALID
+            }
+        })
+        .collect();
+    let data = VolumeData {
+        bounds_min: min,
+        bounds_max: max,
+        root_dims: dims,
+        min_level: 0,
+        max_level: 0,
+        bands: 3,
+        nodes: tree.nodes,
+        links: tree.links,
+        positions: tree.positions,
+        coefficients: Coefficients::encode(&values, 3, Encoding::F32).0,
+        gradients: None,
+        validity: flags,
+        metadata: Metadata {
+            generator: "render test".into(),
+            ..Default::default()
+        },
+        path: None,
+    };
+    AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap())
+}
+
+/// Constant radiance `l` in every direction: L00 = l·√(4π), so E(n) = π·l for every n.
+fn constant(l: Vec3) -> [f32; 27] {
+    let y00 = (4.0 * std::f32::consts::PI).sqrt();
+    let mut c = [0.0; 27];
+    c[..3].copy_from_slice(&(l * y00).to_array());
+    c
+}
+
+/// A floor quad over the volume's base at height `y`.
+fn floor(y: f32, albedo: Vec3) -> Mesh {
+    let mut m = Mesh::default();
+    let (a, b, c, d) = (
+        Vec3::new(0.0, y, 0.0),
+        Vec3::new(4.0, y, 0.0),
+        Vec3::new(4.0, y, 4.0),
+        Vec3::new(0.0, y, 4.0),
+    );
+    m.push_triangle([a, c, b], albedo, Vec3::ZERO);
+    m.push_triangle([a, d, c], albedo, Vec3::ZERO);
+    m
+}
+
+fn camera() -> Camera {
+    Camera::look_at(Vec3::new(2.0, 3.5, 6.5), Vec3::new(2.0, 1.0, 2.0))
+}
+
+fn settings(objects: Vec<Object>) -> FrameSettings<'static> {
+    FrameSettings {
+        width: 96,
+        height: 72,
+        exposure: Some(1.0),
+        objects,
+        ..FrameSettings::new(camera())
+    }
+}
+
+#[test]
+fn constant_light_shows_albedo_times_radiance_everywhere() {
+    let Some(gpu) = gpu() else { return };
+    let l = Vec3::new(0.5, 0.25, 0.125);
+    let bytes = volume(|_| constant(l), |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let albedo = Vec3::new(0.8, 0.6, 0.4);
+    let r = Renderer::new(&gpu, &vol, &floor(0.0, albedo)).unwrap();
+    let objects = vec![
+        Object::sphere(Vec3::new(1.3, 1.5, 2.0), 0.5, ObjectShading::PerVertex),
+        Object::sphere(Vec3::new(2.7, 1.5, 2.0), 0.5, ObjectShading::PerPixel),
+    ];
+    for mode in [Mode::Nearest, Mode::Trilinear, Mode::Taylor, Mode::Tricubic] {
+        let img = r
+            .render(
+                &gpu,
+                &vol,
+                &FrameSettings {
+                    mode,
+                    ..settings(objects.clone())
+                },
+            )
+            .unwrap();
+        // The Lambertian floor: albedo · E / π = albedo · l.
+        let expect = albedo * l;
+        let floor_pixels: Vec<_> = img
+            .linear
+            .iter()
+            .filter(|p| p[3] == 0.0 && p[0] > 0.0)
+            .collect();
+        assert!(
+            floor_pixels.len() > 1000,
+            "{} floor pixels",
+            floor_pixels.len()
+        );
+        for p in floor_pixels {
+            let got = Vec3::new(p[0], p[1], p[2]);
+            assert!(
+                (got - expect).abs().max_element() < 1e-4,
+                "{mode:?}: {got} vs {expect}"
+            );
+        }
+        // Both spheres (grey 0.8) see the same light whichever path lights them.
+        for k in 0..2 {
+            assert!(
+                img.object_pixels(k) > 100,
+                "object {k} covers {}",
+                img.object_pixels(k)
+            );
+            let got = img.object_mean(k).unwrap();
+            assert!(
+                (got - 0.8 * l).abs().max_element() < 1e-4,
+                "{mode:?} object {k}: {got}"
+            );
+        }
+    }
+}
+
+/// Radiance linear in position (each coefficient of its own slope): trilinear
+/// reproduces it exactly, so per-pixel shading of a sphere is exact and the per-vertex
+/// Taylor step from the centroid is exact too — the two paths must agree.
+#[test]
+fn per_vertex_object_lighting_matches_per_pixel_for_a_linear_field() {
+    let Some(gpu) = gpu() else { return };
+    let field = |p: Vec3| {
+        let mut c = [0.0f32; 27];
+        for (i, v) in c.iter_mut().enumerate() {
+            let slope = Vec3::new(
+                ((i * 7) % 5) as f32 - 2.0,
+                ((i * 3) % 7) as f32 - 3.0,
+                ((i * 5) % 3) as f32 - 1.0,
+            ) * 0.02;
+            *v = if i < 3 { 1.5 } else { 0.0 } + slope.dot(p);
+        }
+        c
+    };
+    let bytes = volume(field, |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let r = Renderer::new(&gpu, &vol, &Mesh::default()).unwrap();
+    let at = Vec3::new(2.1, 1.6, 1.9);
+    let mut means = Vec::new();
+    for shading in [ObjectShading::PerVertex, ObjectShading::PerPixel] {
+        let img = r
+            .render(
+                &gpu,
+                &vol,
+                &FrameSettings {
+                    mode: Mode::Trilinear,
+                    ..settings(vec![Object::sphere(at, 0.6, shading)])
+                },
+            )
+            .unwrap();
+        means.push(img.object_mean(0).unwrap());
+    }
+    let rel = (means[0] - means[1]).abs().max_element() / means[1].max_element();
+    assert!(
+        rel < 2e-3,
+        "per vertex {} vs per pixel {}",
+        means[0],
+        means[1]
+    );
+}
+
+#[test]
+fn debug_views_draw_probes_cells_validity_and_the_slice() {
+    let Some(gpu) = gpu() else { return };
+    let l = Vec3::splat(0.3);
+    // One invalid sample, in view near the middle.
+    let bad = Vec3::new(2.0, 2.0, 3.0);
+    let bytes = volume(|_| constant(l), |p| p == bad);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let r = Renderer::new(&gpu, &vol, &floor(0.0, Vec3::splat(0.5))).unwrap();
+    let count = |img: &irv_render::Image, pred: &dyn Fn([u8; 4]) -> bool| {
+        img.rgba8
+            .chunks_exact(4)
+            .filter(|c| pred([c[0], c[1], c[2], c[3]]))
+            .count()
+    };
+    let lit = r.render(&gpu, &vol, &settings(vec![])).unwrap();
+    // Probes: 125 small spheres, each as bright as a lit 0.8 surface, over a floor
+    // dimmed to 35 %: more bright pixels than the lit view's floor alone gives.
+    let probes = r
+        .render(
+            &gpu,
+            &vol,
+            &FrameSettings {
+                view: View::Probes,
+                ..settings(vec![])
+            },
+        )
+        .unwrap();
+    let bright = |c: [u8; 4]| c[0] > 120;
+    let floor_bright = count(&lit, &bright);
+    assert!(floor_bright > 1000);
+    let probe_bright = count(&probes, &bright);
+    assert!(
+        probe_bright > 50 && probe_bright < floor_bright,
+        "probes {probe_bright}, lit floor {floor_bright}"
+    );
+    // Validity: exactly one red probe, the others green.
+    let validity = r
+        .render(
+            &gpu,
+            &vol,
+            &FrameSettings {
+                view: View::Validity,
+                ..settings(vec![])
+            },
+        )
+        .unwrap();
+    let red = count(&validity, &|c| c[0] > 150 && c[1] < 60 && c[2] < 60);
+    let green = count(&validity, &|c| c[1] > 90 && c[0] < c[1] && c[2] < c[1]);
+    assert!(red > 0 && red * 20 < green, "red {red}, green {green}");
+    // Cells: level-0 edges are drawn light grey, which the dimmed floor never is.
+    let cells = r
+        .render(
+            &gpu,
+            &vol,
+            &FrameSettings {
+                view: View::Cells,
+                ..settings(vec![])
+            },
+        )
+        .unwrap();
+    let grey = |c: [u8; 4]| c[0] > 200 && c[1] > 200 && c[2] > 200;
+    assert!(
+        count(&cells, &grey) > 300,
+        "{} edge pixels",
+        count(&cells, &grey)
+    );
+    assert_eq!(count(&lit, &grey), 0);
+    // Slice against itself: zero error everywhere, the ramp's dark blue.
+    let slice = Slice {
+        axis: 2,
+        at: 2.0,
+        shows: SliceShows::ErrorAgainst {
+            reference: &vol,
+            max_error: 0.5,
+        },
+        resolution: 16,
+    };
+    let img = r
+        .render(
+            &gpu,
+            &vol,
+            &FrameSettings {
+                view: View::Slice(slice),
+                ..settings(vec![])
+            },
+        )
+        .unwrap();
+    let blue = count(&img, &|c| c[2] > c[0] + 20 && c[2] > c[1] + 20);
+    assert!(blue > 1000, "{blue} zero-error pixels");
+}
+
+#[test]
+fn frames_are_deterministic() {
+    let Some(gpu) = gpu() else { return };
+    let bytes = volume(
+        |p| constant(Vec3::new(0.2, 0.3, 0.4) * (1.0 + 0.1 * p.x)),
+        |_| false,
+    );
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let r = Renderer::new(&gpu, &vol, &floor(0.0, Vec3::splat(0.5))).unwrap();
+    let s = settings(vec![Object::sphere(
+        Vec3::splat(2.0),
+        0.5,
+        ObjectShading::PerVertex,
+    )]);
+    let a = r.render(&gpu, &vol, &s).unwrap();
+    let b = r.render(&gpu, &vol, &s).unwrap();
+    assert_eq!(a.rgba8, b.rgba8);
+}
+
+#[test]
+fn bad_frame_settings_are_errors() {
+    let Some(gpu) = gpu() else { return };
+    let bytes = volume(|_| constant(Vec3::ONE), |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let r = Renderer::new(&gpu, &vol, &Mesh::default()).unwrap();
+    let bad = [
+        FrameSettings {
+            width: 0,
+            ..settings(vec![])
+        },
+        FrameSettings {
+            height: 1 << 20,
+            ..settings(vec![])
+        },
+        FrameSettings {
+            camera: Camera::look_at(Vec3::ONE, Vec3::ONE),
+            ..settings(vec![])
+        },
+        FrameSettings {
+            exposure: Some(f32::NAN),
+            ..settings(vec![])
+        },
+        FrameSettings {
+            surface_bias: -1.0,
+            ..settings(vec![])
+        },
+        settings(vec![Object::sphere(
+            Vec3::NAN,
+            1.0,
+            ObjectShading::PerVertex,
+        )]),
+    ];
+    for s in bad {
+        match r.render(&gpu, &vol, &s) {
+            Err(RenderError::BadSettings(m)) => assert!(!m.is_empty()),
+            other => panic!("{:?}: {other:?}", s.camera),
+        }
+    }
+}
