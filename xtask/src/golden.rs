@@ -130,8 +130,11 @@ pub(crate) fn run(root: &Path, bless: bool) -> Result<()> {
     let golden = root.join("tests/golden");
     let work = root.join("target/irv/golden");
     std::fs::create_dir_all(&work)?;
-    crate::run(crate::cargo().args(["build", "--quiet", "--release", "-p", "irv"]))?;
-    let irv = root.join("target/release/irv");
+    // The test profile (optimised, in target/debug): `cargo xtask test` has just built
+    // it for the tests, so CI compiles nothing more. Floating point does not depend on
+    // the optimisation level, so bakes and renders are the release build's.
+    crate::run(crate::cargo().args(["build", "--quiet", "--profile", "test", "-p", "irv"]))?;
+    let irv = root.join("target/debug/irv");
     // Bake each scene once.
     let mut scenes: Vec<&str> = SHOTS.iter().map(|s| s.scene).collect();
     scenes.dedup();
