@@ -115,6 +115,12 @@ fn irv_valid(s: u32) -> bool {
     return ((irv_validity[s >> 2u] >> ((s & 3u) * 8u)) & 1u) != 0u;
 }
 
+// Valid, and not dilated unless `allow_dilated` (validity bits 0 and 2).
+fn irv_usable(s: u32, allow_dilated: bool) -> bool {
+    let flags = (irv_validity[s >> 2u] >> ((s & 3u) * 8u)) & 0xffu;
+    return (flags & 1u) != 0u && (allow_dilated || (flags & 4u) == 0u);
+}
+
 fn irv_position(s: u32) -> vec3<f32> {
     return vec3<f32>(irv_positions[3u * s], irv_positions[3u * s + 1u], irv_positions[3u * s + 2u]);
 }
@@ -229,10 +235,19 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
     if (irv_octree[base + 10u] & 0xffffu) > 0u {
         irv_add_links(leaf.node, t);
     }
+    // Invalid samples never contribute; dilated ones only where no traced sample has
+    // weight (as irv-runtime's stencil: a room must not blend in the far side of a wall).
+    var traced = 0.0;
+    for (var j = 0u; j < irv_len; j += 1u) {
+        if irv_usable(irv_s[j], false) {
+            traced += irv_w[j];
+        }
+    }
+    let allow_dilated = traced <= 1e-6;
     var total = 0.0;
     var all_valid = true;
     for (var j = 0u; j < irv_len; j += 1u) {
-        if !irv_valid(irv_s[j]) {
+        if !irv_usable(irv_s[j], allow_dilated) {
             irv_w[j] = 0.0;
             all_valid = false;
         }

@@ -60,6 +60,10 @@ fn volume() -> VolumeData {
         samples: chosen,
     };
     let mut flags = vec![validity::VALID; n];
+    // Dilated samples, which count only where no traced sample has weight.
+    for s in (3..n).step_by(11) {
+        flags[s] = validity::VALID | validity::DILATED;
+    }
     for s in (7..n).step_by(29) {
         flags[s] = 0;
     }

@@ -370,14 +370,15 @@ impl<'a> Volume<'a> {
     #[inline]
     fn sample_in<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> ShRgb<N> {
         let node = &self.file.nodes()[leaf.node as usize];
-        // Most leaves have no links and eight valid corners: blend them directly (the
-        // same weights the stencil would give, without building one).
+        // Most leaves have no links and eight valid, traced corners: blend them directly
+        // (the same weights the stencil would give, without building one).
         if node.link_count == 0 && matches!(mode, Mode::Trilinear | Mode::Taylor | Mode::Tricubic) {
             let validity = self.file.validity();
+            // Dilated corners go through the stencil, which prefers traced samples.
             if node
                 .corners
                 .iter()
-                .all(|&c| validity[c as usize] & irv_format::layout::validity::VALID != 0)
+                .all(|&c| stencil::usable(validity[c as usize], false))
             {
                 let mut w = stencil::trilinear_all(leaf.local);
                 if mode == Mode::Trilinear {

@@ -41,6 +41,13 @@ pub type Stencil = StencilOf<MAX_STENCIL>;
 /// The file the stencil builder reads (validity, positions, links, gradients).
 pub(crate) type Inputs<'v> = irv_format::Volume<'v>;
 
+/// Whether a sample with validity `flags` may contribute: valid, and not dilated unless
+/// `allow_dilated` (no traced sample of the stencil has weight).
+#[inline]
+pub(crate) fn usable(flags: u8, allow_dilated: bool) -> bool {
+    flags & validity::VALID != 0 && (allow_dilated || flags & validity::DILATED == 0)
+}
+
 /// Bit `k` set when corner `k` of `node` stores gradients.
 #[inline]
 pub(crate) fn gradient_mask(file: &Inputs<'_>, node: &Node) -> u8 {
@@ -101,11 +108,20 @@ impl<const C: usize> StencilOf<C> {
         if C > 8 && node.link_count > 0 {
             s.add_links(inputs, node, t);
         }
-        // Invalid samples never contribute: drop them and renormalise the rest.
+        // Invalid samples never contribute: drop them and renormalise the rest. Dilated
+        // samples (inside geometry, filled from neighbours on both sides of a wall) are
+        // used only where no traced sample carries weight: otherwise a room's cells
+        // would blend in the light from the far side of its walls.
+        let flags = inputs.validity();
+        let traced = (0..s.len)
+            .filter(|&j| usable(flags[s.samples[j] as usize], false))
+            .map(|j| s.weights[j])
+            .sum::<f32>();
+        let allow_dilated = traced <= 1e-6;
         let mut total = 0.0;
         let mut all_valid = true;
         for j in 0..s.len {
-            if inputs.validity()[s.samples[j] as usize] & validity::VALID == 0 {
+            if !usable(flags[s.samples[j] as usize], allow_dilated) {
                 s.weights[j] = 0.0;
                 all_valid = false;
             }

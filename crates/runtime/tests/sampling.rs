@@ -281,6 +281,65 @@ fn invalid_samples_never_contribute() {
     }
 }
 
+/// Dilated samples (inside geometry, filled in from neighbours on both sides of a wall)
+/// count only where no traced sample of the stencil carries weight; a cell whose corners
+/// are all dilated uses them.
+#[test]
+fn dilated_samples_count_only_where_no_traced_sample_does() {
+    const MODES: [Mode; 5] = [
+        Mode::Nearest,
+        Mode::Trilinear,
+        Mode::InverseDistance,
+        Mode::Taylor,
+        Mode::Tricubic,
+    ];
+    // One dilated sample with an absurd value in a constant field.
+    let mut data = build(|_, _| false, |_| vec![1.0; 12], Encoding::F32);
+    data.gradients = None;
+    data.validity[0] = validity::VALID | validity::DILATED;
+    let Coefficients::F32(ref mut v) = data.coefficients else {
+        unreachable!()
+    };
+    v[..12].iter_mut().for_each(|x| *x = 1e6);
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    for p in points(200, 5) {
+        for mode in MODES {
+            let got = vol.sample::<4>(p, mode);
+            assert!(
+                got.coeffs.iter().all(|c| c.max_element() < 1.0 + 1e-3),
+                "{mode:?} at {p} used the dilated sample: {got:?}"
+            );
+        }
+    }
+    // A cell of dilated corners (value 2) inside a traced field (value 1): inside it
+    // the dilated values are all there is.
+    let mut data = build(|_, _| false, |_| vec![1.0; 12], Encoding::F32);
+    data.gradients = None;
+    let corners = data.nodes[0].corners;
+    let Coefficients::F32(ref mut v) = data.coefficients else {
+        unreachable!()
+    };
+    for &c in &corners {
+        data.validity[c as usize] = validity::VALID | validity::DILATED;
+        v[12 * c as usize..12 * c as usize + 12]
+            .iter_mut()
+            .for_each(|x| *x = 2.0);
+    }
+    let bytes = load(&data);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let lo = Vec3::from_array(data.positions[corners[0] as usize]);
+    let hi = Vec3::from_array(data.positions[corners[7] as usize]);
+    let inside = lo.lerp(hi, 0.37);
+    for mode in MODES {
+        let got = vol.sample::<4>(inside, mode).coeffs[0];
+        assert!(
+            (got - Vec3::splat(2.0)).abs().max_element() < 1e-5,
+            "{mode:?}: {got}"
+        );
+    }
+}
+
 #[test]
 fn outside_the_bounds_clamps_then_blends_into_the_fallback() {
     let data = build(|_, _| false, linear, Encoding::F32);
