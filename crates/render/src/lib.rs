@@ -9,7 +9,9 @@
 //!   talk's demo) or per pixel, and the debug [`View`]s: probes, cells by level,
 //!   validity, a slice showing irradiance or its error against a reference. Every
 //!   [`Image`] comes back with its linear radiance and the objects' coverage, which the
-//!   tests and `irv render --stats` read.
+//!   tests and `irv render --stats` read. [`Renderer::with_format`] and
+//!   [`Renderer::draw`] put the same frame into a target of the caller's (a window's
+//!   surface, an engine's frame) instead.
 
 use std::fmt;
 

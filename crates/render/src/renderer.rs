@@ -247,11 +247,35 @@ pub struct Renderer {
     cells: wgpu::Buffer,
     cell_vertices: u32,
     auto_exposure: f32,
+    display_format: wgpu::TextureFormat,
+}
+
+/// A frame recorded but not submitted: its commands and the targets it owns.
+struct Recorded {
+    encoder: wgpu::CommandEncoder,
+    display: Option<wgpu::Texture>,
+    linear: wgpu::Texture,
+    exposure: f32,
+    scope: wgpu::ErrorScopeGuard,
 }
 
 impl Renderer {
-    /// Uploads `volume` and the static `scene`, and compiles the passes.
+    /// Uploads `volume` and the static `scene`, and compiles the passes for
+    /// [`render`](Self::render)'s 8-bit sRGB RGBA images.
     pub fn new(gpu: &Gpu, volume: &Volume<'_>, scene: &Mesh) -> Result<Self, RenderError> {
+        Self::with_format(gpu, volume, scene, DISPLAY_FORMAT)
+    }
+
+    /// [`new`](Self::new) for drawing into targets of `display_format` with
+    /// [`draw`](Self::draw) — a window's surface, an engine's frame. An sRGB format gets
+    /// the tone-mapped image encoded by the hardware; a linear one, the tone-mapped values
+    /// as they are.
+    pub fn with_format(
+        gpu: &Gpu,
+        volume: &Volume<'_>,
+        scene: &Mesh,
+        display_format: wgpu::TextureFormat,
+    ) -> Result<Self, RenderError> {
         let device = &gpu.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let gpu_volume = GpuVolume::new(device, volume)?;
@@ -299,7 +323,7 @@ impl Renderer {
         });
         let targets = [
             Some(wgpu::ColorTargetState {
-                format: DISPLAY_FORMAT,
+                format: display_format,
                 blend: None,
                 write_mask: wgpu::ColorWrites::ALL,
             }),
@@ -377,6 +401,7 @@ impl Renderer {
             cells: storage_buffer("cells", &cell_data),
             cell_vertices: cell_data.len() as u32,
             auto_exposure: debug::auto_exposure(volume),
+            display_format,
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(RenderError::Gpu(e.to_string()));
@@ -389,14 +414,33 @@ impl Renderer {
         self.auto_exposure
     }
 
-    /// Renders one frame. `volume` must be the one the renderer was made with (objects'
-    /// lighting and the slice are computed from it on the CPU).
-    pub fn render(
+    /// Draws one frame into `target` (a view of a texture of this renderer's display
+    /// format, `frame.width` × `frame.height`, e.g. a window's surface texture) and
+    /// submits it. Returns the exposure used.
+    pub fn draw(
         &self,
         gpu: &Gpu,
         volume: &Volume<'_>,
         frame: &FrameSettings<'_>,
-    ) -> Result<Image, RenderError> {
+        target: &wgpu::TextureView,
+    ) -> Result<f32, RenderError> {
+        let rec = self.record(gpu, volume, frame, Some(target))?;
+        gpu.queue.submit([rec.encoder.finish()]);
+        if let Some(e) = pollster::block_on(rec.scope.pop()) {
+            return Err(RenderError::Gpu(e.to_string()));
+        }
+        Ok(rec.exposure)
+    }
+
+    /// Checks `frame`, builds its draws and records the pass into `target` (or into a
+    /// display texture of its own).
+    fn record(
+        &self,
+        gpu: &Gpu,
+        volume: &Volume<'_>,
+        frame: &FrameSettings<'_>,
+        target: Option<&wgpu::TextureView>,
+    ) -> Result<Recorded, RenderError> {
         let (w, h) = (frame.width, frame.height);
         let max = gpu.device.limits().max_texture_dimension_2d;
         if w == 0 || h == 0 || w > max || h > max {
@@ -605,7 +649,7 @@ impl Renderer {
             ));
         }
 
-        let target = |format, usage, what| {
+        let texture = |format, usage, what| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(what),
                 size: wgpu::Extent3d {
@@ -622,14 +666,20 @@ impl Renderer {
             })
         };
         let copyable = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
-        let display = target(DISPLAY_FORMAT, copyable, "display");
-        let linear = target(LINEAR_FORMAT, copyable, "linear");
-        let depth = target(
+        let display = match target {
+            Some(_) => None,
+            None => Some(texture(self.display_format, copyable, "display")),
+        };
+        let linear = texture(LINEAR_FORMAT, copyable, "linear");
+        let depth = texture(
             DEPTH_FORMAT,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
             "depth",
         );
-        let display_view = display.create_view(&Default::default());
+        let own_view = display.as_ref().map(|t| t.create_view(&Default::default()));
+        let display_view = target
+            .or(own_view.as_ref())
+            .expect("a target or a display texture of its own");
         let linear_view = linear.create_view(&Default::default());
         let depth_view = depth.create_view(&Default::default());
         let mut encoder = device.create_command_encoder(&Default::default());
@@ -644,7 +694,7 @@ impl Renderer {
                 label: Some("irv frame"),
                 color_attachments: &[
                     Some(wgpu::RenderPassColorAttachment {
-                        view: &display_view,
+                        view: display_view,
                         depth_slice: None,
                         resolve_target: None,
                         ops: wgpu::Operations {
@@ -685,6 +735,43 @@ impl Renderer {
                 pass.draw(0..*vertices, 0..*instances);
             }
         }
+        Ok(Recorded {
+            encoder,
+            display,
+            linear,
+            exposure,
+            scope,
+        })
+    }
+
+    /// Renders one frame and reads it back. `volume` must be the one the renderer was
+    /// made with (objects' lighting and the slice are computed from it on the CPU).
+    pub fn render(
+        &self,
+        gpu: &Gpu,
+        volume: &Volume<'_>,
+        frame: &FrameSettings<'_>,
+    ) -> Result<Image, RenderError> {
+        let bgra = match self.display_format {
+            wgpu::TextureFormat::Rgba8UnormSrgb | wgpu::TextureFormat::Rgba8Unorm => false,
+            wgpu::TextureFormat::Bgra8UnormSrgb | wgpu::TextureFormat::Bgra8Unorm => true,
+            other => {
+                return Err(RenderError::BadSettings(format!(
+                    "render() reads back 8-bit RGBA or BGRA; this renderer draws {other:?}: \
+                     use draw() into your own target"
+                )));
+            }
+        };
+        let Recorded {
+            mut encoder,
+            display,
+            linear,
+            exposure,
+            scope,
+        } = self.record(gpu, volume, frame, None)?;
+        let display = display.expect("record made the display target");
+        let (w, h) = (frame.width, frame.height);
+        let device = &gpu.device;
         let readback = |encoder: &mut wgpu::CommandEncoder, texture: &wgpu::Texture, bpp: u32| {
             let row = (w * bpp).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
                 * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
@@ -745,7 +832,10 @@ impl Renderer {
             }
             Ok(out)
         };
-        let rgba8 = read(&display_buf, display_row, 4)?;
+        let mut rgba8 = read(&display_buf, display_row, 4)?;
+        if bgra {
+            rgba8.chunks_exact_mut(4).for_each(|p| p.swap(0, 2));
+        }
         let linear_bytes = read(&linear_buf, linear_row, 16)?;
         let float = |b: &[u8]| f32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
         let linear = linear_bytes

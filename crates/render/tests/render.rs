@@ -360,3 +360,107 @@ fn bad_frame_settings_are_errors() {
         }
     }
 }
+
+/// `draw` into a target of another format (a window surface is often BGRA) gives the
+/// same picture as `render`; so does `render` of a BGRA renderer.
+#[test]
+fn drawing_into_a_bgra_target_gives_the_same_image() {
+    let Some(gpu) = gpu() else { return };
+    let bytes = volume(
+        |p| constant(Vec3::new(0.3, 0.2, 0.1) * (1.0 + 0.2 * p.y)),
+        |_| false,
+    );
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let scene = floor(0.0, Vec3::new(0.7, 0.5, 0.3));
+    let s = FrameSettings {
+        view: View::Probes,
+        ..settings(vec![Object::sphere(
+            Vec3::splat(2.0),
+            0.5,
+            ObjectShading::PerVertex,
+        )])
+    };
+    let rgba = Renderer::new(&gpu, &vol, &scene)
+        .unwrap()
+        .render(&gpu, &vol, &s)
+        .unwrap();
+    let format = wgpu::TextureFormat::Bgra8UnormSrgb;
+    let bgra = Renderer::with_format(&gpu, &vol, &scene, format).unwrap();
+    assert_eq!(bgra.render(&gpu, &vol, &s).unwrap().rgba8, rgba.rgba8);
+    // Into a texture of our own, read back by hand.
+    let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("target"),
+        size: wgpu::Extent3d {
+            width: s.width,
+            height: s.height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let exposure = bgra
+        .draw(&gpu, &vol, &s, &texture.create_view(&Default::default()))
+        .unwrap();
+    assert_eq!(exposure, rgba.exposure);
+    let row = (s.width * 4).div_ceil(256) * 256;
+    let buffer = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: (row * s.height) as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = gpu.device.create_command_encoder(&Default::default());
+    encoder.copy_texture_to_buffer(
+        texture.as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: None,
+            },
+        },
+        texture.size(),
+    );
+    gpu.queue.submit([encoder.finish()]);
+    buffer
+        .slice(..)
+        .map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    gpu.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .unwrap();
+    let data = buffer.slice(..).get_mapped_range().unwrap();
+    let mut got = Vec::new();
+    for y in 0..s.height as usize {
+        for p in data[y * row as usize..][..s.width as usize * 4].chunks_exact(4) {
+            got.extend_from_slice(&[p[2], p[1], p[0], p[3]]);
+        }
+    }
+    assert_eq!(got, rgba.rgba8);
+    // A target of the wrong size is an error, not a panic.
+    let small = gpu.device.create_texture(&wgpu::TextureDescriptor {
+        size: wgpu::Extent3d {
+            width: 8,
+            height: 8,
+            depth_or_array_layers: 1,
+        },
+        ..wgpu::TextureDescriptor {
+            label: None,
+            size: texture.size(),
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        }
+    });
+    assert!(matches!(
+        bgra.draw(&gpu, &vol, &s, &small.create_view(&Default::default())),
+        Err(RenderError::Gpu(_))
+    ));
+}
