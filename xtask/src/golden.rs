@@ -137,6 +137,7 @@ pub(crate) fn run(root: &Path, bless: bool) -> Result<()> {
     let irv = root.join("target/debug/irv");
     // Bake each scene once.
     let mut scenes: Vec<&str> = SHOTS.iter().map(|s| s.scene).collect();
+    scenes.sort_unstable();
     scenes.dedup();
     for scene in &scenes {
         crate::run(

@@ -19,6 +19,19 @@ pub(crate) struct Row {
     pub(crate) irradiance: Option<[f32; 3]>,
 }
 
+/// `x,y,z` as a vector; errors start with `what` (a file and line, an option's name).
+pub(crate) fn parse_xyz(s: &str, what: &str) -> Result<Vec3> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|f| f.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{what}: expected x,y,z numbers, found `{s}`"))?;
+    if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
+        bail!("{what}: expected three finite numbers x,y,z, found `{s}`");
+    }
+    Ok(Vec3::new(v[0], v[1], v[2]))
+}
+
 /// Reads `x,y,z` lines (blank lines and `#` comments skipped); errors name the line.
 pub(crate) fn read_vectors(path: &Path) -> Result<Vec<Vec3>> {
     let text = std::fs::read_to_string(path)
@@ -29,25 +42,7 @@ pub(crate) fn read_vectors(path: &Path) -> Result<Vec<Vec3>> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let v: Vec<f32> = line
-            .split(',')
-            .map(|f| f.trim().parse::<f32>())
-            .collect::<Result<_, _>>()
-            .with_context(|| {
-                format!(
-                    "{}:{}: expected x,y,z numbers, found `{line}`",
-                    path.display(),
-                    i + 1
-                )
-            })?;
-        if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
-            bail!(
-                "{}:{}: expected three finite numbers x,y,z, found `{line}`",
-                path.display(),
-                i + 1
-            );
-        }
-        out.push(Vec3::new(v[0], v[1], v[2]));
+        out.push(parse_xyz(line, &format!("{}:{}", path.display(), i + 1))?);
     }
     Ok(out)
 }

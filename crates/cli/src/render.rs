@@ -121,27 +121,14 @@ struct ObjectStats {
     mean_radiance: Option<[f32; 3]>,
 }
 
-/// `x,y,z` as a vector, with the option's name in errors.
-fn parse_vec3(s: &str, what: &str) -> Result<Vec3> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|f| f.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("{what}: expected x,y,z numbers, found `{s}`"))?;
-    if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
-        bail!("{what}: expected three finite numbers x,y,z, found `{s}`");
-    }
-    Ok(Vec3::new(v[0], v[1], v[2]))
-}
-
 fn parse_camera(s: &str) -> Result<Camera> {
     let parts: Vec<&str> = s.split(':').collect();
     if !(2..=3).contains(&parts.len()) {
         bail!("--camera: expected EX,EY,EZ:TX,TY,TZ[:FOV], found `{s}`");
     }
     let mut c = Camera::look_at(
-        parse_vec3(parts[0], "--camera eye")?,
-        parse_vec3(parts[1], "--camera target")?,
+        crate::query::parse_xyz(parts[0], "--camera eye")?,
+        crate::query::parse_xyz(parts[1], "--camera target")?,
     );
     if let Some(f) = parts.get(2) {
         c.fov_y_degrees = f
@@ -253,7 +240,10 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
             if objects.is_empty() {
                 bail!("--path moves the first --object; give one");
             }
-            Some((parse_vec3(a, "--path start")?, parse_vec3(b, "--path end")?))
+            Some((
+                crate::query::parse_xyz(a, "--path start")?,
+                crate::query::parse_xyz(b, "--path end")?,
+            ))
         }
         None => None,
     };

@@ -6,16 +6,8 @@ use std::process::{Command, Output};
 use irv_format::AlignedBytes;
 use irv_runtime::{Mode, Volume};
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn irv(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_irv"))
-        .args(args)
-        .output()
-        .expect("irv runs")
-}
+mod common;
+use common::{irv, root};
 
 /// `irv bake SCENE -o OUT OPTIONS...`.
 fn bake(scene: &std::path::Path, out: &std::path::Path, options: &[&str]) -> Output {

@@ -2,22 +2,14 @@
 //! missing adapter fails instead of skipping).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use irv_format::AlignedBytes;
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn irv(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_irv"))
-        .args(args)
-        .output()
-        .expect("irv runs")
-}
+mod common;
+use common::{irv, root};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("irv-cli-render-{}", std::process::id()));

@@ -187,6 +187,21 @@ impl Image {
         let id = (k + 1) as f32;
         self.linear.iter().filter(|p| p[3] == id).count()
     }
+
+    /// Writes the displayed image as an 8-bit sRGB PNG.
+    pub fn save_png(&self, path: &std::path::Path) -> Result<(), RenderError> {
+        image::save_buffer(
+            path,
+            &self.rgba8,
+            self.width,
+            self.height,
+            image::ExtendedColorType::Rgba8,
+        )
+        .map_err(|e| RenderError::Image {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
 }
 
 /// Geometry on the GPU: the shader's `Vertex` records.
@@ -855,23 +870,6 @@ impl Renderer {
             rgba8,
             linear,
             exposure,
-        })
-    }
-}
-
-impl Image {
-    /// Writes the displayed image as an 8-bit sRGB PNG.
-    pub fn save_png(&self, path: &std::path::Path) -> Result<(), RenderError> {
-        image::save_buffer(
-            path,
-            &self.rgba8,
-            self.width,
-            self.height,
-            image::ExtendedColorType::Rgba8,
-        )
-        .map_err(|e| RenderError::Image {
-            path: path.to_path_buf(),
-            message: e.to_string(),
         })
     }
 }

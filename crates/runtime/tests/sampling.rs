@@ -286,13 +286,6 @@ fn invalid_samples_never_contribute() {
 /// are all dilated uses them.
 #[test]
 fn dilated_samples_count_only_where_no_traced_sample_does() {
-    const MODES: [Mode; 5] = [
-        Mode::Nearest,
-        Mode::Trilinear,
-        Mode::InverseDistance,
-        Mode::Taylor,
-        Mode::Tricubic,
-    ];
     // One dilated sample with an absurd value in a constant field.
     let mut data = build(|_, _| false, |_| vec![1.0; 12], Encoding::F32);
     data.gradients = None;
@@ -304,7 +297,7 @@ fn dilated_samples_count_only_where_no_traced_sample_does() {
     let bytes = load(&data);
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     for p in points(200, 5) {
-        for mode in MODES {
+        for mode in ALL_MODES {
             let got = vol.sample::<4>(p, mode);
             assert!(
                 got.coeffs.iter().all(|c| c.max_element() < 1.0 + 1e-3),
@@ -331,7 +324,7 @@ fn dilated_samples_count_only_where_no_traced_sample_does() {
     let lo = Vec3::from_array(data.positions[corners[0] as usize]);
     let hi = Vec3::from_array(data.positions[corners[7] as usize]);
     let inside = lo.lerp(hi, 0.37);
-    for mode in MODES {
+    for mode in ALL_MODES {
         let got = vol.sample::<4>(inside, mode).coeffs[0];
         assert!(
             (got - Vec3::splat(2.0)).abs().max_element() < 1e-5,
