@@ -139,7 +139,7 @@ fn bake(root: &Path, args: &[String]) -> Result<()> {
 
 fn test(root: &Path) -> Result<()> {
     let started = std::time::Instant::now();
-    prereq::ensure_vulkan()?;
+    prereq::ensure()?;
     run(cargo().args(["fmt", "--all", "--check"]))?;
     assets::run(root, true)?;
     run(cargo().args([
@@ -168,6 +168,8 @@ fn test(root: &Path) -> Result<()> {
             features,
         ]))?;
     }
+    // `irv` without its window (the `view` feature): no winit.
+    run(cargo().args(["check", "--quiet", "-p", "irv", "--no-default-features"]))?;
     run(cargo().args(["test", "--workspace", "--all-targets"]))?;
     // Optional features with their own code paths.
     run(cargo().args([

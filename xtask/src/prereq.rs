@@ -1,5 +1,6 @@
 //! Prerequisites of the test suite: a Vulkan loader, a device (Mesa's lavapipe on
-//! machines without a GPU) and the Khronos validation layer.
+//! machines without a GPU) and the Khronos validation layer; and for `irv view`'s window
+//! test, a virtual X server (Xvfb) and the X11 libraries winit loads at run time.
 //!
 //! Detection looks for the loader library and the ICD and layer manifests in the
 //! standard search paths (or `VK_DRIVER_FILES` / `VK_ICD_FILENAMES` /
@@ -12,10 +13,22 @@ use std::process::Command;
 
 use anyhow::{Result, bail};
 
-const PACKAGES: [&str; 3] = [
+const PACKAGES: [&str; 7] = [
     "mesa-vulkan-drivers",
     "libvulkan1",
     "vulkan-validationlayers",
+    "xvfb",
+    "libxkbcommon-x11-0",
+    "libxcursor1",
+    "libxrandr2",
+];
+
+/// The libraries winit's X11 back end opens (besides libX11, which Xvfb brings).
+const X11_LIBS: [&str; 4] = [
+    "libxkbcommon-x11.so.0",
+    "libXcursor.so.1",
+    "libXrandr.so.2",
+    "libXi.so.6",
 ];
 
 #[derive(Debug, Default)]
@@ -23,11 +36,13 @@ struct Found {
     loader: bool,
     icd: bool,
     layer: bool,
+    xvfb: bool,
+    x11_libs: bool,
 }
 
 impl Found {
     fn complete(&self) -> bool {
-        self.loader && self.icd && self.layer
+        self.loader && self.icd && self.layer && self.xvfb && self.x11_libs
     }
 
     fn missing(&self) -> Vec<&'static str> {
@@ -40,6 +55,12 @@ impl Found {
         }
         if !self.layer {
             m.push("the Khronos validation layer (VkLayer_khronos_validation)");
+        }
+        if !self.xvfb {
+            m.push("a virtual X server (Xvfb)");
+        }
+        if !self.x11_libs {
+            m.push("the X11 libraries a window needs (xkbcommon-x11, Xcursor, Xrandr, Xi)");
         }
         m
     }
@@ -68,16 +89,27 @@ fn any_json(dir: &str, name_contains: &str) -> bool {
         .unwrap_or(false)
 }
 
+const LIB_DIRS: [&str; 7] = [
+    "/usr/lib/x86_64-linux-gnu",
+    "/lib/x86_64-linux-gnu",
+    "/usr/lib/aarch64-linux-gnu",
+    "/lib/aarch64-linux-gnu",
+    "/usr/lib",
+    "/usr/lib64",
+    "/usr/local/lib",
+];
+
+fn has_library(name: &str) -> bool {
+    LIB_DIRS.iter().any(|d| Path::new(d).join(name).exists())
+}
+
+fn on_path(program: &str) -> bool {
+    std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join(program).is_file()))
+}
+
 fn detect() -> Found {
-    let loader = [
-        "/usr/lib/x86_64-linux-gnu/libvulkan.so.1",
-        "/usr/lib/aarch64-linux-gnu/libvulkan.so.1",
-        "/usr/lib/libvulkan.so.1",
-        "/usr/lib64/libvulkan.so.1",
-        "/usr/local/lib/libvulkan.so.1",
-    ]
-    .iter()
-    .any(|p| Path::new(p).exists());
+    let loader = has_library("libvulkan.so.1");
     let icd_env = ["VK_DRIVER_FILES", "VK_ICD_FILENAMES"].iter().any(|v| {
         std::env::var(v)
             .map(|s| s.split(':').any(|p| Path::new(p).exists()))
@@ -91,7 +123,13 @@ fn detect() -> Found {
         || manifest_dirs("explicit_layer.d")
             .iter()
             .any(|d| any_json(d, "khronos_validation"));
-    Found { loader, icd, layer }
+    Found {
+        loader,
+        icd,
+        layer,
+        xvfb: on_path("Xvfb"),
+        x11_libs: X11_LIBS.iter().all(|l| has_library(l)),
+    }
 }
 
 fn is_root() -> bool {
@@ -102,11 +140,11 @@ fn is_root() -> bool {
         .unwrap_or(false)
 }
 
-/// Makes the Vulkan prerequisites present, or explains what is missing.
-pub(crate) fn ensure_vulkan() -> Result<()> {
+/// Makes the prerequisites present, or explains what is missing.
+pub(crate) fn ensure() -> Result<()> {
     let found = detect();
     if found.complete() {
-        eprintln!("xtask: Vulkan loader, driver and validation layer present");
+        eprintln!("xtask: Vulkan loader, driver, validation layer and Xvfb present");
         return Ok(());
     }
     let ci = std::env::var("CI")
@@ -140,14 +178,14 @@ pub(crate) fn ensure_vulkan() -> Result<()> {
     }
     let found = detect();
     if found.complete() {
-        eprintln!("xtask: Vulkan prerequisites now present");
+        eprintln!("xtask: prerequisites now present");
         return Ok(());
     }
     if ci {
         bail!("CI=true and still missing: {}", found.missing().join("; "));
     }
     eprintln!(
-        "xtask: warning: continuing without {}; tests that need Vulkan will fail",
+        "xtask: warning: continuing without {}; tests that need them will fail",
         found.missing().join("; ")
     );
     Ok(())

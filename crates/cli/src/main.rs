@@ -10,6 +10,8 @@ mod bake;
 mod env_sh;
 mod query;
 mod render;
+#[cfg(feature = "view")]
+mod view;
 mod volume_cmds;
 
 #[derive(Parser)]
@@ -42,6 +44,10 @@ enum Command {
     /// Render a baked volume lighting its scene to a PNG (headless): the lit scene, moving
     /// objects, and the debug views (probes, cells, validity, slice).
     Render(render::RenderArgs),
+    /// Open a window onto a baked volume lighting its scene: an orbit camera, a moving
+    /// object, keys for the debug views and interpolation modes (H lists them).
+    #[cfg(feature = "view")]
+    View(view::ViewArgs),
     /// Summarise a volume file: samples, levels, bands, encoding, sections, bake settings.
     Info {
         /// The `.irv` file.
@@ -145,6 +151,8 @@ fn main() -> ExitCode {
         Command::Info { file, json } => volume_cmds::info(&file, json),
         Command::Query(args) => query::run(&args),
         Command::Render(args) => render::run(&args),
+        #[cfg(feature = "view")]
+        Command::View(args) => view::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

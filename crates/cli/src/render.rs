@@ -121,7 +121,7 @@ struct ObjectStats {
     mean_radiance: Option<[f32; 3]>,
 }
 
-fn parse_camera(s: &str) -> Result<Camera> {
+pub(crate) fn parse_camera(s: &str) -> Result<Camera> {
     let parts: Vec<&str> = s.split(':').collect();
     if !(2..=3).contains(&parts.len()) {
         bail!("--camera: expected EX,EY,EZ:TX,TY,TZ[:FOV], found `{s}`");
@@ -174,7 +174,30 @@ pub(crate) fn scene_mesh(scene: &irv_bake::Scene) -> Mesh {
     mesh
 }
 
-fn load_volume(path: &Path) -> Result<AlignedBytes> {
+/// A glTF file's triangles as one mesh centred on its bounds' centre, for a moving object.
+pub(crate) fn load_object_mesh(path: &Path) -> Result<Mesh> {
+    let s = irv_bake::Scene::load(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let m = scene_mesh(&s);
+    let (lo, hi) = m
+        .bounds()
+        .with_context(|| format!("{}: no triangles", path.display()))?;
+    let mut centred = Mesh::default();
+    centred.append(&m, -0.5 * (lo + hi));
+    Ok(centred)
+}
+
+/// A straight path `X,Y,Z:X,Y,Z`.
+pub(crate) fn parse_path(p: &str) -> Result<(Vec3, Vec3)> {
+    let (a, b) = p
+        .split_once(':')
+        .with_context(|| format!("--path: expected X,Y,Z:X,Y,Z, found `{p}`"))?;
+    Ok((
+        crate::query::parse_xyz(a, "--path start")?,
+        crate::query::parse_xyz(b, "--path end")?,
+    ))
+}
+
+pub(crate) fn load_volume(path: &Path) -> Result<AlignedBytes> {
     let bytes = AlignedBytes::read_file(path)?;
     Volume::from_bytes(bytes.as_bytes()).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(bytes)
@@ -190,20 +213,11 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
     let scene = irv_bake::Scene::load(&args.scene)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
     let mesh = scene_mesh(&scene);
-    let object_mesh = match &args.object_mesh {
-        Some(p) => {
-            let s =
-                irv_bake::Scene::load(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            let m = scene_mesh(&s);
-            let (lo, hi) = m
-                .bounds()
-                .with_context(|| format!("{}: no triangles", p.display()))?;
-            let mut centred = Mesh::default();
-            centred.append(&m, -0.5 * (lo + hi));
-            Some(centred)
-        }
-        None => None,
-    };
+    let object_mesh = args
+        .object_mesh
+        .as_deref()
+        .map(load_object_mesh)
+        .transpose()?;
     let mut objects = Vec::new();
     for o in &args.object {
         let parts: Vec<f32> = o
@@ -232,21 +246,10 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
             None => Object::sphere(position, radius, shading),
         });
     }
-    let path = match &args.path {
-        Some(p) => {
-            let (a, b) = p
-                .split_once(':')
-                .with_context(|| format!("--path: expected X,Y,Z:X,Y,Z, found `{p}`"))?;
-            if objects.is_empty() {
-                bail!("--path moves the first --object; give one");
-            }
-            Some((
-                crate::query::parse_xyz(a, "--path start")?,
-                crate::query::parse_xyz(b, "--path end")?,
-            ))
-        }
-        None => None,
-    };
+    let path = args.path.as_deref().map(parse_path).transpose()?;
+    if path.is_some() && objects.is_empty() {
+        bail!("--path moves the first --object; give one");
+    }
     if args.frames == 0 {
         bail!("--frames must be at least 1");
     }

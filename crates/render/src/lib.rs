@@ -24,6 +24,9 @@ pub use camera::Camera;
 pub use debug::{Slice, SliceShows};
 pub use mesh::Mesh;
 pub use renderer::{FrameSettings, Gpu, Image, Object, ObjectShading, RENDER_WGSL, Renderer, View};
+/// The wgpu the renderer is built on, so that callers drawing into their own targets use
+/// the same version.
+pub use wgpu;
 
 use irv_runtime::Volume;
 use wgpu::util::DeviceExt;

@@ -20,25 +20,53 @@ pub struct Gpu {
     pub queue: wgpu::Queue,
     /// Which adapter (name, driver, type), for messages and reports.
     pub adapter: wgpu::AdapterInfo,
+    /// What the window's surface supports, for a device made by
+    /// [`for_window`](Self::for_window).
+    pub surface_capabilities: Option<wgpu::SurfaceCapabilities>,
 }
 
 impl Gpu {
     /// The first adapter wgpu offers (Vulkan, Metal or DX12; lavapipe where there is no
     /// GPU). `validation` turns on the API validation layers where installed.
     pub fn new(validation: bool) -> Result<Self, RenderError> {
-        let flags = if validation {
-            wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG
-        } else {
-            wgpu::InstanceFlags::empty()
-        };
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-            backends: wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12,
-            flags,
+            backends: BACKENDS,
+            flags: instance_flags(validation),
             ..wgpu::InstanceDescriptor::new_without_display_handle()
         });
+        Self::from_instance(&instance, None)
+    }
+
+    /// A device that can present to `window` (e.g. an `Arc<winit::window::Window>`), and
+    /// the window's surface, not yet configured.
+    pub fn for_window<W>(
+        window: W,
+        validation: bool,
+    ) -> Result<(Self, wgpu::Surface<'static>), RenderError>
+    where
+        W: wgpu::WindowHandle + wgpu::wgt::WgpuHasDisplayHandle + Clone + 'static,
+    {
+        // The display handle goes to the instance too: Wayland and some X11 set-ups need
+        // it before any surface exists.
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends: BACKENDS,
+            flags: instance_flags(validation),
+            ..wgpu::InstanceDescriptor::new_with_display_handle(Box::new(window.clone()))
+        });
+        let surface = instance
+            .create_surface(window)
+            .map_err(|e| RenderError::Device(format!("cannot create a window surface: {e}")))?;
+        let gpu = Self::from_instance(&instance, Some(&surface))?;
+        Ok((gpu, surface))
+    }
+
+    fn from_instance(
+        instance: &wgpu::Instance,
+        surface: Option<&wgpu::Surface<'_>>,
+    ) -> Result<Self, RenderError> {
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
-            compatible_surface: None,
+            compatible_surface: surface,
             ..Default::default()
         }))
         .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
@@ -57,7 +85,20 @@ impl Gpu {
             device,
             queue,
             adapter: info,
+            surface_capabilities: surface.map(|s| s.get_capabilities(&adapter)),
         })
+    }
+}
+
+const BACKENDS: wgpu::Backends = wgpu::Backends::VULKAN
+    .union(wgpu::Backends::METAL)
+    .union(wgpu::Backends::DX12);
+
+fn instance_flags(validation: bool) -> wgpu::InstanceFlags {
+    if validation {
+        wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG
+    } else {
+        wgpu::InstanceFlags::empty()
     }
 }
 
