@@ -114,7 +114,7 @@ const SQRT_2L_PLUS_1: [f32; 16] = [
 ];
 
 /// The normalisation `√(2l+1)` of coefficient index `i`.
-fn unorm_scale(i: usize) -> f32 {
+pub(crate) fn unorm_scale(i: usize) -> f32 {
     SQRT_2L_PLUS_1[band_of(i).min(15)]
 }
 
@@ -218,6 +218,7 @@ pub(crate) enum RawCoefficients<'a> {
 
 /// Decodes the first `min(out.len(), bands² · 3)` floats of sample `s` (a prefix: the
 /// lowest bands), so a caller wanting fewer bands decodes no more than it uses.
+#[inline]
 pub(crate) fn decode_sample(raw: RawCoefficients<'_>, bands: u32, s: usize, out: &mut [f32]) {
     let per = (bands * bands) as usize * 3;
     let n = out.len().min(per);

@@ -394,6 +394,7 @@ impl<'a> Volume<'a> {
     /// Decodes the coefficients of sample `s` into `out`: the first
     /// `min(out.len(), bands² · 3)` floats (a shorter `out` gets the lowest bands only).
     /// Returns `false` if `s` is out of range.
+    #[inline]
     pub fn sample_coefficients(&self, s: usize, out: &mut [f32]) -> bool {
         if s >= self.sample_count() {
             return false;
@@ -438,12 +439,23 @@ impl<'a> Volume<'a> {
                 use irv_sh::half::f16_to_f32;
                 [f16_to_f32(v[k]), f16_to_f32(v[k + 1]), f16_to_f32(v[k + 2])]
             }
-            RawCoefficients::Unorm8 { .. } => {
-                let mut out = [0.0f32; 3];
-                let mut full = [0.0f32; 3 * 256];
-                decode_sample(self.coeffs, self.bands(), s, &mut full[..(i + 1) * 3]);
-                out.copy_from_slice(&full[i * 3..i * 3 + 3]);
-                out
+            RawCoefficients::Unorm8 { l0, rest } => {
+                use irv_sh::half::f16_to_f32;
+                // As `decode_sample` does, for the one coefficient.
+                let base: [f32; 3] = core::array::from_fn(|c| f16_to_f32(l0[s * 3 + c]));
+                if i == 0 {
+                    base
+                } else {
+                    let at = s * (nb * 3 - 3) + (i - 1) * 3;
+                    core::array::from_fn(|c| {
+                        let scale = if base[c] > 0.0 {
+                            crate::encoding::unorm_scale(i) * base[c]
+                        } else {
+                            0.0
+                        };
+                        (rest[at + c] as f32 - 128.0) / 127.0 * scale
+                    })
+                }
             }
         })
     }

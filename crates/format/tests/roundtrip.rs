@@ -54,6 +54,34 @@ proptest! {
     }
 }
 
+/// The runtime's per-coefficient path agrees with the whole-sample decode, bit for bit,
+/// in every encoding.
+#[test]
+fn one_coefficient_decodes_as_the_whole_sample_does() {
+    for seed in 0..20 {
+        for encoding in Encoding::ALL {
+            let v = common::volume(seed, encoding);
+            let bytes = AlignedBytes::copy_from(&to_bytes(&v).unwrap());
+            let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+            let nb = (v.bands as usize).pow(2);
+            let mut full = vec![0.0f32; nb * 3];
+            for s in 0..vol.sample_count() {
+                assert!(vol.sample_coefficients(s, &mut full));
+                for i in 0..nb {
+                    let c = vol.coefficient(s, i).unwrap();
+                    assert_eq!(
+                        c,
+                        [full[3 * i], full[3 * i + 1], full[3 * i + 2]],
+                        "{encoding:?} sample {s} coefficient {i}"
+                    );
+                }
+                assert!(vol.coefficient(s, nb).is_none());
+            }
+            assert!(vol.coefficient(vol.sample_count(), 0).is_none());
+        }
+    }
+}
+
 #[test]
 fn misaligned_input_is_refused_and_aligned_copy_loads() {
     let bytes = to_bytes(&common::volume(7, Encoding::F32)).unwrap();

@@ -550,7 +550,9 @@ impl<'a> Volume<'a> {
         out
     }
 
-    /// Any encoding and band count: decode coefficient by coefficient.
+    /// Any encoding and band count: each sample's lowest `min(N, bands²)` coefficients
+    /// decoded at once into a stack buffer (one pass over its bytes, which 8-bit
+    /// coefficients need anyway: they are scaled by the sample's L0), then accumulated.
     fn accumulate_any<const N: usize>(
         &self,
         samples: &[u32],
@@ -560,11 +562,15 @@ impl<'a> Volume<'a> {
     ) -> [[f32; 3]; N] {
         let count = nb.min(N);
         let mut acc = [[0.0f32; 3]; N];
+        let mut decoded = [[0.0f32; 3]; N];
         for (j, (&s, &w)) in samples.iter().zip(weights).enumerate() {
             let s = s as usize;
-            if w != 0.0 {
-                for (i, a) in acc.iter_mut().enumerate().take(count) {
-                    let c = self.file.coefficient(s, i).unwrap_or_default();
+            if w != 0.0
+                && self
+                    .file
+                    .sample_coefficients(s, &mut decoded.as_flattened_mut()[..3 * count])
+            {
+                for (a, c) in acc.iter_mut().zip(&decoded).take(count) {
                     for k in 0..3 {
                         a[k] += w * c[k];
                     }

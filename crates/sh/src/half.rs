@@ -47,22 +47,24 @@ pub fn f32_to_f16_saturating(x: f32) -> u16 {
 }
 
 /// Converts binary16 bits to f32 (exact).
+///
+/// Branch-free, so that loops over many halves vectorise: the exponent and mantissa bits
+/// shifted into place read as an f32 2^112 times too small (subnormal halves as
+/// subnormal f32s), which one exact multiplication by 2^112 corrects; infinities and NaNs
+/// are selected separately.
+#[inline]
 pub fn f16_to_f32(h: u16) -> f32 {
+    const TWO_POW_112: f32 = f32::from_bits((127 + 112) << 23);
     let sign = ((h & 0x8000) as u32) << 16;
-    let exp = ((h >> 10) & 0x1f) as u32;
-    let mant = (h & 0x3ff) as u32;
-    let bits = match exp {
-        0 if mant == 0 => sign,
-        0 => {
-            // Subnormal: normalise.
-            let shift = mant.leading_zeros() - 21;
-            let mant = (mant << shift) & 0x3ff;
-            sign | ((127 - 15 + 1 - shift) << 23) | (mant << 13)
-        }
-        0x1f => sign | 0x7f80_0000 | (mant << 13),
-        _ => sign | ((exp + 127 - 15) << 23) | (mant << 13),
+    let magnitude = (h & 0x7fff) as u32;
+    let finite = f32::from_bits(magnitude << 13) * TWO_POW_112;
+    let special = 0x7f80_0000 | ((magnitude & 0x3ff) << 13);
+    let bits = if magnitude >= 0x7c00 {
+        special
+    } else {
+        finite.to_bits()
     };
-    f32::from_bits(bits)
+    f32::from_bits(bits | sign)
 }
 
 /// What packing a slice cost.
@@ -117,6 +119,36 @@ mod tests {
         assert_eq!(f32_to_f16_saturating(2.980_232_2e-8), 0x0000); // 2^-25: tie to even
         assert_eq!(f16_to_f32(0x0001), 5.960_464_5e-8);
         assert_eq!(f16_to_f32(0x3555), 0.333_251_95);
+    }
+
+    #[test]
+    fn every_half_has_the_value_its_bits_define() {
+        // Exhaustive, against the definition: (-1)^s 2^(e-15) (1 + m/1024), subnormals
+        // 2^-14 (m/1024), e = 31 infinity or NaN (payload kept).
+        for h in 0..=u16::MAX {
+            let (s, e, m) = (h >> 15, ((h >> 10) & 0x1f) as i32, (h & 0x3ff) as f64);
+            let got = f16_to_f32(h);
+            if e == 31 {
+                assert!(
+                    if m == 0.0 {
+                        got.is_infinite()
+                    } else {
+                        got.is_nan()
+                    },
+                    "{h:#06x}"
+                );
+                assert_eq!(got.to_bits() & 0x007f_ffff, ((h & 0x3ff) as u32) << 13);
+                assert_eq!(got.is_sign_negative(), s == 1, "{h:#06x}");
+                continue;
+            }
+            let magnitude = if e == 0 {
+                2f64.powi(-14) * (m / 1024.0)
+            } else {
+                2f64.powi(e - 15) * (1.0 + m / 1024.0)
+            };
+            let want = if s == 1 { -magnitude } else { magnitude } as f32;
+            assert_eq!(got.to_bits(), want.to_bits(), "{h:#06x}: {got} vs {want}");
+        }
     }
 
     #[test]
