@@ -4,7 +4,7 @@
 //!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`, then a
 //!   preview render of it, `target/irv/SCENE.png`.
 //! - `test`: make prerequisites present, then formatting, lints, every test.
-//! - `bench [sh|format|runtime|tracer|vulkan|octree|all]`: criterion benchmarks (runtime also prints its table).
+//! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|all]`: criterion benchmarks (runtime also prints its table).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
 //! - `golden [--bless]`: bake the bundled scenes, render fixed views, compare them with
 //!   `tests/golden/*.png` (part of `test`).
@@ -17,6 +17,7 @@ use anyhow::{Context, Result, bail};
 mod assets;
 mod benchtable;
 mod golden;
+mod plots;
 mod prereq;
 mod scenes;
 
@@ -33,7 +34,7 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|sweep|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
@@ -244,6 +245,7 @@ fn bench(args: &[String]) -> Result<()> {
         "tracer" => &[("irv-bake", "tracer")],
         "vulkan" => &[("irv-bake", "vulkan")],
         "octree" => &[("irv-bake", "octree")],
+        "sweep" => &[("irv-bake", "sweep")],
         "all" => &[
             ("irv-sh", "sh"),
             ("irv-format", "format"),
@@ -251,10 +253,11 @@ fn bench(args: &[String]) -> Result<()> {
             ("irv-bake", "tracer"),
             ("irv-bake", "vulkan"),
             ("irv-bake", "octree"),
+            ("irv-bake", "sweep"),
         ],
         other => {
             bail!(
-                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, all)"
+                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, all)"
             )
         }
     };
@@ -269,6 +272,14 @@ fn bench(args: &[String]) -> Result<()> {
     }
     if suites.iter().any(|(_, n)| *n == "vulkan") {
         benchtable::print_vulkan(&project_root().join("target/criterion"))?;
+    }
+    if suites.iter().any(|(_, n)| *n == "sweep") {
+        let csv = project_root().join("target/irv/sweep.csv");
+        for p in plots::draw(&csv)? {
+            eprintln!("xtask: wrote {}", p.display());
+        }
+        println!("\nPareto front of error against bake time:\n");
+        print!("{}", plots::front_table(&plots::read_csv(&csv)?));
     }
     Ok(())
 }

@@ -1,0 +1,631 @@
+//! Run time against error (`cargo xtask bench sweep`): for every bundled scene, one bake
+//! per setting around the scene's own settings (`assets/scenes/NAME.toml`), varying one
+//! thing at a time — rays per probe, bounces, bands, uniform spacing against adaptive
+//! tolerance, interpolation mode, encoding, backend — and for each: bake time, file
+//! bytes, query time and the irradiance error against a reference.
+//!
+//! The reference is `trace_points` (what `irv reference` runs) at K random points in
+//! open space with many rays and L4, cached under `target/irv/reference/` by a hash of
+//! the scene, its settings and the reference's own settings. The error is measured at
+//! those points for random unit normals: per (point, normal), the largest channel's
+//! |E − E_ref| over the reference's mean irradiance at that point plus 5 % of the
+//! scene's mean; RMS and maximum over all pairs.
+//!
+//! Writes `target/irv/sweep.csv` (one row per setting and mode) and prints Markdown
+//! tables; `cargo xtask bench sweep` then draws the Pareto plots from the CSV.
+//! `IRV_SWEEP_SCENES=a,b` limits the scenes. Under `cargo test` (no `--bench`
+//! argument) it makes a smoke run instead: one scene, a few rays, no files.
+
+#[path = "../tests/common/accuracy.rs"]
+mod accuracy;
+
+use std::fmt::Write as _;
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use accuracy::open_points;
+use irv_bake::grid::{BakeControl, GridBake, GridSettings, bake_grid, trace_points};
+use irv_bake::integrator::hash64;
+use irv_bake::octree::{OctreeSettings, bake_octree};
+use irv_bake::vulkan::VulkanOptions;
+use irv_bake::{BakeConfig, Bvh, Scene};
+use irv_format::{AlignedBytes, Coefficients, Encoding, VolumeData};
+use irv_runtime::{Mode, Volume};
+use irv_sh::ShRgb;
+use irv_sh::glam::Vec3;
+
+/// Bumped when the reference's meaning changes, so that old caches are not reused.
+const REFERENCE_VERSION: u32 = 1;
+/// Bands of the reference (L4: the clamped cosine's next even band after L2 is in).
+const REFERENCE_BANDS: u8 = 5;
+/// Random normals per reference point.
+const NORMALS_PER_POINT: usize = 16;
+/// The error's floor, as a fraction of the scene's mean irradiance.
+const ERROR_FLOOR: f32 = 0.05;
+/// Points per query-time measurement.
+const QUERY_POINTS: usize = 8192;
+
+const MODES: [(Mode, &str); 5] = [
+    (Mode::Nearest, "nearest"),
+    (Mode::Trilinear, "trilinear"),
+    (Mode::InverseDistance, "idw"),
+    (Mode::Taylor, "taylor"),
+    (Mode::Tricubic, "tricubic"),
+];
+
+/// A scene of the sweep: its finest spacing and octree depth for the layout sweep.
+struct SweepScene {
+    name: &'static str,
+    finest: f32,
+    levels: u8,
+}
+
+const SCENES: [SweepScene; 3] = [
+    SweepScene {
+        name: "cornell-box",
+        finest: 0.25,
+        levels: 2,
+    },
+    SweepScene {
+        name: "doorway-room",
+        finest: 0.25,
+        levels: 3,
+    },
+    SweepScene {
+        name: "open-yard",
+        finest: 0.5,
+        levels: 4,
+    },
+];
+
+/// The reference: irradiance at points for normals.
+struct Reference {
+    /// `(point, normal, irradiance)`.
+    pairs: Vec<(Vec3, Vec3, Vec3)>,
+    /// Per point (every `NORMALS_PER_POINT` pairs): the mean irradiance over its normals.
+    point_mean: Vec<f32>,
+    /// Mean over every pair.
+    mean: f32,
+    seconds: f64,
+    cached: bool,
+}
+
+fn fnv1a(h: &mut u64, bytes: &[u8]) {
+    for b in bytes {
+        *h ^= *b as u64;
+        *h = h.wrapping_mul(0x100_0000_01b3);
+    }
+}
+
+fn luma(v: Vec3) -> f32 {
+    v.element_sum() / 3.0
+}
+
+fn random_unit(state: &mut u64) -> Vec3 {
+    loop {
+        let mut next = || {
+            *state = hash64(*state);
+            2.0 * ((*state >> 40) as f32 / (1u64 << 24) as f32) - 1.0
+        };
+        let v = Vec3::new(next(), next(), next());
+        let l = v.length_squared();
+        if l > 1e-4 && l <= 1.0 {
+            return v / l.sqrt();
+        }
+    }
+}
+
+impl Reference {
+    fn from_pairs(pairs: Vec<(Vec3, Vec3, Vec3)>, seconds: f64, cached: bool) -> Self {
+        let point_mean: Vec<f32> = pairs
+            .chunks(NORMALS_PER_POINT)
+            .map(|c| c.iter().map(|p| luma(p.2)).sum::<f32>() / c.len() as f32)
+            .collect();
+        let mean = pairs.iter().map(|p| luma(p.2)).sum::<f32>() / pairs.len().max(1) as f32;
+        Self {
+            pairs,
+            point_mean,
+            mean,
+            seconds,
+            cached,
+        }
+    }
+
+    /// Loads the cached reference for `key`, or traces it and writes the cache.
+    fn load_or_trace(
+        cache: Option<&Path>,
+        tracer: &irv_bake::integrator::Tracer<'_>,
+        bounds: (Vec3, Vec3),
+        points: usize,
+        rays: u32,
+    ) -> Self {
+        if let Some(text) = cache.and_then(|c| std::fs::read_to_string(c).ok()) {
+            let pairs: Option<Vec<_>> = text
+                .lines()
+                .filter(|l| !l.starts_with('#'))
+                .map(|l| {
+                    let v: Vec<f32> = l
+                        .split(',')
+                        .map(|x| x.parse().ok())
+                        .collect::<Option<_>>()?;
+                    (v.len() == 9).then(|| {
+                        (
+                            Vec3::new(v[0], v[1], v[2]),
+                            Vec3::new(v[3], v[4], v[5]),
+                            Vec3::new(v[6], v[7], v[8]),
+                        )
+                    })
+                })
+                .collect();
+            if let Some(pairs) = pairs.filter(|p| p.len() == points * NORMALS_PER_POINT) {
+                return Self::from_pairs(pairs, 0.0, true);
+            }
+        }
+        let t = Instant::now();
+        let pts = open_points(tracer, bounds.0, bounds.1, points, 0x5eed_5eed);
+        let sh = trace_points(tracer, &pts, REFERENCE_BANDS, rays, BakeControl::default())
+            .expect("reference traces");
+        let mut state = 0x0a11_ce11_u64;
+        let mut pairs = Vec::with_capacity(pts.len() * NORMALS_PER_POINT);
+        for (p, c) in pts.iter().zip(&sh) {
+            let mut coeffs = [Vec3::ZERO; 25];
+            for (i, x) in coeffs.iter_mut().enumerate() {
+                *x = Vec3::new(c[3 * i], c[3 * i + 1], c[3 * i + 2]);
+            }
+            let radiance = ShRgb::<25> { coeffs };
+            for _ in 0..NORMALS_PER_POINT {
+                let n = random_unit(&mut state);
+                pairs.push((*p, n, radiance.irradiance(n)));
+            }
+        }
+        let reference = Self::from_pairs(pairs, t.elapsed().as_secs_f64(), false);
+        if let Some(c) = cache {
+            let mut text = format!(
+                "# irv sweep reference v{REFERENCE_VERSION}: {points} points x {NORMALS_PER_POINT} normals, {rays} rays, L{}\n# px,py,pz,nx,ny,nz,er,eg,eb\n",
+                REFERENCE_BANDS - 1
+            );
+            for (p, n, e) in &reference.pairs {
+                let _ = writeln!(
+                    text,
+                    "{},{},{},{},{},{},{},{},{}",
+                    p.x, p.y, p.z, n.x, n.y, n.z, e.x, e.y, e.z
+                );
+            }
+            if let Some(d) = c.parent() {
+                std::fs::create_dir_all(d).unwrap();
+            }
+            std::fs::write(c, text).unwrap();
+        }
+        reference
+    }
+
+    /// (RMS, max) of the relative irradiance error of `vol` in `mode`.
+    fn error(&self, vol: &Volume<'_>, mode: Mode) -> (f32, f32) {
+        let mut sum = 0.0f64;
+        let mut max = 0.0f32;
+        for (k, (p, n, want)) in self.pairs.iter().enumerate() {
+            let got = vol.sample::<25>(*p, mode).irradiance(*n);
+            let denominator =
+                self.point_mean[k / NORMALS_PER_POINT].max(0.0) + ERROR_FLOOR * self.mean;
+            let e = (got - *want).abs().max_element() / denominator;
+            sum += (e as f64) * (e as f64);
+            max = max.max(e);
+        }
+        (((sum / self.pairs.len() as f64).sqrt()) as f32, max)
+    }
+}
+
+/// Median nanoseconds per irradiance query (`bands²` coefficients) at random points.
+fn query_ns(vol: &Volume<'_>, mode: Mode, bands: u8, points: &[(Vec3, Vec3)]) -> f64 {
+    fn run<const N: usize>(vol: &Volume<'_>, mode: Mode, points: &[(Vec3, Vec3)]) -> f64 {
+        let mut times = Vec::new();
+        for _ in 0..7 {
+            let t = Instant::now();
+            let mut acc = Vec3::ZERO;
+            for (p, n) in points {
+                acc += vol.sample::<N>(black_box(*p), mode).irradiance(*n);
+            }
+            black_box(acc);
+            times.push(t.elapsed().as_secs_f64() * 1e9 / points.len() as f64);
+        }
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
+    }
+    match bands {
+        1 => run::<1>(vol, mode, points),
+        2 => run::<4>(vol, mode, points),
+        3 => run::<9>(vol, mode, points),
+        4 => run::<16>(vol, mode, points),
+        _ => run::<25>(vol, mode, points),
+    }
+}
+
+/// One bake's settings.
+#[derive(Clone)]
+struct Setting {
+    sweep: &'static str,
+    label: String,
+    grid: GridSettings,
+    octree: Option<OctreeSettings>,
+    encoding: Encoding,
+    vulkan: bool,
+}
+
+struct Row {
+    scene: &'static str,
+    sweep: &'static str,
+    label: String,
+    rays: u32,
+    bounces: u32,
+    bands: u8,
+    layout: String,
+    encoding: &'static str,
+    backend: String,
+    mode: &'static str,
+    samples: usize,
+    bytes: usize,
+    bake_s: f64,
+    query_ns: f64,
+    err_rms: f32,
+    err_max: f32,
+}
+
+fn encoding_name(e: Encoding) -> &'static str {
+    match e {
+        Encoding::F32 => "f32",
+        Encoding::F16 => "f16",
+        Encoding::Unorm8 => "unorm8",
+        _ => "other",
+    }
+}
+
+fn layout_name(s: &Setting) -> String {
+    match &s.octree {
+        Some(o) if o.min_level == o.max_level => format!("uniform {} m", s.grid.spacing),
+        Some(o) => format!(
+            "adaptive {} m/{} tol {}",
+            s.grid.spacing * (1 << o.max_level) as f32,
+            o.max_level,
+            o.tolerance
+        ),
+        None => format!("uniform {} m", s.grid.spacing),
+    }
+}
+
+fn reencode(v: &VolumeData, e: Encoding) -> VolumeData {
+    let mut out = v.clone();
+    if let Coefficients::F32(c) = &v.coefficients {
+        out.coefficients = Coefficients::encode(c, v.bands as u32, e).0;
+    }
+    out
+}
+
+fn bake(
+    scene: &Scene,
+    bvh: &Bvh,
+    bounds: irv_bake::scene::Aabb,
+    s: &Setting,
+    vulkan: &VulkanOptions,
+) -> Option<(GridBake, f64)> {
+    let control = BakeControl {
+        gpu: s.vulkan.then_some(vulkan),
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let result = match &s.octree {
+        Some(o) => bake_octree(scene, bvh, bounds, &s.grid, o, control).map(|b| b.bake),
+        None => bake_grid(scene, bvh, bounds, &s.grid, control),
+    };
+    match result {
+        Ok(b) => Some((b, t.elapsed().as_secs_f64())),
+        Err(e) => {
+            eprintln!("  {}: not baked: {e}", s.label);
+            None
+        }
+    }
+}
+
+fn settings_for(
+    sc: &SweepScene,
+    base_grid: &GridSettings,
+    base_octree: &Option<OctreeSettings>,
+    smoke: bool,
+) -> Vec<Setting> {
+    let base = Setting {
+        sweep: "base",
+        label: "scene settings".into(),
+        grid: base_grid.clone(),
+        octree: base_octree.clone(),
+        encoding: Encoding::F32,
+        vulkan: false,
+    };
+    let mut out = vec![base.clone()];
+    let with = |sweep: &'static str, label: String, f: &dyn Fn(&mut Setting)| {
+        let mut s = base.clone();
+        s.sweep = sweep;
+        s.label = label;
+        f(&mut s);
+        s
+    };
+    let rays: &[u32] = if smoke { &[8] } else { &[64, 256, 1024, 4096] };
+    for &r in rays.iter().filter(|&&r| r != base_grid.probe.rays) {
+        out.push(with("rays", format!("{r} rays"), &|s| {
+            s.grid.probe.rays = r
+        }));
+    }
+    let bounces: &[u32] = if smoke { &[0] } else { &[0, 1, 2, 3, 5] };
+    for &b in bounces
+        .iter()
+        .filter(|&&b| b != base_grid.probe.path.bounces)
+    {
+        out.push(with("bounces", format!("{b} bounces"), &|s| {
+            s.grid.probe.path.bounces = b
+        }));
+    }
+    let bands: &[u8] = if smoke { &[1] } else { &[1, 2, 3, 4, 5] };
+    for &b in bands.iter().filter(|&&b| b != base_grid.bands) {
+        out.push(with("bands", format!("L{}", b - 1), &|s| s.grid.bands = b));
+    }
+    let octree_base = base_octree.clone().unwrap_or_default();
+    // The smoke run: two coarse levels.
+    let (finest, levels) = if smoke {
+        (2.0, 1)
+    } else {
+        (sc.finest, sc.levels)
+    };
+    for k in 0..3u8.min(levels + 1) {
+        let level = levels - k;
+        let spacing = finest * (1 << k) as f32;
+        out.push(with("layout", format!("uniform {spacing} m"), &|s| {
+            // The same root cells at every spacing: a uniform octree `level` deep.
+            s.grid.spacing = spacing;
+            s.octree = (level > 0).then(|| OctreeSettings {
+                max_level: level,
+                min_level: level,
+                ..octree_base.clone()
+            });
+        }));
+    }
+    let tolerances: &[f32] = if smoke {
+        &[0.2]
+    } else {
+        &[0.05, 0.1, 0.2, 0.4]
+    };
+    for &t in tolerances {
+        out.push(with("layout", format!("adaptive tol {t}"), &|s| {
+            s.grid.spacing = finest;
+            s.octree = Some(OctreeSettings {
+                max_level: levels,
+                min_level: 0,
+                tolerance: t,
+                ..octree_base.clone()
+            });
+        }));
+    }
+    out.push(with("modes", "with gradients".into(), &|s| {
+        s.grid.gradient_step = Some(0.25);
+        if let Some(o) = &mut s.octree {
+            // Keep every gradient, so that the modes are compared on the same samples.
+            o.gradient_gain = 0.0;
+        }
+    }));
+    for e in [Encoding::F16, Encoding::Unorm8] {
+        out.push(with("encoding", encoding_name(e).into(), &|s| {
+            s.encoding = e
+        }));
+    }
+    // The smoke run leaves Vulkan to tests/vulkan.rs (device start-up is most of it).
+    if !smoke {
+        out.push(with("backend", "vulkan".into(), &|s| s.vulkan = true));
+    }
+    out
+}
+
+fn main() {
+    let smoke = !std::env::args().any(|a| a == "--bench");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let assets = root.join("assets/scenes");
+    let only: Option<Vec<String>> = std::env::var("IRV_SWEEP_SCENES")
+        .ok()
+        .map(|s| s.split(',').map(str::to_owned).collect());
+    let (points, reference_rays) = if smoke { (8, 64) } else { (256, 8192) };
+    let vulkan = VulkanOptions::default();
+    let mut rows: Vec<Row> = Vec::new();
+    let mut notes: Vec<String> = Vec::new();
+    let scenes: Vec<&SweepScene> = SCENES
+        .iter()
+        .filter(|s| {
+            if smoke {
+                s.name == "open-yard"
+            } else {
+                only.as_ref().is_none_or(|o| o.iter().any(|n| n == s.name))
+            }
+        })
+        .collect();
+    for sc in scenes {
+        let gltf = assets.join(format!("{}.gltf", sc.name));
+        let toml = assets.join(format!("{}.toml", sc.name));
+        let scene = Scene::load(&gltf).unwrap();
+        let config = BakeConfig::load(&toml).unwrap();
+        let bvh = Bvh::build(&scene.triangles);
+        let (bounds, _) = config.bake_box(&scene);
+        let mut grid = config.grid_settings(config.sky().unwrap());
+        let mut octree = config.octree_settings();
+        if smoke {
+            grid.probe.rays = 16;
+            grid.spacing = 2.0;
+            octree = None;
+        }
+        // The cache key: everything the reference depends on.
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        fnv1a(&mut h, &std::fs::read(&gltf).unwrap());
+        fnv1a(&mut h, &std::fs::read(&toml).unwrap());
+        if let Some(m) = &config.sky.map {
+            fnv1a(
+                &mut h,
+                &std::fs::read(config.base_dir.join(m)).unwrap_or_default(),
+            );
+        }
+        fnv1a(
+            &mut h,
+            format!("{REFERENCE_VERSION} {points} {reference_rays} {NORMALS_PER_POINT}").as_bytes(),
+        );
+        let cache =
+            (!smoke).then(|| root.join(format!("target/irv/reference/{}-{h:016x}.csv", sc.name)));
+        let tracer = grid.probe.tracer(&scene, &bvh);
+        let reference = Reference::load_or_trace(
+            cache.as_deref(),
+            &tracer,
+            (bounds.min, bounds.max),
+            points,
+            reference_rays,
+        );
+        eprintln!(
+            "{}: reference at {} points x {NORMALS_PER_POINT} normals, {reference_rays} rays ({})",
+            sc.name,
+            reference.pairs.len() / NORMALS_PER_POINT,
+            if reference.cached {
+                "cached".to_string()
+            } else {
+                format!("traced in {:.1} s", reference.seconds)
+            }
+        );
+        // Query points: uniform in the bounds, with random normals.
+        let mut state = 0x9e37_79b9_u64;
+        let queries: Vec<(Vec3, Vec3)> = (0..if smoke { 64 } else { QUERY_POINTS })
+            .map(|_| {
+                let u = 0.5 * (random_unit(&mut state) + Vec3::ONE);
+                (
+                    bounds.min + u * (bounds.max - bounds.min),
+                    random_unit(&mut state),
+                )
+            })
+            .collect();
+        let mut base_volume: Option<(VolumeData, f64, String)> = None;
+        for s in settings_for(sc, &grid, &octree, smoke) {
+            // Encodings re-encode the base bake; everything else bakes.
+            let (volume, bake_s, backend) = if s.sweep == "encoding" {
+                let (v, t, b) = base_volume.as_ref().expect("the base comes first");
+                (reencode(v, s.encoding), *t, b.clone())
+            } else {
+                match bake(&scene, &bvh, bounds, &s, &vulkan) {
+                    Some((b, t)) => (b.volume, t, b.backend),
+                    None => {
+                        notes.push(format!("{}: {} not baked", sc.name, s.label));
+                        continue;
+                    }
+                }
+            };
+            if s.sweep == "base" {
+                base_volume = Some((volume.clone(), bake_s, backend.clone()));
+            }
+            let bytes = irv_format::to_bytes(&volume).unwrap();
+            let aligned = AlignedBytes::copy_from(&bytes);
+            let vol = Volume::from_bytes(aligned.as_bytes()).unwrap();
+            let modes: Vec<(Mode, &'static str)> = if s.sweep == "modes" {
+                MODES.to_vec()
+            } else {
+                vec![(Mode::Trilinear, "trilinear")]
+            };
+            for (mode, mode_name) in modes {
+                let (err_rms, err_max) = reference.error(&vol, mode);
+                let ns = query_ns(&vol, mode, volume.bands, &queries);
+                let row = Row {
+                    scene: sc.name,
+                    sweep: s.sweep,
+                    label: s.label.clone(),
+                    rays: s.grid.probe.rays,
+                    bounces: s.grid.probe.path.bounces,
+                    bands: volume.bands,
+                    layout: layout_name(&s),
+                    encoding: encoding_name(s.encoding),
+                    backend: backend.clone(),
+                    mode: mode_name,
+                    samples: volume.positions.len(),
+                    bytes: bytes.len(),
+                    bake_s,
+                    query_ns: ns,
+                    err_rms,
+                    err_max,
+                };
+                eprintln!(
+                    "  {:<9} {:<22} {:<9} {:>7} samples {:>9} B {:>7.2} s {:>6.1} ns  error rms {:.4} max {:.3}",
+                    row.sweep,
+                    row.label,
+                    row.mode,
+                    row.samples,
+                    row.bytes,
+                    row.bake_s,
+                    row.query_ns,
+                    row.err_rms,
+                    row.err_max
+                );
+                rows.push(row);
+            }
+        }
+    }
+    if smoke {
+        // Every setting baked and measured: base, rays, bounces, bands, three layouts
+        // (a uniform grid among them), five modes, two encodings.
+        assert_eq!(rows.len(), 14, "{} rows", rows.len());
+        assert!(
+            rows.iter()
+                .all(|r| r.err_rms.is_finite() && r.err_max >= r.err_rms)
+        );
+        return;
+    }
+    let mut csv = String::from(
+        "scene,sweep,setting,rays,bounces,bands,layout,encoding,backend,mode,samples,bytes,bake_s,query_ns,err_rms,err_max\n",
+    );
+    // Fields are plain text without commas (a device name may have them).
+    let field = |s: &str| s.replace(',', ";");
+    for r in &rows {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.1},{:.5},{:.5}",
+            r.scene,
+            r.sweep,
+            field(&r.label),
+            r.rays,
+            r.bounces,
+            r.bands,
+            field(&r.layout),
+            r.encoding,
+            field(&r.backend),
+            r.mode,
+            r.samples,
+            r.bytes,
+            r.bake_s,
+            r.query_ns,
+            r.err_rms,
+            r.err_max
+        );
+    }
+    let out = root.join("target/irv/sweep.csv");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    std::fs::write(&out, csv).unwrap();
+    println!(
+        "\n| scene | sweep | setting | mode | samples | bytes | bake s | query ns | error rms | error max |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {:.2} | {:.1} | {:.4} | {:.3} |",
+            r.scene,
+            r.sweep,
+            r.label,
+            r.mode,
+            r.samples,
+            r.bytes,
+            r.bake_s,
+            r.query_ns,
+            r.err_rms,
+            r.err_max
+        );
+    }
+    for n in notes {
+        println!("\nnote: {n}");
+    }
+    eprintln!("sweep: wrote {}", out.display());
+}
