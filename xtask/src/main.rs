@@ -262,7 +262,9 @@ fn bench(args: &[String]) -> Result<()> {
         }
     };
     let extra = if args.is_empty() { &[][..] } else { &args[1..] };
-    for (package, name) in suites {
+    // `bench sweep --plots-only`: redraw the plots from the last sweep's CSV.
+    let plots_only = which == "sweep" && extra == ["--plots-only"];
+    for (package, name) in suites.iter().filter(|_| !plots_only) {
         run(cargo()
             .args(["bench", "-p", package, "--bench", name])
             .args(extra))?;

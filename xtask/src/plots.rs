@@ -3,7 +3,6 @@
 //! every setting a point coloured by what it varies, and the Pareto front (the settings
 //! no other setting beats on both axes) as a line. PNG, drawn with plotters.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -185,12 +184,30 @@ pub(crate) fn draw(csv: &Path) -> Result<Vec<PathBuf>> {
     ];
     let mut written = Vec::new();
     for (file, x_label, x_of) in metrics {
-        let (w, h) = (520 * scenes.len().max(1) as u32, 460u32);
+        let (w, h) = (520 * scenes.len().max(1) as u32, 500u32);
         let mut buf = vec![255u8; (w * h * 3) as usize];
         {
             let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
             root.fill(&WHITE)?;
-            let panels = root.split_evenly((1, scenes.len().max(1)));
+            // The legend in a strip of its own, so that it hides no point.
+            let (strip, body) = root.split_vertically(36);
+            let mut x = 16i32;
+            for (k, sweep) in sweeps.iter().enumerate() {
+                let c = COLOURS[k % COLOURS.len()];
+                strip.draw(&Circle::new((x, 18), 5, c.filled()))?;
+                strip.draw(&Text::new(sweep.clone(), (x + 10, 10), ("sans-serif", 15)))?;
+                x += 24 + 9 * sweep.len() as i32;
+            }
+            strip.draw(&PathElement::new(
+                [(x, 18), (x + 20, 18)],
+                BLACK.stroke_width(2),
+            ))?;
+            strip.draw(&Text::new(
+                "Pareto front (nothing is both faster and more accurate)",
+                (x + 26, 10),
+                ("sans-serif", 15),
+            ))?;
+            let panels = body.split_evenly((1, scenes.len().max(1)));
             for (area, scene) in panels.iter().zip(&scenes) {
                 let mine: Vec<&SweepRow> = rows
                     .iter()
@@ -212,35 +229,21 @@ pub(crate) fn draw(csv: &Path) -> Result<Vec<PathBuf>> {
                     .configure_mesh()
                     .x_desc(x_label)
                     .y_desc("irradiance error (relative RMS)")
+                    .x_label_formatter(&|v| short(*v))
+                    .y_label_formatter(&|v| short(*v))
+                    .x_labels(6)
+                    .y_labels(6)
                     .label_style(("sans-serif", 13))
                     .draw()?;
-                let mut by_sweep: BTreeMap<usize, Vec<(f64, f64)>> = BTreeMap::new();
-                for (r, p) in mine.iter().zip(&points) {
-                    let k = sweeps.iter().position(|s| *s == r.sweep).unwrap_or(0);
-                    by_sweep.entry(k).or_default().push(*p);
-                }
-                for (k, pts) in by_sweep {
-                    let c = colour(&sweeps[k]);
-                    chart
-                        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))?
-                        .label(sweeps[k].clone())
-                        .legend(move |(x, y)| Circle::new((x + 6, y), 4, c.filled()));
-                }
                 let front: Vec<(f64, f64)> = pareto_front(&points)
                     .into_iter()
                     .map(|i| points[i])
                     .collect();
-                chart
-                    .draw_series(LineSeries::new(front, BLACK.stroke_width(1)))?
-                    .label("Pareto front")
-                    .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], BLACK));
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperRight)
-                    .label_font(("sans-serif", 12))
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .draw()?;
+                chart.draw_series(LineSeries::new(front, BLACK.stroke_width(2)))?;
+                for (r, p) in mine.iter().zip(&points) {
+                    let c = colour(&r.sweep);
+                    chart.draw_series(std::iter::once(Circle::new(*p, 4, c.filled())))?;
+                }
             }
             root.present()?;
         }
@@ -250,6 +253,33 @@ pub(crate) fn draw(csv: &Path) -> Result<Vec<PathBuf>> {
         written.push(path);
     }
     Ok(written)
+}
+
+/// An axis label: three significant digits at most, k and M for thousands and millions.
+fn short(v: f64) -> String {
+    let (v, suffix) = if v >= 1e6 {
+        (v / 1e6, "M")
+    } else if v >= 1e3 {
+        (v / 1e3, "k")
+    } else {
+        (v, "")
+    };
+    let digits = if v >= 100.0 {
+        0
+    } else if v >= 10.0 {
+        1
+    } else if v >= 1.0 {
+        2
+    } else {
+        3
+    };
+    let s = format!("{v:.digits$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    format!("{s}{suffix}")
 }
 
 /// A log axis range around the values, padded a little.
@@ -287,6 +317,15 @@ pub(crate) fn front_table(rows: &[SweepRow]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn axis_labels_are_short() {
+        assert_eq!(short(0.7000000000000001), "0.7");
+        assert_eq!(short(0.1465), "0.147");
+        assert_eq!(short(2_371_520.0), "2.37M");
+        assert_eq!(short(44_672.0), "44.7k");
+        assert_eq!(short(150.0), "150");
+    }
 
     #[test]
     fn the_front_keeps_only_points_nothing_beats() {

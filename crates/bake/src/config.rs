@@ -55,6 +55,32 @@ pub struct GridConfig {
     pub bands: u8,
     /// Bake SH gradients at ± this fraction of the spacing; off when absent.
     pub gradient_step: Option<f32>,
+    /// How coefficients are stored.
+    pub encoding: EncodingConfig,
+}
+
+/// `encoding = "..."`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EncodingConfig {
+    /// IEEE binary32.
+    #[default]
+    F32,
+    /// IEEE binary16, saturating at ±65504.
+    F16,
+    /// f16 L0 plus bytes normalised against it.
+    Unorm8,
+}
+
+impl EncodingConfig {
+    /// The file encoding.
+    pub fn encoding(self) -> irv_format::Encoding {
+        match self {
+            Self::F32 => irv_format::Encoding::F32,
+            Self::F16 => irv_format::Encoding::F16,
+            Self::Unorm8 => irv_format::Encoding::Unorm8,
+        }
+    }
 }
 
 /// `[octree]`: see [`OctreeSettings`] for what each key does.
@@ -186,6 +212,7 @@ impl Default for GridConfig {
             spacing: g.spacing,
             bands: g.bands,
             gradient_step: g.gradient_step,
+            encoding: EncodingConfig::F32,
         }
     }
 }
@@ -346,6 +373,7 @@ impl BakeConfig {
             max_relocation: v.max_relocation,
             dilation_passes: v.dilation_passes,
             gradient_step: self.grid.gradient_step,
+            encoding: self.grid.encoding.encoding(),
         }
     }
 

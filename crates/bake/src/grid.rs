@@ -66,6 +66,9 @@ pub struct GridSettings {
     /// rotation and random numbers so that Monte Carlo noise largely cancels in the
     /// difference), for the runtime's Taylor and tricubic modes. `None`: no gradients.
     pub gradient_step: Option<f32>,
+    /// How the file stores the coefficients: f32, or f16 / 8-bit at about half / a
+    /// third of the sample bytes (`docs/BENCHMARKS.md`, the sweep, says what each costs).
+    pub encoding: Encoding,
 }
 
 impl Default for GridSettings {
@@ -79,6 +82,7 @@ impl Default for GridSettings {
             max_relocation: 0.5,
             dilation_passes: 2,
             gradient_step: None,
+            encoding: Encoding::F32,
         }
     }
 }
@@ -408,7 +412,8 @@ pub fn bake_grid(
         settings.bands,
         crate::octree::OctreeSettings::default().error_floor,
     );
-    let (coefficients, _) = Coefficients::encode(&values, settings.bands as u32, Encoding::F32);
+    let coefficients =
+        encode_coefficients(&values, settings.bands, settings.encoding, &mut warnings);
     let mut meta = BTreeMap::new();
     let path = &settings.probe.path;
     meta.insert("bounces".to_owned(), serde_json::json!(path.bounces));
@@ -668,6 +673,25 @@ fn gpu_trace(
         4 => go::<16>(device, positions, ids, rays),
         _ => go::<25>(device, positions, ids, rays),
     }
+}
+
+/// Encodes the baked coefficients, warning where f16 saturated some of them.
+pub(crate) fn encode_coefficients(
+    values: &[f32],
+    bands: u8,
+    encoding: Encoding,
+    warnings: &mut Vec<String>,
+) -> Coefficients {
+    let (coefficients, report) = Coefficients::encode(values, bands as u32, encoding);
+    if report.saturated > 0 {
+        warnings.push(format!(
+            "{} of {} coefficients exceed the {encoding:?} range (±65504) and were clamped; \
+             use encoding = \"f32\" for this scene",
+            report.saturated,
+            values.len()
+        ));
+    }
+    coefficients
 }
 
 /// Radiance SH at arbitrary points, no volume: `bands²` RGB coefficients per point

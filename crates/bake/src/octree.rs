@@ -31,7 +31,7 @@ use std::collections::{BTreeSet, HashMap};
 use std::time::{Duration, Instant};
 
 use irv_format::layout::{NO_CHILD, validity};
-use irv_format::{Coefficients, Encoding, Gradients, Metadata, VolumeData, build_octree};
+use irv_format::{Gradients, Metadata, VolumeData, build_octree};
 use irv_sh::convolve::clamped_cosine_zonal_f32;
 use irv_sh::glam::Vec3;
 use serde_json::json;
@@ -1039,7 +1039,8 @@ pub fn bake_octree(
         .min()
         .unwrap_or(0);
 
-    let (coefficients, _) = Coefficients::encode(&values, bands as u32, Encoding::F32);
+    let coefficients =
+        crate::grid::encode_coefficients(&values, bands, settings.encoding, &mut warnings);
     let mut meta = std::collections::BTreeMap::new();
     let path = &settings.probe.path;
 

@@ -52,6 +52,17 @@ fn keys_override_and_mistakes_are_named() {
     assert!(e.contains("bake_box"), "{e}");
     let e = err("[probes]\nfirefly_clamp = 0.0\n");
     assert!(e.contains("firefly_clamp"), "{e}");
+    let e = err("[grid]\nencoding = \"bf16\"\n");
+    assert!(e.contains("bf16"), "{e}");
+    for (name, want) in [
+        ("f32", irv_format::Encoding::F32),
+        ("f16", irv_format::Encoding::F16),
+        ("unorm8", irv_format::Encoding::Unorm8),
+    ] {
+        let c =
+            BakeConfig::parse(&format!("[grid]\nencoding = \"{name}\"\n"), PathBuf::new()).unwrap();
+        assert_eq!(c.grid_settings(Sky::default()).encoding, want);
+    }
 }
 
 #[test]

@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use irv_bake::config::EncodingConfig;
 use irv_bake::grid::{BakeControl, Progress, bake_grid, trace_points};
 use irv_bake::octree::{OctreeBake, bake_octree};
 use irv_bake::vulkan::{DeviceKind, Gpu, VulkanOptions};
@@ -65,9 +66,23 @@ pub(crate) struct BakeArgs {
     /// Overrides `octree.tolerance` (relative irradiance error).
     #[arg(long)]
     tolerance: Option<f32>,
+    /// Overrides `grid.encoding`: how the file stores coefficients.
+    #[arg(long, value_enum)]
+    encoding: Option<EncodingArg>,
     /// No progress line.
     #[arg(long, short)]
     quiet: bool,
+}
+
+/// `--encoding`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub(crate) enum EncodingArg {
+    /// 32-bit floats.
+    F32,
+    /// 16-bit floats (about half the sample bytes; saturates at 65504).
+    F16,
+    /// 8 bits per coefficient against an f16 L0 (about a third).
+    Unorm8,
 }
 
 /// Arguments of `irv reference`.
@@ -260,6 +275,13 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     if let Some(t) = args.tolerance {
         config.octree.tolerance = t;
     }
+    if let Some(e) = args.encoding {
+        config.grid.encoding = match e {
+            EncodingArg::F32 => EncodingConfig::F32,
+            EncodingArg::F16 => EncodingConfig::F16,
+            EncodingArg::Unorm8 => EncodingConfig::Unorm8,
+        };
+    }
     let gpu = choose_backend(args.backend, args.device.as_deref())?;
     let (scene, bvh, load_time, bvh_time) = load_scene(&args.scene)?;
     let r = &scene.report;
@@ -282,13 +304,14 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     let settings = config.grid_settings(sky);
     let (bounds, from) = config.bake_box(&scene);
     eprintln!(
-        "bake box: {} to {} (from {from}); spacing {} m, {} rays, {} bounces, L{}",
+        "bake box: {} to {} (from {from}); spacing {} m, {} rays, {} bounces, L{}, {}",
         bounds.min,
         bounds.max,
         settings.spacing,
         settings.probe.rays,
         settings.probe.path.bounces,
-        settings.bands - 1
+        settings.bands - 1,
+        settings.encoding.name()
     );
     let cancel = interrupt_flag();
     let printer = ProgressPrinter {

@@ -22,6 +22,57 @@ fn scratch(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// `--encoding f16` writes f16 coefficients within f16's rounding of the f32 bake.
+#[test]
+fn encoding_option_stores_f16() {
+    let scene = root().join("assets/scenes/cornell-box.gltf");
+    let options = [
+        "--spacing",
+        "1.0",
+        "--rays",
+        "32",
+        "--bounces",
+        "1",
+        "--backend",
+        "cpu",
+        "--quiet",
+    ];
+    let (f32_out, f16_out) = (scratch("enc-f32.irv"), scratch("enc-f16.irv"));
+    assert!(bake(&scene, &f32_out, &options).status.success());
+    let mut with_f16 = options.to_vec();
+    with_f16.extend(["--encoding", "f16"]);
+    let run = bake(&scene, &f16_out, &with_f16);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let (a, b) = (
+        AlignedBytes::read_file(&f32_out).unwrap(),
+        AlignedBytes::read_file(&f16_out).unwrap(),
+    );
+    let (a, b) = (
+        Volume::from_bytes(a.as_bytes()).unwrap(),
+        Volume::from_bytes(b.as_bytes()).unwrap(),
+    );
+    assert_eq!(a.file().encoding(), irv_format::Encoding::F32);
+    assert_eq!(b.file().encoding(), irv_format::Encoding::F16);
+    assert!(
+        std::fs::metadata(&f16_out).unwrap().len() < std::fs::metadata(&f32_out).unwrap().len()
+    );
+    let (mut x, mut y) = (vec![0.0f32; 27], vec![0.0f32; 27]);
+    for s in 0..a.file().sample_count() {
+        a.file().sample_coefficients(s, &mut x);
+        b.file().sample_coefficients(s, &mut y);
+        for (p, q) in x.iter().zip(&y) {
+            assert!(
+                (p - q).abs() <= p.abs() * 2f32.powi(-11) + 6e-8,
+                "sample {s}: {p} vs {q}"
+            );
+        }
+    }
+}
+
 #[test]
 fn bake_writes_a_volume_whose_probes_equal_the_reference_tracer() {
     let scene = root().join("assets/scenes/cornell-box.gltf");
