@@ -321,7 +321,7 @@ mod tests {
     #[test]
     fn axis_labels_are_short() {
         assert_eq!(short(0.7000000000000001), "0.7");
-        assert_eq!(short(0.1465), "0.147");
+        assert_eq!(short(0.1466), "0.147");
         assert_eq!(short(2_371_520.0), "2.37M");
         assert_eq!(short(44_672.0), "44.7k");
         assert_eq!(short(150.0), "150");

@@ -1,7 +1,7 @@
 //! Run time against error (`cargo xtask bench sweep`): for every bundled scene, one bake
 //! per setting around the scene's own settings (`assets/scenes/NAME.toml`), varying one
 //! thing at a time — rays per probe, bounces, bands, uniform spacing against adaptive
-//! tolerance, interpolation mode, encoding, backend — and for each: bake time, file
+//! tolerance, interpolation mode, gradient step, encoding, backend — and for each: bake time, file
 //! bytes, query time and the irradiance error against a reference.
 //!
 //! The reference is `trace_points` (what `irv reference` runs) at K random points in
@@ -102,12 +102,15 @@ fn luma(v: Vec3) -> f32 {
     v.element_sum() / 3.0
 }
 
+/// Uniform in [0, 1).
+fn random01(state: &mut u64) -> f32 {
+    *state = hash64(*state);
+    (*state >> 40) as f32 / (1u64 << 24) as f32
+}
+
 fn random_unit(state: &mut u64) -> Vec3 {
     loop {
-        let mut next = || {
-            *state = hash64(*state);
-            2.0 * ((*state >> 40) as f32 / (1u64 << 24) as f32) - 1.0
-        };
+        let mut next = || 2.0 * random01(state) - 1.0;
         let v = Vec3::new(next(), next(), next());
         let l = v.length_squared();
         if l > 1e-4 && l <= 1.0 {
@@ -410,6 +413,26 @@ fn settings_for(
             o.gradient_gain = 0.0;
         }
     }));
+    // Do gradients pay for themselves? Wider steps and more rays for the Taylor and
+    // tricubic modes (a gradient by central differences carries the noise of both ends
+    // over 2h).
+    if !smoke {
+        for step in [0.5f32, 1.0] {
+            out.push(with("gradients", format!("step {step}"), &|s| {
+                s.grid.gradient_step = Some(step);
+                if let Some(o) = &mut s.octree {
+                    o.gradient_gain = 0.0;
+                }
+            }));
+        }
+        out.push(with("gradients", "step 0.25, 4x rays".into(), &|s| {
+            s.grid.gradient_step = Some(0.25);
+            s.grid.probe.rays *= 4;
+            if let Some(o) = &mut s.octree {
+                o.gradient_gain = 0.0;
+            }
+        }));
+    }
     for e in [Encoding::F16, Encoding::Unorm8] {
         out.push(with("encoding", encoding_name(e).into(), &|s| {
             s.encoding = e
@@ -495,7 +518,11 @@ fn main() {
         let mut state = 0x9e37_79b9_u64;
         let queries: Vec<(Vec3, Vec3)> = (0..if smoke { 64 } else { QUERY_POINTS })
             .map(|_| {
-                let u = 0.5 * (random_unit(&mut state) + Vec3::ONE);
+                let u = Vec3::new(
+                    random01(&mut state),
+                    random01(&mut state),
+                    random01(&mut state),
+                );
                 (
                     bounds.min + u * (bounds.max - bounds.min),
                     random_unit(&mut state),
@@ -525,6 +552,12 @@ fn main() {
             let vol = Volume::from_bytes(aligned.as_bytes()).unwrap();
             let modes: Vec<(Mode, &'static str)> = if s.sweep == "modes" {
                 MODES.to_vec()
+            } else if s.sweep == "gradients" {
+                MODES[1..]
+                    .iter()
+                    .copied()
+                    .filter(|m| m.0 != Mode::InverseDistance)
+                    .collect()
             } else {
                 vec![(Mode::Trilinear, "trilinear")]
             };

@@ -137,7 +137,26 @@ enum LayoutArg {
     Faces,
 }
 
+/// Restores the default SIGPIPE action, which Rust's runtime sets to ignore: then
+/// `irv info V.irv | head` ends quietly when `head` stops reading, as other command-line
+/// tools do, instead of panicking on the failed write.
+#[cfg(unix)]
+fn default_sigpipe() {
+    unsafe extern "C" {
+        fn signal(signum: i32, handler: usize) -> usize;
+    }
+    const SIGPIPE: i32 = 13; // Linux, macOS and the BSDs.
+    const SIG_DFL: usize = 0;
+    // SAFETY: `signal` is the C library's; setting SIGPIPE's action to the default before
+    // any thread is started races with nothing.
+    unsafe {
+        signal(SIGPIPE, SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    #[cfg(unix)]
+    default_sigpipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bake(args) => bake::run_bake(&args),

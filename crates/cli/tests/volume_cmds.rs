@@ -154,3 +154,29 @@ fn query_samples_points_from_csv() {
     let out = irv(&[&args[..], &["--normals", normals.to_str().unwrap()]].concat());
     assert!(String::from_utf8_lossy(&out.stderr).contains("3 normals for 1 points"));
 }
+
+/// A reader that stops early (`irv info V.irv | head -0`) ends `irv` quietly, as SIGPIPE
+/// ends other tools, instead of a panic on the failed write.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_ends_irv_without_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    let f = corpus("valid-f32.irv");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_irv"))
+        .args(["info", f.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before irv can write (it is still starting up).
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        out.status.success() || out.status.signal() == Some(13),
+        "{:?}: {stderr}",
+        out.status
+    );
+}

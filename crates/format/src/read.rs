@@ -424,6 +424,16 @@ impl<'a> Volume<'a> {
         }
     }
 
+    /// Every sample's coefficients as binary16 bits (`bands² · 3` per sample,
+    /// sample-major) when the encoding is f16.
+    #[inline]
+    pub fn all_coefficients_f16(&self) -> Option<&'a [u16]> {
+        match self.coeffs {
+            RawCoefficients::F16(v) => Some(v),
+            _ => None,
+        }
+    }
+
     /// Coefficient `i` (RGB) of sample `s`, decoded; `None` when either is out of range.
     /// The per-query path of the runtime: no buffer, one branch on the encoding.
     #[inline]

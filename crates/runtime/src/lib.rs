@@ -179,6 +179,8 @@ pub struct Volume<'a> {
     inv_root_cell: Vec3,
     /// The coefficients in place when the file is f32 (the fast kernel's input).
     coefficients_f32: Option<&'a [f32]>,
+    /// Or as binary16 bits when it is f16 (the same kernel, converting as it loads).
+    coefficients_f16: Option<&'a [u16]>,
     /// Coefficients per sample.
     coefficient_count: usize,
     dims: [u32; 3],
@@ -211,6 +213,7 @@ impl<'a> Volume<'a> {
         let dims = r.root_dims;
         let root_cell = (max - min) / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
         let coefficients_f32 = file.all_coefficients_f32();
+        let coefficients_f16 = file.all_coefficients_f16();
         let coefficient_count = (r.bands as usize).pow(2);
         Self {
             file,
@@ -219,6 +222,7 @@ impl<'a> Volume<'a> {
             root_cell,
             inv_root_cell: root_cell.recip(),
             coefficients_f32,
+            coefficients_f16,
             coefficient_count,
             dims,
             fused: fused_available(),
@@ -444,17 +448,31 @@ impl<'a> Volume<'a> {
         gradient_weights: Option<&[Vec3]>,
     ) -> ShRgb<N> {
         let nb = self.coefficient_count;
-        let acc = match self.coefficients_f32 {
+        let acc = match (self.coefficients_f32, self.coefficients_f16) {
             #[cfg(all(feature = "std", target_arch = "x86_64"))]
-            Some(all) if nb >= N && self.fused => {
+            (Some(all), _) if nb >= N && self.fused => {
                 // SAFETY: `fused` is set only where the CPU reports AVX2 and FMA.
                 unsafe {
                     self.accumulate_f32_fused::<N>(all, samples, weights, gradient_weights, nb)
                 }
             }
-            Some(all) if nb >= N => {
-                self.accumulate_f32::<N, Plain>(all, samples, weights, gradient_weights, nb)
+            (Some(all), _) if nb >= N => {
+                self.accumulate_f32::<N, Plain, _>(all, samples, weights, gradient_weights, nb)
             }
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            (None, Some(all)) if nb >= N && self.fused => {
+                // SAFETY: as above.
+                unsafe {
+                    self.accumulate_f16_fused::<N>(all, samples, weights, gradient_weights, nb)
+                }
+            }
+            (None, Some(all)) if nb >= N => self.accumulate_f32::<N, Plain, _>(
+                Halves(all),
+                samples,
+                weights,
+                gradient_weights,
+                nb,
+            ),
             _ => self.accumulate_any::<N>(samples, weights, gradient_weights, nb),
         };
         let mut out = ShRgb::<N>::ZERO;
@@ -476,16 +494,31 @@ impl<'a> Volume<'a> {
         gradient_weights: Option<&[Vec3]>,
         nb: usize,
     ) -> [[f32; 3]; N] {
-        self.accumulate_f32::<N, Fused>(all, samples, weights, gradient_weights, nb)
+        self.accumulate_f32::<N, Fused, _>(all, samples, weights, gradient_weights, nb)
     }
 
-    /// f32 files with at least `N` coefficients: the `3N` floats as 8-float chunks (two
-    /// SSE / NEON registers or one AVX register) with constant trip counts, so the
-    /// accumulators stay in registers whatever the inliner decides.
-    #[inline(always)]
-    fn accumulate_f32<const N: usize, A: MulAdd>(
+    /// The same for f16 files: the halves converted 8 at a time as they are loaded (the
+    /// branch-free conversion vectorises under AVX2).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma")]
+    fn accumulate_f16_fused<const N: usize>(
         &self,
-        all: &[f32],
+        all: &[u16],
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+        nb: usize,
+    ) -> [[f32; 3]; N] {
+        self.accumulate_f32::<N, Fused, _>(Halves(all), samples, weights, gradient_weights, nb)
+    }
+
+    /// f32 (or f16) files with at least `N` coefficients: the `3N` floats as 8-float
+    /// chunks (two SSE / NEON registers or one AVX register) with constant trip counts, so
+    /// the accumulators stay in registers whatever the inliner decides.
+    #[inline(always)]
+    fn accumulate_f32<const N: usize, A: MulAdd, C: DenseCoefficients>(
+        &self,
+        all: C,
         samples: &[u32],
         weights: &[f32],
         gradient_weights: Option<&[Vec3]>,
@@ -498,17 +531,16 @@ impl<'a> Volume<'a> {
         for (j, (&s, &w)) in samples.iter().zip(weights).enumerate() {
             let s = s as usize;
             // Sample indices were validated against the sample count.
-            if w != 0.0
-                && let Some(v) = all.get(s * 3 * nb..s * 3 * nb + 3 * N)
-            {
+            let at = s * 3 * nb;
+            if w != 0.0 && at + 3 * N <= all.len() {
                 for k in 0..full {
-                    let c: &[f32; 8] = v[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
+                    let c = all.chunk(at + 8 * k);
                     for l in 0..8 {
                         acc[k][l] = A::mul_add(w, c[l], acc[k][l]);
                     }
                 }
                 for r in 0..tail {
-                    acc[full][r] = A::mul_add(w, v[8 * full + r], acc[full][r]);
+                    acc[full][r] = A::mul_add(w, all.one(at + 8 * full + r), acc[full][r]);
                 }
             }
             if let Some(gw) = gradient_weights
@@ -702,6 +734,11 @@ impl<'a> Volume<'a> {
             let s = s as usize;
             if let Some(v) = self.file.coefficients_f32(s) {
                 prefetch_slice(v);
+            } else if let Some(v) = self.coefficients_f16.and_then(|h| {
+                let per = 3 * self.coefficient_count;
+                h.get(s * per..(s + 1) * per)
+            }) {
+                prefetch_slice(v);
             }
             if let Some(f) = validity.get(s) {
                 prefetch_slice(core::slice::from_ref(f));
@@ -743,6 +780,49 @@ fn trunc_non_negative(v: Vec3) -> [u32; 3] {
 
 /// `a·b + c`, rounded once or twice: the blend kernel is generic over it so that the
 /// portable build never calls a software `fma`.
+/// Coefficients the dense kernel reads: f32 in place, or f16 converted on load. Callers
+/// check `at + 8 <= len()` (`at < len()` for `one`).
+trait DenseCoefficients: Copy {
+    fn len(&self) -> usize;
+    fn chunk(&self, at: usize) -> [f32; 8];
+    fn one(&self, at: usize) -> f32;
+}
+
+impl DenseCoefficients for &[f32] {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        <[f32]>::len(self)
+    }
+    #[inline(always)]
+    fn chunk(&self, at: usize) -> [f32; 8] {
+        self[at..at + 8].try_into().unwrap_or([0.0; 8])
+    }
+    #[inline(always)]
+    fn one(&self, at: usize) -> f32 {
+        self[at]
+    }
+}
+
+/// f16 coefficients, converted as they are loaded.
+#[derive(Clone, Copy)]
+struct Halves<'a>(&'a [u16]);
+
+impl DenseCoefficients for Halves<'_> {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    #[inline(always)]
+    fn chunk(&self, at: usize) -> [f32; 8] {
+        let h: [u16; 8] = self.0[at..at + 8].try_into().unwrap_or([0; 8]);
+        h.map(irv_sh::half::f16_to_f32)
+    }
+    #[inline(always)]
+    fn one(&self, at: usize) -> f32 {
+        irv_sh::half::f16_to_f32(self.0[at])
+    }
+}
+
 trait MulAdd {
     fn mul_add(a: f32, b: f32, c: f32) -> f32;
 }

@@ -364,6 +364,44 @@ fn outside_the_bounds_clamps_then_blends_into_the_fallback() {
     );
 }
 
+/// An f16 file samples as the f32 file of the same (decoded) values does, in every mode
+/// and through both kernels (the dense one for `N` up to the file's coefficients, the
+/// general one past them); only the rounding of the blend may differ.
+#[test]
+fn half_float_files_blend_as_their_decoded_values_do() {
+    let half = build(mixed, linear, Encoding::F16);
+    let Coefficients::F16(bits) = &half.coefficients else {
+        panic!("built as f16");
+    };
+    let decoded: Vec<f32> = bits.iter().map(|h| irv_sh::half::f16_to_f32(*h)).collect();
+    let mut full = half.clone();
+    full.coefficients = Coefficients::F32(decoded);
+    let (a, b) = (load(&half), load(&full));
+    let (vh, vf) = (
+        Volume::from_bytes(a.as_bytes()).unwrap(),
+        Volume::from_bytes(b.as_bytes()).unwrap(),
+    );
+    for p in points(200, 11) {
+        for mode in ALL_MODES {
+            let (h4, f4) = (vh.sample::<4>(p, mode), vf.sample::<4>(p, mode));
+            let (h9, f9) = (vh.sample::<9>(p, mode), vf.sample::<9>(p, mode));
+            for i in 0..4 {
+                let tol = 1e-5 * (1.0 + f4[i].abs().max_element());
+                assert!(
+                    (h4[i] - f4[i]).abs().max_element() <= tol,
+                    "{mode:?} {p}: {} vs {}",
+                    h4[i],
+                    f4[i]
+                );
+                assert!(
+                    (h9[i] - f9[i]).abs().max_element() <= tol,
+                    "{mode:?} {p} (N = 9)"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn half_float_volumes_sample_within_their_precision() {
     let data = build(mixed, linear, Encoding::F16);
