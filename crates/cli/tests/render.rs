@@ -9,7 +9,7 @@ use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
 
 mod common;
-use common::{irv, root};
+use common::{irv, quick_bake, root};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("irv-cli-render-{}", std::process::id()));
@@ -24,26 +24,7 @@ fn scene() -> PathBuf {
 /// A coarse, quick bake of the Cornell box.
 fn baked(name: &str) -> PathBuf {
     let out = scratch(name);
-    let run = irv(&[
-        "bake",
-        scene().to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--spacing",
-        "1.0",
-        "--rays",
-        "64",
-        "--bounces",
-        "2",
-        "--backend",
-        "cpu",
-        "--quiet",
-    ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    quick_bake(&out);
     out
 }
 

@@ -4,11 +4,11 @@
 #![cfg(feature = "view")]
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
 mod common;
-use common::{irv, root};
+use common::{irv, quick_bake, root};
 
 fn ci() -> bool {
     std::env::var("CI").as_deref() == Ok("true")
@@ -71,30 +71,6 @@ impl Drop for Xvfb {
     }
 }
 
-fn baked(out: &Path) {
-    let scene = root().join("assets/scenes/cornell-box.gltf");
-    let run = irv(&[
-        "bake",
-        scene.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--spacing",
-        "1.0",
-        "--rays",
-        "64",
-        "--bounces",
-        "2",
-        "--backend",
-        "cpu",
-        "--quiet",
-    ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-}
-
 fn xyz(v: &serde_json::Value) -> String {
     let a: Vec<String> = v
         .as_array()
@@ -111,7 +87,7 @@ fn xyz(v: &serde_json::Value) -> String {
 fn scripted_window_follows_its_keys_and_matches_irv_render() {
     let Some(x) = Xvfb::start() else { return };
     let volume = scratch("box.irv");
-    baked(&volume);
+    quick_bake(&volume);
     let scene = root().join("assets/scenes/cornell-box.gltf");
     let shot = scratch("view.png");
     let runtime_dir = scratch("xdg");
@@ -227,7 +203,7 @@ fn scripted_window_follows_its_keys_and_matches_irv_render() {
 #[test]
 fn without_a_display_it_says_what_it_needs() {
     let volume = scratch("nodisplay.irv");
-    baked(&volume);
+    quick_bake(&volume);
     let run = Command::new(env!("CARGO_BIN_EXE_irv"))
         .args([
             "view",

@@ -1,6 +1,6 @@
 //! Helpers shared by the `irv` end-to-end tests.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// The repository root.
@@ -14,4 +14,31 @@ pub(crate) fn irv(args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("irv runs")
+}
+
+/// A coarse, quick CPU bake of the bundled Cornell box to `out` (1 m spacing, 64 rays,
+/// two bounces), for tests that need some volume.
+#[allow(dead_code)] // not every test file bakes
+pub(crate) fn quick_bake(out: &Path) {
+    let scene = root().join("assets/scenes/cornell-box.gltf");
+    let run = irv(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--spacing",
+        "1.0",
+        "--rays",
+        "64",
+        "--bounces",
+        "2",
+        "--backend",
+        "cpu",
+        "--quiet",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
 }
