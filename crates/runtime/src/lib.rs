@@ -815,7 +815,12 @@ impl DenseCoefficients for Halves<'_> {
     #[inline(always)]
     fn chunk(&self, at: usize) -> [f32; 8] {
         let h: [u16; 8] = self.0[at..at + 8].try_into().unwrap_or([0; 8]);
-        h.map(irv_sh::half::f16_to_f32)
+        // A plain loop, not `array::map`, which is left as a call and does not vectorise.
+        let mut out = [0.0f32; 8];
+        for l in 0..8 {
+            out[l] = irv_sh::half::f16_to_f32(h[l]);
+        }
+        out
     }
     #[inline(always)]
     fn one(&self, at: usize) -> f32 {
