@@ -103,6 +103,9 @@ fn intersect(origin: vec3<f32>, dir: vec3<f32>, tri: Triangle, t_max: f32) -> ve
     return vec4<f32>(t_scaled * rcp, v * rcp, w * rcp, 1.0);
 }
 
+// `bvh::COINCIDENT`: hits this close (relative) are one place.
+const COINCIDENT: f32 = 9.5367431640625e-7;
+
 fn nudge(d: f32) -> f32 {
     if d == 0.0 {
         return 1e-30;
@@ -121,6 +124,10 @@ fn traverse(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32, any: bool) -> Ra
     let dir = vec3<f32>(nudge(dir_in.x), nudge(dir_in.y), nudge(dir_in.z));
     let inv = 1.0 / dir;
     var t_max = t_limit;
+    // Closest: whether the best hit faces the ray (coincident surfaces prefer the one
+    // that does, as `Bvh::closest_hit`), and how far to look while it does not.
+    var best_faces = false;
+    var t_look = t_limit;
     var stack: array<u32, 64>;
     var sp = 1u;
     stack[0] = 0u;
@@ -129,23 +136,40 @@ fn traverse(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32, any: bool) -> Ra
         let node = nodes[stack[sp]];
         if node.count > 0u {
             for (var i = node.first; i < node.first + node.count; i++) {
-                let h = intersect(origin, dir, triangles[i], t_max);
+                let tri = triangles[i];
+                let h = intersect(origin, dir, tri, t_look);
                 if h.w != 0.0 {
                     if any {
                         if h.x < t_limit {
                             return RayHit(h.x, i, h.y, h.z);
                         }
                     } else {
-                        t_max = h.x;
-                        best = RayHit(h.x, i, h.y, h.z);
+                        let faces = dot(cross(tri.v1 - tri.v0, tri.v2 - tri.v0), dir) < 0.0;
+                        var take = best.t < 0.0;
+                        if !take {
+                            if abs(h.x - t_max) <= COINCIDENT * t_max {
+                                take = faces && !best_faces;
+                            } else {
+                                take = h.x < t_max;
+                            }
+                        }
+                        if take {
+                            t_max = h.x;
+                            best_faces = faces;
+                            best = RayHit(h.x, i, h.y, h.z);
+                            t_look = t_max;
+                            if !faces {
+                                t_look = t_max * (1.0 + COINCIDENT);
+                            }
+                        }
                     }
                 }
             }
             continue;
         }
         let a = node.first;
-        let ta = slab(nodes[a], origin, inv, t_max);
-        let tb = slab(nodes[a + 1u], origin, inv, t_max);
+        let ta = slab(nodes[a], origin, inv, t_look);
+        let tb = slab(nodes[a + 1u], origin, inv, t_look);
         var near = a;
         var far = a + 1u;
         var tn = ta;

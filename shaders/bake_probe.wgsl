@@ -142,25 +142,25 @@ fn cosine_hemisphere(n: vec3<f32>, u1: f32, u2: f32) -> vec3<f32> {
     return normalize(t * (r * cos(phi)) + bt * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0)));
 }
 
-// Wächter and Binder's offset, as `bvh::offset_ray_origin`.
-fn offset_ray_origin(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+// The ray-origin offset of `bvh::offset_ray_origin`: 256 ULPs of the larger of |p| per
+// axis and the hit triangle's reach around p.
+fn offset_ray_origin(p: vec3<f32>, n: vec3<f32>, extent: f32) -> vec3<f32> {
     var out = p;
     for (var a = 0u; a < 3u; a++) {
-        let offset = i32(256.0 * n[a]);
-        let bits = bitcast<i32>(p[a]);
-        var moved: f32;
-        if p[a] < 0.0 {
-            moved = bitcast<f32>(bits - offset);
-        } else {
-            moved = bitcast<f32>(bits + offset);
-        }
-        if abs(p[a]) < 1.0 / 32.0 {
-            out[a] = p[a] + (1.0 / 65536.0) * n[a];
-        } else {
-            out[a] = moved;
-        }
+        let m = max(max(abs(p[a]), extent), 1.17549435e-38);
+        let step = bitcast<f32>(bitcast<u32>(m) & 0x7f800000u) * (1.0 / 32768.0);
+        out[a] = p[a] + n[a] * step;
     }
     return out;
+}
+
+// `bvh::triangle_extent`.
+fn triangle_extent(v0: vec3<f32>, v1: vec3<f32>, v2: vec3<f32>, p: vec3<f32>) -> f32 {
+    let a = abs(v0 - p);
+    let b = abs(v1 - p);
+    let c = abs(v2 - p);
+    let m = max(max(a, b), c);
+    return max(max(m.x, m.y), m.z);
 }
 
 fn wrap(x: f32, mode: u32) -> f32 {
@@ -311,6 +311,7 @@ struct Surface {
     back_face: bool,
     triangle: u32,
     t: f32,
+    extent: f32,
 }
 
 fn surface_hit(origin: vec3<f32>, dir: vec3<f32>) -> Surface {
@@ -344,7 +345,7 @@ fn surface_hit(origin: vec3<f32>, dir: vec3<f32>) -> Surface {
         let base = m.base * texel(m.base_tex, uv);
         if (m.flags & 2u) != 0u && base.w < m.cutoff {
             travelled += h.t;
-            o = offset_ray_origin(p, -n);
+            o = offset_ray_origin(p, -n, triangle_extent(bt.v0, bt.v1, bt.v2, p));
             continue;
         }
         let back_face = !front && (m.flags & 1u) == 0u;
@@ -358,6 +359,7 @@ fn surface_hit(origin: vec3<f32>, dir: vec3<f32>) -> Surface {
         }
         s.albedo = clamp(base.xyz, vec3<f32>(0.0), vec3<f32>(1.0));
         s.back_face = back_face;
+        s.extent = triangle_extent(bt.v0, bt.v1, bt.v2, p);
         s.triangle = bt.source;
         s.t = travelled + h.t;
         return s;
@@ -399,11 +401,7 @@ fn punctual(l: Light, p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
     if !(c > 0.0) || all(e == vec3<f32>(0.0)) || !all_finite(e) || !all_finite(dir) {
         return vec3<f32>(0.0);
     }
-    var t_max = INF;
-    if dist < INF {
-        t_max = dist * (1.0 - 1e-4);
-    }
-    if any_hit(p, dir, t_max) {
+    if any_hit(p, dir, dist) {
         return vec3<f32>(0.0);
     }
     return e * c;
@@ -440,7 +438,14 @@ fn light_samples(o: vec3<f32>, n: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f3
             let facing = cos_l > 0.0 || (m.flags & 1u) != 0u;
             if cos_x > 0.0 && facing {
                 traced += 1u;
-                if !any_hit(o, w, d * (1.0 - 1e-4)) {
+                // As the CPU: to just off the emitter on this side, the whole way.
+                var side = -ng;
+                if cos_l > 0.0 {
+                    side = ng;
+                }
+                let end = offset_ray_origin(q, side, triangle_extent(tri.v0, tri.v1, tri.v2, q));
+                let d_end = length(end - o);
+                if d_end > 0.0 && !any_hit(o, (end - o) / d_end, d_end) {
                     let uva = tri_uv[2u * em.triangle];
                     let uvb = tri_uv[2u * em.triangle + 1u];
                     let uv = uva.xy * (1.0 - b1 - b2) + uva.zw * b1 + uvb.xy * b2;
@@ -528,7 +533,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
             }
             throughput /= survive;
         }
-        let o = offset_ray_origin(at.p, at.n);
+        let o = offset_ray_origin(at.p, at.n, at.extent);
         total += throughput * light_samples(o, at.n, &rng) / PI;
         let u1 = rand(&rng);
         let u2 = rand(&rng);

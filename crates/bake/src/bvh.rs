@@ -12,7 +12,7 @@
 //!
 //! Intersection is watertight (Woop, Benthin and Wald 2013, with an f64 fallback for
 //! rays through edges): a ray through a shared edge or vertex hits one of the triangles,
-//! never neither. Secondary rays start at [`offset_ray_origin`] (Wächter and Binder,
+//! never neither. Secondary rays start at [`offset_ray_origin`] (after Wächter and Binder,
 //! *Ray Tracing Gems* ch. 6), an offset in units in the last place, so there is no
 //! self-intersection at any distance from the origin.
 
@@ -129,21 +129,44 @@ impl Bvh {
         }
     }
 
-    /// The nearest hit with `0 < t <= t_max`.
+    /// The nearest hit with `0 < t <= t_max`. Of two hits within [`COINCIDENT`] of each
+    /// other (coincident surfaces: two rooms' back-to-back walls), the one facing the
+    /// ray wins, so a ray never sees the far room's wall from behind through its own.
     pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
+        let mut best_faces = false;
         self.traverse(origin, dir, |i, tri| {
-            if let Some(h) = intersect(origin, dir, tri, t_best) {
-                t_best = h.0;
-                best = Some(Hit {
-                    t: h.0,
-                    triangle: i,
-                    b1: h.1,
-                    b2: h.2,
-                });
+            // While the best faces away, look a hair further for a coincident front face.
+            let limit = if best.is_some() && !best_faces {
+                t_best * (1.0 + COINCIDENT)
+            } else {
+                t_best
+            };
+            if let Some(h) = intersect(origin, dir, tri, limit) {
+                let faces = faces_ray(tri, dir);
+                let take = match best {
+                    None => true,
+                    Some(_) if (h.0 - t_best).abs() <= COINCIDENT * t_best => faces && !best_faces,
+                    Some(_) => h.0 < t_best,
+                };
+                if take {
+                    t_best = h.0;
+                    best_faces = faces;
+                    best = Some(Hit {
+                        t: h.0,
+                        triangle: i,
+                        b1: h.1,
+                        b2: h.2,
+                    });
+                }
             }
-            (false, t_best)
+            let prune = if best.is_some() && !best_faces {
+                t_best * (1.0 + COINCIDENT)
+            } else {
+                t_best
+            };
+            (false, prune)
         });
         best
     }
@@ -310,25 +333,41 @@ pub fn intersect(
     Some((t_scaled * rcp, v * rcp, w * rcp))
 }
 
+/// Relative distance within which two hits count as one place ([`Bvh::closest_hit`]):
+/// 2^-20, a few roundings of `t` computed from two triangulations of the same plane.
+pub const COINCIDENT: f32 = 1.0 / 1_048_576.0;
+
+/// Whether the ray meets the triangle's front (counter-clockwise) face.
+fn faces_ray(tri: &BvhTriangle, dir: Vec3) -> bool {
+    let [a, b, c] = [tri.v0, tri.v1, tri.v2].map(Vec3::from_array);
+    (b - a).cross(c - a).dot(dir) < 0.0
+}
+
 /// A secondary ray's origin: `p` moved off its surface along `n` (the geometric normal
-/// on the side the ray leaves towards) by a few units in the last place, scaled to the
-/// magnitude of `p` (Wächter and Binder 2019). Works at any distance from the origin.
-pub fn offset_ray_origin(p: Vec3, n: Vec3) -> Vec3 {
-    const ORIGIN: f32 = 1.0 / 32.0;
-    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
-    const INT_SCALE: f32 = 256.0;
+/// on the side the ray leaves towards) by 256 units in the last place of the larger of
+/// `|p|` per axis and `extent`, the hit triangle's reach around `p` (its largest vertex
+/// distance from `p`, max norm). After Wächter and Binder (*Ray Tracing Gems* ch. 6),
+/// whose offset scales with `|p|` alone and below 1/32 becomes a fixed 1.5e-5: that is
+/// too little on a kilometre-sized triangle through a coordinate plane (the watertight
+/// test's rounding grows with the vertices' distance from the origin, so rays
+/// re-hit their own wall) and far too much in a millimetre-sized scene. Works at any
+/// distance from the origin and at any scale.
+pub fn offset_ray_origin(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
     let mut out = p;
     for a in 0..3 {
-        let of = (INT_SCALE * n[a]) as i32;
-        let bits = p[a].to_bits() as i32;
-        let moved = f32::from_bits(bits.wrapping_add(if p[a] < 0.0 { -of } else { of }) as u32);
-        out[a] = if p[a].abs() < ORIGIN {
-            p[a] + FLOAT_SCALE * n[a]
-        } else {
-            moved
-        };
+        let m = p[a].abs().max(extent).max(f32::MIN_POSITIVE);
+        // 2^floor(log2 m) · 2^-15 = 256 ULPs of m.
+        let step = f32::from_bits(m.to_bits() & 0x7f80_0000) * (1.0 / 32768.0);
+        out[a] = p[a] + n[a] * step;
     }
     out
+}
+
+/// The `extent` that [`offset_ray_origin`] takes for a point `p` on triangle `v`.
+pub fn triangle_extent(v: &[Vec3; 3], p: Vec3) -> f32 {
+    v.iter()
+        .map(|q| (*q - p).abs().max_element())
+        .fold(0.0, f32::max)
 }
 
 /// Triangle–box overlap by the separating axis theorem (Akenine-Möller 2001): the box's

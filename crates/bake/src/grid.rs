@@ -198,6 +198,22 @@ pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<()
     Ok(())
 }
 
+/// A warning where the bake box lies so far from the origin that f32 positions lose
+/// detail the grid resolves: secondary rays start 256 ULPs of the coordinate off their
+/// surface (`bvh::offset_ray_origin`), 2 m at 100 km. Above 1/8 of the spacing, geometry
+/// closer together than that offset is traced wrongly (light leaks between surfaces).
+pub(crate) fn far_from_origin(bounds: Aabb, spacing: f32) -> Option<String> {
+    let far = bounds.min.abs().max(bounds.max.abs()).max_element();
+    let offset = f32::from_bits(far.to_bits() & 0x7f80_0000) / 32768.0;
+    (offset > spacing / 8.0).then(|| {
+        format!(
+            "the bake box reaches {far:.0} m from the origin, where f32 ray offsets are {offset:.2} m \
+             (more than 1/8 of the {spacing} m spacing): surfaces closer than that may leak light; \
+             move the scene nearer the origin (and the volume with it at run time)"
+        )
+    })
+}
+
 /// Bakes probes at the corners of a grid of `spacing` covering `bounds` (the box grows to
 /// a whole number of cells).
 pub fn bake_grid(
@@ -235,7 +251,9 @@ pub fn bake_grid(
         .collect();
     let tracer = settings.probe.tracer(scene, bvh);
     let rays = settings.probe.rays;
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<String> = far_from_origin(bounds, settings.spacing)
+        .into_iter()
+        .collect();
     let mut run = Run::start(&tracer, bvh, control, settings.bands, rays, &mut warnings);
 
     let start = Instant::now();

@@ -22,7 +22,7 @@
 use irv_sh::glam::{DVec3, Mat3, Vec2, Vec3, Vec4};
 use irv_sh::{ShRgb, basis, project};
 
-use crate::bvh::{Bvh, Hit, offset_ray_origin};
+use crate::bvh::{Bvh, Hit, offset_ray_origin, triangle_extent};
 use crate::scene::{Alpha, Light, Scene};
 use crate::sky::Sky;
 
@@ -223,6 +223,8 @@ struct SurfaceHit {
     triangle: u32,
     /// Distance along the unit direction.
     t: f32,
+    /// The hit triangle's reach around `p`, for [`offset_ray_origin`].
+    extent: f32,
 }
 
 impl<'a> Tracer<'a> {
@@ -447,7 +449,7 @@ impl<'a> Tracer<'a> {
                 }
                 throughput /= survive;
             }
-            let o = offset_ray_origin(at.p, at.n);
+            let o = offset_ray_origin(at.p, at.n, at.extent);
             // Next-event estimation: f = albedo / π, applied through `throughput`.
             total += throughput * self.light_samples(o, at.n, &mut rng, &mut traced) / PI;
             // Continue by cosine sampling (pdf cos/π: the albedo is the whole weight).
@@ -507,7 +509,13 @@ impl<'a> Tracer<'a> {
                 let facing = cos_l > 0.0 || m.double_sided;
                 if cos_x > 0.0 && facing {
                     *traced += 1;
-                    if !self.bvh.any_hit(o, w, d * (1.0 - 1e-4)) {
+                    // The shadow ray ends just off the emitter on this side, as bounce
+                    // rays start off their surface, and tests the whole way there: a
+                    // relative margin would skip any wall close to the emitter.
+                    let side = if cos_l > 0.0 { ng } else { -ng };
+                    let end = offset_ray_origin(q, side, triangle_extent(&tri.p, q));
+                    let d_end = (end - o).length();
+                    if d_end > 0.0 && !self.bvh.any_hit(o, (end - o) / d_end, d_end) {
                         let uv = tri.uv[0] * (1.0 - b1 - b2) + tri.uv[1] * b1 + tri.uv[2] * b2;
                         let le = m.emissive * self.texel(m.emissive_texture, uv).truncate();
                         let pdf_light = pick / area * d2 / cos_l.abs().max(1e-8);
@@ -573,12 +581,8 @@ impl<'a> Tracer<'a> {
         if cos.is_nan() || cos <= 0.0 || e == Vec3::ZERO || !e.is_finite() || !dir.is_finite() {
             return None;
         }
-        let t_max = if dist.is_finite() {
-            dist * (1.0 - 1e-4)
-        } else {
-            f32::INFINITY
-        };
-        if self.bvh.any_hit(p, dir, t_max) {
+        // The whole way to the light: nothing lies at a punctual light to be missed.
+        if self.bvh.any_hit(p, dir, dist) {
             return None;
         }
         Some((dir, e * cos))
@@ -637,7 +641,7 @@ impl<'a> Tracer<'a> {
             {
                 // Continue on the far side of the cut-out surface.
                 travelled += hit.t;
-                o = offset_ray_origin(p, -n);
+                o = offset_ray_origin(p, -n, triangle_extent(&tri.p, p));
                 continue;
             }
             let back_face = !front && !m.double_sided;
@@ -654,6 +658,7 @@ impl<'a> Tracer<'a> {
                 back_face,
                 triangle: bt.source,
                 t: travelled + hit.t,
+                extent: triangle_extent(&tri.p, p),
             });
         }
         None

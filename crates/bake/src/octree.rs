@@ -397,7 +397,9 @@ pub fn bake_octree(
     let nb = ctx.measure.nb;
 
     let tracer = settings.probe.tracer(scene, bvh);
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<String> = crate::grid::far_from_origin(bounds, settings.spacing)
+        .into_iter()
+        .collect();
     let mut run = Run::start(
         &tracer,
         bvh,

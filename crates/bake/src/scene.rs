@@ -14,7 +14,8 @@
 //! Never a panic and never a NaN: buffers shorter than declared, accessors outside their
 //! views, indices out of range and non-finite positions, transforms or emission are errors
 //! naming the mesh, primitive or item; degenerate triangles and non-triangle primitives
-//! are dropped and counted in [`ImportReport`].
+//! are dropped, and non-finite texture coordinates replaced by (0, 0), each counted in
+//! [`ImportReport`].
 
 use std::path::{Path, PathBuf};
 
@@ -200,6 +201,9 @@ pub struct ImportReport {
     pub non_triangle_primitives: usize,
     /// Triangles whose winding was flipped because their node mirrors (negative scale).
     pub mirrored_triangles: usize,
+    /// Texture coordinates that were NaN or infinite, replaced by (0, 0) (a texture
+    /// lookup needs a finite point; the triangle's shape is still sound, so it is kept).
+    pub non_finite_texcoords: usize,
 }
 
 /// A scene ready to bake.
@@ -389,10 +393,16 @@ impl Scene {
                     item: format!("{item}, vertex {bad} (after its node's transform)"),
                 });
             }
-            let uvs: Vec<Vec2> = reader
+            let mut uvs: Vec<Vec2> = reader
                 .read_tex_coords(uv_set)
                 .map(|t| t.into_f32().map(Vec2::from_array).collect())
                 .unwrap_or_default();
+            for uv in &mut uvs {
+                if !uv.is_finite() {
+                    *uv = Vec2::ZERO;
+                    self.report.non_finite_texcoords += 1;
+                }
+            }
             let indices: Vec<u32> = match reader.read_indices() {
                 Some(i) => i.into_u32().collect(),
                 None => (0..positions.len() as u32).collect(),

@@ -205,7 +205,10 @@ fn offset_origins_have_no_acne_at_a_kilometre() {
         let p = o + d * h.t;
         let mut out = rng.dir();
         out.y = out.y.abs().max(1e-3);
-        if bvh.any_hit(offset_ray_origin(p, Vec3::Y), out, f32::INFINITY) {
+        let t = &bvh.triangles[h.triangle as usize];
+        let v = [t.v0, t.v1, t.v2].map(Vec3::from_array);
+        let extent = irv_bake::bvh::triangle_extent(&v, p);
+        if bvh.any_hit(offset_ray_origin(p, Vec3::Y, extent), out, f32::INFINITY) {
             acne_offset += 1;
         }
         if bvh.any_hit(p, out, f32::INFINITY) {

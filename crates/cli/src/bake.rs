@@ -300,6 +300,12 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             String::new()
         }
     );
+    if r.non_finite_texcoords > 0 {
+        eprintln!(
+            "warning: {} texture coordinates were NaN or infinite and were replaced by (0, 0)",
+            r.non_finite_texcoords
+        );
+    }
     let sky = config.sky()?;
     let settings = config.grid_settings(sky);
     let (bounds, from) = config.bake_box(&scene);
