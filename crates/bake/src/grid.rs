@@ -250,6 +250,7 @@ pub fn bake_grid(
         .map(|p| Vec3::from_array(*p))
         .collect();
     let tracer = settings.probe.tracer(scene, bvh);
+    tracer.check_inputs()?;
     let rays = settings.probe.rays;
     let mut warnings: Vec<String> = far_from_origin(bounds, settings.spacing)
         .into_iter()
@@ -727,6 +728,7 @@ pub fn trace_points(
             what: format!("bands {bands} outside 1..=5"),
         });
     }
+    tracer.check_inputs()?;
     if let Some((i, p)) = points.iter().enumerate().find(|(_, p)| !p.is_finite()) {
         return Err(BakeError::NonFinite {
             item: format!("point {i} ({p})"),

@@ -22,9 +22,11 @@
 use irv_sh::glam::{DVec3, Mat3, Vec2, Vec3, Vec4};
 use irv_sh::{ShRgb, basis, project};
 
+use crate::BakeError;
 use crate::bvh::{Bvh, Hit, offset_ray_origin, triangle_extent};
 use crate::scene::{Alpha, Light, Scene};
 use crate::sky::Sky;
+use irv_sh::env::EnvMap;
 
 use core::f32::consts::PI;
 
@@ -245,6 +247,84 @@ impl<'a> Tracer<'a> {
             emitters: Emitters::build(scene),
             sky_table: SkyTable::build(sky),
         }
+    }
+
+    /// Checks what the glTF importer and the config checks also guarantee, for scenes and
+    /// skies built in code: every triangle, material, texel, light and sky radiance
+    /// finite (one NaN would spread through every probe that sees it). The bakes call it
+    /// before tracing; the error names the first bad item.
+    pub fn check_inputs(&self) -> Result<(), BakeError> {
+        let bad = |item: String| Err(BakeError::NonFinite { item });
+        let s = self.scene;
+        if let Some(i) = s.triangles.iter().position(|t| {
+            !t.p.iter().all(|p| p.is_finite()) || !t.uv.iter().all(|uv| uv.is_finite())
+        }) {
+            return bad(format!("triangle {i}'s position or texture coordinate"));
+        }
+        if let Some(m) = s
+            .materials
+            .iter()
+            .find(|m| !m.base_color.is_finite() || !m.emissive.is_finite())
+        {
+            return bad(format!("material {} colour or emission", m.name));
+        }
+        if let Some(i) = s
+            .textures
+            .iter()
+            .position(|t| !t.texels.iter().all(|x| x.is_finite()))
+        {
+            return bad(format!("a texel of texture {i}"));
+        }
+        for (i, l) in s.lights.iter().enumerate() {
+            let ok = match *l {
+                Light::Point {
+                    position,
+                    intensity,
+                    range,
+                } => {
+                    position.is_finite() && intensity.is_finite() && !range.is_some_and(f32::is_nan)
+                }
+                Light::Spot {
+                    position,
+                    direction,
+                    intensity,
+                    range,
+                    inner_cone,
+                    outer_cone,
+                } => {
+                    position.is_finite()
+                        && direction.is_finite()
+                        && intensity.is_finite()
+                        && !range.is_some_and(f32::is_nan)
+                        && inner_cone.is_finite()
+                        && outer_cone.is_finite()
+                }
+                Light::Directional {
+                    direction,
+                    illuminance,
+                } => direction.is_finite() && illuminance.is_finite(),
+            };
+            if !ok {
+                return bad(format!("light {i}"));
+            }
+        }
+        let sky_ok = match self.sky {
+            Sky::Constant(c) => c.is_finite(),
+            Sky::Map(map) => match map.as_ref() {
+                EnvMap::Equirect { texels, .. } | EnvMap::Angular { texels, .. } => {
+                    texels.iter().all(|t| t.is_finite())
+                }
+                EnvMap::Cube { faces, .. } => faces.iter().flatten().all(|t| t.is_finite()),
+                _ => true,
+            },
+        };
+        if !sky_ok {
+            return bad("the sky's radiance".into());
+        }
+        if self.path.firefly_clamp.is_some_and(f32::is_nan) {
+            return bad("the firefly clamp".into());
+        }
+        Ok(())
     }
 
     /// The scene traced.

@@ -397,6 +397,7 @@ pub fn bake_octree(
     let nb = ctx.measure.nb;
 
     let tracer = settings.probe.tracer(scene, bvh);
+    tracer.check_inputs()?;
     let mut warnings: Vec<String> = crate::grid::far_from_origin(bounds, settings.spacing)
         .into_iter()
         .collect();

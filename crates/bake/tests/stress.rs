@@ -422,3 +422,224 @@ fn an_octree_at_the_deepest_level_stays_finite_and_located() {
         "points at the small triangle resolve to level-8 leaves"
     );
 }
+
+const QUAD: [f32; 12] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+
+fn load(text: &str) -> Result<Scene, irv_bake::BakeError> {
+    Scene::from_slice(text.as_bytes(), std::path::Path::new("stress.gltf"))
+}
+
+/// A one-quad glTF with its primitive on material 0, given as JSON.
+fn with_material(material: &str, extra: &str) -> String {
+    common::gltf::gltf(
+        &QUAD,
+        &[0, 1, 2, 0, 2, 3],
+        "",
+        &format!(r#", "materials": [{material}]{extra}"#),
+        None,
+    )
+    .replace(r#""indices": 1}"#, r#""indices": 1, "material": 0}"#)
+}
+
+#[test]
+fn non_finite_inputs_are_errors_or_reported() {
+    // Checks: NaN or infinity anywhere a scene can carry it ends in an error that names
+    // the item, or (texture coordinates only) in a counted replacement; never a panic,
+    // never a NaN probe. JSON has no NaN, so infinities come from numbers beyond f32
+    // (1e39); binary buffers carry NaN and infinity directly.
+    let msg = |r: Result<Scene, irv_bake::BakeError>| r.expect_err("must be an error").to_string();
+    // Positions: NaN and infinity in the buffer.
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let mut q = QUAD;
+        q[7] = bad;
+        let m = msg(load(&common::gltf::gltf(&q, &[0, 1, 2], "", "", None)));
+        assert!(
+            m.contains("vertex 2") && m.contains("NaN or infinite"),
+            "{m}"
+        );
+    }
+    // Node transforms.
+    for node in [
+        r#", "translation": [1e39, 0, 0]"#,
+        r#", "scale": [1, 1e39, 1]"#,
+    ] {
+        let m = msg(load(&common::gltf::gltf(&QUAD, &[0, 1, 2], node, "", None)));
+        assert!(m.contains("NaN or infinite"), "{node}: {m}");
+    }
+    // Material colour and emission, and the emissive strength extension.
+    for material in [
+        r#"{"name": "m", "pbrMetallicRoughness": {"baseColorFactor": [1e39, 1, 1, 1]}}"#,
+        r#"{"name": "m", "emissiveFactor": [1, 1e39, 1]}"#,
+        r#"{"name": "m", "emissiveFactor": [1, 1, 1], "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 1e39}}}"#,
+    ] {
+        let m = msg(load(&with_material(material, "")));
+        assert!(
+            m.contains("material m") && m.contains("NaN or infinite"),
+            "{material}: {m}"
+        );
+    }
+    // Lights.
+    let light = |l: &str| {
+        common::gltf::gltf(&QUAD, &[0, 1, 2], "", &format!(
+            r#", "extensionsUsed": ["KHR_lights_punctual"], "extensions": {{"KHR_lights_punctual": {{"lights": [{l}]}}}}"#
+        ), None)
+        .replace(r#""name": "n0"}"#, r#""name": "n0", "extensions": {"KHR_lights_punctual": {"light": 0}}}"#)
+    };
+    for l in [
+        r#"{"type": "point", "intensity": 1e39}"#,
+        r#"{"type": "directional", "color": [1e39, 1, 1]}"#,
+    ] {
+        let m = msg(load(&light(l)));
+        assert!(
+            m.contains("light on node n0") && m.contains("NaN or infinite"),
+            "{l}: {m}"
+        );
+    }
+    // Texture coordinates: replaced by (0, 0) and counted (the shape is sound).
+    let uvs = [f32::NAN, 0.0, 1.0, f32::INFINITY, 0.5, 0.5, 1.0, 1.0];
+    let scene = load(&common::gltf::gltf_with_uvs(
+        &QUAD,
+        &uvs,
+        &[0, 1, 2, 0, 2, 3],
+        "",
+        "",
+        None,
+    ))
+    .unwrap();
+    assert_eq!(scene.report.non_finite_texcoords, 2);
+    assert!(
+        scene
+            .triangles
+            .iter()
+            .all(|t| t.uv.iter().all(|uv| uv.is_finite()))
+    );
+    assert_eq!(scene.triangles.len(), 2);
+    // Scenes and skies built in code (no importer in between) are checked by the bakes.
+    let good = common::furnace_box(Vec3::ZERO, Vec3::ONE, ALBEDO, EMISSION);
+    let bounds = Aabb {
+        min: Vec3::splat(0.25),
+        max: Vec3::splat(0.75),
+    };
+    let bake_err = |scene: &Scene, sky: Sky| {
+        let bvh = Bvh::build(&scene.triangles);
+        let mut s = settings(0.25, 16);
+        s.probe.sky = sky;
+        bake_grid(scene, &bvh, bounds, &s, BakeControl::default())
+            .expect_err("must be an error")
+            .to_string()
+    };
+    let mut s = good.clone();
+    s.materials[0].emissive.y = f32::NAN;
+    assert!(bake_err(&s, Sky::default()).contains("material surface colour or emission"));
+    let mut s = good.clone();
+    s.triangles[3].p[1].z = f32::INFINITY;
+    assert!(bake_err(&s, Sky::default()).contains("triangle 3"));
+    let mut s = good.clone();
+    s.lights.push(irv_bake::Light::Point {
+        position: Vec3::splat(0.5),
+        intensity: Vec3::new(1.0, f32::NAN, 1.0),
+        range: None,
+    });
+    assert!(bake_err(&s, Sky::default()).contains("light 0"));
+    assert!(bake_err(&good, Sky::Constant(Vec3::new(0.0, f32::INFINITY, 0.0))).contains("sky"));
+    let mut texels = vec![Vec3::ONE; 8 * 4];
+    texels[9] = Vec3::splat(f32::NAN);
+    let map = irv_sh::env::EnvMap::Equirect {
+        width: 8,
+        height: 4,
+        texels,
+    };
+    assert!(bake_err(&good, Sky::Map(std::sync::Arc::new(map))).contains("sky"));
+}
+
+mod random_scenes {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A random glTF: up to 12 triangles at one of five scales (1 mm to 100 km, some
+    /// vertices repeated so that degenerate triangles occur), a node transform that may
+    /// mirror, squash to zero or move far out, a material with emission up to 10^4 nits,
+    /// and a point, spot or directional light of up to 10^6.
+    fn scene_text() -> impl Strategy<Value = String> {
+        let scale = prop::sample::select(vec![1e-3f32, 1.0, 30.0, 1e3, 1e5]);
+        (
+            scale,
+            prop::collection::vec(-1.0f32..1.0, 9..=36),
+            prop::collection::vec(0u32..12, 3..=36),
+            (
+                prop::array::uniform3(-1e3f32..1e3),
+                prop::sample::select(vec![1.0f32, -1.0, 0.0, 1e-6, 1e4]),
+            ),
+            (prop::array::uniform3(0.0f32..1.0), prop::array::uniform3(0.0f32..1e4)),
+            (0usize..4, 0.0f32..1e6, 0.0f32..1.6),
+        )
+            .prop_map(|(s, xyz, idx, (t, k), (base, emissive), (light, power, cone))| {
+                let positions: Vec<f32> = xyz.iter().map(|v| v * s).collect();
+                let vertices = positions.len() as u32 / 3;
+                let indices: Vec<u32> = idx
+                    .chunks_exact(3)
+                    .flatten()
+                    .map(|i| i % vertices)
+                    .collect();
+                let node = format!(
+                    r#", "translation": [{}, {}, {}], "scale": [{k}, 1, {}]"#,
+                    t[0], t[1], t[2], k.abs().max(1e-3)
+                );
+                let light = match light {
+                    0 => String::new(),
+                    1 => format!(r#"{{"type": "point", "intensity": {power}}}"#),
+                    2 => format!(
+                        r#"{{"type": "spot", "intensity": {power}, "spot": {{"innerConeAngle": {}, "outerConeAngle": {cone}}}}}"#,
+                        cone * 0.5
+                    ),
+                    _ => format!(r#"{{"type": "directional", "intensity": {power}}}"#),
+                };
+                let lights = if light.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        r#", "extensionsUsed": ["KHR_lights_punctual"], "extensions": {{"KHR_lights_punctual": {{"lights": [{light}]}}}}"#
+                    )
+                };
+                let material = format!(
+                    r#", "materials": [{{"name": "m", "pbrMetallicRoughness": {{"baseColorFactor": [{}, {}, {}, 1]}}, "emissiveFactor": [{}, {}, {}]}}]"#,
+                    base[0], base[1], base[2], emissive[0], emissive[1], emissive[2]
+                );
+                let mut text = common::gltf::gltf(&positions, &indices, &node, &(material + &lights), None)
+                    .replace(r#""indices": 1}"#, r#""indices": 1, "material": 0}"#);
+                if !light.is_empty() {
+                    text = text.replace(
+                        r#""name": "n0","#,
+                        r#""name": "n0", "extensions": {"KHR_lights_punctual": {"light": 0}},"#,
+                    );
+                }
+                text
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+        /// Checks: any such file imports to a scene or to an error (never a panic), and a
+        /// scene bakes (a grid of at most 4³ probes over its padded bounds, 16 rays, two
+        /// bounces, a sky) to finite coefficients only, or to an error.
+        #[test]
+        fn random_gltf_scenes_bake_finite_or_fail_cleanly(text in scene_text()) {
+            let Ok(scene) = load(&text) else { return Ok(()) };
+            let extent = scene.bounds.max - scene.bounds.min;
+            let pad = Vec3::splat(extent.max_element() * 0.05 + 1e-3);
+            let bounds = Aabb { min: scene.bounds.min - pad, max: scene.bounds.max + pad };
+            let mut s = settings((bounds.max - bounds.min).max_element() / 3.0, 16);
+            s.probe.sky = Sky::Constant(Vec3::new(0.2, 0.3, 0.5));
+            let bvh = Bvh::build(&scene.triangles);
+            if let Ok(bake) = bake_grid(&scene, &bvh, bounds, &s, BakeControl::default()) {
+                let v = &bake.volume;
+                let mut c = vec![0.0f32; 3 * (v.bands as usize).pow(2)];
+                for i in 0..v.positions.len() {
+                    v.coefficients.decode_sample(v.bands as u32, i, &mut c);
+                    prop_assert!(c.iter().all(|x| x.is_finite()), "probe {}: {:?}", i, c);
+                }
+            }
+        }
+    }
+}

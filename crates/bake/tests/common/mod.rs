@@ -2,6 +2,7 @@
 #![allow(dead_code, unreachable_pub)]
 
 pub mod accuracy;
+pub mod gltf;
 
 use std::path::PathBuf;
 
