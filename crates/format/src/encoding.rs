@@ -81,7 +81,8 @@ pub enum Coefficients {
 pub struct EncodeReport {
     /// Largest absolute error over all coefficients.
     pub max_abs_error: f32,
-    /// Values that saturated (beyond ±65504 in f16, or a ratio beyond ±1 in unorm8).
+    /// Values that saturated (beyond ±65504 in f16 and in unorm8's L0, or a ratio
+    /// beyond ±1 in unorm8).
     pub saturated: u64,
 }
 
@@ -153,6 +154,9 @@ impl Coefficients {
                 for s in values.chunks_exact(per) {
                     let base: [f32; 3] = core::array::from_fn(|c| {
                         let h = f32_to_f16_saturating(s[c]);
+                        if s[c].abs() > irv_sh::half::F16_MAX {
+                            report.saturated += 1;
+                        }
                         l0.push(h);
                         report.max_abs_error =
                             report.max_abs_error.max((f16_to_f32(h) - s[c]).abs());
