@@ -275,38 +275,8 @@ impl<'a> Tracer<'a> {
         {
             return bad(format!("a texel of texture {i}"));
         }
-        for (i, l) in s.lights.iter().enumerate() {
-            let ok = match *l {
-                Light::Point {
-                    position,
-                    intensity,
-                    range,
-                } => {
-                    position.is_finite() && intensity.is_finite() && !range.is_some_and(f32::is_nan)
-                }
-                Light::Spot {
-                    position,
-                    direction,
-                    intensity,
-                    range,
-                    inner_cone,
-                    outer_cone,
-                } => {
-                    position.is_finite()
-                        && direction.is_finite()
-                        && intensity.is_finite()
-                        && !range.is_some_and(f32::is_nan)
-                        && inner_cone.is_finite()
-                        && outer_cone.is_finite()
-                }
-                Light::Directional {
-                    direction,
-                    illuminance,
-                } => direction.is_finite() && illuminance.is_finite(),
-            };
-            if !ok {
-                return bad(format!("light {i}"));
-            }
+        if let Some(i) = s.lights.iter().position(|l| !l.is_finite()) {
+            return bad(format!("light {i}"));
         }
         let sky_ok = match self.sky {
             Sky::Constant(c) => c.is_finite(),

@@ -188,6 +188,39 @@ pub enum Light {
     },
 }
 
+impl Light {
+    /// Whether every number of the light is finite (a range may be `None`).
+    pub fn is_finite(&self) -> bool {
+        let range_ok = |r: Option<f32>| r.is_none_or(|r| !r.is_nan());
+        match *self {
+            Light::Point {
+                position,
+                intensity,
+                range,
+            } => position.is_finite() && intensity.is_finite() && range_ok(range),
+            Light::Spot {
+                position,
+                direction,
+                intensity,
+                range,
+                inner_cone,
+                outer_cone,
+            } => {
+                position.is_finite()
+                    && direction.is_finite()
+                    && intensity.is_finite()
+                    && range_ok(range)
+                    && inner_cone.is_finite()
+                    && outer_cone.is_finite()
+            }
+            Light::Directional {
+                direction,
+                illuminance,
+            } => direction.is_finite() && illuminance.is_finite(),
+        }
+    }
+}
+
 /// What an import dropped or changed, reported in the bake summary.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ImportReport {

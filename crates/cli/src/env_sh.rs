@@ -45,9 +45,14 @@ pub(crate) fn run(args: &EnvShArgs) -> Result<()> {
         WindowArg::Auto => {
             let auto = irv_sh::window::auto_window(&coeffs)?;
             min_irradiance = Some(auto.min_after);
+            let factors: Vec<String> = (0..bands)
+                .map(|l| format!("{:.4}", auto.window.factor(l)))
+                .collect();
             eprintln!(
-                "irv: auto window {:?}: minimum irradiance {:.6} before, {:.6} after",
-                auto.window, auto.min_before, auto.min_after
+                "irv: auto window, band factors [{}]: minimum irradiance {:.6} before, {:.6} after",
+                factors.join(", "),
+                auto.min_before,
+                auto.min_after
             );
             auto.window
         }

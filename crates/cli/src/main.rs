@@ -115,9 +115,13 @@ struct EnvShArgs {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum WindowArg {
+    /// Keep every band.
     None,
+    /// Hann, reaching zero at the band count.
     Hann,
+    /// Lanczos, reaching zero at the band count.
     Lanczos,
+    /// One factor per band: the least change that keeps irradiance non-negative.
     Auto,
 }
 

@@ -118,25 +118,6 @@ impl ViewKind {
     }
 }
 
-const MODES: [Mode; 5] = [
-    Mode::Nearest,
-    Mode::Trilinear,
-    Mode::InverseDistance,
-    Mode::Taylor,
-    Mode::Tricubic,
-];
-
-fn mode_name(m: Mode) -> &'static str {
-    match m {
-        Mode::Nearest => "nearest",
-        Mode::Trilinear => "trilinear",
-        Mode::InverseDistance => "idw",
-        Mode::Taylor => "taylor",
-        Mode::Tricubic => "tricubic",
-        _ => "other",
-    }
-}
-
 /// What a key does.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum Action {
@@ -308,8 +289,8 @@ impl ViewerState {
         match a {
             Action::Show(v) => self.view = v,
             Action::CycleMode(step) => {
-                let k = MODES.iter().position(|&m| m == self.mode).unwrap_or(1) as i32;
-                self.mode = MODES[(k + step).rem_euclid(MODES.len() as i32) as usize];
+                let k = Mode::ALL.iter().position(|&m| m == self.mode).unwrap_or(1) as i32;
+                self.mode = Mode::ALL[(k + step).rem_euclid(Mode::ALL.len() as i32) as usize];
             }
             Action::ToggleShading => {
                 self.shading = match self.shading {
@@ -413,7 +394,7 @@ impl ViewerState {
         format!(
             "irv view — {} · {} · object {} · exposure {:.3} — H for help",
             self.view.name(),
-            mode_name(self.mode),
+            self.mode.name(),
             match self.shading {
                 ObjectShading::PerVertex => "per vertex",
                 ObjectShading::PerPixel => "per pixel",
@@ -428,7 +409,7 @@ impl ViewerState {
             "frame": frame,
             "size": [size.0, size.1],
             "view": self.view.name(),
-            "mode": mode_name(self.mode),
+            "mode": self.mode.name(),
             "shading": match self.shading {
                 ObjectShading::PerVertex => "vertex",
                 ObjectShading::PerPixel => "pixel",
@@ -971,7 +952,7 @@ mod tests {
             s.apply(action_for_key("m").unwrap());
             seen.push(s.mode);
         }
-        seen.sort_by_key(|m| mode_name(*m));
+        seen.sort_by_key(|m| m.name());
         seen.dedup();
         assert_eq!(seen.len(), 5, "m visits every mode once");
         s.apply(action_for_key("m").unwrap());

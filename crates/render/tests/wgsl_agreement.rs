@@ -9,14 +9,6 @@ use irv_render::{GpuVolume, IRV_SAMPLE_WGSL, wgsl_mode};
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::{Vec3, Vec4};
 
-const MODES: [Mode; 5] = [
-    Mode::Nearest,
-    Mode::Trilinear,
-    Mode::InverseDistance,
-    Mode::Taylor,
-    Mode::Tricubic,
-];
-
 struct Rng(u64);
 
 impl Rng {
@@ -179,7 +171,7 @@ fn wgsl_matches_the_runtime_in_every_mode() {
         .collect();
     let mut queries: Vec<f32> = Vec::new();
     let mut expect: Vec<Vec3> = Vec::new();
-    for mode in MODES {
+    for mode in Mode::ALL {
         for &(p, n) in &points {
             queries.extend(p.extend(wgsl_mode(mode) as f32).to_array());
             queries.extend(n.extend(0.0).to_array());
@@ -202,7 +194,7 @@ fn wgsl_matches_the_runtime_in_every_mode() {
         assert!(
             err < 2e-4,
             "{:?} at {}: GPU {} vs CPU {e} (adapter {name})",
-            MODES[m],
+            Mode::ALL[m],
             points[k % points.len()].0,
             g.truncate()
         );

@@ -83,6 +83,28 @@ pub enum Mode {
     Tricubic,
 }
 
+impl Mode {
+    /// Every mode, in the order of their [`name`](Self::name)s in `irv query --mode`.
+    pub const ALL: [Mode; 5] = [
+        Mode::Nearest,
+        Mode::Trilinear,
+        Mode::InverseDistance,
+        Mode::Taylor,
+        Mode::Tricubic,
+    ];
+
+    /// The mode's short name: `nearest`, `trilinear`, `idw`, `taylor`, `tricubic`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Nearest => "nearest",
+            Mode::Trilinear => "trilinear",
+            Mode::InverseDistance => "idw",
+            Mode::Taylor => "taylor",
+            Mode::Tricubic => "tricubic",
+        }
+    }
+}
+
 /// Errors of the runtime crate.
 #[derive(Debug)]
 #[non_exhaustive]

@@ -11,13 +11,6 @@ const MIN: Vec3 = Vec3::new(-1.0, 0.0, 2.0);
 const ROOT_CELL: f32 = 2.0;
 const DIMS: [u32; 3] = [2, 1, 1];
 const MAX_LEVEL: u8 = 3;
-const ALL_MODES: [Mode; 5] = [
-    Mode::Nearest,
-    Mode::Trilinear,
-    Mode::InverseDistance,
-    Mode::Taylor,
-    Mode::Tricubic,
-];
 
 /// A linear field per coefficient and channel: value = a + b·p.
 fn linear(p: Vec3) -> Vec<f32> {
@@ -297,7 +290,7 @@ fn dilated_samples_count_only_where_no_traced_sample_does() {
     let bytes = load(&data);
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     for p in points(200, 5) {
-        for mode in ALL_MODES {
+        for mode in Mode::ALL {
             let got = vol.sample::<4>(p, mode);
             assert!(
                 got.coeffs.iter().all(|c| c.max_element() < 1.0 + 1e-3),
@@ -324,7 +317,7 @@ fn dilated_samples_count_only_where_no_traced_sample_does() {
     let lo = Vec3::from_array(data.positions[corners[0] as usize]);
     let hi = Vec3::from_array(data.positions[corners[7] as usize]);
     let inside = lo.lerp(hi, 0.37);
-    for mode in ALL_MODES {
+    for mode in Mode::ALL {
         let got = vol.sample::<4>(inside, mode).coeffs[0];
         assert!(
             (got - Vec3::splat(2.0)).abs().max_element() < 1e-5,
@@ -382,7 +375,7 @@ fn half_float_files_blend_as_their_decoded_values_do() {
         Volume::from_bytes(b.as_bytes()).unwrap(),
     );
     for p in points(200, 11) {
-        for mode in ALL_MODES {
+        for mode in Mode::ALL {
             let (h4, f4) = (vh.sample::<4>(p, mode), vf.sample::<4>(p, mode));
             let (h9, f9) = (vh.sample::<9>(p, mode), vf.sample::<9>(p, mode));
             for i in 0..4 {
@@ -458,7 +451,7 @@ proptest::proptest! {
             if containing.len() == 1 {
                 proptest::prop_assert_eq!(containing[0], leaf.node);
             }
-            for mode in ALL_MODES {
+            for mode in Mode::ALL {
                 let st = vol.stencil(p, mode);
                 let sum: f32 = st.weights[..st.len].iter().sum();
                 proptest::prop_assert!(st.weights.iter().all(|w| w.is_finite()));
@@ -741,7 +734,7 @@ fn fused_and_portable_kernels_agree() {
     let portable = fused.clone().with_portable_kernel();
     assert!(!portable.uses_fused_kernel());
     // Where the CPU has no AVX2 both run the portable kernel and agree exactly.
-    for mode in ALL_MODES {
+    for mode in Mode::ALL {
         for p in points(500, 21) {
             let (a, b) = (fused.sample::<4>(p, mode), portable.sample::<4>(p, mode));
             for i in 0..4 {
@@ -779,7 +772,7 @@ fn batch_matches_scalar_queries() {
         pts.iter().map(|p| p.y).collect(),
         pts.iter().map(|p| p.z).collect(),
     );
-    for mode in ALL_MODES {
+    for mode in Mode::ALL {
         let mut out = vec![ShRgbL1::ZERO; pts.len()];
         vol.sample_batch(&x, &y, &z, mode, &mut out).unwrap();
         for (p, got) in pts.iter().zip(&out) {
@@ -927,7 +920,7 @@ proptest::proptest! {
         let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap());
         let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
         for p in points(48, seed) {
-            for mode in ALL_MODES {
+            for mode in Mode::ALL {
                 let sh = vol.sample::<4>(p, mode);
                 proptest::prop_assert!(sh.is_finite(), "{:?} at {}", mode, p);
             }

@@ -9,13 +9,6 @@ use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
 
 const BANDS: u32 = 2;
-const ALL_MODES: [Mode; 5] = [
-    Mode::Nearest,
-    Mode::Trilinear,
-    Mode::InverseDistance,
-    Mode::Taylor,
-    Mode::Tricubic,
-];
 
 /// Value of coefficient-channel `k` of a field linear in position: `1 + k/10 + g·(p − o)`
 /// with `|g| ≈ 1e-3` per metre (irradiance changing by 0.1 % per metre).
@@ -175,7 +168,7 @@ fn non_finite_query_points_give_finite_boundary_values() {
         (Vec3::new(-inf, inf, nan), Vec3::new(lo.x, hi.y, lo.z)),
         (Vec3::new(-1.0, f32::MAX, 2.0), Vec3::new(-1.0, hi.y, 2.0)),
     ];
-    for mode in ALL_MODES {
+    for mode in Mode::ALL {
         let mut cursor = irv_runtime::Cursor::default();
         for (p, clamped) in points {
             let got = vol.sample::<4>(p, mode);

@@ -134,7 +134,7 @@ fn l2_kernel(x: f64, window: [f64; 3]) -> f64 {
 
 /// Checks one map: the projection against an f64 sum written here, the windowed L2
 /// irradiance for negativity and against brute-force cosine integration of the texels.
-fn check_hdr_map(name: &str, w: usize, h: usize, texels: &[Vec3]) {
+fn check_hdr_map(name: &str, w: usize, h: usize, texels: &[Vec3]) -> f64 {
     let img = EquirectImage {
         width: w,
         height: h,
@@ -231,6 +231,7 @@ fn check_hdr_map(name: &str, w: usize, h: usize, texels: &[Vec3]) {
         "{name}: window {:?}, kernel sup {sup:.4}, worst irradiance error {worst:.4} of the flux",
         report.window
     );
+    sup
 }
 
 #[test]
@@ -248,12 +249,13 @@ fn extreme_hdr_projects_accurately_and_windows_non_negative() {
             Vec3::new(v(), v(), v())
         })
         .collect();
-    check_hdr_map("log-uniform 1e-6..1e6", w, h, &random);
+    let sup = check_hdr_map("log-uniform 1e-6..1e6", w, h, &random);
+    assert!(sup < 0.095, "no window needed: L2's own truncation, 0.094");
     // (b) A dim sky (1e-6 at the nadir rising to 1e-2 at the zenith) with a 10^5-nit
     // sun, 0.53° across, 35° above the horizon: the sun holds ~99.9 % of the flux and
-    // rings below zero in L2 unless windowed. For a light this close to a delta the
-    // mildest non-negative Hann window (width ≈ 2) halves L1 and removes L2, so the
-    // kernel bound is ≈ 0.5 of the flux: non-negative, but that is what Hann costs.
+    // rings below zero in L2 unless windowed. The window's kernel must be within 0.02 of
+    // the best non-negative one for a directional light (searched below); the mildest
+    // non-negative Hann window (width 2) would be 0.5 off.
     let (w, h) = (2048, 1024);
     let sun = DVec3::new(0.3, 35f64.to_radians().sin(), -0.6);
     let sun = DVec3::new(sun.x, 0.0, sun.z).normalize() * 35f64.to_radians().cos()
@@ -272,5 +274,29 @@ fn extreme_hdr_projects_accurately_and_windows_non_negative() {
         })
         .collect();
     assert!(in_sun >= 5, "the sun must cover texels: {in_sun}");
-    check_hdr_map("1e5-nit sun", w, h, &sky);
+    let sup = check_hdr_map("1e5-nit sun", w, h, &sky);
+    // The best any pair of factors can do for a directional light: a brute-force search
+    // over (w1, w2) on a 101 × 101 grid for the kernel closest to max(x, 0) that is
+    // non-negative (a delta's irradiance is the kernel itself).
+    let xs: Vec<f64> = (0..=2000).map(|i| -1.0 + i as f64 / 1000.0).collect();
+    let mut best = f64::INFINITY;
+    for i in 0..=100 {
+        for j in 0..=100 {
+            let w = [1.0, i as f64 / 100.0, j as f64 / 100.0];
+            let k: Vec<f64> = xs.iter().map(|&x| l2_kernel(x, w)).collect();
+            if k.iter().all(|&v| v >= 0.0) {
+                let e = xs
+                    .iter()
+                    .zip(&k)
+                    .map(|(x, k)| (k - x.max(0.0)).abs())
+                    .fold(0.0, f64::max);
+                best = best.min(e);
+            }
+        }
+    }
+    println!("best non-negative L2 kernel for a delta: sup {best:.4}");
+    assert!(
+        sup <= best + 0.02,
+        "the window costs {sup} of the flux where {best} is possible"
+    );
 }
