@@ -5,7 +5,7 @@
 //! bytes, query time and the irradiance error against a reference.
 //!
 //! The reference is `trace_points` (what `irv reference` runs) at K random points in
-//! open space with many rays and L4, cached under `target/irv/reference/` by a hash of
+//! open space with many rays and L6, cached under `target/irv/reference/` by a hash of
 //! the scene, its settings and the reference's own settings. The error is measured at
 //! those points for random unit normals: per (point, normal), the largest channel's
 //! |E − E_ref| over the reference's mean irradiance at that point plus 5 % of the
@@ -36,9 +36,9 @@ use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
 /// Bumped when the reference's meaning changes, so that old caches are not reused.
-const REFERENCE_VERSION: u32 = 1;
-/// Bands of the reference (L4: the clamped cosine's next even band after L2 is in).
-const REFERENCE_BANDS: u8 = 5;
+const REFERENCE_VERSION: u32 = 2;
+/// Bands of the reference (L6: every band the sweep bakes).
+const REFERENCE_BANDS: u8 = 7;
 /// Random normals per reference point.
 const NORMALS_PER_POINT: usize = 16;
 /// The error's floor, as a fraction of the scene's mean irradiance.
@@ -172,11 +172,11 @@ impl Reference {
         let mut state = 0x0a11_ce11_u64;
         let mut pairs = Vec::with_capacity(pts.len() * NORMALS_PER_POINT);
         for (p, c) in pts.iter().zip(&sh) {
-            let mut coeffs = [Vec3::ZERO; 25];
+            let mut coeffs = [Vec3::ZERO; 49];
             for (i, x) in coeffs.iter_mut().enumerate() {
                 *x = Vec3::new(c[3 * i], c[3 * i + 1], c[3 * i + 2]);
             }
-            let radiance = ShRgb::<25> { coeffs };
+            let radiance = ShRgb::<49> { coeffs };
             for _ in 0..NORMALS_PER_POINT {
                 let n = random_unit(&mut state);
                 pairs.push((*p, n, radiance.irradiance(n)));
@@ -240,7 +240,9 @@ fn query_ns(vol: &Volume<'_>, mode: Mode, bands: u8, points: &[(Vec3, Vec3)]) ->
         2 => run::<4>(vol, mode, points),
         3 => run::<9>(vol, mode, points),
         4 => run::<16>(vol, mode, points),
-        _ => run::<25>(vol, mode, points),
+        5 => run::<25>(vol, mode, points),
+        6 => run::<36>(vol, mode, points),
+        _ => run::<49>(vol, mode, points),
     }
 }
 
@@ -366,7 +368,7 @@ fn settings_for(
             s.grid.probe.path.bounces = b
         }));
     }
-    let bands: &[u8] = if smoke { &[1] } else { &[1, 2, 3, 4, 5] };
+    let bands: &[u8] = if smoke { &[1] } else { &[1, 2, 3, 4, 5, 6, 7] };
     for &b in bands.iter().filter(|&&b| b != base_grid.bands) {
         out.push(with("bands", format!("L{}", b - 1), &|s| s.grid.bands = b));
     }

@@ -51,7 +51,7 @@ pub struct BakeConfig {
 pub struct GridConfig {
     /// Metres between probes.
     pub spacing: f32,
-    /// SH bands, 1..=5.
+    /// SH bands, 1..=7 (`grid::MAX_BANDS`; Vulkan bakes at most 5).
     pub bands: u8,
     /// Bake SH gradients at ± this fraction of the spacing; off when absent.
     pub gradient_step: Option<f32>,

@@ -43,12 +43,20 @@ pub enum InvalidProbes {
     RelocateThenDilate,
 }
 
+/// Most SH bands a bake stores: L6 (irradiance needs L2; higher bands serve glossy
+/// lookups, PRT and the sweep's band rows).
+pub const MAX_BANDS: u8 = 7;
+
+/// Most bands the Vulkan projection kernel accumulates (25 coefficients, L4).
+pub const GPU_MAX_BANDS: u8 = 5;
+
 /// How to lay out and bake a grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GridSettings {
     /// Distance between neighbouring probes (metres).
     pub spacing: f32,
-    /// SH bands per probe, 1..=5.
+    /// SH bands per probe, 1..=[`MAX_BANDS`] (the Vulkan backend projects up to
+    /// [`GPU_MAX_BANDS`]; more bake on the CPU).
     pub bands: u8,
     /// Per-probe settings.
     pub probe: ProbeSettings,
@@ -179,8 +187,8 @@ pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<()
             settings.spacing
         ));
     }
-    if !(1..=5).contains(&settings.bands) {
-        return bad(format!("bands {} outside 1..=5", settings.bands));
+    if !(1..=MAX_BANDS).contains(&settings.bands) {
+        return bad(format!("bands {} outside 1..={MAX_BANDS}", settings.bands));
     }
     if let Some(h) = settings.gradient_step
         && !(h.is_finite() && h > 0.0 && h <= 1.0)
@@ -521,6 +529,13 @@ impl<'a, 't> Run<'a, 't> {
     ) -> Self {
         let setup = Instant::now();
         let device = match control.gpu {
+            Some(_) if bands > GPU_MAX_BANDS => {
+                warnings.push(format!(
+                    "the Vulkan backend projects at most {GPU_MAX_BANDS} bands (L{}); baking {bands} on the CPU",
+                    GPU_MAX_BANDS - 1
+                ));
+                None
+            }
             Some(options) => match open_device(options, tracer, bvh) {
                 Ok(t) => Some(t),
                 Err(e) => {
@@ -723,9 +738,9 @@ pub fn trace_points(
     rays: u32,
     control: BakeControl<'_>,
 ) -> Result<Vec<Vec<f32>>, BakeError> {
-    if !(1..=5).contains(&bands) {
+    if !(1..=MAX_BANDS).contains(&bands) {
         return Err(BakeError::Settings {
-            what: format!("bands {bands} outside 1..=5"),
+            what: format!("bands {bands} outside 1..={MAX_BANDS}"),
         });
     }
     tracer.check_inputs()?;
@@ -772,7 +787,9 @@ fn trace(tracer: &Tracer<'_>, bands: u8, p: Vec3, probe: u64, rays: u32) -> Trac
         2 => flat(tracer.trace_probe::<4>(p, probe, rays)),
         3 => flat(tracer.trace_probe::<9>(p, probe, rays)),
         4 => flat(tracer.trace_probe::<16>(p, probe, rays)),
-        _ => flat(tracer.trace_probe::<25>(p, probe, rays)),
+        5 => flat(tracer.trace_probe::<25>(p, probe, rays)),
+        6 => flat(tracer.trace_probe::<36>(p, probe, rays)),
+        _ => flat(tracer.trace_probe::<49>(p, probe, rays)),
     }
 }
 

@@ -330,3 +330,70 @@ fn baked_gradients_match_the_analytic_field_and_make_tricubic_accurate() {
     );
     assert!(cubic < 0.25 * tri, "tricubic {cubic} vs trilinear {tri}");
 }
+
+#[test]
+fn l6_bakes_project_exactly_and_stay_on_the_cpu() {
+    // Up to 7 bands (L6) bake on the CPU; the Vulkan kernel holds 25 coefficients, so a
+    // bake asking for it at 6 or 7 bands says so and traces on the CPU.
+    // Checks: a point light in empty space projects to exactly E·Y(−d) in all 49
+    // coefficients (the delta's expansion, analytic), and the band errors cover 7 bands.
+    use irv_bake::scene::Light;
+    let light = Vec3::new(0.3, 2.0, -0.4);
+    let mut scene = common::ground_plane(1.0, 0.0);
+    scene.triangles.clear();
+    scene.lights.push(Light::Point {
+        position: light,
+        intensity: Vec3::splat(10.0),
+        range: None,
+    });
+    let bvh = Bvh::build(&scene.triangles);
+    let s = ProbeSettings {
+        rays: 16,
+        ..Default::default()
+    };
+    let p = Vec3::new(-0.2, 0.5, 0.1);
+    let got = trace_probe::<49>(&scene, &bvh, p, 0, &s).sh;
+    let to = light - p;
+    let e = 10.0 / to.length_squared();
+    let y: [f32; 49] = irv_sh::basis::eval_basis_fixed(to.normalize());
+    for k in 0..49 {
+        assert!(
+            (got[k].x - e * y[k]).abs() <= 1e-5 * e,
+            "coefficient {k}: {} vs {}",
+            got[k].x,
+            e * y[k]
+        );
+    }
+    let gpu = irv_bake::vulkan::VulkanOptions::default();
+    let bake = bake_grid(
+        &common::emitter_scene(1.0, 1.5),
+        &Bvh::build(&common::emitter_scene(1.0, 1.5).triangles),
+        Aabb {
+            min: Vec3::new(-0.5, 0.0, -0.5),
+            max: Vec3::new(0.5, 1.0, 0.5),
+        },
+        &GridSettings {
+            bands: 7,
+            probe: ProbeSettings {
+                rays: 64,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        BakeControl {
+            gpu: Some(&gpu),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(bake.volume.bands, 7);
+    assert_eq!(bake.band_errors.len(), 7);
+    assert!(
+        bake.warnings
+            .iter()
+            .any(|w| w.contains("at most 5 bands (L4); baking 7 on the CPU")),
+        "{:?}",
+        bake.warnings
+    );
+    assert!(bake.backend.starts_with("cpu"), "{}", bake.backend);
+}

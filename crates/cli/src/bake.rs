@@ -100,7 +100,7 @@ pub(crate) struct ReferenceArgs {
     #[arg(long)]
     bounces: Option<u32>,
     /// SH bands of the output.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=5))]
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=7))]
     bands: u8,
     /// Sky, seed and path settings (the grid keys are ignored).
     #[arg(long)]
