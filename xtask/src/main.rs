@@ -4,7 +4,7 @@
 //!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`, then a
 //!   preview render of it, `target/irv/SCENE.png`.
 //! - `test`: make prerequisites present, then formatting, lints, every test.
-//! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|all]`: criterion benchmarks (runtime also prints its table).
+//! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|all]`: criterion benchmarks (runtime also prints its table; `embree` installs libembree-dev and is not part of `all`).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
 //! - `golden [--bless]`: bake the bundled scenes, render fixed views, compare them with
 //!   `tests/golden/*.png` (part of `test`).
@@ -34,7 +34,7 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|sweep|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
@@ -246,6 +246,7 @@ fn bench(args: &[String]) -> Result<()> {
         "vulkan" => &[("irv-bake", "vulkan")],
         "octree" => &[("irv-bake", "octree")],
         "sweep" => &[("irv-bake", "sweep")],
+        "embree" => &[("irv-bake", "embree")],
         "all" => &[
             ("irv-sh", "sh"),
             ("irv-format", "format"),
@@ -257,7 +258,7 @@ fn bench(args: &[String]) -> Result<()> {
         ],
         other => {
             bail!(
-                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, all)"
+                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, embree, all)"
             )
         }
     };
@@ -265,9 +266,13 @@ fn bench(args: &[String]) -> Result<()> {
     // `bench sweep --plots-only`: redraw the plots from the last sweep's CSV.
     let plots_only = which == "sweep" && extra == ["--plots-only"];
     for (package, name) in suites.iter().filter(|_| !plots_only) {
-        run(cargo()
-            .args(["bench", "-p", package, "--bench", name])
-            .args(extra))?;
+        let mut command = cargo();
+        command.args(["bench", "-p", package, "--bench", name]);
+        if *name == "embree" {
+            prereq::ensure_package(prereq::has_embree, "libembree-dev", "the Embree comparison")?;
+            command.args(["--features", "embree"]);
+        }
+        run(command.args(extra))?;
     }
     if suites.iter().any(|(_, n)| *n == "runtime") {
         benchtable::print_runtime(&project_root().join("target/criterion"))?;

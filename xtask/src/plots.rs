@@ -4,7 +4,6 @@
 //! no other setting beats on both axes) as a line. PNG, drawn with plotters.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 use plotters::prelude::*;
@@ -112,32 +111,12 @@ const FONT_PATHS: [&str; 2] = [
 /// fonts-dejavu-core where it is missing and we may).
 fn register_font() -> Result<()> {
     let find = || FONT_PATHS.iter().map(PathBuf::from).find(|p| p.exists());
-    let path = match find() {
-        Some(p) => p,
-        None => {
-            let root = Command::new("id")
-                .arg("-u")
-                .output()
-                .is_ok_and(|o| o.stdout.trim_ascii() == b"0");
-            if root && Path::new("/etc/debian_version").exists() {
-                eprintln!("xtask: installing fonts-dejavu-core for the plots' labels");
-                crate::run(
-                    Command::new("apt-get")
-                        .args([
-                            "install",
-                            "-y",
-                            "--no-install-recommends",
-                            "-q",
-                            "fonts-dejavu-core",
-                        ])
-                        .env("DEBIAN_FRONTEND", "noninteractive"),
-                )?;
-            }
-            find().context(
-                "the plots need DejaVu Sans for their labels (Debian: apt-get install fonts-dejavu-core)",
-            )?
-        }
-    };
+    crate::prereq::ensure_package(
+        || find().is_some(),
+        "fonts-dejavu-core",
+        "the plots' labels",
+    )?;
+    let path = find().context("DejaVu Sans")?;
     let bytes: &'static [u8] = Box::leak(std::fs::read(&path)?.into_boxed_slice());
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
         .map_err(|_| anyhow::anyhow!("{}: not a usable font", path.display()))?;

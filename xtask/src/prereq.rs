@@ -190,3 +190,29 @@ pub(crate) fn ensure() -> Result<()> {
     );
     Ok(())
 }
+
+/// Installs Debian `package` when `present()` says it is missing and this is a Debian
+/// machine where we are root; then fails with how to install it if it is still missing.
+/// For what one command needs (the plots' font, the Embree library), not the tests.
+pub(crate) fn ensure_package(present: impl Fn() -> bool, package: &str, why: &str) -> Result<()> {
+    if present() {
+        return Ok(());
+    }
+    if Path::new("/etc/debian_version").exists() && is_root() {
+        eprintln!("xtask: installing {package} for {why}");
+        crate::run(
+            Command::new("apt-get")
+                .args(["install", "-y", "--no-install-recommends", "-q", package])
+                .env("DEBIAN_FRONTEND", "noninteractive"),
+        )?;
+    }
+    if !present() {
+        bail!("{why} needs {package} (Debian/Ubuntu: sudo apt-get install {package})");
+    }
+    Ok(())
+}
+
+/// Whether the Embree 3 library is installed (for `cargo xtask bench embree`).
+pub(crate) fn has_embree() -> bool {
+    has_library("libembree3.so")
+}
