@@ -142,13 +142,13 @@ fn cosine_hemisphere(n: vec3<f32>, u1: f32, u2: f32) -> vec3<f32> {
     return normalize(t * (r * cos(phi)) + bt * (r * sin(phi)) + n * sqrt(max(1.0 - u1, 0.0)));
 }
 
-// The ray-origin offset of `bvh::offset_ray_origin`: 256 ULPs of the larger of |p| per
+// The ray-origin offset of `bvh::offset_ray_origin`: 256 ULPs (`bvh::OFFSET_ULPS`) of the larger of |p| per
 // axis and the hit triangle's reach around p.
 fn offset_ray_origin(p: vec3<f32>, n: vec3<f32>, extent: f32) -> vec3<f32> {
     var out = p;
     for (var a = 0u; a < 3u; a++) {
         let m = max(max(abs(p[a]), extent), 1.17549435e-38);
-        let step = bitcast<f32>(bitcast<u32>(m) & 0x7f800000u) * (1.0 / 32768.0);
+        let step = bitcast<f32>(bitcast<u32>(m) & 0x7f800000u) * (256.0 / 8388608.0);
         out[a] = p[a] + n[a] * step;
     }
     return out;

@@ -343,21 +343,31 @@ fn faces_ray(tri: &BvhTriangle, dir: Vec3) -> bool {
     (b - a).cross(c - a).dot(dir) < 0.0
 }
 
+/// ULPs a secondary ray's origin moves off its surface ([`offset_ray_origin`]):
+/// Wächter and Binder's 256. Hit points are interpolated from the vertices, which alone
+/// would allow far less, but smaller offsets bias the stress suite's 1 mm furnace of
+/// 10 µm triangles: 32 darkens it by 1.2 %, 64 by 0.5 %, 128 by 0.1 %, 256 by 0.05 %
+/// (Monte Carlo). The cost is reach: 2 m of offset at 100 km from the origin.
+pub const OFFSET_ULPS: f32 = 256.0;
+
+/// `OFFSET_ULPS · 2^-23`: the offset as a fraction of `2^floor(log2 |x|)`.
+pub(crate) const OFFSET_SCALE: f32 = OFFSET_ULPS / 8_388_608.0;
+
 /// A secondary ray's origin: `p` moved off its surface along `n` (the geometric normal
-/// on the side the ray leaves towards) by 256 units in the last place of the larger of
-/// `|p|` per axis and `extent`, the hit triangle's reach around `p` (its largest vertex
-/// distance from `p`, max norm). After Wächter and Binder (*Ray Tracing Gems* ch. 6),
-/// whose offset scales with `|p|` alone and below 1/32 becomes a fixed 1.5e-5: that is
-/// too little on a kilometre-sized triangle through a coordinate plane (the watertight
-/// test's rounding grows with the vertices' distance from the origin, so rays
-/// re-hit their own wall) and far too much in a millimetre-sized scene. Works at any
+/// on the side the ray leaves towards) by [`OFFSET_ULPS`] units in the last place of the
+/// larger of `|p|` per axis and `extent`, the hit triangle's reach around `p` (its
+/// largest vertex distance from `p`, max norm). After Wächter and Binder (*Ray Tracing
+/// Gems* ch. 6), whose offset scales with `|p|` alone and below 1/32 becomes a fixed
+/// 1.5e-5: that is too little on a kilometre-sized triangle through a coordinate plane
+/// (the watertight test's rounding grows with the vertices' distance from the origin, so
+/// rays re-hit their own wall) and far too much in a millimetre-sized scene. Works at any
 /// distance from the origin and at any scale.
 pub fn offset_ray_origin(p: Vec3, n: Vec3, extent: f32) -> Vec3 {
     let mut out = p;
     for a in 0..3 {
         let m = p[a].abs().max(extent).max(f32::MIN_POSITIVE);
-        // 2^floor(log2 m) · 2^-15 = 256 ULPs of m.
-        let step = f32::from_bits(m.to_bits() & 0x7f80_0000) * (1.0 / 32768.0);
+        // 2^floor(log2 m) · OFFSET_SCALE = OFFSET_ULPS ULPs of m.
+        let step = f32::from_bits(m.to_bits() & 0x7f80_0000) * OFFSET_SCALE;
         out[a] = p[a] + n[a] * step;
     }
     out

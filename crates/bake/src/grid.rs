@@ -207,12 +207,12 @@ pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<()
 }
 
 /// A warning where the bake box lies so far from the origin that f32 positions lose
-/// detail the grid resolves: secondary rays start 256 ULPs of the coordinate off their
-/// surface (`bvh::offset_ray_origin`), 2 m at 100 km. Above 1/8 of the spacing, geometry
+/// detail the grid resolves: secondary rays start `bvh::OFFSET_ULPS` (256) ULPs of the
+/// coordinate off their surface (`bvh::offset_ray_origin`), 2 m at 100 km. Above 1/8 of the spacing, geometry
 /// closer together than that offset is traced wrongly (light leaks between surfaces).
 pub(crate) fn far_from_origin(bounds: Aabb, spacing: f32) -> Option<String> {
     let far = bounds.min.abs().max(bounds.max.abs()).max_element();
-    let offset = f32::from_bits(far.to_bits() & 0x7f80_0000) / 32768.0;
+    let offset = f32::from_bits(far.to_bits() & 0x7f80_0000) * crate::bvh::OFFSET_SCALE;
     (offset > spacing / 8.0).then(|| {
         format!(
             "the bake box reaches {far:.0} m from the origin, where f32 ray offsets are {offset:.2} m \

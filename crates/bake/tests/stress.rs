@@ -119,9 +119,9 @@ fn a_volume_1e5_m_from_the_origin_bakes_like_one_at_it() {
     // Bound: every probe within the furnace tolerance, 4 % (Monte Carlo only: a leak
     // through a wall would darken the probes near it by the leaked fraction), no probe
     // marked invalid, and the far room's probes equal to the origin's within the same
-    // tolerance. The offsets there are 2 m, which the bake reports as a warning (a room
-    // lower than that would leak): so does it at 10^6 m, where they are 16 m and the
-    // furnace loses half its light; at the origin it does not warn.
+    // tolerance. The offsets there are 2 m, which the bake reports as a warning (more
+    // than 1/8 of the spacing: surfaces closer than that would leak, a room lower than
+    // that); so does it at 10^6 m, where they are 16 m; at the origin it does not warn.
     let room = common::furnace_box(Vec3::ZERO, Vec3::new(3.0, 2.5, 4.0), ALBEDO, EMISSION);
     let inner = Aabb {
         min: Vec3::splat(0.25),
