@@ -800,8 +800,6 @@ fn trunc_non_negative(v: Vec3) -> [u32; 3] {
     [v.x as u32, v.y as u32, v.z as u32]
 }
 
-/// `a·b + c`, rounded once or twice: the blend kernel is generic over it so that the
-/// portable build never calls a software `fma`.
 /// Coefficients the dense kernel reads: f32 in place, or f16 converted on load. Callers
 /// check `at + 8 <= len()` (`at < len()` for `one`).
 trait DenseCoefficients: Copy {
@@ -850,6 +848,8 @@ impl DenseCoefficients for Halves<'_> {
     }
 }
 
+/// `a·b + c`, rounded once or twice: the blend kernel is generic over it so that the
+/// portable build never calls a software `fma`.
 trait MulAdd {
     fn mul_add(a: f32, b: f32, c: f32) -> f32;
 }
