@@ -72,7 +72,8 @@ pub struct GridSettings {
     /// Bake per-coefficient SH gradients by central differences at ± this fraction of
     /// the spacing along each axis (six more probes each, traced with the probe's own
     /// rotation and random numbers so that Monte Carlo noise largely cancels in the
-    /// difference), for the runtime's Taylor and tricubic modes. `None`: no gradients.
+    /// difference), one-sided where a surface lies between the probe and one of them,
+    /// for the runtime's Taylor and tricubic modes. `None`: no gradients.
     pub gradient_step: Option<f32>,
     /// How the file stores the coefficients: f32, or f16 / 8-bit at about half / a
     /// third of the sample bytes (`docs/BENCHMARKS.md`, the sweep, says what each costs).
@@ -204,6 +205,31 @@ pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<()
         return bad("the bake box is empty or not finite".into());
     }
     Ok(())
+}
+
+/// Whether a gradient's probe at `p + dir·reach` sees the same space as `p`: nothing lies
+/// between them. One behind a wall (a thin one, or the box's own) lies in other light,
+/// and a central difference across it is a garbage gradient.
+pub(crate) fn usable_side(bvh: &Bvh, p: Vec3, dir: Vec3, reach: f32) -> bool {
+    !bvh.any_hit(p, dir, reach)
+}
+
+/// Appends one axis of a gradient from the probes at `+reach` and `−reach` (those that
+/// [`usable_side`] kept) and the sample's own value `me`: central where both sides are
+/// usable, one-sided where one is, zero where neither is.
+pub(crate) fn difference(
+    out: &mut Vec<f32>,
+    plus: Option<&[f32]>,
+    minus: Option<&[f32]>,
+    me: &[f32],
+    reach: f32,
+) {
+    match (plus, minus) {
+        (Some(a), Some(b)) => out.extend(a.iter().zip(b).map(|(a, b)| (a - b) / (2.0 * reach))),
+        (Some(a), None) => out.extend(a.iter().zip(me).map(|(a, m)| (a - m) / reach)),
+        (None, Some(b)) => out.extend(me.iter().zip(b).map(|(m, b)| (m - b) / reach)),
+        (None, None) => out.extend(me.iter().map(|_| 0.0)),
+    }
 }
 
 /// A warning where the bake box lies so far from the origin that f32 positions lose
@@ -409,24 +435,24 @@ pub fn bake_grid(
                 }
             }
             let traced = run.trace(&at, &at_ids, "gradients")?;
-            let mut values = Vec::with_capacity(chosen.len() * nb * 9);
+            let mut grads = Vec::with_capacity(chosen.len() * nb * 9);
             for (k, &s) in chosen.iter().enumerate() {
+                let p = positions[s as usize];
+                let me = &values[s as usize * 3 * nb..(s as usize + 1) * 3 * nb];
                 for axis in 0..3 {
                     let (plus, minus) = (&traced[6 * k + 2 * axis], &traced[6 * k + 2 * axis + 1]);
                     total_rays += plus.rays + minus.rays;
-                    for (a, b) in plus.coeffs.iter().zip(&minus.coeffs) {
-                        values.push((a - b) / (2.0 * h));
-                    }
+                    let mut d = Vec3::ZERO;
+                    d[axis] = 1.0;
+                    let plus = usable_side(bvh, p, d, h).then_some(&plus.coeffs[..]);
+                    let minus = usable_side(bvh, p, -d, h).then_some(&minus.coeffs[..]);
+                    difference(&mut grads, plus, minus, me, h);
                 }
-                check_finite(
-                    &values[values.len() - 9 * nb..],
-                    s as usize,
-                    positions[s as usize],
-                )?;
+                check_finite(&grads[grads.len() - 9 * nb..], s as usize, p)?;
             }
             Some(irv_format::Gradients {
                 samples: chosen,
-                values,
+                values: grads,
             })
         }
     };

@@ -918,20 +918,24 @@ pub fn bake_octree(
             let mut out = Vec::new();
             for (k, &s) in chosen.iter().enumerate() {
                 let units = h as f64 * local[s] as f64;
+                let me = &values[s * nb * 3..(s + 1) * nb * 3];
                 let mut g = Vec::with_capacity(nb * 9);
                 for axis in 0..3 {
-                    let dist = (2.0 * units * step[axis]) as f32;
-                    let (plus, minus) = (
-                        value(&evals[6 * k + 2 * axis]),
-                        value(&evals[6 * k + 2 * axis + 1]),
-                    );
-                    g.extend(plus.iter().zip(minus).map(|(a, b)| (a - b) / dist));
+                    let reach = (units * step[axis]) as f32;
+                    let side = |e: usize, sign: f32| {
+                        let mut d = Vec3::ZERO;
+                        d[axis] = sign;
+                        crate::grid::usable_side(bvh, ctx.world(keys[s]), d, reach)
+                            .then(|| value(&evals[e]))
+                    };
+                    let plus = side(6 * k + 2 * axis, 1.0);
+                    let minus = side(6 * k + 2 * axis + 1, -1.0);
+                    crate::grid::difference(&mut g, plus, minus, me, reach);
                 }
                 check_finite(&g, s, ctx.world(keys[s]))?;
                 // Keep it where the Hermite curve it implies departs from the straight
                 // line to a lattice neighbour by more than the gain allows: mid-edge,
                 // that departure is (g·d − Δ) / 8.
-                let me = &values[s * nb * 3..(s + 1) * nb * 3];
                 let d = local[s];
                 let mut worst = 0.0f32;
                 let mut neighbours = 0;

@@ -397,3 +397,80 @@ fn l6_bakes_project_exactly_and_stay_on_the_cpu() {
     );
     assert!(bake.backend.starts_with("cpu"), "{}", bake.backend);
 }
+
+#[test]
+fn gradients_do_not_difference_across_a_wall() {
+    use irv_bake::probe::PathSettings;
+    use irv_bake::scene::Light;
+    // A point light at x < 0 and a double-sided wall at x = 0.2: the probes at x = 0 have
+    // their +x gradient probe (h = 0.25) behind the wall, in shadow. A central difference
+    // would put the shadow's edge into their gradient; the bake must use the one-sided
+    // difference towards −x instead, which for the light's smooth field is within the
+    // one-sided scheme's error O(h) of the analytic ∂L0/∂x = Y00 · I · 2 (l − p)ₓ / d⁴.
+    let mut scene = common::emitter_scene(1.0, 1.0);
+    scene.triangles.clear();
+    let wall = common::emitter_scene(20.0, 0.0);
+    // The emitter scene's square lies in y = h, facing down: turn it into the plane
+    // x = 0.2 (y → x), double-sided and dark.
+    scene.triangles = wall
+        .triangles
+        .iter()
+        .map(|t| {
+            let mut t = *t;
+            for p in &mut t.p {
+                *p = Vec3::new(0.2, p.x, p.z);
+            }
+            t
+        })
+        .collect();
+    scene.materials[0].emissive = Vec3::ZERO;
+    scene.materials[0].base_color = irv_sh::glam::Vec4::new(0.0, 0.0, 0.0, 1.0);
+    scene.materials[0].double_sided = true;
+    let light = Vec3::new(-2.0, 0.5, 0.3);
+    let intensity = 100.0f32;
+    scene.lights.push(Light::Point {
+        position: light,
+        intensity: Vec3::splat(intensity),
+        range: None,
+    });
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = GridSettings {
+        spacing: 0.5,
+        bands: 3,
+        probe: ProbeSettings {
+            rays: 16,
+            path: PathSettings {
+                bounces: 0,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        gradient_step: Some(0.5),
+        ..Default::default()
+    };
+    let bounds = Aabb {
+        min: Vec3::new(-1.0, 0.0, 0.0),
+        max: Vec3::new(0.0, 1.0, 1.0),
+    };
+    let bake = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
+    let g = bake.volume.gradients.as_ref().expect("gradients baked");
+    let y00 = 0.5 / std::f32::consts::PI.sqrt();
+    let mut checked = 0;
+    for (k, &s) in g.samples.iter().enumerate() {
+        let p = Vec3::from_array(bake.volume.positions[s as usize]);
+        let to = light - p;
+        let d2 = to.length_squared();
+        let want = to.x * (2.0 * intensity * y00 / (d2 * d2));
+        let got = g.values[k * 81];
+        // One-sided over h = 0.25 at ~2 m from the light: the second derivative's
+        // term, h/2 · |∂²L0/∂x²| ≈ h · 3/d · |∂L0/∂x|, about 40 %.
+        assert!(
+            (got - want).abs() <= 0.4 * want.abs(),
+            "probe at {p}: ∂L0/∂x {got} vs {want}"
+        );
+        if p.x == 0.0 {
+            checked += 1;
+        }
+    }
+    assert!(checked > 0, "probes beside the wall were checked");
+}
