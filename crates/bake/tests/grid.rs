@@ -255,8 +255,6 @@ fn probes_inside_geometry_are_relocated_or_dilated() {
 
 #[test]
 fn baked_gradients_match_the_analytic_field_and_make_tricubic_accurate() {
-    use irv_bake::probe::PathSettings;
-    use irv_bake::scene::Light;
     // A point light over an empty volume: every probe's SH is the exact projection of
     // the delta I/d² towards the light, so the gradients have a closed form:
     // ∂L0/∂p = Y00 · I · 2 (l − p) / d⁴.
@@ -264,26 +262,9 @@ fn baked_gradients_match_the_analytic_field_and_make_tricubic_accurate() {
     scene.triangles.clear();
     let light = Vec3::new(0.7, 3.0, 0.4);
     let intensity = 100.0f32;
-    scene.lights.push(Light::Point {
-        position: light,
-        intensity: Vec3::splat(intensity),
-        range: None,
-    });
+    scene.lights.push(point_light(light, intensity));
     let bvh = Bvh::build(&scene.triangles);
-    let settings = GridSettings {
-        spacing: 0.5,
-        bands: 3,
-        probe: ProbeSettings {
-            rays: 16,
-            path: PathSettings {
-                bounces: 0,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        gradient_step: Some(0.1),
-        ..Default::default()
-    };
+    let settings = direct_light_gradients(0.1);
     let bounds = Aabb {
         min: Vec3::ZERO,
         max: Vec3::new(2.0, 1.5, 2.0),
@@ -400,8 +381,6 @@ fn l6_bakes_project_exactly_and_stay_on_the_cpu() {
 
 #[test]
 fn gradients_do_not_difference_across_a_wall() {
-    use irv_bake::probe::PathSettings;
-    use irv_bake::scene::Light;
     // A point light at x < 0 and a double-sided wall at x = 0.2: the probes at x = 0 have
     // their +x gradient probe (h = 0.25) behind the wall, in shadow. A central difference
     // would put the shadow's edge into their gradient; the bake must use the one-sided
@@ -428,26 +407,9 @@ fn gradients_do_not_difference_across_a_wall() {
     scene.materials[0].double_sided = true;
     let light = Vec3::new(-2.0, 0.5, 0.3);
     let intensity = 100.0f32;
-    scene.lights.push(Light::Point {
-        position: light,
-        intensity: Vec3::splat(intensity),
-        range: None,
-    });
+    scene.lights.push(point_light(light, intensity));
     let bvh = Bvh::build(&scene.triangles);
-    let settings = GridSettings {
-        spacing: 0.5,
-        bands: 3,
-        probe: ProbeSettings {
-            rays: 16,
-            path: PathSettings {
-                bounces: 0,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        gradient_step: Some(0.5),
-        ..Default::default()
-    };
+    let settings = direct_light_gradients(0.5);
     let bounds = Aabb {
         min: Vec3::new(-1.0, 0.0, 0.0),
         max: Vec3::new(0.0, 1.0, 1.0),
@@ -473,4 +435,31 @@ fn gradients_do_not_difference_across_a_wall() {
         }
     }
     assert!(checked > 0, "probes beside the wall were checked");
+}
+
+/// Direct light only, 16 rays, L2, gradients at `step` of the 0.5 m spacing: what the
+/// gradient tests bake (their point light's field has a closed form).
+fn direct_light_gradients(step: f32) -> GridSettings {
+    GridSettings {
+        spacing: 0.5,
+        bands: 3,
+        probe: ProbeSettings {
+            rays: 16,
+            path: irv_bake::probe::PathSettings {
+                bounces: 0,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        gradient_step: Some(step),
+        ..Default::default()
+    }
+}
+
+fn point_light(position: Vec3, intensity: f32) -> irv_bake::scene::Light {
+    irv_bake::scene::Light::Point {
+        position,
+        intensity: Vec3::splat(intensity),
+        range: None,
+    }
 }
