@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 mod common;
 
-use common::gltf::gltf;
+use common::gltf::{QUAD, gltf, load};
 use irv_bake::{BakeError, Light, Scene};
 use irv_sh::glam::Vec3;
 
@@ -123,12 +123,6 @@ fn real_cornell_box_imports_as_its_json_describes() {
         }
     }
     assert!(scene.bounds.min.is_finite() && scene.bounds.max.cmpgt(scene.bounds.min).all());
-}
-
-const QUAD: [f32; 12] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
-
-fn load(text: &str) -> Result<Scene, BakeError> {
-    Scene::from_slice(text.as_bytes(), Path::new("test.gltf"))
 }
 
 #[test]

@@ -18,6 +18,8 @@ use irv_format::layout::validity;
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::{Vec2, Vec3};
 
+use common::gltf::{QUAD, load};
+
 const ALBEDO: f32 = 0.6;
 const EMISSION: f32 = 1.5;
 const BOUNCES: u32 = 2;
@@ -421,12 +423,6 @@ fn an_octree_at_the_deepest_level_stays_finite_and_located() {
         deepest, 8,
         "points at the small triangle resolve to level-8 leaves"
     );
-}
-
-const QUAD: [f32; 12] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
-
-fn load(text: &str) -> Result<Scene, irv_bake::BakeError> {
-    Scene::from_slice(text.as_bytes(), std::path::Path::new("stress.gltf"))
 }
 
 /// A one-quad glTF with its primitive on material 0, given as JSON.

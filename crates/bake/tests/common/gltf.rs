@@ -1,5 +1,15 @@
 //! glTF files written by the tests: one mesh in an embedded buffer.
 
+use irv_bake::{BakeError, Scene};
+
+/// A unit quad in z = 0, facing +z (counter-clockwise): four xyz vertices.
+pub const QUAD: [f32; 12] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+
+/// Imports glTF text as the file `test.gltf`.
+pub fn load(text: &str) -> Result<Scene, BakeError> {
+    Scene::from_slice(text.as_bytes(), std::path::Path::new("test.gltf"))
+}
+
 /// Standard base64 (what glTF data URIs use).
 pub fn base64(data: &[u8]) -> String {
     const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
