@@ -126,6 +126,19 @@ pub enum FormatError {
         /// What is wrong.
         what: &'static str,
     },
+    /// The file is the other kind of irv file (a transfer file handed to the volume
+    /// reader, or the reverse). Code 23.
+    WrongFileType {
+        /// What the file is.
+        found: &'static str,
+    },
+    /// A transfer file's meshes, indices or transfer vectors are malformed. Code 24.
+    Transfer {
+        /// The mesh (or `u32::MAX` for the file as a whole).
+        mesh: u32,
+        /// What is wrong.
+        what: &'static str,
+    },
     /// A file could not be read or written. Code 21.
     #[cfg(feature = "std")]
     Io {
@@ -161,6 +174,8 @@ impl FormatError {
             FormatError::Gradients => 19,
             FormatError::PathSamples { .. } => 20,
             FormatError::OctreeLinks { .. } => 22,
+            FormatError::WrongFileType { .. } => 23,
+            FormatError::Transfer { .. } => 24,
             #[cfg(feature = "std")]
             FormatError::Io { .. } => 21,
         }
@@ -168,8 +183,10 @@ impl FormatError {
 }
 
 fn kind_name(kind: u32) -> &'static str {
+    // The two file types number their kinds apart, so a number names one section.
     crate::layout::SectionKind::from_u32(kind)
         .map(|k| k.name())
+        .or_else(|| crate::transfer::TransferSectionKind::from_u32(kind).map(|k| k.name()))
         .unwrap_or("unknown")
 }
 
@@ -180,7 +197,7 @@ impl fmt::Display for FormatError {
             FormatError::Truncated { needed, found } => {
                 write!(f, "truncated: {needed} bytes needed, {found} present")
             }
-            FormatError::BadMagic => write!(f, "not an irv volume file (bad magic)"),
+            FormatError::BadMagic => write!(f, "not an irv file (bad magic)"),
             FormatError::NewerMajorVersion { found, supported } => write!(
                 f,
                 "the file is format version {found}.x; this reader supports up to {supported}.x \
@@ -259,6 +276,16 @@ impl fmt::Display for FormatError {
             FormatError::PathSamples { what } => write!(f, "path samples: {what}"),
             FormatError::OctreeLinks { node, what } => {
                 write!(f, "octree node {node}: face/edge links: {what}")
+            }
+            FormatError::WrongFileType { found } => {
+                write!(f, "this is {found}, not the kind of file expected here")
+            }
+            FormatError::Transfer {
+                mesh: u32::MAX,
+                what,
+            } => write!(f, "transfer file: {what}"),
+            FormatError::Transfer { mesh, what } => {
+                write!(f, "transfer file, mesh {mesh}: {what}")
             }
             #[cfg(feature = "std")]
             FormatError::Io { path, .. } => write!(f, "{}: input/output error", path.display()),

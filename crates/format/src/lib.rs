@@ -1,4 +1,4 @@
-//! The irv volume file format (`.irv`).
+//! The irv file formats: volumes (`.irv`) and PRT transfer files (`.irvt`, [`transfer`]).
 //!
 //! A baked irradiance volume ships inside games, sometimes from mod folders or downloads,
 //! so the reader is built like the best image loaders: [`Volume::from_bytes`] validates
@@ -22,12 +22,14 @@ compile_error!("irv-format reads files in place and needs a little-endian target
 
 extern crate alloc;
 
+mod container;
 mod crc;
 pub mod encoding;
 mod error;
 pub mod layout;
 mod octree;
 mod read;
+pub mod transfer;
 mod volume;
 mod write;
 
@@ -38,6 +40,11 @@ pub use octree::{BuiltOctree, LinkSummary, build_octree, link_octree};
 #[cfg(feature = "mmap")]
 pub use read::map_file;
 pub use read::{AlignedBytes, Volume};
+#[cfg(feature = "std")]
+pub use transfer::write_transfer_atomic;
+pub use transfer::{
+    Transfer, TransferData, TransferKind, TransferMesh, TransferMetadata, transfer_to_bytes,
+};
 pub use volume::{Gradients, Metadata, PathSamples, VolumeData};
 pub use write::to_bytes;
 #[cfg(feature = "std")]

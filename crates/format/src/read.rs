@@ -4,7 +4,6 @@ use alloc::vec;
 use alloc::vec::Vec;
 
 use crate::FormatError;
-use crate::crc::crc32c;
 use crate::encoding::{Coefficients, Encoding, RawCoefficients, decode_sample};
 use crate::layout::*;
 use crate::volume::{Gradients, Metadata, PathSamples, VolumeData};
@@ -101,19 +100,6 @@ pub fn map_file(path: &std::path::Path) -> Result<memmap2::Mmap, FormatError> {
     unsafe { memmap2::Mmap::map(&file) }.map_err(io)
 }
 
-fn get(bytes: &[u8], at: u64, len: u64) -> Result<&[u8], FormatError> {
-    let end = at.checked_add(len).ok_or(FormatError::CountOverflow {
-        what: "section extent",
-    })?;
-    if end > bytes.len() as u64 {
-        return Err(FormatError::Truncated {
-            needed: end,
-            found: bytes.len() as u64,
-        });
-    }
-    Ok(&bytes[at as usize..end as usize])
-}
-
 fn mul(a: u64, b: u64, what: &'static str) -> Result<u64, FormatError> {
     a.checked_mul(b).ok_or(FormatError::CountOverflow { what })
 }
@@ -163,85 +149,26 @@ impl<'a> Volume<'a> {
     /// [`AlignedBytes`]). Never panics; allocation is bounded by the input length (a
     /// byte per octree node and the parsed metadata).
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, FormatError> {
-        if !(bytes.as_ptr() as usize).is_multiple_of(16) {
-            return Err(FormatError::Misaligned { index: u32::MAX });
-        }
-        let header = get(bytes, 0, HEADER_SIZE as u64)?;
-        if header[0..8] != MAGIC {
-            return Err(FormatError::BadMagic);
-        }
-        let u16_at = |o: usize| u16::from_le_bytes([header[o], header[o + 1]]);
-        let u32_at =
-            |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
-        let (major, minor) = (u16_at(8), u16_at(10));
-        if major > VERSION_MAJOR {
-            return Err(FormatError::NewerMajorVersion {
-                found: major,
-                supported: VERSION_MAJOR,
-            });
-        }
-        if major == 0 {
-            return Err(FormatError::InvalidField {
-                what: "major version 0",
-            });
-        }
-        let declared = u64::from_le_bytes(header[16..24].try_into().expect("8 bytes"));
-        if declared > bytes.len() as u64 {
-            return Err(FormatError::Truncated {
-                needed: declared,
-                found: bytes.len() as u64,
-            });
-        }
-        if declared != bytes.len() as u64 {
-            return Err(FormatError::LengthMismatch {
-                declared,
-                actual: bytes.len() as u64,
-            });
-        }
-        let count = u32_at(24);
-        if count > MAX_SECTIONS {
-            return Err(FormatError::CountOverflow {
-                what: "section count",
-            });
-        }
-        let table_end = HEADER_SIZE as u64 + SECTION_ENTRY_SIZE as u64 * count as u64;
-        let head = get(bytes, 0, table_end)?;
-        if crate::write::header_crc(head) != u32_at(28) {
-            return Err(FormatError::HeaderCrc);
-        }
-        let sections: &[SectionEntry] = cast(&head[HEADER_SIZE..]);
-
         let mut found: [Option<&'a [u8]>; 8] = [None; 8];
-        let mut prev_end = table_end;
-        for (i, e) in sections.iter().enumerate() {
-            let index = i as u32;
-            if e.alignment < 16 || !e.alignment.is_power_of_two() || e.alignment > 1 << 16 {
-                return Err(FormatError::Misaligned { index });
-            }
-            if !e.offset.is_multiple_of(e.alignment as u64) {
-                return Err(FormatError::Misaligned { index });
-            }
-            let end = e
-                .offset
-                .checked_add(e.length)
-                .ok_or(FormatError::SectionBounds { index })?;
-            if e.offset < prev_end || end > bytes.len() as u64 {
-                return Err(FormatError::SectionBounds { index });
-            }
-            prev_end = end;
-            let payload = &bytes[e.offset as usize..end as usize];
-            if crc32c(payload) != e.crc32c {
-                return Err(FormatError::SectionCrc { kind: e.kind });
-            }
-            if let Some(kind) = SectionKind::from_u32(e.kind) {
-                let slot = &mut found[kind as usize];
+        let expect = crate::container::Expect {
+            magic: MAGIC,
+            major: VERSION_MAJOR,
+            other_magic: crate::transfer::MAGIC,
+            other_name: "an irv transfer file (.irvt)",
+        };
+        let header = crate::container::read(bytes, &expect, |kind, payload| {
+            if let Some(k) = SectionKind::from_u32(kind) {
+                let slot = &mut found[k as usize];
                 if slot.is_some() {
-                    return Err(FormatError::DuplicateSection { kind: e.kind });
+                    return Err(FormatError::DuplicateSection { kind });
                 }
                 *slot = Some(payload);
             }
             // Unknown kinds: skipped, so newer minor versions stay readable.
-        }
+            Ok(())
+        })?;
+        let (major, minor) = header.version;
+        let sections = header.sections;
         for kind in SectionKind::ALL {
             if kind.required() && found[kind as usize].is_none() {
                 return Err(FormatError::MissingSection { kind: kind as u32 });

@@ -3,7 +3,6 @@
 use alloc::vec::Vec;
 
 use crate::FormatError;
-use crate::crc::crc32c;
 use crate::encoding::Coefficients;
 use crate::layout::*;
 use crate::volume::VolumeData;
@@ -128,33 +127,8 @@ pub fn to_bytes(v: &VolumeData) -> Result<Vec<u8>, FormatError> {
         payloads.push((SectionKind::PathSamples, out));
     }
 
-    // Lay out: header, table, then each payload at a 16-byte boundary.
-    let table_end = HEADER_SIZE + SECTION_ENTRY_SIZE * payloads.len();
-    let mut out = alloc::vec![0u8; table_end];
-    let mut entries = Vec::with_capacity(payloads.len());
-    for (kind, payload) in &payloads {
-        pad_to(&mut out, SECTION_ALIGN as usize);
-        entries.push(SectionEntry {
-            kind: *kind as u32,
-            alignment: SECTION_ALIGN,
-            offset: out.len() as u64,
-            length: payload.len() as u64,
-            crc32c: crc32c(payload),
-            reserved: 0,
-        });
-        out.extend_from_slice(payload);
-    }
-    pad_to(&mut out, SECTION_ALIGN as usize);
-    let total = out.len() as u64;
-    out[0..8].copy_from_slice(&MAGIC);
-    out[8..10].copy_from_slice(&VERSION_MAJOR.to_le_bytes());
-    out[10..12].copy_from_slice(&VERSION_MINOR.to_le_bytes());
-    out[12..16].copy_from_slice(&0u32.to_le_bytes());
-    out[16..24].copy_from_slice(&total.to_le_bytes());
-    out[24..28].copy_from_slice(&(entries.len() as u32).to_le_bytes());
-    out[HEADER_SIZE..table_end].copy_from_slice(bytemuck::cast_slice(&entries));
-    let crc = header_crc(&out[..table_end]);
-    out[28..32].copy_from_slice(&crc.to_le_bytes());
+    let payloads: Vec<(u32, Vec<u8>)> = payloads.into_iter().map(|(k, p)| (k as u32, p)).collect();
+    let out = crate::container::write(MAGIC, (VERSION_MAJOR, VERSION_MINOR), &payloads);
 
     // Never hand out bytes the reader would refuse.
     let aligned = crate::AlignedBytes::copy_from(&out);
@@ -162,20 +136,18 @@ pub fn to_bytes(v: &VolumeData) -> Result<Vec<u8>, FormatError> {
     Ok(out)
 }
 
-/// CRC-32C of the header without its CRC field, followed by the section table.
-pub(crate) fn header_crc(header_and_table: &[u8]) -> u32 {
-    let mut c = crate::crc::crc32c_update(!0, &header_and_table[..28]);
-    c = crate::crc::crc32c_update(c, &header_and_table[32..]);
-    !c
-}
-
 /// Writes a volume to `path` atomically: a temporary file beside it, `fsync`, rename over
 /// the target, `fsync` of the folder. An interrupted write leaves either the old file or
 /// the new one under `path`, never a partial one.
 #[cfg(feature = "std")]
 pub fn write_atomic(path: &std::path::Path, v: &VolumeData) -> Result<(), FormatError> {
+    write_bytes_atomic(path, &to_bytes(v)?)
+}
+
+/// [`write_atomic`] for bytes already serialised (a transfer file, for one).
+#[cfg(feature = "std")]
+pub(crate) fn write_bytes_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), FormatError> {
     use std::io::Write;
-    let bytes = to_bytes(v)?;
     let io = |p: &std::path::Path| {
         let p = p.to_path_buf();
         move |source| FormatError::Io { path: p, source }
@@ -191,7 +163,7 @@ pub fn write_atomic(path: &std::path::Path, v: &VolumeData) -> Result<(), Format
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(&bytes).map_err(io(&tmp))?;
+        f.write_all(bytes).map_err(io(&tmp))?;
         f.sync_all().map_err(io(&tmp))?;
         drop(f);
         std::fs::rename(&tmp, path).map_err(io(path))?;
