@@ -837,7 +837,22 @@ fn parallel_probes(
     stage: &'static str,
     f: impl Fn(usize, Vec3) -> Traced + Sync,
 ) -> Result<Vec<Traced>, BakeError> {
-    let n = positions.len();
+    parallel_map(positions.len(), control, stage, |s| {
+        let t = f(s, positions[s]);
+        let rays = t.rays;
+        (t, rays)
+    })
+}
+
+/// Runs `f(index)` for every index below `n` on `control.threads` threads in fixed
+/// chunks (`f` returns a result and the rays it traced), reporting progress from the
+/// calling thread; results in index order, so independent of the thread count.
+pub(crate) fn parallel_map<T: Send>(
+    n: usize,
+    control: BakeControl<'_>,
+    stage: &'static str,
+    f: impl Fn(usize) -> (T, u64) + Sync,
+) -> Result<Vec<T>, BakeError> {
     let threads = match control.threads {
         0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
         t => t,
@@ -851,7 +866,7 @@ fn parallel_probes(
     // Counted before each worker wakes the caller, so the caller never waits on a worker
     // that has already said it is done.
     let finished = AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, Vec<Traced>)>> = Mutex::new(Vec::new());
+    let results: Mutex<Vec<(usize, Vec<T>)>> = Mutex::new(Vec::new());
     let start = Instant::now();
     let cancelled = || control.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     std::thread::scope(|scope| {
@@ -871,10 +886,10 @@ fn parallel_probes(
                     if first >= n {
                         break;
                     }
-                    let chunk: Vec<Traced> = (first..(first + CHUNK).min(n))
+                    let chunk: Vec<T> = (first..(first + CHUNK).min(n))
                         .map(|s| {
-                            let t = f(s, positions[s]);
-                            rays.fetch_add(t.rays, Ordering::Relaxed);
+                            let (t, traced) = f(s);
+                            rays.fetch_add(traced, Ordering::Relaxed);
                             t
                         })
                         .collect();
@@ -913,7 +928,7 @@ fn parallel_probes(
     }
     let mut chunks = results.into_inner().unwrap_or_else(|e| e.into_inner());
     chunks.sort_by_key(|c| c.0);
-    let out: Vec<Traced> = chunks.into_iter().flat_map(|c| c.1).collect();
+    let out: Vec<T> = chunks.into_iter().flat_map(|c| c.1).collect();
     debug_assert_eq!(out.len(), n);
     Ok(out)
 }

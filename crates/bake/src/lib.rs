@@ -12,9 +12,10 @@
 //! - [`config`]: the TOML bake configuration ([`BakeConfig`]).
 //! - [`vulkan`]: the same integrator in Vulkan compute (ash; kernels compiled from
 //!   `shaders/bake_*.wgsl` by naga at build time).
+//! - [`octree`]: adaptive octree bakes ([`octree::bake_octree`]) with SH gradients.
 //! - [`sky`]: a constant sky or an environment map.
-//!
-//! To come (issue 7): adaptive octree subdivision with SH gradients.
+//! - [`transfer`]: PRT transfer vectors of meshes in object space
+//!   ([`transfer::bake_transfer`], meshes from [`load_object_meshes`]).
 
 pub mod bvh;
 pub mod config;
@@ -25,12 +26,14 @@ pub mod octree;
 pub mod probe;
 pub mod scene;
 pub mod sky;
+pub mod transfer;
 pub mod vulkan;
 
 pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin, triangle_overlaps_box};
 pub use config::BakeConfig;
 pub use error::BakeError;
 pub use scene::{
-    Aabb, Alpha, ImportReport, Light, Material, Scene, Texture, TextureRef, Triangle, Wrap,
+    Aabb, Alpha, ImportReport, Light, Material, ObjectMesh, Scene, Texture, TextureRef, Triangle,
+    Wrap, load_object_meshes,
 };
 pub use sky::Sky;

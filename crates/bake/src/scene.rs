@@ -478,6 +478,144 @@ impl Scene {
     }
 }
 
+/// One glTF mesh in its own object space (no node transform): what PRT transfer is
+/// computed for. The mesh's primitives are merged; vertices are not shared between them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectMesh {
+    /// The glTF mesh name, or `#index`.
+    pub name: String,
+    /// Vertex positions (object space, metres).
+    pub positions: Vec<Vec3>,
+    /// Unit vertex normals: the file's `NORMAL`, or area-weighted face normals where it
+    /// has none (or a zero one).
+    pub normals: Vec<Vec3>,
+    /// Albedo per vertex: its primitive's base colour factor (textures are not sampled).
+    pub albedo: Vec<Vec3>,
+    /// Triangle indices into the vertices (degenerate triangles dropped).
+    pub indices: Vec<u32>,
+}
+
+/// Every mesh of a glTF file in object space, in the file's mesh order (meshes with no
+/// triangles are skipped). Accessors are bounds-checked as [`Scene::load`] checks them.
+pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
+    let bytes = std::fs::read(path).map_err(|source| BakeError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| BakeError::Gltf {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let buffers = load_buffers(&gltf, base)?;
+    let mut out = Vec::new();
+    for mesh in gltf.document.meshes() {
+        let name = mesh
+            .name()
+            .map(str::to_owned)
+            .unwrap_or_else(|| format!("#{}", mesh.index()));
+        let mut m = ObjectMesh {
+            name: name.clone(),
+            positions: Vec::new(),
+            normals: Vec::new(),
+            albedo: Vec::new(),
+            indices: Vec::new(),
+        };
+        for prim in mesh.primitives() {
+            let item = format!("mesh {name}, primitive {}", prim.index());
+            if prim.mode() != Mode::Triangles {
+                continue;
+            }
+            let albedo =
+                Vec4::from_array(prim.material().pbr_metallic_roughness().base_color_factor())
+                    .truncate();
+            if !albedo.is_finite() {
+                return Err(BakeError::NonFinite {
+                    item: format!("{item}'s base colour"),
+                });
+            }
+            let Some(pos_acc) = prim.get(&gltf::Semantic::Positions) else {
+                return Err(BakeError::Accessor {
+                    item,
+                    what: "no POSITION attribute".into(),
+                });
+            };
+            check_accessor(&pos_acc, &buffers, &item)?;
+            if let Some(acc) = prim.indices() {
+                check_accessor(&acc, &buffers, &item)?;
+            }
+            let normal_acc = prim.get(&gltf::Semantic::Normals);
+            if let Some(acc) = &normal_acc {
+                check_accessor(acc, &buffers, &item)?;
+            }
+            let reader = prim.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
+            let positions: Vec<Vec3> = reader
+                .read_positions()
+                .map(|it| it.map(Vec3::from_array).collect())
+                .unwrap_or_default();
+            if let Some(bad) = positions.iter().position(|p| !p.is_finite()) {
+                return Err(BakeError::NonFinite {
+                    item: format!("{item}, vertex {bad}"),
+                });
+            }
+            let mut normals: Vec<Vec3> = reader
+                .read_normals()
+                .map(|it| it.map(Vec3::from_array).collect())
+                .unwrap_or_default();
+            if normals.len() != positions.len() {
+                normals = vec![Vec3::ZERO; positions.len()];
+            }
+            let indices: Vec<u32> = match reader.read_indices() {
+                Some(i) => i.into_u32().collect(),
+                None => (0..positions.len() as u32).collect(),
+            };
+            if let Some(&bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
+                return Err(BakeError::IndexOutOfRange {
+                    item,
+                    index: bad,
+                    vertices: positions.len(),
+                });
+            }
+            // Face normals, area-weighted, for vertices the file gives none (or a zero
+            // or non-finite one).
+            let mut face_sum = vec![Vec3::ZERO; positions.len()];
+            let first = m.positions.len() as u32;
+            for tri in indices.chunks_exact(3) {
+                let p = [0, 1, 2].map(|k| positions[tri[k] as usize]);
+                let n2 = (p[1] - p[0]).cross(p[2] - p[0]);
+                let area2 = n2.length_squared();
+                if area2.is_nan() || area2 <= 0.0 {
+                    continue;
+                }
+                for &k in tri {
+                    face_sum[k as usize] += n2;
+                }
+                m.indices.extend(tri.iter().map(|&k| first + k));
+            }
+            for (k, p) in positions.iter().enumerate() {
+                let n = normals[k];
+                let n = if n.is_finite() && n.length_squared() > 0.0 {
+                    n.normalize()
+                } else {
+                    face_sum[k].normalize_or(Vec3::Y)
+                };
+                m.positions.push(*p);
+                m.normals.push(n);
+                m.albedo.push(albedo);
+            }
+        }
+        if !m.indices.is_empty() {
+            out.push(m);
+        }
+    }
+    if out.is_empty() {
+        return Err(BakeError::EmptyScene {
+            path: path.to_owned(),
+        });
+    }
+    Ok(out)
+}
+
 fn material(m: &gltf::Material) -> Material {
     let pbr = m.pbr_metallic_roughness();
     let tex = |info: Option<gltf::texture::Info>| {

@@ -127,7 +127,7 @@ fn load_scene(path: &Path) -> Result<(Scene, Bvh, Duration, Duration)> {
 }
 
 /// A Ctrl-C flag: the first press stops the bake cleanly.
-fn interrupt_flag() -> Arc<AtomicBool> {
+pub(crate) fn interrupt_flag() -> Arc<AtomicBool> {
     let flag = Arc::new(AtomicBool::new(false));
     let f = flag.clone();
     // Fails only if a handler is already set (not in this binary): then Ctrl-C just
@@ -138,14 +138,22 @@ fn interrupt_flag() -> Arc<AtomicBool> {
 
 /// Prints a progress line: probes done, rays/s, ETA (redrawn in place on a terminal,
 /// one line per 10 % otherwise).
-struct ProgressPrinter {
+pub(crate) struct ProgressPrinter {
     tty: bool,
     quiet: bool,
     last_decile: std::cell::Cell<usize>,
 }
 
 impl ProgressPrinter {
-    fn report(&self, p: Progress) {
+    pub(crate) fn new(tty: bool, quiet: bool) -> Self {
+        Self {
+            tty,
+            quiet,
+            last_decile: std::cell::Cell::new(usize::MAX),
+        }
+    }
+
+    pub(crate) fn report(&self, p: Progress) {
         if self.quiet || p.total == 0 {
             return;
         }
@@ -187,7 +195,7 @@ impl ProgressPrinter {
 
 /// Writes through a temporary file in the same directory and renames it into place, so
 /// an interrupted or failed write never leaves a partial `path`.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -320,11 +328,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         settings.encoding.name()
     );
     let cancel = interrupt_flag();
-    let printer = ProgressPrinter {
-        tty: std::io::stderr().is_terminal(),
-        quiet: args.quiet,
-        last_decile: std::cell::Cell::new(usize::MAX),
-    };
+    let printer = ProgressPrinter::new(std::io::stderr().is_terminal(), args.quiet);
     let report = |p: Progress| printer.report(p);
     let control = BakeControl {
         threads: config.run.threads,

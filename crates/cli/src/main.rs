@@ -10,6 +10,7 @@ mod bake;
 mod env_sh;
 mod query;
 mod render;
+mod transfer;
 #[cfg(feature = "view")]
 mod view;
 mod volume_cmds;
@@ -32,6 +33,9 @@ enum Command {
     /// Brute-force radiance SH at points (`x,y,z` per line), no volume: the ground truth
     /// that baked volumes are measured against.
     Reference(bake::ReferenceArgs),
+    /// Bake PRT transfer vectors for a glTF file's meshes (object space, per vertex):
+    /// unshadowed, shadowed or interreflected, for lighting moving objects at run time.
+    Transfer(transfer::TransferArgs),
     /// Project an environment map into spherical harmonics and print the coefficients.
     EnvSh(EnvShArgs),
     /// Check a volume file completely; prints the verdict and, when invalid, the error code.
@@ -165,6 +169,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Bake(args) => bake::run_bake(&args),
         Command::Reference(args) => bake::run_reference(&args),
+        Command::Transfer(args) => transfer::run(&args),
         Command::EnvSh(args) => env_sh::run(&args),
         Command::Validate { file } => match volume_cmds::validate(&file) {
             Ok(true) => Ok(()),

@@ -50,9 +50,11 @@ use core::fmt;
 
 mod hermite;
 mod object;
+pub mod prt;
 mod stencil;
 
 pub use object::{ObjectConstants, ObjectLighting};
+pub use prt::{PrtConstants, PrtLighting, PrtObject};
 pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
 
 use irv_format::layout::NO_CHILD;
@@ -122,6 +124,29 @@ pub enum RuntimeError {
         /// Of the output.
         out: usize,
     },
+    /// [`PrtObject::shade`] was asked for a mesh the file does not have.
+    MeshIndex {
+        /// The mesh asked for.
+        mesh: usize,
+        /// Meshes in the file.
+        count: usize,
+    },
+    /// The output slice does not hold one value per vertex.
+    OutputLength {
+        /// The mesh's vertices.
+        expected: usize,
+        /// The slice's length.
+        found: usize,
+    },
+    /// The `ShRotator` given to [`PrtLighting::new`] holds fewer bands than the lighting.
+    RotatorBands {
+        /// Its bands.
+        rotator: usize,
+        /// The lighting's.
+        needed: usize,
+    },
+    /// An object's rotation or translation is NaN or infinite.
+    NonFiniteTransform,
 }
 
 impl fmt::Display for RuntimeError {
@@ -132,6 +157,20 @@ impl fmt::Display for RuntimeError {
                 f,
                 "batch slices differ in length: {x} x, {y} y, {z} z and {out} outputs"
             ),
+            RuntimeError::MeshIndex { mesh, count } => {
+                write!(f, "mesh {mesh} asked for; the transfer file has {count}")
+            }
+            RuntimeError::OutputLength { expected, found } => write!(
+                f,
+                "the output holds {found} values for a mesh of {expected} vertices"
+            ),
+            RuntimeError::RotatorBands { rotator, needed } => write!(
+                f,
+                "the SH rotator holds {rotator} bands; the lighting needs {needed}"
+            ),
+            RuntimeError::NonFiniteTransform => {
+                write!(f, "the object's rotation or translation is NaN or infinite")
+            }
         }
     }
 }
