@@ -807,7 +807,7 @@ fn flat<const N: usize>(r: ProbeResult<N>) -> Traced {
     }
 }
 
-fn trace(tracer: &Tracer<'_>, bands: u8, p: Vec3, probe: u64, rays: u32) -> Traced {
+pub(crate) fn trace(tracer: &Tracer<'_>, bands: u8, p: Vec3, probe: u64, rays: u32) -> Traced {
     match bands {
         1 => flat(tracer.trace_probe::<1>(p, probe, rays)),
         2 => flat(tracer.trace_probe::<4>(p, probe, rays)),

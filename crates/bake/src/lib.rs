@@ -14,6 +14,7 @@
 //!   `shaders/bake_*.wgsl` by naga at build time).
 //! - [`octree`]: adaptive octree bakes ([`octree::bake_octree`]) with SH gradients.
 //! - [`sky`]: a constant sky or an environment map.
+//! - [`path`]: lighting sampled along an animation path ([`path::bake_path`]).
 //! - [`transfer`]: PRT transfer vectors of meshes in object space
 //!   ([`transfer::bake_transfer`], meshes from [`load_object_meshes`]).
 
@@ -23,6 +24,7 @@ mod error;
 pub mod grid;
 pub mod integrator;
 pub mod octree;
+pub mod path;
 pub mod probe;
 pub mod scene;
 pub mod sky;
@@ -34,6 +36,6 @@ pub use config::BakeConfig;
 pub use error::BakeError;
 pub use scene::{
     Aabb, Alpha, ImportReport, Light, Material, ObjectMesh, Scene, Texture, TextureRef, Triangle,
-    Wrap, load_object_meshes,
+    Wrap, load_node_path, load_object_meshes,
 };
 pub use sky::Sky;

@@ -616,6 +616,90 @@ pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
     Ok(out)
 }
 
+/// The world-space path of node `name`'s translation animation (its first animation
+/// channel targeting translation): key times and the node's origin at each, through its
+/// parents' (static) transforms. Linear and step samplers use the keys as they are; a
+/// cubic-spline sampler's keys are taken as its values, joined linearly.
+pub fn load_node_path(path: &Path, name: &str) -> Result<crate::path::AnimationPath, BakeError> {
+    let bytes = std::fs::read(path).map_err(|source| BakeError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| BakeError::Gltf {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let buffers = load_buffers(&gltf, base)?;
+    let doc = &gltf.document;
+    let not_found = |what: String| BakeError::Settings { what };
+    let node = doc
+        .nodes()
+        .find(|n| n.name() == Some(name))
+        .ok_or_else(|| not_found(format!("{}: no node named {name:?}", path.display())))?;
+    // The parents' transform: find the chain from a root down to the node.
+    let mut parent_of = vec![None; doc.nodes().len()];
+    for n in doc.nodes() {
+        for c in n.children() {
+            parent_of[c.index()] = Some(n.index());
+        }
+    }
+    let nodes: Vec<gltf::Node> = doc.nodes().collect();
+    let mut parent_world = Mat4::IDENTITY;
+    let mut at = parent_of[node.index()];
+    let mut depth = 0;
+    while let Some(p) = at {
+        parent_world = Mat4::from_cols_array_2d(&nodes[p].transform().matrix()) * parent_world;
+        at = parent_of[p];
+        depth += 1;
+        if depth > 256 {
+            return Err(not_found(format!(
+                "node {name:?}: its parents form a cycle"
+            )));
+        }
+    }
+    for anim in doc.animations() {
+        for channel in anim.channels() {
+            let target = channel.target();
+            if target.node().index() != node.index()
+                || target.property() != gltf::animation::Property::Translation
+            {
+                continue;
+            }
+            let item = format!("animation {}, channel {}", anim.index(), channel.index());
+            let sampler = channel.sampler();
+            check_accessor(&sampler.input(), &buffers, &item)?;
+            check_accessor(&sampler.output(), &buffers, &item)?;
+            let reader = channel.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
+            let times: Vec<f32> = reader
+                .read_inputs()
+                .map(|i| i.collect())
+                .unwrap_or_default();
+            let values: Vec<Vec3> = match reader.read_outputs() {
+                Some(gltf::animation::util::ReadOutputs::Translations(t)) => {
+                    t.map(Vec3::from_array).collect()
+                }
+                _ => Vec::new(),
+            };
+            let values = if sampler.interpolation() == gltf::animation::Interpolation::CubicSpline {
+                // (in-tangent, value, out-tangent) per key.
+                values.chunks_exact(3).map(|c| c[1]).collect()
+            } else {
+                values
+            };
+            let positions = values
+                .iter()
+                .map(|v| parent_world.transform_point3(*v))
+                .collect();
+            return crate::path::AnimationPath::new(times, positions);
+        }
+    }
+    Err(not_found(format!(
+        "{}: node {name:?} has no translation animation",
+        path.display()
+    )))
+}
+
 fn material(m: &gltf::Material) -> Material {
     let pbr = m.pbr_metallic_roughness();
     let tex = |info: Option<gltf::texture::Info>| {

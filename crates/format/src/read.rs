@@ -32,13 +32,19 @@ struct GradientsView<'a> {
     values: &'a [f32],
 }
 
+/// The path-samples section, in place (see [`crate::PathSamples`] for the layout).
 #[derive(Clone, Copy, Debug)]
-struct PathView<'a> {
-    bands: u32,
-    times: &'a [f32],
-    positions: &'a [[f32; 3]],
-    coefficients: &'a [f32],
-    gradients: Option<&'a [f32]>,
+pub struct PathView<'a> {
+    /// SH bands per sample.
+    pub bands: u32,
+    /// Sample times (seconds), strictly increasing.
+    pub times: &'a [f32],
+    /// Position at each time.
+    pub positions: &'a [[f32; 3]],
+    /// `bands² · 3` coefficients per sample.
+    pub coefficients: &'a [f32],
+    /// `bands² · 9` gradient floats per sample, when baked.
+    pub gradients: Option<&'a [f32]>,
 }
 
 /// A 16-byte-aligned copy of a byte buffer, for input whose address is not aligned
@@ -427,6 +433,11 @@ impl<'a> Volume<'a> {
     /// Bake provenance.
     pub fn metadata(&self) -> &Metadata {
         &self.metadata
+    }
+
+    /// The path samples, if the file has them.
+    pub fn path(&self) -> Option<PathView<'a>> {
+        self.path
     }
 
     /// Number of path samples (0 without a path section).

@@ -50,10 +50,12 @@ use core::fmt;
 
 mod hermite;
 mod object;
+mod path;
 pub mod prt;
 mod stencil;
 
 pub use object::{ObjectConstants, ObjectLighting};
+pub use path::PathLighting;
 pub use prt::{PrtConstants, PrtLighting, PrtObject};
 pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
 
