@@ -88,6 +88,7 @@ fn files() -> Result<Vec<(&'static str, Vec<u8>)>> {
             "assets/scenes/open-yard.toml",
             YARD_TOML.as_bytes().to_vec(),
         ),
+        ("assets/objects/bowl.gltf", scenes::bowl().into_bytes()),
     ])
 }
 

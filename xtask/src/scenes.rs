@@ -7,6 +7,8 @@
 //!   outside. Irradiance changes sharply at the threshold (the talk's example).
 //! - `open-yard`: a 40 m yard with a few boxes under sun and sky: mostly empty space,
 //!   what an adaptive bake should leave coarse.
+//! - `bowl` (an object, not a scene): a thick, closed bowl for PRT transfer (`irv
+//!   transfer`): its inside shadows and lights itself.
 //!
 //! Units follow `irv_bake::scene`: emission in cd/m², directional lights in lux.
 
@@ -471,6 +473,66 @@ pub(crate) fn open_yard() -> String {
     b.sun(dir, [1.0, 0.95, 0.85], 100_000.0);
     b.bake_box([-18.0, 0.1, -18.0], [18.0, 6.0, 18.0]);
     b.finish("irv xtask assets: open-yard")
+}
+
+/// A closed bowl 0.3 m across opening towards +y (outer radius 0.15 m, inner 0.13 m,
+/// the rim between them), a glazed ceramic of albedo 0.75: for PRT, whose inside both
+/// shadows (the walls hide most of the sky) and interreflects. Flat-shaded triangles.
+pub(crate) fn bowl() -> String {
+    const RINGS: usize = 10;
+    const SEGMENTS: usize = 32;
+    let mut b = SceneBuilder::new();
+    let glaze = b.material("glaze", [0.78, 0.75, 0.7], None);
+    let at = |radius: f32, j: usize, k: usize| -> P {
+        // j = 0 is the pole (the bottom), j = RINGS the rim.
+        let theta = std::f32::consts::FRAC_PI_2 * j as f32 / RINGS as f32;
+        let phi = std::f32::consts::TAU * (k % SEGMENTS) as f32 / SEGMENTS as f32;
+        [
+            radius * theta.sin() * phi.cos(),
+            -radius * theta.cos() + 0.15,
+            radius * theta.sin() * phi.sin(),
+        ]
+    };
+    let mut tri = |b: &mut SceneBuilder, t: [P; 3], towards_centre: bool| {
+        // Wind so the face looks away from (outer) or towards (inner) the sphere centre.
+        let c = [0.0, 0.15, 0.0];
+        let n = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+        let m = [
+            (t[0][0] + t[1][0] + t[2][0]) / 3.0,
+            (t[0][1] + t[1][1] + t[2][1]) / 3.0,
+            (t[0][2] + t[1][2] + t[2][2]) / 3.0,
+        ];
+        let out = dot(n, sub(m, c)) > 0.0;
+        let t = if out != towards_centre {
+            t
+        } else {
+            [t[0], t[2], t[1]]
+        };
+        b.tris[glaze].extend(t);
+    };
+    for (radius, inner) in [(0.15f32, false), (0.13, true)] {
+        for j in 0..RINGS {
+            for k in 0..SEGMENTS {
+                let (a, bb) = (at(radius, j, k), at(radius, j, k + 1));
+                let (c, d) = (at(radius, j + 1, k + 1), at(radius, j + 1, k));
+                if j > 0 {
+                    tri(&mut b, [a, bb, c], inner);
+                }
+                tri(&mut b, [a, c, d], inner);
+            }
+        }
+    }
+    // The rim: an annulus at the top facing up.
+    for k in 0..SEGMENTS {
+        let q = [
+            at(0.15, RINGS, k),
+            at(0.15, RINGS, k + 1),
+            at(0.13, RINGS, k + 1),
+            at(0.13, RINGS, k),
+        ];
+        b.quad_normal(glaze, q, [0.0, 1.0, 0.0]);
+    }
+    b.finish("irv xtask assets: bowl")
 }
 
 #[cfg(test)]

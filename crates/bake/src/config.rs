@@ -18,6 +18,7 @@ use crate::BakeError;
 use crate::grid::{GridSettings, InvalidProbes};
 use crate::integrator::PathSettings;
 use crate::octree::OctreeSettings;
+use crate::path::{AnimationPath, PathSampleSettings};
 use crate::probe::ProbeSettings;
 use crate::scene::{Aabb, Scene};
 use crate::sky::Sky;
@@ -40,6 +41,8 @@ pub struct BakeConfig {
     pub bake_box: Option<BoxConfig>,
     /// How the bake runs.
     pub run: RunConfig,
+    /// Lighting sampled along an animation path too (stored in the volume file).
+    pub path: Option<PathConfig>,
     /// Directory relative paths are resolved against (the config file's).
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -197,6 +200,35 @@ pub struct BoxConfig {
     pub max: [f32; 3],
 }
 
+/// `[path]`: samples along an animation path, from a glTF node's translation
+/// animation or a polyline.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PathConfig {
+    /// A glTF node whose translation animation is the path.
+    pub node: Option<String>,
+    /// Or a polyline, walked at constant speed.
+    pub points: Option<Vec<[f32; 3]>>,
+    /// Seconds the polyline takes.
+    pub duration: f32,
+    /// Evenly timed samples over the path.
+    pub samples: u32,
+    /// Gradient step in metres (0: no gradients).
+    pub gradient_step: f32,
+}
+
+impl Default for PathConfig {
+    fn default() -> Self {
+        Self {
+            node: None,
+            points: None,
+            duration: 10.0,
+            samples: 64,
+            gradient_step: 0.1,
+        }
+    }
+}
+
 /// `[run]`.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -313,6 +345,18 @@ impl BakeConfig {
                 v.max_relocation
             ));
         }
+        if let Some(p) = &self.path {
+            match (&p.node, &p.points) {
+                (Some(_), None) | (None, Some(_)) => {}
+                _ => return bad("path: give either node or points".into()),
+            }
+            if !(p.gradient_step.is_finite() && p.gradient_step >= 0.0) {
+                return bad(format!(
+                    "path.gradient_step {} must be >= 0 metres",
+                    p.gradient_step
+                ));
+            }
+        }
         if let Some(b) = &self.bake_box {
             let (min, max) = (Vec3::from_array(b.min), Vec3::from_array(b.max));
             if !(min.is_finite() && max.is_finite() && min.cmplt(max).all()) {
@@ -322,6 +366,39 @@ impl BakeConfig {
             }
         }
         Ok(())
+    }
+
+    /// The animation path and how to sample it, when the config has a `[path]`; a
+    /// node's animation is read from `scene_file`.
+    pub fn path(
+        &self,
+        scene_file: &Path,
+    ) -> Result<Option<(AnimationPath, PathSampleSettings)>, BakeError> {
+        let Some(p) = &self.path else {
+            return Ok(None);
+        };
+        let path = match (&p.node, &p.points) {
+            (Some(node), _) => crate::scene::load_node_path(scene_file, node)?,
+            (None, Some(points)) => {
+                let points: Vec<Vec3> = points.iter().map(|p| Vec3::from_array(*p)).collect();
+                AnimationPath::polyline(&points, p.duration)?
+            }
+            (None, None) => {
+                return Err(BakeError::Settings {
+                    what: "path: give either node or points".into(),
+                });
+            }
+        };
+        let grid = self.grid_settings(Sky::default());
+        Ok(Some((
+            path,
+            PathSampleSettings {
+                samples: p.samples,
+                bands: grid.bands,
+                rays: grid.probe.rays,
+                gradient_step: (p.gradient_step > 0.0).then_some(p.gradient_step),
+            },
+        )))
     }
 
     /// The sky this config describes (loads the map).

@@ -93,3 +93,40 @@ fn sky_maps_resolve_against_the_config_file() {
         .to_string();
     assert!(e.contains("no-such.toml"), "{e}");
 }
+
+#[test]
+fn path_sections_parse_and_their_documented_defaults_hold() {
+    // The commented [path] block of default-bake.toml, uncommented (a polyline instead
+    // of the example node), is the default PathConfig.
+    let text = include_str!("../default-bake.toml");
+    let block: String = text
+        .lines()
+        .skip_while(|l| !l.starts_with("# [path]"))
+        .take_while(|l| !l.starts_with("[run]"))
+        .filter(|l| l.starts_with("# ") && !l.starts_with("# node"))
+        .map(|l| l.trim_start_matches("# ").to_owned() + "\n")
+        .collect();
+    assert!(block.contains("samples"), "{block}");
+    let c = BakeConfig::parse(&block, PathBuf::new()).unwrap();
+    let p = c.path.clone().expect("a [path] section");
+    assert_eq!(
+        p,
+        irv_bake::config::PathConfig {
+            points: p.points.clone(),
+            ..Default::default()
+        }
+    );
+    let (walk, settings) = c.path(Path::new("unused.gltf")).unwrap().unwrap();
+    assert_eq!(walk.span(), (0.0, p.duration));
+    assert_eq!(settings.samples, p.samples);
+    assert_eq!(settings.gradient_step, Some(p.gradient_step));
+
+    for bad in [
+        "[path]\nsamples = 4\n",
+        "[path]\nnode = \"a\"\npoints = [[0, 0, 0], [1, 0, 0]]\n",
+        "[path]\npoints = [[0, 0, 0], [1, 0, 0]]\ngradient_step = -1\n",
+    ] {
+        let e = BakeConfig::parse(bad, PathBuf::new()).unwrap_err();
+        assert!(e.to_string().contains("path"), "{bad}: {e}");
+    }
+}

@@ -344,12 +344,34 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         }),
         None => bake_grid(&scene, &bvh, bounds, &settings, control).map(|b| (b, None)),
     };
-    let (bake, octree) = match result {
+    let (mut bake, octree) = match result {
         Err(BakeError::Cancelled) => {
             eprintln!();
             bail!("cancelled: nothing was written");
         }
         r => r?,
+    };
+    // Path samples: traced on the CPU after the volume (a few hundred probes at most).
+    let path_report = match config.path(&args.scene)? {
+        None => None,
+        Some((walk, path_settings)) => {
+            let volume_bytes = irv_format::to_bytes(&bake.volume)
+                .context("encoding the volume")?
+                .len();
+            let tracer = settings.probe.tracer(&scene, &bvh);
+            let cpu = BakeControl {
+                gpu: None,
+                ..control
+            };
+            let samples = match irv_bake::path::bake_path(&tracer, &bvh, &walk, &path_settings, cpu)
+            {
+                Err(BakeError::Cancelled) => bail!("cancelled: nothing was written"),
+                r => r.context("sampling the path")?,
+            };
+            let (t0, t1) = walk.span();
+            bake.volume.path = Some(samples);
+            Some((path_settings, t0, t1, volume_bytes))
+        }
     };
     let t = Instant::now();
     let bytes = irv_format::to_bytes(&bake.volume).context("encoding the volume")?;
@@ -389,6 +411,16 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             bake.invalid
         ),
         Some(o) => print_octree_summary(&bake, o),
+    }
+    if let Some((p, t0, t1, volume_bytes)) = path_report {
+        let path_bytes = bytes.len() - volume_bytes;
+        println!(
+            "path: {} samples over {t0}..{t1} s{}, {path_bytes} bytes ({:.1} % of the volume's {volume_bytes})",
+            p.samples,
+            p.gradient_step
+                .map_or(String::new(), |h| format!(" with gradients (h = {h} m)")),
+            100.0 * path_bytes as f64 / volume_bytes as f64
+        );
     }
     let traced = octree.as_ref().map_or(bake.probes, |o| o.traced_samples);
     println!(

@@ -54,8 +54,8 @@ enum KindArg {
 
 pub(crate) fn run(args: &TransferArgs) -> Result<()> {
     let t = Instant::now();
-    let meshes = irv_bake::load_object_meshes(&args.mesh)
-        .with_context(|| format!("loading {}", args.mesh.display()))?;
+    // The loader's errors name the file.
+    let meshes = irv_bake::load_object_meshes(&args.mesh)?;
     let kind = match args.kind {
         KindArg::Unshadowed => TransferKind::Unshadowed,
         KindArg::Shadowed => TransferKind::Shadowed,
