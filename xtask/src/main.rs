@@ -247,6 +247,7 @@ fn bench(args: &[String]) -> Result<()> {
         "octree" => &[("irv-bake", "octree")],
         "sweep" => &[("irv-bake", "sweep")],
         "embree" => &[("irv-bake", "embree")],
+        "prt" => &[("irv-bake", "prt"), ("irv-runtime", "prt")],
         "all" => &[
             ("irv-sh", "sh"),
             ("irv-format", "format"),
@@ -255,10 +256,12 @@ fn bench(args: &[String]) -> Result<()> {
             ("irv-bake", "vulkan"),
             ("irv-bake", "octree"),
             ("irv-bake", "sweep"),
+            ("irv-bake", "prt"),
+            ("irv-runtime", "prt"),
         ],
         other => {
             bail!(
-                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, embree, all)"
+                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, embree, prt, all)"
             )
         }
     };

@@ -493,7 +493,7 @@ pub(crate) fn bowl() -> String {
             radius * theta.sin() * phi.sin(),
         ]
     };
-    let mut tri = |b: &mut SceneBuilder, t: [P; 3], towards_centre: bool| {
+    let tri = |b: &mut SceneBuilder, t: [P; 3], towards_centre: bool| {
         // Wind so the face looks away from (outer) or towards (inner) the sphere centre.
         let c = [0.0, 0.15, 0.0];
         let n = cross(sub(t[1], t[0]), sub(t[2], t[0]));

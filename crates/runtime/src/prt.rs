@@ -111,15 +111,18 @@ fn dot<const N: usize>(t: &[f32], l: &ShRgb<N>) -> Vec3 {
 
 #[inline]
 fn shade_extrapolated<const N: usize>(t: &[f32], l: &PrtLighting<N>, d: Vec3) -> Vec3 {
-    let mut acc = Vec3::ZERO;
+    // Four independent dot products (T·L, T·∂x L, T·∂y L, T·∂z L), combined once: the
+    // same sum as extrapolating each coefficient first, in shorter dependency chains.
+    let (mut a, mut x, mut y, mut z) = (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
+    let [gx, gy, gz] = &l.gradient;
     for (i, ti) in t.chunks_exact(3).enumerate() {
-        let li = l.sh.coeffs[i]
-            + l.gradient[0].coeffs[i] * d.x
-            + l.gradient[1].coeffs[i] * d.y
-            + l.gradient[2].coeffs[i] * d.z;
-        acc += Vec3::new(ti[0], ti[1], ti[2]) * li;
+        let ti = Vec3::new(ti[0], ti[1], ti[2]);
+        a += ti * l.sh.coeffs[i];
+        x += ti * gx.coeffs[i];
+        y += ti * gy.coeffs[i];
+        z += ti * gz.coeffs[i];
     }
-    acc
+    a + x * d.x + y * d.y + z * d.z
 }
 
 /// Distant lighting in an object's space: what [`PrtObject::shade`] dots with.
