@@ -32,21 +32,26 @@ const SHADE_OBJECT_PER_VERTEX: u32 = 1u;
 const SHADE_UNLIT: u32 = 2u;
 const SHADE_PROBE_IRRADIANCE: u32 = 3u;
 const SHADE_PROBE_FLAGS: u32 = 4u;
+const SHADE_OBJECT_PRT: u32 = 5u;
 
 struct Draw {
     // xyz: translation, w: uniform scale.
     model: vec4<f32>,
     // x: shading kind, y: id written to target 1, zw: unused.
     kind: vec4<u32>,
-    // ObjectConstants for SHADE_OBJECT_PER_VERTEX.
-    k: array<vec4<f32>, 29>,
+    // Orientation, a unit quaternion (x, y, z, w): object to world.
+    rotation: vec4<f32>,
+    // ObjectConstants (29) for SHADE_OBJECT_PER_VERTEX, PrtConstants (37) for
+    // SHADE_OBJECT_PRT.
+    k: array<vec4<f32>, 37>,
 }
 
 @group(1) @binding(0) var<uniform> frame: Frame;
 @group(2) @binding(0) var<uniform> draw: Draw;
 @group(2) @binding(1) var<storage, read> vertices: array<Vertex>;
 // Probe instances: two vec4 each, (position, radius) and (sample index, flags, 0, 0)
-// as bit patterns. Lines: (position, 1) and (linear colour, 1) per vertex.
+// as bit patterns. Lines: (position, 1) and (linear colour, 1) per vertex. PRT objects:
+// the L2 transfer vector per vertex, 7 vec4 (27 floats, RGB per coefficient, then 0).
 @group(2) @binding(2) var<storage, read> instances: array<vec4<f32>>;
 
 struct Varyings {
@@ -82,12 +87,38 @@ fn out_radiance(radiance: vec3<f32>, scale: f32) -> Targets {
     return t;
 }
 
+// Rotates v by the unit quaternion q.
+fn quat_rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
+    let t = 2.0 * cross(q.xyz, v);
+    return v + q.w * t + cross(q.xyz, t);
+}
+
+// Outgoing radiance of PRT vertex i at object-space position v: its transfer vector
+// dotted with the object-space lighting, extrapolated by the gradient when w = 1
+// (irv_runtime::PrtConstants: sh 0..9, gradient 9..36, centre 36).
+fn prt_radiance(i: u32, v: vec3<f32>) -> vec3<f32> {
+    let d = (v - draw.k[36].xyz) * draw.k[36].w;
+    var out = vec3<f32>(0.0);
+    for (var c = 0u; c < 9u; c += 1u) {
+        let l = draw.k[c].xyz + d.x * draw.k[9u + c].xyz + d.y * draw.k[18u + c].xyz
+            + d.z * draw.k[27u + c].xyz;
+        let f = 3u * c;
+        let t = vec3<f32>(
+            instances[7u * i + f / 4u][f % 4u],
+            instances[7u * i + (f + 1u) / 4u][(f + 1u) % 4u],
+            instances[7u * i + (f + 2u) / 4u][(f + 2u) % 4u],
+        );
+        out += t * l;
+    }
+    return out;
+}
+
 @vertex
 fn vs_mesh(@builtin(vertex_index) i: u32) -> Varyings {
     let v = vertices[i];
     var o: Varyings;
-    o.world = v.position.xyz * draw.model.w + draw.model.xyz;
-    o.normal = v.normal.xyz;
+    o.world = quat_rotate(draw.rotation, v.position.xyz) * draw.model.w + draw.model.xyz;
+    o.normal = quat_rotate(draw.rotation, v.normal.xyz);
     o.albedo = v.albedo.xyz;
     o.emission = v.emission.xyz;
     o.clip = frame.view_proj * vec4<f32>(o.world, 1.0);
@@ -96,7 +127,14 @@ fn vs_mesh(@builtin(vertex_index) i: u32) -> Varyings {
     if draw.kind.x == SHADE_OBJECT_PER_VERTEX {
         // The talk's demo: constants interpolated at the centroid on the CPU, one Taylor
         // step to this vertex here.
-        o.vertex_colour = max(irv_object_irradiance(draw.k, o.world, o.normal), vec3<f32>(0.0));
+        var k: array<vec4<f32>, 29>;
+        for (var j = 0u; j < 29u; j += 1u) {
+            k[j] = draw.k[j];
+        }
+        o.vertex_colour = max(irv_object_irradiance(k, o.world, o.normal), vec3<f32>(0.0));
+    } else if draw.kind.x == SHADE_OBJECT_PRT {
+        // Outgoing radiance, albedo included (the transfer holds it).
+        o.vertex_colour = max(prt_radiance(i, v.position.xyz), vec3<f32>(0.0));
     } else if draw.kind.x == SHADE_UNLIT {
         o.vertex_colour = v.albedo.xyz;
     }
@@ -115,6 +153,9 @@ fn fs_mesh(in: Varyings) -> Targets {
     // Two-sided: the scenes are seen from inside rooms as well as outside.
     if dot(n, frame.eye.xyz - in.world) < 0.0 {
         n = -n;
+    }
+    if draw.kind.x == SHADE_OBJECT_PRT {
+        return out_radiance(in.vertex_colour + in.emission, 1.0);
     }
     var e: vec3<f32>;
     if draw.kind.x == SHADE_OBJECT_PER_VERTEX {

@@ -172,18 +172,13 @@ struct Traceable<'a> {
 }
 
 impl Traceable<'_> {
-    /// Where the same `rays` directions of vertex `v` first meet the object:
-    /// `Some((triangle, b1, b2, front))` or `None` for rays that escape.
-    fn for_each_ray(
-        &self,
-        v: usize,
-        rays: u32,
-        seed: u64,
-        mut f: impl FnMut(Vec3, Option<(usize, f32, f32, bool)>),
-    ) {
+    /// The ray origin of vertex `v` (just off the surface) and its `rays` directions,
+    /// the same in every pass.
+    fn rays(&self, v: usize, rays: u32, seed: u64) -> (Vec3, impl Iterator<Item = Vec3>) {
         let (p, n) = (self.mesh.positions[v], self.mesh.normals[v]);
         let origin = offset_ray_origin(p, n, self.extent);
         let (t1, t2) = orthonormal_basis(n);
+        let (t1, t2, nd) = (t1.as_dvec3(), t2.as_dvec3(), n.as_dvec3());
         let h = hash64(seed ^ hash64(v as u64));
         // Cranley–Patterson shift of a Fibonacci lattice, per vertex.
         let shift = (
@@ -191,24 +186,26 @@ impl Traceable<'_> {
             ((h >> 16) & 0xff_ffff) as f64 / (1u64 << 24) as f64,
         );
         const GOLDEN: f64 = 0.618_033_988_749_894_9;
-        for k in 0..rays {
+        let directions = (0..rays).map(move |k| {
             let u = ((k as f64 + 0.5) / rays as f64 + shift.0).fract();
             let w = (k as f64 * GOLDEN + shift.1).fract();
             // Cosine-distributed (Malley): uniform on the disk, lifted to the hemisphere.
             let r = u.sqrt();
-            let phi = core::f64::consts::TAU * w;
-            let local = DVec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u).max(0.0).sqrt());
-            let d = (t1.as_dvec3() * local.x + t2.as_dvec3() * local.y + n.as_dvec3() * local.z)
+            let (sin, cos) = (core::f64::consts::TAU * w).sin_cos();
+            (t1 * (r * cos) + t2 * (r * sin) + nd * (1.0 - u).max(0.0).sqrt())
                 .as_vec3()
-                .normalize();
-            let hit = self.bvh.closest_hit(origin, d, f32::INFINITY).map(|h| {
-                let t = &self.bvh.triangles[h.triangle as usize];
-                let [a, b, c] = [t.v0, t.v1, t.v2].map(Vec3::from_array);
-                let front = (b - a).cross(c - a).dot(d) < 0.0;
-                (t.source as usize, h.b1, h.b2, front)
-            });
-            f(d, hit);
-        }
+                .normalize()
+        });
+        (origin, directions)
+    }
+
+    /// Where a ray first meets the object: `(triangle, b1, b2)` of a front-face hit,
+    /// `None` for rays that escape or meet a back face (which reflects nothing).
+    fn front_hit(&self, origin: Vec3, d: Vec3) -> Option<(usize, f32, f32)> {
+        let h = self.bvh.closest_hit(origin, d, f32::INFINITY)?;
+        let t = &self.bvh.triangles[h.triangle as usize];
+        let [a, b, c] = [t.v0, t.v1, t.v2].map(Vec3::from_array);
+        ((b - a).cross(c - a).dot(d) < 0.0).then_some((t.source as usize, h.b1, h.b2))
     }
 }
 
@@ -268,15 +265,17 @@ fn bake_mesh(
         let mut blocked = 0u64;
         if traces {
             let mut lost = vec![0.0f64; nb];
-            object.for_each_ray(v, s.rays, s.seed, |d, hit| {
-                if hit.is_some() {
+            // Visibility only: any hit will do.
+            let (origin, directions) = object.rays(v, s.rays, s.seed);
+            for d in directions {
+                if object.bvh.any_hit(origin, d, f32::INFINITY) {
                     blocked += 1;
                     irv_sh::basis::eval_basis(d, &mut y[..nb]);
                     for i in 0..nb {
                         lost[i] += y[i] as f64;
                     }
                 }
-            });
+            }
             for i in 0..nb {
                 scalar[i] -= lost[i] / s.rays as f64;
             }
@@ -294,8 +293,11 @@ fn bake_mesh(
         let bounce = parallel_map(n, control, "transfer interreflection", |v| {
             let rho = mesh.albedo[v].as_dvec3();
             let mut sum = vec![0.0f64; per];
-            object.for_each_ray(v, s.rays, s.seed, |_, hit| {
-                let Some((t, b1, b2, true)) = hit else { return };
+            let (origin, directions) = object.rays(v, s.rays, s.seed);
+            for d in directions {
+                let Some((t, b1, b2)) = object.front_hit(origin, d) else {
+                    continue;
+                };
                 let tri = &mesh.indices[3 * t..3 * t + 3];
                 let w = [1.0 - b1 as f64 - b2 as f64, b1 as f64, b2 as f64];
                 for (corner, &vertex) in tri.iter().enumerate() {
@@ -304,7 +306,7 @@ fn bake_mesh(
                         sum[k] += w[corner] * src[k];
                     }
                 }
-            });
+            }
             let out: Vec<f64> = (0..per)
                 .map(|k| rho[k % 3] * sum[k] / s.rays as f64)
                 .collect();

@@ -2,7 +2,7 @@
 //! lit per object (or per pixel), and the debug views, into an image read back to the CPU.
 
 use irv_runtime::{Mode, Volume};
-use irv_sh::glam::{Mat4, Vec3};
+use irv_sh::glam::{Mat4, Quat, Vec3};
 use wgpu::util::DeviceExt;
 
 use crate::debug::{self, Slice};
@@ -112,17 +112,28 @@ pub enum ObjectShading {
     PerVertex,
     /// Like the static scene: the volume sampled per pixel.
     PerPixel,
+    /// Precomputed radiance transfer: the object's own transfer vectors (from an `.irvt`
+    /// file, see [`Object::with_transfer`]) dotted per vertex with the volume's lighting
+    /// at the centroid (and its gradient), rotated into the object's space. Objects
+    /// without transfer vectors fall back to [`ObjectShading::PerVertex`].
+    Prt,
 }
 
-/// A moving object: a mesh in object space placed at `position`.
+/// A moving object: a mesh in object space, turned by `rotation` and placed at
+/// `position`.
 #[derive(Clone, Debug)]
 pub struct Object {
     /// The shape, centred on its origin (its centroid is where it is lit from).
     pub mesh: Mesh,
     /// Where the origin goes.
     pub position: Vec3,
-    /// Per vertex from the centroid, or per pixel.
+    /// Its orientation (object to world).
+    pub rotation: Quat,
+    /// Per vertex from the centroid, per pixel, or by PRT.
     pub shading: ObjectShading,
+    /// L2 transfer vectors, 27 floats per mesh vertex (the `.irvt` layout), for
+    /// [`ObjectShading::Prt`].
+    pub transfer: Option<std::sync::Arc<[f32]>>,
 }
 
 impl Object {
@@ -131,8 +142,50 @@ impl Object {
         Self {
             mesh: Mesh::sphere(radius, 16, Vec3::splat(0.8)),
             position,
+            rotation: Quat::IDENTITY,
             shading,
+            transfer: None,
         }
+    }
+
+    /// Mesh `mesh` of a transfer file as a PRT-shaded object: its triangles expanded to
+    /// the renderer's triangle list, each corner carrying its vertex's transfer (lowest
+    /// nine coefficients: the renderer shades L2).
+    pub fn with_transfer(
+        file: &irv_format::Transfer<'_>,
+        mesh: usize,
+        position: Vec3,
+        rotation: Quat,
+    ) -> Result<Self, RenderError> {
+        let view = file.mesh(mesh).ok_or_else(|| {
+            RenderError::BadSettings(format!(
+                "mesh {mesh} asked for; the transfer file has {}",
+                file.mesh_count()
+            ))
+        })?;
+        let per = (file.bands() as usize).pow(2) * 3;
+        let mut m = Mesh::default();
+        let mut transfer = Vec::with_capacity(view.indices.len() * 27);
+        for &i in view.indices {
+            let v = &view.vertices[i as usize];
+            m.positions.push(Vec3::from_array(v.position));
+            m.normals.push(Vec3::from_array(v.normal));
+            // Albedo is inside the transfer; the mesh's is what other views show.
+            m.albedo.push(Vec3::splat(0.8));
+            m.emission.push(Vec3::ZERO);
+            let t = &view.vectors[i as usize * per..(i as usize + 1) * per];
+            let mut nine = [0.0f32; 27];
+            let n = per.min(27);
+            nine[..n].copy_from_slice(&t[..n]);
+            transfer.extend_from_slice(&nine);
+        }
+        Ok(Self {
+            mesh: m,
+            position,
+            rotation,
+            shading: ObjectShading::Prt,
+            transfer: Some(transfer.into()),
+        })
     }
 }
 
@@ -279,6 +332,9 @@ const SHADE_OBJECT_PER_VERTEX: u32 = 1;
 const SHADE_UNLIT: u32 = 2;
 const SHADE_PROBE_IRRADIANCE: u32 = 3;
 const SHADE_PROBE_FLAGS: u32 = 4;
+const SHADE_OBJECT_PRT: u32 = 5;
+/// `vec4`s of per-draw constants: `ObjectConstants` (29) or `PrtConstants` (37).
+const DRAW_CONSTANTS: usize = 37;
 
 const DISPLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
@@ -563,20 +619,22 @@ impl Renderer {
         let mut owned_meshes: Vec<GpuMesh> = Vec::new();
         let mut draws: Vec<(&wgpu::RenderPipeline, wgpu::BindGroup, u32, u32)> = Vec::new();
         let draw_group = |model: [f32; 4],
+                          rotation: Quat,
                           kind: u32,
                           id: u32,
-                          k: Option<[f32; 116]>,
+                          k: Option<&[f32]>,
                           vertices: &wgpu::Buffer,
                           instances: &wgpu::Buffer| {
-            let mut data = [0u32; 8 + 116];
+            let mut data = [0u32; 12 + 4 * DRAW_CONSTANTS];
             for i in 0..4 {
                 data[i] = model[i].to_bits();
+                data[8 + i] = rotation.to_array()[i].to_bits();
             }
             data[4] = kind;
             data[5] = id;
             if let Some(k) = k {
-                for (i, v) in k.iter().enumerate() {
-                    data[8 + i] = v.to_bits();
+                for (i, v) in k.iter().take(4 * DRAW_CONSTANTS).enumerate() {
+                    data[12 + i] = v.to_bits();
                 }
             }
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -608,6 +666,7 @@ impl Renderer {
             &self.mesh_pipeline,
             draw_group(
                 identity,
+                Quat::IDENTITY,
                 SHADE_VOLUME_PER_PIXEL,
                 0,
                 None,
@@ -628,6 +687,7 @@ impl Renderer {
                     &self.probe_pipeline,
                     draw_group(
                         identity,
+                        Quat::IDENTITY,
                         kind,
                         0,
                         None,
@@ -642,6 +702,7 @@ impl Renderer {
                 &self.line_pipeline,
                 draw_group(
                     identity,
+                    Quat::IDENTITY,
                     SHADE_UNLIT,
                     0,
                     None,
@@ -659,46 +720,109 @@ impl Renderer {
             View::Lit => {}
         }
         for (k, object) in frame.objects.iter().enumerate() {
-            if !object.position.is_finite() {
+            if !object.position.is_finite() || !object.rotation.is_finite() {
                 return Err(RenderError::BadSettings(format!(
-                    "object {k} is at {}, not a finite position",
-                    object.position
+                    "object {k} is at {} turned by {}, not a finite placement",
+                    object.position, object.rotation
+                )));
+            }
+            if let Some(t) = &object.transfer
+                && t.len() != object.mesh.len() * 27
+            {
+                return Err(RenderError::BadSettings(format!(
+                    "object {k} has {} transfer floats for {} vertices (27 each)",
+                    t.len(),
+                    object.mesh.len()
                 )));
             }
             owned_meshes.push(GpuMesh::new(device, &object.mesh, "object"));
         }
+        // PRT objects read their transfer vectors where other draws read instances.
+        let transfers: Vec<Option<wgpu::Buffer>> = frame
+            .objects
+            .iter()
+            .map(|o| match (&o.shading, &o.transfer) {
+                (ObjectShading::Prt, Some(t)) if !t.is_empty() => {
+                    // 7 vec4 per vertex: 27 floats and one of padding.
+                    let mut padded = Vec::with_capacity(t.len() / 27 * 28);
+                    for v in t.chunks_exact(27) {
+                        padded.extend_from_slice(v);
+                        padded.push(0.0);
+                    }
+                    Some(
+                        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                            label: Some("transfer"),
+                            contents: bytemuck::cast_slice(&padded),
+                            usage: wgpu::BufferUsages::STORAGE,
+                        }),
+                    )
+                }
+                _ => None,
+            })
+            .collect();
+        let rotator = irv_sh::ShRotator::new(3).expect("3 bands");
         // Draws over the owned meshes, now that they no longer move.
         let mut owned = owned_meshes.iter();
         if let View::Slice(_) = frame.view {
             let mesh = owned.next().expect("the slice mesh was pushed first");
             draws.push((
                 &self.mesh_pipeline,
-                draw_group(identity, SHADE_UNLIT, 0, None, &mesh.vertices, &self.probes),
+                draw_group(
+                    identity,
+                    Quat::IDENTITY,
+                    SHADE_UNLIT,
+                    0,
+                    None,
+                    &mesh.vertices,
+                    &self.probes,
+                ),
                 mesh.count,
                 1,
             ));
         }
         for (k, (object, mesh)) in frame.objects.iter().zip(owned).enumerate() {
-            let (kind, constants) = match object.shading {
-                ObjectShading::PerVertex => {
+            let per_vertex = |volume: &irv_runtime::Volume<'_>| {
+                let lighting = volume.object_lighting::<9>(object.position, frame.mode);
+                (
+                    SHADE_OBJECT_PER_VERTEX,
+                    Some(lighting.constants().to_floats().to_vec()),
+                )
+            };
+            let (kind, constants) = match (object.shading, &transfers[k]) {
+                (ObjectShading::PerVertex, _) | (ObjectShading::Prt, None) => per_vertex(volume),
+                (ObjectShading::PerPixel, _) => (SHADE_VOLUME_PER_PIXEL, None),
+                (ObjectShading::Prt, Some(_)) => {
                     let lighting = volume.object_lighting::<9>(object.position, frame.mode);
-                    (
-                        SHADE_OBJECT_PER_VERTEX,
-                        Some(lighting.constants().to_floats()),
+                    let prt = irv_runtime::PrtLighting::new(
+                        &lighting,
+                        object.rotation,
+                        object.position,
+                        true,
+                        &rotator,
                     )
+                    .map_err(|e| RenderError::BadSettings(format!("object {k}: {e}")))?;
+                    let c = prt.constants();
+                    let floats: Vec<f32> =
+                        c.sh.iter()
+                            .chain(c.gradient.iter().flatten())
+                            .chain([&c.centre])
+                            .flatten()
+                            .copied()
+                            .collect();
+                    (SHADE_OBJECT_PRT, Some(floats))
                 }
-                ObjectShading::PerPixel => (SHADE_VOLUME_PER_PIXEL, None),
             };
             let p = object.position;
             draws.push((
                 &self.mesh_pipeline,
                 draw_group(
                     [p.x, p.y, p.z, 1.0],
+                    object.rotation.normalize(),
                     kind,
                     k as u32 + 1,
-                    constants,
+                    constants.as_deref(),
                     &mesh.vertices,
-                    &self.probes,
+                    transfers[k].as_ref().unwrap_or(&self.probes),
                 ),
                 mesh.count,
                 1,

@@ -464,3 +464,164 @@ fn drawing_into_a_bgra_target_gives_the_same_image() {
         Err(RenderError::Gpu(_))
     ));
 }
+
+/// Mesh `mesh` as a transfer file of unshadowed transfer, `albedo/π · Â_l · Y_i(n)` per
+/// triangle-list vertex: what PRT shading must turn into the per-vertex irradiance path.
+fn unshadowed_transfer(mesh: &Mesh, albedo: f32) -> AlignedBytes {
+    use irv_format::transfer::TransferVertex;
+    let mut vectors = Vec::new();
+    for n in &mesh.normals {
+        let y = irv_sh::basis::eval_basis_fixed::<9>(*n);
+        for (i, y) in y.iter().enumerate() {
+            let l = (i as f32).sqrt() as usize;
+            let a = irv_sh::convolve::clamped_cosine_zonal_f32(l);
+            vectors.extend([albedo / std::f32::consts::PI * a * y; 3]);
+        }
+    }
+    let data = irv_format::TransferData {
+        bands: 3,
+        kind: irv_format::TransferKind::Unshadowed,
+        bounces: 0,
+        rays: 0,
+        meshes: vec![irv_format::TransferMesh {
+            name: "sphere".into(),
+            vertices: mesh
+                .positions
+                .iter()
+                .zip(&mesh.normals)
+                .map(|(p, n)| TransferVertex {
+                    position: p.to_array(),
+                    normal: n.normalize().to_array(),
+                })
+                .collect(),
+            indices: (0..mesh.len() as u32).collect(),
+            vectors,
+        }],
+        metadata: Default::default(),
+    };
+    AlignedBytes::copy_from(&irv_format::transfer_to_bytes(&data).unwrap())
+}
+
+/// A field whose coefficients change linearly across the volume, lit more from +x.
+fn sloped(p: Vec3) -> [f32; 27] {
+    let mut c = [0.0f32; 27];
+    for (i, v) in c.iter_mut().enumerate() {
+        let slope = Vec3::new(
+            ((i * 7) % 5) as f32 - 2.0,
+            ((i * 3) % 7) as f32 - 3.0,
+            ((i * 5) % 3) as f32 - 1.0,
+        ) * 0.02;
+        *v = match i {
+            0..3 => 1.5,
+            9..12 => 0.6, // L1 along x
+            _ => 0.0,
+        } + slope.dot(p);
+    }
+    c
+}
+
+#[test]
+fn prt_objects_with_unshadowed_transfer_match_per_vertex_lighting() {
+    let Some(gpu) = gpu() else { return };
+    let bytes = volume(sloped, |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let r = Renderer::new(&gpu, &vol, &Mesh::default()).unwrap();
+    let at = Vec3::new(2.1, 1.6, 1.9);
+    let sphere = Object::sphere(at, 0.6, ObjectShading::PerVertex);
+    let transfer = unshadowed_transfer(&sphere.mesh, 0.8);
+    let file = irv_format::Transfer::from_bytes(transfer.as_bytes()).unwrap();
+    let prt = Object::with_transfer(&file, 0, at, irv_sh::glam::Quat::IDENTITY).unwrap();
+    let frame = |o: Object| FrameSettings {
+        mode: Mode::Trilinear,
+        ..settings(vec![o])
+    };
+    let a = r.render(&gpu, &vol, &frame(sphere)).unwrap();
+    let b = r.render(&gpu, &vol, &frame(prt)).unwrap();
+    let (ma, mb) = (a.object_mean(0).unwrap(), b.object_mean(0).unwrap());
+    let rel = (ma - mb).abs().max_element() / ma.max_element();
+    assert!(rel < 2e-3, "per vertex {ma} vs PRT {mb}");
+    // Pixel by pixel too: the same object pixels, the same radiance.
+    let mut worst = 0.0f32;
+    for (p, q) in a.linear.iter().zip(&b.linear) {
+        assert_eq!(p[3], q[3], "the same pixels show the object");
+        if p[3] == 1.0 {
+            worst = worst.max(
+                (Vec3::from_slice(p) - Vec3::from_slice(q))
+                    .abs()
+                    .max_element(),
+            );
+        }
+    }
+    assert!(worst < 2e-3 * ma.max_element(), "{worst}");
+}
+
+#[test]
+fn prt_objects_turn_with_their_rotation() {
+    let Some(gpu) = gpu() else { return };
+    let bytes = volume(sloped, |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let r = Renderer::new(&gpu, &vol, &Mesh::default()).unwrap();
+    let at = Vec3::new(2.0, 1.6, 2.0);
+    let sphere = Object::sphere(at, 0.6, ObjectShading::PerVertex);
+    let transfer = unshadowed_transfer(&sphere.mesh, 0.8);
+    let file = irv_format::Transfer::from_bytes(transfer.as_bytes()).unwrap();
+    // A quarter turn about y maps the UV sphere (32 longitudes) onto itself: turned
+    // consistently (positions, normals and lighting), the image is the same.
+    let render = |q| {
+        let o = Object::with_transfer(&file, 0, at, q).unwrap();
+        r.render(
+            &gpu,
+            &vol,
+            &FrameSettings {
+                mode: Mode::Trilinear,
+                ..settings(vec![o])
+            },
+        )
+        .unwrap()
+    };
+    let still = render(irv_sh::glam::Quat::IDENTITY);
+    let turned = render(irv_sh::glam::Quat::from_rotation_y(
+        std::f32::consts::FRAC_PI_2,
+    ));
+    let scale = still.object_mean(0).unwrap().max_element();
+    let diff = |a: &irv_render::Image, b: &irv_render::Image| {
+        a.linear
+            .iter()
+            .zip(&b.linear)
+            .filter(|(p, q)| p[3] == 1.0 && q[3] == 1.0)
+            .map(|(p, q)| {
+                (Vec3::from_slice(p) - Vec3::from_slice(q))
+                    .abs()
+                    .max_element()
+            })
+            .fold(0.0f32, f32::max)
+            / scale
+    };
+    let d = diff(&still, &turned);
+    assert!(d < 0.01, "turning the object changed its shading by {d}");
+    // With the lighting left unturned (the transfer rotated by hand instead, as if
+    // the runtime forgot the inverse rotation) the picture does change.
+    let wrong = {
+        let mut o = Object::with_transfer(&file, 0, at, irv_sh::glam::Quat::IDENTITY).unwrap();
+        let q = irv_sh::glam::Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
+        for p in &mut o.mesh.positions {
+            *p = q * *p;
+        }
+        for n in &mut o.mesh.normals {
+            *n = q * *n;
+        }
+        r.render(
+            &gpu,
+            &vol,
+            &FrameSettings {
+                mode: Mode::Trilinear,
+                ..settings(vec![o])
+            },
+        )
+        .unwrap()
+    };
+    assert!(
+        diff(&still, &wrong) > 5.0 * d.max(1e-3),
+        "the test must tell the two apart"
+    );
+}

@@ -12,7 +12,10 @@
 //!
 //! Moving objects: [`Volume::object_lighting`] samples once at the centroid with the
 //! gradient there and packs both into the 29 `vec4` of [`ObjectConstants`] for per-vertex
-//! extrapolation, as the talk's demo lit its characters. Many points:
+//! extrapolation, as the talk's demo lit its characters. Self-shadowing and bounce light
+//! on rigid moving objects: [`prt`] (precomputed radiance transfer from `irv transfer`'s
+//! `.irvt` files). Scripted objects: [`PathLighting`] reads a volume's samples along an
+//! animation path by time. Many points:
 //! [`Volume::sample_batch`]. On the GPU: `shaders/irv_sample.wgsl` computes the same
 //! queries (checked against this crate by `irv-render`'s tests). From the command line:
 //! `irv query`.
