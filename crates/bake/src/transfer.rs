@@ -18,7 +18,7 @@
 
 use irv_format::transfer::TransferVertex;
 use irv_format::{TransferData, TransferKind, TransferMesh, TransferMetadata};
-use irv_sh::glam::{DVec3, Vec3};
+use irv_sh::glam::Vec3;
 
 use crate::BakeError;
 use crate::bvh::{Bvh, offset_ray_origin};
