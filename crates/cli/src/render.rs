@@ -9,7 +9,7 @@ use irv_render::{
     Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, Renderer, Slice, SliceShows, View,
 };
 use irv_runtime::Volume;
-use irv_sh::glam::{Vec2, Vec3};
+use irv_sh::glam::{Quat, Vec2, Vec3};
 use serde::Serialize;
 
 use crate::ModeArg;
@@ -55,6 +55,14 @@ pub(crate) struct RenderArgs {
     /// A glTF mesh for the objects instead of a sphere (centred on its bounds' centre).
     #[arg(long)]
     object_mesh: Option<PathBuf>,
+    /// A PRT transfer file (`irv transfer`): the objects are its first mesh, lit by
+    /// precomputed radiance transfer (self-shadowing and bounce light) from the volume's
+    /// lighting at the object and its gradient. Implies `--object-shading prt`.
+    #[arg(long, conflicts_with = "object_mesh")]
+    object_transfer: Option<PathBuf>,
+    /// Turns the objects about +y by this many degrees.
+    #[arg(long, default_value_t = 0.0)]
+    object_yaw: f32,
     /// How objects are lit: per vertex from the centroid's sample and gradient (the
     /// talk's demo), or per pixel like the scene.
     #[arg(long, value_enum, default_value_t = ShadingArg::Vertex)]
@@ -97,6 +105,8 @@ pub(crate) enum ViewArg {
 pub(crate) enum ShadingArg {
     Vertex,
     Pixel,
+    /// Precomputed radiance transfer (needs `--object-transfer`).
+    Prt,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -175,6 +185,24 @@ pub(crate) fn scene_mesh(scene: &irv_bake::Scene) -> Mesh {
 }
 
 /// A glTF file's triangles as one mesh centred on its bounds' centre, for a moving object.
+/// Reads and validates a `.irvt` file.
+pub(crate) fn load_transfer(path: &Path) -> Result<irv_format::AlignedBytes> {
+    let bytes = irv_format::AlignedBytes::read_file(path)?;
+    irv_format::Transfer::from_bytes(bytes.as_bytes())
+        .with_context(|| format!("{} is not a valid transfer file", path.display()))?;
+    Ok(bytes)
+}
+
+/// The shading `--object-shading` asks for; PRT whenever a transfer file is given.
+pub(crate) fn object_shading(arg: ShadingArg, has_transfer: bool) -> Result<ObjectShading> {
+    Ok(match (arg, has_transfer) {
+        (_, true) => ObjectShading::Prt,
+        (ShadingArg::Prt, false) => bail!("--object-shading prt needs --object-transfer"),
+        (ShadingArg::Vertex, false) => ObjectShading::PerVertex,
+        (ShadingArg::Pixel, false) => ObjectShading::PerPixel,
+    })
+}
+
 pub(crate) fn load_object_mesh(path: &Path) -> Result<Mesh> {
     let s = irv_bake::Scene::load(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let m = scene_mesh(&s);
@@ -218,6 +246,11 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
         .as_deref()
         .map(load_object_mesh)
         .transpose()?;
+    let transfer = args
+        .object_transfer
+        .as_deref()
+        .map(load_transfer)
+        .transpose()?;
     let mut objects = Vec::new();
     for o in &args.object {
         let parts: Vec<f32> = o
@@ -232,19 +265,27 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
         if radius <= 0.0 {
             bail!("--object `{o}`: the radius must be positive");
         }
-        let shading = match args.object_shading {
-            ShadingArg::Vertex => ObjectShading::PerVertex,
-            ShadingArg::Pixel => ObjectShading::PerPixel,
-        };
         let position = Vec3::new(parts[0], parts[1], parts[2]);
-        objects.push(match &object_mesh {
-            Some(m) => Object {
+        let rotation = Quat::from_rotation_y(args.object_yaw.to_radians());
+        let shading = object_shading(args.object_shading, transfer.is_some())?;
+        let mut object = match (&object_mesh, &transfer) {
+            (_, Some(t)) => {
+                let file =
+                    irv_format::Transfer::from_bytes(t.as_bytes()).expect("validated when loaded");
+                Object::with_transfer(&file, 0, position, rotation)?
+            }
+            (Some(m), None) => Object {
                 mesh: m.clone(),
                 position,
+                rotation,
                 shading,
+                transfer: None,
             },
-            None => Object::sphere(position, radius, shading),
-        });
+            (None, None) => Object::sphere(position, radius, shading),
+        };
+        object.rotation = rotation;
+        object.shading = shading;
+        objects.push(object);
     }
     let path = args.path.as_deref().map(parse_path).transpose()?;
     if path.is_some() && objects.is_empty() {

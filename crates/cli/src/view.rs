@@ -17,7 +17,7 @@ use irv_render::{
     Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, Renderer, Slice, SliceShows, View,
 };
 use irv_runtime::{Mode, Volume};
-use irv_sh::glam::Vec3;
+use irv_sh::glam::{Quat, Vec3};
 use winit::application::ApplicationHandler;
 use winit::dpi::{PhysicalPosition, PhysicalSize};
 use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
@@ -296,6 +296,8 @@ impl ViewerState {
                 self.shading = match self.shading {
                     ObjectShading::PerVertex => ObjectShading::PerPixel,
                     ObjectShading::PerPixel => ObjectShading::PerVertex,
+                    // `irv view` has no PRT objects (`irv render --object-transfer` does).
+                    ObjectShading::Prt => ObjectShading::PerPixel,
                 }
             }
             Action::TogglePause => self.paused = !self.paused,
@@ -398,6 +400,7 @@ impl ViewerState {
             match self.shading {
                 ObjectShading::PerVertex => "per vertex",
                 ObjectShading::PerPixel => "per pixel",
+                ObjectShading::Prt => "PRT",
             },
             base_exposure * self.exposure_stops.exp2()
         )
@@ -413,6 +416,7 @@ impl ViewerState {
             "shading": match self.shading {
                 ObjectShading::PerVertex => "vertex",
                 ObjectShading::PerPixel => "pixel",
+                ObjectShading::Prt => "prt",
             },
             "object": self.object_shown.then(|| self.object_position().to_array()),
             "eye": camera.eye.to_array(),
@@ -827,12 +831,17 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
     let shading = match args.object_shading {
         ShadingArg::Vertex => ObjectShading::PerVertex,
         ShadingArg::Pixel => ObjectShading::PerPixel,
+        ShadingArg::Prt => {
+            bail!("irv view does not draw PRT objects yet; irv render --object-transfer does")
+        }
     };
     let object = match &args.object_mesh {
         Some(p) => Object {
             mesh: crate::render::load_object_mesh(p)?,
             position: path.0,
+            rotation: Quat::IDENTITY,
             shading,
+            transfer: None,
         },
         None => {
             let radius = args

@@ -150,3 +150,91 @@ fn bake_with_a_path_section_stores_path_samples() {
     // Lit by the ceiling light: positive light from above.
     assert!(path.sample::<9>(1.5).irradiance(Vec3::Y).x > 0.0);
 }
+
+/// `irv transfer` of the bowl with `kind`, to `name`.
+fn bowl_transfer(name: &str, kind: &str) -> PathBuf {
+    let out = scratch(name);
+    let bowl = root().join("assets/objects/bowl.gltf");
+    let run = irv(&[
+        "transfer",
+        bowl.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--kind",
+        kind,
+        "--rays",
+        "64",
+        "--quiet",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    out
+}
+
+#[test]
+fn render_lights_a_prt_object_from_the_volume() {
+    let volume = scratch("cornell.irv");
+    common::quick_bake(&volume);
+    let scene = root().join("assets/scenes/cornell-box.gltf");
+    let mut means = Vec::new();
+    for kind in ["unshadowed", "shadowed"] {
+        let transfer = bowl_transfer(&format!("bowl-{kind}.irvt"), kind);
+        let out = scratch(&format!("prt-{kind}.png"));
+        let run = irv(&[
+            "render",
+            scene.to_str().unwrap(),
+            "--volume",
+            volume.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--width",
+            "320",
+            "--height",
+            "240",
+            "--camera",
+            "2.8,1.9,2.6:2.8,1.0,2.8",
+            "--object",
+            "2.8,1.0,2.8",
+            "--object-transfer",
+            transfer.to_str().unwrap(),
+            "--object-yaw",
+            "30",
+            "--stats",
+        ]);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        if !run.status.success() && stderr.contains("no GPU adapter") {
+            assert!(std::env::var("CI").as_deref() != Ok("true"), "{stderr}");
+            eprintln!("skipping: {stderr}");
+            return;
+        }
+        assert!(run.status.success(), "{stderr}");
+        let stats: serde_json::Value =
+            serde_json::from_str(String::from_utf8_lossy(&run.stdout).trim()).unwrap();
+        let o = &stats["objects"][0];
+        assert!(o["pixels"].as_u64().unwrap() > 500, "{stats}");
+        means.push(o["mean_radiance"][1].as_f64().unwrap());
+    }
+    eprintln!(
+        "bowl mean radiance: unshadowed {}, shadowed {}",
+        means[0], means[1]
+    );
+    // Looking into the bowl: its self-shadowing darkens it.
+    assert!(means[1] > 0.0 && means[1] < 0.9 * means[0], "{means:?}");
+    let run = irv(&[
+        "render",
+        scene.to_str().unwrap(),
+        "--volume",
+        volume.to_str().unwrap(),
+        "-o",
+        scratch("x.png").to_str().unwrap(),
+        "--object-shading",
+        "prt",
+        "--object",
+        "1,1,1",
+    ]);
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("--object-transfer"));
+}
