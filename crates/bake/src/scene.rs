@@ -478,6 +478,21 @@ impl Scene {
     }
 }
 
+/// A glTF file parsed, with its buffers loaded (embedded, GLB or beside it).
+fn read_gltf(path: &Path) -> Result<(gltf::Gltf, Vec<Vec<u8>>), BakeError> {
+    let bytes = std::fs::read(path).map_err(|source| BakeError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| BakeError::Gltf {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let buffers = load_buffers(&gltf, base)?;
+    Ok((gltf, buffers))
+}
+
 /// One glTF mesh in its own object space (no node transform): what PRT transfer is
 /// computed for. The mesh's primitives are merged; vertices are not shared between them.
 #[derive(Clone, Debug, PartialEq)]
@@ -498,16 +513,7 @@ pub struct ObjectMesh {
 /// Every mesh of a glTF file in object space, in the file's mesh order (meshes with no
 /// triangles are skipped). Accessors are bounds-checked as [`Scene::load`] checks them.
 pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
-    let bytes = std::fs::read(path).map_err(|source| BakeError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| BakeError::Gltf {
-        path: path.to_owned(),
-        message: e.to_string(),
-    })?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let buffers = load_buffers(&gltf, base)?;
+    let (gltf, buffers) = read_gltf(path)?;
     let mut out = Vec::new();
     for mesh in gltf.document.meshes() {
         let name = mesh
@@ -621,16 +627,7 @@ pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
 /// parents' (static) transforms. Linear and step samplers use the keys as they are; a
 /// cubic-spline sampler's keys are taken as its values, joined linearly.
 pub fn load_node_path(path: &Path, name: &str) -> Result<crate::path::AnimationPath, BakeError> {
-    let bytes = std::fs::read(path).map_err(|source| BakeError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| BakeError::Gltf {
-        path: path.to_owned(),
-        message: e.to_string(),
-    })?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let buffers = load_buffers(&gltf, base)?;
+    let (gltf, buffers) = read_gltf(path)?;
     let doc = &gltf.document;
     let not_found = |what: String| BakeError::Settings { what };
     let node = doc

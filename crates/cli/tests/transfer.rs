@@ -18,29 +18,7 @@ fn scratch(name: &str) -> PathBuf {
 
 #[test]
 fn transfer_writes_a_file_the_runtime_shades() {
-    let bowl = root().join("assets/objects/bowl.gltf");
-    let out = scratch("bowl.irvt");
-    let run = irv(&[
-        "transfer",
-        bowl.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--rays",
-        "64",
-        "--bounces",
-        "1",
-        "--quiet",
-    ]);
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    assert!(
-        stdout.contains("wrote") && stdout.contains("vertices"),
-        "{stdout}"
-    );
+    let out = bowl_transfer("bowl.irvt", &["--rays", "64", "--bounces", "1"]);
     let bytes = AlignedBytes::copy_from(&std::fs::read(&out).unwrap());
     let object = PrtObject::from_bytes(bytes.as_bytes()).unwrap();
     let file = object.file();
@@ -151,25 +129,28 @@ fn bake_with_a_path_section_stores_path_samples() {
     assert!(path.sample::<9>(1.5).irradiance(Vec3::Y).x > 0.0);
 }
 
-/// `irv transfer` of the bowl with `kind`, to `name`.
-fn bowl_transfer(name: &str, kind: &str) -> PathBuf {
+/// `irv transfer` of the bundled bowl to `name` with `options`.
+fn bowl_transfer(name: &str, options: &[&str]) -> PathBuf {
     let out = scratch(name);
     let bowl = root().join("assets/objects/bowl.gltf");
-    let run = irv(&[
+    let mut args = vec![
         "transfer",
         bowl.to_str().unwrap(),
         "-o",
         out.to_str().unwrap(),
-        "--kind",
-        kind,
-        "--rays",
-        "64",
         "--quiet",
-    ]);
+    ];
+    args.extend_from_slice(options);
+    let run = irv(&args);
+    let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(
         run.status.success(),
         "{}",
         String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        stdout.contains("wrote") && stdout.contains("vertices"),
+        "{stdout}"
     );
     out
 }
@@ -181,7 +162,10 @@ fn render_lights_a_prt_object_from_the_volume() {
     let scene = root().join("assets/scenes/cornell-box.gltf");
     let mut means = Vec::new();
     for kind in ["unshadowed", "shadowed"] {
-        let transfer = bowl_transfer(&format!("bowl-{kind}.irvt"), kind);
+        let transfer = bowl_transfer(
+            &format!("bowl-{kind}.irvt"),
+            &["--kind", kind, "--rays", "64"],
+        );
         let out = scratch(&format!("prt-{kind}.png"));
         let run = irv(&[
             "render",

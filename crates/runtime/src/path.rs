@@ -147,10 +147,16 @@ impl<'a> PathLighting<'a> {
         } else {
             Vec3::ZERO
         };
+        // The gradient once, for both the extrapolation and the result.
+        let gradient = self.gradient::<N>(t);
+        let mut sh = self.sample::<N>(t);
+        for a in 0..3 {
+            sh += gradient[a] * offset[a];
+        }
         ObjectLighting {
             centroid: self.position(t) + offset,
-            sh: self.sample_offset::<N>(t, offset),
-            gradient: self.gradient::<N>(t),
+            sh,
+            gradient,
         }
     }
 }
