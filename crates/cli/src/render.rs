@@ -63,6 +63,10 @@ pub(crate) struct RenderArgs {
     /// Turns the objects about +y by this many degrees.
     #[arg(long, default_value_t = 0.0)]
     object_yaw: f32,
+    /// Light the objects from the volume's path samples (a bake with `[path]`) at this
+    /// time in seconds instead of from the volume (per-vertex and PRT shading).
+    #[arg(long)]
+    object_path_time: Option<f32>,
     /// How objects are lit: per vertex from the centroid's sample and gradient (the
     /// talk's demo), or per pixel like the scene.
     #[arg(long, value_enum, default_value_t = ShadingArg::Vertex)]
@@ -280,11 +284,13 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
                 rotation,
                 shading,
                 transfer: None,
+                path_time: None,
             },
             (None, None) => Object::sphere(position, radius, shading),
         };
         object.rotation = rotation;
         object.shading = shading;
+        object.path_time = args.object_path_time;
         objects.push(object);
     }
     let path = args.path.as_deref().map(parse_path).transpose()?;

@@ -842,6 +842,7 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
             rotation: Quat::IDENTITY,
             shading,
             transfer: None,
+            path_time: None,
         },
         None => {
             let radius = args

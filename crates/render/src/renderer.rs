@@ -134,6 +134,11 @@ pub struct Object {
     /// L2 transfer vectors, 27 floats per mesh vertex (the `.irvt` layout), for
     /// [`ObjectShading::Prt`].
     pub transfer: Option<std::sync::Arc<[f32]>>,
+    /// Light the object from the volume's path samples at this time (seconds) instead of
+    /// the volume itself (`irv_runtime::PathLighting::object_lighting`, offset from the
+    /// path to `position`), for per-vertex and PRT shading; per-pixel shading samples
+    /// the volume regardless.
+    pub path_time: Option<f32>,
 }
 
 impl Object {
@@ -145,6 +150,7 @@ impl Object {
             rotation: Quat::IDENTITY,
             shading,
             transfer: None,
+            path_time: None,
         }
     }
 
@@ -185,6 +191,7 @@ impl Object {
             rotation,
             shading: ObjectShading::Prt,
             transfer: Some(transfer.into()),
+            path_time: None,
         })
     }
 }
@@ -780,19 +787,32 @@ impl Renderer {
                 1,
             ));
         }
+        let path = irv_runtime::PathLighting::new(volume.file());
         for (k, (object, mesh)) in frame.objects.iter().zip(owned).enumerate() {
-            let per_vertex = |volume: &irv_runtime::Volume<'_>| {
-                let lighting = volume.object_lighting::<9>(object.position, frame.mode);
-                (
-                    SHADE_OBJECT_PER_VERTEX,
-                    Some(lighting.constants().to_floats().to_vec()),
-                )
+            // The object's lighting: from the volume at its centroid, or from the path.
+            let lighting = match (object.path_time, &path) {
+                (None, _) => volume.object_lighting::<9>(object.position, frame.mode),
+                (Some(t), Some(p)) if t.is_finite() => {
+                    p.object_lighting::<9>(t, object.position - p.position(t))
+                }
+                (Some(t), Some(_)) => {
+                    return Err(RenderError::BadSettings(format!(
+                        "object {k}: path time {t} is not finite"
+                    )));
+                }
+                (Some(_), None) => {
+                    return Err(RenderError::BadSettings(format!(
+                        "object {k} is lit from path samples, but the volume has none"
+                    )));
+                }
             };
             let (kind, constants) = match (object.shading, &transfers[k]) {
-                (ObjectShading::PerVertex, _) | (ObjectShading::Prt, None) => per_vertex(volume),
+                (ObjectShading::PerVertex, _) | (ObjectShading::Prt, None) => (
+                    SHADE_OBJECT_PER_VERTEX,
+                    Some(lighting.constants().to_floats().to_vec()),
+                ),
                 (ObjectShading::PerPixel, _) => (SHADE_VOLUME_PER_PIXEL, None),
                 (ObjectShading::Prt, Some(_)) => {
-                    let lighting = volume.object_lighting::<9>(object.position, frame.mode);
                     let prt = irv_runtime::PrtLighting::new(
                         &lighting,
                         object.rotation,

@@ -30,6 +30,11 @@ fn gpu() -> Option<Gpu> {
 /// A 4 m cube volume, 4³ root cells, radiance SH per sample from `field(position)`;
 /// samples for which `invalid` holds are flagged invalid.
 fn volume(field: impl Fn(Vec3) -> [f32; 27], invalid: impl Fn(Vec3) -> bool) -> AlignedBytes {
+    AlignedBytes::copy_from(&irv_format::to_bytes(&volume_data(field, invalid)).unwrap())
+}
+
+/// What [`volume`] writes.
+fn volume_data(field: impl Fn(Vec3) -> [f32; 27], invalid: impl Fn(Vec3) -> bool) -> VolumeData {
     let (min, max, dims) = ([0.0; 3], [4.0; 3], [4, 4, 4]);
     let tree = irv_format::build_octree(min, max, dims, 0, |_, _, _| false).unwrap();
     let values: Vec<f32> = tree
@@ -48,7 +53,7 @@ fn volume(field: impl Fn(Vec3) -> [f32; 27], invalid: impl Fn(Vec3) -> bool) -> 
             }
         })
         .collect();
-    let data = VolumeData {
+    VolumeData {
         bounds_min: min,
         bounds_max: max,
         root_dims: dims,
@@ -66,8 +71,7 @@ fn volume(field: impl Fn(Vec3) -> [f32; 27], invalid: impl Fn(Vec3) -> bool) -> 
             ..Default::default()
         },
         path: None,
-    };
-    AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap())
+    }
 }
 
 /// Constant radiance `l` in every direction: L00 = l·√(4π), so E(n) = π·l for every n.
@@ -624,4 +628,74 @@ fn prt_objects_turn_with_their_rotation() {
         diff(&still, &wrong) > 5.0 * d.max(1e-3),
         "the test must tell the two apart"
     );
+}
+
+#[test]
+fn objects_can_be_lit_from_path_samples_instead_of_the_volume() {
+    let Some(gpu) = gpu() else { return };
+    // Path samples of the same linear field along a straight walk, with its exact
+    // gradient: lit from the path, an object off the path sees what the volume gives.
+    let walk = |t: f32| Vec3::new(0.8 + 0.6 * t, 1.5, 2.0);
+    let slope = |i: usize| {
+        let h = |p| {
+            let c = sloped(p);
+            c[i]
+        };
+        let (o, e) = (Vec3::splat(2.0), 0.5);
+        Vec3::new(
+            h(o + Vec3::X * e) - h(o),
+            h(o + Vec3::Y * e) - h(o),
+            h(o + Vec3::Z * e) - h(o),
+        ) / e
+    };
+    let path = |scale: f32| irv_format::PathSamples {
+        bands: 3,
+        times: (0..5).map(|k| k as f32).collect(),
+        positions: (0..5).map(|k| walk(k as f32).to_array()).collect(),
+        coefficients: (0..5)
+            .flat_map(|k| sloped(walk(k as f32)).map(|c| c * scale))
+            .collect(),
+        gradients: Some(
+            (0..5)
+                .flat_map(|_| (0..3).flat_map(|a| (0..27).map(move |i| slope(i)[a] * scale)))
+                .collect(),
+        ),
+    };
+    let render_with = |path: Option<irv_format::PathSamples>, path_time| {
+        let mut data = volume_data(sloped, |_| false);
+        data.path = path;
+        let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap());
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        let r = Renderer::new(&gpu, &vol, &Mesh::default()).unwrap();
+        let mut o = Object::sphere(
+            walk(2.3) + Vec3::new(0.0, 0.1, -0.1),
+            0.5,
+            ObjectShading::PerVertex,
+        );
+        o.path_time = path_time;
+        r.render(
+            &gpu,
+            &vol,
+            &FrameSettings {
+                mode: Mode::Trilinear,
+                ..settings(vec![o])
+            },
+        )
+        .map(|img| img.object_mean(0).unwrap())
+    };
+    let from_volume = render_with(Some(path(1.0)), None).unwrap();
+    let from_path = render_with(Some(path(1.0)), Some(2.3)).unwrap();
+    let rel = (from_volume - from_path).abs().max_element() / from_volume.max_element();
+    assert!(rel < 2e-3, "volume {from_volume} against path {from_path}");
+    // Twice the light on the path: twice the object's brightness, so the path is used.
+    let doubled = render_with(Some(path(2.0)), Some(2.3)).unwrap();
+    assert!(
+        (doubled / from_path - 2.0).abs().max_element() < 1e-2,
+        "{doubled} against {from_path}"
+    );
+    // A volume without path samples says so.
+    assert!(matches!(
+        render_with(None, Some(1.0)),
+        Err(RenderError::BadSettings(_))
+    ));
 }
