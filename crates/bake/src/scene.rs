@@ -624,8 +624,10 @@ pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
 
 /// The world-space path of node `name`'s translation animation (its first animation
 /// channel targeting translation): key times and the node's origin at each, through its
-/// parents' (static) transforms. Linear and step samplers use the keys as they are; a
-/// cubic-spline sampler's keys are taken as its values, joined linearly.
+/// parents' (static) transforms. The path joins the keys linearly whatever the sampler:
+/// exact for linear samplers; a cubic spline's keys are taken at its values (its
+/// tangents ignored); a step sampler's object jumps from key to key, where the path
+/// moves between them, so its samples between keys light places the object never is.
 pub fn load_node_path(path: &Path, name: &str) -> Result<crate::path::AnimationPath, BakeError> {
     let (gltf, buffers) = read_gltf(path)?;
     let doc = &gltf.document;

@@ -227,3 +227,74 @@ fn paths_are_checked_before_anything_is_traced() {
         );
     }
 }
+
+/// A glTF whose node `Walker` (child of a node moved by +10 in x) has a translation
+/// animation of three keys, with `interpolation`; the outputs are tripled (tangents
+/// around each value) for a cubic spline.
+fn animated(interpolation: &str) -> String {
+    let times = [0.0f32, 1.0, 3.0];
+    let keys = [[0.0f32, 1.0, 0.0], [2.0, 1.0, 0.0], [2.0, 1.0, 4.0]];
+    let cubic = interpolation == "CUBICSPLINE";
+    let outputs: Vec<[f32; 3]> = if cubic {
+        keys.iter()
+            .flat_map(|k| [[9.0; 3], *k, [-9.0; 3]])
+            .collect()
+    } else {
+        keys.to_vec()
+    };
+    let mut bytes: Vec<u8> = times.iter().flat_map(|t| t.to_le_bytes()).collect();
+    let at = bytes.len();
+    bytes.extend(outputs.iter().flatten().flat_map(|v| v.to_le_bytes()));
+    let b64 = common::gltf::base64(&bytes);
+    format!(
+        r#"{{
+  "asset": {{"version": "2.0"}},
+  "scene": 0,
+  "scenes": [{{"nodes": [0]}}],
+  "nodes": [{{"name": "Parent", "translation": [10, 0, 0], "children": [1]}}, {{"name": "Walker"}}],
+  "animations": [{{"channels": [{{"sampler": 0, "target": {{"node": 1, "path": "translation"}}}}],
+                   "samplers": [{{"input": 0, "output": 1, "interpolation": "{interpolation}"}}]}}],
+  "accessors": [
+    {{"bufferView": 0, "componentType": 5126, "count": 3, "type": "SCALAR", "min": [0], "max": [3]}},
+    {{"bufferView": 1, "componentType": 5126, "count": {n}, "type": "VEC3"}}
+  ],
+  "bufferViews": [
+    {{"buffer": 0, "byteOffset": 0, "byteLength": {at}}},
+    {{"buffer": 0, "byteOffset": {at}, "byteLength": {len}}}
+  ],
+  "buffers": [{{"byteLength": {total}, "uri": "data:application/octet-stream;base64,{b64}"}}]
+}}"#,
+        n = outputs.len(),
+        len = outputs.len() * 12,
+        total = bytes.len(),
+    )
+}
+
+#[test]
+fn a_nodes_translation_animation_is_a_path_in_world_space() {
+    let dir = std::env::temp_dir().join(format!("irv-path-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for interpolation in ["LINEAR", "STEP", "CUBICSPLINE"] {
+        let file = dir.join(format!("walker-{interpolation}.gltf"));
+        std::fs::write(&file, animated(interpolation)).unwrap();
+        let walk = irv_bake::load_node_path(&file, "Walker").unwrap();
+        assert_eq!(walk.times, [0.0, 1.0, 3.0], "{interpolation}");
+        // Through the parent's +10 in x.
+        assert_eq!(
+            walk.positions[1],
+            Vec3::new(12.0, 1.0, 0.0),
+            "{interpolation}"
+        );
+        assert_eq!(
+            walk.position_at(2.0),
+            Vec3::new(12.0, 1.0, 2.0),
+            "{interpolation}"
+        );
+        assert_eq!(walk.position_at(-1.0), Vec3::new(10.0, 1.0, 0.0), "clamped");
+    }
+    let file = dir.join("walker-LINEAR.gltf");
+    let e = irv_bake::load_node_path(&file, "Nobody").unwrap_err();
+    assert!(e.to_string().contains("no node named"), "{e}");
+    let e = irv_bake::load_node_path(&file, "Parent").unwrap_err();
+    assert!(e.to_string().contains("no translation animation"), "{e}");
+}
