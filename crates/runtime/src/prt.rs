@@ -1,7 +1,7 @@
 //! Precomputed radiance transfer for moving objects (Sloan, Kautz and Snyder 2002): a
 //! rigid object's own self-shadowing and bounce light under the volume's lighting.
 //!
-//! Per frame and object: sample the volume once at the object ([`Volume::object_lighting`]
+//! Per frame and object: sample the volume once at the object ([`crate::Volume::object_lighting`]
 //! gives the SH and its gradient), rotate it into the object's space by the inverse of
 //! the object's rotation ([`PrtLighting::new`], the `irv-sh` rotation), then shade each
 //! vertex of the `.irvt` file with one dot product per channel ([`PrtObject::shade`]):
