@@ -38,9 +38,10 @@ enum Command {
     Transfer(transfer::TransferArgs),
     /// Project an environment map into spherical harmonics and print the coefficients.
     EnvSh(EnvShArgs),
-    /// Check a volume file completely; prints the verdict and, when invalid, the error code.
+    /// Check a volume (or PRT transfer) file completely; prints the verdict and, when
+    /// invalid, the error code.
     Validate {
-        /// The `.irv` file.
+        /// The `.irv` (or `.irvt`) file.
         file: PathBuf,
     },
     /// Sample a volume at points read from a CSV file (`x,y,z` per line).
@@ -52,9 +53,10 @@ enum Command {
     /// object, keys for the debug views and interpolation modes (H lists them).
     #[cfg(feature = "view")]
     View(view::ViewArgs),
-    /// Summarise a volume file: samples, levels, bands, encoding, sections, bake settings.
+    /// Summarise a volume file (samples, levels, bands, encoding, sections, bake
+    /// settings) or a PRT transfer file (kind, bands, meshes).
     Info {
-        /// The `.irv` file.
+        /// The `.irv` (or `.irvt`) file.
         file: PathBuf,
         /// Print JSON instead of text.
         #[arg(long)]

@@ -1,10 +1,11 @@
-//! `irv validate` and `irv info`: check and summarise volume files.
+//! `irv validate` and `irv info`: check and summarise volume files (and PRT transfer
+//! files, recognised by their magic).
 
 use std::path::Path;
 
 use anyhow::Result;
 use irv_format::layout::{NO_CHILD, SectionKind};
-use irv_format::{AlignedBytes, FormatError, Volume};
+use irv_format::{AlignedBytes, FormatError, Transfer, Volume};
 use serde::Serialize;
 
 fn load(path: &Path) -> Result<AlignedBytes, FormatError> {
@@ -13,8 +14,14 @@ fn load(path: &Path) -> Result<AlignedBytes, FormatError> {
 
 /// Prints the verdict; returns whether the file is valid.
 pub(crate) fn validate(path: &Path) -> Result<bool> {
-    let verdict =
-        load(path).and_then(|b| Volume::from_bytes(b.as_bytes()).map(|v| summary_line(&v)));
+    let verdict = load(path).and_then(|b| match Volume::from_bytes(b.as_bytes()) {
+        Ok(v) => Ok(summary_line(&v)),
+        // A transfer file: validate it as one.
+        Err(FormatError::WrongFileType { .. }) => {
+            Transfer::from_bytes(b.as_bytes()).map(|t| transfer_summary(&t))
+        }
+        Err(e) => Err(e),
+    });
     match verdict {
         Ok(line) => {
             println!("{}: valid ({line})", path.display());
@@ -26,6 +33,97 @@ pub(crate) fn validate(path: &Path) -> Result<bool> {
             Ok(false)
         }
     }
+}
+
+fn transfer_summary(t: &Transfer<'_>) -> String {
+    let (major, minor) = t.version();
+    let r = t.record();
+    format!(
+        "transfer file, format {major}.{minor}, {} meshes, {} vertices, {} L{}{}",
+        r.mesh_count,
+        r.vertex_count,
+        t.kind().name(),
+        r.bands - 1,
+        if r.bounces > 0 {
+            format!(", {} bounces", r.bounces)
+        } else {
+            String::new()
+        }
+    )
+}
+
+#[derive(Serialize)]
+struct TransferInfo {
+    file: String,
+    format_version: [u16; 2],
+    bytes: usize,
+    kind: &'static str,
+    bands: u32,
+    bounces: u8,
+    rays_per_vertex: u32,
+    meshes: Vec<TransferMeshInfo>,
+    generator: String,
+    settings: std::collections::BTreeMap<String, serde_json::Value>,
+}
+
+#[derive(Serialize)]
+struct TransferMeshInfo {
+    name: String,
+    vertices: u32,
+    triangles: u32,
+    bounds_min: [f32; 3],
+    bounds_max: [f32; 3],
+}
+
+fn transfer_info(path: &Path, bytes: &AlignedBytes, json: bool) -> Result<()> {
+    let t = Transfer::from_bytes(bytes.as_bytes())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let r = t.record();
+    let info = TransferInfo {
+        file: path.display().to_string(),
+        format_version: [t.version().0, t.version().1],
+        bytes: bytes.as_bytes().len(),
+        kind: t.kind().name(),
+        bands: t.bands(),
+        bounces: r.bounces,
+        rays_per_vertex: r.rays,
+        meshes: (0..t.mesh_count())
+            .filter_map(|k| t.mesh(k))
+            .map(|m| TransferMeshInfo {
+                name: m.name.to_owned(),
+                vertices: m.record.vertex_count,
+                triangles: m.record.index_count / 3,
+                bounds_min: m.record.bounds_min,
+                bounds_max: m.record.bounds_max,
+            })
+            .collect(),
+        generator: t.metadata().generator.clone(),
+        settings: t.metadata().settings.clone(),
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+        return Ok(());
+    }
+    println!("file        {} ({} bytes)", info.file, info.bytes);
+    println!(
+        "format      irv transfer {}.{}",
+        info.format_version[0], info.format_version[1]
+    );
+    println!(
+        "transfer    {}, L{}, {} bounces, {} rays per vertex",
+        info.kind,
+        info.bands - 1,
+        info.bounces,
+        info.rays_per_vertex
+    );
+    for m in &info.meshes {
+        println!(
+            "mesh        {:?}: {} vertices, {} triangles, bounds {:?} to {:?}",
+            m.name, m.vertices, m.triangles, m.bounds_min, m.bounds_max
+        );
+    }
+    println!("generator   {}", info.generator);
+    Ok(())
 }
 
 fn summary_line(v: &Volume<'_>) -> String {
@@ -72,8 +170,10 @@ struct SectionInfo {
 
 pub(crate) fn info(path: &Path, json: bool) -> Result<()> {
     let bytes = load(path)?;
-    let v = Volume::from_bytes(bytes.as_bytes())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let v = match Volume::from_bytes(bytes.as_bytes()) {
+        Err(FormatError::WrongFileType { .. }) => return transfer_info(path, &bytes, json),
+        r => r.map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
+    };
     let r = v.record();
     let mut leaves = vec![0usize; r.max_level as usize + 1];
     for n in v.nodes().iter().filter(|n| n.first_child == NO_CHILD) {

@@ -19,6 +19,25 @@ fn scratch(name: &str) -> PathBuf {
 #[test]
 fn transfer_writes_a_file_the_runtime_shades() {
     let out = bowl_transfer("bowl.irvt", &["--rays", "64", "--bounces", "1"]);
+    // irv validate and irv info know transfer files.
+    let run = irv(&["validate", out.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success() && text.contains("valid (transfer file"),
+        "{text}"
+    );
+    let run = irv(&["info", out.to_str().unwrap(), "--json"]);
+    let info: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(info["kind"], "interreflected");
+    assert_eq!(info["meshes"][0]["triangles"], 1280);
+    let mut bad = std::fs::read(&out).unwrap();
+    let last = bad.len() - 40;
+    bad[last] ^= 0x10;
+    let corrupt = scratch("corrupt.irvt");
+    std::fs::write(&corrupt, bad).unwrap();
+    let run = irv(&["validate", corrupt.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(!run.status.success() && text.contains("code: 8"), "{text}");
     let bytes = AlignedBytes::copy_from(&std::fs::read(&out).unwrap());
     let object = PrtObject::from_bytes(bytes.as_bytes()).unwrap();
     let file = object.file();
