@@ -114,11 +114,6 @@ impl fmt::Display for BakeError {
     }
 }
 
-impl std::error::Error for BakeError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            BakeError::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
+/// No `source()`: `Io`'s message already ends with the operating system's error, and
+/// one reported twice (`{:#}` prints the chain) reads as two failures.
+impl std::error::Error for BakeError {}

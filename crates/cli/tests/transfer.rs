@@ -241,3 +241,23 @@ fn render_lights_a_prt_object_from_the_volume() {
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("--object-transfer"));
 }
+
+#[test]
+fn a_missing_file_is_reported_once() {
+    let missing = scratch("nowhere.gltf");
+    for command in ["transfer", "bake"] {
+        let run = irv(&[
+            command,
+            missing.to_str().unwrap(),
+            "-o",
+            scratch("x.out").to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success());
+        assert_eq!(
+            stderr.matches("os error 2").count(),
+            1,
+            "{command}: {stderr}"
+        );
+    }
+}
