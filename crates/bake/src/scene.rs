@@ -436,17 +436,7 @@ impl Scene {
                     self.report.non_finite_texcoords += 1;
                 }
             }
-            let indices: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
-                None => (0..positions.len() as u32).collect(),
-            };
-            if let Some(&bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
-                return Err(BakeError::IndexOutOfRange {
-                    item,
-                    index: bad,
-                    vertices: positions.len(),
-                });
-            }
+            let indices = read_indices(&reader, positions.len(), &item)?;
             for (k, tri) in indices.chunks_exact(3).enumerate() {
                 let mut p = [0, 1, 2].map(|k| positions[tri[k] as usize]);
                 let mut uv =
@@ -476,6 +466,30 @@ impl Scene {
         }
         Ok(())
     }
+}
+
+/// A primitive's triangle indices (its vertices in order where it has none), each
+/// checked against the vertex count.
+fn read_indices<'a, 's, F>(
+    reader: &gltf::mesh::Reader<'a, 's, F>,
+    vertices: usize,
+    item: &str,
+) -> Result<Vec<u32>, BakeError>
+where
+    F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'s [u8]>,
+{
+    let indices: Vec<u32> = match reader.read_indices() {
+        Some(i) => i.into_u32().collect(),
+        None => (0..vertices as u32).collect(),
+    };
+    if let Some(&bad) = indices.iter().find(|&&i| i as usize >= vertices) {
+        return Err(BakeError::IndexOutOfRange {
+            item: item.to_owned(),
+            index: bad,
+            vertices,
+        });
+    }
+    Ok(indices)
 }
 
 /// A glTF file parsed, with its buffers loaded (embedded, GLB or beside it).
@@ -571,17 +585,7 @@ pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
             if normals.len() != positions.len() {
                 normals = vec![Vec3::ZERO; positions.len()];
             }
-            let indices: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
-                None => (0..positions.len() as u32).collect(),
-            };
-            if let Some(&bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
-                return Err(BakeError::IndexOutOfRange {
-                    item,
-                    index: bad,
-                    vertices: positions.len(),
-                });
-            }
+            let indices = read_indices(&reader, positions.len(), &item)?;
             // Face normals, area-weighted, for vertices the file gives none (or a zero
             // or non-finite one).
             let mut face_sum = vec![Vec3::ZERO; positions.len()];

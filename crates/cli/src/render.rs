@@ -286,10 +286,11 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
                 transfer: None,
                 path_time: None,
             },
-            (None, None) => Object::sphere(position, radius, shading),
+            (None, None) => Object {
+                rotation,
+                ..Object::sphere(position, radius, shading)
+            },
         };
-        object.rotation = rotation;
-        object.shading = shading;
         object.path_time = args.object_path_time;
         objects.push(object);
     }
