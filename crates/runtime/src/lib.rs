@@ -55,6 +55,8 @@ mod hermite;
 mod object;
 mod path;
 pub mod prt;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod simd;
 mod stencil;
 
 pub use object::{ObjectConstants, ObjectLighting};
@@ -252,6 +254,7 @@ pub struct Volume<'a> {
     dims: [u32; 3],
     /// The CPU has AVX2 and FMA: the blend runs in 8-wide fused multiply-adds.
     fused: bool,
+    simd_blend: bool,
 }
 
 /// Bits of the fixed-point lattice `locate` descends on: one per possible level.
@@ -292,7 +295,14 @@ impl<'a> Volume<'a> {
             coefficient_count,
             dims,
             fused: fused_available(),
+            simd_blend: true,
         }
+    }
+
+    #[doc(hidden)]
+    pub fn with_old_blend(mut self) -> Self {
+        self.simd_blend = false;
+        self
     }
 
     /// The same volume, blending with the portable kernel even where the CPU has AVX2
@@ -383,9 +393,34 @@ impl<'a> Volume<'a> {
 
     /// Radiance SH at `p` with `N` coefficients (bands beyond the file's are zero).
     /// Points outside the bounds use the boundary value.
+    #[inline]
     pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> ShRgb<N> {
+        // Queries write their result through a reference to the caller's value, so the
+        // blend's registers are stored once, where the value lives: a returned local
+        // would leave a copy whose loads straddle those stores and stall forwarding.
+        let mut out = ShRgb::<N>::ZERO;
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if self.fused && self.simd_blend {
+            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            unsafe { self.sample_fused::<N>(p, mode, &mut out) };
+            return out;
+        }
+        self.sample_impl::<N>(p, mode, &mut out);
+        out
+    }
+
+    /// [`sample`](Self::sample) compiled for AVX2 + FMA + F16C: the descent, the weights
+    /// and the blend in one function, the blend's registers never leaving it.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma,f16c")]
+    fn sample_fused<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
+        self.sample_impl::<N>(p, mode, out)
+    }
+
+    #[inline(always)]
+    fn sample_impl<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
         let leaf = self.locate(p);
-        self.sample_in::<N>(&leaf, p, mode)
+        self.sample_in_into::<N>(&leaf, p, mode, out)
     }
 
     /// [`sample`](Self::sample) through a per-object [`Cursor`]: while `p` stays in the
@@ -399,60 +434,100 @@ impl<'a> Volume<'a> {
         p: Vec3,
         mode: Mode,
     ) -> ShRgb<N> {
+        let mut out = ShRgb::<N>::ZERO;
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if self.fused && self.simd_blend {
+            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            unsafe { self.sample_at_cursor_fused::<N>(cursor, p, mode, &mut out) };
+            return out;
+        }
+        self.sample_at_cursor_impl::<N>(cursor, p, mode, &mut out);
+        out
+    }
+
+    /// [`sample_at_cursor`](Self::sample_at_cursor) compiled for AVX2 + FMA + F16C.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma,f16c")]
+    fn sample_at_cursor_fused<const N: usize>(
+        &self,
+        cursor: &mut Cursor,
+        p: Vec3,
+        mode: Mode,
+        out: &mut ShRgb<N>,
+    ) {
+        self.sample_at_cursor_impl::<N>(cursor, p, mode, out)
+    }
+
+    #[inline(always)]
+    fn sample_at_cursor_impl<const N: usize>(
+        &self,
+        cursor: &mut Cursor,
+        p: Vec3,
+        mode: Mode,
+        out: &mut ShRgb<N>,
+    ) {
         let nodes = self.file.nodes().as_ptr() as usize;
+        let leaf = self.cursor_leaf(cursor, p, nodes).unwrap_or_else(|| {
+            let leaf = self.locate(p);
+            let level = self.file.nodes()[leaf.node as usize].level as u32;
+            let scale = (1u32 << level) as f32;
+            cursor.leaf = Some(CursorLeaf {
+                node: leaf.node,
+                scale,
+                cell: ((leaf.min - self.min) / leaf.size).round(),
+                min: leaf.min,
+                size: leaf.size,
+                nodes,
+            });
+            leaf
+        });
+        self.sample_in_into::<N>(&leaf, p, mode, out)
+    }
+
+    /// The cursor's leaf with `p`'s position in it, if `p` is still inside.
+    #[inline(always)]
+    fn cursor_leaf(&self, cursor: &Cursor, p: Vec3, nodes: usize) -> Option<Leaf> {
         // The address and a bounds check: a cursor from another volume (even one that
         // reused this memory) never indexes out of range.
-        if let Some(c) = cursor.leaf
-            && c.nodes == nodes
-            && self
+        let c = cursor.leaf?;
+        if c.nodes != nodes
+            || self
                 .file
                 .nodes()
                 .get(c.node as usize)
-                .is_some_and(|n| n.first_child == NO_CHILD)
+                .is_none_or(|n| n.first_child != NO_CHILD)
         {
-            let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
-            let local = g * c.scale - c.cell;
-            if local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all() {
-                let leaf = Leaf {
-                    node: c.node,
-                    min: c.min,
-                    size: c.size,
-                    local,
-                };
-                return self.sample_in::<N>(&leaf, p, mode);
-            }
+            return None;
         }
-        let leaf = self.locate(p);
-        let level = self.file.nodes()[leaf.node as usize].level as u32;
-        let scale = (1u32 << level) as f32;
-        cursor.leaf = Some(CursorLeaf {
-            node: leaf.node,
-            scale,
-            cell: ((leaf.min - self.min) / leaf.size).round(),
-            min: leaf.min,
-            size: leaf.size,
-            nodes,
-        });
-        self.sample_in::<N>(&leaf, p, mode)
+        let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
+        let local = g * c.scale - c.cell;
+        (local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all()).then_some(Leaf {
+            node: c.node,
+            min: c.min,
+            size: c.size,
+            local,
+        })
     }
 
-    /// [`sample`](Self::sample) for a point already located in `leaf`.
-    #[inline]
-    fn sample_in<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> ShRgb<N> {
+    /// [`sample`](Self::sample) for a point already located in `leaf`, into `out`.
+    #[inline(always)]
+    fn sample_in_into<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
         let node = &self.file.nodes()[leaf.node as usize];
         // Most leaves have no links and eight valid, traced corners: blend them directly
         // (the same weights the stencil would give, without building one).
         if node.link_count == 0 && matches!(mode, Mode::Trilinear | Mode::Taylor | Mode::Tricubic) {
             let validity = self.file.validity();
             // Dilated corners go through the stencil, which prefers traced samples.
-            if node
-                .corners
-                .iter()
-                .all(|&c| stencil::usable(validity[c as usize], false))
-            {
+            let mut traced = true;
+            for &c in &node.corners {
+                traced &= validity
+                    .get(c as usize)
+                    .is_some_and(|&f| stencil::usable(f, false));
+            }
+            if traced {
                 let mut w = stencil::trilinear_all(leaf.local);
                 if mode == Mode::Trilinear {
-                    return self.accumulate(&node.corners, &w, None);
+                    return self.accumulate_into::<N, true>(&node.corners, &w, None, out);
                 }
                 let p = p.clamp(self.min, self.max);
                 let corners = stencil::corner_positions(self.file.positions(), node);
@@ -476,10 +551,10 @@ impl<'a> Volume<'a> {
                         }
                     }
                 }
-                return self.accumulate(&node.corners, &w, Some(&gw));
+                return self.accumulate_into::<N, true>(&node.corners, &w, Some(&gw), out);
             }
         }
-        self.sample_general(leaf, p, mode)
+        *out = self.sample_general(leaf, p, mode);
     }
 
     /// Leaves with links or invalid corners, and the nearest and inverse-distance modes:
@@ -506,14 +581,52 @@ impl<'a> Volume<'a> {
     }
 
     /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples.
-    #[inline]
+    #[inline(always)]
     fn accumulate<const N: usize>(
         &self,
         samples: &[u32],
         weights: &[f32],
         gradient_weights: Option<&[Vec3]>,
     ) -> ShRgb<N> {
+        let mut out = ShRgb::<N>::ZERO;
+        self.accumulate_into::<N, false>(samples, weights, gradient_weights, &mut out);
+        out
+    }
+
+    /// [`accumulate`](Self::accumulate) into `out` (every coefficient written). `INLINE`:
+    /// the caller is compiled for AVX2 + FMA + F16C (one of the `*_fused` entry points),
+    /// so the intrinsics kernel is inlined into it; otherwise it is called out of line.
+    #[inline(always)]
+    fn accumulate_into<const N: usize, const INLINE: bool>(
+        &self,
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+        out: &mut ShRgb<N>,
+    ) {
         let nb = self.coefficient_count;
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if self.fused && self.simd_blend && simd::supports(N) && nb >= N {
+            let gradients = gradient_weights.map(|g| (&self.file, g));
+            let acc = simd::coefficients_mut(out);
+            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            unsafe {
+                if let Some(all) = self.coefficients_f32 {
+                    return if INLINE {
+                        simd::blend::<N, _>(all, nb, samples, weights, gradients, acc)
+                    } else {
+                        simd::blend_fused::<N, _>(all, nb, samples, weights, gradients, acc)
+                    };
+                } else if let Some(all) = self.coefficients_f16 {
+                    let all = simd::HalfLanes(all);
+                    return if INLINE {
+                        simd::blend::<N, _>(all, nb, samples, weights, gradients, acc)
+                    } else {
+                        simd::blend_fused::<N, _>(all, nb, samples, weights, gradients, acc)
+                    };
+                }
+            }
+        }
         let acc = match (self.coefficients_f32, self.coefficients_f16) {
             #[cfg(all(feature = "std", target_arch = "x86_64"))]
             (Some(all), _) if nb >= N && self.fused => {
@@ -541,11 +654,9 @@ impl<'a> Volume<'a> {
             ),
             _ => self.accumulate_any::<N>(samples, weights, gradient_weights, nb),
         };
-        let mut out = ShRgb::<N>::ZERO;
         for (o, a) in out.coeffs.iter_mut().zip(&acc) {
             *o = Vec3::from_array(*a);
         }
-        out
     }
 
     /// [`accumulate_f32`](Self::accumulate_f32) compiled for AVX2 + FMA (x86-64-v3): the
@@ -737,6 +848,41 @@ impl<'a> Volume<'a> {
                 out: n,
             });
         }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if self.fused && self.simd_blend {
+            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            unsafe { self.sample_batch_fused::<N>(x, y, z, mode, out) };
+            return Ok(());
+        }
+        self.sample_batch_impl::<N>(x, y, z, mode, out);
+        Ok(())
+    }
+
+    /// [`sample_batch`](Self::sample_batch) compiled for AVX2 + FMA + F16C.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma,f16c")]
+    fn sample_batch_fused<const N: usize>(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        mode: Mode,
+        out: &mut [ShRgb<N>],
+    ) {
+        self.sample_batch_impl::<N>(x, y, z, mode, out)
+    }
+
+    /// The batch's body; the slices have equal lengths.
+    #[inline(always)]
+    fn sample_batch_impl<const N: usize>(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        mode: Mode,
+        out: &mut [ShRgb<N>],
+    ) {
+        let n = out.len();
         const BLOCK: usize = 8;
         let empty = Leaf {
             node: 0,
@@ -783,10 +929,9 @@ impl<'a> Volume<'a> {
             }
             for i in start..(start + BLOCK).min(n) {
                 let p = Vec3::new(x[i], y[i], z[i]);
-                out[i] = self.sample_in::<N>(&cur[i - start], p, mode);
+                self.sample_in_into::<N>(&cur[i - start], p, mode, &mut out[i]);
             }
         }
-        Ok(())
     }
 
     /// Asks for the cache lines a query in `node` will read (a hint: it never faults).
@@ -924,7 +1069,9 @@ impl MulAdd for Fused {
 fn fused_available() -> bool {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+            && std::arch::is_x86_feature_detected!("f16c")
     }
     #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
     false

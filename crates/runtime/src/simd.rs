@@ -1,0 +1,211 @@
+//! The blend `Σ w·value + Σ d·∇value` in AVX2 + FMA intrinsics (x86-64 with `std`, where
+//! the CPU reports the features).
+//!
+//! A sample's `3N` floats are read as `ceil(3N / 8)` 8-float registers; when `3N` is not
+//! a multiple of 8 the last register is loaded ending at the sample's last float, so it
+//! overlaps the one before instead of reading past the sample or falling back to scalar
+//! code (the overlapping lanes are computed twice, identically, and stored once). Samples
+//! alternate between two sets of accumulators, halving the dependency chain of the
+//! multiply-adds; the sets are added at the end.
+
+use core::arch::x86_64::{
+    __m256, _mm_loadu_si128, _mm256_add_ps, _mm256_cvtph_ps, _mm256_fmadd_ps, _mm256_loadu_ps,
+    _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
+};
+
+use irv_format::Volume as Inputs;
+use irv_sh::ShRgb;
+use irv_sh::glam::Vec3;
+
+/// The most 8-float registers one sample's coefficients take (`3N <= 64`, up to L3 in
+/// RGB): two sets of accumulators then fit the sixteen AVX registers.
+pub(crate) const MAX_CHUNKS: usize = 8;
+
+/// Whether the kernels take `N` coefficients: at least one full register (`3N >= 8`)
+/// and at most [`MAX_CHUNKS`].
+pub(crate) const fn supports(n: usize) -> bool {
+    3 * n >= 8 && 3 * n <= 8 * MAX_CHUNKS
+}
+
+/// Where register `k` of a sample's `3N` floats starts.
+#[inline(always)]
+const fn offset(n: usize, k: usize) -> usize {
+    let start = 8 * k;
+    if start + 8 > 3 * n { 3 * n - 8 } else { start }
+}
+
+/// `out`'s coefficients as `[[f32; 3]; N]` (a `Vec3` is three `f32`, no padding).
+#[inline(always)]
+pub(crate) fn coefficients_mut<const N: usize>(out: &mut ShRgb<N>) -> &mut [[f32; 3]; N] {
+    const { assert!(core::mem::size_of::<Vec3>() == 12) };
+    // SAFETY: `Vec3` is `repr(C)` with three `f32` (glam without SIMD storage), checked
+    // by size above; `[Vec3; N]` and `[[f32; 3]; N]` then have the same layout.
+    unsafe { &mut *(out.coeffs.as_mut_ptr().cast::<[[f32; 3]; N]>()) }
+}
+
+/// Coefficient storage the kernel loads 8 floats at a time from.
+pub(crate) trait Lanes: Copy {
+    /// Floats stored.
+    fn len(self) -> usize;
+    /// The 8 floats from `at`.
+    ///
+    /// # Safety
+    /// `at + 8 <= len()`, and the CPU has AVX2 (and F16C for halves).
+    unsafe fn load(self, at: usize) -> __m256;
+}
+
+impl Lanes for &[f32] {
+    #[inline(always)]
+    fn len(self) -> usize {
+        <[f32]>::len(self)
+    }
+    #[inline(always)]
+    unsafe fn load(self, at: usize) -> __m256 {
+        // SAFETY: the caller keeps `at + 8` within the slice.
+        unsafe { _mm256_loadu_ps(self.as_ptr().add(at)) }
+    }
+}
+
+/// binary16 coefficients, widened by F16C as they load.
+#[derive(Clone, Copy)]
+pub(crate) struct HalfLanes<'a>(pub(crate) &'a [u16]);
+
+impl Lanes for HalfLanes<'_> {
+    #[inline(always)]
+    fn len(self) -> usize {
+        self.0.len()
+    }
+    #[inline(always)]
+    unsafe fn load(self, at: usize) -> __m256 {
+        // SAFETY: the caller keeps `at + 8` within the slice and checked F16C.
+        unsafe { _mm256_cvtph_ps(_mm_loadu_si128(self.0.as_ptr().add(at).cast())) }
+    }
+}
+
+/// `Σ w·value (+ Σ d·∇value)` over `samples` into `out`: `nb` coefficients stored per
+/// sample, the first `N` read (`nb >= N`, [`supports`]`(N)`). Samples outside `all` or
+/// with zero weight add nothing (indices are validated by the file; this keeps the reads
+/// in bounds whatever).
+///
+/// # Safety
+/// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`].
+#[inline(always)]
+pub(crate) unsafe fn blend<const N: usize, L: Lanes>(
+    all: L,
+    nb: usize,
+    samples: &[u32],
+    weights: &[f32],
+    gradients: Option<(&Inputs<'_>, &[Vec3])>,
+    out: &mut [[f32; 3]; N],
+) {
+    // SAFETY: the caller's features.
+    let (mut even, mut odd) = unsafe {
+        (
+            [_mm256_setzero_ps(); MAX_CHUNKS],
+            [_mm256_setzero_ps(); MAX_CHUNKS],
+        )
+    };
+    let len = samples.len().min(weights.len());
+    let mut j = 0;
+    // Pairs, so that each set is a fixed set of registers (choosing one at run time
+    // would put both in memory).
+    while j + 1 < len {
+        // SAFETY: the caller's features; `add` keeps its reads in bounds.
+        unsafe {
+            add::<N, L>(&mut even, all, nb, samples[j], weights[j], gradients, j);
+            add::<N, L>(
+                &mut odd,
+                all,
+                nb,
+                samples[j + 1],
+                weights[j + 1],
+                gradients,
+                j + 1,
+            );
+        }
+        j += 2;
+    }
+    if j < len {
+        // SAFETY: as above.
+        unsafe { add::<N, L>(&mut even, all, nb, samples[j], weights[j], gradients, j) };
+    }
+    let chunks = (3 * N).div_ceil(8);
+    let flat = out.as_flattened_mut();
+    for k in 0..chunks {
+        // SAFETY: the caller's features; `offset(N, k) + 8 <= 3N`, the length of `flat`.
+        unsafe {
+            let sum = _mm256_add_ps(even[k], odd[k]);
+            _mm256_storeu_ps(flat.as_mut_ptr().add(offset(N, k)), sum);
+        }
+    }
+}
+
+/// [`blend`] for callers not compiled with the features themselves.
+///
+/// # Safety
+/// As [`blend`].
+#[target_feature(enable = "avx2,fma,f16c")]
+pub(crate) unsafe fn blend_fused<const N: usize, L: Lanes>(
+    all: L,
+    nb: usize,
+    samples: &[u32],
+    weights: &[f32],
+    gradients: Option<(&Inputs<'_>, &[Vec3])>,
+    out: &mut [[f32; 3]; N],
+) {
+    // SAFETY: the caller's promise, passed on.
+    unsafe { blend::<N, L>(all, nb, samples, weights, gradients, out) }
+}
+
+/// One sample's `w·value + d·∇value` into `acc`.
+#[inline(always)]
+unsafe fn add<const N: usize, L: Lanes>(
+    acc: &mut [__m256; MAX_CHUNKS],
+    all: L,
+    nb: usize,
+    s: u32,
+    w: f32,
+    gradients: Option<(&Inputs<'_>, &[Vec3])>,
+    j: usize,
+) {
+    let chunks = (3 * N).div_ceil(8);
+    let stride = 3 * nb;
+    let at = s as usize * stride;
+    if w != 0.0 && at + 3 * N <= all.len() {
+        // SAFETY (whole block): the caller's features.
+        unsafe {
+            let wv = _mm256_set1_ps(w);
+            for k in 0..chunks {
+                // `offset(N, k) + 8 <= 3N` and `at + 3N <= len`.
+                let c = all.load(at + offset(N, k));
+                acc[k] = _mm256_fmadd_ps(wv, c, acc[k]);
+            }
+        }
+    }
+    if let Some((file, gw)) = gradients
+        && let Some(g) = file.gradient(s as usize)
+        && g.len() >= 2 * stride + 3 * N
+        && let Some(d) = gw.get(j)
+    {
+        // SAFETY (whole block): the caller's features; the three blocks (one per axis,
+        // laid out like the coefficients) end within `g` (checked above).
+        unsafe {
+            let (dx, dy, dz) = (
+                _mm256_set1_ps(d.x),
+                _mm256_set1_ps(d.y),
+                _mm256_set1_ps(d.z),
+            );
+            for k in 0..chunks {
+                let o = offset(N, k);
+                let x = _mm256_loadu_ps(g.as_ptr().add(o));
+                let y = _mm256_loadu_ps(g.as_ptr().add(stride + o));
+                let z = _mm256_loadu_ps(g.as_ptr().add(2 * stride + o));
+                acc[k] = _mm256_fmadd_ps(
+                    dz,
+                    z,
+                    _mm256_fmadd_ps(dy, y, _mm256_fmadd_ps(dx, x, acc[k])),
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,183 @@
+//! The blend kernels (AVX2 intrinsics where the CPU has them, the portable loop
+//! elsewhere) against a sum written out here: `Σ w·value + Σ d·∇value` over the
+//! stencil's samples, with the coefficients decoded by the file reader one sample at a
+//! time. Every band count the kernels special-case (1 to 5 bands read as 1 to 25
+//! coefficients), every encoding, samples with and without gradients, leaves with and
+//! without links and invalid corners, through `sample`, `sample_at_cursor` and
+//! `sample_batch`.
+
+use irv_format::layout::validity;
+use irv_format::{AlignedBytes, Coefficients, Encoding, Gradients, Metadata, VolumeData, to_bytes};
+use irv_runtime::{Cursor, Mode, Volume};
+use irv_sh::ShRgb;
+use irv_sh::glam::Vec3;
+
+const MIN: Vec3 = Vec3::new(-1.0, 0.5, 2.0);
+const DIMS: [u32; 3] = [2, 2, 1];
+const ROOT_CELL: f32 = 1.5;
+
+fn hash(k: u64) -> u64 {
+    let mut h = k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    h ^ (h >> 31)
+}
+
+fn unit(k: u64) -> f32 {
+    (hash(k) >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// A random octree (links between levels), rough values and gradients on two samples in
+/// three, and one sample in eleven invalid, one in thirteen dilated.
+fn volume(bands: u32, encoding: Encoding) -> AlignedBytes {
+    let max = MIN + Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
+    let tree = irv_format::build_octree(MIN.to_array(), max.to_array(), DIMS, 3, |l, m, _| {
+        let key = (m[0] * 64.0) as i64 as u64 ^ ((m[1] * 64.0) as i64 as u64) << 20;
+        l == 0 || hash(key ^ ((m[2] * 64.0) as i64 as u64) << 40 ^ l as u64) % 5 < 2
+    })
+    .unwrap();
+    let n = tree.positions.len();
+    let per = (bands * bands * 3) as usize;
+    let values: Vec<f32> = (0..n * per).map(|k| 0.2 + unit(k as u64 * 3 + 1)).collect();
+    let (coefficients, _) = Coefficients::encode(&values, bands, encoding);
+    let chosen: Vec<u32> = (0..n as u32).filter(|s| s % 3 != 0).collect();
+    let gradients = Gradients {
+        values: (0..chosen.len() * per * 3)
+            .map(|k| unit(k as u64 * 7 + 5) - 0.5)
+            .collect(),
+        samples: chosen,
+    };
+    let validity = (0..n)
+        .map(|s| match s {
+            s if s % 11 == 5 => 0,
+            s if s % 13 == 7 => validity::VALID | validity::DILATED,
+            _ => validity::VALID,
+        })
+        .collect();
+    let data = VolumeData {
+        bounds_min: MIN.to_array(),
+        bounds_max: max.to_array(),
+        root_dims: DIMS,
+        min_level: 0,
+        max_level: 3,
+        bands: bands as u8,
+        nodes: tree.nodes,
+        links: tree.links,
+        positions: tree.positions,
+        coefficients,
+        gradients: Some(gradients),
+        validity,
+        metadata: Metadata {
+            generator: "kernel test".into(),
+            scene_hash: "0".into(),
+            ..Default::default()
+        },
+        path: None,
+    };
+    AlignedBytes::copy_from(&to_bytes(&data).unwrap())
+}
+
+/// The stencil's sum, one sample at a time: what every kernel must compute.
+fn reference<const N: usize>(vol: &Volume<'_>, p: Vec3, mode: Mode) -> ShRgb<N> {
+    let file = vol.file();
+    let nb = (file.bands() * file.bands()) as usize;
+    let st = vol.stencil(p, mode);
+    let mut out = ShRgb::<N>::ZERO;
+    let mut values = vec![0.0f32; 3 * nb];
+    for j in 0..st.len {
+        let s = st.samples[j] as usize;
+        assert!(file.sample_coefficients(s, &mut values));
+        for i in 0..N.min(nb) {
+            for c in 0..3 {
+                out.coeffs[i][c] += st.weights[j] * values[3 * i + c];
+            }
+        }
+        if let Some(g) = file.gradient(s).filter(|_| st.uses_gradients) {
+            let d = st.gradient_weights[j];
+            for i in 0..N.min(nb) {
+                for c in 0..3 {
+                    let k = 3 * i + c;
+                    out.coeffs[i][c] += d.x * g[k] + d.y * g[3 * nb + k] + d.z * g[6 * nb + k];
+                }
+            }
+        }
+    }
+    out
+}
+
+fn points() -> Vec<Vec3> {
+    let size = Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
+    let mut pts: Vec<Vec3> = (0..400)
+        .map(|i| {
+            let k = i as u64 * 3;
+            MIN + Vec3::new(unit(k), unit(k + 1), unit(k + 2)) * size
+        })
+        .collect();
+    // A walk (the cursor and the batch reuse leaves), and points outside.
+    pts.extend(
+        (0..300).map(|i| {
+            MIN + Vec3::new(0.02, 0.4, 0.7) + Vec3::new(1.0, 0.4, 0.1) * (i as f32 * 0.009)
+        }),
+    );
+    pts.extend([MIN - 1.0, MIN + size + 1.0]);
+    pts
+}
+
+fn check<const N: usize>(vol: &Volume<'_>, label: &str) {
+    let pts = points();
+    let (x, y, z): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+        pts.iter().map(|p| p.x).collect(),
+        pts.iter().map(|p| p.y).collect(),
+        pts.iter().map(|p| p.z).collect(),
+    );
+    for mode in Mode::ALL {
+        let mut batch = vec![ShRgb::<N>::ZERO; pts.len()];
+        vol.sample_batch(&x, &y, &z, mode, &mut batch).unwrap();
+        let mut cursor = Cursor::default();
+        for (k, &p) in pts.iter().enumerate() {
+            let want = reference::<N>(vol, p, mode);
+            let got = [
+                ("sample", vol.sample::<N>(p, mode)),
+                ("cursor", vol.sample_at_cursor::<N>(&mut cursor, p, mode)),
+                ("batch", batch[k]),
+            ];
+            for (how, got) in got {
+                for i in 0..N {
+                    let scale = 1.0 + want.coeffs[i].abs().max_element();
+                    let err = (got.coeffs[i] - want.coeffs[i]).abs().max_element();
+                    assert!(
+                        err <= 2e-6 * scale,
+                        "{label} N={N} {mode:?} {how} at {p}, coefficient {i}: {} vs {}",
+                        got.coeffs[i],
+                        want.coeffs[i]
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn check_all(vol: &Volume<'_>, label: &str) {
+    check::<1>(vol, label);
+    check::<3>(vol, label);
+    check::<4>(vol, label);
+    check::<9>(vol, label);
+    check::<16>(vol, label);
+    check::<25>(vol, label);
+}
+
+#[test]
+fn every_kernel_computes_the_stencil_sum() {
+    for bands in [1, 2, 3, 4, 5] {
+        for encoding in Encoding::ALL {
+            let bytes = volume(bands, encoding);
+            let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+            let label = format!("{bands} bands {encoding:?}");
+            check_all(&vol, &label);
+            check_all(
+                &vol.clone().with_portable_kernel(),
+                &format!("{label} portable"),
+            );
+        }
+    }
+}
