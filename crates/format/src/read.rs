@@ -417,6 +417,15 @@ impl<'a> Volume<'a> {
         g.values.get(rank * per..(rank + 1) * per)
     }
 
+    /// Every sample's gradients (`bands² · 9` floats each, sample-major) when every
+    /// sample has them: sample `s`'s are at `s · bands² · 9`, no rank to look up.
+    #[inline]
+    pub fn all_gradients(&self) -> Option<&'a [f32]> {
+        let g = self.gradients?;
+        let per = (self.bands() * self.bands()) as usize * 9;
+        (g.values.len() == self.sample_count() * per).then_some(g.values)
+    }
+
     /// Number of samples with gradients.
     pub fn gradient_count(&self) -> usize {
         self.gradients

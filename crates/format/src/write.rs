@@ -72,6 +72,13 @@ pub fn to_bytes(v: &VolumeData) -> Result<Vec<u8>, FormatError> {
     if let Some(g) = &v.gradients {
         let words = n.div_ceil(32);
         let mut bitmap = alloc::vec![0u32; words];
+        // The values are stored in list order and read back by rank in sample order:
+        // any other order would hand each sample another's gradients.
+        if g.samples.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(FormatError::InvalidField {
+                what: "gradient samples must be strictly increasing",
+            });
+        }
         for &s in &g.samples {
             let s = s as usize;
             if s >= n {

@@ -116,6 +116,53 @@ fn gradients_are_found_by_rank() {
 }
 
 #[test]
+fn all_gradients_only_when_every_sample_has_them() {
+    let mut v = (0..50)
+        .map(|s| common::volume(s, Encoding::F32))
+        .find(|v| v.gradients.as_ref().is_some_and(|g| g.samples.len() > 2))
+        .unwrap();
+    let per = (v.bands as usize).pow(2) * 9;
+    let n = v.positions.len();
+    let partial = AlignedBytes::copy_from(&to_bytes(&v).unwrap());
+    let partial_vol = Volume::from_bytes(partial.as_bytes()).unwrap();
+    assert_eq!(
+        partial_vol.all_gradients().is_some(),
+        partial_vol.gradient_count() == n
+    );
+    // Every sample: sample s's gradients at s * per.
+    v.gradients = Some(irv_format::Gradients {
+        samples: (0..n as u32).collect(),
+        values: (0..n * per).map(|k| k as f32).collect(),
+    });
+    let bytes = AlignedBytes::copy_from(&to_bytes(&v).unwrap());
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let all = vol.all_gradients().unwrap();
+    assert_eq!(all.len(), n * per);
+    for s in 0..n {
+        assert_eq!(&all[s * per..(s + 1) * per], vol.gradient(s).unwrap());
+        assert_eq!(all[s * per], (s * per) as f32);
+    }
+}
+
+#[test]
+fn gradient_lists_out_of_order_are_refused() {
+    let v = (0..50)
+        .map(|s| common::volume(s, Encoding::F32))
+        .find(|v| v.gradients.as_ref().is_some_and(|g| g.samples.len() > 2))
+        .unwrap();
+    for change in [
+        |s: &mut Vec<u32>| s.swap(0, 1),
+        |s: &mut Vec<u32>| s[1] = s[0],
+    ] {
+        let mut bad = v.clone();
+        change(&mut bad.gradients.as_mut().unwrap().samples);
+        let err = to_bytes(&bad).unwrap_err();
+        assert_eq!(err.code(), 13, "{err}");
+        assert!(err.to_string().contains("strictly increasing"), "{err}");
+    }
+}
+
+#[test]
 fn atomic_write_replaces_the_file_and_leaves_no_temporaries() {
     let dir = std::env::temp_dir().join(format!("irv-format-atomic-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
