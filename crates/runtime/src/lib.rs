@@ -50,6 +50,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 use core::fmt;
+use core::sync::atomic::{AtomicUsize, Ordering};
 
 mod hermite;
 mod object;
@@ -64,7 +65,7 @@ pub use path::PathLighting;
 pub use prt::{PrtConstants, PrtLighting, PrtObject};
 pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
 
-use irv_format::layout::NO_CHILD;
+use irv_format::layout::{NO_CHILD, Node};
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
@@ -223,8 +224,10 @@ struct CursorLeaf {
     cell: Vec3,
     min: Vec3,
     size: Vec3,
-    /// Which volume (its node array) the leaf belongs to.
-    nodes: usize,
+    /// The leaf takes the direct path (`Volume::direct`).
+    direct: bool,
+    /// Which volume the leaf belongs to ([`Volume`]'s identity).
+    volume: usize,
 }
 
 /// Radiance used outside the volume's bounds, blended in over a distance.
@@ -251,11 +254,22 @@ pub struct Volume<'a> {
     coefficients_f16: Option<&'a [u16]>,
     /// Coefficients per sample.
     coefficient_count: usize,
+    /// Every sample's gradients, sample-major, when every sample has them (no rank to
+    /// look up per sample).
+    all_gradients: Option<&'a [f32]>,
     dims: [u32; 3],
     /// The CPU has AVX2 and FMA: the blend runs in 8-wide fused multiply-adds.
     fused: bool,
+    /// Unique per [`Volume::new`] (clones share it: they read the same data), so a
+    /// [`Cursor`] knows whether its leaf, and the verdicts it keeps about it, belong to
+    /// this volume, even one that reuses another's memory.
+    id: usize,
     simd_blend: bool,
+    corner_kernel: bool,
 }
+
+/// Identities handed to volumes (unique until `usize::MAX` volumes have been made).
+static NEXT_VOLUME_ID: AtomicUsize = AtomicUsize::new(1);
 
 /// Bits of the fixed-point lattice `locate` descends on: one per possible level.
 const LATTICE_BITS: u32 = irv_format::layout::MAX_LEVEL as u32;
@@ -283,6 +297,7 @@ impl<'a> Volume<'a> {
         let root_cell = (max - min) / Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
         let coefficients_f32 = file.all_coefficients_f32();
         let coefficients_f16 = file.all_coefficients_f16();
+        let all_gradients = file.all_gradients();
         let coefficient_count = (r.bands as usize).pow(2);
         Self {
             file,
@@ -293,10 +308,19 @@ impl<'a> Volume<'a> {
             coefficients_f32,
             coefficients_f16,
             coefficient_count,
+            all_gradients,
             dims,
             fused: fused_available(),
+            id: NEXT_VOLUME_ID.fetch_add(1, Ordering::Relaxed),
             simd_blend: true,
+            corner_kernel: true,
         }
+    }
+
+    #[doc(hidden)]
+    pub fn without_corner_kernel(mut self) -> Self {
+        self.corner_kernel = false;
+        self
     }
 
     #[doc(hidden)]
@@ -327,6 +351,18 @@ impl<'a> Volume<'a> {
     /// World-space bounds.
     pub fn bounds(&self) -> (Vec3, Vec3) {
         (self.min, self.max)
+    }
+
+    /// Sample `s`'s gradients (`9 · bands²` floats), if it has any.
+    #[inline(always)]
+    fn gradient(&self, s: usize) -> Option<&'a [f32]> {
+        match self.all_gradients {
+            Some(all) => {
+                let per = 9 * self.coefficient_count;
+                all.get(s * per..(s + 1) * per)
+            }
+            None => self.file.gradient(s),
+        }
     }
 
     /// Finds the leaf holding `p` (clamped to the bounds first).
@@ -412,7 +448,7 @@ impl<'a> Volume<'a> {
     /// [`sample`](Self::sample) compiled for AVX2 + FMA + F16C: the descent, the weights
     /// and the blend in one function, the blend's registers never leaving it.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma,f16c")]
+    #[target_feature(enable = "avx2,fma,f16c,popcnt")]
     fn sample_fused<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
         self.sample_impl::<N>(p, mode, out)
     }
@@ -447,7 +483,7 @@ impl<'a> Volume<'a> {
 
     /// [`sample_at_cursor`](Self::sample_at_cursor) compiled for AVX2 + FMA + F16C.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma,f16c")]
+    #[target_feature(enable = "avx2,fma,f16c,popcnt")]
     fn sample_at_cursor_fused<const N: usize>(
         &self,
         cursor: &mut Cursor,
@@ -466,93 +502,114 @@ impl<'a> Volume<'a> {
         mode: Mode,
         out: &mut ShRgb<N>,
     ) {
-        let nodes = self.file.nodes().as_ptr() as usize;
-        let leaf = self.cursor_leaf(cursor, p, nodes).unwrap_or_else(|| {
-            let leaf = self.locate(p);
-            let level = self.file.nodes()[leaf.node as usize].level as u32;
-            let scale = (1u32 << level) as f32;
-            cursor.leaf = Some(CursorLeaf {
-                node: leaf.node,
-                scale,
-                cell: ((leaf.min - self.min) / leaf.size).round(),
-                min: leaf.min,
-                size: leaf.size,
-                nodes,
-            });
-            leaf
+        if let Some((leaf, node, direct)) = self.cursor_leaf(cursor, p) {
+            return self.sample_leaf_into::<N>(&leaf, node, direct, p, mode, out);
+        }
+        let leaf = self.locate(p);
+        let node = &self.file.nodes()[leaf.node as usize];
+        let direct = self.direct(node);
+        let scale = (1u32 << node.level as u32) as f32;
+        cursor.leaf = Some(CursorLeaf {
+            node: leaf.node,
+            scale,
+            cell: ((leaf.min - self.min) / leaf.size).round(),
+            min: leaf.min,
+            size: leaf.size,
+            direct,
+            volume: self.id,
         });
-        self.sample_in_into::<N>(&leaf, p, mode, out)
+        self.sample_leaf_into::<N>(&leaf, node, direct, p, mode, out)
     }
 
-    /// The cursor's leaf with `p`'s position in it, if `p` is still inside.
+    /// The cursor's leaf with `p`'s position in it, its node and whether it takes the
+    /// direct path, if `p` is still inside.
     #[inline(always)]
-    fn cursor_leaf(&self, cursor: &Cursor, p: Vec3, nodes: usize) -> Option<Leaf> {
-        // The address and a bounds check: a cursor from another volume (even one that
-        // reused this memory) never indexes out of range.
+    fn cursor_leaf(&self, cursor: &Cursor, p: Vec3) -> Option<(Leaf, &'a Node, bool)> {
+        // The volume's identity, and a bounds check so that even a forged cursor never
+        // indexes out of range.
         let c = cursor.leaf?;
-        if c.nodes != nodes
-            || self
-                .file
-                .nodes()
-                .get(c.node as usize)
-                .is_none_or(|n| n.first_child != NO_CHILD)
-        {
+        let node = self.file.nodes().get(c.node as usize)?;
+        if c.volume != self.id || node.first_child != NO_CHILD {
             return None;
         }
         let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
         let local = g * c.scale - c.cell;
-        (local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all()).then_some(Leaf {
+        if !(local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all()) {
+            return None;
+        }
+        let leaf = Leaf {
             node: c.node,
             min: c.min,
             size: c.size,
             local,
-        })
+        };
+        Some((leaf, node, c.direct))
+    }
+
+    /// Whether queries in `node` blend its corners directly: no links, and all eight
+    /// corners valid and traced (dilated corners go through the stencil, which prefers
+    /// traced samples).
+    #[inline(always)]
+    fn direct(&self, node: &Node) -> bool {
+        let validity = self.file.validity();
+        let mut traced = node.link_count == 0;
+        for &c in &node.corners {
+            traced &= validity
+                .get(c as usize)
+                .is_some_and(|&f| stencil::usable(f, false));
+        }
+        traced
     }
 
     /// [`sample`](Self::sample) for a point already located in `leaf`, into `out`.
     #[inline(always)]
     fn sample_in_into<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
         let node = &self.file.nodes()[leaf.node as usize];
+        self.sample_leaf_into(leaf, node, self.direct(node), p, mode, out)
+    }
+
+    /// [`sample_in_into`](Self::sample_in_into) with the leaf's node and its
+    /// [`direct`](Self::direct) verdict at hand.
+    #[inline(always)]
+    fn sample_leaf_into<const N: usize>(
+        &self,
+        leaf: &Leaf,
+        node: &Node,
+        direct: bool,
+        p: Vec3,
+        mode: Mode,
+        out: &mut ShRgb<N>,
+    ) {
         // Most leaves have no links and eight valid, traced corners: blend them directly
         // (the same weights the stencil would give, without building one).
-        if node.link_count == 0 && matches!(mode, Mode::Trilinear | Mode::Taylor | Mode::Tricubic) {
-            let validity = self.file.validity();
-            // Dilated corners go through the stencil, which prefers traced samples.
-            let mut traced = true;
-            for &c in &node.corners {
-                traced &= validity
-                    .get(c as usize)
-                    .is_some_and(|&f| stencil::usable(f, false));
+        if direct && matches!(mode, Mode::Trilinear | Mode::Taylor | Mode::Tricubic) {
+            let mut w = stencil::trilinear_all(leaf.local);
+            if mode == Mode::Trilinear {
+                return self.corners_into::<N>(&node.corners, &w, None, out);
             }
-            if traced {
-                let mut w = stencil::trilinear_all(leaf.local);
-                if mode == Mode::Trilinear {
-                    return self.accumulate_into::<N, true>(&node.corners, &w, None, out);
-                }
-                let p = p.clamp(self.min, self.max);
-                let corners = stencil::corner_positions(self.file.positions(), node);
-                let mut gw = [Vec3::ZERO; 8];
-                for k in 0..8 {
-                    gw[k] = w[k] * (p - corners[k]);
-                }
-                if mode == Mode::Tricubic {
-                    let with_gradient = stencil::gradient_mask(&self.file, node);
-                    if let Some((dv, dg)) = stencil::hermite_correction(
-                        leaf.local,
-                        leaf.size,
-                        p,
-                        node.junctions,
-                        with_gradient,
-                        &corners,
-                    ) {
-                        for k in 0..8 {
-                            w[k] += dv[k];
-                            gw[k] += dg[k];
-                        }
+            let p = p.clamp(self.min, self.max);
+            let corners = stencil::corner_positions(self.file.positions(), node);
+            let mut gw = [Vec3::ZERO; 8];
+            for k in 0..8 {
+                gw[k] = w[k] * (p - corners[k]);
+            }
+            if mode == Mode::Tricubic {
+                let with_gradient = stencil::gradient_mask(&self.file, node);
+                if let Some((dv, dg)) = stencil::hermite_correction(
+                    leaf.local,
+                    leaf.size,
+                    p,
+                    node.junctions,
+                    with_gradient,
+                    &corners,
+                ) {
+                    for k in 0..8 {
+                        w[k] += dv[k];
+                        gw[k] += dg[k];
                     }
                 }
-                return self.accumulate_into::<N, true>(&node.corners, &w, Some(&gw), out);
             }
+            return self.corners_into::<N>(&node.corners, &w, Some(&gw), out);
         }
         *out = self.sample_general(leaf, p, mode);
     }
@@ -578,6 +635,47 @@ impl<'a> Volume<'a> {
             &st.weights[..len],
             st.uses_gradients.then_some(&st.gradient_weights[..len]),
         )
+    }
+
+    /// The direct path's blend of a leaf's eight valid corners into `out`: the corner
+    /// kernel where the CPU has it (inlined: the callers are the `*_fused` entry points
+    /// or run the portable kernel), the general one otherwise.
+    #[inline(always)]
+    fn corners_into<const N: usize>(
+        &self,
+        corners: &[u32; 8],
+        weights: &[f32; 8],
+        gradient_weights: Option<&[Vec3; 8]>,
+        out: &mut ShRgb<N>,
+    ) {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if self.fused && self.simd_blend && self.corner_kernel && simd::supports(N) {
+            let gradients = gradient_weights.map(|g| (self, g));
+            let nb = self.coefficient_count;
+            let acc = simd::coefficients_mut(out);
+            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C, and
+            // this is inlined only into functions compiled with them.
+            let done = unsafe {
+                match (self.coefficients_f32, self.coefficients_f16) {
+                    (Some(all), _) => {
+                        simd::blend_corners::<N, _>(all, nb, corners, weights, gradients, acc)
+                    }
+                    (None, Some(all)) => simd::blend_corners::<N, _>(
+                        simd::HalfLanes(all),
+                        nb,
+                        corners,
+                        weights,
+                        gradients,
+                        acc,
+                    ),
+                    _ => false,
+                }
+            };
+            if done {
+                return;
+            }
+        }
+        self.accumulate_into::<N, true>(corners, weights, gradient_weights.map(|g| &g[..]), out)
     }
 
     /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples.
@@ -607,7 +705,7 @@ impl<'a> Volume<'a> {
         let nb = self.coefficient_count;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if self.fused && self.simd_blend && simd::supports(N) && nb >= N {
-            let gradients = gradient_weights.map(|g| (&self.file, g));
+            let gradients = gradient_weights.map(|g| (self, g));
             let acc = simd::coefficients_mut(out);
             // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
             unsafe {
@@ -721,7 +819,7 @@ impl<'a> Volume<'a> {
                 }
             }
             if let Some(gw) = gradient_weights
-                && let Some(g) = self.file.gradient(s)
+                && let Some(g) = self.gradient(s)
             {
                 // One block per axis, laid out like the coefficients.
                 let d = gw[j];
@@ -786,7 +884,7 @@ impl<'a> Volume<'a> {
                 }
             }
             if let Some(gw) = gradient_weights
-                && let Some(g) = self.file.gradient(s)
+                && let Some(g) = self.gradient(s)
             {
                 let d = gw[j];
                 for (i, a) in acc.iter_mut().enumerate().take(count) {
@@ -860,7 +958,7 @@ impl<'a> Volume<'a> {
 
     /// [`sample_batch`](Self::sample_batch) compiled for AVX2 + FMA + F16C.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma,f16c")]
+    #[target_feature(enable = "avx2,fma,f16c,popcnt")]
     fn sample_batch_fused<const N: usize>(
         &self,
         x: &[f32],
@@ -917,6 +1015,8 @@ impl<'a> Volume<'a> {
         if n > 0 {
             locate_block(0, &mut blocks[0]);
         }
+        let nodes = self.file.nodes();
+        let mut last: Option<(u32, bool)> = None;
         for (b, start) in (0..n).step_by(BLOCK).enumerate() {
             let (cur, next) = blocks.split_at_mut(1);
             let (cur, next) = if b % 2 == 0 {
@@ -929,7 +1029,15 @@ impl<'a> Volume<'a> {
             }
             for i in start..(start + BLOCK).min(n) {
                 let p = Vec3::new(x[i], y[i], z[i]);
-                self.sample_in_into::<N>(&cur[i - start], p, mode, &mut out[i]);
+                let leaf = &cur[i - start];
+                let node = &nodes[leaf.node as usize];
+                // The leaf's verdict is kept while points stay in it, as a cursor keeps it.
+                let direct = match last {
+                    Some((at, direct)) if at == leaf.node => direct,
+                    _ => self.direct(node),
+                };
+                last = Some((leaf.node, direct));
+                self.sample_leaf_into::<N>(leaf, node, direct, p, mode, &mut out[i]);
             }
         }
     }
@@ -955,7 +1063,7 @@ impl<'a> Volume<'a> {
                 prefetch_slice(core::slice::from_ref(f));
             }
             if gradients {
-                if let Some(g) = self.file.gradient(s) {
+                if let Some(g) = self.gradient(s) {
                     prefetch_slice(g);
                 }
                 if let Some(p) = self.file.positions().get(s) {
@@ -1072,6 +1180,7 @@ fn fused_available() -> bool {
         std::arch::is_x86_feature_detected!("avx2")
             && std::arch::is_x86_feature_detected!("fma")
             && std::arch::is_x86_feature_detected!("f16c")
+            && std::arch::is_x86_feature_detected!("popcnt")
     }
     #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
     false

@@ -10,10 +10,10 @@
 
 use core::arch::x86_64::{
     __m256, _mm_loadu_si128, _mm256_add_ps, _mm256_cvtph_ps, _mm256_fmadd_ps, _mm256_loadu_ps,
-    _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
+    _mm256_mul_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
 };
 
-use irv_format::Volume as Inputs;
+use crate::Volume;
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
@@ -95,7 +95,7 @@ pub(crate) unsafe fn blend<const N: usize, L: Lanes>(
     nb: usize,
     samples: &[u32],
     weights: &[f32],
-    gradients: Option<(&Inputs<'_>, &[Vec3])>,
+    gradients: Option<(&Volume<'_>, &[Vec3])>,
     out: &mut [[f32; 3]; N],
 ) {
     // SAFETY: the caller's features.
@@ -144,13 +144,13 @@ pub(crate) unsafe fn blend<const N: usize, L: Lanes>(
 ///
 /// # Safety
 /// As [`blend`].
-#[target_feature(enable = "avx2,fma,f16c")]
+#[target_feature(enable = "avx2,fma,f16c,popcnt")]
 pub(crate) unsafe fn blend_fused<const N: usize, L: Lanes>(
     all: L,
     nb: usize,
     samples: &[u32],
     weights: &[f32],
-    gradients: Option<(&Inputs<'_>, &[Vec3])>,
+    gradients: Option<(&Volume<'_>, &[Vec3])>,
     out: &mut [[f32; 3]; N],
 ) {
     // SAFETY: the caller's promise, passed on.
@@ -165,46 +165,203 @@ unsafe fn add<const N: usize, L: Lanes>(
     nb: usize,
     s: u32,
     w: f32,
-    gradients: Option<(&Inputs<'_>, &[Vec3])>,
+    gradients: Option<(&Volume<'_>, &[Vec3])>,
     j: usize,
 ) {
     let chunks = (3 * N).div_ceil(8);
     let stride = 3 * nb;
     let at = s as usize * stride;
-    if w != 0.0 && at + 3 * N <= all.len() {
-        // SAFETY (whole block): the caller's features.
-        unsafe {
-            let wv = _mm256_set1_ps(w);
-            for k in 0..chunks {
-                // `offset(N, k) + 8 <= 3N` and `at + 3N <= len`.
-                let c = all.load(at + offset(N, k));
-                acc[k] = _mm256_fmadd_ps(wv, c, acc[k]);
+    let value = w != 0.0 && at + 3 * N <= all.len();
+    let gradient = gradients.and_then(|(vol, gw)| {
+        let g = vol.gradient(s as usize)?;
+        (g.len() >= 2 * stride + 3 * N).then_some((g, *gw.get(j)?))
+    });
+    // SAFETY (whole block): the caller's features; `offset(N, k) + 8 <= 3N`, `at + 3N`
+    // is within `all` where `value` holds, and the three gradient blocks (one per axis,
+    // laid out like the coefficients) end within `g` (checked above).
+    unsafe {
+        match gradient {
+            Some((g, d)) => {
+                // The sample's whole term first, then one add into the accumulator: the
+                // accumulators' dependency chains stay one add per sample.
+                let wv = _mm256_set1_ps(if value { w } else { 0.0 });
+                let (dx, dy, dz) = (
+                    _mm256_set1_ps(d.x),
+                    _mm256_set1_ps(d.y),
+                    _mm256_set1_ps(d.z),
+                );
+                for k in 0..chunks {
+                    let o = offset(N, k);
+                    let x = _mm256_loadu_ps(g.as_ptr().add(o));
+                    let y = _mm256_loadu_ps(g.as_ptr().add(stride + o));
+                    let z = _mm256_loadu_ps(g.as_ptr().add(2 * stride + o));
+                    let mut t = _mm256_mul_ps(dx, x);
+                    if value {
+                        t = _mm256_fmadd_ps(wv, all.load(at + o), t);
+                    }
+                    t = _mm256_fmadd_ps(dz, z, _mm256_fmadd_ps(dy, y, t));
+                    acc[k] = _mm256_add_ps(acc[k], t);
+                }
             }
+            None if value => {
+                let wv = _mm256_set1_ps(w);
+                for k in 0..chunks {
+                    acc[k] = _mm256_fmadd_ps(wv, all.load(at + offset(N, k)), acc[k]);
+                }
+            }
+            None => {}
         }
     }
-    if let Some((file, gw)) = gradients
-        && let Some(g) = file.gradient(s as usize)
-        && g.len() >= 2 * stride + 3 * N
-        && let Some(d) = gw.get(j)
-    {
-        // SAFETY (whole block): the caller's features; the three blocks (one per axis,
-        // laid out like the coefficients) end within `g` (checked above).
-        unsafe {
-            let (dx, dy, dz) = (
-                _mm256_set1_ps(d.x),
-                _mm256_set1_ps(d.y),
-                _mm256_set1_ps(d.z),
+}
+
+/// The direct path's blend: a leaf's eight corners, every one valid, weights `w` and
+/// with gradients `gw`. Bounds are checked once for the largest corner index instead of
+/// per sample, and each corner's terms are fixed at compile time (no per-sample tests of
+/// the weight or of the gradient table's kind). Returns `false`, writing nothing, when
+/// a corner's data would lie outside the arrays (never for a validated file).
+///
+/// # Safety
+/// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`]; inline this only into
+/// functions compiled with those features.
+#[inline(always)]
+pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes>(
+    all: L,
+    nb: usize,
+    corners: &[u32; 8],
+    w: &[f32; 8],
+    gradients: Option<(&Volume<'_>, &[Vec3; 8])>,
+    out: &mut [[f32; 3]; N],
+) -> bool {
+    let stride = 3 * nb;
+    let last = corners.iter().copied().max().unwrap_or(0) as usize;
+    if (last + 1) * stride > all.len() || nb < N {
+        return false;
+    }
+    // SAFETY (whole body): the caller's features; every corner's coefficients lie in
+    // `all` (checked above) and every gradient pointer handed out below points at a
+    // whole sample's `3 · stride` floats.
+    unsafe {
+        match gradients {
+            None => {
+                corners_with::<N, L, _>(all, stride, corners, w, &[Vec3::ZERO; 8], |_| None, out)
+            }
+            Some((vol, gw)) => match vol.all_gradients {
+                Some(g) if (last + 1) * 3 * stride <= g.len() => {
+                    let base = g.as_ptr();
+                    corners_with::<N, L, _>(
+                        all,
+                        stride,
+                        corners,
+                        w,
+                        gw,
+                        |s| Some(base.add(s as usize * 3 * stride)),
+                        out,
+                    )
+                }
+                _ => corners_with::<N, L, _>(
+                    all,
+                    stride,
+                    corners,
+                    w,
+                    gw,
+                    |s| {
+                        vol.file
+                            .gradient(s as usize)
+                            .filter(|g| g.len() >= 3 * stride)
+                            .map(|g| g.as_ptr())
+                    },
+                    out,
+                ),
+            },
+        }
+    }
+    true
+}
+
+/// [`blend_corners`] with the gradient table resolved: `gradient(s)` points at sample
+/// `s`'s three axis blocks, or is `None` where it has none.
+///
+/// # Safety
+/// As [`blend_corners`], whose checks it relies on.
+#[inline(always)]
+unsafe fn corners_with<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>>(
+    all: L,
+    stride: usize,
+    corners: &[u32; 8],
+    w: &[f32; 8],
+    gw: &[Vec3; 8],
+    gradient: G,
+    out: &mut [[f32; 3]; N],
+) {
+    let chunks = (3 * N).div_ceil(8);
+    // SAFETY (whole body): as the caller's.
+    unsafe {
+        let (mut even, mut odd) = (
+            [_mm256_setzero_ps(); MAX_CHUNKS],
+            [_mm256_setzero_ps(); MAX_CHUNKS],
+        );
+        // Pairs into fixed sets: a set chosen by index would live in memory.
+        for j in (0..8).step_by(2) {
+            corner::<N, L, G>(&mut even, all, stride, corners[j], w[j], gw[j], &gradient);
+            corner::<N, L, G>(
+                &mut odd,
+                all,
+                stride,
+                corners[j + 1],
+                w[j + 1],
+                gw[j + 1],
+                &gradient,
             );
-            for k in 0..chunks {
-                let o = offset(N, k);
-                let x = _mm256_loadu_ps(g.as_ptr().add(o));
-                let y = _mm256_loadu_ps(g.as_ptr().add(stride + o));
-                let z = _mm256_loadu_ps(g.as_ptr().add(2 * stride + o));
-                acc[k] = _mm256_fmadd_ps(
-                    dz,
-                    z,
-                    _mm256_fmadd_ps(dy, y, _mm256_fmadd_ps(dx, x, acc[k])),
+        }
+        let flat = out.as_flattened_mut();
+        for k in 0..chunks {
+            let sum = _mm256_add_ps(even[k], odd[k]);
+            _mm256_storeu_ps(flat.as_mut_ptr().add(offset(N, k)), sum);
+        }
+    }
+}
+
+/// One corner's `w·value + d·∇value` into `acc`.
+///
+/// # Safety
+/// As [`blend_corners`], whose checks it relies on.
+#[inline(always)]
+unsafe fn corner<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>>(
+    acc: &mut [__m256; MAX_CHUNKS],
+    all: L,
+    stride: usize,
+    s: u32,
+    w: f32,
+    d: Vec3,
+    gradient: &G,
+) {
+    let chunks = (3 * N).div_ceil(8);
+    let at = s as usize * stride;
+    // SAFETY (whole body): as the caller's.
+    unsafe {
+        let wv = _mm256_set1_ps(w);
+        match gradient(s) {
+            Some(g) => {
+                // The corner's whole term first, then one add into the accumulator, so
+                // the accumulators' dependency chains stay one add per corner.
+                let (dx, dy, dz) = (
+                    _mm256_set1_ps(d.x),
+                    _mm256_set1_ps(d.y),
+                    _mm256_set1_ps(d.z),
                 );
+                for k in 0..chunks {
+                    let o = offset(N, k);
+                    let mut t = _mm256_mul_ps(wv, all.load(at + o));
+                    t = _mm256_fmadd_ps(dx, _mm256_loadu_ps(g.add(o)), t);
+                    t = _mm256_fmadd_ps(dy, _mm256_loadu_ps(g.add(stride + o)), t);
+                    t = _mm256_fmadd_ps(dz, _mm256_loadu_ps(g.add(2 * stride + o)), t);
+                    acc[k] = _mm256_add_ps(acc[k], t);
+                }
+            }
+            None => {
+                for k in 0..chunks {
+                    acc[k] = _mm256_fmadd_ps(wv, all.load(at + offset(N, k)), acc[k]);
+                }
             }
         }
     }

@@ -287,8 +287,12 @@ impl<const C: usize> StencilOf<C> {
 /// World positions of a leaf's corners.
 #[inline]
 pub(crate) fn corner_positions(positions: &[[f32; 3]], node: &Node) -> [Vec3; 8] {
-    node.corners
-        .map(|s| Vec3::from_array(positions[s as usize]))
+    // A loop, not `array::map`, which is left as a call in the query's hot path.
+    let mut out = [Vec3::ZERO; 8];
+    for (o, &s) in out.iter_mut().zip(&node.corners) {
+        *o = Vec3::from_array(positions[s as usize]);
+    }
+    out
 }
 
 /// What tricubic adds to the trilinear-Taylor weights of a leaf's corners: `B(t) · (H −

@@ -27,9 +27,10 @@ fn unit(k: u64) -> f32 {
     (hash(k) >> 40) as f32 / (1u64 << 24) as f32
 }
 
-/// A random octree (links between levels), rough values and gradients on two samples in
-/// three, and one sample in eleven invalid, one in thirteen dilated.
-fn volume(bands: u32, encoding: Encoding) -> AlignedBytes {
+/// A random octree (links between levels), rough values and gradients on every sample or
+/// on two in three (the runtime indexes the first directly, the second by rank), and one
+/// sample in eleven invalid, one in thirteen dilated.
+fn volume(bands: u32, encoding: Encoding, every_gradient: bool) -> AlignedBytes {
     let max = MIN + Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
     let tree = irv_format::build_octree(MIN.to_array(), max.to_array(), DIMS, 3, |l, m, _| {
         let key = (m[0] * 64.0) as i64 as u64 ^ ((m[1] * 64.0) as i64 as u64) << 20;
@@ -40,7 +41,9 @@ fn volume(bands: u32, encoding: Encoding) -> AlignedBytes {
     let per = (bands * bands * 3) as usize;
     let values: Vec<f32> = (0..n * per).map(|k| 0.2 + unit(k as u64 * 3 + 1)).collect();
     let (coefficients, _) = Coefficients::encode(&values, bands, encoding);
-    let chosen: Vec<u32> = (0..n as u32).filter(|s| s % 3 != 0).collect();
+    let chosen: Vec<u32> = (0..n as u32)
+        .filter(|s| every_gradient || s % 3 != 0)
+        .collect();
     let gradients = Gradients {
         values: (0..chosen.len() * per * 3)
             .map(|k| unit(k as u64 * 7 + 5) - 0.5)
@@ -107,7 +110,7 @@ fn reference<const N: usize>(vol: &Volume<'_>, p: Vec3, mode: Mode) -> ShRgb<N> 
 
 fn points() -> Vec<Vec3> {
     let size = Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
-    let mut pts: Vec<Vec3> = (0..400)
+    let mut pts: Vec<Vec3> = (0..200)
         .map(|i| {
             let k = i as u64 * 3;
             MIN + Vec3::new(unit(k), unit(k + 1), unit(k + 2)) * size
@@ -115,8 +118,8 @@ fn points() -> Vec<Vec3> {
         .collect();
     // A walk (the cursor and the batch reuse leaves), and points outside.
     pts.extend(
-        (0..300).map(|i| {
-            MIN + Vec3::new(0.02, 0.4, 0.7) + Vec3::new(1.0, 0.4, 0.1) * (i as f32 * 0.009)
+        (0..200).map(|i| {
+            MIN + Vec3::new(0.02, 0.4, 0.7) + Vec3::new(1.0, 0.4, 0.1) * (i as f32 * 0.0135)
         }),
     );
     pts.extend([MIN - 1.0, MIN + size + 1.0]);
@@ -170,14 +173,15 @@ fn check_all(vol: &Volume<'_>, label: &str) {
 fn every_kernel_computes_the_stencil_sum() {
     for bands in [1, 2, 3, 4, 5] {
         for encoding in Encoding::ALL {
-            let bytes = volume(bands, encoding);
-            let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
-            let label = format!("{bands} bands {encoding:?}");
-            check_all(&vol, &label);
-            check_all(
-                &vol.clone().with_portable_kernel(),
-                &format!("{label} portable"),
-            );
+            for every_gradient in [false, true] {
+                let bytes = volume(bands, encoding, every_gradient);
+                let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+                assert_eq!(vol.file().all_gradients().is_some(), every_gradient);
+                let label = format!("{bands} bands {encoding:?}, every gradient {every_gradient}");
+                check_all(&vol, &label);
+                let portable = vol.clone().with_portable_kernel();
+                check_all(&portable, &format!("{label}, portable"));
+            }
         }
     }
 }
