@@ -929,6 +929,67 @@ proptest::proptest! {
 }
 
 #[test]
+fn a_cursor_outlives_its_volume_in_reused_memory() {
+    // Two files of the same size and tree, the second with other values and invalid
+    // samples, read from the same memory one after the other: the node arrays share an
+    // address, so only the volume's identity tells the cursor's leaf (and what it knows
+    // about it) apart.
+    let a = rough_volume(31);
+    let mut b = a.clone();
+    let (coefficients, _) = Coefficients::encode(
+        &(0..a.positions.len() * (BANDS * BANDS * 3) as usize)
+            .map(|k| 2.0 + (k % 5) as f32)
+            .collect::<Vec<_>>(),
+        BANDS,
+        Encoding::F32,
+    );
+    b.coefficients = coefficients;
+    for (s, v) in b.validity.iter_mut().enumerate() {
+        if s % 4 == 1 {
+            *v = 0;
+        }
+    }
+    let (bytes_a, bytes_b) = (to_bytes(&a).unwrap(), to_bytes(&b).unwrap());
+    assert_eq!(bytes_a.len(), bytes_b.len());
+    // 16-byte aligned storage the test rewrites in place.
+    let mut storage = vec![0u128; bytes_a.len().div_ceil(16)];
+    let view = |storage: &mut Vec<u128>, bytes: &[u8]| {
+        // SAFETY: `storage` holds at least `bytes.len()` bytes; u128 has no invalid bit
+        // patterns and u8 no alignment.
+        let raw = unsafe {
+            std::slice::from_raw_parts_mut(storage.as_mut_ptr().cast::<u8>(), bytes.len())
+        };
+        raw.copy_from_slice(bytes);
+    };
+    for mode in Mode::ALL {
+        for (start, end) in random_lines(3, 32) {
+            let mut cursor = irv_runtime::Cursor::default();
+            let p = start.lerp(end, 0.3);
+            view(&mut storage, &bytes_a);
+            let first = {
+                // SAFETY: as above, read-only while the volume lives.
+                let raw = unsafe {
+                    std::slice::from_raw_parts(storage.as_ptr().cast::<u8>(), bytes_a.len())
+                };
+                let vol = Volume::from_bytes(raw).unwrap();
+                let got = vol.sample_at_cursor::<4>(&mut cursor, p, mode);
+                (vol.file().nodes().as_ptr() as usize, got)
+            };
+            view(&mut storage, &bytes_b);
+            // SAFETY: as above.
+            let raw =
+                unsafe { std::slice::from_raw_parts(storage.as_ptr().cast::<u8>(), bytes_b.len()) };
+            let vol = Volume::from_bytes(raw).unwrap();
+            assert_eq!(vol.file().nodes().as_ptr() as usize, first.0);
+            let q = start.lerp(end, 0.3001);
+            let got = vol.sample_at_cursor::<4>(&mut cursor, q, mode);
+            assert_eq!(got, vol.sample::<4>(q, mode), "{mode:?} at {q}");
+            assert_ne!(got, first.1, "{mode:?} at {q}: the first file's value");
+        }
+    }
+}
+
+#[test]
 fn a_cursor_walk_equals_fresh_queries() {
     // Rough values and gradients on a random octree: walks in small steps stay in a leaf
     // for several queries, cross faces and levels, and leave the bounds.
