@@ -589,10 +589,7 @@ impl<'a> Volume<'a> {
             }
             let p = p.clamp(self.min, self.max);
             let corners = stencil::corner_positions(self.file.positions(), node);
-            let mut gw = [Vec3::ZERO; 8];
-            for k in 0..8 {
-                gw[k] = w[k] * (p - corners[k]);
-            }
+            let mut gw = stencil::taylor_weights(&w, p, &corners);
             if mode == Mode::Tricubic {
                 let with_gradient = stencil::gradient_mask(&self.file, node);
                 if let Some((dv, dg)) = stencil::hermite_correction(
@@ -648,17 +645,34 @@ impl<'a> Volume<'a> {
         gradient_weights: Option<&[Vec3; 8]>,
         out: &mut ShRgb<N>,
     ) {
+        self.corners_many_into::<N>(
+            corners,
+            core::slice::from_ref(weights),
+            gradient_weights.map(core::slice::from_ref),
+            core::slice::from_mut(out),
+        )
+    }
+
+    /// [`corners_into`](Self::corners_into) for several points in one leaf: weights
+    /// `weights[j]` (and `gradient_weights[j]`) into `out[j]`, the checks done once.
+    #[inline(always)]
+    fn corners_many_into<const N: usize>(
+        &self,
+        corners: &[u32; 8],
+        weights: &[[f32; 8]],
+        gradient_weights: Option<&[[Vec3; 8]]>,
+        out: &mut [ShRgb<N>],
+    ) {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if self.fused && self.simd_blend && self.corner_kernel && simd::supports(N) {
             let gradients = gradient_weights.map(|g| (self, g));
             let nb = self.coefficient_count;
-            let acc = simd::coefficients_mut(out);
             // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C, and
             // this is inlined only into functions compiled with them.
             let done = unsafe {
                 match (self.coefficients_f32, self.coefficients_f16) {
                     (Some(all), _) => {
-                        simd::blend_corners::<N, _>(all, nb, corners, weights, gradients, acc)
+                        simd::blend_corners::<N, _>(all, nb, corners, weights, gradients, out)
                     }
                     (None, Some(all)) => simd::blend_corners::<N, _>(
                         simd::HalfLanes(all),
@@ -666,7 +680,7 @@ impl<'a> Volume<'a> {
                         corners,
                         weights,
                         gradients,
-                        acc,
+                        out,
                     ),
                     _ => false,
                 }
@@ -675,7 +689,10 @@ impl<'a> Volume<'a> {
                 return;
             }
         }
-        self.accumulate_into::<N, true>(corners, weights, gradient_weights.map(|g| &g[..]), out)
+        for (j, (w, out)) in weights.iter().zip(out).enumerate() {
+            let gw = gradient_weights.and_then(|g| g.get(j)).map(|g| &g[..]);
+            self.accumulate_into::<N, true>(corners, w, gw, out)
+        }
     }
 
     /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples.
@@ -1027,7 +1044,38 @@ impl<'a> Volume<'a> {
             if start + BLOCK < n {
                 locate_block(start + BLOCK, next);
             }
-            for i in start..(start + BLOCK).min(n) {
+            let end = (start + BLOCK).min(n);
+            // A whole block in one leaf (the common case along a path): the leaf's checks
+            // and the blend's set-up once for its eight points.
+            if end - start == BLOCK
+                && matches!(mode, Mode::Trilinear | Mode::Taylor)
+                && cur.iter().all(|l| l.node == cur[0].node)
+            {
+                let node = &nodes[cur[0].node as usize];
+                let direct = match last {
+                    Some((at, direct)) if at == cur[0].node => direct,
+                    _ => self.direct(node),
+                };
+                last = Some((cur[0].node, direct));
+                if direct {
+                    let w = cur.map(|l| stencil::trilinear_all(l.local));
+                    let out = &mut out[start..end];
+                    if mode == Mode::Trilinear {
+                        self.corners_many_into::<N>(&node.corners, &w, None, out);
+                    } else {
+                        let corners = stencil::corner_positions(self.file.positions(), node);
+                        let mut gw = [[Vec3::ZERO; 8]; BLOCK];
+                        for (j, g) in gw.iter_mut().enumerate() {
+                            let i = start + j;
+                            let p = Vec3::new(x[i], y[i], z[i]).clamp(self.min, self.max);
+                            *g = stencil::taylor_weights(&w[j], p, &corners);
+                        }
+                        self.corners_many_into::<N>(&node.corners, &w, Some(&gw), out);
+                    }
+                    continue;
+                }
+            }
+            for i in start..end {
                 let p = Vec3::new(x[i], y[i], z[i]);
                 let leaf = &cur[i - start];
                 let node = &nodes[leaf.node as usize];

@@ -214,11 +214,12 @@ unsafe fn add<const N: usize, L: Lanes>(
     }
 }
 
-/// The direct path's blend: a leaf's eight corners, every one valid, weights `w` and
-/// with gradients `gw`. Bounds are checked once for the largest corner index instead of
-/// per sample, and each corner's terms are fixed at compile time (no per-sample tests of
-/// the weight or of the gradient table's kind). Returns `false`, writing nothing, when
-/// a corner's data would lie outside the arrays (never for a validated file).
+/// The direct path's blend: a leaf's eight corners, every one valid, for one point or
+/// several in the same leaf: weights `w[j]` and with gradients `gw[j]` into `out[j]`.
+/// Bounds are checked once for the largest corner index instead of per sample, and each
+/// corner's terms are fixed at compile time (no per-sample tests of the weight or of the
+/// gradient table's kind). Returns `false`, writing nothing, when a corner's data would
+/// lie outside the arrays (never for a validated file).
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`]; inline this only into
@@ -228,9 +229,9 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes>(
     all: L,
     nb: usize,
     corners: &[u32; 8],
-    w: &[f32; 8],
-    gradients: Option<(&Volume<'_>, &[Vec3; 8])>,
-    out: &mut [[f32; 3]; N],
+    w: &[[f32; 8]],
+    gradients: Option<(&Volume<'_>, &[[Vec3; 8]])>,
+    out: &mut [ShRgb<N>],
 ) -> bool {
     let stride = 3 * nb;
     let last = corners.iter().copied().max().unwrap_or(0) as usize;
@@ -243,35 +244,40 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes>(
     unsafe {
         match gradients {
             None => {
-                corners_with::<N, L, _>(all, stride, corners, w, &[Vec3::ZERO; 8], |_| None, out)
-            }
-            Some((vol, gw)) => match vol.all_gradients {
-                Some(g) if (last + 1) * 3 * stride <= g.len() => {
-                    let base = g.as_ptr();
+                for (w, out) in w.iter().zip(out) {
+                    let out = coefficients_mut(out);
                     corners_with::<N, L, _>(
                         all,
                         stride,
                         corners,
                         w,
-                        gw,
-                        |s| Some(base.add(s as usize * 3 * stride)),
+                        &[Vec3::ZERO; 8],
+                        |_| None,
                         out,
                     )
                 }
-                _ => corners_with::<N, L, _>(
-                    all,
-                    stride,
-                    corners,
-                    w,
-                    gw,
-                    |s| {
+            }
+            Some((vol, gw)) => match vol.all_gradients {
+                Some(g) if (last + 1) * 3 * stride <= g.len() => {
+                    let base = g.as_ptr();
+                    let gradient = |s: u32| Some(base.add(s as usize * 3 * stride));
+                    for ((w, gw), out) in w.iter().zip(gw).zip(out) {
+                        let out = coefficients_mut(out);
+                        corners_with::<N, L, _>(all, stride, corners, w, gw, gradient, out)
+                    }
+                }
+                _ => {
+                    let gradient = |s: u32| {
                         vol.file
                             .gradient(s as usize)
                             .filter(|g| g.len() >= 3 * stride)
                             .map(|g| g.as_ptr())
-                    },
-                    out,
-                ),
+                    };
+                    for ((w, gw), out) in w.iter().zip(gw).zip(out) {
+                        let out = coefficients_mut(out);
+                        corners_with::<N, L, _>(all, stride, corners, w, gw, gradient, out)
+                    }
+                }
             },
         }
     }

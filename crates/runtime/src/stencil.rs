@@ -77,6 +77,17 @@ pub(crate) fn trilinear_all(t: Vec3) -> [f32; 8] {
     ]
 }
 
+/// Taylor's gradient weights of a leaf's corners: each corner's trilinear weight times
+/// its offset to `p`, the first-order step from the corner to the point.
+#[inline(always)]
+pub(crate) fn taylor_weights(w: &[f32; 8], p: Vec3, corners: &[Vec3; 8]) -> [Vec3; 8] {
+    let mut gw = [Vec3::ZERO; 8];
+    for k in 0..8 {
+        gw[k] = w[k] * (p - corners[k]);
+    }
+    gw
+}
+
 /// A link's tent at local position `t`: 1 at the link, 0 one finer-cell away.
 #[inline]
 fn tent(t: Vec3, at: Vec3, inv_width: f32) -> f32 {

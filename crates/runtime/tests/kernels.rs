@@ -27,9 +27,10 @@ fn unit(k: u64) -> f32 {
     (hash(k) >> 40) as f32 / (1u64 << 24) as f32
 }
 
-/// A random octree (links between levels), rough values and gradients on every sample or
-/// on two in three (the runtime indexes the first directly, the second by rank), and one
-/// sample in eleven invalid, one in thirteen dilated.
+/// A random octree (links between levels), rough values, and either gradients on every
+/// sample and every sample valid (most leaves then take the direct path), or gradients on
+/// two samples in three (the runtime finds them by rank), one sample in eleven invalid
+/// and one in thirteen dilated.
 fn volume(bands: u32, encoding: Encoding, every_gradient: bool) -> AlignedBytes {
     let max = MIN + Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
     let tree = irv_format::build_octree(MIN.to_array(), max.to_array(), DIMS, 3, |l, m, _| {
@@ -52,6 +53,7 @@ fn volume(bands: u32, encoding: Encoding, every_gradient: bool) -> AlignedBytes 
     };
     let validity = (0..n)
         .map(|s| match s {
+            _ if every_gradient => validity::VALID,
             s if s % 11 == 5 => 0,
             s if s % 13 == 7 => validity::VALID | validity::DILATED,
             _ => validity::VALID,
