@@ -264,8 +264,6 @@ pub struct Volume<'a> {
     /// [`Cursor`] knows whether its leaf, and the verdicts it keeps about it, belong to
     /// this volume, even one that reuses another's memory.
     id: usize,
-    simd_blend: bool,
-    corner_kernel: bool,
 }
 
 /// Identities handed to volumes (unique until `usize::MAX` volumes have been made).
@@ -312,21 +310,7 @@ impl<'a> Volume<'a> {
             dims,
             fused: fused_available(),
             id: NEXT_VOLUME_ID.fetch_add(1, Ordering::Relaxed),
-            simd_blend: true,
-            corner_kernel: true,
         }
-    }
-
-    #[doc(hidden)]
-    pub fn without_corner_kernel(mut self) -> Self {
-        self.corner_kernel = false;
-        self
-    }
-
-    #[doc(hidden)]
-    pub fn with_old_blend(mut self) -> Self {
-        self.simd_blend = false;
-        self
     }
 
     /// The same volume, blending with the portable kernel even where the CPU has AVX2
@@ -436,7 +420,7 @@ impl<'a> Volume<'a> {
         // would leave a copy whose loads straddle those stores and stall forwarding.
         let mut out = ShRgb::<N>::ZERO;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused && self.simd_blend {
+        if self.fused {
             // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
             unsafe { self.sample_fused::<N>(p, mode, &mut out) };
             return out;
@@ -472,7 +456,7 @@ impl<'a> Volume<'a> {
     ) -> ShRgb<N> {
         let mut out = ShRgb::<N>::ZERO;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused && self.simd_blend {
+        if self.fused {
             // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
             unsafe { self.sample_at_cursor_fused::<N>(cursor, p, mode, &mut out) };
             return out;
@@ -664,7 +648,7 @@ impl<'a> Volume<'a> {
         out: &mut [ShRgb<N>],
     ) {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused && self.simd_blend && self.corner_kernel && simd::supports(N) {
+        if self.fused && simd::supports(N) {
             let gradients = gradient_weights.map(|g| (self, g));
             let nb = self.coefficient_count;
             // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C, and
@@ -721,7 +705,7 @@ impl<'a> Volume<'a> {
     ) {
         let nb = self.coefficient_count;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused && self.simd_blend && simd::supports(N) && nb >= N {
+        if self.fused && simd::supports(N) && nb >= N {
             let gradients = gradient_weights.map(|g| (self, g));
             let acc = simd::coefficients_mut(out);
             // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
@@ -743,30 +727,12 @@ impl<'a> Volume<'a> {
             }
         }
         let acc = match (self.coefficients_f32, self.coefficients_f16) {
-            #[cfg(all(feature = "std", target_arch = "x86_64"))]
-            (Some(all), _) if nb >= N && self.fused => {
-                // SAFETY: `fused` is set only where the CPU reports AVX2 and FMA.
-                unsafe {
-                    self.accumulate_f32_fused::<N>(all, samples, weights, gradient_weights, nb)
-                }
-            }
             (Some(all), _) if nb >= N => {
-                self.accumulate_f32::<N, Plain, _>(all, samples, weights, gradient_weights, nb)
+                self.accumulate_f32::<N, _>(all, samples, weights, gradient_weights, nb)
             }
-            #[cfg(all(feature = "std", target_arch = "x86_64"))]
-            (None, Some(all)) if nb >= N && self.fused => {
-                // SAFETY: as above.
-                unsafe {
-                    self.accumulate_f16_fused::<N>(all, samples, weights, gradient_weights, nb)
-                }
+            (None, Some(all)) if nb >= N => {
+                self.accumulate_f32::<N, _>(Halves(all), samples, weights, gradient_weights, nb)
             }
-            (None, Some(all)) if nb >= N => self.accumulate_f32::<N, Plain, _>(
-                Halves(all),
-                samples,
-                weights,
-                gradient_weights,
-                nb,
-            ),
             _ => self.accumulate_any::<N>(samples, weights, gradient_weights, nb),
         };
         for (o, a) in out.coeffs.iter_mut().zip(&acc) {
@@ -774,41 +740,11 @@ impl<'a> Volume<'a> {
         }
     }
 
-    /// [`accumulate_f32`](Self::accumulate_f32) compiled for AVX2 + FMA (x86-64-v3): the
-    /// same loop in half the instructions, each multiply-add fused.
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma")]
-    fn accumulate_f32_fused<const N: usize>(
-        &self,
-        all: &[f32],
-        samples: &[u32],
-        weights: &[f32],
-        gradient_weights: Option<&[Vec3]>,
-        nb: usize,
-    ) -> [[f32; 3]; N] {
-        self.accumulate_f32::<N, Fused, _>(all, samples, weights, gradient_weights, nb)
-    }
-
-    /// The same for f16 files: the halves converted 8 at a time as they are loaded (the
-    /// branch-free conversion vectorises under AVX2).
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma")]
-    fn accumulate_f16_fused<const N: usize>(
-        &self,
-        all: &[u16],
-        samples: &[u32],
-        weights: &[f32],
-        gradient_weights: Option<&[Vec3]>,
-        nb: usize,
-    ) -> [[f32; 3]; N] {
-        self.accumulate_f32::<N, Fused, _>(Halves(all), samples, weights, gradient_weights, nb)
-    }
-
     /// f32 (or f16) files with at least `N` coefficients: the `3N` floats as 8-float
     /// chunks (two SSE / NEON registers or one AVX register) with constant trip counts, so
     /// the accumulators stay in registers whatever the inliner decides.
     #[inline(always)]
-    fn accumulate_f32<const N: usize, A: MulAdd, C: DenseCoefficients>(
+    fn accumulate_f32<const N: usize, C: DenseCoefficients>(
         &self,
         all: C,
         samples: &[u32],
@@ -828,11 +764,11 @@ impl<'a> Volume<'a> {
                 for k in 0..full {
                     let c = all.chunk(at + 8 * k);
                     for l in 0..8 {
-                        acc[k][l] = A::mul_add(w, c[l], acc[k][l]);
+                        acc[k][l] += w * c[l];
                     }
                 }
                 for r in 0..tail {
-                    acc[full][r] = A::mul_add(w, all.one(at + 8 * full + r), acc[full][r]);
+                    acc[full][r] += w * all.one(at + 8 * full + r);
                 }
             }
             if let Some(gw) = gradient_weights
@@ -850,16 +786,12 @@ impl<'a> Volume<'a> {
                     let y: &[f32; 8] = gy[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
                     let z: &[f32; 8] = gz[8 * k..8 * k + 8].try_into().unwrap_or(&[0.0; 8]);
                     for l in 0..8 {
-                        let a = A::mul_add(d.x, x[l], acc[k][l]);
-                        let a = A::mul_add(d.y, y[l], a);
-                        acc[k][l] = A::mul_add(d.z, z[l], a);
+                        acc[k][l] += d.x * x[l] + d.y * y[l] + d.z * z[l];
                     }
                 }
                 for r in 0..tail {
                     let k = 8 * full + r;
-                    let a = A::mul_add(d.x, gx[k], acc[full][r]);
-                    let a = A::mul_add(d.y, gy[k], a);
-                    acc[full][r] = A::mul_add(d.z, gz[k], a);
+                    acc[full][r] += d.x * gx[k] + d.y * gy[k] + d.z * gz[k];
                 }
             }
         }
@@ -964,7 +896,7 @@ impl<'a> Volume<'a> {
             });
         }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused && self.simd_blend {
+        if self.fused {
             // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
             unsafe { self.sample_batch_fused::<N>(x, y, z, mode, out) };
             return Ok(());
@@ -1190,34 +1122,6 @@ impl DenseCoefficients for Halves<'_> {
     #[inline(always)]
     fn one(&self, at: usize) -> f32 {
         irv_sh::half::f16_to_f32(self.0[at])
-    }
-}
-
-/// `a·b + c`, rounded once or twice: the blend kernel is generic over it so that the
-/// portable build never calls a software `fma`.
-trait MulAdd {
-    fn mul_add(a: f32, b: f32, c: f32) -> f32;
-}
-
-/// Multiply, then add (any CPU).
-struct Plain;
-
-impl MulAdd for Plain {
-    #[inline(always)]
-    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
-        a * b + c
-    }
-}
-
-/// The hardware's fused multiply-add (only inside `#[target_feature(enable = "fma")]`).
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-struct Fused;
-
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-impl MulAdd for Fused {
-    #[inline(always)]
-    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
-        a.mul_add(b, c)
     }
 }
 

@@ -4,9 +4,11 @@
 //! A sample's `3N` floats are read as `ceil(3N / 8)` 8-float registers; when `3N` is not
 //! a multiple of 8 the last register is loaded ending at the sample's last float, so it
 //! overlaps the one before instead of reading past the sample or falling back to scalar
-//! code (the overlapping lanes are computed twice, identically, and stored once). Samples
-//! alternate between two sets of accumulators, halving the dependency chain of the
-//! multiply-adds; the sets are added at the end.
+//! code (the overlapping lanes are computed twice, identically). Samples alternate
+//! between two sets of accumulators, halving the dependency chain of the multiply-adds;
+//! the sets are added at the end. Results are written through the caller's reference:
+//! a returned value would be copied with loads that straddle these stores, which stalls
+//! store forwarding.
 
 use core::arch::x86_64::{
     __m256, _mm_loadu_si128, _mm256_add_ps, _mm256_cvtph_ps, _mm256_fmadd_ps, _mm256_loadu_ps,
@@ -17,9 +19,10 @@ use crate::Volume;
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
-/// The most 8-float registers one sample's coefficients take (`3N <= 64`, up to L3 in
-/// RGB): two sets of accumulators then fit the sixteen AVX registers.
-pub(crate) const MAX_CHUNKS: usize = 8;
+/// The most 8-float registers one sample's coefficients take: 19 for `N = 49` (L6, the
+/// most bands a bake makes). Up to 8 (`N <= 21`, L3) both sets of accumulators fit the
+/// sixteen AVX registers; beyond, the compiler keeps some of them on the stack.
+pub(crate) const MAX_CHUNKS: usize = 19;
 
 /// Whether the kernels take `N` coefficients: at least one full register (`3N >= 8`)
 /// and at most [`MAX_CHUNKS`].

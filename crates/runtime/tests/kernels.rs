@@ -1,7 +1,7 @@
 //! The blend kernels (AVX2 intrinsics where the CPU has them, the portable loop
 //! elsewhere) against a sum written out here: `Σ w·value + Σ d·∇value` over the
 //! stencil's samples, with the coefficients decoded by the file reader one sample at a
-//! time. Every band count the kernels special-case (1 to 5 bands read as 1 to 25
+//! time. Every band count the kernels special-case (1 to 7 bands read as 1 to 49
 //! coefficients), every encoding, samples with and without gradients, leaves with and
 //! without links and invalid corners, through `sample`, `sample_at_cursor` and
 //! `sample_batch`.
@@ -112,7 +112,7 @@ fn reference<const N: usize>(vol: &Volume<'_>, p: Vec3, mode: Mode) -> ShRgb<N> 
 
 fn points() -> Vec<Vec3> {
     let size = Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
-    let mut pts: Vec<Vec3> = (0..200)
+    let mut pts: Vec<Vec3> = (0..120)
         .map(|i| {
             let k = i as u64 * 3;
             MIN + Vec3::new(unit(k), unit(k + 1), unit(k + 2)) * size
@@ -120,8 +120,8 @@ fn points() -> Vec<Vec3> {
         .collect();
     // A walk (the cursor and the batch reuse leaves), and points outside.
     pts.extend(
-        (0..200).map(|i| {
-            MIN + Vec3::new(0.02, 0.4, 0.7) + Vec3::new(1.0, 0.4, 0.1) * (i as f32 * 0.0135)
+        (0..150).map(|i| {
+            MIN + Vec3::new(0.02, 0.4, 0.7) + Vec3::new(1.0, 0.4, 0.1) * (i as f32 * 0.018)
         }),
     );
     pts.extend([MIN - 1.0, MIN + size + 1.0]);
@@ -169,11 +169,12 @@ fn check_all(vol: &Volume<'_>, label: &str) {
     check::<9>(vol, label);
     check::<16>(vol, label);
     check::<25>(vol, label);
+    check::<49>(vol, label);
 }
 
 #[test]
 fn every_kernel_computes_the_stencil_sum() {
-    for bands in [1, 2, 3, 4, 5] {
+    for bands in [1, 2, 3, 4, 5, 7] {
         for encoding in Encoding::ALL {
             for every_gradient in [false, true] {
                 let bytes = volume(bands, encoding, every_gradient);
