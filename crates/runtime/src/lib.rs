@@ -592,29 +592,44 @@ impl<'a> Volume<'a> {
             }
             return self.corners_into::<N>(&node.corners, &w, Some(&gw), out);
         }
-        *out = self.sample_general(leaf, p, mode);
+        self.sample_general_into(leaf, p, mode, out);
     }
 
     /// Leaves with links or invalid corners, and the nearest and inverse-distance modes:
     /// through a stencil. Kept out of line so its large stack frame does not burden the
     /// fast path above.
     #[inline(never)]
-    fn sample_general<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> ShRgb<N> {
+    fn sample_general_into<const N: usize>(
+        &self,
+        leaf: &Leaf,
+        p: Vec3,
+        mode: Mode,
+        out: &mut ShRgb<N>,
+    ) {
         let node = &self.file.nodes()[leaf.node as usize];
         if node.link_count == 0 {
-            self.apply(&self.build::<8>(leaf, p, mode))
+            self.apply_into(&self.build::<8>(leaf, p, mode), out)
         } else {
-            self.apply(&self.build::<MAX_STENCIL>(leaf, p, mode))
+            self.apply_into(&self.build::<MAX_STENCIL>(leaf, p, mode), out)
         }
     }
 
     /// Applies a stencil: `Σ w·value + Σ g·∇value` per coefficient.
     pub fn apply<const N: usize, const C: usize>(&self, st: &StencilOf<C>) -> ShRgb<N> {
+        let mut out = ShRgb::<N>::ZERO;
+        self.apply_into(st, &mut out);
+        out
+    }
+
+    /// [`apply`](Self::apply) into `out`.
+    #[inline(always)]
+    fn apply_into<const N: usize, const C: usize>(&self, st: &StencilOf<C>, out: &mut ShRgb<N>) {
         let len = st.len.min(C);
-        self.accumulate(
+        self.accumulate_into::<N, false>(
             &st.samples[..len],
             &st.weights[..len],
             st.uses_gradients.then_some(&st.gradient_weights[..len]),
+            out,
         )
     }
 
@@ -679,20 +694,8 @@ impl<'a> Volume<'a> {
         }
     }
 
-    /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples.
-    #[inline(always)]
-    fn accumulate<const N: usize>(
-        &self,
-        samples: &[u32],
-        weights: &[f32],
-        gradient_weights: Option<&[Vec3]>,
-    ) -> ShRgb<N> {
-        let mut out = ShRgb::<N>::ZERO;
-        self.accumulate_into::<N, false>(samples, weights, gradient_weights, &mut out);
-        out
-    }
-
-    /// [`accumulate`](Self::accumulate) into `out` (every coefficient written). `INLINE`:
+    /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples, into
+    /// `out` (every coefficient written). `INLINE`:
     /// the caller is compiled for AVX2 + FMA + F16C (one of the `*_fused` entry points),
     /// so the intrinsics kernel is inlined into it; otherwise it is called out of line.
     #[inline(always)]
