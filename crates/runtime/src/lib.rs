@@ -217,6 +217,16 @@ pub struct Cursor {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct CursorLeaf {
+    cell: LeafCell,
+    /// The leaf takes the direct path (`Volume::direct`).
+    direct: bool,
+    /// Which volume the leaf belongs to ([`Volume`]'s identity).
+    volume: usize,
+}
+
+/// A leaf as `locate` found it, kept to test later points against it without a descent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct LeafCell {
     node: u32,
     /// `2^level` and the cell's lattice coordinates at its level, as `locate` computes
     /// them, so the local coordinates come out bit for bit the same.
@@ -224,10 +234,6 @@ struct CursorLeaf {
     cell: Vec3,
     min: Vec3,
     size: Vec3,
-    /// The leaf takes the direct path (`Volume::direct`).
-    direct: bool,
-    /// Which volume the leaf belongs to ([`Volume`]'s identity).
-    volume: usize,
 }
 
 /// Radiance used outside the volume's bounds, blended in over a distance.
@@ -492,17 +498,38 @@ impl<'a> Volume<'a> {
         let leaf = self.locate(p);
         let node = &self.file.nodes()[leaf.node as usize];
         let direct = self.direct(node);
-        let scale = (1u32 << node.level as u32) as f32;
         cursor.leaf = Some(CursorLeaf {
-            node: leaf.node,
-            scale,
-            cell: ((leaf.min - self.min) / leaf.size).round(),
-            min: leaf.min,
-            size: leaf.size,
+            cell: self.leaf_cell(&leaf, node),
             direct,
             volume: self.id,
         });
         self.sample_leaf_into::<N>(&leaf, node, direct, p, mode, out)
+    }
+
+    /// What later queries need to test points against `leaf` (whose node is `node`).
+    #[inline(always)]
+    fn leaf_cell(&self, leaf: &Leaf, node: &Node) -> LeafCell {
+        LeafCell {
+            node: leaf.node,
+            scale: (1u32 << node.level as u32) as f32,
+            cell: ((leaf.min - self.min) / leaf.size).round(),
+            min: leaf.min,
+            size: leaf.size,
+        }
+    }
+
+    /// `p` located in `c`, if it lies in that leaf (faces included): the same local
+    /// coordinates `locate` computes, without the descent.
+    #[inline(always)]
+    fn within(&self, c: &LeafCell, p: Vec3) -> Option<Leaf> {
+        let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
+        let local = g * c.scale - c.cell;
+        (local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all()).then_some(Leaf {
+            node: c.node,
+            min: c.min,
+            size: c.size,
+            local,
+        })
     }
 
     /// The cursor's leaf with `p`'s position in it, its node and whether it takes the
@@ -512,22 +539,11 @@ impl<'a> Volume<'a> {
         // The volume's identity, and a bounds check so that even a forged cursor never
         // indexes out of range.
         let c = cursor.leaf?;
-        let node = self.file.nodes().get(c.node as usize)?;
+        let node = self.file.nodes().get(c.cell.node as usize)?;
         if c.volume != self.id || node.first_child != NO_CHILD {
             return None;
         }
-        let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
-        let local = g * c.scale - c.cell;
-        if !(local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all()) {
-            return None;
-        }
-        let leaf = Leaf {
-            node: c.node,
-            min: c.min,
-            size: c.size,
-            local,
-        };
-        Some((leaf, node, c.direct))
+        Some((self.within(&c.cell, p)?, node, c.direct))
     }
 
     /// Whether queries in `node` blend its corners directly: no links, and all eight
@@ -941,33 +957,31 @@ impl<'a> Volume<'a> {
             local: Vec3::ZERO,
         };
         let mut blocks = [[empty; BLOCK]; 2];
-        let mut prev: Option<Leaf> = None;
+        let mut prev: Option<LeafCell> = None;
         let gradients = matches!(mode, Mode::Taylor | Mode::Tricubic);
+        let nodes = self.file.nodes();
         let mut locate_block = |start: usize, slot: &mut [Leaf; BLOCK]| {
             for i in start..(start + BLOCK).min(n) {
                 let p = Vec3::new(x[i], y[i], z[i]);
-                let leaf = match prev {
-                    Some(l) if p.cmpge(l.min).all() && p.cmplt(l.min + l.size).all() => Leaf {
-                        local: ((p - l.min) / l.size).clamp(Vec3::ZERO, Vec3::ONE),
-                        ..l
-                    },
-                    _ => {
+                // The previous point's leaf first, as a cursor does.
+                let leaf = match prev.and_then(|c| self.within(&c, p)) {
+                    Some(leaf) => leaf,
+                    None => {
                         let leaf = self.locate(p);
                         // A new leaf: its data is likely cold.
-                        if prev.is_none_or(|l| l.node != leaf.node) {
+                        if prev.is_none_or(|c| c.node != leaf.node) {
                             self.prefetch(leaf.node, gradients);
                         }
+                        prev = Some(self.leaf_cell(&leaf, &nodes[leaf.node as usize]));
                         leaf
                     }
                 };
-                prev = Some(leaf);
                 slot[i - start] = leaf;
             }
         };
         if n > 0 {
             locate_block(0, &mut blocks[0]);
         }
-        let nodes = self.file.nodes();
         let mut last: Option<(u32, bool)> = None;
         for (b, start) in (0..n).step_by(BLOCK).enumerate() {
             let (cur, next) = blocks.split_at_mut(1);
