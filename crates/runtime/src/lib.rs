@@ -264,7 +264,8 @@ pub struct Volume<'a> {
     /// look up per sample).
     all_gradients: Option<&'a [f32]>,
     dims: [u32; 3],
-    /// The CPU has AVX2 and FMA: the blend runs in 8-wide fused multiply-adds.
+    /// The CPU has AVX2, FMA, F16C and POPCNT: queries run the `*_fused` entry points
+    /// and the intrinsics kernels (`simd.rs`).
     fused: bool,
     /// Unique per [`Volume::new`] (clones share it: they read the same data), so a
     /// [`Cursor`] knows whether its leaf, and the verdicts it keeps about it, belong to
@@ -319,16 +320,16 @@ impl<'a> Volume<'a> {
         }
     }
 
-    /// The same volume, blending with the portable kernel even where the CPU has AVX2
-    /// and FMA (the fused kernel rounds each multiply-add once, so results differ in the
-    /// last bits). For comparisons and tests.
+    /// The same volume, querying with the portable code even where the CPU has AVX2 and
+    /// FMA (the fused kernels round each multiply-add once and sum in another order, so
+    /// results differ in the last bits). For comparisons and tests.
     pub fn with_portable_kernel(mut self) -> Self {
         self.fused = false;
         self
     }
 
-    /// Whether queries blend with the AVX2 + FMA kernel (x86-64 with `std`, detected at
-    /// construction).
+    /// Whether queries run the AVX2 + FMA kernels (x86-64 with `std`, where the CPU
+    /// reports AVX2, FMA, F16C and POPCNT; detected at construction).
     pub fn uses_fused_kernel(&self) -> bool {
         self.fused
     }
@@ -1142,7 +1143,8 @@ impl DenseCoefficients for Halves<'_> {
     }
 }
 
-/// Whether this CPU runs the fused kernel (AVX2 and FMA, detected once per volume).
+/// Whether this CPU runs the fused kernels (AVX2, FMA, F16C and POPCNT, detected once
+/// per volume).
 fn fused_available() -> bool {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
