@@ -21,27 +21,33 @@
 //! `irv query`.
 //!
 //! # Performance
-//! `cargo xtask bench runtime` (criterion, one core of a 2-core ~3.1 GHz Xeon VM, default
-//! build; the blend runs in AVX2 + FMA where the CPU has them, detected per volume; the
-//! full table by depth is in `docs/BENCHMARKS.md`). L2 f32 samples with gradients,
-//! ~275 000 of them (~120 MB), ns per query, depth 0 and 8:
+//! `cargo xtask bench runtime` (criterion, one core; the full table by depth and the
+//! machine are in `docs/BENCHMARKS.md`). Where the CPU has AVX2, FMA, F16C and POPCNT
+//! (detected per volume) each query runs in one function compiled for them, blending
+//! 8-float registers; elsewhere a portable loop. L2 f32 samples with gradients, ~275 000
+//! of them (~120 MB), ns per query at depth 0 / 8, medians of three runs alternating with
+//! the previous kernels on a 2-core Xeon @ 2.0 GHz VM (2026-12-18; this VM is 2–3x
+//! slower than the 3.1 GHz one of earlier tables, and its runs differ by up to 1.8x):
 //!
-//! | mode | walk (coherent) | random points |
+//! | walk (coherent) | before | now |
 //! |---|---|---|
-//! | trilinear | 42 / 62 | 128 / 316 |
-//! | Taylor | 97 / 116 | 477 / 673 |
-//! | tricubic | 163 / 190 | 596 / 832 |
-//! | nearest | 65 / 90 | 176 / 288 |
-//! | inverse distance | 97 / 119 | 231 / 428 |
-//! | `sample_batch`, trilinear | 34 / 35 | 136 / 255 |
+//! | trilinear, [`sample`](Volume::sample) | 152 / 162 | 122 / 150 |
+//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 118 / 100 | 73 / 83 |
+//! | trilinear, [`sample_batch`](Volume::sample_batch) | 131 / 116 | 55 / 71 |
+//! | Taylor, `sample` | 364 / 316 | 208 / 234 |
+//! | Taylor, `sample_at_cursor` | 310 / 349 | 187 / 165 |
+//! | Taylor, `sample_batch` | 254 / 285 | 168 / 172 |
+//! | tricubic, `sample` | 752 / 590 | 519 / 613 |
+//! | tricubic, `sample_at_cursor` | 598 / 669 | 358 / 378 |
 //!
-//! `locate` costs 31 ns for 512 leaves and 110 ns for 262 144 (a linear scan over the
-//! leaves takes 0.28 µs and 265 µs). Issue 4's tricubic goal (200 ns) is met; trilinear
-//! (25 ns), Taylor (60 ns) and the batch's 2x are not on this machine: walks stay
-//! instruction-bound in a cache-sized volume too, and random points miss L2 at every
-//! corner. An object that keeps a [`Cursor`] ([`Volume::sample_at_cursor`]) skips the
-//! descent while it stays in a leaf: trilinear walks 1.34x faster at depth 0 and 1.68x
-//! at depth 8 (measured on a slower VM; `docs/BENCHMARKS.md`).
+//! Random points over the 120 MB volume miss the caches at every corner (a Taylor query
+//! reads ~3.5 KB): 280–920 ns trilinear, 1.4–2.5 µs Taylor, within the run-to-run noise
+//! of before. `locate` costs 49 ns for 512 leaves and 87 ns for 262 144 (a linear scan
+//! over the leaves 0.96 µs and 295 µs). Against issue 4's goals on this VM: the batch
+//! API reaches 2.2x / 2.1x `sample`'s throughput on trilinear walks (1.2x / 1.4x on
+//! Taylor walks, none on random points); trilinear 25 ns, Taylor 60 ns and tricubic
+//! 200 ns are not met here (the earlier 3.1 GHz VM measured tricubic walks at 163–191 ns
+//! with the previous kernels).
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
