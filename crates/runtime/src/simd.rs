@@ -171,50 +171,16 @@ unsafe fn add<const N: usize, L: Lanes>(
     gradients: Option<(&Volume<'_>, &[Vec3])>,
     j: usize,
 ) {
-    let chunks = (3 * N).div_ceil(8);
     let stride = 3 * nb;
     let at = s as usize * stride;
-    let value = w != 0.0 && at + 3 * N <= all.len();
+    let value = (w != 0.0 && at + 3 * N <= all.len()).then_some(at);
     let gradient = gradients.and_then(|(vol, gw)| {
         let g = vol.gradient(s as usize)?;
-        (g.len() >= 2 * stride + 3 * N).then_some((g, *gw.get(j)?))
+        (g.len() >= 2 * stride + 3 * N).then_some((g.as_ptr(), *gw.get(j)?))
     });
-    // SAFETY (whole block): the caller's features; `offset(N, k) + 8 <= 3N`, `at + 3N`
-    // is within `all` where `value` holds, and the three gradient blocks (one per axis,
-    // laid out like the coefficients) end within `g` (checked above).
-    unsafe {
-        match gradient {
-            Some((g, d)) => {
-                // The sample's whole term first, then one add into the accumulator: the
-                // accumulators' dependency chains stay one add per sample.
-                let wv = _mm256_set1_ps(if value { w } else { 0.0 });
-                let (dx, dy, dz) = (
-                    _mm256_set1_ps(d.x),
-                    _mm256_set1_ps(d.y),
-                    _mm256_set1_ps(d.z),
-                );
-                for k in 0..chunks {
-                    let o = offset(N, k);
-                    let x = _mm256_loadu_ps(g.as_ptr().add(o));
-                    let y = _mm256_loadu_ps(g.as_ptr().add(stride + o));
-                    let z = _mm256_loadu_ps(g.as_ptr().add(2 * stride + o));
-                    let mut t = _mm256_mul_ps(dx, x);
-                    if value {
-                        t = _mm256_fmadd_ps(wv, all.load(at + o), t);
-                    }
-                    t = _mm256_fmadd_ps(dz, z, _mm256_fmadd_ps(dy, y, t));
-                    acc[k] = _mm256_add_ps(acc[k], t);
-                }
-            }
-            None if value => {
-                let wv = _mm256_set1_ps(w);
-                for k in 0..chunks {
-                    acc[k] = _mm256_fmadd_ps(wv, all.load(at + offset(N, k)), acc[k]);
-                }
-            }
-            None => {}
-        }
-    }
+    // SAFETY: the caller's features; `value` and `gradient` were checked to lie within
+    // their arrays just above.
+    unsafe { add_terms::<N, L>(acc, all, stride, value, w, gradient) }
 }
 
 /// The direct path's blend: a leaf's eight corners, every one valid, for one point or
@@ -344,15 +310,35 @@ unsafe fn corner<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>>(
     d: Vec3,
     gradient: &G,
 ) {
-    let chunks = (3 * N).div_ceil(8);
     let at = s as usize * stride;
-    // SAFETY (whole body): as the caller's.
+    // SAFETY: as the caller's.
+    unsafe { add_terms::<N, L>(acc, all, stride, Some(at), w, gradient(s).map(|g| (g, d))) }
+}
+
+/// `w·value + d·∇value` of one sample into `acc`: its coefficients at `value` in `all`
+/// where given, its gradients at `gradient`'s pointer (three axis blocks `stride` apart,
+/// laid out like the coefficients) where given.
+///
+/// # Safety
+/// The caller's features; `value + 3N <= all.len()`, and the gradient pointer covers
+/// `2 · stride + 3N` floats.
+#[inline(always)]
+unsafe fn add_terms<const N: usize, L: Lanes>(
+    acc: &mut [__m256; MAX_CHUNKS],
+    all: L,
+    stride: usize,
+    value: Option<usize>,
+    w: f32,
+    gradient: Option<(*const f32, Vec3)>,
+) {
+    let chunks = (3 * N).div_ceil(8);
+    // SAFETY (whole body): the caller's promises; `offset(N, k) + 8 <= 3N`.
     unsafe {
         let wv = _mm256_set1_ps(w);
-        match gradient(s) {
-            Some(g) => {
-                // The corner's whole term first, then one add into the accumulator, so
-                // the accumulators' dependency chains stay one add per corner.
+        match gradient {
+            Some((g, d)) => {
+                // The sample's whole term first, then one add into the accumulator, so
+                // the accumulators' dependency chains stay one add per sample.
                 let (dx, dy, dz) = (
                     _mm256_set1_ps(d.x),
                     _mm256_set1_ps(d.y),
@@ -360,16 +346,21 @@ unsafe fn corner<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>>(
                 );
                 for k in 0..chunks {
                     let o = offset(N, k);
-                    let mut t = _mm256_mul_ps(wv, all.load(at + o));
-                    t = _mm256_fmadd_ps(dx, _mm256_loadu_ps(g.add(o)), t);
+                    let x = _mm256_loadu_ps(g.add(o));
+                    let mut t = match value {
+                        Some(at) => _mm256_fmadd_ps(dx, x, _mm256_mul_ps(wv, all.load(at + o))),
+                        None => _mm256_mul_ps(dx, x),
+                    };
                     t = _mm256_fmadd_ps(dy, _mm256_loadu_ps(g.add(stride + o)), t);
                     t = _mm256_fmadd_ps(dz, _mm256_loadu_ps(g.add(2 * stride + o)), t);
                     acc[k] = _mm256_add_ps(acc[k], t);
                 }
             }
             None => {
-                for k in 0..chunks {
-                    acc[k] = _mm256_fmadd_ps(wv, all.load(at + offset(N, k)), acc[k]);
+                if let Some(at) = value {
+                    for k in 0..chunks {
+                        acc[k] = _mm256_fmadd_ps(wv, all.load(at + offset(N, k)), acc[k]);
+                    }
                 }
             }
         }
