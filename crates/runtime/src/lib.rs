@@ -434,7 +434,7 @@ impl<'a> Volume<'a> {
         let mut out = ShRgb::<N>::ZERO;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if self.fused {
-            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
             unsafe { self.sample_fused::<N>(p, mode, &mut out) };
             return out;
         }
@@ -442,8 +442,8 @@ impl<'a> Volume<'a> {
         out
     }
 
-    /// [`sample`](Self::sample) compiled for AVX2 + FMA + F16C: the descent, the weights
-    /// and the blend in one function, the blend's registers never leaving it.
+    /// [`sample`](Self::sample) compiled for AVX2 + FMA + F16C + POPCNT: the descent, the
+    /// weights and the blend in one function, the blend's registers never leaving it.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2,fma,f16c,popcnt")]
     fn sample_fused<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
@@ -470,7 +470,7 @@ impl<'a> Volume<'a> {
         let mut out = ShRgb::<N>::ZERO;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if self.fused {
-            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
             unsafe { self.sample_at_cursor_fused::<N>(cursor, p, mode, &mut out) };
             return out;
         }
@@ -478,7 +478,7 @@ impl<'a> Volume<'a> {
         out
     }
 
-    /// [`sample_at_cursor`](Self::sample_at_cursor) compiled for AVX2 + FMA + F16C.
+    /// [`sample_at_cursor`](Self::sample_at_cursor) compiled for AVX2 + FMA + F16C + POPCNT.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2,fma,f16c,popcnt")]
     fn sample_at_cursor_fused<const N: usize>(
@@ -689,7 +689,7 @@ impl<'a> Volume<'a> {
         if self.fused && simd::supports(N) {
             let gradients = gradient_weights.map(|g| (self, g));
             let nb = self.coefficient_count;
-            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C, and
+            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`), and
             // this is inlined only into functions compiled with them.
             let done = unsafe {
                 match (self.coefficients_f32, self.coefficients_f16) {
@@ -718,9 +718,9 @@ impl<'a> Volume<'a> {
     }
 
     /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples, into
-    /// `out` (every coefficient written). `INLINE`:
-    /// the caller is compiled for AVX2 + FMA + F16C (one of the `*_fused` entry points),
-    /// so the intrinsics kernel is inlined into it; otherwise it is called out of line.
+    /// `out` (every coefficient written). `INLINE`: the caller is compiled for the fused
+    /// features (one of the `*_fused` entry points), so the intrinsics kernel is inlined
+    /// into it; otherwise it is called out of line.
     #[inline(always)]
     fn accumulate_into<const N: usize, const INLINE: bool>(
         &self,
@@ -734,7 +734,7 @@ impl<'a> Volume<'a> {
         if self.fused && simd::supports(N) && nb >= N {
             let gradients = gradient_weights.map(|g| (self, g));
             let acc = simd::coefficients_mut(out);
-            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
             unsafe {
                 if let Some(all) = self.coefficients_f32 {
                     return if INLINE {
@@ -923,7 +923,7 @@ impl<'a> Volume<'a> {
         }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if self.fused {
-            // SAFETY: `fused` is set only where the CPU reports AVX2, FMA and F16C.
+            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
             unsafe { self.sample_batch_fused::<N>(x, y, z, mode, out) };
             return Ok(());
         }
@@ -931,7 +931,7 @@ impl<'a> Volume<'a> {
         Ok(())
     }
 
-    /// [`sample_batch`](Self::sample_batch) compiled for AVX2 + FMA + F16C.
+    /// [`sample_batch`](Self::sample_batch) compiled for AVX2 + FMA + F16C + POPCNT.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2,fma,f16c,popcnt")]
     fn sample_batch_fused<const N: usize>(
