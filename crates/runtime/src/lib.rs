@@ -989,7 +989,17 @@ impl<'a> Volume<'a> {
         if n > 0 {
             locate_block(0, &mut blocks[0]);
         }
+        // Each leaf's direct-path verdict is kept while points stay in it, as a cursor
+        // keeps it.
         let mut last: Option<(u32, bool)> = None;
+        let mut verdict = |leaf: u32, node: &Node| match last {
+            Some((at, direct)) if at == leaf => direct,
+            _ => {
+                let direct = self.direct(node);
+                last = Some((leaf, direct));
+                direct
+            }
+        };
         for (b, start) in (0..n).step_by(BLOCK).enumerate() {
             let (cur, next) = blocks.split_at_mut(1);
             let (cur, next) = if b % 2 == 0 {
@@ -1008,12 +1018,7 @@ impl<'a> Volume<'a> {
                 && cur.iter().all(|l| l.node == cur[0].node)
             {
                 let node = &nodes[cur[0].node as usize];
-                let direct = match last {
-                    Some((at, direct)) if at == cur[0].node => direct,
-                    _ => self.direct(node),
-                };
-                last = Some((cur[0].node, direct));
-                if direct {
+                if verdict(cur[0].node, node) {
                     let w = cur.map(|l| stencil::trilinear_all(l.local));
                     let out = &mut out[start..end];
                     if mode == Mode::Trilinear {
@@ -1035,12 +1040,7 @@ impl<'a> Volume<'a> {
                 let p = Vec3::new(x[i], y[i], z[i]);
                 let leaf = &cur[i - start];
                 let node = &nodes[leaf.node as usize];
-                // The leaf's verdict is kept while points stay in it, as a cursor keeps it.
-                let direct = match last {
-                    Some((at, direct)) if at == leaf.node => direct,
-                    _ => self.direct(node),
-                };
-                last = Some((leaf.node, direct));
+                let direct = verdict(leaf.node, node);
                 self.sample_leaf_into::<N>(leaf, node, direct, p, mode, &mut out[i]);
             }
         }
