@@ -56,6 +56,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 use core::fmt;
+use core::slice;
 use core::sync::atomic::{AtomicUsize, Ordering};
 
 mod hermite;
@@ -74,6 +75,7 @@ pub use stencil::{MAX_LINKS, MAX_STENCIL, Stencil, StencilOf};
 use irv_format::layout::{NO_CHILD, Node};
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
+use stencil::{CornerWeights, LANES, LaneWeights, Lanes, PointWeights};
 
 /// How samples are combined at a point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -240,6 +242,34 @@ struct LeafCell {
     cell: Vec3,
     min: Vec3,
     size: Vec3,
+}
+
+/// Where a batch block's points lie.
+#[derive(Clone, Copy)]
+enum Located {
+    /// All in one leaf (a path's usual block): the leaf, and the points' local
+    /// coordinates lane by lane.
+    Shared { cell: LeafCell, local: Lanes<3> },
+    /// Each point's own leaf: a block that crosses leaves, the batch's first, or its
+    /// short last one (of which only the first points are set).
+    Each([Leaf; LANES]),
+}
+
+/// Points `start..start + LANES` of a batch as lanes; lanes past the end are zero.
+#[inline(always)]
+fn lanes_at(x: &[f32], y: &[f32], z: &[f32], start: usize) -> Lanes<3> {
+    let mut p = [[0.0; LANES]; 3];
+    for (p, c) in p.iter_mut().zip([x, y, z]) {
+        match c.get(start..start + LANES) {
+            Some(c) => p.copy_from_slice(c),
+            None => {
+                for (p, c) in p.iter_mut().zip(c.get(start..).unwrap_or(&[])) {
+                    *p = *c;
+                }
+            }
+        }
+    }
+    p
 }
 
 /// Radiance used outside the volume's bounds, blended in over a distance.
@@ -592,7 +622,16 @@ impl<'a> Volume<'a> {
         if direct && matches!(mode, Mode::Trilinear | Mode::Taylor | Mode::Tricubic) {
             let mut w = stencil::trilinear_all(leaf.local);
             if mode == Mode::Trilinear {
-                return self.corners_into::<N>(&node.corners, &w, None, out);
+                let weights = PointWeights {
+                    w: &w,
+                    d: &stencil::NO_STEPS,
+                };
+                return self.corners_into::<N, _>(
+                    &node.corners,
+                    &weights,
+                    false,
+                    slice::from_mut(out),
+                );
             }
             let p = p.clamp(self.min, self.max);
             let corners = stencil::corner_positions(self.file.positions(), node);
@@ -613,7 +652,8 @@ impl<'a> Volume<'a> {
                     }
                 }
             }
-            return self.corners_into::<N>(&node.corners, &w, Some(&gw), out);
+            let weights = PointWeights { w: &w, d: &gw };
+            return self.corners_into::<N, _>(&node.corners, &weights, true, slice::from_mut(out));
         }
         self.sample_general_into(leaf, p, mode, out);
     }
@@ -656,47 +696,30 @@ impl<'a> Volume<'a> {
         )
     }
 
-    /// The direct path's blend of a leaf's eight valid corners into `out`: the corner
-    /// kernel where the CPU has it (inlined: the callers are the `*_fused` entry points
-    /// or run the portable kernel), the general one otherwise.
+    /// The direct path's blend of a leaf's eight valid corners: `weights`' point `j`
+    /// into `out[j]`, with gradients or without, the checks done once. The corner kernel
+    /// where the CPU has it (inlined: the callers are the `*_fused` entry points or run
+    /// the portable kernel), the general one otherwise.
     #[inline(always)]
-    fn corners_into<const N: usize>(
+    fn corners_into<const N: usize, W: CornerWeights>(
         &self,
         corners: &[u32; 8],
-        weights: &[f32; 8],
-        gradient_weights: Option<&[Vec3; 8]>,
-        out: &mut ShRgb<N>,
-    ) {
-        self.corners_many_into::<N>(
-            corners,
-            core::slice::from_ref(weights),
-            gradient_weights.map(core::slice::from_ref),
-            core::slice::from_mut(out),
-        )
-    }
-
-    /// [`corners_into`](Self::corners_into) for several points in one leaf: weights
-    /// `weights[j]` (and `gradient_weights[j]`) into `out[j]`, the checks done once.
-    #[inline(always)]
-    fn corners_many_into<const N: usize>(
-        &self,
-        corners: &[u32; 8],
-        weights: &[[f32; 8]],
-        gradient_weights: Option<&[[Vec3; 8]]>,
+        weights: &W,
+        gradients: bool,
         out: &mut [ShRgb<N>],
     ) {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if self.fused && simd::supports(N) {
-            let gradients = gradient_weights.map(|g| (self, g));
+            let gradients = gradients.then_some(self);
             let nb = self.coefficient_count;
             // SAFETY: `fused` is set only where the CPU has the features (`fused_available`), and
             // this is inlined only into functions compiled with them.
             let done = unsafe {
                 match (self.coefficients_f32, self.coefficients_f16) {
                     (Some(all), _) => {
-                        simd::blend_corners::<N, _>(all, nb, corners, weights, gradients, out)
+                        simd::blend_corners::<N, _, W>(all, nb, corners, weights, gradients, out)
                     }
-                    (None, Some(all)) => simd::blend_corners::<N, _>(
+                    (None, Some(all)) => simd::blend_corners::<N, _, W>(
                         simd::HalfLanes(all),
                         nb,
                         corners,
@@ -711,9 +734,14 @@ impl<'a> Volume<'a> {
                 return;
             }
         }
-        for (j, (w, out)) in weights.iter().zip(out).enumerate() {
-            let gw = gradient_weights.and_then(|g| g.get(j)).map(|g| &g[..]);
-            self.accumulate_into::<N, true>(corners, w, gw, out)
+        for j in weights.points() {
+            let Some(out) = out.get_mut(j) else { break };
+            let (mut w, mut gw) = ([0.0; 8], [Vec3::ZERO; 8]);
+            for c in 0..8 {
+                w[c] = weights.weight(j, c);
+                gw[c] = weights.step(j, c);
+            }
+            self.accumulate_into::<N, true>(corners, &w, gradients.then_some(&gw[..]), out)
         }
     }
 
@@ -904,6 +932,9 @@ impl<'a> Volume<'a> {
     /// block ahead (reusing the previous leaf while the next point is still in it, as
     /// along a path) and that block's sample data is prefetched while the current block
     /// is computed, so the cache misses of random points overlap instead of adding up.
+    /// A block whose eight points all lie in the previous point's leaf (most blocks along
+    /// a path) is tested, weighted and blended lane by lane, the leaf's checks done once;
+    /// results still equal `sample`'s bit for bit away from cell faces.
     pub fn sample_batch<const N: usize>(
         &self,
         x: &[f32],
@@ -956,38 +987,18 @@ impl<'a> Volume<'a> {
         out: &mut [ShRgb<N>],
     ) {
         let n = out.len();
-        const BLOCK: usize = 8;
         let empty = Leaf {
             node: 0,
             min: Vec3::ZERO,
             size: Vec3::ZERO,
             local: Vec3::ZERO,
         };
-        let mut blocks = [[empty; BLOCK]; 2];
+        let mut blocks = [Located::Each([empty; LANES]), Located::Each([empty; LANES])];
         let mut prev: Option<LeafCell> = None;
         let gradients = matches!(mode, Mode::Taylor | Mode::Tricubic);
         let nodes = self.file.nodes();
-        let mut locate_block = |start: usize, slot: &mut [Leaf; BLOCK]| {
-            for i in start..(start + BLOCK).min(n) {
-                let p = Vec3::new(x[i], y[i], z[i]);
-                // The previous point's leaf first, as a cursor does.
-                let leaf = match prev.and_then(|c| self.within(&c, p)) {
-                    Some(leaf) => leaf,
-                    None => {
-                        let leaf = self.locate(p);
-                        // A new leaf: its data is likely cold.
-                        if prev.is_none_or(|c| c.node != leaf.node) {
-                            self.prefetch(leaf.node, gradients);
-                        }
-                        prev = Some(self.leaf_cell(&leaf, &nodes[leaf.node as usize]));
-                        leaf
-                    }
-                };
-                slot[i - start] = leaf;
-            }
-        };
         if n > 0 {
-            locate_block(0, &mut blocks[0]);
+            blocks[0] = self.locate_block(x, y, z, 0, &mut prev, gradients);
         }
         // Each leaf's direct-path verdict is kept while points stay in it, as a cursor
         // keeps it.
@@ -1000,50 +1011,190 @@ impl<'a> Volume<'a> {
                 direct
             }
         };
-        for (b, start) in (0..n).step_by(BLOCK).enumerate() {
-            let (cur, next) = blocks.split_at_mut(1);
-            let (cur, next) = if b % 2 == 0 {
-                (&cur[0], &mut next[0])
-            } else {
-                (&next[0], &mut cur[0])
-            };
-            if start + BLOCK < n {
-                locate_block(start + BLOCK, next);
+        for (b, start) in (0..n).step_by(LANES).enumerate() {
+            // Located a block ahead, so that a new leaf's data is prefetched while this
+            // block is computed.
+            if start + LANES < n {
+                blocks[(b + 1) % 2] =
+                    self.locate_block(x, y, z, start + LANES, &mut prev, gradients);
             }
-            let end = (start + BLOCK).min(n);
-            // A whole block in one leaf (the common case along a path): the leaf's checks
-            // and the blend's set-up once for its eight points.
-            if end - start == BLOCK
-                && matches!(mode, Mode::Trilinear | Mode::Taylor)
-                && cur.iter().all(|l| l.node == cur[0].node)
-            {
-                let node = &nodes[cur[0].node as usize];
-                if verdict(cur[0].node, node) {
-                    let w = cur.map(|l| stencil::trilinear_all(l.local));
-                    let out = &mut out[start..end];
-                    if mode == Mode::Trilinear {
-                        self.corners_many_into::<N>(&node.corners, &w, None, out);
+            let end = (start + LANES).min(n);
+            let out = &mut out[start..end];
+            // Runs of points in one direct leaf (along a path, mostly whole blocks):
+            // weights lane by lane and the leaf's checks once per run.
+            let lanes = matches!(mode, Mode::Trilinear | Mode::Taylor);
+            match &blocks[b % 2] {
+                Located::Shared { cell, local } => {
+                    let node = &nodes[cell.node as usize];
+                    let direct = verdict(cell.node, node);
+                    if lanes && direct {
+                        self.lanes_into(node, local, 0..out.len(), (x, y, z, start), mode, out);
                     } else {
-                        let corners = stencil::corner_positions(self.file.positions(), node);
-                        let mut gw = [[Vec3::ZERO; 8]; BLOCK];
-                        for (j, g) in gw.iter_mut().enumerate() {
+                        for (j, out) in out.iter_mut().enumerate() {
+                            let leaf = Leaf {
+                                node: cell.node,
+                                min: cell.min,
+                                size: cell.size,
+                                local: Vec3::new(local[0][j], local[1][j], local[2][j]),
+                            };
                             let i = start + j;
-                            let p = Vec3::new(x[i], y[i], z[i]).clamp(self.min, self.max);
-                            *g = stencil::taylor_weights(&w[j], p, &corners);
+                            let p = Vec3::new(x[i], y[i], z[i]);
+                            self.sample_leaf_into::<N>(&leaf, node, direct, p, mode, out);
                         }
-                        self.corners_many_into::<N>(&node.corners, &w, Some(&gw), out);
                     }
-                    continue;
+                }
+                Located::Each(leaves) => {
+                    let leaves = &leaves[..out.len()];
+                    let mut j = 0;
+                    while j < leaves.len() {
+                        let at = leaves[j].node;
+                        let run = j + leaves[j..].iter().take_while(|l| l.node == at).count();
+                        let node = &nodes[at as usize];
+                        let direct = verdict(at, node);
+                        if lanes && direct && run - j > 1 {
+                            let mut local = [[0.0; LANES]; 3];
+                            for (k, leaf) in leaves.iter().enumerate().take(run).skip(j) {
+                                for (a, l) in local.iter_mut().enumerate() {
+                                    l[k] = leaf.local[a];
+                                }
+                            }
+                            self.lanes_into(node, &local, j..run, (x, y, z, start), mode, out);
+                        } else {
+                            for k in j..run {
+                                let i = start + k;
+                                let p = Vec3::new(x[i], y[i], z[i]);
+                                let out = &mut out[k];
+                                self.sample_leaf_into::<N>(&leaves[k], node, direct, p, mode, out);
+                            }
+                        }
+                        j = run;
+                    }
                 }
             }
-            for i in start..end {
-                let p = Vec3::new(x[i], y[i], z[i]);
-                let leaf = &cur[i - start];
-                let node = &nodes[leaf.node as usize];
-                let direct = verdict(leaf.node, node);
-                self.sample_leaf_into::<N>(leaf, node, direct, p, mode, &mut out[i]);
+        }
+    }
+
+    /// The direct path for points `points` of a batch block in leaf `node` (trilinear or
+    /// Taylor), their local coordinates given lane by lane: weights lane by lane, then the
+    /// corner kernel over the points. `batch` is the batch's coordinates and the block's
+    /// start (Taylor reads the points).
+    #[inline(always)]
+    fn lanes_into<const N: usize>(
+        &self,
+        node: &Node,
+        local: &Lanes<3>,
+        points: core::ops::Range<usize>,
+        batch: (&[f32], &[f32], &[f32], usize),
+        mode: Mode,
+        out: &mut [ShRgb<N>],
+    ) {
+        let w = stencil::trilinear_lanes(local);
+        if mode == Mode::Trilinear {
+            let weights = LaneWeights {
+                points,
+                w: &w,
+                d: &stencil::NO_LANE_STEPS,
+            };
+            self.corners_into::<N, _>(&node.corners, &weights, false, out);
+        } else {
+            let (x, y, z, start) = batch;
+            let p = self.clamp_lanes(lanes_at(x, y, z, start));
+            let corners = stencil::corner_positions(self.file.positions(), node);
+            let d = stencil::taylor_lanes(&w, &p, &corners);
+            let weights = LaneWeights {
+                points,
+                w: &w,
+                d: &d,
+            };
+            self.corners_into::<N, _>(&node.corners, &weights, true, out);
+        }
+    }
+
+    /// Locates the batch's points from `start` (a block of [`LANES`] or what is left):
+    /// all in `prev`, the previous point's leaf, tested lane by lane (a path's usual
+    /// block), or else point by point, each first against the previous point's leaf as
+    /// a cursor does. A new leaf's data is prefetched.
+    #[inline(always)]
+    fn locate_block(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        start: usize,
+        prev: &mut Option<LeafCell>,
+        gradients: bool,
+    ) -> Located {
+        let end = (start + LANES).min(x.len());
+        if end - start == LANES
+            && let Some(c) = prev
+            && let Some(local) = self.within_lanes(c, lanes_at(x, y, z, start))
+        {
+            return Located::Shared { cell: *c, local };
+        }
+        let nodes = self.file.nodes();
+        let mut leaves = [Leaf {
+            node: 0,
+            min: Vec3::ZERO,
+            size: Vec3::ZERO,
+            local: Vec3::ZERO,
+        }; LANES];
+        for (i, slot) in (start..end).zip(&mut leaves) {
+            let p = Vec3::new(x[i], y[i], z[i]);
+            *slot = match prev.and_then(|c| self.within(&c, p)) {
+                Some(leaf) => leaf,
+                None => {
+                    let leaf = self.locate(p);
+                    // A new leaf: its data is likely cold.
+                    if prev.is_none_or(|c| c.node != leaf.node) {
+                        self.prefetch(leaf.node, gradients);
+                    }
+                    *prev = Some(self.leaf_cell(&leaf, &nodes[leaf.node as usize]));
+                    leaf
+                }
+            };
+        }
+        Located::Each(leaves)
+    }
+
+    /// [`within`](Self::within) for [`LANES`] points at once (`p[axis][j]`): their local
+    /// coordinates in `c` when every one lies in it, computed with the same operations
+    /// lane by lane (so bit for bit what `within` gives each).
+    #[inline(always)]
+    fn within_lanes(&self, c: &LeafCell, p: Lanes<3>) -> Option<Lanes<3>> {
+        let p = self.clamp_lanes(p);
+        let mut local = [[0.0; LANES]; 3];
+        let mut inside = [1u32; LANES];
+        for a in 0..3 {
+            let g = stencil::lanes_mul(
+                stencil::lanes_sub(p[a], [self.min[a]; LANES]),
+                [self.inv_root_cell[a]; LANES],
+            );
+            local[a] =
+                stencil::lanes_sub(stencil::lanes_mul(g, [c.scale; LANES]), [c.cell[a]; LANES]);
+            for j in 0..LANES {
+                // NaN counts as outside, as in `within`.
+                let t = local[a][j];
+                inside[j] &= (t >= 0.0) as u32 & (t <= 1.0) as u32;
             }
         }
+        let mut all = 1;
+        for i in inside {
+            all &= i;
+        }
+        (all == 1).then_some(local)
+    }
+
+    /// `p` clamped to the bounds lane by lane, as `Vec3::clamp` does per point.
+    #[inline(always)]
+    fn clamp_lanes(&self, p: Lanes<3>) -> Lanes<3> {
+        let mut out = [[0.0; LANES]; 3];
+        for a in 0..3 {
+            let (lo, hi) = (self.min[a], self.max[a]);
+            for j in 0..LANES {
+                out[a][j] = p[a][j].max(lo).min(hi);
+            }
+        }
+        out
     }
 
     /// Asks for the cache lines a query in `node` will read (a hint: it never faults).

@@ -16,6 +16,7 @@ use core::arch::x86_64::{
 };
 
 use crate::Volume;
+use crate::stencil::CornerWeights;
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
@@ -184,22 +185,23 @@ unsafe fn add<const N: usize, L: Lanes>(
 }
 
 /// The direct path's blend: a leaf's eight corners, every one valid, for one point or
-/// several in the same leaf: weights `w[j]` and with gradients `gw[j]` into `out[j]`.
-/// Bounds are checked once for the largest corner index instead of per sample, and each
-/// corner's terms are fixed at compile time (no per-sample tests of the weight or of the
-/// gradient table's kind). Returns `false`, writing nothing, when a corner's data would
-/// lie outside the arrays (never for a validated file).
+/// several in the same leaf: `weights`' point `j` into `out[j]`, with gradients when
+/// `gradients` gives the volume. Bounds are checked once for the largest corner index
+/// instead of per sample, and each corner's terms are fixed at compile time (no
+/// per-sample tests of the weight or of the gradient table's kind). Returns `false`,
+/// writing nothing, when a corner's data would lie outside the arrays (never for a
+/// validated file).
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`]; inline this only into
 /// functions compiled with those features.
 #[inline(always)]
-pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes>(
+pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes, W: CornerWeights>(
     all: L,
     nb: usize,
     corners: &[u32; 8],
-    w: &[[f32; 8]],
-    gradients: Option<(&Volume<'_>, &[[Vec3; 8]])>,
+    weights: &W,
+    gradients: Option<&Volume<'_>>,
     out: &mut [ShRgb<N>],
 ) -> bool {
     let stride = 3 * nb;
@@ -213,26 +215,30 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes>(
     unsafe {
         match gradients {
             None => {
-                for (w, out) in w.iter().zip(out) {
+                for j in weights.points() {
+                    let Some(out) = out.get_mut(j) else { break };
                     let out = coefficients_mut(out);
-                    corners_with::<N, L, _>(
-                        all,
-                        stride,
-                        corners,
-                        w,
-                        &[Vec3::ZERO; 8],
-                        |_| None,
-                        out,
+                    corners_with::<N, L, fn(u32) -> Option<*const f32>, W>(
+                        all, stride, corners, weights, j, None, out,
                     )
                 }
             }
-            Some((vol, gw)) => match vol.all_gradients {
+            Some(vol) => match vol.all_gradients {
                 Some(g) if (last + 1) * 3 * stride <= g.len() => {
                     let base = g.as_ptr();
                     let gradient = |s: u32| Some(base.add(s as usize * 3 * stride));
-                    for ((w, gw), out) in w.iter().zip(gw).zip(out) {
+                    for j in weights.points() {
+                        let Some(out) = out.get_mut(j) else { break };
                         let out = coefficients_mut(out);
-                        corners_with::<N, L, _>(all, stride, corners, w, gw, gradient, out)
+                        corners_with::<N, L, _, W>(
+                            all,
+                            stride,
+                            corners,
+                            weights,
+                            j,
+                            Some(&gradient),
+                            out,
+                        )
                     }
                 }
                 _ => {
@@ -242,9 +248,18 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes>(
                             .filter(|g| g.len() >= 3 * stride)
                             .map(|g| g.as_ptr())
                     };
-                    for ((w, gw), out) in w.iter().zip(gw).zip(out) {
+                    for j in weights.points() {
+                        let Some(out) = out.get_mut(j) else { break };
                         let out = coefficients_mut(out);
-                        corners_with::<N, L, _>(all, stride, corners, w, gw, gradient, out)
+                        corners_with::<N, L, _, W>(
+                            all,
+                            stride,
+                            corners,
+                            weights,
+                            j,
+                            Some(&gradient),
+                            out,
+                        )
                     }
                 }
             },
@@ -253,19 +268,25 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes>(
     true
 }
 
-/// [`blend_corners`] with the gradient table resolved: `gradient(s)` points at sample
-/// `s`'s three axis blocks, or is `None` where it has none.
+/// [`blend_corners`] for point `j`, with the gradient table resolved: `gradient(s)`
+/// points at sample `s`'s three axis blocks, or is `None` where it has none; no
+/// `gradient` at all: values only.
 ///
 /// # Safety
 /// As [`blend_corners`], whose checks it relies on.
 #[inline(always)]
-unsafe fn corners_with<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>>(
+unsafe fn corners_with<
+    const N: usize,
+    L: Lanes,
+    G: Fn(u32) -> Option<*const f32>,
+    W: CornerWeights,
+>(
     all: L,
     stride: usize,
     corners: &[u32; 8],
-    w: &[f32; 8],
-    gw: &[Vec3; 8],
-    gradient: G,
+    weights: &W,
+    j: usize,
+    gradient: Option<&G>,
     out: &mut [[f32; 3]; N],
 ) {
     let chunks = (3 * N).div_ceil(8);
@@ -276,17 +297,9 @@ unsafe fn corners_with<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32
             [_mm256_setzero_ps(); MAX_CHUNKS],
         );
         // Pairs into fixed sets: a set chosen by index would live in memory.
-        for j in (0..8).step_by(2) {
-            corner::<N, L, G>(&mut even, all, stride, corners[j], w[j], gw[j], &gradient);
-            corner::<N, L, G>(
-                &mut odd,
-                all,
-                stride,
-                corners[j + 1],
-                w[j + 1],
-                gw[j + 1],
-                &gradient,
-            );
+        for c in (0..8).step_by(2) {
+            corner::<N, L, G, W>(&mut even, all, stride, corners, weights, j, c, gradient);
+            corner::<N, L, G, W>(&mut odd, all, stride, corners, weights, j, c + 1, gradient);
         }
         let flat = out.as_flattened_mut();
         for k in 0..chunks {
@@ -296,23 +309,27 @@ unsafe fn corners_with<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32
     }
 }
 
-/// One corner's `w·value + d·∇value` into `acc`.
+/// Corner `c`'s `w·value + d·∇value` for point `j` into `acc`.
 ///
 /// # Safety
 /// As [`blend_corners`], whose checks it relies on.
 #[inline(always)]
-unsafe fn corner<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>>(
+#[allow(clippy::too_many_arguments)]
+unsafe fn corner<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>, W: CornerWeights>(
     acc: &mut [__m256; MAX_CHUNKS],
     all: L,
     stride: usize,
-    s: u32,
-    w: f32,
-    d: Vec3,
-    gradient: &G,
+    corners: &[u32; 8],
+    weights: &W,
+    j: usize,
+    c: usize,
+    gradient: Option<&G>,
 ) {
+    let s = corners[c];
+    let g = gradient.and_then(|g| g(s)).map(|g| (g, weights.step(j, c)));
     let at = s as usize * stride;
     // SAFETY: as the caller's.
-    unsafe { add_terms::<N, L>(acc, all, stride, Some(at), w, gradient(s).map(|g| (g, d))) }
+    unsafe { add_terms::<N, L>(acc, all, stride, Some(at), weights.weight(j, c), g) }
 }
 
 /// `w·value + d·∇value` of one sample into `acc`: its coefficients at `value` in `all`

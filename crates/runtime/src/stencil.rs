@@ -2,7 +2,9 @@
 //! their gradients. Every mode is linear in the stored data, so a query is a stencil
 //! (computed from the leaf's geometry, links and flags) applied to the coefficients.
 
+use core::ops::Range;
 use irv_format::layout::{LINK_ONE, Node, validity};
+
 use irv_sh::glam::Vec3;
 
 use crate::Mode;
@@ -75,6 +77,132 @@ pub(crate) fn trilinear_all(t: Vec3) -> [f32; 8] {
         xy[2] * t.z,
         xy[3] * t.z,
     ]
+}
+
+/// The direct path's weights of a leaf's eight corners, for one point or for several in
+/// the same leaf: what the corner kernels read.
+pub(crate) trait CornerWeights {
+    /// Points weighted: indices into the caller's results.
+    fn points(&self) -> Range<usize>;
+    /// Corner `c`'s weight on its value for point `j`.
+    fn weight(&self, j: usize, c: usize) -> f32;
+    /// Corner `c`'s weight on its gradient for point `j` (read only where gradients are
+    /// used).
+    fn step(&self, j: usize, c: usize) -> Vec3;
+}
+
+/// One point's corner weights (octant order) and gradient weights.
+pub(crate) struct PointWeights<'a> {
+    pub(crate) w: &'a [f32; 8],
+    pub(crate) d: &'a [Vec3; 8],
+}
+
+/// No gradient weights, for trilinear queries.
+pub(crate) const NO_STEPS: [Vec3; 8] = [Vec3::ZERO; 8];
+
+impl CornerWeights for PointWeights<'_> {
+    #[inline(always)]
+    fn points(&self) -> Range<usize> {
+        0..1
+    }
+    #[inline(always)]
+    fn weight(&self, _: usize, c: usize) -> f32 {
+        self.w[c]
+    }
+    #[inline(always)]
+    fn step(&self, _: usize, c: usize) -> Vec3 {
+        self.d[c]
+    }
+}
+
+/// Points a batch handles together ([`LaneWeights`]).
+pub(crate) const LANES: usize = 8;
+
+/// Lane `j` of each array is point `j`'s (structure of arrays, so that computing them
+/// is a few vector instructions for all the points).
+pub(crate) type Lanes<const K: usize> = [[f32; LANES]; K];
+
+/// Corner weights of up to [`LANES`] points in one leaf, lane per point: `w[c][j]` and
+/// `d[c][axis][j]`, the same values [`trilinear_all`] and [`taylor_weights`] give each
+/// point. Only the lanes in `points` are blended.
+pub(crate) struct LaneWeights<'a> {
+    pub(crate) points: Range<usize>,
+    pub(crate) w: &'a Lanes<8>,
+    pub(crate) d: &'a [Lanes<3>; 8],
+}
+
+/// No gradient weights, for trilinear batches.
+pub(crate) const NO_LANE_STEPS: [Lanes<3>; 8] = [[[0.0; LANES]; 3]; 8];
+
+impl CornerWeights for LaneWeights<'_> {
+    #[inline(always)]
+    fn points(&self) -> Range<usize> {
+        self.points.clone()
+    }
+    #[inline(always)]
+    fn weight(&self, j: usize, c: usize) -> f32 {
+        self.w[c][j]
+    }
+    #[inline(always)]
+    fn step(&self, j: usize, c: usize) -> Vec3 {
+        let d = &self.d[c];
+        Vec3::new(d[0][j], d[1][j], d[2][j])
+    }
+}
+
+/// [`trilinear_all`] for [`LANES`] points at local positions `t[axis][j]`: the same
+/// operations lane by lane, so each point gets the same weights bit for bit.
+#[inline(always)]
+pub(crate) fn trilinear_lanes(t: &Lanes<3>) -> Lanes<8> {
+    let [tx, ty, tz] = *t;
+    let one = [1.0; LANES];
+    let (x0, y0, z0) = (lanes_sub(one, tx), lanes_sub(one, ty), lanes_sub(one, tz));
+    let xy = [
+        lanes_mul(x0, y0),
+        lanes_mul(tx, y0),
+        lanes_mul(x0, ty),
+        lanes_mul(tx, ty),
+    ];
+    let mut w = [[0.0; LANES]; 8];
+    for k in 0..4 {
+        w[k] = lanes_mul(xy[k], z0);
+        w[k + 4] = lanes_mul(xy[k], tz);
+    }
+    w
+}
+
+/// `a − b` lane by lane (by value, so that the compiler sees no aliasing and emits one
+/// vector instruction).
+#[inline(always)]
+pub(crate) fn lanes_sub(a: [f32; LANES], b: [f32; LANES]) -> [f32; LANES] {
+    let mut o = [0.0; LANES];
+    for j in 0..LANES {
+        o[j] = a[j] - b[j];
+    }
+    o
+}
+
+/// `a · b` lane by lane.
+#[inline(always)]
+pub(crate) fn lanes_mul(a: [f32; LANES], b: [f32; LANES]) -> [f32; LANES] {
+    let mut o = [0.0; LANES];
+    for j in 0..LANES {
+        o[j] = a[j] * b[j];
+    }
+    o
+}
+
+/// [`taylor_weights`] lane by lane: `d[c][axis][j] = w[c][j] · (p[axis][j] − corner c)`,
+/// `p` the (clamped) points.
+#[inline(always)]
+pub(crate) fn taylor_lanes(w: &Lanes<8>, p: &Lanes<3>, corners: &[Vec3; 8]) -> [Lanes<3>; 8] {
+    let mut d = [[[0.0; LANES]; 3]; 8];
+    for c in 0..8 {
+        for a in 0..3 {
+            d[c][a] = lanes_mul(w[c], lanes_sub(p[a], [corners[c][a]; LANES]));
+        }
+    }
+    d
 }
 
 /// Taylor's gradient weights of a leaf's corners: each corner's trilinear weight times

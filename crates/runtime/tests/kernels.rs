@@ -188,3 +188,60 @@ fn every_kernel_computes_the_stencil_sum() {
         }
     }
 }
+
+/// `sample_batch` and `sample` at points of a slow walk, compared bit for bit where the
+/// point is away from its leaf's faces (on a face the batch may keep the leaf the walk
+/// came from, a different but equally valid stencil). Returns how many were compared.
+fn batch_equals_sample<const N: usize>(vol: &Volume<'_>, pts: &[Vec3], mode: Mode) -> usize {
+    let (x, y, z): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+        pts.iter().map(|p| p.x).collect(),
+        pts.iter().map(|p| p.y).collect(),
+        pts.iter().map(|p| p.z).collect(),
+    );
+    let mut batch = vec![ShRgb::<N>::ZERO; pts.len()];
+    vol.sample_batch(&x, &y, &z, mode, &mut batch).unwrap();
+    let mut compared = 0;
+    for (k, &p) in pts.iter().enumerate() {
+        let local = vol.locate(p).local;
+        if local.min_element() > 1e-3 && local.max_element() < 1.0 - 1e-3 {
+            assert_eq!(
+                batch[k],
+                vol.sample::<N>(p, mode),
+                "N={N} {mode:?} at {p} (point {k})"
+            );
+            compared += 1;
+        }
+    }
+    compared
+}
+
+#[test]
+fn batch_blocks_give_single_queries_bit_for_bit() {
+    // Checks: along a slow walk most batch blocks lie wholly in one leaf and are weighted
+    // lane by lane (several points at once); every point away from its leaf's faces gets
+    // exactly what `sample` gives it (the same weights and the same summation order),
+    // for both encodings the kernels read, two band counts and the fused and portable
+    // kernels. The walk crosses leaves of every level, so blocks split into runs too.
+    let pts: Vec<Vec3> = (0..2000)
+        .map(|i| MIN + Vec3::new(0.05, 0.3, 0.6) + Vec3::new(1.0, 0.35, 0.1) * (i as f32 * 0.0014))
+        .collect();
+    for (bands, encoding) in [(3, Encoding::F32), (3, Encoding::F16), (7, Encoding::F32)] {
+        let bytes = volume(bands, encoding, true);
+        let fused = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        for vol in [fused.clone(), fused.with_portable_kernel()] {
+            for mode in [Mode::Trilinear, Mode::Taylor] {
+                let compared = [
+                    batch_equals_sample::<9>(&vol, &pts, mode),
+                    batch_equals_sample::<49>(&vol, &pts, mode),
+                ];
+                // Most points are interior: the comparison is not vacuous.
+                for c in compared {
+                    assert!(
+                        c > pts.len() * 9 / 10,
+                        "{bands} bands {encoding:?}: {c} compared"
+                    );
+                }
+            }
+        }
+    }
+}
