@@ -8,7 +8,7 @@
 use irv_sh::glam::Vec3;
 
 /// 1D cubic Hermite basis at `t`: (value at 0, value at 1, slope at 0, slope at 1).
-#[inline]
+#[inline(always)]
 fn basis(t: f32) -> [f32; 4] {
     let t2 = t * t;
     let t3 = t2 * t;
@@ -27,23 +27,25 @@ pub(crate) struct Hermite {
 }
 
 impl Hermite {
+    #[inline(always)]
     pub(crate) fn new(t: Vec3) -> Self {
         Self {
             axes: [basis(t.x), basis(t.y), basis(t.z)],
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn value(&self, a: usize, c: usize) -> f32 {
         self.axes[a][c >> a & 1]
     }
 
-    #[inline]
+    #[inline(always)]
     fn slope(&self, a: usize, c: usize) -> f32 {
         self.axes[a][2 + (c >> a & 1)]
     }
 
     /// Weight of each corner's slope along x, y, z (local units: derivative × cell size).
+    #[inline(always)]
     pub(crate) fn gradient_weights(&self, c: usize) -> Vec3 {
         let (vx, vy, vz) = (self.value(0, c), self.value(1, c), self.value(2, c));
         let (dx, dy, dz) = (self.slope(0, c), self.slope(1, c), self.slope(2, c));

@@ -637,14 +637,18 @@ impl<'a> Volume<'a> {
             let corners = stencil::corner_positions(self.file.positions(), node);
             let mut gw = stencil::taylor_weights(&w, p, &corners);
             if mode == Mode::Tricubic {
-                let with_gradient = stencil::gradient_mask(&self.file, node);
+                // Files where every sample has gradients need no lookup per corner.
+                let with_gradient = match self.all_gradients {
+                    Some(_) => 0xff,
+                    None => stencil::gradient_mask(&self.file, node),
+                };
                 if let Some((dv, dg)) = stencil::hermite_correction(
                     leaf.local,
                     leaf.size,
-                    p,
                     node.junctions,
                     with_gradient,
-                    &corners,
+                    &w,
+                    &gw,
                 ) {
                     for k in 0..8 {
                         w[k] += dv[k];

@@ -365,8 +365,10 @@ impl<const C: usize> StencilOf<C> {
     fn add_hermite(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3, size: Vec3, p: Vec3) {
         let with_gradient = gradient_mask(inputs, node);
         let corners = corner_positions(inputs.positions(), node);
+        let tri = trilinear_all(t);
+        let taylor = taylor_weights(&tri, p, &corners);
         if let Some((dv, dg)) =
-            hermite_correction(t, size, p, node.junctions, with_gradient, &corners)
+            hermite_correction(t, size, node.junctions, with_gradient, &tri, &taylor)
         {
             for c in 0..8 {
                 self.weights[c] += dv[c];
@@ -436,18 +438,19 @@ pub(crate) fn corner_positions(positions: &[[f32; 3]], node: &Node) -> [Vec3; 8]
 
 /// What tricubic adds to the trilinear-Taylor weights of a leaf's corners: `B(t) · (H −
 /// T)`, with `H` the Hermite weights (secants for corners without gradients, twists from
-/// the corner values), `T` the trilinear-Taylor ones and `B` the trilinear blend of "not a
-/// level junction". `None` when `B = 0` (every corner a junction: plain Taylor).
-#[inline]
+/// the corner values), `T` the trilinear-Taylor ones (`tri`, and `taylor` as
+/// [`taylor_weights`] gives them) and `B` the trilinear blend of "not a level junction".
+/// `None` when `B = 0` (every corner a junction: plain Taylor). Inlined so that the
+/// fused entry points compile it with their features.
+#[inline(always)]
 pub(crate) fn hermite_correction(
     t: Vec3,
     size: Vec3,
-    p: Vec3,
     junctions: u8,
     with_gradient: u8,
-    corners: &[Vec3; 8],
+    tri: &[f32; 8],
+    taylor: &[Vec3; 8],
 ) -> Option<([f32; 8], [Vec3; 8])> {
-    let tri = trilinear_all(t);
     let mut blend = 0.0;
     for (k, w) in tri.iter().enumerate() {
         if junctions >> k & 1 == 0 {
@@ -463,18 +466,55 @@ pub(crate) fn hermite_correction(
     let h = crate::hermite::Hermite::new(t);
     let mut values = [0.0f32; 8];
     let mut gradients = [Vec3::ZERO; 8];
-    for c in 0..8 {
-        if with_gradient >> c & 1 == 0 {
-            continue;
+    // One call per corner, each with its index fixed at compile time, so that the
+    // scattered updates of `values` stay in registers (a loop over the corners is too
+    // long for the compiler to unroll).
+    let mut corner = HermiteCorner {
+        h: &h,
+        blend,
+        size,
+        with_gradient,
+        taylor,
+        values: &mut values,
+        gradients: &mut gradients,
+    };
+    corner.add::<0>();
+    corner.add::<1>();
+    corner.add::<2>();
+    corner.add::<3>();
+    corner.add::<4>();
+    corner.add::<5>();
+    corner.add::<6>();
+    corner.add::<7>();
+    Some((values, gradients))
+}
+
+/// [`hermite_correction`]'s per-corner step and what it updates.
+struct HermiteCorner<'a> {
+    h: &'a crate::hermite::Hermite,
+    blend: f32,
+    size: Vec3,
+    with_gradient: u8,
+    taylor: &'a [Vec3; 8],
+    values: &'a mut [f32; 8],
+    gradients: &'a mut [Vec3; 8],
+}
+
+impl HermiteCorner<'_> {
+    /// Corner `C`'s slope correction, if it stores gradients: its gradient weight, and
+    /// the values along each axis edge through it.
+    #[inline(always)]
+    fn add<const C: usize>(&mut self) {
+        if self.with_gradient >> C & 1 == 0 {
+            return;
         }
-        let g = h.gradient_weights(c);
+        let g = self.h.gradient_weights(C);
         // Local slope = world gradient × cell size; minus the Taylor part already in.
-        gradients[c] = blend * (g * size - tri[c] * (p - corners[c]));
+        self.gradients[C] = self.blend * (g * self.size - self.taylor[C]);
         for a in 0..3 {
-            let (lo, hi) = (c & !(1 << a), c | (1 << a));
-            values[hi] -= blend * g[a];
-            values[lo] += blend * g[a];
+            let (lo, hi) = (C & !(1 << a), C | (1 << a));
+            self.values[hi] -= self.blend * g[a];
+            self.values[lo] += self.blend * g[a];
         }
     }
-    Some((values, gradients))
 }
