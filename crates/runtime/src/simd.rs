@@ -214,32 +214,14 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes, W: CornerWeights>(
     // whole sample's `3 · stride` floats.
     unsafe {
         match gradients {
-            None => {
-                for j in weights.points() {
-                    let Some(out) = out.get_mut(j) else { break };
-                    let out = coefficients_mut(out);
-                    corners_with::<N, L, fn(u32) -> Option<*const f32>, W>(
-                        all, stride, corners, weights, j, None, out,
-                    )
-                }
-            }
+            None => points_with::<N, L, fn(u32) -> Option<*const f32>, W>(
+                all, stride, corners, weights, None, out,
+            ),
             Some(vol) => match vol.all_gradients {
                 Some(g) if (last + 1) * 3 * stride <= g.len() => {
                     let base = g.as_ptr();
                     let gradient = |s: u32| Some(base.add(s as usize * 3 * stride));
-                    for j in weights.points() {
-                        let Some(out) = out.get_mut(j) else { break };
-                        let out = coefficients_mut(out);
-                        corners_with::<N, L, _, W>(
-                            all,
-                            stride,
-                            corners,
-                            weights,
-                            j,
-                            Some(&gradient),
-                            out,
-                        )
-                    }
+                    points_with::<N, L, _, W>(all, stride, corners, weights, Some(&gradient), out)
                 }
                 _ => {
                     let gradient = |s: u32| {
@@ -248,24 +230,38 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes, W: CornerWeights>(
                             .filter(|g| g.len() >= 3 * stride)
                             .map(|g| g.as_ptr())
                     };
-                    for j in weights.points() {
-                        let Some(out) = out.get_mut(j) else { break };
-                        let out = coefficients_mut(out);
-                        corners_with::<N, L, _, W>(
-                            all,
-                            stride,
-                            corners,
-                            weights,
-                            j,
-                            Some(&gradient),
-                            out,
-                        )
-                    }
+                    points_with::<N, L, _, W>(all, stride, corners, weights, Some(&gradient), out)
                 }
             },
         }
     }
     true
+}
+
+/// [`corners_with`] for each of `weights`' points, into `out` at the same index.
+///
+/// # Safety
+/// As [`blend_corners`], whose checks it relies on.
+#[inline(always)]
+unsafe fn points_with<
+    const N: usize,
+    L: Lanes,
+    G: Fn(u32) -> Option<*const f32>,
+    W: CornerWeights,
+>(
+    all: L,
+    stride: usize,
+    corners: &[u32; 8],
+    weights: &W,
+    gradient: Option<&G>,
+    out: &mut [ShRgb<N>],
+) {
+    for j in weights.points() {
+        let Some(out) = out.get_mut(j) else { break };
+        let out = coefficients_mut(out);
+        // SAFETY: as the caller's.
+        unsafe { corners_with::<N, L, G, W>(all, stride, corners, weights, j, gradient, out) }
+    }
 }
 
 /// [`blend_corners`] for point `j`, with the gradient table resolved: `gradient(s)`
