@@ -4,7 +4,7 @@
 //!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`, then a
 //!   preview render of it, `target/irv/SCENE.png`.
 //! - `test`: make prerequisites present, then formatting, lints, every test.
-//! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|all]`: criterion benchmarks (runtime also prints its table; `embree` installs libembree-dev and is not part of `all`).
+//! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all]`: criterion benchmarks (runtime also prints its table; `embree` installs libembree-dev and is not part of `all`; `instructions [BENCH_BINARY]` counts instructions per runtime query under valgrind, installing it, also not part of `all`).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
 //! - `golden [--bless]`: bake the bundled scenes, render fixed views, compare them with
 //!   `tests/golden/*.png` (part of `test`).
@@ -17,6 +17,7 @@ use anyhow::{Context, Result, bail};
 mod assets;
 mod benchtable;
 mod golden;
+mod instructions;
 mod plots;
 mod prereq;
 mod scenes;
@@ -34,7 +35,7 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
+                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, clippy and every test\n\
                  bench   run the criterion benchmarks\n\
@@ -238,6 +239,10 @@ fn fuzz(root: &Path, args: &[String]) -> Result<()> {
 
 fn bench(args: &[String]) -> Result<()> {
     let which = args.first().map(String::as_str).unwrap_or("all");
+    if which == "instructions" {
+        let binary = args.get(1).map(String::as_str);
+        return instructions::count(&project_root().join("target/irv/callgrind"), binary);
+    }
     let suites: &[(&str, &str)] = match which {
         "sh" => &[("irv-sh", "sh")],
         "format" => &[("irv-format", "format")],
@@ -261,7 +266,7 @@ fn bench(args: &[String]) -> Result<()> {
         ],
         other => {
             bail!(
-                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, embree, prt, all)"
+                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, embree, prt, instructions, all)"
             )
         }
     };

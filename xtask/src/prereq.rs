@@ -216,3 +216,8 @@ pub(crate) fn ensure_package(present: impl Fn() -> bool, package: &str, why: &st
 pub(crate) fn has_embree() -> bool {
     has_library("libembree3.so")
 }
+
+/// Valgrind, for `cargo xtask bench instructions`.
+pub(crate) fn has_valgrind() -> bool {
+    on_path("valgrind")
+}

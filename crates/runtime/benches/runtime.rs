@@ -206,6 +206,11 @@ fn queries(c: &mut Criterion) {
 /// Point location: the octree's descent against a linear scan over the leaves, on
 /// uniform trees of 8³ to 64³ leaves (a single root refined 3 to 6 times).
 fn locate(c: &mut Criterion) {
+    // `cargo xtask bench instructions` runs single query rows under valgrind, where
+    // building these trees would take minutes.
+    if std::env::var_os("IRV_BENCH_SKIP_LOCATE").is_some() {
+        return;
+    }
     let mut g = c.benchmark_group("locate");
     g.throughput(Throughput::Elements(256));
     for depth in 3..=6u8 {

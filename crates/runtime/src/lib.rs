@@ -24,30 +24,34 @@
 //! `cargo xtask bench runtime` (criterion, one core; the full table by depth and the
 //! machine are in `docs/BENCHMARKS.md`). Where the CPU has AVX2, FMA, F16C and POPCNT
 //! (detected per volume) each query runs in one function compiled for them, blending
-//! 8-float registers; elsewhere a portable loop. L2 f32 samples with gradients, ~275 000
-//! of them (~120 MB), ns per query at depth 0 / 8, medians of three runs alternating with
-//! the previous kernels on a 2-core Xeon @ 2.0 GHz VM (2026-12-18; this VM is 2–3x
-//! slower than the 3.1 GHz one of earlier tables, and its runs differ by up to 1.8x):
+//! 8-float registers; elsewhere a portable loop. A batch weights a block of eight points
+//! in one leaf lane by lane. L2 f32 samples with gradients, ~275 000 of them (~120 MB),
+//! ns per query at depth 0 / 8, medians of six rounds (tricubic: four) alternating with
+//! 45d33d2's bench binary on a 2-core Xeon @ 2.0 GHz VM (2026-12-18; its
+//! runs differ by up to 1.8x, so rows whose code did not change come out 0.94–1.11x):
 //!
 //! | walk (coherent) | before | now |
 //! |---|---|---|
-//! | trilinear, [`sample`](Volume::sample) | 152 / 162 | 122 / 150 |
-//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 118 / 100 | 73 / 83 |
-//! | trilinear, [`sample_batch`](Volume::sample_batch) | 131 / 116 | 55 / 71 |
-//! | Taylor, `sample` | 364 / 316 | 208 / 234 |
-//! | Taylor, `sample_at_cursor` | 310 / 349 | 187 / 165 |
-//! | Taylor, `sample_batch` | 254 / 285 | 168 / 172 |
-//! | tricubic, `sample` | 752 / 590 | 519 / 613 |
-//! | tricubic, `sample_at_cursor` | 598 / 669 | 358 / 378 |
+//! | trilinear, [`sample`](Volume::sample) | 83 / 144 | 89 / 144 |
+//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 55 / 57 | 56 / 51 |
+//! | trilinear, [`sample_batch`](Volume::sample_batch) | 50 / 58 | 41 / 47 |
+//! | Taylor, `sample` | 199 / 221 | 195 / 225 |
+//! | Taylor, `sample_at_cursor` | 155 / 165 | 146 / 131 |
+//! | Taylor, `sample_batch` | 162 / 167 | 123 / 134 |
+//! | tricubic, `sample` | 381 / 502 | 261 / 307 |
+//! | tricubic, `sample_at_cursor` | 376 / 529 | 284 / 210 |
+//!
+//! `cargo xtask bench instructions` counts instructions per query, which the machine's
+//! load does not move: at depth 0, trilinear 389 / 230 / 143 (`sample` / cursor /
+//! batch), Taylor 675 / 530 / 397, tricubic 1128 / 990 (`sample` / cursor).
 //!
 //! Random points over the 120 MB volume miss the caches at every corner (a Taylor query
-//! reads ~3.5 KB): 280–920 ns trilinear, 1.4–2.5 µs Taylor, within the run-to-run noise
-//! of before. `locate` costs 49 ns for 512 leaves and 87 ns for 262 144 (a linear scan
-//! over the leaves 0.96 µs and 295 µs). Against issue 4's goals on this VM: the batch
-//! API reaches 2.2x / 2.1x `sample`'s throughput on trilinear walks (1.2x / 1.4x on
-//! Taylor walks, none on random points); trilinear 25 ns, Taylor 60 ns and tricubic
-//! 200 ns are not met here (the earlier 3.1 GHz VM measured tricubic walks at 163–191 ns
-//! with the previous kernels).
+//! reads ~3.5 KB): 280–920 ns trilinear, 1.4–2.5 µs Taylor. `locate` costs 49 ns for
+//! 512 leaves and 87 ns for 262 144 (a linear scan over the leaves 0.96 µs and 295 µs).
+//! Against issue 4's goals on this VM: the batch API reaches 2.2x / 3.1x `sample`'s
+//! throughput on trilinear walks (1.6x / 1.7x on Taylor walks, none on random points);
+//! tricubic with a cursor is at 284 / 210 ns (goal 200); trilinear 25 ns and Taylor
+//! 60 ns are not met here (41 / 47 and 123 / 134 ns batched).
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
