@@ -259,6 +259,14 @@ enum Located {
     Each([Leaf; LANES]),
 }
 
+/// Placeholder for a batch block's unset leaves.
+const NO_LEAF: Leaf = Leaf {
+    node: 0,
+    min: Vec3::ZERO,
+    size: Vec3::ZERO,
+    local: Vec3::ZERO,
+};
+
 /// Points `start..start + LANES` of a batch as lanes; lanes past the end are zero.
 #[inline(always)]
 fn lanes_at(x: &[f32], y: &[f32], z: &[f32], start: usize) -> Lanes<3> {
@@ -995,13 +1003,7 @@ impl<'a> Volume<'a> {
         out: &mut [ShRgb<N>],
     ) {
         let n = out.len();
-        let empty = Leaf {
-            node: 0,
-            min: Vec3::ZERO,
-            size: Vec3::ZERO,
-            local: Vec3::ZERO,
-        };
-        let mut blocks = [Located::Each([empty; LANES]), Located::Each([empty; LANES])];
+        let mut blocks = [Located::Each([NO_LEAF; LANES]); 2];
         let mut prev: Option<LeafCell> = None;
         let gradients = matches!(mode, Mode::Taylor | Mode::Tricubic);
         let nodes = self.file.nodes();
@@ -1140,12 +1142,7 @@ impl<'a> Volume<'a> {
             return Located::Shared { cell: *c, local };
         }
         let nodes = self.file.nodes();
-        let mut leaves = [Leaf {
-            node: 0,
-            min: Vec3::ZERO,
-            size: Vec3::ZERO,
-            local: Vec3::ZERO,
-        }; LANES];
+        let mut leaves = [NO_LEAF; LANES];
         for (i, slot) in (start..end).zip(&mut leaves) {
             let p = Vec3::new(x[i], y[i], z[i]);
             *slot = match prev.and_then(|c| self.within(&c, p)) {
