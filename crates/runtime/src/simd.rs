@@ -238,6 +238,54 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes, W: CornerWeights>(
     true
 }
 
+/// Where a leaf's corners' data lie, for [`corners_with`].
+trait CornerData {
+    /// Found before the blend, for several points (else found as each corner is read).
+    const FOUND_ONCE: bool;
+    /// Where corner `c`'s coefficients start in the coefficient array.
+    fn value(&self, c: usize) -> usize;
+    /// Corner `c`'s gradients (`None`: it has none).
+    fn gradient(&self, c: usize) -> Option<*const f32>;
+}
+
+/// Corner data found where it is used: for a single point, whose corners are each read
+/// once (finding them all first would only keep sixteen values live at once).
+struct FoundOnUse<'a, G> {
+    corners: &'a [u32; 8],
+    stride: usize,
+    gradient: Option<&'a G>,
+}
+
+impl<G: Fn(u32) -> Option<*const f32>> CornerData for FoundOnUse<'_, G> {
+    const FOUND_ONCE: bool = false;
+    #[inline(always)]
+    fn value(&self, c: usize) -> usize {
+        self.corners[c] as usize * self.stride
+    }
+    #[inline(always)]
+    fn gradient(&self, c: usize) -> Option<*const f32> {
+        self.gradient.and_then(|g| g(self.corners[c]))
+    }
+}
+
+/// Corner data found once for several points in one leaf (a batch's run).
+struct Found {
+    value: [usize; 8],
+    gradient: [Option<*const f32>; 8],
+}
+
+impl CornerData for Found {
+    const FOUND_ONCE: bool = true;
+    #[inline(always)]
+    fn value(&self, c: usize) -> usize {
+        self.value[c]
+    }
+    #[inline(always)]
+    fn gradient(&self, c: usize) -> Option<*const f32> {
+        self.gradient[c]
+    }
+}
+
 /// [`corners_with`] for each of `weights`' points, into `out` at the same index.
 ///
 /// # Safety
@@ -256,33 +304,49 @@ unsafe fn points_with<
     gradient: Option<&G>,
     out: &mut [ShRgb<N>],
 ) {
-    for j in weights.points() {
-        let Some(out) = out.get_mut(j) else { break };
-        let out = coefficients_mut(out);
-        // SAFETY: as the caller's.
-        unsafe { corners_with::<N, L, G, W>(all, stride, corners, weights, j, gradient, out) }
+    let on_use = FoundOnUse {
+        corners,
+        stride,
+        gradient,
+    };
+    let points = weights.points();
+    if points.len() > 1 {
+        // (A loop, not `array::map`, which is called out of line.)
+        let mut found = Found {
+            value: [0; 8],
+            gradient: [None; 8],
+        };
+        for c in 0..8 {
+            found.value[c] = on_use.value(c);
+            found.gradient[c] = on_use.gradient(c);
+        }
+        for j in points {
+            let Some(out) = out.get_mut(j) else { break };
+            let out = coefficients_mut(out);
+            // SAFETY: as the caller's.
+            unsafe { corners_with::<N, L, W, _>(all, stride, &found, weights, j, out) }
+        }
+    } else {
+        for j in points {
+            let Some(out) = out.get_mut(j) else { break };
+            let out = coefficients_mut(out);
+            // SAFETY: as the caller's.
+            unsafe { corners_with::<N, L, W, _>(all, stride, &on_use, weights, j, out) }
+        }
     }
 }
 
-/// [`blend_corners`] for point `j`, with the gradient table resolved: `gradient(s)`
-/// points at sample `s`'s three axis blocks, or is `None` where it has none; no
-/// `gradient` at all: values only.
+/// [`blend_corners`] for point `j`, the corners resolved.
 ///
 /// # Safety
 /// As [`blend_corners`], whose checks it relies on.
 #[inline(always)]
-unsafe fn corners_with<
-    const N: usize,
-    L: Lanes,
-    G: Fn(u32) -> Option<*const f32>,
-    W: CornerWeights,
->(
+unsafe fn corners_with<const N: usize, L: Lanes, W: CornerWeights, D: CornerData>(
     all: L,
     stride: usize,
-    corners: &[u32; 8],
+    data: &D,
     weights: &W,
     j: usize,
-    gradient: Option<&G>,
     out: &mut [[f32; 3]; N],
 ) {
     let chunks = (3 * N).div_ceil(8);
@@ -292,10 +356,25 @@ unsafe fn corners_with<
             [_mm256_setzero_ps(); MAX_CHUNKS],
             [_mm256_setzero_ps(); MAX_CHUNKS],
         );
-        // Pairs into fixed sets: a set chosen by index would live in memory.
-        for c in (0..8).step_by(2) {
-            corner::<N, L, G, W>(&mut even, all, stride, corners, weights, j, c, gradient);
-            corner::<N, L, G, W>(&mut odd, all, stride, corners, weights, j, c + 1, gradient);
+        // Corners alternate between fixed sets of accumulators (a set chosen by index
+        // would live in memory). With data found once for several points the corners
+        // are spelled out (the compiler does not unroll the loop, and would reload each
+        // corner's data and weights through an index); for one point the loop came out
+        // fewer instructions (`cargo xtask bench instructions`).
+        if D::FOUND_ONCE {
+            corner::<N, L, W, D>(&mut even, all, stride, data, weights, j, 0);
+            corner::<N, L, W, D>(&mut odd, all, stride, data, weights, j, 1);
+            corner::<N, L, W, D>(&mut even, all, stride, data, weights, j, 2);
+            corner::<N, L, W, D>(&mut odd, all, stride, data, weights, j, 3);
+            corner::<N, L, W, D>(&mut even, all, stride, data, weights, j, 4);
+            corner::<N, L, W, D>(&mut odd, all, stride, data, weights, j, 5);
+            corner::<N, L, W, D>(&mut even, all, stride, data, weights, j, 6);
+            corner::<N, L, W, D>(&mut odd, all, stride, data, weights, j, 7);
+        } else {
+            for c in (0..8).step_by(2) {
+                corner::<N, L, W, D>(&mut even, all, stride, data, weights, j, c);
+                corner::<N, L, W, D>(&mut odd, all, stride, data, weights, j, c + 1);
+            }
         }
         let flat = out.as_flattened_mut();
         for k in 0..chunks {
@@ -310,20 +389,17 @@ unsafe fn corners_with<
 /// # Safety
 /// As [`blend_corners`], whose checks it relies on.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-unsafe fn corner<const N: usize, L: Lanes, G: Fn(u32) -> Option<*const f32>, W: CornerWeights>(
+unsafe fn corner<const N: usize, L: Lanes, W: CornerWeights, D: CornerData>(
     acc: &mut [__m256; MAX_CHUNKS],
     all: L,
     stride: usize,
-    corners: &[u32; 8],
+    data: &D,
     weights: &W,
     j: usize,
     c: usize,
-    gradient: Option<&G>,
 ) {
-    let s = corners[c];
-    let g = gradient.and_then(|g| g(s)).map(|g| (g, weights.step(j, c)));
-    let at = s as usize * stride;
+    let g = data.gradient(c).map(|g| (g, weights.step(j, c)));
+    let at = data.value(c);
     // SAFETY: as the caller's.
     unsafe { add_terms::<N, L>(acc, all, stride, Some(at), weights.weight(j, c), g) }
 }
@@ -351,7 +427,9 @@ unsafe fn add_terms<const N: usize, L: Lanes>(
         match gradient {
             Some((g, d)) => {
                 // The sample's whole term first, then one add into the accumulator, so
-                // the accumulators' dependency chains stay one add per sample.
+                // the accumulators' dependency chains stay one add per sample (four
+                // multiply-adds straight into the accumulator are fewer instructions but
+                // measured slower in batches: the chains bound them).
                 let (dx, dy, dz) = (
                     _mm256_set1_ps(d.x),
                     _mm256_set1_ps(d.y),
