@@ -1098,6 +1098,32 @@ impl<'a> Volume<'a> {
         mode: Mode,
         out: &mut [ShRgb<N>],
     ) {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if self.fused {
+            let (x, y, z, start) = batch;
+            // SAFETY: as in `block_within`.
+            let w = unsafe { simd::block_trilinear(local) };
+            if mode == Mode::Trilinear {
+                let weights = LaneWeights {
+                    points,
+                    w: &w,
+                    d: &stencil::NO_LANE_STEPS,
+                };
+                return self.corners_into::<N, _>(&node.corners, &weights, false, out);
+            }
+            // SAFETY: as in `block_within`.
+            if let Some(p) = unsafe { simd::block_points(x, y, z, start, self.min, self.max) } {
+                let corners = stencil::corner_positions(self.file.positions(), node);
+                // SAFETY: as in `block_within`.
+                let d = unsafe { simd::block_taylor(&w, &p, &corners) };
+                let weights = LaneWeights {
+                    points,
+                    w: &w,
+                    d: &d,
+                };
+                return self.corners_into::<N, _>(&node.corners, &weights, true, out);
+            }
+        }
         let w = stencil::trilinear_lanes(local);
         if mode == Mode::Trilinear {
             let weights = LaneWeights {
@@ -1137,7 +1163,7 @@ impl<'a> Volume<'a> {
         let end = (start + LANES).min(x.len());
         if end - start == LANES
             && let Some(c) = prev
-            && let Some(local) = self.within_lanes(c, lanes_at(x, y, z, start))
+            && let Some(local) = self.block_within(c, (x, y, z, start))
         {
             return Located::Shared { cell: *c, local };
         }
@@ -1159,6 +1185,29 @@ impl<'a> Volume<'a> {
             };
         }
         Located::Each(leaves)
+    }
+
+    /// [`within_lanes`](Self::within_lanes) for the [`LANES`] points of a batch from
+    /// `start` (`batch`: the coordinates and `start`), in AVX registers where the fused
+    /// kernel runs (the same values).
+    #[inline(always)]
+    fn block_within(
+        &self,
+        c: &LeafCell,
+        batch: (&[f32], &[f32], &[f32], usize),
+    ) -> Option<Lanes<3>> {
+        let (x, y, z, start) = batch;
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if self.fused {
+            // SAFETY: `fused` is set only where the CPU has the features
+            // (`fused_available`); this is inlined into `sample_batch_fused` (or into the
+            // portable entry point, where `fused` is false).
+            return unsafe {
+                let p = simd::block_points(x, y, z, start, self.min, self.max)?;
+                simd::block_within(&p, self.min, self.inv_root_cell, c.scale, c.cell)
+            };
+        }
+        self.within_lanes(c, lanes_at(x, y, z, start))
     }
 
     /// [`within`](Self::within) for [`LANES`] points at once (`p[axis][j]`): their local

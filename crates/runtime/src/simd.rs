@@ -11,12 +11,14 @@
 //! store forwarding.
 
 use core::arch::x86_64::{
-    __m256, _mm_loadu_si128, _mm256_add_ps, _mm256_cvtph_ps, _mm256_fmadd_ps, _mm256_loadu_ps,
-    _mm256_mul_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
+    __m256, _CMP_GE_OQ, _CMP_LE_OQ, _mm_loadu_si128, _mm256_add_ps, _mm256_and_ps, _mm256_cmp_ps,
+    _mm256_cvtph_ps, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps,
+    _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
+    _mm256_sub_ps,
 };
 
 use crate::Volume;
-use crate::stencil::CornerWeights;
+use crate::stencil::{CornerWeights, LANES, Lanes as PointLanes};
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
@@ -455,5 +457,139 @@ unsafe fn add_terms<const N: usize, L: Lanes>(
                 }
             }
         }
+    }
+}
+
+// A batch block's lane arithmetic (`Volume::sample_batch`) in AVX registers. The array
+// versions (`Volume::within_lanes`, `stencil::trilinear_lanes`, `stencil::taylor_lanes`)
+// vectorise poorly: the compiler splits the three axes' arrays into misaligned 4- and
+// 8-float pieces with shuffles between them. These do the same IEEE operations in the
+// same order lane by lane, so the values are bit for bit the same.
+
+const _: () = assert!(LANES == 8, "one AVX register per lane array");
+
+/// Points `start..start + 8` of a batch, clamped to `[min, max]` per axis as
+/// `f32::max(lo).min(hi)` does (a NaN coordinate becomes `lo`); `None` when fewer points
+/// are left.
+///
+/// # Safety
+/// The CPU has AVX.
+#[inline(always)]
+pub(crate) unsafe fn block_points(
+    x: &[f32],
+    y: &[f32],
+    z: &[f32],
+    start: usize,
+    min: Vec3,
+    max: Vec3,
+) -> Option<[__m256; 3]> {
+    let (x, y, z) = (
+        x.get(start..start + LANES)?,
+        y.get(start..start + LANES)?,
+        z.get(start..start + LANES)?,
+    );
+    // SAFETY: the caller's features; each slice holds the 8 floats read.
+    unsafe {
+        let clamp = |c: &[f32], a: usize| {
+            // `max_ps` returns its second operand where either is NaN.
+            let lo = _mm256_max_ps(_mm256_loadu_ps(c.as_ptr()), _mm256_set1_ps(min[a]));
+            _mm256_min_ps(lo, _mm256_set1_ps(max[a]))
+        };
+        Some([clamp(x, 0), clamp(y, 1), clamp(z, 2)])
+    }
+}
+
+/// `Volume::within_lanes` on clamped points: their local coordinates `p · inv · scale −
+/// cell` (after `p − min`) when every lane lies in `[0, 1]` on every axis (NaN is
+/// outside).
+///
+/// # Safety
+/// The CPU has AVX.
+#[inline(always)]
+pub(crate) unsafe fn block_within(
+    p: &[__m256; 3],
+    min: Vec3,
+    inv_root_cell: Vec3,
+    scale: f32,
+    cell: Vec3,
+) -> Option<PointLanes<3>> {
+    // SAFETY: the caller's features; each store writes one 8-float array.
+    unsafe {
+        let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
+        let mut local = [[0.0; LANES]; 3];
+        // Every lane true (0 ≤ 1); each axis then ands in its two bounds.
+        let mut inside = _mm256_cmp_ps::<_CMP_LE_OQ>(zero, one);
+        for a in 0..3 {
+            let g = _mm256_mul_ps(
+                _mm256_sub_ps(p[a], _mm256_set1_ps(min[a])),
+                _mm256_set1_ps(inv_root_cell[a]),
+            );
+            let t = _mm256_sub_ps(
+                _mm256_mul_ps(g, _mm256_set1_ps(scale)),
+                _mm256_set1_ps(cell[a]),
+            );
+            inside = _mm256_and_ps(inside, _mm256_cmp_ps::<_CMP_GE_OQ>(t, zero));
+            inside = _mm256_and_ps(inside, _mm256_cmp_ps::<_CMP_LE_OQ>(t, one));
+            _mm256_storeu_ps(local[a].as_mut_ptr(), t);
+        }
+        (_mm256_movemask_ps(inside) == 0xff).then_some(local)
+    }
+}
+
+/// `stencil::trilinear_lanes`: the corners' trilinear weights at local positions `t`.
+///
+/// # Safety
+/// The CPU has AVX.
+#[inline(always)]
+pub(crate) unsafe fn block_trilinear(t: &PointLanes<3>) -> PointLanes<8> {
+    // SAFETY: the caller's features; each load and store covers one 8-float array.
+    unsafe {
+        let one = _mm256_set1_ps(1.0);
+        let (tx, ty, tz) = (
+            _mm256_loadu_ps(t[0].as_ptr()),
+            _mm256_loadu_ps(t[1].as_ptr()),
+            _mm256_loadu_ps(t[2].as_ptr()),
+        );
+        let (x0, y0, z0) = (
+            _mm256_sub_ps(one, tx),
+            _mm256_sub_ps(one, ty),
+            _mm256_sub_ps(one, tz),
+        );
+        let xy = [
+            _mm256_mul_ps(x0, y0),
+            _mm256_mul_ps(tx, y0),
+            _mm256_mul_ps(x0, ty),
+            _mm256_mul_ps(tx, ty),
+        ];
+        let mut w = [[0.0; LANES]; 8];
+        for k in 0..4 {
+            _mm256_storeu_ps(w[k].as_mut_ptr(), _mm256_mul_ps(xy[k], z0));
+            _mm256_storeu_ps(w[k + 4].as_mut_ptr(), _mm256_mul_ps(xy[k], tz));
+        }
+        w
+    }
+}
+
+/// `stencil::taylor_lanes`: `d[c][axis] = w[c] · (p[axis] − corner c)`, `p` clamped.
+///
+/// # Safety
+/// The CPU has AVX.
+#[inline(always)]
+pub(crate) unsafe fn block_taylor(
+    w: &PointLanes<8>,
+    p: &[__m256; 3],
+    corners: &[Vec3; 8],
+) -> [PointLanes<3>; 8] {
+    // SAFETY: the caller's features; each load and store covers one 8-float array.
+    unsafe {
+        let mut d = [[[0.0; LANES]; 3]; 8];
+        for c in 0..8 {
+            let wc = _mm256_loadu_ps(w[c].as_ptr());
+            for a in 0..3 {
+                let step = _mm256_sub_ps(p[a], _mm256_set1_ps(corners[c][a]));
+                _mm256_storeu_ps(d[c][a].as_mut_ptr(), _mm256_mul_ps(wc, step));
+            }
+        }
+        d
     }
 }
