@@ -25,33 +25,39 @@
 //! machine are in `docs/BENCHMARKS.md`). Where the CPU has AVX2, FMA, F16C and POPCNT
 //! (detected per volume) each query runs in one function compiled for them, blending
 //! 8-float registers; elsewhere a portable loop. A batch weights a block of eight points
-//! in one leaf lane by lane. L2 f32 samples with gradients, ~275 000 of them (~120 MB),
-//! ns per query at depth 0 / 8, medians of six rounds (tricubic: four) alternating with
-//! 45d33d2's bench binary on a 2-core Xeon @ 2.0 GHz VM (2026-12-18; its
-//! runs differ by up to 1.8x, so rows whose code did not change come out 0.94–1.11x):
+//! in one leaf lane by lane (in AVX registers where those run) and finds the leaf's corners
+//! once per run.
+//! L2 f32 samples with gradients, ~275 000 of them (~120 MB), ns per query at depth 0 / 8
+//! on a 2-core AMD EPYC (Zen 3) VM, 2026-12-18, medians of alternating rounds against
+//! 17bf3cf's bench binary (batch rows: four rounds; `sample` and cursor rows, whose code
+//! did not change: eight; tricubic: two). This VM drifts by more than these changes (the
+//! same batch rows measured 26–83 ns an hour earlier), so compare within a column:
 //!
-//! | walk (coherent) | before | now |
+//! | walk (coherent) | 17bf3cf | now |
 //! |---|---|---|
-//! | trilinear, [`sample`](Volume::sample) | 83 / 144 | 89 / 144 |
-//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 55 / 57 | 56 / 51 |
-//! | trilinear, [`sample_batch`](Volume::sample_batch) | 50 / 58 | 41 / 47 |
-//! | Taylor, `sample` | 199 / 221 | 195 / 225 |
-//! | Taylor, `sample_at_cursor` | 155 / 165 | 146 / 131 |
-//! | Taylor, `sample_batch` | 162 / 167 | 123 / 134 |
-//! | tricubic, `sample` | 381 / 502 | 261 / 307 |
-//! | tricubic, `sample_at_cursor` | 376 / 529 | 284 / 210 |
+//! | trilinear, [`sample`](Volume::sample) | 67 / 82 | 65 / 90 |
+//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 32 / 32 | 37 / 42 |
+//! | trilinear, [`sample_batch`](Volume::sample_batch) | 23 / 24 | 21 / 22 |
+//! | Taylor, `sample` | 108 / 126 | 121 / 138 |
+//! | Taylor, `sample_at_cursor` | 82 / 74 | 89 / 92 |
+//! | Taylor, `sample_batch` | 59 / 64 | 60 / 56 |
+//! | tricubic, `sample` | 143 / 161 | 124 / 150 |
+//! | tricubic, `sample_at_cursor` | 122 / 144 | 122 / 115 |
 //!
 //! `cargo xtask bench instructions` counts instructions per query, which the machine's
-//! load does not move: at depth 0, trilinear 389 / 230 / 143 (`sample` / cursor /
-//! batch), Taylor 675 / 530 / 397, tricubic 1128 / 990 (`sample` / cursor).
+//! load does not move: at depth 0, trilinear 383 / 220 / 115 (`sample` / cursor /
+//! batch), Taylor 681 / 529 / 303, tricubic 1135 / 989 (`sample` / cursor); 17bf3cf's
+//! batch rows were 143 and 397.
 //!
 //! Random points over the 120 MB volume miss the caches at every corner (a Taylor query
-//! reads ~3.5 KB): 280–920 ns trilinear, 1.4–2.5 µs Taylor. `locate` costs 49 ns for
-//! 512 leaves and 87 ns for 262 144 (a linear scan over the leaves 0.96 µs and 295 µs).
-//! Against issue 4's goals on this VM: the batch API reaches 2.2x / 3.1x `sample`'s
-//! throughput on trilinear walks (1.6x / 1.7x on Taylor walks, none on random points);
-//! tricubic with a cursor is at 284 / 210 ns (goal 200); trilinear 25 ns and Taylor
-//! 60 ns are not met here (41 / 47 and 123 / 134 ns batched).
+//! reads ~3.5 KB): 230–560 ns trilinear, 1.1–1.5 µs Taylor, batched or not. `locate`
+//! costs 49 ns for 512 leaves and 87 ns for 262 144 (a linear scan over the leaves
+//! 0.96 µs and 295 µs; Xeon VM). Against issue 4's goals on this VM, walks: trilinear
+//! 21 / 22 ns batched (goal 25), Taylor 60 / 56 ns batched (goal 60; 83 / 76 in rounds an
+//! hour earlier), tricubic 115–150 ns (goal 200); the batch gives 2.6x / 3.2x `sample`'s
+//! throughput on trilinear walks and 1.5x / 1.8x on Taylor walks (goal 2x) and nothing
+//! on random points, where no goal is met. The tables and commands:
+//! `docs/BENCHMARKS.md`.
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
