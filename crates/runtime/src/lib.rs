@@ -55,8 +55,9 @@
 //! 0.96 µs and 295 µs; Xeon VM). Against issue 4's goals on this VM, walks: trilinear
 //! 21 / 22 ns batched (goal 25), Taylor 60 / 56 ns batched (goal 60; 83 / 76 in rounds an
 //! hour earlier), tricubic 115–150 ns (goal 200); the batch gives 2.6x / 3.2x `sample`'s
-//! throughput on trilinear walks and 1.5x / 1.8x on Taylor walks (goal 2x) and nothing
-//! on random points, where no goal is met. The tables and commands:
+//! throughput on trilinear walks and 1.5x / 1.8x on Taylor walks (goal 2x); on random
+//! points, where no goal is met, it is slower than `sample` for trilinear (1.4–1.6x the
+//! time at depth 0) and about even for Taylor. The tables and commands:
 //! `docs/BENCHMARKS.md`.
 //!
 //! # Conventions
