@@ -56,8 +56,9 @@
 //! 21 / 22 ns batched (goal 25), Taylor 60 / 56 ns batched (goal 60; 83 / 76 in rounds an
 //! hour earlier), tricubic 115–150 ns (goal 200); the batch gives 2.6x / 3.2x `sample`'s
 //! throughput on trilinear walks and 1.5x / 1.8x on Taylor walks (goal 2x); on random
-//! points, where no goal is met, it is slower than `sample` for trilinear (1.4–1.6x the
-//! time at depth 0) and about even for Taylor. The tables and commands:
+//! points, where no goal is met, it is slower than `sample` for trilinear (1.4x the time
+//! at depth 0 with the leaner prefetch, 1.4–1.6x before) and about even for Taylor. The
+//! tables and commands:
 //! `docs/BENCHMARKS.md`.
 //!
 //! # Conventions
@@ -1259,32 +1260,40 @@ impl<'a> Volume<'a> {
     }
 
     /// Asks for the cache lines a query in `node` will read (a hint: it never faults).
+    /// The addresses come from the whole arrays and the corner index, without slicing
+    /// per sample: a prefetch needs no bounds check, and the slicing took ~10x the
+    /// instructions of the prefetches themselves (callgrind, random batches).
     #[inline]
     fn prefetch(&self, node: u32, gradients: bool) {
         let Some(n) = self.file.nodes().get(node as usize) else {
             return;
         };
-        let validity = self.file.validity();
+        let count = self.coefficient_count;
+        let values = match (self.coefficients_f32, self.coefficients_f16) {
+            (Some(v), _) => Some((v.as_ptr().cast::<u8>(), 3 * count * 4)),
+            (None, Some(h)) => Some((h.as_ptr().cast::<u8>(), 3 * count * 2)),
+            (None, None) => None,
+        };
+        let validity = self.file.validity().as_ptr();
+        let positions = self.file.positions().as_ptr().cast::<u8>();
+        let all_gradients = self.all_gradients.map(|g| g.as_ptr().cast::<u8>());
         for &s in &n.corners {
             let s = s as usize;
-            if let Some(v) = self.file.coefficients_f32(s) {
-                prefetch_slice(v);
-            } else if let Some(v) = self.coefficients_f16.and_then(|h| {
-                let per = 3 * self.coefficient_count;
-                h.get(s * per..(s + 1) * per)
-            }) {
-                prefetch_slice(v);
+            if let Some((base, per)) = values {
+                prefetch_bytes(base.wrapping_add(s * per), per);
             }
-            if let Some(f) = validity.get(s) {
-                prefetch_slice(core::slice::from_ref(f));
-            }
+            prefetch_bytes(validity.wrapping_add(s), 1);
             if gradients {
-                if let Some(g) = self.gradient(s) {
-                    prefetch_slice(g);
+                match all_gradients {
+                    Some(g) => prefetch_bytes(g.wrapping_add(s * 9 * count * 4), 9 * count * 4),
+                    None => {
+                        if let Some(g) = self.file.gradient(s) {
+                            prefetch_slice(g);
+                        }
+                    }
                 }
-                if let Some(p) = self.file.positions().get(s) {
-                    prefetch_slice(p);
-                }
+                let position = core::mem::size_of::<[f32; 3]>();
+                prefetch_bytes(positions.wrapping_add(s * position), position);
             }
         }
     }
@@ -1378,25 +1387,31 @@ fn fused_available() -> bool {
 /// Prefetches every cache line of `data` into L1 (no-op off x86-64).
 #[inline(always)]
 fn prefetch_slice<T>(data: &[T]) {
+    prefetch_bytes(data.as_ptr().cast::<u8>(), core::mem::size_of_val(data));
+}
+
+/// Prefetches the cache lines of `bytes` bytes from `start`, which need not be a valid
+/// address (a prefetch never faults: the callers compute addresses of validated samples
+/// without bounds checks).
+#[inline(always)]
+fn prefetch_bytes(start: *const u8, bytes: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let start = data.as_ptr().cast::<i8>();
-        let bytes = core::mem::size_of_val(data);
+        let start = start.cast::<i8>();
         let mut offset = 0;
         while offset < bytes {
             // SAFETY: a prefetch is a hint that never faults and reads nothing
-            // architecturally; the address lies inside `data` anyway. SSE is part of the
-            // x86-64 baseline.
+            // architecturally, whatever the address. SSE is part of the x86-64 baseline.
             unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(offset)) };
             offset += 64;
         }
         if bytes > 0 {
-            // The last line, when `data` does not start on a line boundary.
+            // The last line, when the range does not start on a line boundary.
             // SAFETY: as above.
             unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(bytes - 1)) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = data;
+    let _ = (start, bytes);
 }
