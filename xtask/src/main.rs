@@ -184,6 +184,20 @@ fn test(root: &Path) -> Result<()> {
         "--test",
         "roundtrip",
     ]))?;
+    // Unoptimised, as a game's debug build compiles it: the queries' stack frames grow
+    // with every inlined copy there, so the small-stack test has teeth only at opt-level 0.
+    run(cargo().args([
+        "test",
+        "--quiet",
+        "-p",
+        "irv-runtime",
+        "--test",
+        "kernels",
+        "--config",
+        "profile.test.package.irv-runtime.opt-level=0",
+        "--",
+        "queries_fit_a_small_stack",
+    ]))?;
     run(cargo().args(["test", "--workspace", "--doc"]))?;
     run(cargo()
         .args(["doc", "--workspace", "--no-deps", "--quiet"])

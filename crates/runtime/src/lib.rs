@@ -67,6 +67,11 @@
 
 #![cfg_attr(not(feature = "std"), no_std)]
 
+// The query's layers (descent, weights, corner kernel) are `inline(always)` only where
+// debug assertions are off, i.e. in optimised builds: unoptimised, every inlined copy keeps
+// its own stack slots (`sample_batch` once had a 2.3 MB frame and overflowed a 2 MiB
+// thread), and with them forced inline the runtime's tests took 11 min to compile.
+
 use core::fmt;
 use core::slice;
 use core::sync::atomic::{AtomicUsize, Ordering};
@@ -500,7 +505,8 @@ impl<'a> Volume<'a> {
         self.sample_impl::<N>(p, mode, out)
     }
 
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn sample_impl<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
         let leaf = self.locate(p);
         self.sample_in_into::<N>(&leaf, p, mode, out)
@@ -541,7 +547,8 @@ impl<'a> Volume<'a> {
         self.sample_at_cursor_impl::<N>(cursor, p, mode, out)
     }
 
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn sample_at_cursor_impl<const N: usize>(
         &self,
         cursor: &mut Cursor,
@@ -619,7 +626,8 @@ impl<'a> Volume<'a> {
     }
 
     /// [`sample`](Self::sample) for a point already located in `leaf`, into `out`.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn sample_in_into<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
         let node = &self.file.nodes()[leaf.node as usize];
         self.sample_leaf_into(leaf, node, self.direct(node), p, mode, out)
@@ -627,7 +635,8 @@ impl<'a> Volume<'a> {
 
     /// [`sample_in_into`](Self::sample_in_into) with the leaf's node and its
     /// [`direct`](Self::direct) verdict at hand.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn sample_leaf_into<const N: usize>(
         &self,
         leaf: &Leaf,
@@ -709,7 +718,8 @@ impl<'a> Volume<'a> {
     }
 
     /// [`apply`](Self::apply) into `out`.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn apply_into<const N: usize, const C: usize>(&self, st: &StencilOf<C>, out: &mut ShRgb<N>) {
         let len = st.len.min(C);
         self.accumulate_into::<N, false>(
@@ -724,7 +734,8 @@ impl<'a> Volume<'a> {
     /// into `out[j]`, with gradients or without, the checks done once. The corner kernel
     /// where the CPU has it (inlined: the callers are the `*_fused` entry points or run
     /// the portable kernel), the general one otherwise.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn corners_into<const N: usize, W: CornerWeights>(
         &self,
         corners: &[u32; 8],
@@ -737,7 +748,7 @@ impl<'a> Volume<'a> {
             let gradients = gradients.then_some(self);
             let nb = self.coefficient_count;
             // SAFETY: `fused` is set only where the CPU has the features (`fused_available`), and
-            // this is inlined only into functions compiled with them.
+            // optimised builds inline this only into functions compiled with them.
             let done = unsafe {
                 match (self.coefficients_f32, self.coefficients_f16) {
                     (Some(all), _) => {
@@ -773,7 +784,8 @@ impl<'a> Volume<'a> {
     /// `out` (every coefficient written). `INLINE`: the caller is compiled for the fused
     /// features (one of the `*_fused` entry points), so the intrinsics kernel is inlined
     /// into it; otherwise it is called out of line.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn accumulate_into<const N: usize, const INLINE: bool>(
         &self,
         samples: &[u32],
@@ -821,7 +833,8 @@ impl<'a> Volume<'a> {
     /// f32 (or f16) files with at least `N` coefficients: the `3N` floats as 8-float
     /// chunks (two SSE / NEON registers or one AVX register) with constant trip counts, so
     /// the accumulators stay in registers whatever the inliner decides.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn accumulate_f32<const N: usize, C: DenseCoefficients>(
         &self,
         all: C,
@@ -1001,7 +1014,8 @@ impl<'a> Volume<'a> {
     }
 
     /// The batch's body; the slices have equal lengths.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn sample_batch_impl<const N: usize>(
         &self,
         x: &[f32],
@@ -1096,7 +1110,8 @@ impl<'a> Volume<'a> {
     /// Taylor), their local coordinates given lane by lane: weights lane by lane, then the
     /// corner kernel over the points. `batch` is the batch's coordinates and the block's
     /// start (Taylor reads the points).
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn lanes_into<const N: usize>(
         &self,
         node: &Node,
@@ -1158,7 +1173,8 @@ impl<'a> Volume<'a> {
     /// all in `prev`, the previous point's leaf, tested lane by lane (a path's usual
     /// block), or else point by point, each first against the previous point's leaf as
     /// a cursor does. A new leaf's data is prefetched.
-    #[inline(always)]
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
     fn locate_block(
         &self,
         x: &[f32],

@@ -9,6 +9,10 @@
 //! the sets are added at the end. Results are written through the caller's reference:
 //! a returned value would be copied with loads that straddle these stores, which stalls
 //! store forwarding.
+//!
+//! The kernel's layers are forced inline only without debug assertions (see the note at
+//! the top of `lib.rs`); where they stay calls, each still runs with the CPU's features,
+//! as `fused` is set only where the CPU reports them.
 
 use core::arch::x86_64::{
     __m256, _CMP_GE_OQ, _CMP_LE_OQ, _mm_loadu_si128, _mm256_add_ps, _mm256_and_ps, _mm256_cmp_ps,
@@ -95,7 +99,8 @@ impl Lanes for HalfLanes<'_> {
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`].
-#[inline(always)]
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
 pub(crate) unsafe fn blend<const N: usize, L: Lanes>(
     all: L,
     nb: usize,
@@ -164,7 +169,8 @@ pub(crate) unsafe fn blend_fused<const N: usize, L: Lanes>(
 }
 
 /// One sample's `w·value + d·∇value` into `acc`.
-#[inline(always)]
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
 unsafe fn add<const N: usize, L: Lanes>(
     acc: &mut [__m256; MAX_CHUNKS],
     all: L,
@@ -195,9 +201,10 @@ unsafe fn add<const N: usize, L: Lanes>(
 /// validated file).
 ///
 /// # Safety
-/// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`]; inline this only into
-/// functions compiled with those features.
-#[inline(always)]
+/// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`]. (For speed, call it
+/// from functions compiled with those features, into which it is inlined.)
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
 pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes, W: CornerWeights>(
     all: L,
     nb: usize,
@@ -292,7 +299,8 @@ impl CornerData for Found {
 ///
 /// # Safety
 /// As [`blend_corners`], whose checks it relies on.
-#[inline(always)]
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
 unsafe fn points_with<
     const N: usize,
     L: Lanes,
@@ -342,7 +350,8 @@ unsafe fn points_with<
 ///
 /// # Safety
 /// As [`blend_corners`], whose checks it relies on.
-#[inline(always)]
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
 unsafe fn corners_with<const N: usize, L: Lanes, W: CornerWeights, D: CornerData>(
     all: L,
     stride: usize,
@@ -390,7 +399,8 @@ unsafe fn corners_with<const N: usize, L: Lanes, W: CornerWeights, D: CornerData
 ///
 /// # Safety
 /// As [`blend_corners`], whose checks it relies on.
-#[inline(always)]
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
 unsafe fn corner<const N: usize, L: Lanes, W: CornerWeights, D: CornerData>(
     acc: &mut [__m256; MAX_CHUNKS],
     all: L,
@@ -413,7 +423,8 @@ unsafe fn corner<const N: usize, L: Lanes, W: CornerWeights, D: CornerData>(
 /// # Safety
 /// The caller's features; `value + 3N <= all.len()`, and the gradient pointer covers
 /// `2 · stride + 3N` floats.
-#[inline(always)]
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
 unsafe fn add_terms<const N: usize, L: Lanes>(
     acc: &mut [__m256; MAX_CHUNKS],
     all: L,

@@ -245,3 +245,34 @@ fn batch_blocks_give_single_queries_bit_for_bit() {
         }
     }
 }
+
+/// The stack a thread gives every query in [`queries_fit_a_small_stack`]: what a game's
+/// worker or fiber might have (Rust's own threads get 2 MiB).
+const SMALL_STACK: usize = 64 * 1024;
+
+#[test]
+fn queries_fit_a_small_stack() {
+    // Checks: every query entry point, mode and kernel path of the test above runs on a
+    // thread with a small stack. `cargo xtask test` also runs this unoptimised, where
+    // inlined kernels once gave `sample_batch` a 2.3 MB frame and overflowed a 2 MiB
+    // thread (optimised builds share the inlined copies' stack slots and need ~5 KB).
+    std::thread::Builder::new()
+        .stack_size(SMALL_STACK)
+        .spawn(|| {
+            for bands in [3, 7] {
+                for encoding in [Encoding::F32, Encoding::F16] {
+                    for every_gradient in [false, true] {
+                        let bytes = volume(bands, encoding, every_gradient);
+                        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+                        let label = format!("{bands} bands {encoding:?}, small stack");
+                        check::<9>(&vol, &label);
+                        check::<49>(&vol, &label);
+                        check::<49>(&vol.with_portable_kernel(), &label);
+                    }
+                }
+            }
+        })
+        .unwrap()
+        .join()
+        .unwrap();
+}
