@@ -159,6 +159,9 @@ fn queries(c: &mut Criterion) {
                     })
                 });
             }
+            if depth == 0 {
+                memory_floor(&mut g, &vol, &pts, name);
+            }
             let x: Vec<f32> = pts.iter().map(|p| p.x).collect();
             let y: Vec<f32> = pts.iter().map(|p| p.y).collect();
             let z: Vec<f32> = pts.iter().map(|p| p.z).collect();
@@ -200,6 +203,64 @@ fn queries(c: &mut Criterion) {
             }
             g.finish();
         }
+    }
+}
+
+/// What the queries at `pts` must read from memory and nothing else: every cache line
+/// of their eight corners' coefficients (`floor trilinear`) and also of the corners'
+/// gradients (`floor taylor`), the corners found before timing, no descent, no weights,
+/// no blend. On random points over a volume larger than the caches this is the time
+/// the memory system needs for the data a query blends, with this layout.
+fn memory_floor(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    vol: &Volume<'_>,
+    pts: &[Vec3],
+    name: &str,
+) {
+    let file = vol.file();
+    let nb = (file.bands() * file.bands()) as usize;
+    let values = file
+        .all_coefficients_f32()
+        .expect("the bench volumes are f32");
+    let gradients = file
+        .all_gradients()
+        .expect("every bench sample has gradients");
+    let corners: Vec<[u32; 8]> = pts
+        .iter()
+        .map(|p| {
+            let st = vol.stencil(*p, Mode::Trilinear);
+            // Depth 0 volumes have no links: every stencil is the leaf's eight corners.
+            assert_eq!(st.len, 8, "a link-free leaf's stencil");
+            core::array::from_fn(|k| st.samples[k])
+        })
+        .collect();
+    // One float per 64-byte line (16 floats) and the last one, so every line is read.
+    fn touch(data: &[f32]) -> u32 {
+        let mut acc = data[data.len() - 1].to_bits();
+        for f in data.iter().step_by(16) {
+            acc = acc.wrapping_add(f.to_bits());
+        }
+        acc
+    }
+    for (mname, with_gradients) in [("floor trilinear", false), ("floor taylor", true)] {
+        g.bench_function(format!("{mname} {name}"), |b| {
+            b.iter(|| {
+                // One sum per corner: eight independent chains, so the adds do not
+                // bound the loads.
+                let mut acc = [0u32; 8];
+                for c in black_box(&corners) {
+                    for k in 0..8 {
+                        let s = c[k] as usize;
+                        acc[k] = acc[k].wrapping_add(touch(&values[s * 3 * nb..][..3 * nb]));
+                        if with_gradients {
+                            let g = &gradients[s * 9 * nb..][..9 * nb];
+                            acc[k] = acc[k].wrapping_add(touch(g));
+                        }
+                    }
+                }
+                black_box(acc)
+            })
+        });
     }
 }
 

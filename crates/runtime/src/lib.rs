@@ -1047,6 +1047,12 @@ impl<'a> Volume<'a> {
             // Located a block ahead, so that a new leaf's data is prefetched while this
             // block is computed.
             if start + LANES < n {
+                // Where blocks cross leaves (random points), the root nodes of the block
+                // after next are asked for too, so that locating the next block does not
+                // wait on them: random batches at depth 0 took ~0.77x the time.
+                if matches!(blocks[b % 2], Located::Each(_)) {
+                    self.prefetch_roots(x, y, z, start + 2 * LANES);
+                }
                 blocks[(b + 1) % 2] =
                     self.locate_block(x, y, z, start + LANES, &mut prev, gradients);
             }
@@ -1273,6 +1279,24 @@ impl<'a> Volume<'a> {
             }
         }
         out
+    }
+
+    /// Asks for the root nodes of the batch's points from `start` (a block, or what is
+    /// left), found as [`locate`](Self::locate) finds them, without reading a node.
+    #[inline(always)]
+    fn prefetch_roots(&self, x: &[f32], y: &[f32], z: &[f32], start: usize) {
+        let end = (start + LANES).min(x.len()).min(y.len()).min(z.len());
+        let nodes = self.file.nodes().as_ptr().cast::<u8>();
+        for i in start..end {
+            let p = Vec3::new(x[i], y[i], z[i]).clamp(self.min, self.max);
+            let mut root = trunc_non_negative((p - self.min) * self.inv_root_cell);
+            for a in 0..3 {
+                root[a] = root[a].min(self.dims[a] - 1);
+            }
+            let node = root[0] + self.dims[0] * (root[1] + self.dims[1] * root[2]);
+            let size = core::mem::size_of::<Node>();
+            prefetch_bytes(nodes.wrapping_add(node as usize * size), size);
+        }
     }
 
     /// Asks for the cache lines a query in `node` will read (a hint: it never faults).
