@@ -80,6 +80,9 @@ pub(crate) fn print_runtime(dir: &Path) -> Result<()> {
             "cursor trilinear",
             "cursor taylor",
             "cursor tricubic",
+            // Random points, depth 0: the corners' data alone (the memory's share).
+            "floor trilinear",
+            "floor taylor",
         ] {
             let f = format!("{mode} {pattern}");
             let row: Vec<String> = depths

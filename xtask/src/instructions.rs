@@ -13,7 +13,7 @@ use anyhow::{Context, Result, bail};
 const QUERIES: f64 = 4096.0;
 
 /// (bench row at depth 0, the fused entry point it calls, queries per call).
-const ROWS: [(&str, &str, f64); 8] = [
+const ROWS: [(&str, &str, f64); 12] = [
     ("trilinear walk", "sample_fused", 1.0),
     ("taylor walk", "sample_fused", 1.0),
     ("tricubic walk", "sample_fused", 1.0),
@@ -22,9 +22,14 @@ const ROWS: [(&str, &str, f64); 8] = [
     ("cursor tricubic walk", "sample_at_cursor_fused", 1.0),
     ("batch trilinear walk", "sample_batch_fused", QUERIES),
     ("batch taylor walk", "sample_batch_fused", QUERIES),
+    // Random points: the batch's locating and prefetching ahead against `sample`.
+    ("trilinear random", "sample_fused", 1.0),
+    ("taylor random", "sample_fused", 1.0),
+    ("batch trilinear random", "sample_batch_fused", QUERIES),
+    ("batch taylor random", "sample_batch_fused", QUERIES),
 ];
 
-/// Builds the runtime bench binary and counts its walk rows; or counts `binary`, a bench
+/// Builds the runtime bench binary and counts its walk and random rows; or counts `binary`, a bench
 /// binary built elsewhere (say in a `git worktree` of an older commit, to compare).
 pub(crate) fn count(out_dir: &Path, binary: Option<&str>) -> Result<()> {
     if let Some(binary) = binary {
@@ -67,7 +72,9 @@ pub(crate) fn count(out_dir: &Path, binary: Option<&str>) -> Result<()> {
 
 fn run(bench: &Path, out_dir: &Path) -> Result<()> {
     std::fs::create_dir_all(out_dir)?;
-    println!("\nInstructions per query (callgrind, depth 0, walks; L2 f32 with gradients):\n");
+    println!(
+        "\nInstructions per query (callgrind, depth 0, walks and random points; L2 f32 with gradients):\n"
+    );
     println!("| row | instructions |");
     println!("|---|---|");
     for (row, entry, per_call) in ROWS {

@@ -159,7 +159,7 @@ fn queries(c: &mut Criterion) {
                     })
                 });
             }
-            if depth == 0 {
+            if depth == 0 && name == "random" {
                 memory_floor(&mut g, &vol, &pts, name);
             }
             let x: Vec<f32> = pts.iter().map(|p| p.x).collect();
@@ -209,8 +209,9 @@ fn queries(c: &mut Criterion) {
 /// What the queries at `pts` must read from memory and nothing else: every cache line
 /// of their eight corners' coefficients (`floor trilinear`) and also of the corners'
 /// gradients (`floor taylor`), the corners found before timing, no descent, no weights,
-/// no blend. On random points over a volume larger than the caches this is the time
-/// the memory system needs for the data a query blends, with this layout.
+/// no blend: on random points over a volume larger than the caches, the time the memory
+/// system needs for the data a query blends, with this layout. (Random points only: on
+/// a walk the data is in cache and such a loop times its own loads.)
 fn memory_floor(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     vol: &Volume<'_>,

@@ -272,6 +272,16 @@ enum Located {
     Each([Leaf; LANES]),
 }
 
+/// Where [`Volume::locate`]'s descent starts: the point in root cells, its root cell, its
+/// lattice position in that cell and the root's node.
+#[derive(Clone, Copy, Default)]
+struct DescentStart {
+    g: Vec3,
+    root: [u32; 3],
+    q: [u32; 3],
+    root_node: u32,
+}
+
 /// Placeholder for a batch block's unset leaves.
 const NO_LEAF: Leaf = Leaf {
     node: 0,
@@ -420,6 +430,21 @@ impl<'a> Volume<'a> {
     /// Finds the leaf holding `p` (clamped to the bounds first).
     #[inline(always)]
     pub fn locate(&self, p: Vec3) -> Leaf {
+        let from = self.descent_start(p);
+        let nodes = self.file.nodes();
+        let (mut node, mut level) = (from.root_node, 0);
+        // Depth is bounded by the validated maximum level (<= 20).
+        while let Some(child) = self.child(nodes, &from, node, level) {
+            node = child;
+            level += 1;
+        }
+        self.leaf_at(&from, node, level)
+    }
+
+    /// Where [`locate`](Self::locate)'s descent starts for `p`: its root cell and its
+    /// position on the lattice.
+    #[inline(always)]
+    fn descent_start(&self, p: Vec3) -> DescentStart {
         let p = p.clamp(self.min, self.max);
         // Position in root cells, then a fixed-point lattice 2^20 finer (levels are at
         // most 20 deep): the descent reads one bit per axis and level, no float compares.
@@ -434,35 +459,80 @@ impl<'a> Volume<'a> {
         for q in &mut q {
             *q = (*q).min(LATTICE - 1);
         }
-        let mut node = root[0] + self.dims[0] * (root[1] + self.dims[1] * root[2]);
-        let nodes = self.file.nodes();
-        let mut level = 0;
-        // Depth is bounded by the validated maximum level (<= 20).
-        loop {
-            let first = nodes[node as usize].first_child;
-            if first == NO_CHILD {
-                break;
-            }
-            let shift = LATTICE_BITS - 1 - level;
-            let octant = (q[0] >> shift & 1) | (q[1] >> shift & 1) << 1 | (q[2] >> shift & 1) << 2;
-            node = first + octant;
-            level += 1;
+        DescentStart {
+            g,
+            root,
+            q,
+            root_node: root[0] + self.dims[0] * (root[1] + self.dims[1] * root[2]),
         }
+    }
+
+    /// The child of `node` (at `level`) on `from`'s way down, or `None` at a leaf.
+    #[inline(always)]
+    fn child(&self, nodes: &[Node], from: &DescentStart, node: u32, level: u32) -> Option<u32> {
+        let first = nodes[node as usize].first_child;
+        if first == NO_CHILD {
+            return None;
+        }
+        let (q, shift) = (from.q, LATTICE_BITS - 1 - level);
+        let octant = (q[0] >> shift & 1) | (q[1] >> shift & 1) << 1 | (q[2] >> shift & 1) << 2;
+        Some(first + octant)
+    }
+
+    /// The leaf `node` at `level` that `from`'s descent ended in, with the point in it.
+    #[inline(always)]
+    fn leaf_at(&self, from: &DescentStart, node: u32, level: u32) -> Leaf {
         let scale = (1u32 << level) as f32;
         // 2^-level exactly, without a division.
         let size = self.root_cell * f32::from_bits((127 - level) << 23);
         let mut cell = Vec3::ZERO;
         for a in 0..3 {
-            cell[a] = (root[a] as f32) * scale + (q[a] >> (LATTICE_BITS - level)) as f32;
+            cell[a] = (from.root[a] as f32) * scale + (from.q[a] >> (LATTICE_BITS - level)) as f32;
         }
         let min = self.min + cell * size;
-        let local = (g * scale - cell).clamp(Vec3::ZERO, Vec3::ONE);
+        let local = (from.g * scale - cell).clamp(Vec3::ZERO, Vec3::ONE);
         Leaf {
             node,
             min,
             size,
             local,
         }
+    }
+
+    /// [`locate`](Self::locate) for `points` at once, descending them a level at a time
+    /// together: the nodes one level reads are independent loads, so the cache misses of
+    /// points far apart overlap instead of waiting one descent after another.
+    #[inline(always)]
+    fn locate_together(&self, points: &[Vec3]) -> [Leaf; LANES] {
+        let nodes = self.file.nodes();
+        let count = points.len().min(LANES);
+        let mut from = [DescentStart::default(); LANES];
+        let mut node = [0u32; LANES];
+        for j in 0..count {
+            from[j] = self.descent_start(points[j]);
+            node[j] = from[j].root_node;
+        }
+        let mut level = [0u32; LANES];
+        // Depth is bounded by the validated maximum level (<= 20); points already at their
+        // leaf re-read its node (cached) rather than branch on a mask.
+        loop {
+            let mut descended = false;
+            for j in 0..count {
+                if let Some(child) = self.child(nodes, &from[j], node[j], level[j]) {
+                    node[j] = child;
+                    level[j] += 1;
+                    descended = true;
+                }
+            }
+            if !descended {
+                break;
+            }
+        }
+        let mut leaves = [NO_LEAF; LANES];
+        for j in 0..count {
+            leaves[j] = self.leaf_at(&from[j], node[j], level[j]);
+        }
+        leaves
     }
 
     /// The samples `p` is interpolated from under `mode` and their weights: the leaf's
@@ -1199,20 +1269,47 @@ impl<'a> Volume<'a> {
         }
         let nodes = self.file.nodes();
         let mut leaves = [NO_LEAF; LANES];
-        for (i, slot) in (start..end).zip(&mut leaves) {
+        // The block's first point outside the previous leaf is located alone, so that the
+        // points after it are tested against its leaf (a path enters a new leaf once per
+        // block); later points outside it are located together (random points).
+        let mut first_left = false;
+        let mut rest = [Vec3::ZERO; LANES];
+        let mut rest_at = [0usize; LANES];
+        let mut rest_count = 0;
+        for (j, i) in (start..end).enumerate() {
             let p = Vec3::new(x[i], y[i], z[i]);
-            *slot = match prev.and_then(|c| self.within(&c, p)) {
-                Some(leaf) => leaf,
-                None => {
-                    let leaf = self.locate(p);
-                    // A new leaf: its data is likely cold.
-                    if prev.is_none_or(|c| c.node != leaf.node) {
-                        self.prefetch(leaf.node, gradients);
-                    }
-                    *prev = Some(self.leaf_cell(&leaf, &nodes[leaf.node as usize]));
-                    leaf
+            if let Some(leaf) = prev.and_then(|c| self.within(&c, p)) {
+                leaves[j] = leaf;
+            } else if !first_left {
+                first_left = true;
+                let leaf = self.locate(p);
+                // A new leaf: its data is likely cold.
+                if prev.is_none_or(|c| c.node != leaf.node) {
+                    self.prefetch(leaf.node, gradients);
                 }
-            };
+                *prev = Some(self.leaf_cell(&leaf, &nodes[leaf.node as usize]));
+                leaves[j] = leaf;
+            } else {
+                rest[rest_count] = p;
+                rest_at[rest_count] = j;
+                rest_count += 1;
+            }
+        }
+        if rest_count > 0 {
+            let found = self.locate_together(&rest[..rest_count]);
+            let mut last = prev.map(|c| c.node);
+            for (leaf, &j) in found.iter().zip(&rest_at).take(rest_count) {
+                if last != Some(leaf.node) {
+                    self.prefetch(leaf.node, gradients);
+                }
+                last = Some(leaf.node);
+                leaves[j] = *leaf;
+            }
+            // The next block starts from the leaf of this one's last point.
+            if rest_at[rest_count - 1] == end - start - 1 {
+                let leaf = &found[rest_count - 1];
+                *prev = Some(self.leaf_cell(leaf, &nodes[leaf.node as usize]));
+            }
         }
         Located::Each(leaves)
     }
