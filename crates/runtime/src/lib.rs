@@ -26,14 +26,16 @@
 //! (detected per volume) each query runs in one function compiled for them, blending
 //! 8-float registers; elsewhere a portable loop. A batch weights a block of eight points
 //! in one leaf lane by lane (in AVX registers where those run) and finds the leaf's corners
-//! once per run.
+//! once per run; points in different leaves (random points) descend the octree together,
+//! a level at a time, and their data is prefetched a block ahead.
 //! L2 f32 samples with gradients, ~275 000 of them (~120 MB), ns per query at depth 0 / 8
 //! on a 2-core AMD EPYC (Zen 3) VM, 2026-12-18, medians of alternating rounds against
 //! 17bf3cf's bench binary (batch rows: four rounds; `sample` and cursor rows, whose code
 //! did not change: eight; tricubic: two). This VM drifts by more than these changes (the
-//! same batch rows measured 26–83 ns an hour earlier), so compare within a column:
+//! same batch rows measured 26–83 ns an hour earlier), so compare within a column (the
+//! later changes to random batches left these rows within the drift):
 //!
-//! | walk (coherent) | 17bf3cf | now |
+//! | walk (coherent) | 17bf3cf | 738437a |
 //! |---|---|---|
 //! | trilinear, [`sample`](Volume::sample) | 67 / 82 | 65 / 90 |
 //! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 32 / 32 | 37 / 42 |
@@ -45,19 +47,23 @@
 //! | tricubic, `sample_at_cursor` | 122 / 144 | 122 / 115 |
 //!
 //! `cargo xtask bench instructions` counts instructions per query, which the machine's
-//! load does not move: at depth 0, trilinear 383 / 220 / 115 (`sample` / cursor /
-//! batch), Taylor 681 / 529 / 303, tricubic 1135 / 989 (`sample` / cursor); 17bf3cf's
-//! batch rows were 143 and 397.
+//! load does not move: at depth 0, trilinear 383 / 220 / 119 (`sample` / cursor /
+//! batch), Taylor 681 / 529 / 308, tricubic 1135 / 989 (`sample` / cursor); 17bf3cf's
+//! batch rows were 143 and 397. On random points, `sample` / batch: 383 / 835
+//! trilinear, 681 / 1530 Taylor (the batch locates and prefetches a block ahead).
 //!
-//! Random points over the 120 MB volume miss the caches at every corner (a Taylor query
-//! reads ~3.5 KB): 230–560 ns trilinear, 1.1–1.5 µs Taylor, batched or not. `locate`
+//! Random points over the 120 MB volume miss the caches at every corner: reading the
+//! eight corners' data alone takes 54–60 ns (trilinear) and 440–510 ns (Taylor) here
+//! (the bench's `floor` rows), more than the goals allow, and queries take 115–130 ns
+//! (`sample`) and 134–146 ns (batch) trilinear at depth 0, 230–280 and 175 ns at depth 8,
+//! 0.7–1.1 µs Taylor. `locate`
 //! costs 49 ns for 512 leaves and 87 ns for 262 144 (a linear scan over the leaves
 //! 0.96 µs and 295 µs; Xeon VM). Against issue 4's goals on this VM, walks: trilinear
-//! 21 / 22 ns batched (goal 25), Taylor 60 / 56 ns batched (goal 60; 83 / 76 in rounds an
-//! hour earlier), tricubic 115–150 ns (goal 200); the batch gives 2.6x / 3.2x `sample`'s
-//! throughput on trilinear walks and 1.5x / 1.8x on Taylor walks (goal 2x); on random
-//! points, where no goal is met, it is slower than `sample` for trilinear (1.4x the time
-//! at depth 0 with the leaner prefetch, 1.4–1.6x before) and about even for Taylor. The
+//! 18–22 ns batched (goal 25), Taylor 50–60 ns batched (goal 60; 83 / 76 in rounds an
+//! hour earlier), tricubic 115–150 ns (goal 200); the batch gives 2.5x / 3.4x `sample`'s
+//! throughput on trilinear walks and 1.6x / 1.9x on Taylor walks (goal 2x); on random
+//! points, where no goal is met, its throughput is 0.86x `sample`'s (trilinear, depth 0)
+//! to 1.6x (depth 8), and 1.1–1.2x for Taylor. The
 //! tables and commands:
 //! `docs/BENCHMARKS.md`.
 //!
