@@ -160,7 +160,7 @@ fn queries(c: &mut Criterion) {
                 });
             }
             if depth == 0 && name == "random" {
-                memory_floor(&mut g, &vol, &pts, name);
+                memory_floor(&mut g, &vol, &pts);
             }
             let x: Vec<f32> = pts.iter().map(|p| p.x).collect();
             let y: Vec<f32> = pts.iter().map(|p| p.y).collect();
@@ -206,7 +206,7 @@ fn queries(c: &mut Criterion) {
     }
 }
 
-/// What the queries at `pts` must read from memory and nothing else: every cache line
+/// What the queries at random points `pts` must read from memory and nothing else: every cache line
 /// of their eight corners' coefficients (`floor trilinear`) and also of the corners'
 /// gradients (`floor taylor`), the corners found before timing, no descent, no weights,
 /// no blend: on random points over a volume larger than the caches, the time the memory
@@ -216,7 +216,6 @@ fn memory_floor(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     vol: &Volume<'_>,
     pts: &[Vec3],
-    name: &str,
 ) {
     let file = vol.file();
     let nb = (file.bands() * file.bands()) as usize;
@@ -244,7 +243,7 @@ fn memory_floor(
         acc
     }
     for (mname, with_gradients) in [("floor trilinear", false), ("floor taylor", true)] {
-        g.bench_function(format!("{mname} {name}"), |b| {
+        g.bench_function(format!("{mname} random"), |b| {
             b.iter(|| {
                 // One sum per corner: eight independent chains, so the adds do not
                 // bound the loads.

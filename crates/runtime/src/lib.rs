@@ -1385,19 +1385,14 @@ impl<'a> Volume<'a> {
     }
 
     /// Asks for the root nodes of the batch's points from `start` (a block, or what is
-    /// left), found as [`locate`](Self::locate) finds them, without reading a node.
+    /// left), where [`locate`](Self::locate)'s descent starts, without reading a node.
     #[inline(always)]
     fn prefetch_roots(&self, x: &[f32], y: &[f32], z: &[f32], start: usize) {
         let end = (start + LANES).min(x.len()).min(y.len()).min(z.len());
         let nodes = self.file.nodes().as_ptr().cast::<u8>();
+        let size = core::mem::size_of::<Node>();
         for i in start..end {
-            let p = Vec3::new(x[i], y[i], z[i]).clamp(self.min, self.max);
-            let mut root = trunc_non_negative((p - self.min) * self.inv_root_cell);
-            for a in 0..3 {
-                root[a] = root[a].min(self.dims[a] - 1);
-            }
-            let node = root[0] + self.dims[0] * (root[1] + self.dims[1] * root[2]);
-            let size = core::mem::size_of::<Node>();
+            let node = self.descent_start(Vec3::new(x[i], y[i], z[i])).root_node;
             prefetch_bytes(nodes.wrapping_add(node as usize * size), size);
         }
     }
