@@ -78,6 +78,9 @@
 // its own stack slots (`sample_batch` once had a 2.3 MB frame and overflowed a 2 MiB
 // thread), and with them forced inline the runtime's tests took 11 min to compile.
 
+extern crate alloc;
+
+use alloc::vec::Vec;
 use core::fmt;
 use core::slice;
 use core::sync::atomic::{AtomicUsize, Ordering};
@@ -341,6 +344,12 @@ pub struct Volume<'a> {
     /// look up per sample).
     all_gradients: Option<&'a [f32]>,
     dims: [u32; 3],
+    /// Bit `i % 64` of word `i / 64` set: node `i` is a leaf whose queries blend its eight
+    /// corners directly ([`leaf_is_direct`]). Found once here, one bit per node, so that
+    /// a query reads one word instead of its leaf's eight validity flags, which lie
+    /// scattered over the samples (a fifth of `sample`'s instructions on random points
+    /// before, and on a volume whose validity outgrows L2, eight more cache misses).
+    direct_leaves: Vec<u64>,
     /// The CPU has AVX2, FMA, F16C and POPCNT: queries run the `*_fused` entry points
     /// and the intrinsics kernels (`simd.rs`).
     fused: bool,
@@ -370,7 +379,9 @@ impl<'a> Volume<'a> {
             .map_err(RuntimeError::Format)
     }
 
-    /// Wraps an already validated file.
+    /// Wraps an already validated file. Its data stays in place; the one allocation is
+    /// a bit per octree node saying which leaves take the direct path (a pass over the
+    /// nodes, so that queries need not read their corners' validity).
     pub fn new(file: irv_format::Volume<'a>) -> Self {
         let r = file.record();
         let min = Vec3::from_array(r.bounds_min);
@@ -381,6 +392,13 @@ impl<'a> Volume<'a> {
         let coefficients_f16 = file.all_coefficients_f16();
         let all_gradients = file.all_gradients();
         let coefficient_count = (r.bands as usize).pow(2);
+        let nodes = file.nodes();
+        let mut direct_leaves = alloc::vec![0u64; nodes.len().div_ceil(64)];
+        for (i, node) in nodes.iter().enumerate() {
+            if leaf_is_direct(&file, node) {
+                direct_leaves[i / 64] |= 1 << (i % 64);
+            }
+        }
         Self {
             file,
             min,
@@ -392,6 +410,7 @@ impl<'a> Volume<'a> {
             coefficient_count,
             all_gradients,
             dims,
+            direct_leaves,
             fused: fused_available(),
             id: NEXT_VOLUME_ID.fetch_add(1, Ordering::Relaxed),
         }
@@ -637,7 +656,7 @@ impl<'a> Volume<'a> {
         }
         let leaf = self.locate(p);
         let node = &self.file.nodes()[leaf.node as usize];
-        let direct = self.direct(node);
+        let direct = self.direct(leaf.node);
         cursor.leaf = Some(CursorLeaf {
             cell: self.leaf_cell(&leaf, node),
             direct,
@@ -686,19 +705,12 @@ impl<'a> Volume<'a> {
         Some((self.within(&c.cell, p)?, node, c.direct))
     }
 
-    /// Whether queries in `node` blend its corners directly: no links, and all eight
-    /// corners valid and traced (dilated corners go through the stencil, which prefers
-    /// traced samples).
+    /// Whether queries in leaf `node` blend its corners directly ([`leaf_is_direct`]).
     #[inline(always)]
-    fn direct(&self, node: &Node) -> bool {
-        let validity = self.file.validity();
-        let mut traced = node.link_count == 0;
-        for &c in &node.corners {
-            traced &= validity
-                .get(c as usize)
-                .is_some_and(|&f| stencil::usable(f, false));
-        }
-        traced
+    fn direct(&self, node: u32) -> bool {
+        self.direct_leaves
+            .get(node as usize / 64)
+            .is_some_and(|w| (w >> (node % 64)) & 1 == 1)
     }
 
     /// [`sample`](Self::sample) for a point already located in `leaf`, into `out`.
@@ -706,7 +718,7 @@ impl<'a> Volume<'a> {
     #[cfg_attr(debug_assertions, inline)]
     fn sample_in_into<const N: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
         let node = &self.file.nodes()[leaf.node as usize];
-        self.sample_leaf_into(leaf, node, self.direct(node), p, mode, out)
+        self.sample_leaf_into(leaf, node, self.direct(leaf.node), p, mode, out)
     }
 
     /// [`sample_in_into`](Self::sample_in_into) with the leaf's node and its
@@ -1108,17 +1120,6 @@ impl<'a> Volume<'a> {
         if n > 0 {
             blocks[0] = self.locate_block(x, y, z, 0, &mut prev, gradients);
         }
-        // Each leaf's direct-path verdict is kept while points stay in it, as a cursor
-        // keeps it.
-        let mut last: Option<(u32, bool)> = None;
-        let mut verdict = |leaf: u32, node: &Node| match last {
-            Some((at, direct)) if at == leaf => direct,
-            _ => {
-                let direct = self.direct(node);
-                last = Some((leaf, direct));
-                direct
-            }
-        };
         for (b, start) in (0..n).step_by(LANES).enumerate() {
             // Located a block ahead, so that a new leaf's data is prefetched while this
             // block is computed.
@@ -1140,7 +1141,7 @@ impl<'a> Volume<'a> {
             match &blocks[b % 2] {
                 Located::Shared { cell, local } => {
                     let node = &nodes[cell.node as usize];
-                    let direct = verdict(cell.node, node);
+                    let direct = self.direct(cell.node);
                     if lanes && direct {
                         self.lanes_into(node, local, 0..out.len(), (x, y, z, start), mode, out);
                     } else {
@@ -1164,7 +1165,7 @@ impl<'a> Volume<'a> {
                         let at = leaves[j].node;
                         let run = j + leaves[j..].iter().take_while(|l| l.node == at).count();
                         let node = &nodes[at as usize];
-                        let direct = verdict(at, node);
+                        let direct = self.direct(at);
                         if lanes && direct && run - j > 1 {
                             let mut local = [[0.0; LANES]; 3];
                             for (k, leaf) in leaves.iter().enumerate().take(run).skip(j) {
@@ -1412,7 +1413,8 @@ impl<'a> Volume<'a> {
             (None, Some(h)) => Some((h.as_ptr().cast::<u8>(), 3 * count * 2)),
             (None, None) => None,
         };
-        let validity = self.file.validity().as_ptr();
+        // A direct leaf's queries never read its corners' validity.
+        let validity = (!self.direct(node)).then(|| self.file.validity().as_ptr());
         let positions = self.file.positions().as_ptr().cast::<u8>();
         let all_gradients = self.all_gradients.map(|g| g.as_ptr().cast::<u8>());
         for &s in &n.corners {
@@ -1420,7 +1422,9 @@ impl<'a> Volume<'a> {
             if let Some((base, per)) = values {
                 prefetch_bytes(base.wrapping_add(s * per), per);
             }
-            prefetch_bytes(validity.wrapping_add(s), 1);
+            if let Some(validity) = validity {
+                prefetch_bytes(validity.wrapping_add(s), 1);
+            }
             if gradients {
                 match all_gradients {
                     Some(g) => prefetch_bytes(g.wrapping_add(s * 9 * count * 4), 9 * count * 4),
@@ -1435,6 +1439,20 @@ impl<'a> Volume<'a> {
             }
         }
     }
+}
+
+/// Whether queries in `node` blend its corners directly: a leaf with no links whose eight
+/// corners are all valid and traced (dilated corners go through the stencil, which prefers
+/// traced samples).
+fn leaf_is_direct(file: &irv_format::Volume<'_>, node: &Node) -> bool {
+    let validity = file.validity();
+    node.first_child == NO_CHILD
+        && node.link_count == 0
+        && node.corners.iter().all(|&c| {
+            validity
+                .get(c as usize)
+                .is_some_and(|&f| stencil::usable(f, false))
+        })
 }
 
 /// `v as u32` per component for `v` in `[0, 2^31)`, in one SSE2 conversion on x86-64
