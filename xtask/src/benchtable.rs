@@ -80,7 +80,9 @@ pub(crate) fn print_runtime(dir: &Path) -> Result<()> {
             "cursor trilinear",
             "cursor taylor",
             "cursor tricubic",
-            // Random points, depth 0: the corners' data alone (the memory's share).
+            // Random points, depth 0: the corners' data alone (the memory's share), and
+            // one line per corner (the least any layout could read).
+            "floor line",
             "floor trilinear",
             "floor taylor",
         ] {

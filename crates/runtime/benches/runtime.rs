@@ -208,7 +208,8 @@ fn queries(c: &mut Criterion) {
 
 /// What the queries at random points `pts` must read from memory and nothing else: every cache line
 /// of their eight corners' coefficients (`floor trilinear`) and also of the corners'
-/// gradients (`floor taylor`), the corners found before timing, no descent, no weights,
+/// gradients (`floor taylor`), or one line per corner (`floor line`), the corners found
+/// before timing, no descent, no weights,
 /// no blend: on random points over a volume larger than the caches, the time the memory
 /// system needs for the data a query blends, with this layout. (Random points only: on
 /// a walk the data is in cache and such a loop times its own loads.)
@@ -242,6 +243,19 @@ fn memory_floor(
         }
         acc
     }
+    // One line per corner (the one holding its first coefficient): what any layout that
+    // stores each sample once must read at the least, however small its samples.
+    g.bench_function("floor line random", |b| {
+        b.iter(|| {
+            let mut acc = [0u32; 8];
+            for c in black_box(&corners) {
+                for k in 0..8 {
+                    acc[k] = acc[k].wrapping_add(values[c[k] as usize * 3 * nb].to_bits());
+                }
+            }
+            black_box(acc)
+        })
+    });
     for (mname, with_gradients) in [("floor trilinear", false), ("floor taylor", true)] {
         g.bench_function(format!("{mname} random"), |b| {
             b.iter(|| {
