@@ -47,24 +47,29 @@
 //! | tricubic, `sample_at_cursor` | 122 / 144 | 122 / 115 |
 //!
 //! `cargo xtask bench instructions` counts instructions per query, which the machine's
-//! load does not move: at depth 0, trilinear 383 / 220 / 119 (`sample` / cursor /
-//! batch), Taylor 681 / 529 / 308, tricubic 1135 / 989 (`sample` / cursor); 17bf3cf's
-//! batch rows were 143 and 397. On random points, `sample` / batch: 383 / 835
-//! trilinear, 681 / 1530 Taylor (the batch locates and prefetches a block ahead).
+//! load does not move: at depth 0, trilinear 291 / 225 / 118 (`sample` / cursor /
+//! batch), Taylor 602 / 546 / 308, tricubic 1045 / 1007 (`sample` / cursor); 17bf3cf's
+//! batch rows were 143 and 397. On random points, `sample` / batch: 291 / 745
+//! trilinear, 602 / 1440 Taylor (the batch locates and prefetches a block ahead).
+//! (`sample` read its leaf's eight validity flags per query until each leaf's
+//! direct-path verdict became a bit per node, found by [`Volume::new`]: 383 and 681.)
 //!
 //! Random points over the 120 MB volume miss the caches at every corner: reading the
-//! eight corners' data alone takes 54–60 ns (trilinear) and 440–510 ns (Taylor) here
-//! (the bench's `floor` rows), more than the goals allow, and queries take 115–130 ns
-//! (`sample`) and 134–146 ns (batch) trilinear at depth 0, 230–280 and 175 ns at depth 8,
-//! 0.7–1.1 µs Taylor. `locate`
+//! eight corners' data alone takes 54–65 ns (trilinear) and 440–850 ns (Taylor) here
+//! (the bench's `floor` rows), and one line per corner, the least that any layout
+//! storing each sample once could read, 22 ns, 31 ns on a ~950 MB volume: beyond the
+//! caches no such layout meets the trilinear goal on this machine, and on this volume
+//! only one-line samples (`unorm8`, not f32's 108 bytes) could come near it. Queries take 110–120 ns (`sample`)
+//! and 128–142 ns (batch) trilinear at depth 0, 197–230 and 169–201 ns at depth 8,
+//! 0.6–1.1 µs Taylor. `locate`
 //! costs 49 ns for 512 leaves and 87 ns for 262 144 (a linear scan over the leaves
-//! 0.96 µs and 295 µs; Xeon VM). Against issue 4's goals on this VM, walks: trilinear
-//! 18–22 ns batched (goal 25), Taylor 50–60 ns batched (goal 60; 83 / 76 in rounds an
-//! hour earlier), tricubic 115–150 ns (goal 200); the batch gives 2.5x / 3.4x `sample`'s
-//! throughput on trilinear walks and 1.6x / 1.9x on Taylor walks (goal 2x); on random
-//! points, where no goal is met, its throughput is 0.86x `sample`'s (trilinear, depth 0)
-//! to 1.6x (depth 8), and 1.1–1.2x for Taylor. The
-//! tables and commands:
+//! 0.96 µs and 295 µs; Xeon VM). Against issue 4's goals on this VM (alternating rounds
+//! after the direct-path bits), walks: trilinear 18–19 ns batched (goal 25), Taylor
+//! 51–52 ns batched (goal 60), tricubic 100–127 ns with a cursor (goal 200); the batch
+//! gives 2.4x / 3.2x `sample`'s throughput on trilinear walks and 1.4x / 1.8x on Taylor
+//! walks (goal 2x; `sample` itself got 8–10 % faster); on random points, where no goal
+//! is met, its throughput is 0.91x `sample`'s (trilinear, depth 0) to 1.3x (depth 8),
+//! and 1.1–1.2x for Taylor. The tables and commands:
 //! `docs/BENCHMARKS.md`.
 //!
 //! # Conventions
