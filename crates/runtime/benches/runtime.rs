@@ -11,7 +11,8 @@
 //! corner region that holds 64³ leaves of that depth. So the memory footprint stays the
 //! same and the depth changes only the descent. Queries are 4096 random points in the
 //! deepest region (cache-hostile) or a walk along a line there (coherent, like a moving
-//! object). `batch ...` rows query the same points through `sample_batch`. `locate` is
+//! object). `batch ...` rows query the same points through `sample_batch`.
+//! `IRV_BENCH_ENCODING=f16` stores the coefficients as half floats (gradients stay f32). `locate` is
 //! compared with a linear scan over the leaves.
 
 use std::hint::black_box;
@@ -39,7 +40,7 @@ fn volume(depth: u8, leaves_per_axis: u32) -> (VolumeData, f32) {
     let values: Vec<f32> = (0..samples * 27)
         .map(|k| 0.2 + (k % 17) as f32 * 0.01)
         .collect();
-    let (coefficients, _) = Coefficients::encode(&values, 3, Encoding::F32);
+    let (coefficients, _) = Coefficients::encode(&values, 3, encoding());
     let data = VolumeData {
         bounds_min: [0.0; 3],
         bounds_max: [SIDE; 3],
@@ -105,6 +106,16 @@ fn depths() -> Vec<u8> {
     match std::env::var("IRV_BENCH_DEPTHS") {
         Ok(v) => v.split(',').filter_map(|d| d.trim().parse().ok()).collect(),
         Err(_) => (0..=8).collect(),
+    }
+}
+
+/// Coefficient encoding of the query volumes: `IRV_BENCH_ENCODING=f16` (f32 by default;
+/// 8-bit has no fast kernel).
+fn encoding() -> Encoding {
+    match std::env::var("IRV_BENCH_ENCODING").as_deref() {
+        Ok("f16") => Encoding::F16,
+        Ok("f32") | Err(_) => Encoding::F32,
+        Ok(other) => panic!("IRV_BENCH_ENCODING={other}: f32 or f16"),
     }
 }
 
@@ -220,12 +231,16 @@ fn memory_floor(
 ) {
     let file = vol.file();
     let nb = (file.bands() * file.bands()) as usize;
-    let values = file
-        .all_coefficients_f32()
-        .expect("the bench volumes are f32");
-    let gradients = file
-        .all_gradients()
-        .expect("every bench sample has gradients");
+    // The coefficients' bytes, f32 or f16, so one loop reads either encoding's lines.
+    let (values, per_sample) = match (file.all_coefficients_f32(), file.all_coefficients_f16()) {
+        (Some(v), _) => (as_bytes(v), 3 * nb * 4),
+        (None, Some(h)) => (as_bytes(h), 3 * nb * 2),
+        (None, None) => panic!("the bench volumes are f32 or f16"),
+    };
+    let gradients = as_bytes(
+        file.all_gradients()
+            .expect("every bench sample has gradients"),
+    );
     let corners: Vec<[u32; 8]> = pts
         .iter()
         .map(|p| {
@@ -235,11 +250,11 @@ fn memory_floor(
             core::array::from_fn(|k| st.samples[k])
         })
         .collect();
-    // One float per 64-byte line (16 floats) and the last one, so every line is read.
-    fn touch(data: &[f32]) -> u32 {
-        let mut acc = data[data.len() - 1].to_bits();
-        for f in data.iter().step_by(16) {
-            acc = acc.wrapping_add(f.to_bits());
+    // One byte per 64-byte line and the last one, so every line is read.
+    fn touch(data: &[u8]) -> u32 {
+        let mut acc = data[data.len() - 1] as u32;
+        for b in data.iter().step_by(64) {
+            acc = acc.wrapping_add(*b as u32);
         }
         acc
     }
@@ -250,7 +265,7 @@ fn memory_floor(
             let mut acc = [0u32; 8];
             for c in black_box(&corners) {
                 for k in 0..8 {
-                    acc[k] = acc[k].wrapping_add(values[c[k] as usize * 3 * nb].to_bits());
+                    acc[k] = acc[k].wrapping_add(values[c[k] as usize * per_sample] as u32);
                 }
             }
             black_box(acc)
@@ -265,9 +280,10 @@ fn memory_floor(
                 for c in black_box(&corners) {
                     for k in 0..8 {
                         let s = c[k] as usize;
-                        acc[k] = acc[k].wrapping_add(touch(&values[s * 3 * nb..][..3 * nb]));
+                        acc[k] =
+                            acc[k].wrapping_add(touch(&values[s * per_sample..][..per_sample]));
                         if with_gradients {
-                            let g = &gradients[s * 9 * nb..][..9 * nb];
+                            let g = &gradients[s * 36 * nb..][..36 * nb];
                             acc[k] = acc[k].wrapping_add(touch(g));
                         }
                     }
@@ -276,6 +292,18 @@ fn memory_floor(
             })
         });
     }
+}
+
+/// Element types without padding, whose slices are also byte slices.
+trait Plain: Copy {}
+impl Plain for f32 {}
+impl Plain for u16 {}
+
+/// `data`'s bytes.
+fn as_bytes<T: Plain>(data: &[T]) -> &[u8] {
+    // SAFETY: `Plain` types have no padding, so an initialised slice of them is also an
+    // initialised byte slice of the same size; the lifetime is `data`'s.
+    unsafe { core::slice::from_raw_parts(data.as_ptr().cast::<u8>(), core::mem::size_of_val(data)) }
 }
 
 /// Point location: the octree's descent against a linear scan over the leaves, on
