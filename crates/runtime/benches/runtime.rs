@@ -12,7 +12,9 @@
 //! same and the depth changes only the descent. Queries are 4096 random points in the
 //! deepest region (cache-hostile) or a walk along a line there (coherent, like a moving
 //! object). `batch ...` rows query the same points through `sample_batch`.
-//! `IRV_BENCH_ENCODING=f16` stores the coefficients as half floats (gradients stay f32). `locate` is
+//! `IRV_BENCH_ENCODING=f16` stores the coefficients as half floats (gradients stay f32);
+//! `IRV_BENCH_HUGEPAGES=1` (Linux) puts the query volumes' bytes in memory advised to use
+//! transparent huge pages, as a game may allocate a large volume. `locate` is
 //! compared with a linear scan over the leaves.
 
 use std::hint::black_box;
@@ -109,6 +111,40 @@ fn depths() -> Vec<u8> {
     }
 }
 
+/// A query volume's bytes: on the heap, or with `IRV_BENCH_HUGEPAGES=1` (Linux) in an
+/// anonymous mapping advised to use transparent huge pages (2 MiB pages spare most of
+/// the page walks of random points over a volume far larger than the TLB covers).
+enum VolumeBytes {
+    Heap(AlignedBytes),
+    #[cfg(target_os = "linux")]
+    HugePages(memmap2::MmapMut),
+}
+
+impl VolumeBytes {
+    fn new(bytes: &[u8]) -> Self {
+        #[cfg(target_os = "linux")]
+        if std::env::var("IRV_BENCH_HUGEPAGES").is_ok_and(|v| v == "1") {
+            let mut map = memmap2::MmapMut::map_anon(bytes.len()).expect("an anonymous mapping");
+            // Before the first touch, so that the pages are huge from the start
+            // (`/sys/kernel/mm/transparent_hugepage/enabled` must not be `never`).
+            map.advise(memmap2::Advice::HugePage)
+                .expect("madvise(MADV_HUGEPAGE)");
+            map.copy_from_slice(bytes);
+            return Self::HugePages(map);
+        }
+        Self::Heap(AlignedBytes::copy_from(bytes))
+    }
+
+    fn as_bytes(&self) -> &[u8] {
+        match self {
+            Self::Heap(b) => b.as_bytes(),
+            // Page-aligned, so 16-byte aligned as the reader needs.
+            #[cfg(target_os = "linux")]
+            Self::HugePages(m) => m,
+        }
+    }
+}
+
 /// Coefficient encoding of the query volumes: `IRV_BENCH_ENCODING=f16` (f32 by default;
 /// 8-bit has no fast kernel).
 fn encoding() -> Encoding {
@@ -131,7 +167,7 @@ fn leaves_per_axis() -> u32 {
 fn queries(c: &mut Criterion) {
     for depth in depths() {
         let (data, region) = volume(depth, leaves_per_axis());
-        let bytes = AlignedBytes::copy_from(&to_bytes(&data).unwrap());
+        let bytes = VolumeBytes::new(&to_bytes(&data).unwrap());
         drop(data);
         let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
         let mut g = c.benchmark_group(format!("query L2 depth {depth}"));
