@@ -64,7 +64,7 @@
 //! 169–201 ns at depth 8, 0.6–1.1 µs Taylor; with f16 coefficients 105 / 108 ns
 //! (`sample` / batch, depth 0; walks as fast as f32's), and with the volume's bytes in
 //! transparent huge pages (`madvise(MADV_HUGEPAGE)` on Linux: the caller's allocation)
-//! 0.82–0.87x the time. `locate`
+//! 0.82–0.88x the time. `locate`
 //! costs 49 ns for 512 leaves and 87 ns for 262 144 (a linear scan over the leaves
 //! 0.96 µs and 295 µs; Xeon VM). Against issue 4's goals on this VM (alternating rounds
 //! after the direct-path bits), walks: trilinear 18–19 ns batched (goal 25), Taylor
