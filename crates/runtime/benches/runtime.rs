@@ -253,13 +253,13 @@ fn queries(c: &mut Criterion) {
     }
 }
 
-/// What the queries at random points `pts` must read from memory and nothing else: every cache line
-/// of their eight corners' coefficients (`floor trilinear`) and also of the corners'
-/// gradients (`floor taylor`), or one line per corner (`floor line`), the corners found
-/// before timing, no descent, no weights,
-/// no blend: on random points over a volume larger than the caches, the time the memory
-/// system needs for the data a query blends, with this layout. (Random points only: on
-/// a walk the data is in cache and such a loop times its own loads.)
+/// What the queries at random points `pts` must read from memory and nothing else: every
+/// cache line of their eight corners' coefficients (`floor trilinear`) and also of the
+/// corners' gradients (`floor taylor`), or one line per corner (`floor line`), the corners
+/// found before timing, no descent, no weights, no blend: on random points over a volume
+/// larger than the caches, the time the memory system needs for the data a query blends,
+/// with this layout. (Random points only: on a walk the data is in cache and such a loop
+/// times its own loads.)
 fn memory_floor(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     vol: &Volume<'_>,
@@ -269,11 +269,11 @@ fn memory_floor(
     let nb = (file.bands() * file.bands()) as usize;
     // The coefficients' bytes, f32 or f16, so one loop reads either encoding's lines.
     let (values, per_sample) = match (file.all_coefficients_f32(), file.all_coefficients_f16()) {
-        (Some(v), _) => (as_bytes(v), 3 * nb * 4),
-        (None, Some(h)) => (as_bytes(h), 3 * nb * 2),
+        (Some(v), _) => (bytemuck::cast_slice::<f32, u8>(v), 3 * nb * 4),
+        (None, Some(h)) => (bytemuck::cast_slice::<u16, u8>(h), 3 * nb * 2),
         (None, None) => panic!("the bench volumes are f32 or f16"),
     };
-    let gradients = as_bytes(
+    let gradients: &[u8] = bytemuck::cast_slice(
         file.all_gradients()
             .expect("every bench sample has gradients"),
     );
@@ -328,18 +328,6 @@ fn memory_floor(
             })
         });
     }
-}
-
-/// Element types without padding, whose slices are also byte slices.
-trait Plain: Copy {}
-impl Plain for f32 {}
-impl Plain for u16 {}
-
-/// `data`'s bytes.
-fn as_bytes<T: Plain>(data: &[T]) -> &[u8] {
-    // SAFETY: `Plain` types have no padding, so an initialised slice of them is also an
-    // initialised byte slice of the same size; the lifetime is `data`'s.
-    unsafe { core::slice::from_raw_parts(data.as_ptr().cast::<u8>(), core::mem::size_of_val(data)) }
 }
 
 /// Point location: the octree's descent against a linear scan over the leaves, on

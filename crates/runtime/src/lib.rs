@@ -260,7 +260,8 @@ pub struct Cursor {
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct CursorLeaf {
     cell: LeafCell,
-    /// The leaf takes the direct path (`Volume::direct`).
+    /// The leaf takes the direct path (`Volume::direct`), kept so that a step inside it
+    /// does not look the bit up again (~9 instructions of a cursor step).
     direct: bool,
     /// Which volume the leaf belongs to ([`Volume`]'s identity).
     volume: usize,
@@ -362,7 +363,7 @@ pub struct Volume<'a> {
     /// and the intrinsics kernels (`simd.rs`).
     fused: bool,
     /// Unique per [`Volume::new`] (clones share it: they read the same data), so a
-    /// [`Cursor`] knows whether its leaf, and the verdicts it keeps about it, belong to
+    /// [`Cursor`] knows whether its leaf, and the verdict it keeps about it, belong to
     /// this volume, even one that reuses another's memory.
     id: usize,
 }
@@ -400,10 +401,10 @@ impl<'a> Volume<'a> {
         let coefficients_f16 = file.all_coefficients_f16();
         let all_gradients = file.all_gradients();
         let coefficient_count = (r.bands as usize).pow(2);
-        let nodes = file.nodes();
+        let (nodes, validity) = (file.nodes(), file.validity());
         let mut direct_leaves = alloc::vec![0u64; nodes.len().div_ceil(64)];
         for (i, node) in nodes.iter().enumerate() {
-            if leaf_is_direct(&file, node) {
+            if leaf_is_direct(node, validity) {
                 direct_leaves[i / 64] |= 1 << (i % 64);
             }
         }
@@ -1451,9 +1452,8 @@ impl<'a> Volume<'a> {
 
 /// Whether queries in `node` blend its corners directly: a leaf with no links whose eight
 /// corners are all valid and traced (dilated corners go through the stencil, which prefers
-/// traced samples).
-fn leaf_is_direct(file: &irv_format::Volume<'_>, node: &Node) -> bool {
-    let validity = file.validity();
+/// traced samples); `validity` holds the samples' flags.
+fn leaf_is_direct(node: &Node, validity: &[u8]) -> bool {
     node.first_child == NO_CHILD
         && node.link_count == 0
         && node.corners.iter().all(|&c| {
