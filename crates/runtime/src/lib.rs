@@ -279,6 +279,18 @@ struct LeafCell {
     size: Vec3,
 }
 
+/// What the direct path's blend adds to its corners' values.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum CornerTerms {
+    /// Nothing (trilinear).
+    Values,
+    /// Their gradients, each with its own weight (tricubic).
+    Gradients,
+    /// Their gradients with Taylor's weights, which along each axis are equal and
+    /// opposite for the two corners of a pair on a direct leaf (`simd::paired_points`).
+    Taylor,
+}
+
 /// Where a batch block's points lie.
 #[derive(Clone, Copy)]
 enum Located {
@@ -401,13 +413,7 @@ impl<'a> Volume<'a> {
         let coefficients_f16 = file.all_coefficients_f16();
         let all_gradients = file.all_gradients();
         let coefficient_count = (r.bands as usize).pow(2);
-        let (nodes, validity) = (file.nodes(), file.validity());
-        let mut direct_leaves = alloc::vec![0u64; nodes.len().div_ceil(64)];
-        for (i, node) in nodes.iter().enumerate() {
-            if leaf_is_direct(node, validity) {
-                direct_leaves[i / 64] |= 1 << (i % 64);
-            }
-        }
+        let direct_leaves = direct_leaves(&file);
         Self {
             file,
             min,
@@ -755,7 +761,7 @@ impl<'a> Volume<'a> {
                 return self.corners_into::<N, _>(
                     &node.corners,
                     &weights,
-                    false,
+                    CornerTerms::Values,
                     slice::from_mut(out),
                 );
             }
@@ -783,7 +789,11 @@ impl<'a> Volume<'a> {
                 }
             }
             let weights = PointWeights { w: &w, d: &gw };
-            return self.corners_into::<N, _>(&node.corners, &weights, true, slice::from_mut(out));
+            let terms = match mode {
+                Mode::Taylor => CornerTerms::Taylor,
+                _ => CornerTerms::Gradients,
+            };
+            return self.corners_into::<N, _>(&node.corners, &weights, terms, slice::from_mut(out));
         }
         self.sample_general_into(leaf, p, mode, out);
     }
@@ -828,7 +838,7 @@ impl<'a> Volume<'a> {
     }
 
     /// The direct path's blend of a leaf's eight valid corners: `weights`' point `j`
-    /// into `out[j]`, with gradients or without, the checks done once. The corner kernel
+    /// into `out[j]`, with the `terms` given, the checks done once. The corner kernel
     /// where the CPU has it (inlined: the callers are the `*_fused` entry points or run
     /// the portable kernel), the general one otherwise.
     #[cfg_attr(not(debug_assertions), inline(always))]
@@ -837,26 +847,29 @@ impl<'a> Volume<'a> {
         &self,
         corners: &[u32; 8],
         weights: &W,
-        gradients: bool,
+        terms: CornerTerms,
         out: &mut [ShRgb<N>],
     ) {
+        let gradients = terms != CornerTerms::Values;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         if self.fused && simd::supports(N) {
+            let paired = terms == CornerTerms::Taylor;
             let gradients = gradients.then_some(self);
             let nb = self.coefficient_count;
             // SAFETY: `fused` is set only where the CPU has the features (`fused_available`), and
             // optimised builds inline this only into functions compiled with them.
             let done = unsafe {
                 match (self.coefficients_f32, self.coefficients_f16) {
-                    (Some(all), _) => {
-                        simd::blend_corners::<N, _, W>(all, nb, corners, weights, gradients, out)
-                    }
+                    (Some(all), _) => simd::blend_corners::<N, _, W>(
+                        all, nb, corners, weights, gradients, paired, out,
+                    ),
                     (None, Some(all)) => simd::blend_corners::<N, _, W>(
                         simd::HalfLanes(all),
                         nb,
                         corners,
                         weights,
                         gradients,
+                        paired,
                         out,
                     ),
                     _ => false,
@@ -1224,7 +1237,12 @@ impl<'a> Volume<'a> {
                     w: &w,
                     d: &stencil::NO_LANE_STEPS,
                 };
-                return self.corners_into::<N, _>(&node.corners, &weights, false, out);
+                return self.corners_into::<N, _>(
+                    &node.corners,
+                    &weights,
+                    CornerTerms::Values,
+                    out,
+                );
             }
             // SAFETY: as in `block_within`.
             if let Some(p) = unsafe { simd::block_points(x, y, z, start, self.min, self.max) } {
@@ -1236,7 +1254,12 @@ impl<'a> Volume<'a> {
                     w: &w,
                     d: &d,
                 };
-                return self.corners_into::<N, _>(&node.corners, &weights, true, out);
+                return self.corners_into::<N, _>(
+                    &node.corners,
+                    &weights,
+                    CornerTerms::Taylor,
+                    out,
+                );
             }
         }
         let w = stencil::trilinear_lanes(local);
@@ -1246,7 +1269,7 @@ impl<'a> Volume<'a> {
                 w: &w,
                 d: &stencil::NO_LANE_STEPS,
             };
-            self.corners_into::<N, _>(&node.corners, &weights, false, out);
+            self.corners_into::<N, _>(&node.corners, &weights, CornerTerms::Values, out);
         } else {
             let (x, y, z, start) = batch;
             let p = self.clamp_lanes(lanes_at(x, y, z, start));
@@ -1257,7 +1280,7 @@ impl<'a> Volume<'a> {
                 w: &w,
                 d: &d,
             };
-            self.corners_into::<N, _>(&node.corners, &weights, true, out);
+            self.corners_into::<N, _>(&node.corners, &weights, CornerTerms::Taylor, out);
         }
     }
 
@@ -1450,9 +1473,65 @@ impl<'a> Volume<'a> {
     }
 }
 
+/// [`Volume::direct_leaves`]: a bit per node of `file`, set where [`leaf_is_direct`]. The
+/// octree is walked from its roots to know each leaf's cell.
+fn direct_leaves(file: &irv_format::Volume<'_>) -> Vec<u64> {
+    let r = file.record();
+    let (nodes, validity, positions) = (file.nodes(), file.validity(), file.positions());
+    let mut bits = alloc::vec![0u64; nodes.len().div_ceil(64)];
+    let min = r.bounds_min.map(f64::from);
+    let root_cell: [f64; 3] =
+        core::array::from_fn(|a| (f64::from(r.bounds_max[a]) - min[a]) / f64::from(r.root_dims[a]));
+    // (node, its cell's lattice coordinates at its level, level). The file is validated:
+    // every child has one parent, so each node is visited once, and levels stay <= 20.
+    // One root at a time, so the stack holds at most seven nodes a level.
+    let mut stack: Vec<(u32, [u64; 3], u32)> = Vec::with_capacity(8 * 21);
+    let [dx, dy, _] = r.root_dims.map(u64::from);
+    let roots = r.root_dims.iter().map(|&d| d as u64).product::<u64>();
+    for root in 0..roots {
+        stack.push((
+            root as u32,
+            [root % dx, root / dx % dy, root / (dx * dy)],
+            0,
+        ));
+        while let Some((i, cell, level)) = stack.pop() {
+            let Some(node) = nodes.get(i as usize) else {
+                continue;
+            };
+            if node.first_child != NO_CHILD {
+                for octant in 0..8u64 {
+                    let child = core::array::from_fn(|a| 2 * cell[a] + (octant >> a & 1));
+                    let id = node.first_child.saturating_add(octant as u32);
+                    stack.push((id, child, level + 1));
+                }
+                continue;
+            }
+            // 2^-level exactly.
+            let scale = f64::from_bits((1023 - u64::from(level.min(1000))) << 52);
+            let size = root_cell.map(|c| c * scale);
+            let on_grid = node.corners.iter().enumerate().all(|(c, &s)| {
+                positions.get(s as usize).is_some_and(|p| {
+                    (0..3).all(|a| {
+                        let want = min[a] + (cell[a] + (c as u64 >> a & 1)) as f64 * size[a];
+                        let slack = 2.0 * f64::from(f32::EPSILON) * want.abs().max(size[a]);
+                        (f64::from(p[a]) - want).abs() <= slack
+                    })
+                })
+            });
+            if on_grid && leaf_is_direct(node, validity) {
+                bits[i as usize / 64] |= 1 << (i % 64);
+            }
+        }
+    }
+    bits
+}
+
 /// Whether queries in `node` blend its corners directly: a leaf with no links whose eight
 /// corners are all valid and traced (dilated corners go through the stencil, which prefers
-/// traced samples); `validity` holds the samples' flags.
+/// traced samples); `validity` holds the samples' flags. [`direct_leaves`] also asks that
+/// the corners lie on the leaf's cell's corners, to rounding (the format's octree builder
+/// puts them there; a file may not): Taylor's blend there pairs the corners' gradient
+/// terms on that condition (`simd::paired_points`).
 fn leaf_is_direct(node: &Node, validity: &[u8]) -> bool {
     node.first_child == NO_CHILD
         && node.link_count == 0
@@ -1578,4 +1657,89 @@ fn prefetch_bytes(start: *const u8, bytes: usize) {
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (start, bytes);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use irv_format::layout::validity;
+    use irv_format::{AlignedBytes, Coefficients, Encoding, Metadata, VolumeData, to_bytes};
+
+    /// A refined octree of L1 samples, every one valid.
+    fn octree() -> VolumeData {
+        let (min, max) = ([-3.0, 1.0, 0.25], [5.0, 5.0, 4.25]);
+        let tree = irv_format::build_octree(min, max, [2, 1, 1], 3, |level, lo, _| {
+            level == 0 || (lo[0] < 0.0 && lo[1] < 3.0)
+        })
+        .unwrap();
+        let n = tree.positions.len();
+        let values: Vec<f32> = (0..n * 12).map(|k| k as f32 * 0.01).collect();
+        VolumeData {
+            bounds_min: min,
+            bounds_max: max,
+            root_dims: [2, 1, 1],
+            min_level: 0,
+            max_level: 3,
+            bands: 2,
+            nodes: tree.nodes,
+            links: tree.links,
+            positions: tree.positions,
+            coefficients: Coefficients::encode(&values, 2, Encoding::F32).0,
+            gradients: None,
+            validity: alloc::vec![validity::VALID; n],
+            metadata: Metadata::default(),
+            path: None,
+        }
+    }
+
+    fn direct_nodes(data: &VolumeData) -> Vec<bool> {
+        let bytes = AlignedBytes::copy_from(&to_bytes(data).unwrap());
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        (0..data.nodes.len() as u32)
+            .map(|i| vol.direct(i))
+            .collect()
+    }
+
+    #[test]
+    fn leaves_whose_corners_sit_on_their_cells_are_direct() {
+        // Checks: the walk from the roots finds every leaf's cell: each leaf the builder
+        // made without links is direct (the builder puts corners on their cells), inner
+        // nodes and leaves with links are not; a corner moved off its cell takes exactly
+        // the leaves it belongs to off the direct path; one moved by a rounding step
+        // (an f32 position one ulp off) does not.
+        let mut data = octree();
+        let plain = |n: &Node| n.first_child == NO_CHILD && n.link_count == 0;
+        let direct = direct_nodes(&data);
+        let expected: Vec<bool> = data.nodes.iter().map(plain).collect();
+        assert_eq!(direct, expected);
+        assert!(
+            direct.iter().filter(|&&d| d).count() > 8,
+            "too few direct leaves"
+        );
+        assert!(
+            data.nodes.iter().any(|n| n.link_count > 0),
+            "no leaf with links"
+        );
+
+        // A corner of a direct leaf, nudged by a rounding step, then by a thousandth of
+        // the finest cell.
+        let leaf = expected.iter().position(|&d| d).unwrap();
+        let s = data.nodes[leaf].corners[7] as usize;
+        let on_s: Vec<bool> = data
+            .nodes
+            .iter()
+            .map(|n| n.corners.contains(&(s as u32)))
+            .collect();
+        data.positions[s][1] = data.positions[s][1].next_up();
+        assert_eq!(direct_nodes(&data), expected, "one ulp off");
+        data.positions[s][1] += 0.001 * 4.0 / 8.0;
+        let moved = direct_nodes(&data);
+        for (i, &d) in moved.iter().enumerate() {
+            assert_eq!(
+                d,
+                expected[i] && !on_s[i],
+                "node {i} after moving sample {s}"
+            );
+        }
+    }
 }

@@ -14,6 +14,8 @@
 //! the top of `lib.rs`); where they stay calls, each still runs with the CPU's features,
 //! as `fused` is set only where the CPU reports them.
 
+use core::mem::MaybeUninit;
+
 use core::arch::x86_64::{
     __m256, _CMP_GE_OQ, _CMP_LE_OQ, _mm_loadu_si128, _mm256_add_ps, _mm256_and_ps, _mm256_cmp_ps,
     _mm256_cvtph_ps, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps,
@@ -194,11 +196,13 @@ unsafe fn add<const N: usize, L: Lanes>(
 
 /// The direct path's blend: a leaf's eight corners, every one valid, for one point or
 /// several in the same leaf: `weights`' point `j` into `out[j]`, with gradients when
-/// `gradients` gives the volume. Bounds are checked once for the largest corner index
-/// instead of per sample, and each corner's terms are fixed at compile time (no
-/// per-sample tests of the weight or of the gradient table's kind). Returns `false`,
-/// writing nothing, when a corner's data would lie outside the arrays (never for a
-/// validated file).
+/// `gradients` gives the volume. `paired`: the gradient weights are Taylor's on a direct
+/// leaf, equal and opposite along each axis, so the corners' gradient terms are blended
+/// in pairs ([`paired_points`]) where every sample has gradients and `3N <= 64`. Bounds
+/// are checked once for the largest corner index instead of per sample, and each
+/// corner's terms are fixed at compile time (no per-sample tests of the weight or of the
+/// gradient table's kind). Returns `false`, writing nothing, when a corner's data would
+/// lie outside the arrays (never for a validated file).
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA, and F16C when `L` is [`HalfLanes`]. (For speed, call it
@@ -211,6 +215,7 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes, W: CornerWeights>(
     corners: &[u32; 8],
     weights: &W,
     gradients: Option<&Volume<'_>>,
+    paired: bool,
     out: &mut [ShRgb<N>],
 ) -> bool {
     let stride = 3 * nb;
@@ -229,6 +234,10 @@ pub(crate) unsafe fn blend_corners<const N: usize, L: Lanes, W: CornerWeights>(
             Some(vol) => match vol.all_gradients {
                 Some(g) if (last + 1) * 3 * stride <= g.len() => {
                     let base = g.as_ptr();
+                    if paired && (3 * N).div_ceil(8) <= MAX_TABLE_CHUNKS {
+                        paired_points::<N, L, W>(all, stride, corners, base, weights, out);
+                        return true;
+                    }
                     let gradient = |s: u32| Some(base.add(s as usize * 3 * stride));
                     points_with::<N, L, _, W>(all, stride, corners, weights, Some(&gradient), out)
                 }
@@ -602,5 +611,268 @@ pub(crate) unsafe fn block_taylor(
             }
         }
         d
+    }
+}
+
+// Taylor on a leaf whose corners sit on its cell's corners, corners in pairs. Along axis
+// `a`, the two corners of a pair (lower `l`, upper `h`, the other two coordinates alike)
+// have gradient weights `w_l · (p_a − x_l)` and `w_h · (p_a − x_h)` that are equal and
+// opposite (the trilinear weights' factors along `a` are `1 − u` and `u`, the steps
+// `u · size` and `(u − 1) · size`), so the pair's two gradient terms are one:
+// `w_l · (p_a − x_l) · (∇_a value_l − ∇_a value_h)`. Eight values and twelve differences:
+// 20 terms of `3N` floats instead of 32. A batch run puts the 20 terms in a table once
+// and blends two points per pass over it, so that each load of the table feeds both; a
+// single point computes the differences as it reads them. Both add the same terms in the
+// same order into one set of accumulators, so they agree bit for bit. (One set: two
+// points' accumulators at four registers each then fit the sixteen registers, and the
+// eight independent chains keep both FMA pipes busy; two sets spilled, and batch Taylor
+// walks took 46 ns instead of 34.)
+
+/// Corner pairs along each axis, (lower, upper), corners in octant order `x + 2y + 4z`.
+const AXIS_PAIRS: [[(usize, usize); 4]; 3] = [
+    [(0, 1), (2, 3), (4, 5), (6, 7)],
+    [(0, 2), (1, 3), (4, 6), (5, 7)],
+    [(0, 4), (1, 5), (2, 6), (3, 7)],
+];
+
+/// Terms of the paired blend: the eight values, then axis `a`'s four differences at
+/// `8 + 4a + i` (pair `AXIS_PAIRS[a][i]`).
+const PAIRED_TERMS: usize = 20;
+
+/// The most 8-float registers of a term the paired blend takes (`3N <= 64`, `N <= 21`):
+/// the table's size. Beyond, the corners are blended one by one.
+pub(crate) const MAX_TABLE_CHUNKS: usize = 8;
+
+/// Registers of each point's accumulators per pass over the table.
+const PASS_CHUNKS: usize = 4;
+
+/// Point `j`'s weight on term `t` of the paired blend (`t` a constant where called, so
+/// that this folds to one load).
+#[inline(always)]
+fn term_weight<W: CornerWeights>(weights: &W, j: usize, t: usize) -> f32 {
+    if t < 8 {
+        weights.weight(j, t)
+    } else {
+        let (a, i) = ((t - 8) / 4, (t - 8) % 4);
+        weights.step(j, AXIS_PAIRS[a][i].0)[a]
+    }
+}
+
+/// `$call` for each paired term, `$t` bound to a constant, spelled out: the compiler
+/// does not unroll such loops, and would look each term's data and weight up through an
+/// index. (A macro, not a closure: closures are not compiled with the kernel's target
+/// features, and their intrinsics became calls. Each term a call: unoptimised, inline
+/// bodies each kept their own stack slots, 29 KB of frame.)
+macro_rules! each_term {
+    (|$t:ident| $call:expr) => {
+        each_term!(@ $t $call; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19)
+    };
+    (@ $t:ident $call:expr; $($n:literal)*) => {
+        $({
+            const $t: usize = $n;
+            $call;
+        })*
+    };
+}
+
+/// Term `T` of point `j`'s paired blend into `acc`, the difference computed as it is
+/// read.
+///
+/// # Safety
+/// As [`paired_points`]; `value` and `gradient` are the leaf's corners'.
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
+unsafe fn point_term<const N: usize, L: Lanes, W: CornerWeights, const T: usize>(
+    all: L,
+    stride: usize,
+    value: &[usize; 8],
+    gradient: &[*const f32; 8],
+    weights: &W,
+    j: usize,
+    acc: &mut [__m256; MAX_TABLE_CHUNKS],
+) {
+    // SAFETY: as the caller's.
+    unsafe {
+        let w = _mm256_set1_ps(term_weight(weights, j, T));
+        for k in 0..(3 * N).div_ceil(8) {
+            let x = paired_term::<N, L>(all, stride, value, gradient, T, k);
+            acc[k] = _mm256_fmadd_ps(w, x, acc[k]);
+        }
+    }
+}
+
+/// Term `T`'s registers into the table at `at`.
+///
+/// # Safety
+/// As [`paired_points`]; `at` holds [`PAIRED_TERMS`] × [`MAX_TABLE_CHUNKS`] registers.
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
+unsafe fn fill_term<const N: usize, L: Lanes, const T: usize>(
+    all: L,
+    stride: usize,
+    value: &[usize; 8],
+    gradient: &[*const f32; 8],
+    at: *mut __m256,
+) {
+    // SAFETY: as the caller's.
+    unsafe {
+        for k in 0..(3 * N).div_ceil(8) {
+            let x = paired_term::<N, L>(all, stride, value, gradient, T, k);
+            at.add(T * MAX_TABLE_CHUNKS + k).write(x);
+        }
+    }
+}
+
+/// Term `T` of `points`' paired blends from the table, registers `first..first + width`,
+/// into `acc`.
+///
+/// # Safety
+/// As [`table_points`]; `width <= PASS_CHUNKS`.
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
+unsafe fn table_term<const N: usize, W: CornerWeights, const P: usize, const T: usize>(
+    table: *const __m256,
+    weights: &W,
+    points: &[usize; P],
+    first: usize,
+    width: usize,
+    acc: &mut [[__m256; PASS_CHUNKS]; P],
+) {
+    // SAFETY: as the caller's.
+    unsafe {
+        for p in 0..P {
+            let w = _mm256_set1_ps(term_weight(weights, points[p], T));
+            for k in 0..width {
+                let x = table.add(T * MAX_TABLE_CHUNKS + first + k).read();
+                acc[p][k] = _mm256_fmadd_ps(w, x, acc[p][k]);
+            }
+        }
+    }
+}
+
+/// Term `t`'s register `k` of a paired blend: corner `t`'s value, or for `t >= 8` the
+/// difference of pair `t − 8`'s gradients along its axis.
+///
+/// # Safety
+/// As [`paired_points`]; `value` and `gradient` are the leaf's corners'.
+#[inline(always)]
+unsafe fn paired_term<const N: usize, L: Lanes>(
+    all: L,
+    stride: usize,
+    value: &[usize; 8],
+    gradient: &[*const f32; 8],
+    t: usize,
+    k: usize,
+) -> __m256 {
+    let o = offset(N, k);
+    // SAFETY: as the caller's.
+    unsafe {
+        if t < 8 {
+            all.load(value[t] + o)
+        } else {
+            let (a, i) = ((t - 8) / 4, (t - 8) % 4);
+            let (l, h) = AXIS_PAIRS[a][i];
+            let o = a * stride + o;
+            _mm256_sub_ps(
+                _mm256_loadu_ps(gradient[l].add(o)),
+                _mm256_loadu_ps(gradient[h].add(o)),
+            )
+        }
+    }
+}
+
+/// Taylor's paired blend of a leaf's corners for `weights`' points into `out` (every
+/// corner has gradients, from `gradients`, the sample-major array of them).
+///
+/// # Safety
+/// As [`blend_corners`], whose checks it relies on; `ceil(3N / 8) <= MAX_TABLE_CHUNKS`.
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
+unsafe fn paired_points<const N: usize, L: Lanes, W: CornerWeights>(
+    all: L,
+    stride: usize,
+    corners: &[u32; 8],
+    gradients: *const f32,
+    weights: &W,
+    out: &mut [ShRgb<N>],
+) {
+    let chunks = (3 * N).div_ceil(8);
+    let points = weights.points();
+    // SAFETY (whole body): as the caller's.
+    unsafe {
+        let mut value = [0usize; 8];
+        let mut gradient = [gradients; 8];
+        for c in 0..8 {
+            value[c] = corners[c] as usize * stride;
+            gradient[c] = gradients.add(corners[c] as usize * 3 * stride);
+        }
+        if points.len() < 2 {
+            for j in points {
+                let Some(out) = out.get_mut(j) else { break };
+                let flat = coefficients_mut(out).as_flattened_mut().as_mut_ptr();
+                let mut acc = [_mm256_setzero_ps(); MAX_TABLE_CHUNKS];
+                each_term!(|T| point_term::<N, L, W, { T }>(
+                    all, stride, &value, &gradient, weights, j, &mut acc
+                ));
+                for k in 0..chunks {
+                    _mm256_storeu_ps(flat.add(offset(N, k)), acc[k]);
+                }
+            }
+            return;
+        }
+        // Only the registers used are written (zeroing the whole table would cost more
+        // than filling it) and read.
+        let mut table = MaybeUninit::<[[__m256; MAX_TABLE_CHUNKS]; PAIRED_TERMS]>::uninit();
+        let at = table.as_mut_ptr().cast::<__m256>();
+        each_term!(|T| fill_term::<N, L, { T }>(all, stride, &value, &gradient, at));
+        let table = at.cast_const();
+        let mut j = points.start;
+        while j + 1 < points.end && j + 1 < out.len() {
+            let (a, b) = out.split_at_mut(j + 1);
+            let outs = [
+                coefficients_mut(&mut a[j]).as_flattened_mut().as_mut_ptr(),
+                coefficients_mut(&mut b[0]).as_flattened_mut().as_mut_ptr(),
+            ];
+            table_points::<N, W, 2>(table, weights, [j, j + 1], outs);
+            j += 2;
+        }
+        if j < points.end
+            && let Some(out) = out.get_mut(j)
+        {
+            let outs = [coefficients_mut(out).as_flattened_mut().as_mut_ptr()];
+            table_points::<N, W, 1>(table, weights, [j], outs);
+        }
+    }
+}
+
+/// `P` points' paired blends from a filled table into the `3N` floats at each of `outs`,
+/// [`PASS_CHUNKS`] registers of every point per pass.
+///
+/// # Safety
+/// The CPU has AVX2 and FMA; `table` holds the first `ceil(3N / 8)` registers of every
+/// term; each of `outs` points at `3N` writable floats.
+#[cfg_attr(not(debug_assertions), inline(always))]
+#[cfg_attr(debug_assertions, inline)]
+unsafe fn table_points<const N: usize, W: CornerWeights, const P: usize>(
+    table: *const __m256,
+    weights: &W,
+    points: [usize; P],
+    outs: [*mut f32; P],
+) {
+    let chunks = (3 * N).div_ceil(8);
+    // SAFETY (whole body): as the caller's.
+    unsafe {
+        for first in (0..chunks).step_by(PASS_CHUNKS) {
+            let width = (chunks - first).min(PASS_CHUNKS);
+            let mut acc = [[_mm256_setzero_ps(); PASS_CHUNKS]; P];
+            each_term!(|T| table_term::<N, W, P, { T }>(
+                table, weights, &points, first, width, &mut acc
+            ));
+            for p in 0..P {
+                for k in 0..width {
+                    _mm256_storeu_ps(outs[p].add(offset(N, first + k)), acc[p][k]);
+                }
+            }
+        }
     }
 }

@@ -32,6 +32,11 @@ fn unit(k: u64) -> f32 {
 /// two samples in three (the runtime finds them by rank), one sample in eleven invalid
 /// and one in thirteen dilated.
 fn volume(bands: u32, encoding: Encoding, every_gradient: bool) -> AlignedBytes {
+    AlignedBytes::copy_from(&to_bytes(&volume_data(bands, encoding, every_gradient)).unwrap())
+}
+
+/// [`volume`]'s data, before it is written.
+fn volume_data(bands: u32, encoding: Encoding, every_gradient: bool) -> VolumeData {
     let max = MIN + Vec3::new(DIMS[0] as f32, DIMS[1] as f32, DIMS[2] as f32) * ROOT_CELL;
     let tree = irv_format::build_octree(MIN.to_array(), max.to_array(), DIMS, 3, |l, m, _| {
         let key = (m[0] * 64.0) as i64 as u64 ^ ((m[1] * 64.0) as i64 as u64) << 20;
@@ -59,7 +64,7 @@ fn volume(bands: u32, encoding: Encoding, every_gradient: bool) -> AlignedBytes 
             _ => validity::VALID,
         })
         .collect();
-    let data = VolumeData {
+    VolumeData {
         bounds_min: MIN.to_array(),
         bounds_max: max.to_array(),
         root_dims: DIMS,
@@ -78,8 +83,7 @@ fn volume(bands: u32, encoding: Encoding, every_gradient: bool) -> AlignedBytes 
             ..Default::default()
         },
         path: None,
-    };
-    AlignedBytes::copy_from(&to_bytes(&data).unwrap())
+    }
 }
 
 /// The stencil's sum, one sample at a time: what every kernel must compute.
@@ -213,6 +217,34 @@ fn batch_equals_sample<const N: usize>(vol: &Volume<'_>, pts: &[Vec3], mode: Mod
         }
     }
     compared
+}
+
+#[test]
+fn corners_off_their_cells_keep_taylor_exact() {
+    // Checks: a file may store a leaf's corner samples away from the cell's corners (the
+    // format does not forbid it; the octree builder never does it). Taylor extrapolates
+    // each from where it is stored, so the direct path's paired blend, which relies on
+    // the corners' steps being equal and opposite, must not run there: every kernel
+    // still computes the stencil's sum with every third sample moved by a few percent
+    // of a finest cell.
+    for bands in [3, 5] {
+        let mut data = volume_data(bands, Encoding::F32, true);
+        for (s, p) in data.positions.iter_mut().enumerate() {
+            if s % 3 == 1 {
+                p[0] += 0.004;
+                p[1] -= 0.007;
+                p[2] += 0.003;
+            }
+        }
+        let bytes = AlignedBytes::copy_from(&to_bytes(&data).unwrap());
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        let label = format!("{bands} bands, corners off their cells");
+        check_all(&vol, &label);
+        check_all(
+            &vol.clone().with_portable_kernel(),
+            &format!("{label}, portable"),
+        );
+    }
 }
 
 #[test]
