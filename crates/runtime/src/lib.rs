@@ -28,52 +28,47 @@
 //! in one leaf lane by lane (in AVX registers where those run) and finds the leaf's corners
 //! once per run; points in different leaves (random points) descend the octree together,
 //! a level at a time, and their data is prefetched a block ahead.
+//! Taylor on a link-free leaf blends its corners in pairs (along each axis a pair's
+//! gradient weights are equal and opposite): 20 terms instead of 32, and a batch run
+//! blends two points per pass over a table of them.
 //! L2 f32 samples with gradients, ~275 000 of them (~120 MB), ns per query at depth 0 / 8
-//! on a 2-core AMD EPYC (Zen 3) VM, 2026-12-18, medians of alternating rounds against
-//! 17bf3cf's bench binary (batch rows: four rounds; `sample` and cursor rows, whose code
-//! did not change: eight; tricubic: two). This VM drifts by more than these changes (the
-//! same batch rows measured 26–83 ns an hour earlier), so compare within a column (the
-//! later changes to random batches left these rows within the drift):
+//! on a 2-core AMD EPYC (Zen 3) VM, 2026-12-18, one run of `cargo xtask bench runtime`
+//! (cells of one run move by up to 1.5x on this VM; random points at depths 5–7 did):
 //!
-//! | walk (coherent) | 17bf3cf | 738437a |
+//! | query | walk (coherent) | random points |
 //! |---|---|---|
-//! | trilinear, [`sample`](Volume::sample) | 67 / 82 | 65 / 90 |
-//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 32 / 32 | 37 / 42 |
-//! | trilinear, [`sample_batch`](Volume::sample_batch) | 23 / 24 | 21 / 22 |
-//! | Taylor, `sample` | 108 / 126 | 121 / 138 |
-//! | Taylor, `sample_at_cursor` | 82 / 74 | 89 / 92 |
-//! | Taylor, `sample_batch` | 59 / 64 | 60 / 56 |
-//! | tricubic, `sample` | 143 / 161 | 124 / 150 |
-//! | tricubic, `sample_at_cursor` | 122 / 144 | 122 / 115 |
+//! | trilinear, [`sample`](Volume::sample) | 42.8 / 71.0 | 108 / 249 |
+//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 25.3 / 25.2 | 128 / 309 |
+//! | trilinear, [`sample_batch`](Volume::sample_batch) | 17.4 / 18.4 | 153 / 175 |
+//! | Taylor, `sample` | 72.1 / 93.9 | 630 / 983 |
+//! | Taylor, `sample_at_cursor` | 57.9 / 59.9 | 692 / 852 |
+//! | Taylor, `sample_batch` | 33.0 / 34.7 | 483 / 729 |
+//! | tricubic, `sample` | 116 / 133 | 818 / 1346 |
+//! | tricubic, `sample_at_cursor` | 101 / 106 | 891 / 963 |
 //!
 //! `cargo xtask bench instructions` counts instructions per query, which the machine's
-//! load does not move: at depth 0, trilinear 291 / 225 / 118 (`sample` / cursor /
-//! batch), Taylor 602 / 546 / 308, tricubic 1045 / 1007 (`sample` / cursor); 17bf3cf's
-//! batch rows were 143 and 397. On random points, `sample` / batch: 291 / 745
-//! trilinear, 602 / 1440 Taylor (the batch locates and prefetches a block ahead).
-//! (`sample` read its leaf's eight validity flags per query until each leaf's
-//! direct-path verdict became a bit per node, found by [`Volume::new`]: 383 and 681.)
+//! load does not move: at depth 0, trilinear 291 / 225 / 120 (`sample` / cursor /
+//! batch), Taylor 618 / 563 / 270, tricubic 1068 / 1028 (`sample` / cursor). On random
+//! points, `sample` / batch: 291 / 752 trilinear, 618 / 1447 Taylor (the batch locates
+//! and prefetches a block ahead).
 //!
 //! Random points over the 120 MB volume miss the caches at every corner: reading the
-//! eight corners' data alone takes 54–65 ns (trilinear) and 440–850 ns (Taylor) here
+//! eight corners' data alone takes 50–67 ns (trilinear) and 440–850 ns (Taylor) here
 //! (the bench's `floor` rows), and one line per corner, the least that any layout
 //! storing each sample once could read, 22 ns, 31 ns on a ~950 MB volume: beyond the
 //! caches no such layout meets the trilinear goal on this machine, and on this volume
-//! only one-line samples (`unorm8`, not f32's 108 bytes) could come near it. Queries
-//! take 110–120 ns (`sample`) and 128–142 ns (batch) trilinear at depth 0, 197–230 and
-//! 169–201 ns at depth 8, 0.6–1.1 µs Taylor; with f16 coefficients 105 / 108 ns
-//! (`sample` / batch, depth 0; walks as fast as f32's), and with the volume's bytes in
-//! transparent huge pages (`madvise(MADV_HUGEPAGE)` on Linux: the caller's allocation)
-//! 0.82–0.88x the time. `locate`
-//! costs 49 ns for 512 leaves and 87 ns for 262 144 (a linear scan over the leaves
-//! 0.96 µs and 295 µs; Xeon VM). Against issue 4's goals on this VM (alternating rounds
-//! after the direct-path bits), walks: trilinear 18–19 ns batched (goal 25), Taylor
-//! 51–52 ns batched (goal 60), tricubic 100–127 ns with a cursor (goal 200); the batch
-//! gives 2.4x / 3.2x `sample`'s throughput on trilinear walks and 1.4x / 1.8x on Taylor
-//! walks (goal 2x; `sample` itself got 8–10 % faster); on random points, where no goal
-//! is met, its throughput is 0.91x `sample`'s (trilinear, depth 0) to 1.3x (depth 8),
-//! and 1.1–1.2x for Taylor. The tables and commands:
-//! `docs/BENCHMARKS.md`.
+//! only one-line samples (`unorm8`, not f32's 108 bytes) could come near it. With f16
+//! coefficients trilinear random takes 105 / 108 ns (`sample` / batch, depth 0, against
+//! 121 / 138 for f32 in the same rounds; walks as fast as f32's), and with the volume's
+//! bytes in transparent huge pages (`madvise(MADV_HUGEPAGE)` on Linux: the caller's
+//! allocation) 0.82–0.88x the time. `locate` costs 32 ns for 512 leaves and 55 ns for
+//! 262 144 (a linear scan over the leaves 0.39 µs and 124 µs). Against issue 4's goals
+//! in that run, walks: trilinear 17–19 ns batched (goal 25), Taylor 33–37 ns batched
+//! (goal 60), tricubic 101–114 ns with a cursor and 116–190 with `sample` (goal 200);
+//! the batch gives 2.5–3.9x `sample`'s throughput on trilinear walks and 2.2–2.7x on
+//! Taylor walks (goal 2x); on random points, where no goal is met, its throughput is
+//! 0.71x `sample`'s (trilinear, depth 0) to 1.4x (depth 8), and 1.1–1.4x for Taylor.
+//! The tables and commands: `docs/BENCHMARKS.md`.
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
@@ -366,7 +361,7 @@ pub struct Volume<'a> {
     all_gradients: Option<&'a [f32]>,
     dims: [u32; 3],
     /// Bit `i % 64` of word `i / 64` set: node `i` is a leaf whose queries blend its eight
-    /// corners directly ([`leaf_is_direct`]). Found once here, one bit per node, so that
+    /// corners directly ([`direct_leaves`]). Found once here, one bit per node, so that
     /// a query reads one word instead of its leaf's eight validity flags, which lie
     /// scattered over the samples (a fifth of `sample`'s instructions on random points
     /// before, and on a volume whose validity outgrows L2, eight more cache misses).
@@ -400,9 +395,10 @@ impl<'a> Volume<'a> {
             .map_err(RuntimeError::Format)
     }
 
-    /// Wraps an already validated file. Its data stays in place; the one allocation is
-    /// a bit per octree node saying which leaves take the direct path (a pass over the
-    /// nodes, so that queries need not read their corners' validity).
+    /// Wraps an already validated file. Its data stays in place; what it allocates is a
+    /// bit per octree node saying which leaves take the direct path (a walk over the
+    /// octree, so that queries need not read their corners' validity or positions), and
+    /// the walk's stack while it runs.
     pub fn new(file: irv_format::Volume<'a>) -> Self {
         let r = file.record();
         let min = Vec3::from_array(r.bounds_min);
@@ -720,7 +716,7 @@ impl<'a> Volume<'a> {
         Some((self.within(&c.cell, p)?, node, c.direct))
     }
 
-    /// Whether queries in leaf `node` blend its corners directly ([`leaf_is_direct`]).
+    /// Whether queries in leaf `node` blend its corners directly ([`direct_leaves`]).
     #[inline(always)]
     fn direct(&self, node: u32) -> bool {
         self.direct_leaves
@@ -1473,8 +1469,13 @@ impl<'a> Volume<'a> {
     }
 }
 
-/// [`Volume::direct_leaves`]: a bit per node of `file`, set where [`leaf_is_direct`]. The
-/// octree is walked from its roots to know each leaf's cell.
+/// [`Volume::direct_leaves`]: a bit per node of `file`, set for the leaves whose queries
+/// take the direct path: [`leaf_is_direct`], and every corner at its cell's corner to
+/// rounding (two f32 epsilons of the coordinate, or of the cell's size near zero). The
+/// format's octree builder puts them there; a file may not, and Taylor's blend on the
+/// direct path pairs the corners' gradient terms on that condition
+/// (`simd::paired_points`). The octree is walked from its roots to know each leaf's
+/// cell.
 fn direct_leaves(file: &irv_format::Volume<'_>) -> Vec<u64> {
     let r = file.record();
     let (nodes, validity, positions) = (file.nodes(), file.validity(), file.positions());
@@ -1528,10 +1529,7 @@ fn direct_leaves(file: &irv_format::Volume<'_>) -> Vec<u64> {
 
 /// Whether queries in `node` blend its corners directly: a leaf with no links whose eight
 /// corners are all valid and traced (dilated corners go through the stencil, which prefers
-/// traced samples); `validity` holds the samples' flags. [`direct_leaves`] also asks that
-/// the corners lie on the leaf's cell's corners, to rounding (the format's octree builder
-/// puts them there; a file may not): Taylor's blend there pairs the corners' gradient
-/// terms on that condition (`simd::paired_points`).
+/// traced samples); `validity` holds the samples' flags.
 fn leaf_is_direct(node: &Node, validity: &[u8]) -> bool {
     node.first_child == NO_CHILD
         && node.link_count == 0
