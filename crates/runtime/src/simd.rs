@@ -660,9 +660,9 @@ fn term_weight<W: CornerWeights>(weights: &W, j: usize, t: usize) -> f32 {
 
 /// `$call` for each paired term, `$t` bound to a constant, spelled out: the compiler
 /// does not unroll such loops, and would look each term's data and weight up through an
-/// index. (A macro, not a closure: closures are not compiled with the kernel's target
-/// features, and their intrinsics became calls. Each term a call: unoptimised, inline
-/// bodies each kept their own stack slots, 29 KB of frame.)
+/// index. (A macro calling a function per term: with closures instead, a Taylor `sample`
+/// ran 9021 instructions, not 618; with the bodies inline, unoptimised builds gave each
+/// its own stack slots, a 29 KB frame.)
 macro_rules! each_term {
     (|$t:ident| $call:expr) => {
         each_term!(@ $t $call; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19)
