@@ -1471,11 +1471,10 @@ impl<'a> Volume<'a> {
 
 /// [`Volume::direct_leaves`]: a bit per node of `file`, set for the leaves whose queries
 /// take the direct path: [`leaf_is_direct`], and every corner at its cell's corner to
-/// rounding (two f32 epsilons of the coordinate, or of the cell's size near zero). The
-/// format's octree builder puts them there; a file may not, and Taylor's blend on the
-/// direct path pairs the corners' gradient terms on that condition
-/// (`simd::paired_points`). The octree is walked from its roots to know each leaf's
-/// cell.
+/// rounding ([`corners_on_cell`]). The format's octree builder puts them there; a file
+/// may not, and Taylor's blend on the direct path pairs the corners' gradient terms on
+/// that condition (`simd::paired_points`). The octree is walked from its roots to know
+/// each leaf's cell.
 fn direct_leaves(file: &irv_format::Volume<'_>) -> Vec<u64> {
     let r = file.record();
     let (nodes, validity, positions) = (file.nodes(), file.validity(), file.positions());
@@ -1510,21 +1509,35 @@ fn direct_leaves(file: &irv_format::Volume<'_>) -> Vec<u64> {
             // 2^-level exactly.
             let scale = f64::from_bits((1023 - u64::from(level.min(1000))) << 52);
             let size = root_cell.map(|c| c * scale);
-            let on_grid = node.corners.iter().enumerate().all(|(c, &s)| {
-                positions.get(s as usize).is_some_and(|p| {
-                    (0..3).all(|a| {
-                        let want = min[a] + (cell[a] + (c as u64 >> a & 1)) as f64 * size[a];
-                        let slack = 2.0 * f64::from(f32::EPSILON) * want.abs().max(size[a]);
-                        (f64::from(p[a]) - want).abs() <= slack
-                    })
-                })
-            });
-            if on_grid && leaf_is_direct(node, validity) {
+            // Validity first: it rejects the leaves with links without the positions' math.
+            if leaf_is_direct(node, validity) && corners_on_cell(node, positions, min, size, cell) {
                 bits[i as usize / 64] |= 1 << (i % 64);
             }
         }
     }
     bits
+}
+
+/// Whether `node`'s corner samples lie on the corners of its cell (lattice coordinates
+/// `cell` at cells of `size` from `min`), to two f32 epsilons of the coordinate (or of
+/// the cell's size near zero).
+fn corners_on_cell(
+    node: &Node,
+    positions: &[[f32; 3]],
+    min: [f64; 3],
+    size: [f64; 3],
+    cell: [u64; 3],
+) -> bool {
+    node.corners.iter().enumerate().all(|(c, &s)| {
+        let Some(p) = positions.get(s as usize) else {
+            return false;
+        };
+        (0..3).all(|a| {
+            let want = min[a] + (cell[a] + (c as u64 >> a & 1)) as f64 * size[a];
+            let slack = 2.0 * f64::from(f32::EPSILON) * want.abs().max(size[a]);
+            (f64::from(p[a]) - want).abs() <= slack
+        })
+    })
 }
 
 /// Whether queries in `node` blend its corners directly: a leaf with no links whose eight

@@ -641,7 +641,7 @@ const PAIRED_TERMS: usize = 20;
 
 /// The most 8-float registers of a term the paired blend takes (`3N <= 64`, `N <= 21`):
 /// the table's size. Beyond, the corners are blended one by one.
-pub(crate) const MAX_TABLE_CHUNKS: usize = 8;
+const MAX_TABLE_CHUNKS: usize = 8;
 
 /// Registers of each point's accumulators per pass over the table.
 const PASS_CHUNKS: usize = 4;
