@@ -16,8 +16,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use accuracy::{Reference, errors, mean, open_points, percentile};
-use irv_bake::grid::BakeControl;
-use irv_bake::octree::{OctreeSettings, bake_octree};
+use irv_bake::control::BakeControl;
+use irv_bake::place::octree::{OctreeSettings, bake_octree};
 use irv_bake::{BakeConfig, Bvh, Scene};
 
 /// One bake of the sweep.

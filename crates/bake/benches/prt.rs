@@ -6,9 +6,12 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use irv_bake::grid::{BakeControl, bake_grid};
-use irv_bake::path::{AnimationPath, PathSampleSettings, bake_path};
-use irv_bake::transfer::{TransferSettings, bake_transfer};
+use irv_bake::control::BakeControl;
+use irv_bake::place::grid::bake_grid;
+use irv_bake::place::path::{PathSampleSettings, bake_path};
+use irv_bake::prt::{TransferSettings, bake_transfer};
+use irv_bake::scene::animation::AnimationPath;
+use irv_bake::trace::cpu::CpuBackend;
 use irv_bake::{BakeConfig, Bvh, Scene};
 use irv_format::TransferKind;
 use irv_sh::glam::Vec3;
@@ -111,7 +114,14 @@ fn path_bytes(_: &mut Criterion) {
         let tracer = settings.probe.tracer(&scene, &bvh);
         let mut with_path = volume.clone();
         with_path.path = Some(
-            bake_path(&tracer, &bvh, &walk, &path_settings, BakeControl::default()).expect("bakes"),
+            bake_path(
+                &mut CpuBackend::new(&tracer).expect("valid inputs"),
+                &bvh,
+                &walk,
+                &path_settings,
+                BakeControl::default(),
+            )
+            .expect("bakes"),
         );
         let path_bytes = irv_format::to_bytes(&with_path).expect("encodes").len() - volume_bytes;
         println!(

@@ -25,10 +25,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use accuracy::open_points;
-use irv_bake::grid::{BakeControl, GridBake, GridSettings, bake_grid, trace_points};
-use irv_bake::integrator::hash64;
-use irv_bake::octree::{OctreeSettings, bake_octree};
-use irv_bake::vulkan::VulkanOptions;
+use irv_bake::Backend;
+use irv_bake::control::BakeControl;
+use irv_bake::place::grid::{GridBake, GridSettings, bake_grid};
+use irv_bake::place::octree::{OctreeSettings, bake_octree};
+use irv_bake::place::points::trace_points;
+use irv_bake::trace::cpu::CpuBackend;
+use irv_bake::trace::integrator::hash64;
+use irv_bake::trace::vulkan::VulkanOptions;
 use irv_bake::{BakeConfig, Bvh, Scene};
 use irv_format::{AlignedBytes, Coefficients, Encoding, VolumeData};
 use irv_runtime::{Mode, Volume};
@@ -138,7 +142,7 @@ impl Reference {
     /// Loads the cached reference for `key`, or traces it and writes the cache.
     fn load_or_trace(
         cache: Option<&Path>,
-        tracer: &irv_bake::integrator::Tracer<'_>,
+        tracer: &irv_bake::trace::integrator::Tracer<'_>,
         bounds: (Vec3, Vec3),
         points: usize,
         rays: u32,
@@ -167,8 +171,15 @@ impl Reference {
         }
         let t = Instant::now();
         let pts = open_points(tracer, bounds.0, bounds.1, points, 0x5eed_5eed);
-        let sh = trace_points(tracer, &pts, REFERENCE_BANDS, rays, BakeControl::default())
-            .expect("reference traces");
+        let mut cpu = CpuBackend::new(tracer).expect("valid inputs");
+        let sh = trace_points(
+            &mut cpu,
+            &pts,
+            REFERENCE_BANDS,
+            rays,
+            BakeControl::default(),
+        )
+        .expect("reference traces");
         let mut state = 0x0a11_ce11_u64;
         let mut pairs = Vec::with_capacity(pts.len() * NORMALS_PER_POINT);
         for (p, c) in pts.iter().zip(&sh) {
@@ -313,14 +324,19 @@ fn bake(
     s: &Setting,
     vulkan: &VulkanOptions,
 ) -> Option<(GridBake, f64)> {
-    let control = BakeControl {
-        gpu: s.vulkan.then_some(vulkan),
-        ..Default::default()
+    let control = BakeControl::default();
+    let grid = GridSettings {
+        backend: if s.vulkan {
+            Backend::Vulkan(vulkan.clone())
+        } else {
+            Backend::Cpu
+        },
+        ..s.grid.clone()
     };
     let t = Instant::now();
     let result = match &s.octree {
-        Some(o) => bake_octree(scene, bvh, bounds, &s.grid, o, control).map(|b| b.bake),
-        None => bake_grid(scene, bvh, bounds, &s.grid, control),
+        Some(o) => bake_octree(scene, bvh, bounds, &grid, o, control).map(|b| b.bake),
+        None => bake_grid(scene, bvh, bounds, &grid, control),
     };
     match result {
         Ok(b) => Some((b, t.elapsed().as_secs_f64())),

@@ -10,8 +10,10 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use irv_bake::grid::{BakeControl, trace_points};
-use irv_bake::vulkan::{Gpu, GpuProbeTracer, VulkanOptions};
+use irv_bake::control::BakeControl;
+use irv_bake::place::points::trace_points;
+use irv_bake::trace::cpu::CpuBackend;
+use irv_bake::trace::vulkan::{Gpu, GpuProbeTracer, VulkanOptions};
 use irv_bake::{BakeConfig, Bvh, Scene};
 use irv_sh::glam::Vec3;
 
@@ -46,7 +48,7 @@ fn vulkan(c: &mut Criterion) {
         let (bounds, _) = config.bake_box(&scene);
         let mut s = 1u64;
         let mut r = move || {
-            s = irv_bake::probe::hash64(s);
+            s = irv_bake::trace::probe::hash64(s);
             (s >> 40) as f32 / (1u64 << 24) as f32
         };
         let points: Vec<Vec3> = (0..PROBES)
@@ -64,7 +66,8 @@ fn vulkan(c: &mut Criterion) {
             |b| {
                 b.iter(|| {
                     let control = BakeControl::default();
-                    black_box(trace_points(&tracer, &points, 3, RAYS, control).expect("traced"))
+                    let mut cpu = CpuBackend::new(&tracer).expect("valid inputs");
+                    black_box(trace_points(&mut cpu, &points, 3, RAYS, control).expect("traced"))
                 })
             },
         );

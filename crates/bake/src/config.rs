@@ -15,13 +15,15 @@ use irv_sh::glam::Vec3;
 use serde::Deserialize;
 
 use crate::BakeError;
-use crate::grid::{GridSettings, InvalidProbes};
-use crate::integrator::PathSettings;
-use crate::octree::OctreeSettings;
-use crate::path::{AnimationPath, PathSampleSettings};
-use crate::probe::ProbeSettings;
+use crate::fixup::InvalidProbes;
+use crate::place::grid::GridSettings;
+use crate::place::octree::OctreeSettings;
+use crate::place::path::PathSampleSettings;
+use crate::scene::animation::AnimationPath;
+use crate::scene::sky::Sky;
 use crate::scene::{Aabb, Scene};
-use crate::sky::Sky;
+use crate::trace::integrator::PathSettings;
+use crate::trace::probe::ProbeSettings;
 
 /// A parsed bake configuration; see the module docs for the file format.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
@@ -54,7 +56,7 @@ pub struct BakeConfig {
 pub struct GridConfig {
     /// Metres between probes.
     pub spacing: f32,
-    /// SH bands, 1..=7 (`grid::MAX_BANDS`; Vulkan bakes at most 5).
+    /// SH bands, 1..=7 (`trace::MAX_BANDS`; Vulkan bakes at most 5).
     pub bands: u8,
     /// Bake SH gradients at ± this fraction of the spacing; off when absent.
     pub gradient_step: Option<f32>,
@@ -235,6 +237,10 @@ impl Default for PathConfig {
 pub struct RunConfig {
     /// Worker threads, 0 = all cores.
     pub threads: usize,
+    /// What traces the probes. Not a file key: the caller chooses (`irv bake
+    /// --backend`), since the file describes the scene's bake, not the machine.
+    #[serde(skip)]
+    pub backend: crate::trace::Backend,
 }
 
 impl Default for GridConfig {
@@ -451,6 +457,7 @@ impl BakeConfig {
             dilation_passes: v.dilation_passes,
             gradient_step: self.grid.gradient_step,
             encoding: self.grid.encoding.encoding(),
+            backend: self.run.backend.clone(),
         }
     }
 

@@ -1,41 +1,147 @@
 //! The offline baker: glTF scenes in, path-traced SH probes out.
 //!
-//! - [`scene`]: glTF import into world-space triangles, Lambertian materials, punctual
-//!   lights and a bake box, with the units and bad-input rules.
-//! - [`bvh`]: the flattened BVH (layout documented; the Vulkan backend uploads it
+//! The crate is layered; each layer imports only the layers listed before it:
+//!
+//! - [`error`](BakeError) and [`control`]: the error type; threads, progress,
+//!   cancellation and the deterministic parallel loop.
+//! - [`scene`]: data in. glTF import into world-space triangles, Lambertian materials,
+//!   punctual lights, the bake box ([`scene::sky`], [`scene::animation`]), with the
+//!   units and bad-input rules.
+//! - [`accel`]: the flattened BVH (layout documented; the Vulkan backend uploads it
 //!   unchanged) with watertight closest- and any-hit queries and ulp ray offsets.
-//! - [`integrator`]: the path tracer ([`integrator::Tracer`]): next-event estimation,
-//!   MIS, Russian roulette, a firefly clamp, counter-based 32-bit random numbers.
-//! - [`grid`]: uniform grid bakes ([`grid::bake_grid`]), parallel and bit-identical for
-//!   any thread count, with relocation and dilation of probes inside geometry; and
-//!   [`grid::trace_points`] for `irv reference`.
+//! - [`trace`]: [`TraceBackend`] and its backends: the path tracer
+//!   ([`trace::integrator`]) on the CPU ([`trace::cpu`]) or in Vulkan compute
+//!   ([`trace::vulkan`]), and the lost-device policy ([`trace::fallback`]).
+//! - [`fixup`]: the passes every strategy shares: validity, relocation, dilation,
+//!   gradients, band errors, encoding.
+//! - [`place`]: where samples go: uniform grids ([`place::grid`]), adaptive octrees
+//!   ([`place::octree`]), animation paths ([`place::path`]) and given points
+//!   ([`place::points`], for `irv reference`).
+//! - [`prt`]: PRT transfer vectors of meshes in object space.
 //! - [`config`]: the TOML bake configuration ([`BakeConfig`]).
-//! - [`vulkan`]: the same integrator in Vulkan compute (ash; kernels compiled from
-//!   `shaders/bake_*.wgsl` by naga at build time).
-//! - [`octree`]: adaptive octree bakes ([`octree::bake_octree`]) with SH gradients.
-//! - [`sky`]: a constant sky or an environment map.
-//! - [`path`]: lighting sampled along an animation path ([`path::bake_path`]).
-//! - [`transfer`]: PRT transfer vectors of meshes in object space
-//!   ([`transfer::bake_transfer`], meshes from [`load_object_meshes`]).
+//! - [`bake`]: the one call that bakes a scene as a config says.
 
-pub mod bvh;
+pub mod accel;
 pub mod config;
+pub mod control;
 mod error;
-pub mod grid;
-pub mod integrator;
-pub mod octree;
-pub mod path;
-pub mod probe;
+pub mod fixup;
+pub mod place;
+pub mod prt;
 pub mod scene;
-pub mod sky;
-pub mod transfer;
-pub mod vulkan;
+pub mod trace;
 
-pub use bvh::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin, triangle_overlaps_box};
+pub use accel::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin, triangle_overlaps_box};
 pub use config::BakeConfig;
+pub use control::{BakeControl, Progress};
 pub use error::BakeError;
+pub use fixup::InvalidProbes;
+pub use place::grid::{GridBake, GridSettings};
+pub use place::octree::{OctreeBake, OctreeSettings};
+pub use scene::sky::Sky;
 pub use scene::{
     Aabb, Alpha, ImportReport, Light, Material, ObjectMesh, Scene, Texture, TextureRef, Triangle,
     Wrap, load_node_path, load_object_meshes,
 };
-pub use sky::Sky;
+pub use trace::{Backend, TraceBackend};
+
+use std::time::{Duration, Instant};
+
+/// What [`bake`] made: the volume, how it was laid out, and the path samples in it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bake {
+    /// The layout the config chose, with its report.
+    pub layout: Layout,
+    /// The path samples stored in the volume, when the config has a `[path]`.
+    pub path: Option<PathBake>,
+    /// Time building the BVH.
+    pub bvh_time: Duration,
+}
+
+/// How the samples were laid out.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Layout {
+    /// A uniform grid (`octree.max_level = 0`).
+    Grid(GridBake),
+    /// An adaptive octree.
+    Octree(OctreeBake),
+}
+
+/// What sampling the animation path did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PathBake {
+    /// How it was sampled.
+    pub settings: place::path::PathSampleSettings,
+    /// The path's first and last key time.
+    pub span: (f32, f32),
+}
+
+impl Bake {
+    /// The volume and what tracing it did (an octree's [`OctreeBake::bake`]).
+    pub fn grid(&self) -> &GridBake {
+        match &self.layout {
+            Layout::Grid(g) => g,
+            Layout::Octree(o) => &o.bake,
+        }
+    }
+
+    /// The octree's report, when the bake was adaptive.
+    pub fn octree(&self) -> Option<&OctreeBake> {
+        match &self.layout {
+            Layout::Grid(_) => None,
+            Layout::Octree(o) => Some(o),
+        }
+    }
+
+    /// The volume, ready for `irv_format::to_bytes`.
+    pub fn volume(&self) -> &irv_format::VolumeData {
+        &self.grid().volume
+    }
+}
+
+/// Bakes `scene` as `config` says: the bake box, a uniform grid or an adaptive octree,
+/// probes on the backend `config.run.backend` names, and the animation path's samples
+/// when there is a `[path]` (a node's animation is read from `scene.path`).
+pub fn bake(
+    config: &BakeConfig,
+    scene: &Scene,
+    control: BakeControl<'_>,
+) -> Result<Bake, BakeError> {
+    let t = Instant::now();
+    let bvh = Bvh::build(&scene.triangles);
+    let bvh_time = t.elapsed();
+    let settings = config.grid_settings(config.sky()?);
+    let (bounds, _) = config.bake_box(scene);
+    let mut layout = match config.octree_settings() {
+        Some(o) => Layout::Octree(place::octree::bake_octree(
+            scene, &bvh, bounds, &settings, &o, control,
+        )?),
+        None => Layout::Grid(place::grid::bake_grid(
+            scene, &bvh, bounds, &settings, control,
+        )?),
+    };
+    let path = match config.path(&scene.path)? {
+        None => None,
+        Some((walk, path_settings)) => {
+            let tracer = settings.probe.tracer(scene, &bvh);
+            // A path holds a few hundred probes at most: the CPU traces them, whatever
+            // traced the volume.
+            let mut cpu = trace::cpu::CpuBackend::new(&tracer)?;
+            let samples = place::path::bake_path(&mut cpu, &bvh, &walk, &path_settings, control)?;
+            let volume = match &mut layout {
+                Layout::Grid(g) => &mut g.volume,
+                Layout::Octree(o) => &mut o.bake.volume,
+            };
+            volume.path = Some(samples);
+            Some(PathBake {
+                settings: path_settings,
+                span: walk.span(),
+            })
+        }
+    };
+    Ok(Bake {
+        layout,
+        path,
+        bvh_time,
+    })
+}

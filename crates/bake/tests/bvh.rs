@@ -2,7 +2,7 @@
 //! on closed meshes (rays aimed exactly at shared vertices and edges), and free of
 //! self-intersection acne at 1 km from the origin.
 
-use irv_bake::bvh::intersect;
+use irv_bake::accel::intersect;
 use irv_bake::{Bvh, BvhTriangle, Triangle, offset_ray_origin};
 use irv_sh::glam::{Vec2, Vec3};
 
@@ -11,7 +11,7 @@ struct Rng(u64);
 impl Rng {
     fn next(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(1);
-        irv_bake::probe::hash64(self.0)
+        irv_bake::trace::probe::hash64(self.0)
     }
     fn f32(&mut self) -> f32 {
         (self.next() >> 40) as f32 / (1u64 << 24) as f32
@@ -207,7 +207,7 @@ fn offset_origins_have_no_acne_at_a_kilometre() {
         out.y = out.y.abs().max(1e-3);
         let t = &bvh.triangles[h.triangle as usize];
         let v = [t.v0, t.v1, t.v2].map(Vec3::from_array);
-        let extent = irv_bake::bvh::triangle_extent(&v, p);
+        let extent = irv_bake::accel::triangle_extent(&v, p);
         if bvh.any_hit(offset_ray_origin(p, Vec3::Y, extent), out, f32::INFINITY) {
             acne_offset += 1;
         }

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use irv_bake::config::InvalidConfig;
-use irv_bake::grid::GridSettings;
+use irv_bake::place::grid::GridSettings;
 use irv_bake::{BakeConfig, Sky};
 
 #[test]
@@ -33,7 +33,7 @@ fn keys_override_and_mistakes_are_named() {
     assert_eq!(c.validity.invalid, InvalidConfig::Dilate);
     let s = c.grid_settings(Sky::default());
     assert_eq!(s.probe.path.firefly_clamp, Some(50.0));
-    assert_eq!(s.invalid, irv_bake::grid::InvalidProbes::Dilate);
+    assert_eq!(s.invalid, irv_bake::fixup::InvalidProbes::Dilate);
 
     let err = |text: &str| {
         BakeConfig::parse(text, PathBuf::new())

@@ -3,8 +3,11 @@
 
 mod common;
 
-use irv_bake::grid::{BakeControl, GridSettings, InvalidProbes, bake_grid};
-use irv_bake::probe::{ProbeSettings, trace_probe};
+use irv_bake::Backend;
+use irv_bake::control::BakeControl;
+use irv_bake::fixup::InvalidProbes;
+use irv_bake::place::grid::{GridSettings, bake_grid};
+use irv_bake::trace::probe::{ProbeSettings, trace_probe};
 use irv_bake::{Aabb, Bvh};
 use irv_format::AlignedBytes;
 use irv_format::layout::validity;
@@ -296,7 +299,7 @@ fn baked_gradients_match_the_analytic_field_and_make_tricubic_accurate() {
     let mut state = 9u64;
     for _ in 0..500 {
         let mut r = || {
-            state = irv_bake::probe::hash64(state);
+            state = irv_bake::trace::probe::hash64(state);
             (state >> 40) as f32 / (1u64 << 24) as f32
         };
         let p = Vec3::new(r() * 2.0, r() * 1.5, r() * 2.0);
@@ -345,7 +348,7 @@ fn l6_bakes_project_exactly_and_stay_on_the_cpu() {
             e * y[k]
         );
     }
-    let gpu = irv_bake::vulkan::VulkanOptions::default();
+    let gpu = irv_bake::trace::vulkan::VulkanOptions::default();
     let bake = bake_grid(
         &common::emitter_scene(1.0, 1.5),
         &Bvh::build(&common::emitter_scene(1.0, 1.5).triangles),
@@ -359,12 +362,10 @@ fn l6_bakes_project_exactly_and_stay_on_the_cpu() {
                 rays: 64,
                 ..Default::default()
             },
+            backend: Backend::Vulkan(gpu),
             ..Default::default()
         },
-        BakeControl {
-            gpu: Some(&gpu),
-            ..Default::default()
-        },
+        BakeControl::default(),
     )
     .unwrap();
     assert_eq!(bake.volume.bands, 7);
@@ -445,7 +446,7 @@ fn direct_light_gradients(step: f32) -> GridSettings {
         bands: 3,
         probe: ProbeSettings {
             rays: 16,
-            path: irv_bake::probe::PathSettings {
+            path: irv_bake::trace::probe::PathSettings {
                 bounces: 0,
                 ..Default::default()
             },

@@ -3,8 +3,8 @@
 
 mod common;
 
-use irv_bake::probe::{PathSettings, ProbeSettings, Tracer};
 use irv_bake::scene::Light;
+use irv_bake::trace::probe::{PathSettings, ProbeSettings, Tracer};
 use irv_bake::{Bvh, Scene, Sky};
 use irv_sh::glam::Vec3;
 use irv_sh::{ShRgbL1, basis};

@@ -14,8 +14,9 @@ use common::accuracy::{Reference, errors, irradiance, mean, percentile};
 use std::path::Path;
 use std::sync::OnceLock;
 
-use irv_bake::grid::{BakeControl, GridSettings};
-use irv_bake::octree::{OctreeBake, OctreeSettings, bake_octree};
+use irv_bake::control::BakeControl;
+use irv_bake::place::grid::GridSettings;
+use irv_bake::place::octree::{OctreeBake, OctreeSettings, bake_octree};
 use irv_bake::{Aabb, BakeConfig, Bvh, Scene, triangle_overlaps_box};
 use irv_format::AlignedBytes;
 use irv_format::layout::NO_CHILD;
@@ -240,7 +241,7 @@ fn clipped(tri: [Vec3; 3], centre: Vec3, half: Vec3, margin: f32) -> Vec<Vec3> {
 
 fn rng(mut state: u64) -> impl FnMut() -> f32 {
     move || {
-        state = irv_bake::integrator::hash64(state);
+        state = irv_bake::trace::integrator::hash64(state);
         (state >> 40) as f32 / (1u64 << 24) as f32
     }
 }
@@ -299,10 +300,10 @@ fn settings(rays: u32, bounces: u32, sky: Vec3) -> GridSettings {
     GridSettings {
         spacing: 0.25,
         bands: 3,
-        probe: irv_bake::probe::ProbeSettings {
+        probe: irv_bake::trace::probe::ProbeSettings {
             rays,
             sky: irv_bake::Sky::Constant(sky),
-            path: irv_bake::integrator::PathSettings {
+            path: irv_bake::trace::integrator::PathSettings {
                 bounces,
                 ..Default::default()
             },

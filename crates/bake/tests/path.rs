@@ -1,13 +1,16 @@
-//! Samples along an animation path (`irv_bake::path`, read by `irv_runtime::PathLighting`)
+//! Samples along an animation path (`irv_bake::place::path`, read by `irv_runtime::PathLighting`)
 //! against the analytic field of a point light, and against a volume baked over the same
 //! space: both approximate the one field, and the path samples take a fraction of the
 //! volume's bytes.
 
 mod common;
 
-use irv_bake::grid::{BakeControl, GridSettings, bake_grid};
-use irv_bake::path::{AnimationPath, PathSampleSettings, bake_path};
-use irv_bake::probe::ProbeSettings;
+use irv_bake::control::BakeControl;
+use irv_bake::place::grid::{GridSettings, bake_grid};
+use irv_bake::place::path::{PathSampleSettings, bake_path};
+use irv_bake::scene::animation::AnimationPath;
+use irv_bake::trace::cpu::CpuBackend;
+use irv_bake::trace::probe::ProbeSettings;
 use irv_bake::{Aabb, Bvh};
 use irv_format::AlignedBytes;
 use irv_runtime::{Mode, PathLighting, Volume};
@@ -63,7 +66,7 @@ fn error(got: &ShRgbL2, p: Vec3) -> f32 {
 fn probe() -> ProbeSettings {
     ProbeSettings {
         rays: 16,
-        path: irv_bake::probe::PathSettings {
+        path: irv_bake::trace::probe::PathSettings {
             bounces: 0,
             ..Default::default()
         },
@@ -104,7 +107,15 @@ fn path_samples_agree_with_the_field_and_the_volume_in_a_fraction_of_its_bytes()
         gradient_step: Some(0.05),
     };
     let tracer = settings.probe.tracer(&scene, &bvh);
-    let samples = bake_path(&tracer, &bvh, &walk, &path_settings, BakeControl::default()).unwrap();
+    let mut cpu = CpuBackend::new(&tracer).unwrap();
+    let samples = bake_path(
+        &mut cpu,
+        &bvh,
+        &walk,
+        &path_settings,
+        BakeControl::default(),
+    )
+    .unwrap();
     bake.volume.path = Some(samples);
     let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&bake.volume).unwrap());
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
@@ -194,6 +205,7 @@ fn paths_are_checked_before_anything_is_traced() {
     let bvh = Bvh::build(&scene.triangles);
     let probe = probe();
     let tracer = probe.tracer(&scene, &bvh);
+    let mut cpu = CpuBackend::new(&tracer).unwrap();
     let walk = AnimationPath::polyline(&[p, Vec3::X], 1.0).unwrap();
     for s in [
         PathSampleSettings {
@@ -222,7 +234,7 @@ fn paths_are_checked_before_anything_is_traced() {
         },
     ] {
         assert!(
-            bake_path(&tracer, &bvh, &walk, &s, BakeControl::default()).is_err(),
+            bake_path(&mut cpu, &bvh, &walk, &s, BakeControl::default()).is_err(),
             "{s:?}"
         );
     }

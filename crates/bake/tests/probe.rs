@@ -4,7 +4,7 @@ mod common;
 
 use common::emitter_scene;
 use irv_bake::Bvh;
-use irv_bake::probe::{PathSettings, ProbeSettings, probe_radiance, probe_rotation};
+use irv_bake::trace::probe::{PathSettings, ProbeSettings, probe_radiance, probe_rotation};
 use irv_sh::ShRgbL1;
 use irv_sh::glam::Vec3;
 

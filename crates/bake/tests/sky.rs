@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use irv_bake::probe::{ProbeSettings, probe_radiance};
 use irv_bake::scene::{Aabb, ImportReport};
+use irv_bake::trace::probe::{ProbeSettings, probe_radiance};
 use irv_bake::{Bvh, Scene, Sky};
 use irv_sh::ShRgbL1;
 use irv_sh::env::EnvMap;

@@ -9,9 +9,10 @@
 
 mod common;
 
-use irv_bake::grid::{BakeControl, GridSettings, bake_grid};
-use irv_bake::octree::{OctreeSettings, bake_octree};
-use irv_bake::probe::{PathSettings, ProbeSettings};
+use irv_bake::control::BakeControl;
+use irv_bake::place::grid::{GridSettings, bake_grid};
+use irv_bake::place::octree::{OctreeSettings, bake_octree};
+use irv_bake::trace::probe::{PathSettings, ProbeSettings};
 use irv_bake::{Aabb, Bvh, Scene, Sky, Triangle};
 use irv_format::AlignedBytes;
 use irv_format::layout::validity;
@@ -375,7 +376,7 @@ fn an_octree_at_the_deepest_level_stays_finite_and_located() {
         max: Vec3::splat(3.5),
     };
     let octree = OctreeSettings {
-        max_level: irv_bake::octree::MAX_LEVELS,
+        max_level: irv_bake::place::octree::MAX_LEVELS,
         geometry: true,
         // The furnace is constant: culling would rightly fold every refined cell back.
         cull: false,

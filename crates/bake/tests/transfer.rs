@@ -1,4 +1,4 @@
-//! PRT transfer (`irv_bake::transfer`): a convex object's unshadowed transfer is
+//! PRT transfer (`irv_bake::prt`): a convex object's unshadowed transfer is
 //! irradiance shading exactly; a bowl's shadowed transfer darkens its inside, its
 //! interreflected transfer brightens it again, and both agree with a brute-force path
 //! tracer written here (its own ray–triangle test, no BVH) under the same SH lighting.
@@ -8,8 +8,8 @@ mod common;
 use std::path::PathBuf;
 
 use irv_bake::ObjectMesh;
-use irv_bake::grid::BakeControl;
-use irv_bake::transfer::{TransferSettings, bake_transfer};
+use irv_bake::control::BakeControl;
+use irv_bake::prt::{TransferSettings, bake_transfer};
 use irv_format::{AlignedBytes, TransferKind, transfer_to_bytes};
 use irv_runtime::{ObjectLighting, PrtLighting, PrtObject};
 use irv_sh::glam::{DVec3, Quat, Vec3};
@@ -315,7 +315,7 @@ struct PathTracer<'a> {
 
 impl PathTracer<'_> {
     fn uniform(&mut self) -> f64 {
-        self.rng = irv_bake::integrator::hash64(self.rng);
+        self.rng = irv_bake::trace::integrator::hash64(self.rng);
         (self.rng >> 11) as f64 / (1u64 << 53) as f64
     }
 

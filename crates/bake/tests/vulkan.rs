@@ -4,7 +4,7 @@
 
 mod common;
 
-use irv_bake::vulkan::{Gpu, GpuTracer, VulkanOptions};
+use irv_bake::trace::vulkan::{Gpu, GpuTracer, VulkanOptions};
 use irv_bake::{Bvh, Scene};
 use irv_sh::glam::Vec3;
 
@@ -36,7 +36,7 @@ struct Rng(u64);
 impl Rng {
     fn f32(&mut self) -> f32 {
         self.0 = self.0.wrapping_add(1);
-        (irv_bake::probe::hash64(self.0) >> 40) as f32 / (1u64 << 24) as f32
+        (irv_bake::trace::probe::hash64(self.0) >> 40) as f32 / (1u64 << 24) as f32
     }
 }
 
@@ -145,7 +145,7 @@ fn the_debug_messenger_canary_is_heard() {
 #[test]
 fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
     use irv_bake::BakeConfig;
-    use irv_bake::vulkan::GpuProbeTracer;
+    use irv_bake::trace::vulkan::GpuProbeTracer;
     let Some(gpu) = gpu() else { return };
     let gpu = std::sync::Arc::new(gpu);
     let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
@@ -224,9 +224,11 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
 
 #[test]
 fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
-    use irv_bake::grid::{BakeControl, GridSettings, bake_grid};
-    use irv_bake::probe::{PathSettings, ProbeSettings};
-    use irv_bake::vulkan::SimulatedLoss;
+    use irv_bake::Backend;
+    use irv_bake::control::BakeControl;
+    use irv_bake::place::grid::{GridSettings, bake_grid};
+    use irv_bake::trace::probe::{PathSettings, ProbeSettings};
+    use irv_bake::trace::vulkan::SimulatedLoss;
     use std::sync::Arc;
     use std::sync::atomic::AtomicU32;
     // Only where a device exists (CI: lavapipe).
@@ -251,15 +253,15 @@ fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
     let bounds = scene.bake_box.unwrap();
     let cpu = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
     let bake = |sim: SimulatedLoss| {
-        let options = irv_bake::vulkan::VulkanOptions {
+        let options = irv_bake::trace::vulkan::VulkanOptions {
             simulate_loss: Some(sim),
             ..Default::default()
         };
-        let control = BakeControl {
-            gpu: Some(&options),
-            ..Default::default()
+        let settings = GridSettings {
+            backend: Backend::Vulkan(options),
+            ..settings.clone()
         };
-        bake_grid(&scene, &bvh, bounds, &settings, control).unwrap()
+        bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap()
     };
 
     // Lost once, at the second dispatch: recreated, the batch retried, all on the device.
@@ -316,8 +318,9 @@ fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
 
 #[test]
 fn an_octree_bake_on_the_device_builds_the_cpu_tree() {
-    use irv_bake::grid::BakeControl;
-    use irv_bake::octree::{OctreeSettings, bake_octree};
+    use irv_bake::Backend;
+    use irv_bake::control::BakeControl;
+    use irv_bake::place::octree::{OctreeSettings, bake_octree};
     if gpu().is_none() {
         return;
     }
@@ -347,11 +350,19 @@ fn an_octree_bake_on_the_device_builds_the_cpu_tree() {
         validation: true,
         ..Default::default()
     };
-    let control = BakeControl {
-        gpu: Some(&options),
-        ..Default::default()
+    let settings = irv_bake::GridSettings {
+        backend: Backend::Vulkan(options),
+        ..settings
     };
-    let dev = bake_octree(&scene, &bvh, bounds, &settings, &octree, control).unwrap();
+    let dev = bake_octree(
+        &scene,
+        &bvh,
+        bounds,
+        &settings,
+        &octree,
+        BakeControl::default(),
+    )
+    .unwrap();
     assert!(
         dev.bake.backend.starts_with("vulkan ("),
         "{}",

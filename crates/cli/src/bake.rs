@@ -8,10 +8,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use irv_bake::config::EncodingConfig;
-use irv_bake::grid::{BakeControl, Progress, bake_grid, trace_points};
-use irv_bake::octree::{OctreeBake, bake_octree};
-use irv_bake::vulkan::{DeviceKind, Gpu, VulkanOptions};
-use irv_bake::{BakeConfig, BakeError, Bvh, Scene};
+use irv_bake::control::{BakeControl, Progress};
+use irv_bake::place::octree::OctreeBake;
+use irv_bake::place::points::trace_points;
+use irv_bake::trace::cpu::CpuBackend;
+use irv_bake::trace::vulkan::{DeviceKind, Gpu, VulkanOptions};
+use irv_bake::{Backend, BakeConfig, BakeError, Bvh, Scene};
 use irv_sh::glam::Vec3;
 
 use crate::query::{Row, read_vectors};
@@ -290,8 +292,12 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             EncodingArg::Unorm8 => EncodingConfig::Unorm8,
         };
     }
-    let gpu = choose_backend(args.backend, args.device.as_deref())?;
-    let (scene, bvh, load_time, bvh_time) = load_scene(&args.scene)?;
+    if let Some(options) = choose_backend(args.backend, args.device.as_deref())? {
+        config.run.backend = Backend::Vulkan(options);
+    }
+    let t = Instant::now();
+    let scene = Scene::load(&args.scene)?;
+    let load_time = t.elapsed();
     let r = &scene.report;
     eprintln!(
         "scene: {} triangles from {} mesh instances, {} materials, {} lights{}",
@@ -314,8 +320,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             r.non_finite_texcoords
         );
     }
-    let sky = config.sky()?;
-    let settings = config.grid_settings(sky);
+    let settings = config.grid_settings(irv_bake::Sky::default());
     let (bounds, from) = config.bake_box(&scene);
     eprintln!(
         "bake box: {} to {} (from {from}); spacing {} m, {} rays, {} bounces, L{}, {}",
@@ -334,43 +339,27 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         threads: config.run.threads,
         progress: Some(&report),
         cancel: Some(&cancel),
-        gpu: gpu.as_ref(),
     };
-    let octree_settings = config.octree_settings();
-    let result = match &octree_settings {
-        Some(o) => bake_octree(&scene, &bvh, bounds, &settings, o, control).map(|b| {
-            let grid = b.bake.clone();
-            (grid, Some(b))
-        }),
-        None => bake_grid(&scene, &bvh, bounds, &settings, control).map(|b| (b, None)),
-    };
-    let (mut bake, octree) = match result {
+    let done = match irv_bake::bake(&config, &scene, control) {
         Err(BakeError::Cancelled) => {
             eprintln!();
             bail!("cancelled: nothing was written");
         }
         r => r?,
     };
-    // Path samples: traced on the CPU after the volume (a few hundred probes at most).
-    let path_report = match config.path(&args.scene)? {
+    let bake = done.grid();
+    let octree = done.octree();
+    let path_report = match &done.path {
         None => None,
-        Some((walk, path_settings)) => {
-            let volume_bytes = irv_format::to_bytes(&bake.volume)
+        Some(p) => {
+            let without_path = irv_format::VolumeData {
+                path: None,
+                ..bake.volume.clone()
+            };
+            let volume_bytes = irv_format::to_bytes(&without_path)
                 .context("encoding the volume")?
                 .len();
-            let tracer = settings.probe.tracer(&scene, &bvh);
-            let cpu = BakeControl {
-                gpu: None,
-                ..control
-            };
-            let samples = match irv_bake::path::bake_path(&tracer, &bvh, &walk, &path_settings, cpu)
-            {
-                Err(BakeError::Cancelled) => bail!("cancelled: nothing was written"),
-                r => r.context("sampling the path")?,
-            };
-            let (t0, t1) = walk.span();
-            bake.volume.path = Some(samples);
-            Some((path_settings, t0, t1, volume_bytes))
+            Some((p.settings, p.span.0, p.span.1, volume_bytes))
         }
     };
     let t = Instant::now();
@@ -385,18 +374,20 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     println!(
         "backend: {}{}{}",
         bake.backend,
-        match (bake.gpu_time, bake.gpu_project_time) {
-            (Some(t), Some(p)) => format!(
+        match bake.backend_stats.map(|s| (s.trace_time, s.project_time)) {
+            Some((Some(t), Some(p))) => format!(
                 "; device time (timestamps): path tracing {}, projection {}",
                 secs(t),
                 secs(p)
             ),
-            (Some(t), None) => format!("; device time (timestamps): path tracing {}", secs(t)),
+            Some((Some(t), None)) => {
+                format!("; device time (timestamps): path tracing {}", secs(t))
+            }
             _ => String::new(),
         },
-        bake.gpu_setup_time.map_or(String::new(), |t| format!(
+        bake.backend_stats.map_or(String::new(), |s| format!(
             "; host: device setup and uploads {}",
-            secs(t)
+            secs(s.setup_time)
         ))
     );
     match &octree {
@@ -465,7 +456,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     println!(
         "time: load {}, bvh {}, trace {}, relocate/dilate {}, gradients {}, write {}, total {}",
         secs(load_time),
-        secs(bvh_time),
+        secs(done.bvh_time),
         secs(bake.trace_time),
         secs(bake.fix_time),
         secs(bake.gradient_time),
@@ -475,7 +466,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     Ok(())
 }
 
-fn print_octree_summary(bake: &irv_bake::grid::GridBake, o: &OctreeBake) {
+fn print_octree_summary(bake: &irv_bake::place::grid::GridBake, o: &OctreeBake) {
     let v = &bake.volume;
     let list = |xs: &[usize]| {
         xs.iter()
@@ -538,9 +529,9 @@ pub(crate) fn run_reference(args: &ReferenceArgs) -> Result<()> {
         threads: config.run.threads,
         progress: None,
         cancel: Some(&cancel),
-        gpu: None,
     };
-    let sh = trace_points(&tracer, &points, args.bands, args.rays, control)?;
+    let mut cpu = CpuBackend::new(&tracer)?;
+    let sh = trace_points(&mut cpu, &points, args.bands, args.rays, control)?;
     let rows: Vec<Row> = points
         .iter()
         .zip(sh)

@@ -7,8 +7,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use irv_bake::BakeError;
-use irv_bake::grid::{BakeControl, Progress};
-use irv_bake::transfer::{MAX_TRANSFER_BANDS, TransferSettings, bake_transfer};
+use irv_bake::control::{BakeControl, Progress};
+use irv_bake::prt::{MAX_TRANSFER_BANDS, TransferSettings, bake_transfer};
 use irv_format::TransferKind;
 
 use crate::bake::{ProgressPrinter, interrupt_flag, write_atomically};
@@ -87,7 +87,6 @@ pub(crate) fn run(args: &TransferArgs) -> Result<()> {
         threads: args.threads,
         progress: Some(&report),
         cancel: Some(&cancel),
-        gpu: None,
     };
     let bake = match bake_transfer(&meshes, &settings, control) {
         Err(BakeError::Cancelled) => bail!("cancelled: nothing was written"),

@@ -11,7 +11,7 @@ pub struct Rng(pub u64);
 impl Rng {
     pub fn f32(&mut self) -> f32 {
         self.0 = self.0.wrapping_add(1);
-        (irv_bake::probe::hash64(self.0) >> 40) as f32 / (1u64 << 24) as f32
+        (irv_bake::trace::probe::hash64(self.0) >> 40) as f32 / (1u64 << 24) as f32
     }
     pub fn vec(&mut self) -> Vec3 {
         Vec3::new(self.f32(), self.f32(), self.f32())

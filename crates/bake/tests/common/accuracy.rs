@@ -5,8 +5,10 @@
 //! floor.
 #![allow(dead_code, unreachable_pub)]
 
-use irv_bake::grid::{BakeControl, trace_points};
-use irv_bake::integrator::Tracer;
+use irv_bake::control::BakeControl;
+use irv_bake::place::points::trace_points;
+use irv_bake::trace::cpu::CpuBackend;
+use irv_bake::trace::integrator::Tracer;
 use irv_format::AlignedBytes;
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
@@ -39,7 +41,8 @@ pub struct Reference {
 impl Reference {
     /// Traces `points` with `rays` each (point `i` as probe `i`).
     pub fn trace(tracer: &Tracer<'_>, points: Vec<Vec3>, rays: u32) -> Self {
-        let sh = trace_points(tracer, &points, 3, rays, BakeControl::default()).unwrap();
+        let mut cpu = CpuBackend::new(tracer).unwrap();
+        let sh = trace_points(&mut cpu, &points, 3, rays, BakeControl::default()).unwrap();
         let irradiance: Vec<Vec<Vec3>> = sh
             .iter()
             .map(|c| {
@@ -90,7 +93,7 @@ pub fn errors(volume: &irv_format::VolumeData, r: &Reference, floor: f32) -> Vec
 pub fn open_points(tracer: &Tracer<'_>, min: Vec3, max: Vec3, n: usize, seed: u64) -> Vec<Vec3> {
     let mut state = seed;
     let mut next = move || {
-        state = irv_bake::integrator::hash64(state);
+        state = irv_bake::trace::integrator::hash64(state);
         (state >> 40) as f32 / (1u64 << 24) as f32
     };
     let mut out = Vec::new();

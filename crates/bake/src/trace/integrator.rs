@@ -23,9 +23,9 @@ use irv_sh::glam::{DVec3, Mat3, Vec2, Vec3, Vec4};
 use irv_sh::{ShRgb, basis, project};
 
 use crate::BakeError;
-use crate::bvh::{Bvh, Hit, offset_ray_origin, triangle_extent};
+use crate::accel::{Bvh, Hit, offset_ray_origin, triangle_extent};
+use crate::scene::sky::Sky;
 use crate::scene::{Alpha, Light, Scene};
-use crate::sky::Sky;
 use irv_sh::env::EnvMap;
 
 use core::f32::consts::PI;

@@ -32,17 +32,21 @@ use std::time::{Duration, Instant};
 
 use irv_format::layout::{NO_CHILD, validity};
 use irv_format::{Gradients, Metadata, VolumeData, build_octree};
-use irv_sh::convolve::clamped_cosine_zonal_f32;
 use irv_sh::glam::Vec3;
 use serde_json::json;
 
 use crate::BakeError;
-use crate::bvh::Bvh;
-use crate::grid::{
-    BakeControl, GridBake, GridSettings, InvalidProbes, Run, Traced, check_finite, check_settings,
-    scene_hash,
-};
+use crate::accel::Bvh;
+use crate::control::BakeControl;
+use crate::fixup::bands::Measure;
+use crate::fixup::encode::{encode_coefficients, scene_hash};
+use crate::fixup::gradients::{difference, usable_side};
+use crate::fixup::validity::{dilate, flag, relocate, relocation_target};
+use crate::fixup::{band_truncation_errors, check_finite};
+use crate::place::grid::{GridBake, GridSettings};
+use crate::place::{check_settings, far_from_origin};
 use crate::scene::{Aabb, Scene};
+use crate::trace::Session;
 
 /// Deepest level an octree may have below its root cells.
 pub const MAX_LEVELS: u8 = 8;
@@ -176,16 +180,6 @@ impl Store {
     }
 }
 
-/// The module's error measure: relative RMS irradiance over the sphere.
-struct Measure {
-    /// Coefficients per sample.
-    nb: usize,
-    /// `Â_l²` per coefficient (Parseval with the clamped-cosine factors).
-    weights: Vec<f32>,
-    /// Added to each denominator: `error_floor` × a mean irradiance.
-    floor: f32,
-}
-
 struct Ctx<'s> {
     bmin: [f64; 3],
     step: [f64; 3],
@@ -202,51 +196,6 @@ impl Ctx<'_> {
     /// Length of `units` lattice steps (the shortest axis).
     fn length(&self, units: u32) -> f32 {
         (units as f64 * self.step[0].min(self.step[1]).min(self.step[2])) as f32
-    }
-}
-
-impl Measure {
-    fn new(bands: u8) -> Self {
-        let nb = (bands as usize).pow(2);
-        let weights = (0..nb)
-            .map(|i| clamped_cosine_zonal_f32((i as f32).sqrt() as usize).powi(2))
-            .collect();
-        Self {
-            nb,
-            weights,
-            floor: 0.0,
-        }
-    }
-
-    /// Mean irradiance of one RGB SH sample (average over channels).
-    fn mean_irradiance(&self, c: &[f32]) -> f32 {
-        let y00 = 0.5 * core::f32::consts::FRAC_1_PI.sqrt();
-        let a0 = core::f32::consts::PI * y00;
-        (c[0] + c[1] + c[2]) / 3.0 * a0
-    }
-
-    /// Relative RMS irradiance difference of `diff` (coefficient-major RGB) against the
-    /// sample `reference`, the largest over channels; bands `>= from` only.
-    fn relative(&self, diff: &[f32], reference: &[f32], from: usize) -> f32 {
-        let mean = reference[..3].iter().map(|c| c.max(0.0)).sum::<f32>() / 3.0
-            * core::f32::consts::PI
-            * 0.5
-            * core::f32::consts::FRAC_1_PI.sqrt();
-        let mut worst = 0.0f32;
-        for c in 0..3 {
-            let mut sum = 0.0f32;
-            for i in from * from..self.nb {
-                sum += self.weights[i] * diff[3 * i + c] * diff[3 * i + c];
-            }
-            worst = worst.max(sum);
-        }
-        let rms = (worst / (4.0 * core::f32::consts::PI)).sqrt();
-        rms / (mean + self.floor)
-    }
-
-    fn error(&self, actual: &[f32], predicted: &[f32]) -> f32 {
-        let diff: Vec<f32> = actual.iter().zip(predicted).map(|(a, b)| a - b).collect();
-        self.relative(&diff, actual, 0)
     }
 }
 
@@ -279,41 +228,6 @@ fn harmonic_depth(bvh: &Bvh, p: Vec3, dirs: &[Vec3]) -> f32 {
     } else {
         f32::INFINITY
     }
-}
-
-/// Per band count `b` in `1..=bands`: the mean over valid samples of the relative RMS
-/// irradiance error of keeping only bands `< b` (the module's error measure, with the
-/// floor `error_floor` × the mean irradiance of the valid samples). `values` holds
-/// `bands²` RGB coefficients per sample, `flags` its validity. The last entry is 0.
-pub fn band_truncation_errors(
-    values: &[f32],
-    flags: &[u8],
-    bands: u8,
-    error_floor: f32,
-) -> Vec<f32> {
-    let mut measure = Measure::new(bands);
-    let nb = measure.nb;
-    let valid: Vec<&[f32]> = values
-        .chunks_exact(nb * 3)
-        .zip(flags)
-        .filter(|(_, f)| **f & validity::VALID != 0)
-        .map(|(c, _)| c)
-        .collect();
-    if valid.is_empty() {
-        return vec![0.0; bands as usize];
-    }
-    let mean = valid
-        .iter()
-        .map(|c| measure.mean_irradiance(c).max(0.0) as f64)
-        .sum::<f64>()
-        / valid.len() as f64;
-    measure.floor = error_floor * mean as f32;
-    (1..=bands as usize)
-        .map(|b| {
-            let sum: f64 = valid.iter().map(|c| measure.relative(c, c, b) as f64).sum();
-            (sum / valid.len() as f64) as f32
-        })
-        .collect()
 }
 
 /// Stage names for progress reports, by level.
@@ -398,17 +312,18 @@ pub fn bake_octree(
 
     let tracer = settings.probe.tracer(scene, bvh);
     tracer.check_inputs()?;
-    let mut warnings: Vec<String> = crate::grid::far_from_origin(bounds, settings.spacing)
+    let warnings: Vec<String> = far_from_origin(bounds, settings.spacing)
         .into_iter()
         .collect();
-    let mut run = Run::start(
+    let mut run = Session::start(
+        &settings.backend,
         &tracer,
         bvh,
         control,
         settings.bands,
         settings.probe.rays,
-        &mut warnings,
-    );
+        warnings,
+    )?;
     let mut store = Store {
         index: HashMap::new(),
         keys: Vec::new(),
@@ -424,7 +339,7 @@ pub fn bake_octree(
 
     // Traces the positions not yet in the store (cells of `size` lattice units bring
     // them), relocating those inside geometry as the grid bake does.
-    let mut ensure = |run: &mut Run<'_, '_>,
+    let mut ensure = |run: &mut Session<'_, '_>,
                       store: &mut Store,
                       points: &mut dyn Iterator<Item = [u32; 3]>,
                       size: u32,
@@ -455,45 +370,37 @@ pub fn bake_octree(
         let mut moves: Vec<(usize, Vec3)> = Vec::new();
         let limit = ctx.settings.max_relocation * ctx.length(size);
         let push = 0.05 * ctx.length(size);
-        let relocate = matches!(
-            ctx.settings.invalid,
-            InvalidProbes::Relocate | InvalidProbes::RelocateThenDilate
-        );
+        let relocates = ctx.settings.invalid.relocates();
         let first = store.keys.len();
         for (k, (p, t)) in fresh.iter().zip(&traced).enumerate() {
             check_finite(&t.coeffs, first + k, positions[k])?;
             total_rays += t.rays;
             clamped += t.clamped;
             energy += t.energy;
-            let inside = t.back_face_fraction > ctx.settings.max_back_face_fraction;
+            let flag = flag(t, ctx.settings.max_back_face_fraction);
             store.index.insert(*p, (first + k) as u32);
             store.keys.push(*p);
             store.coeffs.extend(&t.coeffs);
-            store.flags.push(if inside {
-                validity::INSIDE_GEOMETRY
-            } else {
-                validity::VALID
-            });
+            store.flags.push(flag);
             store.depth.push(f32::NAN);
-            if inside
-                && relocate
-                && let Some((d, dir)) = t.nearest_back_face
-                && d + push <= limit
+            if flag == validity::INSIDE_GEOMETRY
+                && relocates
+                && let Some(to) = relocation_target(t, positions[k], limit, push)
             {
-                moves.push((first + k, positions[k] + dir * (d + push)));
+                moves.push((first + k, to));
             }
         }
         if !moves.is_empty() {
-            let at: Vec<Vec3> = moves.iter().map(|m| m.1).collect();
-            let again: Vec<Traced> = run.trace(&at, &vec![0u64; at.len()], "relocation")?;
-            for ((s, p), t) in moves.iter().zip(&again) {
-                total_rays += t.rays;
-                if t.back_face_fraction <= ctx.settings.max_back_face_fraction {
-                    check_finite(&t.coeffs, *s, *p)?;
-                    store.coeffs[s * nb * 3..(s + 1) * nb * 3].copy_from_slice(&t.coeffs);
-                    store.flags[*s] = validity::VALID | validity::RELOCATED;
-                }
-            }
+            let (_, rays) = relocate(
+                run,
+                &moves,
+                &vec![0u64; moves.len()],
+                ctx.settings.max_back_face_fraction,
+                &mut store.coeffs,
+                &mut store.flags,
+                nb * 3,
+            )?;
+            total_rays += rays;
         }
         Ok(())
     };
@@ -775,10 +682,7 @@ pub fn bake_octree(
     // Dilation along the leaves' edges, pass by pass.
     let fix_start = Instant::now();
     let mut dilated = 0;
-    if matches!(
-        settings.invalid,
-        InvalidProbes::Dilate | InvalidProbes::RelocateThenDilate
-    ) {
+    if settings.invalid.dilates() {
         let mut edges: BTreeSet<(u32, u32)> = BTreeSet::new();
         for n in nodes.iter().filter(|n| n.first_child == NO_CHILD) {
             for k in 0..8 {
@@ -791,49 +695,18 @@ pub fn bake_octree(
                 }
             }
         }
-        for _ in 0..settings.dilation_passes {
-            let mut fills: Vec<(usize, Vec<f32>)> = Vec::new();
-            let mut current: Option<(u32, Vec<f64>, u32)> = None;
-            let mut flush = |cur: Option<(u32, Vec<f64>, u32)>| {
-                if let Some((s, sum, count)) = cur
-                    && count > 0
-                {
-                    fills.push((
-                        s as usize,
-                        sum.iter().map(|v| (v / count as f64) as f32).collect(),
-                    ));
-                }
-            };
-            for &(s, n) in &edges {
-                if flags[s as usize] & validity::VALID != 0 {
-                    continue;
-                }
-                if current.as_ref().is_none_or(|c| c.0 != s) {
-                    flush(current.take());
-                    current = Some((s, vec![0.0; nb * 3], 0));
-                }
-                if flags[n as usize] & validity::VALID != 0
-                    && let Some((_, sum, count)) = current.as_mut()
-                {
-                    for (a, v) in sum
-                        .iter_mut()
-                        .zip(&values[n as usize * nb * 3..(n as usize + 1) * nb * 3])
-                    {
-                        *a += *v as f64;
-                    }
-                    *count += 1;
-                }
-            }
-            flush(current.take());
-            if fills.is_empty() {
-                break;
-            }
-            for (s, v) in fills {
-                values[s * nb * 3..(s + 1) * nb * 3].copy_from_slice(&v);
-                flags[s] = validity::VALID | validity::DILATED;
-                dilated += 1;
-            }
+        // Each sample's neighbours along leaf edges, in ascending order.
+        let mut around: Vec<Vec<u32>> = vec![Vec::new(); keys.len()];
+        for &(s, n) in &edges {
+            around[s as usize].push(n);
         }
+        dilated = dilate(
+            settings.dilation_passes,
+            &mut values,
+            &mut flags,
+            nb * 3,
+            |s, out| out.extend(around[s].iter().map(|&n| n as usize)),
+        );
     }
     let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
     let fix_time = fix_start.elapsed();
@@ -925,12 +798,11 @@ pub fn bake_octree(
                     let side = |e: usize, sign: f32| {
                         let mut d = Vec3::ZERO;
                         d[axis] = sign;
-                        crate::grid::usable_side(bvh, ctx.world(keys[s]), d, reach)
-                            .then(|| value(&evals[e]))
+                        usable_side(bvh, ctx.world(keys[s]), d, reach).then(|| value(&evals[e]))
                     };
                     let plus = side(6 * k + 2 * axis, 1.0);
                     let minus = side(6 * k + 2 * axis + 1, -1.0);
-                    crate::grid::difference(&mut g, plus, minus, me, reach);
+                    difference(&mut g, plus, minus, me, reach);
                 }
                 check_finite(&g, s, ctx.world(keys[s]))?;
                 // Keep it where the Hermite curve it implies departs from the straight
@@ -983,6 +855,7 @@ pub fn bake_octree(
     };
     let gradient_time = gradient_start.elapsed();
     let report = run.finish();
+    let mut warnings = report.warnings;
 
     // Bands: what truncating each sample to fewer bands costs, and the choice.
     let baked_bands = settings.bands;
@@ -1046,8 +919,7 @@ pub fn bake_octree(
         .min()
         .unwrap_or(0);
 
-    let coefficients =
-        crate::grid::encode_coefficients(&values, bands, settings.encoding, &mut warnings);
+    let coefficients = encode_coefficients(&values, bands, settings.encoding, &mut warnings);
     let mut meta = std::collections::BTreeMap::new();
     let path = &settings.probe.path;
 
@@ -1101,9 +973,7 @@ pub fn bake_octree(
             fix_time,
             gradient_time,
             backend: report.backend,
-            gpu_time: report.gpu_time,
-            gpu_project_time: report.gpu_project_time,
-            gpu_setup_time: report.gpu_setup_time,
+            backend_stats: report.stats,
             band_errors: band_errors.clone(),
             warnings,
         },

@@ -20,13 +20,19 @@ use bytemuck::{Pod, Zeroable};
 use irv_sh::glam::Vec3;
 
 use crate::BakeError;
-use crate::bvh::{Bvh, Hit};
+use crate::accel::{Bvh, Hit};
+
+mod backend;
+pub use backend::VulkanBackend;
+
+/// Most bands the Vulkan projection kernel accumulates (25 coefficients, L4).
+pub const GPU_MAX_BANDS: u8 = 5;
 
 /// SPIR-V of `shaders/bake_trace.wgsl` (compiled by naga in `build.rs`).
 const BAKE_TRACE_SPV: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/bake_trace.spv"));
 
 /// How a device is chosen and checked.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct VulkanOptions {
     /// A substring of the device name to use (`None`: the best kind available).
     pub device: Option<String>,
@@ -47,6 +53,14 @@ pub struct SimulatedLoss {
     pub countdown: Arc<AtomicU32>,
     /// Lose every device instead, each at its own `n`-th dispatch.
     pub every_device_at: Option<u32>,
+}
+
+/// The same simulation: one shared countdown and the same per-device rule.
+impl PartialEq for SimulatedLoss {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.countdown, &other.countdown)
+            && self.every_device_at == other.every_device_at
+    }
 }
 
 /// What kind of device, best first.
@@ -1314,7 +1328,7 @@ const TARGET_DISPATCH: Duration = Duration::from_millis(50);
 /// dispatches sized from timestamps to take about 50 ms each.
 pub struct GpuProbeTracer<'t> {
     gpu: Arc<Gpu>,
-    tracer: &'t crate::integrator::Tracer<'t>,
+    tracer: &'t crate::trace::integrator::Tracer<'t>,
     kernel: Kernel,
     /// The per-probe SH projection and reduction.
     project: Kernel,
@@ -1359,13 +1373,13 @@ impl<'t> GpuProbeTracer<'t> {
     /// light-sampling tables.
     pub fn new(
         gpu: Arc<Gpu>,
-        tracer: &'t crate::integrator::Tracer<'t>,
+        tracer: &'t crate::trace::integrator::Tracer<'t>,
         bvh: &Bvh,
     ) -> Result<Self, BakeError> {
         use crate::scene::{Alpha, Light, Wrap};
         let gpu_arc = gpu;
         let gpu = &*gpu_arc;
-        use crate::sky::Sky;
+        use crate::scene::sky::Sky;
         let scene = tracer.scene();
         // SAFETY: a plain query.
         let limits = unsafe { gpu.instance.get_physical_device_properties(gpu.physical) }.limits;
@@ -1562,7 +1576,7 @@ impl<'t> GpuProbeTracer<'t> {
             first_ray: 0,
             bounces: path.bounces,
             rr_from: path.russian_roulette_from,
-            seed32: crate::integrator::seed32(tracer.seed()),
+            seed32: crate::trace::integrator::seed32(tracer.seed()),
             light_count: lights.len() as u32,
             emitter_count: emitters.len() as u32,
             sky_kind,
@@ -1587,14 +1601,14 @@ impl<'t> GpuProbeTracer<'t> {
     }
 
     /// Traces probe `ids[k]` at `positions[k]` with `rays` rays each; the same results
-    /// as [`Tracer::trace_probe`](crate::integrator::Tracer::trace_probe) up to float
+    /// as [`Tracer::trace_probe`](crate::trace::integrator::Tracer::trace_probe) up to float
     /// rounding (fused multiply-adds, transcendental functions).
     pub fn trace_probes<const N: usize>(
         &self,
         positions: &[Vec3],
         ids: &[u64],
         rays: u32,
-    ) -> Result<(Vec<crate::integrator::ProbeResult<N>>, GpuStats), BakeError> {
+    ) -> Result<(Vec<crate::trace::integrator::ProbeResult<N>>, GpuStats), BakeError> {
         let gpu = &*self.gpu;
         let rays = rays.max(1);
         if positions.len() != ids.len() {

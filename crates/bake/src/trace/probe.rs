@@ -4,16 +4,16 @@
 //! counter-based hash of (seed, probe), so neighbouring probes do not share their
 //! sampling pattern and a probe's result does not depend on which thread baked it. Each
 //! direction carries the weight 4π / N; the radiance a path finds along it (see
-//! [`crate::integrator`]) is projected onto the SH basis and summed in f64 in direction
+//! [`crate::trace::integrator`]) is projected onto the SH basis and summed in f64 in direction
 //! order.
 
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
-use crate::bvh::Bvh;
-pub use crate::integrator::{PathSettings, ProbeResult, Tracer, hash64, probe_rotation};
+use crate::accel::Bvh;
 use crate::scene::Scene;
-use crate::sky::Sky;
+use crate::scene::sky::Sky;
+pub use crate::trace::integrator::{PathSettings, ProbeResult, Tracer, hash64, probe_rotation};
 
 /// What a probe bake needs beyond the scene.
 #[derive(Clone, Debug, PartialEq)]

@@ -21,10 +21,10 @@ use irv_format::{TransferData, TransferKind, TransferMesh, TransferMetadata};
 use irv_sh::glam::Vec3;
 
 use crate::BakeError;
-use crate::bvh::{Bvh, offset_ray_origin};
-use crate::grid::{BakeControl, parallel_map};
-use crate::integrator::hash64;
+use crate::accel::{Bvh, offset_ray_origin};
+use crate::control::{BakeControl, parallel_map};
 use crate::scene::{ObjectMesh, Triangle};
+use crate::trace::integrator::hash64;
 
 /// Band counts a transfer bake takes (L0 to L5).
 pub const MAX_TRANSFER_BANDS: u32 = 6;

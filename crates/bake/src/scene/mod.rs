@@ -16,6 +16,12 @@
 //! naming the mesh, primitive or item; degenerate triangles and non-triangle primitives
 //! are dropped, and non-finite texture coordinates replaced by (0, 0), each counted in
 //! [`ImportReport`].
+//!
+//! Layer rule: the scene is the data the baker starts from and imports nothing else of
+//! the crate.
+
+pub mod animation;
+pub mod sky;
 
 use std::path::{Path, PathBuf};
 
@@ -632,7 +638,10 @@ pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
 /// exact for linear samplers; a cubic spline's keys are taken at its values (its
 /// tangents ignored); a step sampler's object jumps from key to key, where the path
 /// moves between them, so its samples between keys light places the object never is.
-pub fn load_node_path(path: &Path, name: &str) -> Result<crate::path::AnimationPath, BakeError> {
+pub fn load_node_path(
+    path: &Path,
+    name: &str,
+) -> Result<crate::scene::animation::AnimationPath, BakeError> {
     let (gltf, buffers) = read_gltf(path)?;
     let doc = &gltf.document;
     let not_found = |what: String| BakeError::Settings { what };
@@ -694,7 +703,7 @@ pub fn load_node_path(path: &Path, name: &str) -> Result<crate::path::AnimationP
                 .iter()
                 .map(|v| parent_world.transform_point3(*v))
                 .collect();
-            return crate::path::AnimationPath::new(times, positions);
+            return crate::scene::animation::AnimationPath::new(times, positions);
         }
     }
     Err(not_found(format!(

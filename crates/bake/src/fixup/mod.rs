@@ -1,0 +1,30 @@
+//! The passes every placement strategy runs on traced samples, written once: validity
+//! (relocation and dilation of probes inside geometry), SH gradients by differences,
+//! band truncation errors, and the file's encoding and scene identity.
+//!
+//! Layer rule: fixups trace only through [`crate::trace::Session`], never a backend by
+//! name, and know nothing of how samples were placed (a strategy passes positions,
+//! indices and neighbourhoods).
+
+pub(crate) mod bands;
+pub(crate) mod encode;
+pub(crate) mod gradients;
+pub(crate) mod validity;
+
+use irv_sh::glam::Vec3;
+
+use crate::BakeError;
+
+pub use bands::band_truncation_errors;
+pub use validity::InvalidProbes;
+
+/// An error naming sample `s` at `p` when any of its coefficients is NaN or infinite.
+pub(crate) fn check_finite(coeffs: &[f32], s: usize, p: Vec3) -> Result<(), BakeError> {
+    if coeffs.iter().all(|c| c.is_finite()) {
+        Ok(())
+    } else {
+        Err(BakeError::NonFinite {
+            item: format!("probe {s} at {p}"),
+        })
+    }
+}

@@ -1,0 +1,359 @@
+//! A uniform grid of probes over a box, written as an `irv-format` volume.
+//!
+//! Probes are traced in parallel in fixed chunks; each probe's result depends only on its
+//! index and position (counter-based random numbers), and results are stored by index,
+//! so the file is bit-identical for any thread count. Probes inside geometry are then
+//! relocated out of it (virtual offset) and/or filled from valid neighbours (dilation),
+//! as [`InvalidProbes`] says; their flags go into the file.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use irv_format::layout::validity;
+use irv_format::{Metadata, VolumeData, build_octree};
+use irv_sh::glam::Vec3;
+
+use crate::BakeError;
+use crate::accel::Bvh;
+use crate::control::BakeControl;
+use crate::fixup::encode::{encode_coefficients, scene_hash};
+use crate::fixup::gradients::{difference, usable_side};
+use crate::fixup::validity::{dilate, flag, relocate, relocation_target};
+use crate::fixup::{InvalidProbes, band_truncation_errors, check_finite};
+use crate::place::{check_settings, far_from_origin};
+use crate::scene::{Aabb, Scene};
+use crate::trace::probe::ProbeSettings;
+use crate::trace::{Backend, BackendStats, Session};
+
+/// Most probes one grid may hold (a 256³ grid); more is almost certainly a unit mistake.
+pub const MAX_PROBES: u64 = 1 << 24;
+
+/// How to lay out and bake a grid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridSettings {
+    /// Distance between neighbouring probes (metres).
+    pub spacing: f32,
+    /// SH bands per probe, 1..=[`MAX_BANDS`](crate::trace::MAX_BANDS) (the Vulkan
+    /// backend projects up to [`GPU_MAX_BANDS`](crate::trace::vulkan::GPU_MAX_BANDS);
+    /// more bake on the CPU).
+    pub bands: u8,
+    /// Per-probe settings.
+    pub probe: ProbeSettings,
+    /// A probe whose rays hit back faces more often than this is inside geometry.
+    pub max_back_face_fraction: f32,
+    /// What to do with such probes.
+    pub invalid: InvalidProbes,
+    /// Furthest a probe may be relocated, in units of the spacing.
+    pub max_relocation: f32,
+    /// Dilation passes: a probe is filled only if a valid probe lies within this many
+    /// grid steps.
+    pub dilation_passes: u32,
+    /// Bake per-coefficient SH gradients by central differences at ± this fraction of
+    /// the spacing along each axis (six more probes each, traced with the probe's own
+    /// rotation and random numbers so that Monte Carlo noise largely cancels in the
+    /// difference), one-sided where a surface lies between the probe and one of them,
+    /// for the runtime's Taylor and tricubic modes. `None`: no gradients.
+    pub gradient_step: Option<f32>,
+    /// How the file stores the coefficients: f32, or f16 / 8-bit at about half / a
+    /// third of the sample bytes (`docs/BENCHMARKS.md`, the sweep, says what each costs).
+    pub encoding: irv_format::Encoding,
+    /// What traces the probes.
+    pub backend: Backend,
+}
+
+impl Default for GridSettings {
+    fn default() -> Self {
+        Self {
+            spacing: 0.5,
+            bands: 3,
+            probe: ProbeSettings::default(),
+            max_back_face_fraction: 0.25,
+            invalid: InvalidProbes::default(),
+            max_relocation: 0.5,
+            dilation_passes: 2,
+            gradient_step: None,
+            encoding: irv_format::Encoding::F32,
+            backend: Backend::Cpu,
+        }
+    }
+}
+
+/// What a grid bake did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridBake {
+    /// The volume, ready for `irv_format::to_bytes`.
+    pub volume: VolumeData,
+    /// Probes baked.
+    pub probes: usize,
+    /// Probes inside geometry that stayed invalid.
+    pub invalid: usize,
+    /// Probes moved out of geometry and baked there.
+    pub relocated: usize,
+    /// Probes filled from their neighbours.
+    pub dilated: usize,
+    /// Rays traced, shadow rays included.
+    pub rays: u64,
+    /// Share of the traced energy the firefly clamp removed (0 without a clamp).
+    pub clamped_fraction: f64,
+    /// Time tracing probes.
+    pub trace_time: Duration,
+    /// Time relocating and dilating.
+    pub fix_time: Duration,
+    /// Time tracing the gradients' extra probes.
+    pub gradient_time: Duration,
+    /// What traced the probes: "cpu", "vulkan (DEVICE)", "vulkan (DEVICE), then cpu".
+    pub backend: String,
+    /// What tracing cost on a device, when one traced.
+    pub backend_stats: Option<BackendStats>,
+    /// Per band count `b` in `1..=bands`: the mean relative irradiance error of keeping
+    /// only bands `< b` ([`band_truncation_errors`], floor 0.05).
+    pub band_errors: Vec<f32>,
+    /// Things the user should know (a device that failed and what took over).
+    pub warnings: Vec<String>,
+}
+
+/// Bakes probes at the corners of a grid of `spacing` covering `bounds` (the box grows to
+/// a whole number of cells).
+pub fn bake_grid(
+    scene: &Scene,
+    bvh: &Bvh,
+    bounds: Aabb,
+    settings: &GridSettings,
+    control: BakeControl<'_>,
+) -> Result<GridBake, BakeError> {
+    let bad = |what: String| BakeError::Settings { what };
+    check_settings(settings, bounds)?;
+    let extent = bounds.max - bounds.min;
+    let cells = (extent / settings.spacing).ceil().max(Vec3::ONE);
+    // Saturating: a unit mistake can make each axis billions of cells.
+    let probes = (cells + 1.0)
+        .to_array()
+        .iter()
+        .fold(1u64, |n, &c| n.saturating_mul(c as u64));
+    if probes > MAX_PROBES {
+        return Err(bad(format!(
+            "{probes} probes at spacing {} m over a {extent} m box (limit {MAX_PROBES}); raise the spacing",
+            settings.spacing
+        )));
+    }
+    let dims = cells.to_array().map(|c| c as u32);
+    let max = bounds.min + cells * settings.spacing;
+    let tree = build_octree(bounds.min.to_array(), max.to_array(), dims, 0, |_, _, _| {
+        false
+    })
+    .map_err(|e| bad(format!("grid layout: {e}")))?;
+    let positions: Vec<Vec3> = tree
+        .positions
+        .iter()
+        .map(|p| Vec3::from_array(*p))
+        .collect();
+    let tracer = settings.probe.tracer(scene, bvh);
+    tracer.check_inputs()?;
+    let rays = settings.probe.rays;
+    let warnings: Vec<String> = far_from_origin(bounds, settings.spacing)
+        .into_iter()
+        .collect();
+    let mut run = Session::start(
+        &settings.backend,
+        &tracer,
+        bvh,
+        control,
+        settings.bands,
+        rays,
+        warnings,
+    )?;
+
+    let start = Instant::now();
+    let ids: Vec<u64> = (0..positions.len() as u64).collect();
+    let traced = run.trace(&positions, &ids, "probes")?;
+    let trace_time = start.elapsed();
+
+    let start = Instant::now();
+    let nb = (settings.bands as usize).pow(2);
+    let width = nb * 3;
+    let mut values: Vec<f32> = Vec::with_capacity(positions.len() * width);
+    let mut flags = Vec::with_capacity(positions.len());
+    let (mut total_rays, mut clamped, mut energy) = (0u64, 0.0f64, 0.0f64);
+    for (s, t) in traced.iter().enumerate() {
+        check_finite(&t.coeffs, s, positions[s])?;
+        values.extend(&t.coeffs);
+        total_rays += t.rays;
+        clamped += t.clamped;
+        energy += t.energy;
+        flags.push(flag(t, settings.max_back_face_fraction));
+    }
+
+    // Relocation: bake each invalid probe again, moved through the nearest back face,
+    // with its own id (the same directions and random numbers).
+    let mut relocated = 0;
+    if settings.invalid.relocates() {
+        let limit = settings.max_relocation * settings.spacing;
+        let push = 0.05 * settings.spacing;
+        let moves: Vec<(usize, Vec3)> = flags
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| **f == validity::INSIDE_GEOMETRY)
+            .filter_map(|(s, _)| {
+                relocation_target(&traced[s], positions[s], limit, push).map(|p| (s, p))
+            })
+            .collect();
+        let moved_ids: Vec<u64> = moves.iter().map(|m| m.0 as u64).collect();
+        let (moved, rays) = relocate(
+            &mut run,
+            &moves,
+            &moved_ids,
+            settings.max_back_face_fraction,
+            &mut values,
+            &mut flags,
+            width,
+        )?;
+        relocated = moved;
+        total_rays += rays;
+    }
+
+    // Dilation: fill from the mean of valid face neighbours on the grid.
+    let mut dilated = 0;
+    if settings.invalid.dilates() {
+        let grid = |p: Vec3| -> [u32; 3] {
+            ((p - bounds.min) / settings.spacing)
+                .round()
+                .to_array()
+                .map(|c| c as u32)
+        };
+        let side = dims.map(|d| d + 1);
+        let mut index = vec![u32::MAX; positions.len()];
+        for (s, p) in positions.iter().enumerate() {
+            let g = grid(*p);
+            index[(g[0] + side[0] * (g[1] + side[1] * g[2])) as usize] = s as u32;
+        }
+        let neighbours = |s: usize, out: &mut Vec<usize>| {
+            let g = grid(positions[s]);
+            for (axis, step) in [(0, -1i64), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1)] {
+                let mut q = g.map(|c| c as i64);
+                q[axis] += step;
+                if q[axis] < 0 || q[axis] >= side[axis] as i64 {
+                    continue;
+                }
+                out.push(
+                    index[(q[0] + side[0] as i64 * (q[1] + side[1] as i64 * q[2])) as usize]
+                        as usize,
+                );
+            }
+        };
+        dilated = dilate(
+            settings.dilation_passes,
+            &mut values,
+            &mut flags,
+            width,
+            neighbours,
+        );
+    }
+    let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
+    let fix_time = start.elapsed();
+
+    // Gradients at the probes that were traced where they stand (not relocated or
+    // dilated: their values do not belong to their grid position's neighbourhood).
+    let start = Instant::now();
+    let gradients = match settings.gradient_step {
+        None => None,
+        Some(step) => {
+            let h = step * settings.spacing;
+            let chosen: Vec<u32> = (0..positions.len() as u32)
+                .filter(|&s| flags[s as usize] == validity::VALID)
+                .collect();
+            let mut at = Vec::with_capacity(chosen.len() * 6);
+            let mut at_ids = Vec::with_capacity(chosen.len() * 6);
+            for &s in &chosen {
+                for axis in 0..3 {
+                    for sign in [1.0f32, -1.0] {
+                        let mut d = Vec3::ZERO;
+                        d[axis] = sign * h;
+                        at.push(positions[s as usize] + d);
+                        // The probe's own id: the same directions and random numbers.
+                        at_ids.push(s as u64);
+                    }
+                }
+            }
+            let traced = run.trace(&at, &at_ids, "gradients")?;
+            let mut grads = Vec::with_capacity(chosen.len() * nb * 9);
+            for (k, &s) in chosen.iter().enumerate() {
+                let p = positions[s as usize];
+                let me = &values[s as usize * 3 * nb..(s as usize + 1) * 3 * nb];
+                for axis in 0..3 {
+                    let (plus, minus) = (&traced[6 * k + 2 * axis], &traced[6 * k + 2 * axis + 1]);
+                    total_rays += plus.rays + minus.rays;
+                    let mut d = Vec3::ZERO;
+                    d[axis] = 1.0;
+                    let plus = usable_side(bvh, p, d, h).then_some(&plus.coeffs[..]);
+                    let minus = usable_side(bvh, p, -d, h).then_some(&minus.coeffs[..]);
+                    difference(&mut grads, plus, minus, me, h);
+                }
+                check_finite(&grads[grads.len() - 9 * nb..], s as usize, p)?;
+            }
+            Some(irv_format::Gradients {
+                samples: chosen,
+                values: grads,
+            })
+        }
+    };
+    let gradient_time = start.elapsed();
+    let report = run.finish();
+    let mut warnings = report.warnings;
+
+    let band_errors = band_truncation_errors(
+        &values,
+        &flags,
+        settings.bands,
+        crate::place::octree::OctreeSettings::default().error_floor,
+    );
+    let coefficients =
+        encode_coefficients(&values, settings.bands, settings.encoding, &mut warnings);
+    let mut meta = BTreeMap::new();
+    let path = &settings.probe.path;
+    meta.insert("bounces".to_owned(), serde_json::json!(path.bounces));
+    meta.insert("rays_per_probe".to_owned(), serde_json::json!(rays));
+    meta.insert("seed".to_owned(), serde_json::json!(settings.probe.seed));
+    meta.insert("spacing".to_owned(), serde_json::json!(settings.spacing));
+    if let Some(c) = path.firefly_clamp {
+        meta.insert("firefly_clamp".to_owned(), serde_json::json!(c));
+    }
+    if let Some(h) = settings.gradient_step {
+        meta.insert("gradient_step".to_owned(), serde_json::json!(h));
+    }
+    Ok(GridBake {
+        volume: VolumeData {
+            bounds_min: bounds.min.to_array(),
+            bounds_max: max.to_array(),
+            root_dims: dims,
+            min_level: 0,
+            max_level: 0,
+            bands: settings.bands,
+            nodes: tree.nodes,
+            links: tree.links,
+            positions: tree.positions,
+            coefficients,
+            gradients,
+            validity: flags,
+            metadata: Metadata {
+                generator: format!("irv-bake {}", env!("CARGO_PKG_VERSION")),
+                scene_hash: format!("{:016x}", scene_hash(scene)),
+                settings: meta,
+                ..Default::default()
+            },
+            path: None,
+        },
+        probes: positions.len(),
+        invalid,
+        relocated,
+        dilated,
+        rays: total_rays,
+        clamped_fraction: if energy > 0.0 { clamped / energy } else { 0.0 },
+        trace_time,
+        fix_time,
+        gradient_time,
+        backend: report.backend,
+        backend_stats: report.stats,
+        band_errors,
+        warnings,
+    })
+}

@@ -1,0 +1,68 @@
+//! Placement strategies: where samples go. Each lays out positions, traces them through
+//! a [`crate::trace::Session`] and hands them to the shared fixups.
+//!
+//! - [`grid`]: a uniform grid of probes over the bake box.
+//! - [`octree`]: an adaptive octree, refined where irradiance changes.
+//! - [`path`]: samples along an animation path.
+//! - [`points`]: probes at given points, no volume (`irv reference`).
+//!
+//! A new strategy is a file here plus its settings in [`crate::config`] and an arm in
+//! [`crate::bake`].
+//!
+//! Layer rule: placement never names a backend; it reaches tracing only through
+//! [`crate::trace::Session`] or a [`crate::trace::TraceBackend`] it is given.
+
+pub mod grid;
+pub mod octree;
+pub mod path;
+pub mod points;
+
+use crate::BakeError;
+use crate::scene::Aabb;
+use crate::trace::MAX_BANDS;
+use grid::GridSettings;
+
+/// The checks every bake makes of its grid settings and box (the gradient step is a
+/// fraction of the spacing, or of the finest cell at a sample in an octree).
+pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<(), BakeError> {
+    let bad = |what: String| Err(BakeError::Settings { what });
+    if !(settings.spacing.is_finite() && settings.spacing > 0.0) {
+        return bad(format!(
+            "spacing {} must be a positive length",
+            settings.spacing
+        ));
+    }
+    if !(1..=MAX_BANDS).contains(&settings.bands) {
+        return bad(format!("bands {} outside 1..={MAX_BANDS}", settings.bands));
+    }
+    if let Some(h) = settings.gradient_step
+        && !(h.is_finite() && h > 0.0 && h <= 1.0)
+    {
+        return bad(format!(
+            "gradient step {h} must be a fraction of the spacing in (0, 1]"
+        ));
+    }
+    if settings.probe.rays == 0 {
+        return bad("rays per probe must be at least 1".into());
+    }
+    if bounds.is_empty() || !bounds.min.is_finite() || !bounds.max.is_finite() {
+        return bad("the bake box is empty or not finite".into());
+    }
+    Ok(())
+}
+
+/// A warning where the bake box lies so far from the origin that f32 positions lose
+/// detail the grid resolves: secondary rays start `bvh::OFFSET_ULPS` (256) ULPs of the
+/// coordinate off their surface (`bvh::offset_ray_origin`), 2 m at 100 km. Above 1/8 of the spacing, geometry
+/// closer together than that offset is traced wrongly (light leaks between surfaces).
+pub(crate) fn far_from_origin(bounds: Aabb, spacing: f32) -> Option<String> {
+    let far = bounds.min.abs().max(bounds.max.abs()).max_element();
+    let offset = f32::from_bits(far.to_bits() & 0x7f80_0000) * crate::accel::OFFSET_SCALE;
+    (offset > spacing / 8.0).then(|| {
+        format!(
+            "the bake box reaches {far:.0} m from the origin, where f32 ray offsets are {offset:.2} m \
+             (more than 1/8 of the {spacing} m spacing): surfaces closer than that may leak light; \
+             move the scene nearer the origin (and the volume with it at run time)"
+        )
+    })
+}
