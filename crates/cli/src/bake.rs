@@ -401,7 +401,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             bake.dilated,
             bake.invalid
         ),
-        Some(o) => print_octree_summary(&bake, o),
+        Some(o) => print_octree_summary(bake, o),
     }
     if let Some((p, t0, t1, volume_bytes)) = path_report {
         let path_bytes = bytes.len() - volume_bytes;

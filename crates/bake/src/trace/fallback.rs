@@ -4,7 +4,7 @@
 //! The device is driven in batches of its [`TraceBackend::max_batch`], so a failure
 //! loses at most one, and progress and cancellation are checked between them.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crate::BakeError;
 use crate::control::{BakeControl, Progress};
@@ -38,7 +38,11 @@ impl<'t> Fallback<'t> {
                 open: Box::new(open),
                 cpu,
                 used: None,
-                retired: BackendStats::default(),
+                retired: BackendStats {
+                    trace_time: Some(Duration::ZERO),
+                    project_time: Some(Duration::ZERO),
+                    setup_time: Duration::ZERO,
+                },
             }),
             Err(e) => Err((e, cpu)),
         }
@@ -46,7 +50,7 @@ impl<'t> Fallback<'t> {
 
     fn retire_device(&mut self) {
         if let Some(stats) = self.device.take().and_then(|d| d.stats()) {
-            self.retired = self.retired.add(stats);
+            self.retired = self.retired + stats;
         }
     }
 }
@@ -155,7 +159,7 @@ impl TraceBackend for Fallback<'_> {
     fn stats(&self) -> Option<BackendStats> {
         self.used.as_ref()?;
         Some(match self.device.as_ref().and_then(|d| d.stats()) {
-            Some(current) => self.retired.add(current),
+            Some(current) => self.retired + current,
             None => self.retired,
         })
     }

@@ -128,9 +128,11 @@ pub struct BackendStats {
     pub setup_time: Duration,
 }
 
-impl BackendStats {
-    /// Both costs together (a device's times only where both have them).
-    pub fn add(self, other: BackendStats) -> BackendStats {
+/// Both costs together (device times only where both have them).
+impl core::ops::Add for BackendStats {
+    type Output = BackendStats;
+
+    fn add(self, other: BackendStats) -> BackendStats {
         let sum = |a: Option<Duration>, b: Option<Duration>| a.zip(b).map(|(a, b)| a + b);
         BackendStats {
             trace_time: sum(self.trace_time, other.trace_time),

@@ -84,11 +84,12 @@ impl TraceBackend for VulkanBackend<'_> {
             4 => go::<16>(&self.device, &batch)?,
             _ => go::<25>(&self.device, &batch)?,
         };
-        self.stats = self.stats.add(BackendStats {
-            trace_time: stats.gpu_time,
-            project_time: stats.project_time,
-            setup_time: Duration::ZERO,
-        });
+        self.stats = self.stats
+            + BackendStats {
+                trace_time: stats.gpu_time,
+                project_time: stats.project_time,
+                setup_time: Duration::ZERO,
+            };
         Ok(traced)
     }
 
