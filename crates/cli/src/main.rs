@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
+use irv_runtime::Mode;
 
 mod bake;
 mod env_sh;
@@ -76,20 +77,18 @@ struct QueryArgs {
     #[arg(long)]
     normals: Option<PathBuf>,
     /// Interpolation mode.
-    #[arg(long, value_enum, default_value_t = ModeArg::Trilinear)]
-    mode: ModeArg,
+    #[arg(long, default_value_t = Mode::Trilinear, value_parser = mode_parser())]
+    mode: Mode,
     /// Print JSON: `[{"p": [x,y,z], "sh": [[r,g,b], ...], "irradiance": [r,g,b]}, ...]`.
     #[arg(long)]
     json: bool,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum ModeArg {
-    Nearest,
-    Trilinear,
-    Idw,
-    Taylor,
-    Tricubic,
+/// `--mode`: one of the runtime's mode names ([`Mode::ALL`]), listed in `--help`.
+pub(crate) fn mode_parser() -> impl clap::builder::TypedValueParser<Value = Mode> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Mode::ALL.map(Mode::name))
+        .try_map(|name| name.parse::<Mode>())
 }
 
 /// Arguments of `irv env-sh`.

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use irv_format::AlignedBytes;
-use irv_runtime::{Mode, Volume};
+use irv_runtime::Volume;
 use irv_sh::glam::Vec3;
 use serde::Serialize;
 
@@ -58,17 +58,6 @@ macro_rules! sample_dyn {
     };
 }
 
-/// The runtime's mode for a `--mode` value.
-pub(crate) fn mode(m: crate::ModeArg) -> Mode {
-    match m {
-        crate::ModeArg::Nearest => Mode::Nearest,
-        crate::ModeArg::Trilinear => Mode::Trilinear,
-        crate::ModeArg::Idw => Mode::InverseDistance,
-        crate::ModeArg::Taylor => Mode::Taylor,
-        crate::ModeArg::Tricubic => Mode::Tricubic,
-    }
-}
-
 pub(crate) fn run(args: &QueryArgs) -> Result<()> {
     let bytes = AlignedBytes::read_file(&args.file)?;
     let vol = Volume::from_bytes(bytes.as_bytes())
@@ -89,7 +78,7 @@ pub(crate) fn run(args: &QueryArgs) -> Result<()> {
         }
         None => None,
     };
-    let mode = mode(args.mode);
+    let mode = args.mode;
     let bands = vol.file().bands();
     let mut rows = Vec::with_capacity(points.len());
     for (i, p) in points.iter().enumerate() {

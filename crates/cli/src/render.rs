@@ -8,11 +8,9 @@ use irv_format::AlignedBytes;
 use irv_render::{
     Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, Renderer, Slice, SliceShows, View,
 };
-use irv_runtime::Volume;
+use irv_runtime::{Mode, Volume};
 use irv_sh::glam::{Quat, Vec2, Vec3};
 use serde::Serialize;
-
-use crate::ModeArg;
 
 /// Arguments of `irv render`.
 #[derive(clap::Args)]
@@ -29,8 +27,8 @@ pub(crate) struct RenderArgs {
     #[arg(long, value_enum, default_value_t = ViewArg::Lit)]
     view: ViewArg,
     /// Interpolation mode (scene, objects, slice).
-    #[arg(long, value_enum, default_value_t = ModeArg::Trilinear)]
-    mode: ModeArg,
+    #[arg(long, default_value_t = Mode::Trilinear, value_parser = crate::mode_parser())]
+    mode: Mode,
     /// Camera `EX,EY,EZ:TX,TY,TZ[:FOV]`: eye, target, vertical field of view in degrees
     /// (default 60). Default: inside the volume's bounds near its -z face, looking +z.
     #[arg(long)]
@@ -306,7 +304,7 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
         Some(c) => parse_camera(c)?,
         None => Camera::inside(min, max),
     };
-    let mode = crate::query::mode(args.mode);
+    let mode = args.mode;
     let axis = match args.slice_axis {
         AxisArg::X => 0,
         AxisArg::Y => 1,

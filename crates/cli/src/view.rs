@@ -25,7 +25,6 @@ use winit::event_loop::{ActiveEventLoop, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
-use crate::ModeArg;
 use crate::render::{AxisArg, ShadingArg};
 
 /// Arguments of `irv view`.
@@ -37,8 +36,8 @@ pub(crate) struct ViewArgs {
     #[arg(long)]
     volume: PathBuf,
     /// Interpolation mode to start with (M cycles).
-    #[arg(long, value_enum, default_value_t = ModeArg::Trilinear)]
-    mode: ModeArg,
+    #[arg(long, default_value_t = Mode::Trilinear, value_parser = crate::mode_parser())]
+    mode: Mode,
     /// Camera `EX,EY,EZ:TX,TY,TZ[:FOV]` to start with; the orbit turns about its target.
     /// Default: inside the volume's bounds near its -z face, turning about the centre.
     #[arg(long)]
@@ -860,7 +859,7 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
         bail!("--exposure must be a positive number");
     }
     let mut state = ViewerState::new(&camera, (min, max), path);
-    state.mode = crate::query::mode(args.mode);
+    state.mode = args.mode;
     state.shading = shading;
     state.path_seconds = args.path_seconds;
     state.slice_axis = match args.slice_axis {

@@ -35,20 +35,6 @@ use wgpu::util::DeviceExt;
 /// bindings of group 0 (documented at the top of the file).
 pub const IRV_SAMPLE_WGSL: &str = include_str!("../../../shaders/irv_sample.wgsl");
 
-/// Mode numbers of the WGSL module, matching [`irv_runtime::Mode`].
-pub fn wgsl_mode(mode: irv_runtime::Mode) -> u32 {
-    use irv_runtime::Mode;
-    match mode {
-        Mode::Nearest => 0,
-        Mode::Trilinear => 1,
-        Mode::InverseDistance => 2,
-        Mode::Taylor => 3,
-        Mode::Tricubic => 4,
-        // A mode added to the runtime later: the shader's default.
-        _ => 1,
-    }
-}
-
 /// Errors of the render crate.
 #[derive(Debug)]
 #[non_exhaustive]

@@ -6,7 +6,7 @@ use irv_sh::glam::{Mat4, Quat, Vec3};
 use wgpu::util::DeviceExt;
 
 use crate::debug::{self, Slice};
-use crate::{Camera, GpuVolume, IRV_SAMPLE_WGSL, Mesh, RenderError, wgsl_mode};
+use crate::{Camera, GpuVolume, IRV_SAMPLE_WGSL, Mesh, RenderError};
 
 /// The renderer's passes, compiled after `irv_sample.wgsl`.
 pub const RENDER_WGSL: &str = include_str!("../../../shaders/render.wgsl");
@@ -601,7 +601,7 @@ impl Renderer {
         for (i, v) in frame.camera.eye.extend(1.0).to_array().iter().enumerate() {
             frame_data[16 + i] = v.to_bits();
         }
-        frame_data[20] = wgsl_mode(frame.mode);
+        frame_data[20] = frame.mode.wgsl_index();
         for (i, v) in [exposure, frame.surface_bias, scene_scale, 0.0]
             .iter()
             .enumerate()

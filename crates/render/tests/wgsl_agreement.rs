@@ -5,7 +5,7 @@
 
 use irv_format::layout::validity;
 use irv_format::{AlignedBytes, Coefficients, Encoding, Gradients, Metadata, VolumeData};
-use irv_render::{GpuVolume, IRV_SAMPLE_WGSL, wgsl_mode};
+use irv_render::{GpuVolume, IRV_SAMPLE_WGSL};
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::{Vec3, Vec4};
 
@@ -173,7 +173,7 @@ fn wgsl_matches_the_runtime_in_every_mode() {
     let mut expect: Vec<Vec3> = Vec::new();
     for mode in Mode::ALL {
         for &(p, n) in &points {
-            queries.extend(p.extend(wgsl_mode(mode) as f32).to_array());
+            queries.extend(p.extend(mode.wgsl_index() as f32).to_array());
             queries.extend(n.extend(0.0).to_array());
             expect.push(vol.irradiance(p, n, mode));
         }

@@ -21,54 +21,18 @@
 //! `irv query`.
 //!
 //! # Performance
-//! `cargo xtask bench runtime` (criterion, one core; the full table by depth and the
-//! machine are in `docs/BENCHMARKS.md`). Where the CPU has AVX2, FMA, F16C and POPCNT
-//! (detected per volume) each query runs in one function compiled for them, blending
-//! 8-float registers; elsewhere a portable loop. A batch weights a block of eight points
-//! in one leaf lane by lane (in AVX registers where those run) and finds the leaf's corners
-//! once per run; points in different leaves (random points) descend the octree together,
-//! a level at a time, and their data is prefetched a block ahead.
-//! Taylor on a link-free leaf blends its corners in pairs (along each axis a pair's
-//! gradient weights are equal and opposite): 20 terms instead of 32, and a batch run
-//! blends two points per pass over a table of them.
-//! L2 f32 samples with gradients, ~275 000 of them (~120 MB), ns per query at depth 0 / 8
-//! on a 2-core AMD EPYC (Zen 3) VM, 2026-12-18, one run of `cargo xtask bench runtime`
-//! (cells of one run move by up to 1.5x on this VM; random points at depths 5–7 did):
-//!
-//! | query | walk (coherent) | random points |
-//! |---|---|---|
-//! | trilinear, [`sample`](Volume::sample) | 42.8 / 71.0 | 108 / 249 |
-//! | trilinear, [`sample_at_cursor`](Volume::sample_at_cursor) | 25.3 / 25.2 | 128 / 309 |
-//! | trilinear, [`sample_batch`](Volume::sample_batch) | 17.4 / 18.4 | 153 / 175 |
-//! | Taylor, `sample` | 72.1 / 93.9 | 630 / 983 |
-//! | Taylor, `sample_at_cursor` | 57.9 / 59.9 | 692 / 852 |
-//! | Taylor, `sample_batch` | 33.0 / 34.7 | 483 / 729 |
-//! | tricubic, `sample` | 116 / 133 | 818 / 1346 |
-//! | tricubic, `sample_at_cursor` | 101 / 106 | 891 / 963 |
-//!
-//! `cargo xtask bench instructions` counts instructions per query, which the machine's
-//! load does not move: at depth 0, trilinear 291 / 225 / 120 (`sample` / cursor /
-//! batch), Taylor 618 / 563 / 270, tricubic 1068 / 1028 (`sample` / cursor). On random
-//! points, `sample` / batch: 291 / 752 trilinear, 618 / 1447 Taylor (the batch locates
-//! and prefetches a block ahead).
-//!
-//! Random points over the 120 MB volume miss the caches at every corner: reading the
-//! eight corners' data alone takes 50–67 ns (trilinear) and 440–850 ns (Taylor) here
-//! (the bench's `floor` rows), and one line per corner, the least that any layout
-//! storing each sample once could read, 22 ns, 31 ns on a ~950 MB volume: beyond the
-//! caches no such layout meets the trilinear goal on this machine, and on this volume
-//! only one-line samples (`unorm8`, not f32's 108 bytes) could come near it. With f16
-//! coefficients trilinear random takes 105 / 108 ns (`sample` / batch, depth 0, against
-//! 121 / 138 for f32 in the same rounds; walks as fast as f32's), and with the volume's
-//! bytes in transparent huge pages (`madvise(MADV_HUGEPAGE)` on Linux: the caller's
-//! allocation) 0.82–0.88x the time. `locate` costs 32 ns for 512 leaves and 55 ns for
-//! 262 144 (a linear scan over the leaves 0.39 µs and 124 µs). Against issue 4's goals
-//! in that run, walks: trilinear 17–19 ns batched (goal 25), Taylor 33–37 ns batched
-//! (goal 60), tricubic 101–114 ns with a cursor and 116–190 with `sample` (goal 200);
-//! the batch gives 2.5–3.9x `sample`'s throughput on trilinear walks and 2.2–2.7x on
-//! Taylor walks (goal 2x); on random points, where no goal is met, its throughput is
-//! 0.71x `sample`'s (trilinear, depth 0) to 1.4x (depth 8), and 1.1–1.4x for Taylor.
-//! The tables and commands: `docs/BENCHMARKS.md`.
+//! Where the CPU has AVX2, FMA, F16C and POPCNT (detected per volume) each query runs in
+//! one function compiled for them, blending 8-float registers; elsewhere a portable loop
+//! computes the same. A batch weights a block of eight points in one leaf lane by lane
+//! (in AVX registers where those run) and finds the leaf's corners once per run; points
+//! in different leaves (random points) descend the octree together, a level at a time,
+//! and their data is prefetched a block ahead. Taylor on a link-free leaf blends its
+//! corners in pairs (along each axis a pair's gradient weights are equal and opposite),
+//! and a batch run blends two points per pass over a table of them. Use
+//! [`sample_batch`](Volume::sample_batch) for many points, a [`Cursor`] for one object
+//! moving coherently, and f16 coefficients where memory bandwidth bounds the queries.
+//! What each costs, by query, mode and octree depth, and the commands that measure it
+//! (`cargo xtask bench runtime`, `cargo xtask bench instructions`): `docs/BENCHMARKS.md`.
 //!
 //! # Conventions
 //! Points are world-space metres in the glTF frame; results are radiance SH in irv's
@@ -84,11 +48,12 @@
 extern crate alloc;
 
 use alloc::vec::Vec;
-use core::fmt;
 use core::slice;
 use core::sync::atomic::{AtomicUsize, Ordering};
 
+mod error;
 mod hermite;
+mod mode;
 mod object;
 mod path;
 pub mod prt;
@@ -96,6 +61,8 @@ pub mod prt;
 mod simd;
 mod stencil;
 
+pub use error::RuntimeError;
+pub use mode::Mode;
 pub use object::{ObjectConstants, ObjectLighting};
 pub use path::PathLighting;
 pub use prt::{PrtConstants, PrtLighting, PrtObject};
@@ -105,130 +72,6 @@ use irv_format::layout::{NO_CHILD, Node};
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 use stencil::{CornerWeights, LANES, LaneWeights, Lanes, PointWeights};
-
-/// How samples are combined at a point.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-#[non_exhaustive]
-pub enum Mode {
-    /// The nearest of the samples the point is interpolated from (piecewise constant,
-    /// so it jumps between cells by design).
-    Nearest,
-    /// Trilinear interpolation of the leaf's eight corners (seven lerps), corrected by the
-    /// samples finer neighbours put on its faces and edges.
-    #[default]
-    Trilinear,
-    /// The samples weighted by inverse squared distance, windowed by their trilinear
-    /// weight so the result is continuous (plain Shepard weighting over a cell's corners
-    /// jumps at every face).
-    InverseDistance,
-    /// Trilinear, with each sample first extrapolated to the point by its stored gradient
-    /// (first-order Taylor); samples without gradients are used as they are.
-    Taylor,
-    /// Tricubic Hermite from the corners' values and gradients (the secant along an edge
-    /// where a corner has none), blended to [`Mode::Taylor`] towards level junctions so it
-    /// stays continuous. Exact for cubics along the axes away from level changes.
-    Tricubic,
-}
-
-impl Mode {
-    /// Every mode, in the order of their [`name`](Self::name)s in `irv query --mode`.
-    pub const ALL: [Mode; 5] = [
-        Mode::Nearest,
-        Mode::Trilinear,
-        Mode::InverseDistance,
-        Mode::Taylor,
-        Mode::Tricubic,
-    ];
-
-    /// The mode's short name: `nearest`, `trilinear`, `idw`, `taylor`, `tricubic`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Nearest => "nearest",
-            Mode::Trilinear => "trilinear",
-            Mode::InverseDistance => "idw",
-            Mode::Taylor => "taylor",
-            Mode::Tricubic => "tricubic",
-        }
-    }
-}
-
-/// Errors of the runtime crate.
-#[derive(Debug)]
-#[non_exhaustive]
-pub enum RuntimeError {
-    /// The file is not a valid volume.
-    Format(irv_format::FormatError),
-    /// The slices given to [`Volume::sample_batch`] differ in length.
-    BatchLength {
-        /// Length of the x coordinates.
-        x: usize,
-        /// Of the y coordinates.
-        y: usize,
-        /// Of the z coordinates.
-        z: usize,
-        /// Of the output.
-        out: usize,
-    },
-    /// [`PrtObject::shade`] was asked for a mesh the file does not have.
-    MeshIndex {
-        /// The mesh asked for.
-        mesh: usize,
-        /// Meshes in the file.
-        count: usize,
-    },
-    /// The output slice does not hold one value per vertex.
-    OutputLength {
-        /// The mesh's vertices.
-        expected: usize,
-        /// The slice's length.
-        found: usize,
-    },
-    /// The `ShRotator` given to [`PrtLighting::new`] holds fewer bands than the lighting.
-    RotatorBands {
-        /// Its bands.
-        rotator: usize,
-        /// The lighting's.
-        needed: usize,
-    },
-    /// An object's rotation or translation is NaN or infinite.
-    NonFiniteTransform,
-}
-
-impl fmt::Display for RuntimeError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            RuntimeError::Format(e) => write!(f, "invalid volume file: {e}"),
-            RuntimeError::BatchLength { x, y, z, out } => write!(
-                f,
-                "batch slices differ in length: {x} x, {y} y, {z} z and {out} outputs"
-            ),
-            RuntimeError::MeshIndex { mesh, count } => {
-                write!(f, "mesh {mesh} asked for; the transfer file has {count}")
-            }
-            RuntimeError::OutputLength { expected, found } => write!(
-                f,
-                "the output holds {found} values for a mesh of {expected} vertices"
-            ),
-            RuntimeError::RotatorBands { rotator, needed } => write!(
-                f,
-                "the SH rotator holds {rotator} bands; the lighting needs {needed}"
-            ),
-            RuntimeError::NonFiniteTransform => {
-                write!(f, "the object's rotation or translation is NaN or infinite")
-            }
-        }
-    }
-}
-
-#[cfg(feature = "std")]
-impl std::error::Error for RuntimeError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            RuntimeError::Format(e) => Some(e),
-            _ => None,
-        }
-    }
-}
 
 /// The leaf cell holding a point.
 #[derive(Clone, Copy, Debug, PartialEq)]
