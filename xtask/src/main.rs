@@ -3,7 +3,8 @@
 //! - `bake [SCENE] [irv bake options]`: the main job, `irv bake` on a bundled scene
 //!   (`cornell-box` by default) with its settings, to `target/irv/SCENE.irv`, then a
 //!   preview render of it, `target/irv/SCENE.png`.
-//! - `test`: make prerequisites present, then formatting, lints, every test.
+//! - `test`: make prerequisites present, then formatting, tidy, lints, every test.
+//! - `tidy`: the structural rules (`tidy.rs`): layers, module docs, file sizes.
 //! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all]`: criterion benchmarks (runtime also prints its table; `embree` installs libembree-dev and is not part of `all`; `instructions [BENCH_BINARY]` counts instructions per runtime query under valgrind, installing it, also not part of `all`).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
 //! - `golden [--bless]`: bake the bundled scenes, render fixed views, compare them with
@@ -21,6 +22,7 @@ mod instructions;
 mod plots;
 mod prereq;
 mod scenes;
+mod tidy;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -33,11 +35,13 @@ fn main() -> Result<()> {
         Some("fuzz") => fuzz(&root, &args[1..]),
         Some("golden") => golden::run(&root, args.get(1).map(String::as_str) == Some("--bless")),
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
+        Some("tidy") => tidy::run(&root),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
+                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
-                 test    install missing prerequisites, then fmt, clippy and every test\n\
+                 test    install missing prerequisites, then fmt, tidy, clippy and every test\n\
+                 tidy    check layering, module docs and file sizes\n\
                  bench   run the criterion benchmarks\n\
                  fuzz    fuzz the volume reader (cargo-fuzz; default 60 s)\n\
                  assets  regenerate the procedural assets (--check: fail if they are stale)\n\
@@ -143,6 +147,7 @@ fn test(root: &Path) -> Result<()> {
     let started = std::time::Instant::now();
     prereq::ensure()?;
     run(cargo().args(["fmt", "--all", "--check"]))?;
+    tidy::run(root)?;
     assets::run(root, true)?;
     run(cargo().args([
         "clippy",
