@@ -33,7 +33,7 @@ use wgpu::util::DeviceExt;
 
 /// The WGSL module: `irv_sample_l2`, `irv_irradiance`, `irv_object_irradiance` and the
 /// bindings of group 0 (documented at the top of the file).
-pub const IRV_SAMPLE_WGSL: &str = include_str!("../../../shaders/irv_sample.wgsl");
+pub const IRV_SAMPLE_WGSL: &str = irv_runtime::WGSL;
 
 /// Errors of the render crate.
 #[derive(Debug)]

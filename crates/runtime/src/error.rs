@@ -3,8 +3,6 @@
 use alloc::string::String;
 use core::fmt;
 
-use crate::Mode;
-
 /// Errors of the runtime crate.
 #[derive(Debug)]
 #[non_exhaustive]
@@ -45,12 +43,14 @@ pub enum RuntimeError {
     },
     /// An object's rotation or translation is NaN or infinite.
     NonFiniteTransform,
-    /// A mode name that is none of [`Mode::ALL`]'s ([`Mode::from_str`]).
+    /// A mode name that is none of [`Mode::ALL`](crate::Mode::ALL)'s ([`Mode::from_str`]).
     ///
     /// [`Mode::from_str`]: core::str::FromStr::from_str
     UnknownMode {
         /// The name given.
         name: String,
+        /// The names there are ([`Mode::NAMES`](crate::Mode::NAMES)).
+        known: &'static [&'static str],
     },
 }
 
@@ -76,9 +76,9 @@ impl fmt::Display for RuntimeError {
             RuntimeError::NonFiniteTransform => {
                 write!(f, "the object's rotation or translation is NaN or infinite")
             }
-            RuntimeError::UnknownMode { name } => {
+            RuntimeError::UnknownMode { name, known } => {
                 write!(f, "unknown interpolation mode `{name}` (known:")?;
-                for (k, m) in Mode::ALL.iter().enumerate() {
+                for (k, m) in known.iter().enumerate() {
                     write!(f, "{}{m}", if k == 0 { " " } else { ", " })?;
                 }
                 write!(f, ")")

@@ -623,10 +623,10 @@ pub(crate) unsafe fn block_taylor(
 // 20 terms of `3N` floats instead of 32. A batch run puts the 20 terms in a table once
 // and blends two points per pass over it, so that each load of the table feeds both; a
 // single point computes the differences as it reads them. Both add the same terms in the
-// same order into one set of accumulators, so they agree bit for bit. (One set: two
-// points' accumulators at four registers each then fit the sixteen registers, and the
-// eight independent chains keep both FMA pipes busy; two sets spilled, and batch Taylor
-// walks took 46 ns instead of 34.)
+// same order into one set of accumulators, so they agree bit for bit. One set, because
+// two points' accumulators at four registers each then fit the sixteen registers and
+// the eight independent chains keep both FMA pipes busy; two sets spill
+// (`docs/BENCHMARKS.md`, "Taylor's corners in pairs").
 
 /// Corner pairs along each axis, (lower, upper), corners in octant order `x + 2y + 4z`.
 const AXIS_PAIRS: [[(usize, usize); 4]; 3] = [
@@ -660,9 +660,9 @@ fn term_weight<W: CornerWeights>(weights: &W, j: usize, t: usize) -> f32 {
 
 /// `$call` for each paired term, `$t` bound to a constant, spelled out: the compiler
 /// does not unroll such loops, and would look each term's data and weight up through an
-/// index. (A macro calling a function per term: with closures instead, a Taylor `sample`
-/// ran 9021 instructions, not 618; with the bodies inline, unoptimised builds gave each
-/// its own stack slots, a 29 KB frame.)
+/// index. A macro calling a function per term, because closures are not inlined through
+/// it (many times the instructions per query) and bodies written inline give every copy
+/// its own stack slots in unoptimised builds.
 macro_rules! each_term {
     (|$t:ident| $call:expr) => {
         each_term!(@ $t $call; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19)

@@ -3,11 +3,10 @@
 
 use irv_runtime::{Mode, RuntimeError};
 
-/// The `IRV_MODE_*` constants `shaders/irv_sample.wgsl` declares, by name.
+/// The `IRV_MODE_*` constants the WGSL module ([`irv_runtime::WGSL`]) declares, by name.
 fn shader_modes() -> Vec<(String, u32)> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders/irv_sample.wgsl");
-    let text = std::fs::read_to_string(path).expect("the WGSL module");
-    text.lines()
+    irv_runtime::WGSL
+        .lines()
         .filter_map(|l| {
             let rest = l.trim().strip_prefix("const IRV_MODE_")?;
             let (name, value) = rest.split_once(": u32 =")?;
@@ -45,6 +44,7 @@ fn every_mode_has_the_shader_number_the_wgsl_module_declares() {
 #[test]
 fn names_parse_back_and_unknown_names_are_errors() {
     let mut seen = Vec::new();
+    assert_eq!(Mode::NAMES, Mode::ALL.map(Mode::name));
     for mode in Mode::ALL {
         assert_eq!(mode.to_string(), mode.name());
         assert_eq!(mode.name().parse::<Mode>().unwrap(), mode);
@@ -53,7 +53,7 @@ fn names_parse_back_and_unknown_names_are_errors() {
     }
     for bad in ["", "Trilinear", "cubic", "trilinear "] {
         match bad.parse::<Mode>() {
-            Err(RuntimeError::UnknownMode { name }) => assert_eq!(name, bad),
+            Err(RuntimeError::UnknownMode { name, .. }) => assert_eq!(name, bad),
             other => panic!("{bad:?} gave {other:?}"),
         }
     }

@@ -45,6 +45,9 @@ impl Mode {
         Mode::Tricubic,
     ];
 
+    /// Every mode's [`name`](Self::name), in [`ALL`](Self::ALL)'s order.
+    pub const NAMES: [&'static str; 5] = ["nearest", "trilinear", "idw", "taylor", "tricubic"];
+
     /// The mode's short name: `nearest`, `trilinear`, `idw`, `taylor`, `tricubic`; what
     /// [`FromStr`] reads and [`Display`](fmt::Display) writes.
     pub fn name(self) -> &'static str {
@@ -85,6 +88,9 @@ impl FromStr for Mode {
         Mode::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| RuntimeError::UnknownMode { name: s.into() })
+            .ok_or_else(|| RuntimeError::UnknownMode {
+                name: s.into(),
+                known: &Mode::NAMES,
+            })
     }
 }

@@ -1,0 +1,1 @@
+../../../shaders/irv_sample.wgsl
