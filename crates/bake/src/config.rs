@@ -15,6 +15,7 @@ use irv_sh::glam::Vec3;
 use serde::Deserialize;
 
 use crate::BakeError;
+use crate::error::{ImportError, SettingsError};
 use crate::fixup::InvalidProbes;
 use crate::place::grid::GridSettings;
 use crate::place::octree::OctreeSettings;
@@ -299,25 +300,31 @@ impl BakeConfig {
         })?;
         let base = path.parent().unwrap_or(Path::new("")).to_path_buf();
         Self::parse(&text, base).map_err(|e| match e {
-            BakeError::Settings { what } => BakeError::Settings {
-                what: format!("{}: {what}", path.display()),
-            },
+            BakeError::Settings(SettingsError::Parse { path: None, source }) => {
+                BakeError::Settings(SettingsError::Parse {
+                    path: Some(path.to_path_buf()),
+                    source,
+                })
+            }
+            BakeError::Settings(e) => BakeError::Settings(SettingsError::InFile {
+                path: path.to_path_buf(),
+                source: Box::new(e),
+            }),
             e => e,
         })
     }
 
     /// Parses config text; `base_dir` is where relative paths point from.
     pub fn parse(text: &str, base_dir: PathBuf) -> Result<Self, BakeError> {
-        let mut c: BakeConfig = toml::from_str(text).map_err(|e| BakeError::Settings {
-            what: e.to_string().trim_end().to_owned(),
-        })?;
+        let mut c: BakeConfig =
+            toml::from_str(text).map_err(|source| SettingsError::Parse { path: None, source })?;
         c.base_dir = base_dir;
         c.check()?;
         Ok(c)
     }
 
     fn check(&self) -> Result<(), BakeError> {
-        let bad = |what: String| Err(BakeError::Settings { what });
+        let bad = |what: String| Err(BakeError::settings(what));
         let s = &self.sky;
         if !s.color.iter().all(|c| c.is_finite() && *c >= 0.0) {
             return bad(format!(
@@ -390,9 +397,7 @@ impl BakeConfig {
                 AnimationPath::polyline(&points, p.duration)?
             }
             (None, None) => {
-                return Err(BakeError::Settings {
-                    what: "path: give either node or points".into(),
-                });
+                return Err(BakeError::settings("path: give either node or points"));
             }
         };
         let grid = self.grid_settings(Sky::default());
@@ -416,10 +421,10 @@ impl BakeConfig {
                 let path = self.base_dir.join(rel);
                 let mut map =
                     irv_sh::env::load(&path, irv_sh::env::EnvLayout::Auto).map_err(|e| {
-                        BakeError::Image {
+                        BakeError::from(ImportError::Image {
                             item: path.display().to_string(),
                             message: e.to_string(),
-                        }
+                        })
                     })?;
                 if k != 1.0 {
                     scale_map(&mut map, k);

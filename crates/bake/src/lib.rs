@@ -34,14 +34,14 @@ pub mod trace;
 pub use accel::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin, triangle_overlaps_box};
 pub use config::BakeConfig;
 pub use control::{BakeControl, Progress};
-pub use error::BakeError;
+pub use error::{BakeError, DeviceError, ImportError, SettingsError};
 pub use fixup::InvalidProbes;
 pub use place::grid::{GridBake, GridSettings};
 pub use place::octree::{OctreeBake, OctreeSettings};
 pub use scene::sky::Sky;
 pub use scene::{
-    Aabb, Alpha, ImportReport, Light, Material, ObjectMesh, Scene, Texture, TextureRef, Triangle,
-    Wrap, load_node_path, load_object_meshes,
+    Aabb, Alpha, ImportReport, Light, Material, ObjectMesh, Scene, SceneCamera, Texture,
+    TextureRef, Triangle, Wrap, load_node_path, load_object_meshes,
 };
 pub use trace::{Backend, TraceBackend};
 

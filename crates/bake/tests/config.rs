@@ -35,11 +35,7 @@ fn keys_override_and_mistakes_are_named() {
     assert_eq!(s.probe.path.firefly_clamp, Some(50.0));
     assert_eq!(s.invalid, irv_bake::fixup::InvalidProbes::Dilate);
 
-    let err = |text: &str| {
-        BakeConfig::parse(text, PathBuf::new())
-            .unwrap_err()
-            .to_string()
-    };
+    let err = |text: &str| chain(&BakeConfig::parse(text, PathBuf::new()).unwrap_err());
     let e = err("[grid]\nspaceing = 0.25\n");
     assert!(e.contains("spaceing"), "{e}");
     let e = err("[probes]\nrays = -4\n");
@@ -86,12 +82,26 @@ fn sky_maps_resolve_against_the_config_file() {
     assert!((scaled - unscaled * 300.0).abs().max_element() < 1e-3 * scaled.max_element());
 
     let missing = BakeConfig::parse("[sky]\nmap = \"nope.hdr\"\n", root.clone()).unwrap();
-    let e = missing.sky().unwrap_err().to_string();
+    let e = chain(&missing.sky().unwrap_err());
     assert!(e.contains("nope.hdr"), "{e}");
-    let e = BakeConfig::load(&root.join("no-such.toml"))
-        .unwrap_err()
-        .to_string();
+    let e = chain(&BakeConfig::load(&root.join("no-such.toml")).unwrap_err());
     assert!(e.contains("no-such.toml"), "{e}");
+    // Causes are sources, not repeated text: the OS error, the TOML parser's error.
+    use std::error::Error;
+    let io = BakeConfig::load(&root.join("no-such.toml")).unwrap_err();
+    assert!(
+        io.source()
+            .is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()),
+        "{io:?}"
+    );
+    assert!(!io.to_string().contains(&io.source().unwrap().to_string()));
+    let parse = BakeConfig::parse("[grid]\nspaceing = 1\n", PathBuf::new()).unwrap_err();
+    assert!(
+        parse
+            .source()
+            .is_some_and(|s| s.to_string().contains("spaceing")),
+        "{parse:?}"
+    );
 }
 
 #[test]
@@ -126,7 +136,19 @@ fn path_sections_parse_and_their_documented_defaults_hold() {
         "[path]\nnode = \"a\"\npoints = [[0, 0, 0], [1, 0, 0]]\n",
         "[path]\npoints = [[0, 0, 0], [1, 0, 0]]\ngradient_step = -1\n",
     ] {
-        let e = BakeConfig::parse(bad, PathBuf::new()).unwrap_err();
-        assert!(e.to_string().contains("path"), "{bad}: {e}");
+        let e = chain(&BakeConfig::parse(bad, PathBuf::new()).unwrap_err());
+        assert!(e.contains("path"), "{bad}: {e}");
     }
+}
+
+/// An error and its sources, as `{:#}` (anyhow) prints them: what a user reads.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        out.push_str(": ");
+        out.push_str(&s.to_string());
+        source = s.source();
+    }
+    out
 }

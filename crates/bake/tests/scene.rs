@@ -210,6 +210,34 @@ fn lights_and_bake_box() {
 }
 
 #[test]
+fn perspective_cameras_import_in_node_order_in_world_space() {
+    let extra = r#", "cameras": [
+    {"type": "perspective", "perspective": {"yfov": 0.7853982, "znear": 0.1}},
+    {"type": "orthographic", "orthographic": {"xmag": 1, "ymag": 1, "znear": 0.1, "zfar": 10}}
+  ]"#;
+    // Node 4 ("first", under a parent translated by +2 z) turns 90° about +y: its -z
+    // view becomes -x. Node 2 holds the orthographic camera, which is left out.
+    let text = gltf(&QUAD, &[0, 1, 2], r#", "children": [3]"#, extra, None).replace(
+        r#""nodes": [{"mesh": 0, "name": "n0", "children": [3]}]"#,
+        r#""nodes": [{"mesh": 0, "name": "n0", "children": [3]},
+    {"name": "second", "camera": 0, "translation": [5, 0, 0]},
+    {"name": "ortho", "camera": 1},
+    {"name": "parent", "translation": [0, 0, 2], "children": [4]},
+    {"name": "first", "camera": 0, "translation": [1, 2, 0], "rotation": [0, 0.7071068, 0, 0.7071068]}]"#,
+    );
+    let text = text.replace(r#""nodes": [0]"#, r#""nodes": [0, 1, 2]"#);
+    let s = load(&text).unwrap();
+    let names: Vec<&str> = s.cameras.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["second", "first"], "node order, perspective only");
+    let c = &s.cameras[1];
+    assert!((c.eye - Vec3::new(1.0, 2.0, 2.0)).length() < 1e-5, "{c:?}");
+    assert!((c.forward - Vec3::NEG_X).length() < 1e-5, "{c:?}");
+    assert!((c.up - Vec3::Y).length() < 1e-5, "{c:?}");
+    assert!((c.fov_y_degrees - 45.0).abs() < 1e-4, "{c:?}");
+    assert_eq!(s.cameras[0].eye, Vec3::new(5.0, 0.0, 0.0));
+}
+
+#[test]
 fn bad_input_is_an_error_naming_the_item() {
     let msg = |r: Result<Scene, BakeError>| r.unwrap_err().to_string();
     let m = msg(load(&gltf(&QUAD, &[0, 1, 7], "", "", None)));
@@ -247,14 +275,23 @@ fn bad_input_is_an_error_naming_the_item() {
         "",
         None,
     ));
-    assert!(matches!(r, Err(BakeError::EmptyScene { .. })), "{r:?}");
+    assert!(
+        matches!(
+            r,
+            Err(BakeError::Import(irv_bake::ImportError::EmptyScene { .. }))
+        ),
+        "{r:?}"
+    );
     let m = msg(load("{ not json"));
     assert!(
         m.contains("test.gltf") && m.contains("not a valid glTF"),
         "{m}"
     );
     let empty = r#"{"asset": {"version": "2.0"}, "scenes": [{"nodes": []}], "scene": 0}"#;
-    assert!(matches!(load(empty), Err(BakeError::EmptyScene { .. })));
+    assert!(matches!(
+        load(empty),
+        Err(BakeError::Import(irv_bake::ImportError::EmptyScene { .. }))
+    ));
     let m = msg(Scene::load(Path::new("/nonexistent/x.gltf")));
     assert!(m.contains("/nonexistent/x.gltf"), "{m}");
 }

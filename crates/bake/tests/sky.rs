@@ -94,6 +94,7 @@ fn a_probe_under_a_half_lit_sky() {
         lights: Vec::new(),
         bake_box: None,
         bounds: Aabb::EMPTY,
+        cameras: Vec::new(),
         report: ImportReport::default(),
     };
     let settings = ProbeSettings {

@@ -11,6 +11,7 @@ mod bake;
 mod env_sh;
 mod query;
 mod render;
+mod show;
 mod transfer;
 #[cfg(feature = "view")]
 mod view;
@@ -87,8 +88,7 @@ struct QueryArgs {
 /// `--mode`: one of the runtime's mode names ([`Mode::ALL`]), listed in `--help`.
 pub(crate) fn mode_parser() -> impl clap::builder::TypedValueParser<Value = Mode> {
     use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(Mode::ALL.map(Mode::name))
-        .try_map(|name| name.parse::<Mode>())
+    clap::builder::PossibleValuesParser::new(Mode::NAMES).try_map(|name| name.parse::<Mode>())
 }
 
 /// Arguments of `irv env-sh`.
@@ -163,9 +163,25 @@ fn default_sigpipe() {
     }
 }
 
+/// Without a desktop session (`XDG_RUNTIME_DIR` unset: CI, SSH, containers) Mesa's
+/// implicit device-selection layer looks for a Wayland display anyway and prints
+/// "XDG_RUNTIME_DIR is invalid or not set" on every Vulkan instance, which the baker and
+/// the renderer both create. With no display there is nothing for it to select by, so it
+/// is switched off (its own `NODEVICE_SELECT` switch), unless the caller set that.
+fn quiet_device_select() {
+    let session =
+        std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_dir());
+    if !session && std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: called first thing in `main`, before any thread exists that could read
+        // the environment concurrently.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
 fn main() -> ExitCode {
     #[cfg(unix)]
     default_sigpipe();
+    quiet_device_select();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bake(args) => bake::run_bake(&args),

@@ -13,9 +13,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 use irv_render::wgpu;
-use irv_render::{
-    Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, Renderer, Slice, SliceShows, View,
-};
+use irv_render::{Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, Renderer};
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::{Quat, Vec3};
 use winit::application::ApplicationHandler;
@@ -25,60 +23,25 @@ use winit::event_loop::{ActiveEventLoop, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
-use crate::render::{AxisArg, ShadingArg};
+use crate::show::{ShadingArg, ShowArgs, ViewKind, check_size, parse_camera, slice};
 
 /// Arguments of `irv view`.
 #[derive(clap::Args)]
 pub(crate) struct ViewArgs {
-    /// The glTF scene the volume was baked from.
-    scene: PathBuf,
-    /// The baked `.irv` volume.
-    #[arg(long)]
-    volume: PathBuf,
-    /// Interpolation mode to start with (M cycles).
-    #[arg(long, default_value_t = Mode::Trilinear, value_parser = crate::mode_parser())]
-    mode: Mode,
-    /// Camera `EX,EY,EZ:TX,TY,TZ[:FOV]` to start with; the orbit turns about its target.
-    /// Default: inside the volume's bounds near its -z face, turning about the centre.
-    #[arg(long)]
-    camera: Option<String>,
+    #[command(flatten)]
+    show: ShowArgs,
     /// Window width (physical pixels).
     #[arg(long, default_value_t = 960)]
     width: u32,
     /// Window height (physical pixels).
     #[arg(long, default_value_t = 720)]
     height: u32,
-    /// Exposure to start with (radiance multiplier). Default: automatic.
-    #[arg(long)]
-    exposure: Option<f32>,
-    /// How far above surfaces the scene samples the volume (metres).
-    #[arg(long, default_value_t = 0.02)]
-    surface_bias: f32,
-    /// The moving object's path `X,Y,Z:X,Y,Z`, travelled back and forth. Default: across
-    /// the bounds' longest horizontal side, through the centre.
-    #[arg(long)]
-    path: Option<String>,
     /// Seconds for one way along the path.
     #[arg(long, default_value_t = 4.0)]
     path_seconds: f32,
     /// The sphere's radius (metres). Default: 6 % of the bounds' smallest side.
     #[arg(long)]
     object_radius: Option<f32>,
-    /// A glTF mesh for the moving object instead of a sphere.
-    #[arg(long)]
-    object_mesh: Option<PathBuf>,
-    /// How the object is lit to start with (V toggles).
-    #[arg(long, value_enum, default_value_t = ShadingArg::Vertex)]
-    object_shading: ShadingArg,
-    /// The slice plane's axis to start with (X cycles).
-    #[arg(long, value_enum, default_value_t = AxisArg::Y)]
-    slice_axis: AxisArg,
-    /// A reference volume: the slice view shows the relative error against it.
-    #[arg(long)]
-    reference: Option<PathBuf>,
-    /// Relative error at the top of the slice's colour ramp.
-    #[arg(long, default_value_t = 0.5)]
-    max_error: f32,
     /// Turn on the graphics API's validation layers.
     #[arg(long)]
     validation: bool,
@@ -93,28 +56,6 @@ pub(crate) struct ViewArgs {
     /// Write the last frame to this PNG when the window closes.
     #[arg(long)]
     screenshot: Option<PathBuf>,
-}
-
-/// What the window shows (keys 1–5).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum ViewKind {
-    Lit,
-    Probes,
-    Cells,
-    Validity,
-    Slice,
-}
-
-impl ViewKind {
-    fn name(self) -> &'static str {
-        match self {
-            Self::Lit => "lit",
-            Self::Probes => "probes",
-            Self::Cells => "cells",
-            Self::Validity => "validity",
-            Self::Slice => "slice",
-        }
-    }
 }
 
 /// What a key does.
@@ -352,24 +293,9 @@ impl ViewerState {
         reference: Option<(&'r Volume<'r>, f32)>,
         surface_bias: f32,
     ) -> FrameSettings<'r> {
-        let view = match self.view {
-            ViewKind::Lit => View::Lit,
-            ViewKind::Probes => View::Probes,
-            ViewKind::Cells => View::Cells,
-            ViewKind::Validity => View::Validity,
-            ViewKind::Slice => View::Slice(Slice {
-                axis: self.slice_axis,
-                at: self.slice_at(),
-                shows: match reference {
-                    Some((reference, max_error)) => SliceShows::ErrorAgainst {
-                        reference,
-                        max_error,
-                    },
-                    None => SliceShows::Irradiance,
-                },
-                resolution: 192,
-            }),
-        };
+        let view = self
+            .view
+            .view(|| slice(self.slice_axis, self.slice_at(), reference));
         let objects = if self.object_shown {
             vec![Object {
                 position: self.object_position(),
@@ -540,8 +466,8 @@ impl App<'_> {
             size,
             self.base_exposure.unwrap_or(1.0),
             &self.object,
-            self.reference.map(|r| (r, self.args.max_error)),
-            self.args.surface_bias,
+            self.reference.map(|r| (r, self.args.show.max_error)),
+            self.args.show.surface_bias,
         )
     }
 
@@ -783,12 +709,11 @@ pub(crate) fn parse_keys(s: &str) -> Result<Vec<Action>> {
 }
 
 pub(crate) fn run(args: &ViewArgs) -> Result<()> {
+    let show = &args.show;
     if args.frames == Some(0) {
         bail!("--frames must be at least 1");
     }
-    if args.width == 0 || args.height == 0 {
-        bail!("--width and --height must be at least 1");
-    }
+    check_size(args.width, args.height)?;
     if !(args.path_seconds.is_finite() && args.path_seconds > 0.0) {
         bail!("--path-seconds must be a positive number");
     }
@@ -798,45 +723,36 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
         .map(parse_keys)
         .transpose()?
         .unwrap_or_default();
-    let bytes = crate::render::load_volume(&args.volume)?;
-    let volume = Volume::from_bytes(bytes.as_bytes()).expect("validated by load_volume");
-    let reference_bytes = args
-        .reference
-        .as_deref()
-        .map(crate::render::load_volume)
-        .transpose()?;
-    let reference = reference_bytes
-        .as_ref()
-        .map(|b| Volume::from_bytes(b.as_bytes()).expect("validated by load_volume"));
-    let scene =
-        irv_bake::Scene::load(&args.scene).map_err(|e| anyhow!("{}: {e}", args.scene.display()))?;
-    let mesh = crate::render::scene_mesh(&scene);
+    let loaded = show.load()?;
+    let volume = loaded.volume();
+    let reference = loaded.reference();
+    let mesh = &loaded.mesh;
     let (min, max) = volume.bounds();
-    let camera = match &args.camera {
-        Some(c) => crate::render::parse_camera(c)?,
+    let camera = match &show.camera {
+        Some(c) => parse_camera(c)?,
         None => {
-            let c = Camera::inside(min, max);
-            // Turn about the centre rather than the far wall.
+            // Orbit about the middle of the view rather than the far wall.
+            let c = loaded.default_camera;
             Camera {
-                target: 0.5 * (min + max),
+                target: c.eye + 0.5 * (c.target - c.eye),
                 ..c
             }
         }
     };
-    let path = match &args.path {
-        Some(p) => crate::render::parse_path(p)?,
+    let path = match show.path()? {
+        Some(p) => p,
         None => default_path(min, max),
     };
-    let shading = match args.object_shading {
+    let shading = match show.object_shading {
         ShadingArg::Vertex => ObjectShading::PerVertex,
         ShadingArg::Pixel => ObjectShading::PerPixel,
         ShadingArg::Prt => {
             bail!("irv view does not draw PRT objects yet; irv render --object-transfer does")
         }
     };
-    let object = match &args.object_mesh {
-        Some(p) => Object {
-            mesh: crate::render::load_object_mesh(p)?,
+    let object = match &loaded.object_mesh {
+        Some(m) => Object {
+            mesh: m.clone(),
             position: path.0,
             rotation: Quat::IDENTITY,
             shading,
@@ -853,20 +769,11 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
             Object::sphere(path.0, radius, shading)
         }
     };
-    if let Some(e) = args.exposure
-        && !(e.is_finite() && e > 0.0)
-    {
-        bail!("--exposure must be a positive number");
-    }
     let mut state = ViewerState::new(&camera, (min, max), path);
-    state.mode = args.mode;
+    state.mode = show.mode;
     state.shading = shading;
     state.path_seconds = args.path_seconds;
-    state.slice_axis = match args.slice_axis {
-        AxisArg::X => 0,
-        AxisArg::Y => 1,
-        AxisArg::Z => 2,
-    };
+    state.slice_axis = show.slice_axis.index();
     let event_loop = EventLoop::new().map_err(|e| {
         anyhow!(
             "irv view needs a display (X11 or Wayland) — {e} \
@@ -880,10 +787,10 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
         args,
         volume: &volume,
         reference: reference.as_ref(),
-        scene: &mesh,
+        scene: mesh,
         object,
         state,
-        base_exposure: args.exposure,
+        base_exposure: show.exposure,
         gfx: None,
         script: script.into(),
         frames_drawn: 0,
@@ -907,6 +814,7 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use irv_render::View;
 
     fn state() -> ViewerState {
         let cam = Camera::look_at(Vec3::new(0.0, 1.0, -3.0), Vec3::new(0.0, 1.0, 0.0));

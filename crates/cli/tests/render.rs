@@ -82,6 +82,13 @@ fn render_writes_the_image_and_the_objects_light_agrees_with_the_runtime() {
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stderr}");
     assert!(stderr.contains("render: wrote"), "{stderr}");
+    // Nothing but irv's own lines: no driver or layer noise (CI has no desktop session).
+    for line in stderr.lines() {
+        assert!(
+            line.starts_with("render: "),
+            "stray line on stderr: {line:?}"
+        );
+    }
     assert_eq!(png_size(&out), (160, 120));
     let stats: serde_json::Value =
         serde_json::from_str(String::from_utf8_lossy(&run.stdout).trim()).unwrap();

@@ -121,7 +121,7 @@ pub fn bake_grid(
     settings: &GridSettings,
     control: BakeControl<'_>,
 ) -> Result<GridBake, BakeError> {
-    let bad = |what: String| BakeError::Settings { what };
+    let bad = |what: String| BakeError::settings(what);
     check_settings(settings, bounds)?;
     let extent = bounds.max - bounds.min;
     let cells = (extent / settings.spacing).ceil().max(Vec3::ONE);

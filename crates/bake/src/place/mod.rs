@@ -25,7 +25,7 @@ use grid::GridSettings;
 /// The checks every bake makes of its grid settings and box (the gradient step is a
 /// fraction of the spacing, or of the finest cell at a sample in an octree).
 pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<(), BakeError> {
-    let bad = |what: String| Err(BakeError::Settings { what });
+    let bad = |what: String| Err(BakeError::settings(what));
     if !(settings.spacing.is_finite() && settings.spacing > 0.0) {
         return bad(format!(
             "spacing {} must be a positive length",

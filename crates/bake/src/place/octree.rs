@@ -252,7 +252,7 @@ pub fn bake_octree(
     octree: &OctreeSettings,
     control: BakeControl<'_>,
 ) -> Result<OctreeBake, BakeError> {
-    let bad = |what: String| BakeError::Settings { what };
+    let bad = |what: String| BakeError::settings(what);
     check_settings(settings, bounds)?;
     if !(1..=MAX_LEVELS).contains(&octree.max_level) || octree.min_level > octree.max_level {
         return Err(bad(format!(
@@ -357,11 +357,9 @@ pub fn bake_octree(
             return Ok(());
         }
         if store.keys.len() + fresh.len() > MAX_SAMPLES {
-            return Err(BakeError::Settings {
-                what: format!(
-                    "the octree needs more than {MAX_SAMPLES} samples; raise the tolerance or the spacing, or lower max_level"
-                ),
-            });
+            return Err(BakeError::settings(format!(
+                "the octree needs more than {MAX_SAMPLES} samples; raise the tolerance or the spacing, or lower max_level"
+            )));
         }
         let positions: Vec<Vec3> = fresh.iter().map(|&p| ctx.world(p)).collect();
         // Common random numbers: every sample is traced as probe 0.

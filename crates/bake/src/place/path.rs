@@ -42,7 +42,7 @@ pub fn bake_path(
     settings: &PathSampleSettings,
     control: BakeControl<'_>,
 ) -> Result<PathSamples, BakeError> {
-    let bad = |what: String| Err(BakeError::Settings { what });
+    let bad = |what: String| Err(BakeError::settings(what));
     if settings.samples < 2 || settings.samples > 1 << 20 {
         return bad(format!(
             "path samples must be 2..=1048576, got {}",

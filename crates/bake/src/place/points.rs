@@ -18,9 +18,9 @@ pub fn trace_points(
     control: BakeControl<'_>,
 ) -> Result<Vec<Vec<f32>>, BakeError> {
     if !(1..=MAX_BANDS).contains(&bands) {
-        return Err(BakeError::Settings {
-            what: format!("bands {bands} outside 1..={MAX_BANDS}"),
-        });
+        return Err(BakeError::settings(format!(
+            "bands {bands} outside 1..={MAX_BANDS}"
+        )));
     }
     if let Some((i, p)) = points.iter().enumerate().find(|(_, p)| !p.is_finite()) {
         return Err(BakeError::NonFinite {

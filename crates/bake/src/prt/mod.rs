@@ -60,7 +60,7 @@ impl Default for TransferSettings {
 
 impl TransferSettings {
     fn check(&self) -> Result<(), BakeError> {
-        let bad = |what: String| Err(BakeError::Settings { what });
+        let bad = |what: String| Err(BakeError::settings(what));
         if !(1..=MAX_TRANSFER_BANDS).contains(&self.bands) {
             return bad(format!(
                 "transfer bands must be 1..={MAX_TRANSFER_BANDS} (L0-L5), got {}",

@@ -18,7 +18,7 @@ impl AnimationPath {
     /// A polyline walked at constant speed over `duration` seconds (key times by arc
     /// length), starting at time 0.
     pub fn polyline(points: &[Vec3], duration: f32) -> Result<Self, BakeError> {
-        let bad = |what: String| BakeError::Settings { what };
+        let bad = |what: String| BakeError::settings(what);
         if points.len() < 2 {
             return Err(bad("a path needs at least two points".into()));
         }
@@ -46,7 +46,7 @@ impl AnimationPath {
     /// Keys as given; checks they are finite, as many as the positions, and strictly
     /// increasing.
     pub fn new(times: Vec<f32>, positions: Vec<Vec3>) -> Result<Self, BakeError> {
-        let bad = |what: String| Err(BakeError::Settings { what });
+        let bad = |what: String| Err(BakeError::settings(what));
         if times.len() != positions.len() || times.is_empty() {
             return bad(format!(
                 "a path needs one position per key time ({} times, {} positions)",

@@ -21,6 +21,7 @@
 //! the crate.
 
 pub mod animation;
+mod camera;
 pub mod sky;
 
 use std::path::{Path, PathBuf};
@@ -29,6 +30,9 @@ use gltf::mesh::Mode;
 use irv_sh::glam::{Mat4, Vec2, Vec3, Vec4};
 
 use crate::BakeError;
+use crate::error::ImportError;
+pub use camera::SceneCamera;
+use camera::camera_in_world;
 
 /// An axis-aligned box.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -263,6 +267,8 @@ pub struct Scene {
     pub bake_box: Option<Aabb>,
     /// Bounds of all triangles.
     pub bounds: Aabb,
+    /// The glTF's perspective cameras, in node order (viewers start from the first).
+    pub cameras: Vec<SceneCamera>,
     /// What was dropped or changed.
     pub report: ImportReport,
 }
@@ -279,9 +285,9 @@ impl Scene {
 
     /// Imports glTF bytes; `path` names the file in errors and resolves relative URIs.
     pub fn from_slice(bytes: &[u8], path: &Path) -> Result<Self, BakeError> {
-        let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| BakeError::Gltf {
+        let gltf = gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
             path: path.to_owned(),
-            message: e.to_string(),
+            source,
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
         let buffers = load_buffers(&gltf, base)?;
@@ -318,12 +324,14 @@ impl Scene {
             lights: Vec::new(),
             bake_box: None,
             bounds: Aabb::EMPTY,
+            cameras: Vec::new(),
             report: ImportReport::default(),
         };
+        let mut cameras: Vec<(usize, SceneCamera)> = Vec::new();
         let Some(root) = doc.default_scene().or_else(|| doc.scenes().next()) else {
-            return Err(BakeError::EmptyScene {
+            return Err(BakeError::from(ImportError::EmptyScene {
                 path: path.to_owned(),
-            });
+            }));
         };
         // Depth-first with explicit transforms; glTF forbids cycles and the parser checks
         // indices, but bound the depth anyway against hostile files.
@@ -347,6 +355,12 @@ impl Scene {
             if let Some(light) = node.light() {
                 scene.lights.push(light_in_world(&light, world, &name)?);
             }
+            if let Some(camera) = node
+                .camera()
+                .and_then(|c| camera_in_world(&c, world, &name))
+            {
+                cameras.push((node.index(), camera));
+            }
             if let Some(extras) = node.extras() {
                 let v: serde_json::Value =
                     serde_json::from_str(extras.get()).unwrap_or(serde_json::Value::Null);
@@ -367,10 +381,12 @@ impl Scene {
                 stack.extend(node.children().map(|c| (c, world, depth + 1)));
             }
         }
+        cameras.sort_by_key(|c| c.0);
+        scene.cameras = cameras.into_iter().map(|c| c.1).collect();
         if scene.triangles.is_empty() {
-            return Err(BakeError::EmptyScene {
+            return Err(BakeError::from(ImportError::EmptyScene {
                 path: path.to_owned(),
-            });
+            }));
         }
         scene.report.triangles = scene.triangles.len();
         Ok(scene)
@@ -407,10 +423,10 @@ impl Scene {
                 .or(m.emissive_texture)
                 .map_or(0, |t| t.tex_coord);
             let Some(pos_acc) = prim.get(&gltf::Semantic::Positions) else {
-                return Err(BakeError::Accessor {
+                return Err(BakeError::from(ImportError::Accessor {
                     item,
                     what: "no POSITION attribute".into(),
-                });
+                }));
             };
             check_accessor(&pos_acc, buffers, &item)?;
             if let Some(acc) = prim.indices() {
@@ -489,11 +505,11 @@ where
         None => (0..vertices as u32).collect(),
     };
     if let Some(&bad) = indices.iter().find(|&&i| i as usize >= vertices) {
-        return Err(BakeError::IndexOutOfRange {
+        return Err(BakeError::from(ImportError::IndexOutOfRange {
             item: item.to_owned(),
             index: bad,
             vertices,
-        });
+        }));
     }
     Ok(indices)
 }
@@ -504,9 +520,9 @@ fn read_gltf(path: &Path) -> Result<(gltf::Gltf, Vec<Vec<u8>>), BakeError> {
         path: path.to_owned(),
         source,
     })?;
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| BakeError::Gltf {
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|source| ImportError::Gltf {
         path: path.to_owned(),
-        message: e.to_string(),
+        source,
     })?;
     let base = path.parent().unwrap_or(Path::new("."));
     let buffers = load_buffers(&gltf, base)?;
@@ -561,10 +577,10 @@ pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
                 });
             }
             let Some(pos_acc) = prim.get(&gltf::Semantic::Positions) else {
-                return Err(BakeError::Accessor {
+                return Err(BakeError::from(ImportError::Accessor {
                     item,
                     what: "no POSITION attribute".into(),
-                });
+                }));
             };
             check_accessor(&pos_acc, &buffers, &item)?;
             if let Some(acc) = prim.indices() {
@@ -625,9 +641,9 @@ pub fn load_object_meshes(path: &Path) -> Result<Vec<ObjectMesh>, BakeError> {
         }
     }
     if out.is_empty() {
-        return Err(BakeError::EmptyScene {
+        return Err(BakeError::from(ImportError::EmptyScene {
             path: path.to_owned(),
-        });
+        }));
     }
     Ok(out)
 }
@@ -644,7 +660,7 @@ pub fn load_node_path(
 ) -> Result<crate::scene::animation::AnimationPath, BakeError> {
     let (gltf, buffers) = read_gltf(path)?;
     let doc = &gltf.document;
-    let not_found = |what: String| BakeError::Settings { what };
+    let not_found = |what: String| BakeError::settings(what);
     let node = doc
         .nodes()
         .find(|n| n.name() == Some(name))
@@ -783,25 +799,24 @@ fn load_buffers(gltf: &gltf::Gltf, base: &Path) -> Result<Vec<Vec<u8>>, BakeErro
         .map(|b| {
             let index = b.index();
             let data = match b.source() {
-                gltf::buffer::Source::Bin => {
-                    gltf.blob.clone().ok_or_else(|| BakeError::Buffer {
+                gltf::buffer::Source::Bin => gltf.blob.clone().ok_or_else(|| {
+                    BakeError::from(ImportError::Buffer {
                         index,
                         what: "refers to the GLB binary chunk, which is missing".into(),
-                    })?
-                }
-                gltf::buffer::Source::Uri(uri) => {
-                    read_uri(uri, base).map_err(|what| BakeError::Buffer { index, what })?
-                }
+                    })
+                })?,
+                gltf::buffer::Source::Uri(uri) => read_uri(uri, base)
+                    .map_err(|what| BakeError::from(ImportError::Buffer { index, what }))?,
             };
             if data.len() < b.length() {
-                return Err(BakeError::Buffer {
+                return Err(BakeError::from(ImportError::Buffer {
                     index,
                     what: format!(
                         "holds {} bytes, the glTF declares {}",
                         data.len(),
                         b.length()
                     ),
-                });
+                }));
             }
             Ok(data)
         })
@@ -873,9 +888,11 @@ fn decode_base64(s: &str) -> Option<Vec<u8>> {
 /// Checks that every element of `acc` lies inside its view and buffer (the reader would
 /// otherwise panic or read garbage on a hostile file).
 fn check_accessor(acc: &gltf::Accessor, buffers: &[Vec<u8>], item: &str) -> Result<(), BakeError> {
-    let bad = |what: String| BakeError::Accessor {
-        item: item.to_owned(),
-        what,
+    let bad = |what: String| {
+        BakeError::from(ImportError::Accessor {
+            item: item.to_owned(),
+            what,
+        })
     };
     if acc.sparse().is_some() {
         return Err(bad(format!(
@@ -918,30 +935,34 @@ fn load_texture(t: &gltf::Texture, buffers: &[Vec<u8>], base: &Path) -> Result<T
     let item = format!("#{}", image.index());
     let bytes = match image.source() {
         gltf::image::Source::View { view, .. } => {
-            let data = buffers
-                .get(view.buffer().index())
-                .ok_or_else(|| BakeError::Image {
+            let data = buffers.get(view.buffer().index()).ok_or_else(|| {
+                BakeError::from(ImportError::Image {
                     item: item.clone(),
                     message: "its buffer is missing".into(),
-                })?;
+                })
+            })?;
             let end = view.offset() + view.length();
             data.get(view.offset()..end)
-                .ok_or_else(|| BakeError::Image {
-                    item: item.clone(),
-                    message: "its buffer view ends past the buffer".into(),
+                .ok_or_else(|| {
+                    BakeError::from(ImportError::Image {
+                        item: item.clone(),
+                        message: "its buffer view ends past the buffer".into(),
+                    })
                 })?
                 .to_vec()
         }
-        gltf::image::Source::Uri { uri, .. } => {
-            read_uri(uri, base).map_err(|message| BakeError::Image {
+        gltf::image::Source::Uri { uri, .. } => read_uri(uri, base).map_err(|message| {
+            BakeError::from(ImportError::Image {
                 item: format!("{item} ({uri})"),
                 message,
-            })?
-        }
+            })
+        })?,
     };
-    let decoded = image::load_from_memory(&bytes).map_err(|e| BakeError::Image {
-        item: item.clone(),
-        message: e.to_string(),
+    let decoded = image::load_from_memory(&bytes).map_err(|e| {
+        BakeError::from(ImportError::Image {
+            item: item.clone(),
+            message: e.to_string(),
+        })
     })?;
     let rgba = decoded.to_rgba8();
     let srgb = |c: u8| {

@@ -214,18 +214,17 @@ pub fn select<'t>(
 /// other.
 pub(crate) fn check_batch(batch: &Batch<'_>) -> Result<(), BakeError> {
     if !(1..=MAX_BANDS).contains(&batch.bands) {
-        return Err(BakeError::Settings {
-            what: format!("bands {} outside 1..={MAX_BANDS}", batch.bands),
-        });
+        return Err(BakeError::settings(format!(
+            "bands {} outside 1..={MAX_BANDS}",
+            batch.bands
+        )));
     }
     if batch.positions.len() != batch.ids.len() {
-        return Err(BakeError::Settings {
-            what: format!(
-                "{} probe positions but {} ids",
-                batch.positions.len(),
-                batch.ids.len()
-            ),
-        });
+        return Err(BakeError::settings(format!(
+            "{} probe positions but {} ids",
+            batch.positions.len(),
+            batch.ids.len()
+        )));
     }
     Ok(())
 }

@@ -33,6 +33,7 @@ fn scene(triangles: Vec<Triangle>, emissive: Vec3) -> Scene {
         lights: Vec::new(),
         bake_box: None,
         bounds,
+        cameras: Vec::new(),
         report: ImportReport::default(),
     }
 }

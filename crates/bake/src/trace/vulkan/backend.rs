@@ -62,12 +62,10 @@ impl TraceBackend for VulkanBackend<'_> {
     ) -> Result<Vec<Traced>, BakeError> {
         check_batch(&batch)?;
         if batch.bands > GPU_MAX_BANDS {
-            return Err(BakeError::Settings {
-                what: format!(
-                    "the Vulkan backend projects at most {GPU_MAX_BANDS} bands, not {}",
-                    batch.bands
-                ),
-            });
+            return Err(BakeError::settings(format!(
+                "the Vulkan backend projects at most {GPU_MAX_BANDS} bands, not {}",
+                batch.bands
+            )));
         }
         fn go<const N: usize>(
             device: &GpuProbeTracer<'_>,

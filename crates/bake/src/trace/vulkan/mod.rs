@@ -21,6 +21,7 @@ use irv_sh::glam::Vec3;
 
 use crate::BakeError;
 use crate::accel::{Bvh, Hit};
+use crate::error::DeviceError;
 
 mod backend;
 pub use backend::VulkanBackend;
@@ -134,12 +135,12 @@ unsafe extern "system" fn on_message(
 fn vk_err(stage: &'static str) -> impl Fn(vk::Result) -> BakeError {
     move |result| {
         if result == vk::Result::ERROR_DEVICE_LOST {
-            BakeError::DeviceLost { stage }
+            BakeError::from(DeviceError::Lost { stage })
         } else {
-            BakeError::Vulkan {
+            BakeError::from(DeviceError::Vulkan {
                 stage,
                 message: format!("{result:?}"),
-            }
+            })
         }
     }
 }
@@ -178,9 +179,11 @@ impl core::fmt::Debug for Gpu {
 fn load_entry() -> Result<ash::Entry, BakeError> {
     // SAFETY: loading the Vulkan loader library runs its initialisers; the loader is
     // designed to be loaded this way.
-    unsafe { ash::Entry::load() }.map_err(|e| BakeError::Vulkan {
-        stage: "loading the Vulkan library",
-        message: e.to_string(),
+    unsafe { ash::Entry::load() }.map_err(|e| {
+        BakeError::from(DeviceError::Vulkan {
+            stage: "loading the Vulkan library",
+            message: e.to_string(),
+        })
     })
 }
 
@@ -193,12 +196,12 @@ fn create_instance(entry: &ash::Entry, validation: bool) -> Result<ash::Instance
             .iter()
             .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION));
         if !found {
-            return Err(BakeError::Vulkan {
+            return Err(BakeError::from(DeviceError::Vulkan {
                 stage: "enabling validation",
                 message:
                     "VK_LAYER_KHRONOS_validation is not installed (Debian: vulkan-validationlayers)"
                         .into(),
-            });
+            }));
         }
     }
     let app = vk::ApplicationInfo::default()
@@ -264,12 +267,14 @@ fn pick<T>(
         Some(w) => list.into_iter().find(|d| info(d).name.contains(w)),
         None => list.into_iter().next(),
     };
-    found.ok_or_else(|| BakeError::Vulkan {
-        stage: "choosing a device",
-        message: match want {
-            Some(w) => format!("no Vulkan device's name contains {w:?}"),
-            None => "no Vulkan device with a compute queue".into(),
-        },
+    found.ok_or_else(|| {
+        BakeError::from(DeviceError::Vulkan {
+            stage: "choosing a device",
+            message: match want {
+                Some(w) => format!("no Vulkan device's name contains {w:?}"),
+                None => "no Vulkan device with a compute queue".into(),
+            },
+        })
     })
 }
 
@@ -415,9 +420,9 @@ impl Gpu {
             }
         }
         if self.lost.load(Ordering::Relaxed) {
-            return Err(BakeError::DeviceLost {
+            return Err(BakeError::from(DeviceError::Lost {
                 stage: "dispatching probes (simulated)",
-            });
+            }));
         }
         Ok(())
     }
@@ -491,10 +496,10 @@ impl Gpu {
                     .flatten()
             }) else {
                 self.device.destroy_buffer(buffer, None);
-                return Err(BakeError::Vulkan {
+                return Err(BakeError::from(DeviceError::Vulkan {
                     stage: "allocating buffer memory",
                     message: format!("no memory type with {flags:?}"),
-                });
+                }));
             };
             let alloc = vk::MemoryAllocateInfo::default()
                 .allocation_size(req.size)
@@ -598,9 +603,9 @@ impl Gpu {
                     .wait_for_fences(&[fence], true, timeout.as_nanos() as u64)
                 {
                     Ok(()) => Ok(()),
-                    Err(vk::Result::TIMEOUT) => Err(BakeError::DeviceLost {
+                    Err(vk::Result::TIMEOUT) => Err(BakeError::from(DeviceError::Lost {
                         stage: "waiting for a dispatch (timed out)",
-                    }),
+                    })),
                     Err(e) => Err(vk_err("waiting for a dispatch")(e)),
                 }
             })();
@@ -748,10 +753,10 @@ struct Kernel {
 impl Kernel {
     fn new(gpu: &Gpu, spirv: &[u8], bindings: u32) -> Result<Self, BakeError> {
         let words = ash::util::read_spv(&mut std::io::Cursor::new(spirv)).map_err(|e| {
-            BakeError::Vulkan {
+            BakeError::from(DeviceError::Vulkan {
                 stage: "reading SPIR-V",
                 message: e.to_string(),
-            }
+            })
         })?;
         let d = &gpu.device;
         let binding_info: Vec<_> = (0..bindings)
@@ -1384,7 +1389,7 @@ impl<'t> GpuProbeTracer<'t> {
         // SAFETY: a plain query.
         let limits = unsafe { gpu.instance.get_physical_device_properties(gpu.physical) }.limits;
         if limits.max_per_stage_descriptor_storage_buffers < PROBE_BINDINGS - 1 {
-            return Err(BakeError::Vulkan {
+            return Err(BakeError::from(DeviceError::Vulkan {
                 stage: "checking limits",
                 message: format!(
                     "the probe kernel needs {} storage buffers per stage; {} has {}",
@@ -1392,7 +1397,7 @@ impl<'t> GpuProbeTracer<'t> {
                     gpu.info.name,
                     limits.max_per_stage_descriptor_storage_buffers
                 ),
-            });
+            }));
         }
         let mut uv = Vec::with_capacity(scene.triangles.len() * 2);
         for t in &scene.triangles {
@@ -1457,11 +1462,11 @@ impl<'t> GpuProbeTracer<'t> {
                     }
                     #[allow(unreachable_patterns)]
                     _ => {
-                        return Err(BakeError::Vulkan {
+                        return Err(BakeError::from(DeviceError::Vulkan {
                             stage: "uploading the sky",
                             message: "an environment layout the Vulkan backend does not know"
                                 .into(),
-                        });
+                        }));
                     }
                 }
             }
@@ -1612,9 +1617,11 @@ impl<'t> GpuProbeTracer<'t> {
         let gpu = &*self.gpu;
         let rays = rays.max(1);
         if positions.len() != ids.len() {
-            return Err(BakeError::Settings {
-                what: format!("{} positions for {} probe ids", positions.len(), ids.len()),
-            });
+            return Err(BakeError::settings(format!(
+                "{} positions for {} probe ids",
+                positions.len(),
+                ids.len()
+            )));
         }
         let mut primary = Vec::with_capacity(positions.len() * rays as usize);
         for (p, &id) in positions.iter().zip(ids) {
@@ -1639,7 +1646,7 @@ impl<'t> GpuProbeTracer<'t> {
         let timer = Timer::new(gpu)?;
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let mut owned = Vec::new();
-        let result = (|| {
+        let result = (|| -> Result<_, BakeError> {
             owned.push(gpu.upload(bytemuck::cast_slice(&primary), storage)?);
             let out_bytes = (n * size_of::<GpuRayResult>()) as u64;
             owned.push(gpu.buffer(
