@@ -175,6 +175,20 @@ fn test(root: &Path) -> Result<()> {
             features,
         ]))?;
     }
+    // Tools teams take these three as published crates: each must package (its files,
+    // the runtime's WGSL module among them, inside the crate).
+    run(cargo().args([
+        "package",
+        "--quiet",
+        "--no-verify",
+        "--allow-dirty",
+        "-p",
+        "irv-sh",
+        "-p",
+        "irv-format",
+        "-p",
+        "irv-runtime",
+    ]))?;
     // `irv` without its window (the `view` feature): no winit.
     run(cargo().args(["check", "--quiet", "-p", "irv", "--no-default-features"]))?;
     run(cargo().args(["test", "--workspace", "--all-targets"]))?;

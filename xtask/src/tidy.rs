@@ -3,11 +3,13 @@
 //!
 //! - Layers: in a layered crate ([`LAYERED`]), a module imports only modules of lower
 //!   layers (`crate::x` paths in code, comments aside); two modules of one layer do not
-//!   import each other. Items come from their own module, not from the crate root's
-//!   re-exports, except the crate's error type.
+//!   import each other. A crate-root re-export (`crate::Volume`) counts as the module
+//!   that defines it; other crate-root names are errors.
 //! - Docs: every Rust file starts with `//!` docs saying what it is for.
 //! - Size: no Rust file is longer than [`MAX_LINES`] lines unless [`LONG_FILES`] says
 //!   why it may be.
+//! - The README's Rust example is the lines of [`README_EXAMPLE`] between its
+//!   `// README start` and `// README end` markers, which CI builds.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,16 +28,6 @@ const LONG_FILES: &[(&str, &str)] = &[
          device / memory / dispatch / timer (issue 26)",
     ),
     (
-        "crates/runtime/src/lib.rs",
-        "the volume, descent, cursors, batching and prefetch; to split by concern \
-         (issue 26)",
-    ),
-    (
-        "crates/cli/src/view.rs",
-        "the window's event loop, camera and key bindings; shares loading with render \
-         once the flattened arguments land (issue 26)",
-    ),
-    (
         "crates/render/src/renderer.rs",
         "the wgpu renderer: pipelines, passes and the debug views' uniforms in one \
          place",
@@ -47,6 +39,9 @@ const LONG_FILES: &[(&str, &str)] = &[
     ),
 ];
 
+/// The example whose marked lines the README shows.
+const README_EXAMPLE: &str = "crates/runtime/examples/game_loop.rs";
+
 /// A crate whose top-level modules are layers: each may import only those before it.
 pub(crate) struct Layered {
     /// The crate's `src` folder, from the repository root.
@@ -54,26 +49,67 @@ pub(crate) struct Layered {
     /// Layers, lowest first; each a list of the top-level modules in it (`lib` is the
     /// crate root).
     pub(crate) layers: &'static [&'static [&'static str]],
-    /// Crate-root names that may be used from any layer (the error type).
-    pub(crate) root_items: &'static [&'static str],
+    /// Crate-root re-exports code may name as `crate::Name`, each with the module that
+    /// defines it (whose layer the use is checked against).
+    pub(crate) root_items: &'static [(&'static str, &'static str)],
 }
 
 /// The layered crates.
-pub(crate) const LAYERED: &[Layered] = &[Layered {
-    src: "crates/bake/src",
-    layers: &[
-        &["error"],
-        &["control"],
-        &["scene"],
-        &["accel"],
-        &["trace"],
-        &["fixup"],
-        &["place", "prt"],
-        &["config"],
-        &["lib"],
-    ],
-    root_items: &["BakeError"],
-}];
+pub(crate) const LAYERED: &[Layered] = &[
+    Layered {
+        src: "crates/bake/src",
+        layers: &[
+            &["error"],
+            &["control"],
+            &["scene"],
+            &["accel"],
+            &["trace"],
+            &["fixup"],
+            &["place", "prt"],
+            &["config"],
+            &["lib"],
+        ],
+        root_items: &[("BakeError", "error")],
+    },
+    Layered {
+        src: "crates/runtime/src",
+        layers: &[
+            &["error"],
+            &["mode"],
+            &["hermite"],
+            &["stencil"],
+            &["volume"],
+            &["simd"],
+            &["locate"],
+            &["cursor", "prefetch"],
+            &["query"],
+            &["kernel"],
+            &["batch"],
+            &["object"],
+            &["path"],
+            &["prt"],
+            &["lib"],
+        ],
+        root_items: &[
+            ("RuntimeError", "error"),
+            ("Mode", "mode"),
+            ("Stencil", "stencil"),
+            ("StencilOf", "stencil"),
+            ("MAX_STENCIL", "stencil"),
+            ("MAX_LINKS", "stencil"),
+            ("Volume", "volume"),
+            ("Leaf", "locate"),
+            ("Cursor", "cursor"),
+            ("Fallback", "query"),
+            ("ObjectLighting", "object"),
+            ("ObjectConstants", "object"),
+            ("PathLighting", "path"),
+            ("PrtObject", "prt"),
+            ("PrtLighting", "prt"),
+            ("PrtConstants", "prt"),
+        ],
+    },
+];
 
 /// Runs every check on the repository at `root`.
 pub(crate) fn run(root: &Path) -> Result<()> {
@@ -82,6 +118,10 @@ pub(crate) fn run(root: &Path) -> Result<()> {
         problems.extend(check_layers(root, crate_)?);
     }
     problems.extend(check_docs_and_sizes(root, LONG_FILES)?);
+    problems.extend(check_readme_example(
+        &std::fs::read_to_string(root.join("README.md"))?,
+        &std::fs::read_to_string(root.join(README_EXAMPLE))?,
+    ));
     if !problems.is_empty() {
         for p in &problems {
             eprintln!("tidy: {p}");
@@ -197,9 +237,16 @@ pub(crate) fn check_layers(root: &Path, crate_: &Layered) -> Result<Vec<String>>
                 if used == module {
                     continue;
                 }
-                let target = match rank.get(used.as_str()) {
+                let defined_in = crate_
+                    .root_items
+                    .iter()
+                    .find(|(item, _)| *item == used)
+                    .map_or(used.as_str(), |(_, module)| *module);
+                if defined_in == module {
+                    continue;
+                }
+                let target = match rank.get(defined_in) {
                     Some(&r) => r,
-                    None if crate_.root_items.contains(&used.as_str()) => 0,
                     None => {
                         problems.push(format!(
                             "{shown}:{}: `crate::{used}` is a crate-root name: import it \
@@ -216,8 +263,8 @@ pub(crate) fn check_layers(root: &Path, crate_: &Layered) -> Result<Vec<String>>
                         "a higher layer"
                     };
                     problems.push(format!(
-                        "{shown}:{}: `{module}` imports `{used}`, {how} (layers, lowest \
-                         first: {})",
+                        "{shown}:{}: `{module}` imports `{used}` (of `{defined_in}`), {how} \
+                         (layers, lowest first: {})",
                         n + 1,
                         crate_
                             .layers
@@ -279,6 +326,55 @@ pub(crate) fn check_docs_and_sizes(root: &Path, long: &[(&str, &str)]) -> Result
     Ok(problems)
 }
 
+/// The README's first ```` ```rust ```` block against the example's marked lines (both
+/// without their common indentation).
+pub(crate) fn check_readme_example(readme: &str, example: &str) -> Vec<String> {
+    fn dedent(lines: &[&str]) -> Vec<String> {
+        let indent = lines
+            .iter()
+            .filter(|l| !l.trim().is_empty())
+            .map(|l| l.len() - l.trim_start().len())
+            .min()
+            .unwrap_or(0);
+        lines
+            .iter()
+            .map(|l| l.get(indent..).unwrap_or("").trim_end().to_owned())
+            .collect()
+    }
+    let block: Vec<&str> = readme
+        .lines()
+        .skip_while(|l| l.trim() != "```rust")
+        .skip(1)
+        .take_while(|l| l.trim() != "```")
+        .collect();
+    let marked: Vec<&str> = example
+        .lines()
+        .skip_while(|l| l.trim() != "// README start")
+        .skip(1)
+        .take_while(|l| l.trim() != "// README end")
+        .collect();
+    if block.is_empty() || marked.is_empty() {
+        return vec![format!(
+            "README.md has no ```rust block or {README_EXAMPLE} no `// README start` / \
+             `// README end` lines"
+        )];
+    }
+    let (block, marked) = (dedent(&block), dedent(&marked));
+    match block.iter().zip(&marked).position(|(a, b)| a != b) {
+        None if block.len() == marked.len() => Vec::new(),
+        at => {
+            let at = at.unwrap_or(block.len().min(marked.len()));
+            vec![format!(
+                "README.md's Rust example differs from {README_EXAMPLE} at its line {}: \
+                 `{}` against `{}` (copy the marked lines into the README)",
+                at + 1,
+                block.get(at).map_or("(end)", String::as_str),
+                marked.get(at).map_or("(end)", String::as_str)
+            )]
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -310,7 +406,7 @@ mod tests {
     const TOY: Layered = Layered {
         src: "crates/toy/src",
         layers: &[&["error"], &["scene"], &["place", "prt"], &["lib"]],
-        root_items: &["ToyError"],
+        root_items: &[("ToyError", "error"), ("Grid", "place")],
     };
 
     #[test]
@@ -378,6 +474,20 @@ mod tests {
                 .any(|p| p.contains("a module of the same layer"))
         );
         assert!(problems.iter().any(|p| p.contains("crate-root name")));
+    }
+
+    #[test]
+    fn the_readme_example_must_match_the_built_one() {
+        let example = "fn main() {\n    // README start\n    let a = 1;\n    if a > 0 {\n        run(a);\n    // README end\n}\n";
+        let readme = "# X\n\n```rust\nlet a = 1;\nif a > 0 {\n    run(a);\n```\n";
+        assert!(check_readme_example(readme, example).is_empty());
+        let drifted = readme.replace("run(a)", "run(a + 1)");
+        let problems = check_readme_example(&drifted, example);
+        assert!(
+            problems.len() == 1 && problems[0].contains("line 3"),
+            "{problems:?}"
+        );
+        assert_eq!(check_readme_example("no code", example).len(), 1);
     }
 
     #[test]

@@ -38,16 +38,10 @@
 //!   maps ([`env`](mod@env)).
 //!
 //! # Speed
-//! Medians from `cargo xtask bench sh` (criterion, one core of the project's 2-core AMD EPYC
-//! VM, x86-64 baseline target); `docs/BENCHMARKS.md` has the machine and notes.
-//!
-//! | operation | median |
-//! |---|---|
-//! | basis per direction: L1 / L2 / L4 / L8 | 1.1 / 2.9 / 7.2 / 212 ns |
-//! | projection of a 512×256 equirect map, L2 | 3.68 ms |
-//! | rotation of L2 RGB: [`rotate::rotate_l2`] / prepared [`ShRotationL2`] | 43 / 25 ns |
-//! | rotation of L6 RGB: [`ShRotator::rotate_direct`] / prepared band matrices | 848 / 369 ns |
-//! | L2 irradiance per normal | 3.5 ns |
+//! Fixed-band functions ([`basis::eval_basis_fixed`], [`rotate::rotate_l2`], [`ShRotationL2`]) are
+//! the fast paths; run-time band counts allocate once and reuse ([`ShRotator`] with
+//! prepared band matrices for many expansions, [`ShRotator::rotate_direct`] for one).
+//! What each costs: `cargo xtask bench sh`, tabled in `docs/BENCHMARKS.md`.
 
 #![cfg_attr(not(feature = "std"), no_std)]
 

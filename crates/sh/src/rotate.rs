@@ -509,9 +509,10 @@ mod rotator {
         /// Rotates `coeffs` by `r` without building band matrices: `R = Rz(α) Ry(β) Rz(γ)`
         /// with `Ry(β) = Rx(-90°) Rz(β) Rx(90°)`, so each band needs three rotations about
         /// z (cosines and sines of `mθ`) and two applications of the fixed, half-empty
-        /// quarter-turn matrix. For a single expansion this is 2.6x faster than
+        /// quarter-turn matrix. For a single expansion this is faster than
         /// [`set_rotation`](Self::set_rotation) followed by
-        /// [`rotate_in_place`](Self::rotate_in_place) at L6, and as accurate: the Euler
+        /// [`rotate_in_place`](Self::rotate_in_place) (`docs/BENCHMARKS.md`), and as
+        /// accurate: the Euler
         /// angles are extracted so that near-gimbal rotations stay within rounding of `r`,
         /// and each band's per-channel norm (which a rotation preserves) is restored
         /// afterwards, so the f32 rounding of the quarter turn cannot compound into a gain
