@@ -24,6 +24,7 @@ use crate::accel::{Bvh, Hit};
 use crate::error::DeviceError;
 
 mod backend;
+mod layout;
 pub use backend::VulkanBackend;
 
 /// Most bands the Vulkan projection kernel accumulates (25 coefficients, L4).

@@ -1,0 +1,166 @@
+//! The octree's lattice of the finest cells: the cells of the subdivision, every traced
+//! position and what it saw, and tracing the positions new cells bring.
+
+use std::collections::{BTreeSet, HashMap};
+
+use irv_format::layout::validity;
+use irv_sh::glam::Vec3;
+
+use crate::BakeError;
+use crate::fixup::bands::Measure;
+use crate::fixup::check_finite;
+use crate::fixup::validity::{flag, relocate, relocation_target};
+use crate::place::grid::GridSettings;
+use crate::trace::Session;
+
+use super::MAX_SAMPLES;
+
+/// One cell of the subdivision.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Cell {
+    pub(super) level: u8,
+    /// Lattice coordinates of the minimum corner.
+    pub(super) min: [u32; 3],
+    pub(super) first_child: u32,
+    /// Largest error of the children's points predicted from this cell; NaN: untested.
+    pub(super) error: f32,
+    pub(super) geometry: bool,
+}
+
+/// Every traced position and what it saw.
+pub(super) struct Store {
+    pub(super) index: HashMap<[u32; 3], u32>,
+    pub(super) keys: Vec<[u32; 3]>,
+    pub(super) coeffs: Vec<f32>,
+    pub(super) flags: Vec<u8>,
+    pub(super) depth: Vec<f32>,
+    /// Coefficients per sample.
+    pub(super) nb: usize,
+    /// Rays traced, shadow rays included.
+    pub(super) rays: u64,
+    /// Energy the firefly clamp removed, and the energy before it.
+    pub(super) clamped: f64,
+    pub(super) energy: f64,
+}
+
+impl Store {
+    /// An empty store of samples of `nb` coefficients.
+    pub(super) fn new(nb: usize) -> Self {
+        Store {
+            index: HashMap::new(),
+            keys: Vec::new(),
+            coeffs: Vec::new(),
+            flags: Vec::new(),
+            depth: Vec::new(),
+            nb,
+            rays: 0,
+            clamped: 0.0,
+            energy: 0.0,
+        }
+    }
+
+    /// Traces the positions not yet in the store (cells of `size` lattice units bring
+    /// them), relocating those inside geometry as the grid bake does.
+    pub(super) fn ensure(
+        &mut self,
+        run: &mut Session<'_, '_>,
+        points: &mut dyn Iterator<Item = [u32; 3]>,
+        size: u32,
+        stage: &'static str,
+        ctx: &Ctx<'_>,
+    ) -> Result<(), BakeError> {
+        let mut fresh: Vec<[u32; 3]> = Vec::new();
+        let mut seen = BTreeSet::new();
+        for p in points {
+            if !self.index.contains_key(&p) && seen.insert(p) {
+                fresh.push(p);
+            }
+        }
+        if fresh.is_empty() {
+            return Ok(());
+        }
+        if self.keys.len() + fresh.len() > MAX_SAMPLES {
+            return Err(BakeError::settings(format!(
+                "the octree needs more than {MAX_SAMPLES} samples; raise the tolerance or the spacing, or lower max_level"
+            )));
+        }
+        let positions: Vec<Vec3> = fresh.iter().map(|&p| ctx.world(p)).collect();
+        // Common random numbers: every sample is traced as probe 0.
+        let ids = vec![0u64; fresh.len()];
+        let traced = run.trace(&positions, &ids, stage)?;
+        let mut moves: Vec<(usize, Vec3)> = Vec::new();
+        let limit = ctx.settings.max_relocation * ctx.length(size);
+        let push = 0.05 * ctx.length(size);
+        let relocates = ctx.settings.invalid.relocates();
+        let first = self.keys.len();
+        for (k, (p, t)) in fresh.iter().zip(&traced).enumerate() {
+            check_finite(&t.coeffs, first + k, positions[k])?;
+            self.rays += t.rays;
+            self.clamped += t.clamped;
+            self.energy += t.energy;
+            let flag = flag(t, ctx.settings.max_back_face_fraction);
+            self.index.insert(*p, (first + k) as u32);
+            self.keys.push(*p);
+            self.coeffs.extend(&t.coeffs);
+            self.flags.push(flag);
+            self.depth.push(f32::NAN);
+            if flag == validity::INSIDE_GEOMETRY
+                && relocates
+                && let Some(to) = relocation_target(t, positions[k], limit, push)
+            {
+                moves.push((first + k, to));
+            }
+        }
+        if !moves.is_empty() {
+            let (_, rays) = relocate(
+                run,
+                &moves,
+                &vec![0u64; moves.len()],
+                ctx.settings.max_back_face_fraction,
+                &mut self.coeffs,
+                &mut self.flags,
+                self.nb * 3,
+            )?;
+            self.rays += rays;
+        }
+        Ok(())
+    }
+
+    /// Whether `p` was traced and is valid.
+    pub(super) fn valid(&self, p: [u32; 3]) -> bool {
+        self.index
+            .get(&p)
+            .is_some_and(|&s| self.flags[s as usize] & validity::VALID != 0)
+    }
+
+    /// The coefficients traced at `p` (which must have been traced).
+    pub(super) fn coeffs_at(&self, p: [u32; 3]) -> &[f32] {
+        let s = self.index[&p] as usize;
+        &self.coeffs[s * self.nb * 3..(s + 1) * self.nb * 3]
+    }
+}
+
+/// The lattice's frame: where its points are in the world, and the error measure.
+pub(super) struct Ctx<'s> {
+    pub(super) bmin: [f64; 3],
+    pub(super) step: [f64; 3],
+    pub(super) settings: &'s GridSettings,
+    pub(super) measure: Measure,
+}
+
+impl Ctx<'_> {
+    /// A lattice point's world position, computed exactly as `build_octree` does.
+    pub(super) fn world(&self, p: [u32; 3]) -> Vec3 {
+        Vec3::from_array([0, 1, 2].map(|a| (self.bmin[a] + p[a] as f64 * self.step[a]) as f32))
+    }
+
+    /// Length of `units` lattice steps (the shortest axis).
+    pub(super) fn length(&self, units: u32) -> f32 {
+        (units as f64 * self.step[0].min(self.step[1]).min(self.step[2])) as f32
+    }
+}
+
+/// Corner `k` (octant order `x + 2y + 4z`) of the cell at `min` of `size` units.
+pub(super) fn corner(min: [u32; 3], size: u32, k: usize) -> [u32; 3] {
+    [0, 1, 2].map(|a| min[a] + ((k >> a) & 1) as u32 * size)
+}

@@ -1,0 +1,457 @@
+//! The adaptive octree bake: samples only where irradiance changes.
+//!
+//! The bake box is covered by root cells of `spacing · 2^max_level` (stretched to fit the
+//! box exactly, so the finest spacing is at most `spacing`). Samples sit on one integer
+//! lattice of the finest cells; every position is traced once and shared by the cells
+//! that have it as a corner. Level by level:
+//!
+//! 1. A cell is a *candidate* for refinement when it is shallower than `min_level`,
+//!    contains geometry (exact triangle–box test through the BVH), has a corner whose
+//!    harmonic mean scene depth `N / Σ 1/dᵢ` is below `depth_ratio` × its size, or when
+//!    the irradiance changes across one of its edges by more than `gradient_threshold`.
+//!    Cells whose corners are all inside geometry and which hold no geometry are solid:
+//!    never refined.
+//! 2. The error test: the 19 points its children would add are traced and compared with
+//!    the parent's trilinear interpolation. The cell is refined when it is a candidate or
+//!    when that error exceeds `tolerance`.
+//! 3. After the deepest level, culling works bottom-up: a refined cell whose children are
+//!    all leaves and whose own error test passed loses its children again. Heuristics
+//!    thus say where to look deeper; the error says what to keep.
+//!
+//! The error of a prediction is the RMS over the sphere of the irradiance difference
+//! (each band weighted by the clamped-cosine factor, Parseval), divided by the sample's
+//! mean irradiance plus `error_floor` × the volume's mean: a relative error that does
+//! not demand precision in near-black corners.
+//!
+//! All samples use the same directions and random numbers (common random numbers), so
+//! Monte Carlo noise is smooth across the volume and the error test measures lighting,
+//! not noise.
+//!
+//! The phases live in their own files: [`lattice`] (cells, the store of traced
+//! positions, tracing new ones), [`refine`] (the level loop), [`cull`] (culling and the
+//! final tree) and [`gradients`]; this file validates the settings and assembles the
+//! volume.
+
+mod cull;
+mod gradients;
+mod lattice;
+mod refine;
+
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+use irv_format::layout::{NO_CHILD, validity};
+use irv_format::{Gradients, Metadata, VolumeData};
+use irv_sh::glam::Vec3;
+use serde_json::json;
+
+use crate::BakeError;
+use crate::accel::Bvh;
+use crate::control::BakeControl;
+use crate::fixup::band_truncation_errors;
+use crate::fixup::bands::Measure;
+use crate::fixup::encode::{encode_coefficients, scene_hash};
+use crate::fixup::validity::dilate;
+use crate::place::grid::{GridBake, GridSettings};
+use crate::place::{check_settings, far_from_origin};
+use crate::scene::{Aabb, Scene};
+use crate::trace::Session;
+use lattice::{Ctx, Store};
+
+/// Deepest level an octree may have below its root cells.
+pub const MAX_LEVELS: u8 = 8;
+
+/// Most samples one octree bake may trace.
+pub const MAX_SAMPLES: usize = 1 << 22;
+
+/// How to refine, cull and store an adaptive bake. Spacing, bands, probes, validity and
+/// gradients come from [`GridSettings`]; its `spacing` is the finest spacing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OctreeSettings {
+    /// Levels below the root cells (≥ 1; the root cells are `spacing · 2^max_level`).
+    pub max_level: u8,
+    /// Every cell is refined at least to this level.
+    pub min_level: u8,
+    /// The relative irradiance error an interpolated point may have (error test and
+    /// culling).
+    pub tolerance: f32,
+    /// Fraction of the volume's mean irradiance added to every error's denominator.
+    pub error_floor: f32,
+    /// Look deeper in cells that contain geometry.
+    pub geometry: bool,
+    /// Look deeper where a corner's harmonic mean scene depth is below this multiple of
+    /// the cell size; 0 disables it.
+    pub depth_ratio: f32,
+    /// Rays per sample for the harmonic mean depth.
+    pub depth_rays: u32,
+    /// Look deeper where irradiance changes by more than this (relative error units)
+    /// along a cell edge; 0 disables it.
+    pub gradient_threshold: f32,
+    /// Remove children that the parent predicts within `tolerance`.
+    pub cull: bool,
+    /// Store a sample's gradient only where it moves the interpolated value by more than
+    /// this fraction of `tolerance` (relative error units) somewhere in its cells.
+    pub gradient_gain: f32,
+    /// Bake `bands` but keep the fewest bands whose truncation error (same units) is at
+    /// most this; `None` keeps them all.
+    pub band_target: Option<f32>,
+}
+
+impl Default for OctreeSettings {
+    fn default() -> Self {
+        Self {
+            max_level: 3,
+            min_level: 0,
+            tolerance: 0.1,
+            error_floor: 0.05,
+            geometry: true,
+            // Off: on the bundled scenes it made the bake trace 2-6x more positions for
+            // the same tree (the error test already finds what it would).
+            depth_ratio: 0.0,
+            depth_rays: 64,
+            gradient_threshold: 0.5,
+            cull: true,
+            gradient_gain: 0.25,
+            band_target: None,
+        }
+    }
+}
+
+/// What an octree bake did, beyond what [`GridBake`] says.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OctreeBake {
+    /// The volume and the counts, times and backend every bake reports (`probes` is the
+    /// samples in the file; `trace_time` covers subdivision and the error tests).
+    pub bake: GridBake,
+    /// Samples in the file by the level that introduced their position.
+    pub samples_per_level: Vec<usize>,
+    /// Leaf cells by level.
+    pub leaves_per_level: Vec<usize>,
+    /// Positions traced, the error tests' points that were culled included.
+    pub traced_samples: usize,
+    /// Leaves whose error was tested (all but those at the deepest level).
+    pub tested_leaves: usize,
+    /// Mean of the tested leaves' largest errors.
+    pub error_mean: f32,
+    /// Largest error of a tested leaf.
+    pub error_max: f32,
+    /// Samples that carry gradients.
+    pub gradient_samples: usize,
+    /// Gradients computed but not stored (they changed nothing that mattered).
+    pub gradients_dropped: usize,
+    /// Gradient evaluations shared with samples already traced.
+    pub gradient_shared: usize,
+    /// Per band count `b` in `1..=baked bands`: the mean relative irradiance error of
+    /// keeping only bands `< b` (the last entry is 0).
+    pub band_errors: Vec<f32>,
+    /// Bands traced (the file keeps `volume.bands`).
+    pub baked_bands: u8,
+    /// Time in the subdivision heuristics (geometry tests, depth rays).
+    pub heuristic_time: Duration,
+    /// Time building, culling and linking the tree.
+    pub tree_time: Duration,
+}
+
+/// Stage names for progress reports, by level.
+const STAGES: [&str; MAX_LEVELS as usize + 1] = [
+    "octree level 0",
+    "octree level 1",
+    "octree level 2",
+    "octree level 3",
+    "octree level 4",
+    "octree level 5",
+    "octree level 6",
+    "octree level 7",
+    "octree level 8",
+];
+
+/// Bakes an adaptive octree over `bounds`; see the module docs.
+pub fn bake_octree(
+    scene: &Scene,
+    bvh: &Bvh,
+    bounds: Aabb,
+    settings: &GridSettings,
+    octree: &OctreeSettings,
+    control: BakeControl<'_>,
+) -> Result<OctreeBake, BakeError> {
+    let bad = |what: String| BakeError::settings(what);
+    check_settings(settings, bounds)?;
+    if !(1..=MAX_LEVELS).contains(&octree.max_level) || octree.min_level > octree.max_level {
+        return Err(bad(format!(
+            "octree levels: need 1 <= max_level <= {MAX_LEVELS} and min_level <= max_level (got {} and {})",
+            octree.max_level, octree.min_level
+        )));
+    }
+    for (name, v) in [
+        ("tolerance", octree.tolerance),
+        ("error_floor", octree.error_floor),
+        ("depth_ratio", octree.depth_ratio),
+        ("gradient_threshold", octree.gradient_threshold),
+        ("gradient_gain", octree.gradient_gain),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(bad(format!("octree {name} {v} must be finite and >= 0")));
+        }
+    }
+    if octree.tolerance <= 0.0 {
+        return Err(bad("octree tolerance must be positive".into()));
+    }
+    if let Some(t) = octree.band_target
+        && !(t.is_finite() && t >= 0.0)
+    {
+        return Err(bad(format!("band target {t} must be finite and >= 0")));
+    }
+    let levels = octree.max_level;
+    let fine = 1u32 << levels;
+    let extent = bounds.max - bounds.min;
+    let root_size = settings.spacing * fine as f32;
+    let dims = (extent / root_size)
+        .ceil()
+        .max(Vec3::ONE)
+        .to_array()
+        .map(|c| c as u32);
+
+    let root_samples = dims
+        .iter()
+        .fold(1u64, |n, &d| n.saturating_mul(d as u64 + 1));
+    if dims.iter().any(|&d| d as u64 * fine as u64 >= 1 << 20) || root_samples > MAX_SAMPLES as u64
+    {
+        return Err(bad(format!(
+            "{dims:?} root cells of {levels} levels over a {extent} m box: raise the spacing"
+        )));
+    }
+    let bmin = bounds.min.to_array().map(|v| v as f64);
+    let bmax = bounds.max.to_array();
+    let step: [f64; 3] =
+        [0, 1, 2].map(|a| (bmax[a] as f64 - bmin[a]) / (dims[a] as f64 * fine as f64));
+    let mut ctx = Ctx {
+        bmin,
+        step,
+        settings,
+        measure: Measure::new(settings.bands),
+    };
+    let nb = ctx.measure.nb;
+
+    let tracer = settings.probe.tracer(scene, bvh);
+    tracer.check_inputs()?;
+    let warnings: Vec<String> = far_from_origin(bounds, settings.spacing)
+        .into_iter()
+        .collect();
+    let mut run = Session::start(
+        &settings.backend,
+        &tracer,
+        bvh,
+        control,
+        settings.bands,
+        settings.probe.rays,
+        warnings,
+    )?;
+    let mut store = Store::new(nb);
+    let trace_start = Instant::now();
+    let (mut cells, heuristic_time) =
+        refine::refine(&mut run, &mut store, &mut ctx, bvh, octree, dims)?;
+    let trace_time = trace_start.elapsed() - heuristic_time;
+    let traced_samples = store.keys.len();
+
+    // 3. Culling and the final tree.
+    let tree_start = Instant::now();
+    let tree = cull::cull_and_build(&mut cells, &store, octree, bounds, dims, step)?;
+    let nodes = tree.nodes;
+    let keys = tree.keys;
+    let sample_of = tree.sample_of;
+    let kept_cells = tree.kept_cells;
+    let mut values: Vec<f32> = Vec::with_capacity(keys.len() * nb * 3);
+    let mut flags: Vec<u8> = Vec::with_capacity(keys.len());
+    for &s in &sample_of {
+        values.extend(&store.coeffs[s * nb * 3..(s + 1) * nb * 3]);
+        flags.push(store.flags[s]);
+    }
+    let relocated_kept = flags
+        .iter()
+        .filter(|f| **f & validity::RELOCATED != 0)
+        .count();
+
+    // Dilation along the leaves' edges, pass by pass.
+    let fix_start = Instant::now();
+    let mut dilated = 0;
+    if settings.invalid.dilates() {
+        let mut edges: BTreeSet<(u32, u32)> = BTreeSet::new();
+        for n in nodes.iter().filter(|n| n.first_child == NO_CHILD) {
+            for k in 0..8 {
+                for a in 0..3 {
+                    let j = k | (1 << a);
+                    if j != k {
+                        edges.insert((n.corners[k], n.corners[j]));
+                        edges.insert((n.corners[j], n.corners[k]));
+                    }
+                }
+            }
+        }
+        // Each sample's neighbours along leaf edges, in ascending order.
+        let mut around: Vec<Vec<u32>> = vec![Vec::new(); keys.len()];
+        for &(s, n) in &edges {
+            around[s as usize].push(n);
+        }
+        dilated = dilate(
+            settings.dilation_passes,
+            &mut values,
+            &mut flags,
+            nb * 3,
+            |s, out| out.extend(around[s].iter().map(|&n| n as usize)),
+        );
+    }
+    let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
+    let fix_time = fix_start.elapsed();
+
+    // Gradients at samples traced where they stand, at ± h × the finest leaf size
+    // touching them; evaluations on lattice points already traced are shared.
+    let gradient_start = Instant::now();
+    let grads = gradients::octree_gradients(
+        &mut run, &store, &ctx, bvh, octree, &nodes, &keys, &flags, &values,
+    )?;
+    let gradients = grads.gradients;
+    let (gradient_samples, gradients_dropped, gradient_shared) =
+        (grads.samples, grads.dropped, grads.shared);
+    let gradient_time = gradient_start.elapsed();
+    let report = run.finish();
+    let mut warnings = report.warnings;
+
+    // Bands: what truncating each sample to fewer bands costs, and the choice.
+    let baked_bands = settings.bands;
+    let band_errors = band_truncation_errors(&values, &flags, baked_bands, octree.error_floor);
+    let bands = match octree.band_target {
+        Some(target) => (1..=baked_bands)
+            .find(|&b| band_errors[b as usize - 1] <= target)
+            .unwrap_or(baked_bands),
+        None => baked_bands,
+    };
+    let (values, gradients) = if bands < baked_bands {
+        let keep = (bands as usize).pow(2) * 3;
+        let values: Vec<f32> = values
+            .chunks(nb * 3)
+            .flat_map(|c| c[..keep].to_vec())
+            .collect();
+        let gradients = gradients.map(|g| Gradients {
+            samples: g.samples,
+            values: g
+                .values
+                .chunks(nb * 3)
+                .flat_map(|c| c[..keep].to_vec())
+                .collect(),
+        });
+        (values, gradients)
+    } else {
+        (values, gradients)
+    };
+
+    // Summary numbers.
+    let mut samples_per_level = vec![0usize; levels as usize + 1];
+    for k in &keys {
+        let tz = k
+            .iter()
+            .map(|&v| if v == 0 { 32 } else { v.trailing_zeros() })
+            .min()
+            .unwrap_or(32)
+            .min(levels as u32);
+        samples_per_level[(levels as u32 - tz) as usize] += 1;
+    }
+    let mut leaves_per_level = vec![0usize; levels as usize + 1];
+    for n in nodes.iter().filter(|n| n.first_child == NO_CHILD) {
+        leaves_per_level[n.level as usize] += 1;
+    }
+    let tested: Vec<f32> = kept_cells
+        .iter()
+        .map(|&c| cells[c])
+        .filter(|c| c.first_child == NO_CHILD && c.error.is_finite())
+        .map(|c| c.error)
+        .collect();
+    let error_mean = if tested.is_empty() {
+        0.0
+    } else {
+        tested.iter().sum::<f32>() / tested.len() as f32
+    };
+    let error_max = tested.iter().copied().fold(0.0, f32::max);
+    let min_level = nodes
+        .iter()
+        .filter(|n| n.first_child == NO_CHILD)
+        .map(|n| n.level)
+        .min()
+        .unwrap_or(0);
+
+    let coefficients = encode_coefficients(&values, bands, settings.encoding, &mut warnings);
+    let mut meta = std::collections::BTreeMap::new();
+    let path = &settings.probe.path;
+
+    meta.insert("layout".to_owned(), json!("octree"));
+    meta.insert("bounces".to_owned(), json!(path.bounces));
+    meta.insert("rays_per_probe".to_owned(), json!(settings.probe.rays));
+    meta.insert("seed".to_owned(), json!(settings.probe.seed));
+    meta.insert("spacing".to_owned(), json!(settings.spacing));
+    meta.insert("tolerance".to_owned(), json!(octree.tolerance));
+    meta.insert("error_floor".to_owned(), json!(octree.error_floor));
+    meta.insert("estimated_error_mean".to_owned(), json!(error_mean));
+    meta.insert("estimated_error_max".to_owned(), json!(error_max));
+    if let Some(c) = path.firefly_clamp {
+        meta.insert("firefly_clamp".to_owned(), json!(c));
+    }
+    if let Some(h) = settings.gradient_step {
+        meta.insert("gradient_step".to_owned(), json!(h));
+    }
+    let probes = keys.len();
+
+    Ok(OctreeBake {
+        bake: GridBake {
+            volume: VolumeData {
+                bounds_min: bounds.min.to_array(),
+                bounds_max: bmax,
+                root_dims: dims,
+                min_level,
+                max_level: levels,
+                bands,
+                nodes,
+                links: tree.links,
+                positions: tree.positions,
+                coefficients,
+                gradients,
+                validity: flags,
+                metadata: Metadata {
+                    generator: format!("irv-bake {}", env!("CARGO_PKG_VERSION")),
+                    scene_hash: format!("{:016x}", scene_hash(scene)),
+                    settings: meta,
+                    ..Default::default()
+                },
+                path: None,
+            },
+            probes,
+            invalid,
+            relocated: relocated_kept,
+            dilated,
+            rays: store.rays + grads.rays,
+            clamped_fraction: if store.energy > 0.0 {
+                store.clamped / store.energy
+            } else {
+                0.0
+            },
+            trace_time,
+            fix_time,
+            gradient_time,
+            backend: report.backend,
+            backend_stats: report.stats,
+            band_errors: band_errors.clone(),
+            warnings,
+        },
+        samples_per_level,
+        leaves_per_level,
+        traced_samples,
+        tested_leaves: tested.len(),
+        error_mean,
+        error_max,
+        gradient_samples,
+        gradients_dropped,
+        gradient_shared,
+        band_errors,
+        baked_bands,
+        heuristic_time,
+        tree_time: tree_start.elapsed() - fix_time - gradient_time,
+    })
+}
