@@ -23,11 +23,6 @@ pub(crate) const MAX_LINES: usize = 1000;
 /// under the limit is an error too, so the list only shrinks.
 const LONG_FILES: &[(&str, &str)] = &[
     (
-        "crates/bake/src/trace/vulkan/mod.rs",
-        "device, memory, pipelines, timers and the probe dispatch; to split into \
-         device / memory / dispatch / timer (issue 26)",
-    ),
-    (
         "crates/render/src/renderer.rs",
         "the wgpu renderer: pipelines, passes and the debug views' uniforms in one \
          place",

@@ -27,9 +27,9 @@
 //! Monte Carlo noise is smooth across the volume and the error test measures lighting,
 //! not noise.
 //!
-//! The phases live in their own files: [`lattice`] (cells, the store of traced
-//! positions, tracing new ones), [`refine`] (the level loop), [`cull`] (culling and the
-//! final tree) and [`gradients`]; this file validates the settings and assembles the
+//! The phases live in their own files: `lattice.rs` (cells, the store of traced
+//! positions, tracing new ones), `refine.rs` (the level loop), `cull.rs` (culling and the
+//! final tree) and `gradients.rs`; this file validates the settings and assembles the
 //! volume.
 
 mod cull;

@@ -9,10 +9,11 @@ use core::mem::{offset_of, size_of};
 
 use crate::accel::{BvhNode, BvhTriangle};
 
-use super::{
-    GpuEmitter, GpuHit, GpuLight, GpuMaterial, GpuPrimary, GpuRay, GpuRayResult, GpuTexInfo,
-    ProbeParams, ProjectParams, TraceParams,
+use super::probes::{
+    GpuEmitter, GpuLight, GpuMaterial, GpuPrimary, GpuRayResult, GpuTexInfo, ProbeParams,
+    ProjectParams,
 };
+use super::tracer::{GpuHit, GpuRay, TraceParams};
 
 mod wgsl {
     include!(concat!(env!("OUT_DIR"), "/wgsl_layouts.rs"));
