@@ -7,6 +7,12 @@
 //! ```
 //!
 //! Unknown keys are errors (a misspelt key would otherwise be silently ignored).
+//!
+//! Settings types that a section holds whole are read directly (`[octree]` is
+//! [`OctreeSettings`]; `invalid` is [`InvalidProbes`], `encoding`
+//! [`irv_format::Encoding`]); [`GridSettings`] gathers `[grid]`, `[probes]`,
+//! `[validity]` and the sky, so those sections have their own structs, and
+//! [`BakeConfig::grid_settings`] assembles it.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -27,13 +33,13 @@ use crate::trace::integrator::PathSettings;
 use crate::trace::probe::ProbeSettings;
 
 /// A parsed bake configuration; see the module docs for the file format.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BakeConfig {
     /// Grid layout.
     pub grid: GridConfig,
-    /// Adaptive refinement (off: a uniform grid).
-    pub octree: OctreeConfig,
+    /// Adaptive refinement (`max_level = 0`, the default: a uniform grid).
+    pub octree: OctreeSettings,
     /// Per-probe tracing.
     pub probes: ProbesConfig,
     /// Probes inside geometry.
@@ -62,78 +68,7 @@ pub struct GridConfig {
     /// Bake SH gradients at ± this fraction of the spacing; off when absent.
     pub gradient_step: Option<f32>,
     /// How coefficients are stored.
-    pub encoding: EncodingConfig,
-}
-
-/// `encoding = "..."`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum EncodingConfig {
-    /// IEEE binary32.
-    #[default]
-    F32,
-    /// IEEE binary16, saturating at ±65504.
-    F16,
-    /// f16 L0 plus bytes normalised against it.
-    Unorm8,
-}
-
-impl EncodingConfig {
-    /// The file encoding.
-    pub fn encoding(self) -> irv_format::Encoding {
-        match self {
-            Self::F32 => irv_format::Encoding::F32,
-            Self::F16 => irv_format::Encoding::F16,
-            Self::Unorm8 => irv_format::Encoding::Unorm8,
-        }
-    }
-}
-
-/// `[octree]`: see [`OctreeSettings`] for what each key does.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct OctreeConfig {
-    /// Levels below the root cells; 0 bakes a uniform grid.
-    pub max_level: u8,
-    /// Shallowest leaf level.
-    pub min_level: u8,
-    /// Relative irradiance error an interpolated point may have.
-    pub tolerance: f32,
-    /// Fraction of the volume's mean irradiance added to each error's denominator.
-    pub error_floor: f32,
-    /// Look deeper in cells holding geometry.
-    pub geometry: bool,
-    /// Look deeper where the harmonic mean depth is below this × the cell size.
-    pub depth_ratio: f32,
-    /// Rays per sample for the harmonic mean depth.
-    pub depth_rays: u32,
-    /// Look deeper where irradiance changes by more than this along an edge.
-    pub gradient_threshold: f32,
-    /// Remove children the parent predicts within the tolerance.
-    pub cull: bool,
-    /// Keep gradients that move interpolation by more than this × the tolerance.
-    pub gradient_gain: f32,
-    /// Keep the fewest bands whose truncation error is at most this.
-    pub band_target: Option<f32>,
-}
-
-impl Default for OctreeConfig {
-    fn default() -> Self {
-        let o = OctreeSettings::default();
-        Self {
-            max_level: 0,
-            min_level: o.min_level,
-            tolerance: o.tolerance,
-            error_floor: o.error_floor,
-            geometry: o.geometry,
-            depth_ratio: o.depth_ratio,
-            depth_rays: o.depth_rays,
-            gradient_threshold: o.gradient_threshold,
-            cull: o.cull,
-            gradient_gain: o.gradient_gain,
-            band_target: o.band_target,
-        }
-    }
+    pub encoding: irv_format::Encoding,
 }
 
 /// `[probes]`.
@@ -159,26 +94,11 @@ pub struct ValidityConfig {
     /// Above this share of back-face hits a probe is inside geometry.
     pub max_back_face_fraction: f32,
     /// What to do with such probes.
-    pub invalid: InvalidConfig,
+    pub invalid: InvalidProbes,
     /// Furthest relocation, in spacings.
     pub max_relocation: f32,
     /// Dilation passes.
     pub dilation_passes: u32,
-}
-
-/// `invalid = "..."`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum InvalidConfig {
-    /// [`InvalidProbes::Keep`].
-    Keep,
-    /// [`InvalidProbes::Relocate`].
-    Relocate,
-    /// [`InvalidProbes::Dilate`].
-    Dilate,
-    /// [`InvalidProbes::RelocateThenDilate`].
-    #[default]
-    RelocateThenDilate,
 }
 
 /// `[sky]`.
@@ -244,6 +164,27 @@ pub struct RunConfig {
     pub backend: crate::trace::Backend,
 }
 
+impl Default for BakeConfig {
+    /// What `irv bake` uses without `--config`: `default-bake.toml`. A uniform grid:
+    /// `octree.max_level` is 0 here, while [`OctreeSettings::default`] is for octrees.
+    fn default() -> Self {
+        Self {
+            grid: GridConfig::default(),
+            octree: OctreeSettings {
+                max_level: 0,
+                ..OctreeSettings::default()
+            },
+            probes: ProbesConfig::default(),
+            validity: ValidityConfig::default(),
+            sky: SkyConfig::default(),
+            bake_box: None,
+            run: RunConfig::default(),
+            path: None,
+            base_dir: PathBuf::new(),
+        }
+    }
+}
+
 impl Default for GridConfig {
     fn default() -> Self {
         let g = GridSettings::default();
@@ -251,7 +192,7 @@ impl Default for GridConfig {
             spacing: g.spacing,
             bands: g.bands,
             gradient_step: g.gradient_step,
-            encoding: EncodingConfig::F32,
+            encoding: g.encoding,
         }
     }
 }
@@ -274,7 +215,7 @@ impl Default for ValidityConfig {
         let g = GridSettings::default();
         Self {
             max_back_face_fraction: g.max_back_face_fraction,
-            invalid: InvalidConfig::default(),
+            invalid: g.invalid,
             max_relocation: g.max_relocation,
             dilation_passes: g.dilation_passes,
         }
@@ -452,36 +393,18 @@ impl BakeConfig {
                 },
             },
             max_back_face_fraction: v.max_back_face_fraction,
-            invalid: match v.invalid {
-                InvalidConfig::Keep => InvalidProbes::Keep,
-                InvalidConfig::Relocate => InvalidProbes::Relocate,
-                InvalidConfig::Dilate => InvalidProbes::Dilate,
-                InvalidConfig::RelocateThenDilate => InvalidProbes::RelocateThenDilate,
-            },
+            invalid: v.invalid,
             max_relocation: v.max_relocation,
             dilation_passes: v.dilation_passes,
             gradient_step: self.grid.gradient_step,
-            encoding: self.grid.encoding.encoding(),
+            encoding: self.grid.encoding,
             backend: self.run.backend.clone(),
         }
     }
 
     /// The octree settings, or `None` for a uniform grid (`max_level = 0`).
     pub fn octree_settings(&self) -> Option<OctreeSettings> {
-        let o = &self.octree;
-        (o.max_level > 0).then_some(OctreeSettings {
-            max_level: o.max_level,
-            min_level: o.min_level,
-            tolerance: o.tolerance,
-            error_floor: o.error_floor,
-            geometry: o.geometry,
-            depth_ratio: o.depth_ratio,
-            depth_rays: o.depth_rays,
-            gradient_threshold: o.gradient_threshold,
-            cull: o.cull,
-            gradient_gain: o.gradient_gain,
-            band_target: o.band_target,
-        })
+        (self.octree.max_level > 0).then(|| self.octree.clone())
     }
 
     /// The box to fill and where it came from: this config, the scene's marked node, or

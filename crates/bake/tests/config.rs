@@ -2,7 +2,6 @@
 
 use std::path::{Path, PathBuf};
 
-use irv_bake::config::InvalidConfig;
 use irv_bake::place::grid::GridSettings;
 use irv_bake::{BakeConfig, Sky};
 
@@ -30,11 +29,22 @@ fn keys_override_and_mistakes_are_named() {
     assert_eq!(c.grid.gradient_step, Some(0.2));
     assert_eq!(c.probes.bounces, 0);
     assert_eq!(c.probes.firefly_clamp, Some(50.0));
-    assert_eq!(c.validity.invalid, InvalidConfig::Dilate);
+    assert_eq!(c.validity.invalid, irv_bake::InvalidProbes::Dilate);
     let s = c.grid_settings(Sky::default());
     assert_eq!(s.probe.path.firefly_clamp, Some(50.0));
     assert_eq!(s.invalid, irv_bake::fixup::InvalidProbes::Dilate);
 
+    // `[octree]` is `OctreeSettings` itself; without `max_level` it stays a grid.
+    let c = BakeConfig::parse("[octree]\ntolerance = 0.2\n", PathBuf::new()).unwrap();
+    assert_eq!(c.octree_settings(), None);
+    let c = BakeConfig::parse("[octree]\nmax_level = 2\n", PathBuf::new()).unwrap();
+    assert_eq!(
+        c.octree_settings(),
+        Some(irv_bake::OctreeSettings {
+            max_level: 2,
+            ..Default::default()
+        })
+    );
     let err = |text: &str| chain(&BakeConfig::parse(text, PathBuf::new()).unwrap_err());
     let e = err("[grid]\nspaceing = 0.25\n");
     assert!(e.contains("spaceing"), "{e}");

@@ -7,7 +7,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use irv_bake::config::EncodingConfig;
 use irv_bake::control::{BakeControl, Progress};
 use irv_bake::place::octree::OctreeBake;
 use irv_bake::place::points::trace_points;
@@ -287,9 +286,9 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     }
     if let Some(e) = args.encoding {
         config.grid.encoding = match e {
-            EncodingArg::F32 => EncodingConfig::F32,
-            EncodingArg::F16 => EncodingConfig::F16,
-            EncodingArg::Unorm8 => EncodingConfig::Unorm8,
+            EncodingArg::F32 => irv_format::Encoding::F32,
+            EncodingArg::F16 => irv_format::Encoding::F16,
+            EncodingArg::Unorm8 => irv_format::Encoding::Unorm8,
         };
     }
     if let Some(options) = choose_backend(args.backend, args.device.as_deref())? {

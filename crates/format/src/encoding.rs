@@ -17,8 +17,9 @@ use alloc::vec::Vec;
 
 use irv_sh::half::{f16_to_f32, f32_to_f16_saturating};
 
-/// How sample coefficients are stored.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// How sample coefficients are stored (in a bake config: `"f32"`, `"f16"`, `"unorm8"`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 #[repr(u8)]
 #[non_exhaustive]
 pub enum Encoding {

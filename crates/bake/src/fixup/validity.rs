@@ -9,8 +9,10 @@ use crate::BakeError;
 use crate::fixup::check_finite;
 use crate::trace::{Session, Traced};
 
-/// What to do with probes inside geometry (most of their rays hit back faces).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// What to do with probes inside geometry (most of their rays hit back faces). In a bake
+/// config: `"keep"`, `"relocate"`, `"dilate"`, `"relocate-then-dilate"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum InvalidProbes {
     /// Mark them invalid; the runtime interpolates around them.
     Keep,

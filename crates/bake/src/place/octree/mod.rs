@@ -65,10 +65,14 @@ pub const MAX_LEVELS: u8 = 8;
 pub const MAX_SAMPLES: usize = 1 << 22;
 
 /// How to refine, cull and store an adaptive bake. Spacing, bands, probes, validity and
-/// gradients come from [`GridSettings`]; its `spacing` is the finest spacing.
-#[derive(Clone, Debug, PartialEq)]
+/// gradients come from [`GridSettings`]; its `spacing` is the finest spacing. It is the
+/// bake config's `[octree]` section as it stands, where `max_level` defaults to 0 (a
+/// uniform grid) and every other key to [`Default`]'s value.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct OctreeSettings {
     /// Levels below the root cells (≥ 1; the root cells are `spacing · 2^max_level`).
+    #[serde(default)]
     pub max_level: u8,
     /// Every cell is refined at least to this level.
     pub min_level: u8,
