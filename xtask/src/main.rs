@@ -7,6 +7,9 @@
 //! - `tidy`: the structural rules (`tidy.rs`): layers, module docs, file sizes.
 //! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all]`: criterion benchmarks (runtime also prints its table; `embree` installs libembree-dev and is not part of `all`; `instructions [BENCH_BINARY]` counts instructions per runtime query under valgrind, installing it, also not part of `all`).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
+//! - `hashes [--bless]`: bake fixed outputs on the CPU and compare their hashes with
+//!   `tests/hashes/hashes.txt`, what a refactoring must not change (`hashes.rs`; not part
+//!   of `test`).
 //! - `golden [--bless]`: bake the bundled scenes, render fixed views, compare them with
 //!   `tests/golden/*.png` (part of `test`).
 
@@ -18,6 +21,7 @@ use anyhow::{Context, Result, bail};
 mod assets;
 mod benchtable;
 mod golden;
+mod hashes;
 mod instructions;
 mod plots;
 mod prereq;
@@ -36,16 +40,18 @@ fn main() -> Result<()> {
         Some("golden") => golden::run(&root, args.get(1).map(String::as_str) == Some("--bless")),
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         Some("tidy") => tidy::run(&root),
+        Some("hashes") => hashes::run(&root, args.get(1).map(String::as_str) == Some("--bless")),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless]>\n\n\
+                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless] | hashes [--bless]>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, tidy, clippy and every test\n\
                  tidy    check layering, module docs and file sizes\n\
                  bench   run the criterion benchmarks\n\
                  fuzz    fuzz the volume reader (cargo-fuzz; default 60 s)\n\
                  assets  regenerate the procedural assets (--check: fail if they are stale)\n\
-                 golden  render the bundled scenes and compare with tests/golden (--bless: accept)"
+                 golden  render the bundled scenes and compare with tests/golden (--bless: accept)\n\
+                 hashes  bake fixed outputs and compare their hashes with tests/hashes (--bless: accept)"
             );
             bail!("no or unknown verb");
         }

@@ -17,6 +17,7 @@
 //! backend may split a batch as it likes.
 
 pub mod cpu;
+pub mod estimator;
 pub mod fallback;
 pub mod integrator;
 pub mod probe;
