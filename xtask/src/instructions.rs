@@ -100,7 +100,7 @@ fn run(bench: &Path, out_dir: &Path) -> Result<()> {
         if !status.success() {
             bail!("valgrind on `{row}` failed ({status})");
         }
-        let (cost, calls) = inclusive(&out, &format!("irv_runtime::Volume::{entry}"))?;
+        let (cost, calls) = inclusive(&out, entry)?;
         if calls == 0 {
             bail!("`{row}` made no call to {entry} (did the CPU or valgrind lack AVX2?)");
         }
@@ -132,10 +132,15 @@ fn inclusive(path: &Path, function: &str) -> Result<(u64, u64)> {
                 None => names.get(rest).cloned().unwrap_or_default(),
             };
             // Only a `cfn=` line names the callee of the `calls=` that follows.
+            // A method of `Volume` named `function`, wherever its impl lives
+            // (`irv_runtime::Volume::f`, `irv_runtime::query::<impl …::Volume>::f`).
             target = line.starts_with("cfn=")
-                && name
-                    .strip_prefix(function)
-                    .is_some_and(|r| !r.starts_with(|c: char| c.is_alphanumeric() || c == '_'));
+                && name.contains("Volume")
+                && name.match_indices(function).any(|(at, _)| {
+                    let after = &name[at + function.len()..];
+                    !after.starts_with(|c: char| c.is_alphanumeric() || c == '_')
+                        && name[..at].ends_with("::")
+                });
             continue;
         }
         if let Some(rest) = line.strip_prefix("calls=") {
