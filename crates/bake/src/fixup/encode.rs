@@ -1,10 +1,13 @@
 //! What goes into the file besides the samples: the coefficient encoding and the scene's
 //! identity.
 
-use irv_format::{Coefficients, Encoding};
+use std::collections::BTreeMap;
+
+use irv_format::{Coefficients, Encoding, Metadata};
 
 use crate::scene::Scene;
 use crate::trace::integrator::hash64;
+use crate::trace::probe::ProbeSettings;
 
 /// Encodes the baked coefficients, warning where f16 saturated some of them.
 pub(crate) fn encode_coefficients(
@@ -23,6 +26,38 @@ pub(crate) fn encode_coefficients(
         ));
     }
     coefficients
+}
+
+/// The file's metadata: the generator, the scene's hash, and the settings every bake
+/// records (bounces, rays, seed, spacing, the firefly clamp and gradient step when set)
+/// with a strategy's own `extra` keys.
+pub(crate) fn metadata(
+    scene: &Scene,
+    probe: &ProbeSettings,
+    spacing: f32,
+    gradient_step: Option<f32>,
+    extra: impl IntoIterator<Item = (&'static str, serde_json::Value)>,
+) -> Metadata {
+    use serde_json::json;
+    let mut settings = BTreeMap::new();
+    let path = &probe.path;
+    settings.insert("bounces".to_owned(), json!(path.bounces));
+    settings.insert("rays_per_probe".to_owned(), json!(probe.rays));
+    settings.insert("seed".to_owned(), json!(probe.seed));
+    settings.insert("spacing".to_owned(), json!(spacing));
+    if let Some(c) = path.firefly_clamp {
+        settings.insert("firefly_clamp".to_owned(), json!(c));
+    }
+    if let Some(h) = gradient_step {
+        settings.insert("gradient_step".to_owned(), json!(h));
+    }
+    settings.extend(extra.into_iter().map(|(k, v)| (k.to_owned(), v)));
+    Metadata {
+        generator: format!("irv-bake {}", env!("CARGO_PKG_VERSION")),
+        scene_hash: format!("{:016x}", scene_hash(scene)),
+        settings,
+        ..Default::default()
+    }
 }
 
 /// A hash of what the bake depends on (geometry and emission), so a stale volume can be

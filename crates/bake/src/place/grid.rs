@@ -6,17 +6,16 @@
 //! relocated out of it (virtual offset) and/or filled from valid neighbours (dilation),
 //! as [`InvalidProbes`] says; their flags go into the file.
 
-use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use irv_format::layout::validity;
-use irv_format::{Metadata, VolumeData, build_octree};
+use irv_format::{VolumeData, build_octree};
 use irv_sh::glam::Vec3;
 
 use crate::BakeError;
 use crate::accel::Bvh;
 use crate::control::BakeControl;
-use crate::fixup::encode::{encode_coefficients, scene_hash};
+use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::gradients::{difference, usable_side};
 use crate::fixup::validity::{dilate, flag, relocate, relocation_target};
 use crate::fixup::{InvalidProbes, band_truncation_errors, check_finite};
@@ -308,18 +307,6 @@ pub fn bake_grid(
     );
     let coefficients =
         encode_coefficients(&values, settings.bands, settings.encoding, &mut warnings);
-    let mut meta = BTreeMap::new();
-    let path = &settings.probe.path;
-    meta.insert("bounces".to_owned(), serde_json::json!(path.bounces));
-    meta.insert("rays_per_probe".to_owned(), serde_json::json!(rays));
-    meta.insert("seed".to_owned(), serde_json::json!(settings.probe.seed));
-    meta.insert("spacing".to_owned(), serde_json::json!(settings.spacing));
-    if let Some(c) = path.firefly_clamp {
-        meta.insert("firefly_clamp".to_owned(), serde_json::json!(c));
-    }
-    if let Some(h) = settings.gradient_step {
-        meta.insert("gradient_step".to_owned(), serde_json::json!(h));
-    }
     Ok(GridBake {
         volume: VolumeData {
             bounds_min: bounds.min.to_array(),
@@ -334,12 +321,13 @@ pub fn bake_grid(
             coefficients,
             gradients,
             validity: flags,
-            metadata: Metadata {
-                generator: format!("irv-bake {}", env!("CARGO_PKG_VERSION")),
-                scene_hash: format!("{:016x}", scene_hash(scene)),
-                settings: meta,
-                ..Default::default()
-            },
+            metadata: metadata(
+                scene,
+                &settings.probe,
+                settings.spacing,
+                settings.gradient_step,
+                [],
+            ),
             path: None,
         },
         probes: positions.len(),

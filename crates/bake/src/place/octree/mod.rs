@@ -41,7 +41,7 @@ use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use irv_format::layout::{NO_CHILD, validity};
-use irv_format::{Gradients, Metadata, VolumeData};
+use irv_format::{Gradients, VolumeData};
 use irv_sh::glam::Vec3;
 use serde_json::json;
 
@@ -50,7 +50,7 @@ use crate::accel::Bvh;
 use crate::control::BakeControl;
 use crate::fixup::band_truncation_errors;
 use crate::fixup::bands::Measure;
-use crate::fixup::encode::{encode_coefficients, scene_hash};
+use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::validity::dilate;
 use crate::place::grid::{GridBake, GridSettings};
 use crate::place::{check_settings, far_from_origin};
@@ -383,24 +383,19 @@ pub fn bake_octree(
         .unwrap_or(0);
 
     let coefficients = encode_coefficients(&values, bands, settings.encoding, &mut warnings);
-    let mut meta = std::collections::BTreeMap::new();
-    let path = &settings.probe.path;
-
-    meta.insert("layout".to_owned(), json!("octree"));
-    meta.insert("bounces".to_owned(), json!(path.bounces));
-    meta.insert("rays_per_probe".to_owned(), json!(settings.probe.rays));
-    meta.insert("seed".to_owned(), json!(settings.probe.seed));
-    meta.insert("spacing".to_owned(), json!(settings.spacing));
-    meta.insert("tolerance".to_owned(), json!(octree.tolerance));
-    meta.insert("error_floor".to_owned(), json!(octree.error_floor));
-    meta.insert("estimated_error_mean".to_owned(), json!(error_mean));
-    meta.insert("estimated_error_max".to_owned(), json!(error_max));
-    if let Some(c) = path.firefly_clamp {
-        meta.insert("firefly_clamp".to_owned(), json!(c));
-    }
-    if let Some(h) = settings.gradient_step {
-        meta.insert("gradient_step".to_owned(), json!(h));
-    }
+    let meta = metadata(
+        scene,
+        &settings.probe,
+        settings.spacing,
+        settings.gradient_step,
+        [
+            ("layout", json!("octree")),
+            ("tolerance", json!(octree.tolerance)),
+            ("error_floor", json!(octree.error_floor)),
+            ("estimated_error_mean", json!(error_mean)),
+            ("estimated_error_max", json!(error_max)),
+        ],
+    );
     let probes = keys.len();
 
     Ok(OctreeBake {
@@ -418,12 +413,7 @@ pub fn bake_octree(
                 coefficients,
                 gradients,
                 validity: flags,
-                metadata: Metadata {
-                    generator: format!("irv-bake {}", env!("CARGO_PKG_VERSION")),
-                    scene_hash: format!("{:016x}", scene_hash(scene)),
-                    settings: meta,
-                    ..Default::default()
-                },
+                metadata: meta,
                 path: None,
             },
             probes,
