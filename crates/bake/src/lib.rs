@@ -97,6 +97,14 @@ impl Bake {
     pub fn volume(&self) -> &irv_format::VolumeData {
         &self.grid().volume
     }
+
+    /// The volume, to change before writing it.
+    pub fn volume_mut(&mut self) -> &mut irv_format::VolumeData {
+        match &mut self.layout {
+            Layout::Grid(g) => &mut g.volume,
+            Layout::Octree(o) => &mut o.bake.volume,
+        }
+    }
 }
 
 /// Bakes `scene` as `config` says: the bake box, a uniform grid or an adaptive octree,
@@ -112,7 +120,7 @@ pub fn bake(
     let bvh_time = t.elapsed();
     let settings = config.grid_settings(config.sky()?);
     let (bounds, _) = config.bake_box(scene);
-    let mut layout = match config.octree_settings() {
+    let layout = match config.octree_settings() {
         Some(o) => Layout::Octree(place::octree::bake_octree(
             scene, &bvh, bounds, &settings, &o, control,
         )?),
@@ -120,7 +128,12 @@ pub fn bake(
             scene, &bvh, bounds, &settings, control,
         )?),
     };
-    let path = match config.path(&scene.path)? {
+    let mut done = Bake {
+        layout,
+        path: None,
+        bvh_time,
+    };
+    done.path = match config.path(&scene.path)? {
         None => None,
         Some((walk, path_settings)) => {
             let tracer = settings.probe.tracer(scene, &bvh);
@@ -128,20 +141,12 @@ pub fn bake(
             // traced the volume.
             let mut cpu = trace::cpu::CpuBackend::new(&tracer)?;
             let samples = place::path::bake_path(&mut cpu, &bvh, &walk, &path_settings, control)?;
-            let volume = match &mut layout {
-                Layout::Grid(g) => &mut g.volume,
-                Layout::Octree(o) => &mut o.bake.volume,
-            };
-            volume.path = Some(samples);
+            done.volume_mut().path = Some(samples);
             Some(PathBake {
                 settings: path_settings,
                 span: walk.span(),
             })
         }
     };
-    Ok(Bake {
-        layout,
-        path,
-        bvh_time,
-    })
+    Ok(done)
 }

@@ -339,28 +339,28 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         progress: Some(&report),
         cancel: Some(&cancel),
     };
-    let done = match irv_bake::bake(&config, &scene, control) {
+    let mut done = match irv_bake::bake(&config, &scene, control) {
         Err(BakeError::Cancelled) => {
             eprintln!();
             bail!("cancelled: nothing was written");
         }
         r => r?,
     };
-    let bake = done.grid();
-    let octree = done.octree();
-    let path_report = match &done.path {
+    // What the path samples add: the volume's size without them (taken out and put
+    // back, not copied).
+    let path_report = match done.path.clone() {
         None => None,
         Some(p) => {
-            let without_path = irv_format::VolumeData {
-                path: None,
-                ..bake.volume.clone()
-            };
-            let volume_bytes = irv_format::to_bytes(&without_path)
-                .context("encoding the volume")?
-                .len();
+            let volume = done.volume_mut();
+            let samples = volume.path.take();
+            let volume_bytes = irv_format::to_bytes(volume).map(|b| b.len());
+            volume.path = samples;
+            let volume_bytes = volume_bytes.context("encoding the volume")?;
             Some((p.settings, p.span.0, p.span.1, volume_bytes))
         }
     };
+    let bake = done.grid();
+    let octree = done.octree();
     let t = Instant::now();
     let bytes = irv_format::to_bytes(&bake.volume).context("encoding the volume")?;
     write_atomically(&args.output, &bytes)?;

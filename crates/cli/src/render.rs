@@ -134,7 +134,7 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
     let (min, max) = vol.bounds();
     let camera = match show.camera()? {
         Some(c) => c,
-        None => loaded.default_camera,
+        None => loaded.default_camera(&vol),
     };
     let axis = show.slice_axis.index();
     let view = args.view.view(|| {

@@ -158,8 +158,8 @@ pub(crate) struct Loaded {
     pub(crate) mesh: Mesh,
     /// `--object-mesh`, centred.
     pub(crate) object_mesh: Option<Mesh>,
-    /// Where the view starts without `--camera` ([`default_camera`]).
-    pub(crate) default_camera: Camera,
+    /// The scene as imported (its cameras and triangles frame the default view).
+    scene: irv_bake::Scene,
 }
 
 impl Loaded {
@@ -173,6 +173,12 @@ impl Loaded {
         self.reference
             .as_ref()
             .map(|b| Volume::from_bytes(b.as_bytes()).expect("validated when loaded"))
+    }
+
+    /// Where the view starts without `--camera` ([`default_camera`]); computed only
+    /// then, as it builds a BVH and sorts the volume's samples.
+    pub(crate) fn default_camera(&self, volume: &Volume<'_>) -> Camera {
+        default_camera(&self.scene, volume)
     }
 }
 
@@ -199,16 +205,12 @@ impl ShowArgs {
             .as_deref()
             .map(load_object_mesh)
             .transpose()?;
-        let default_camera = {
-            let v = Volume::from_bytes(volume.as_bytes()).expect("validated when loaded");
-            default_camera(&scene, &v)
-        };
         Ok(Loaded {
             volume,
             reference,
             mesh: scene_mesh(&scene),
             object_mesh,
-            default_camera,
+            scene,
         })
     }
 

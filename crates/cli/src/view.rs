@@ -732,7 +732,7 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
         Some(c) => parse_camera(c)?,
         None => {
             // Orbit about the middle of the view rather than the far wall.
-            let c = loaded.default_camera;
+            let c = loaded.default_camera(&volume);
             Camera {
                 target: c.eye + 0.5 * (c.target - c.eye),
                 ..c

@@ -19,10 +19,10 @@ use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::gradients::{difference, usable_side};
 use crate::fixup::validity::{dilate, flag, relocate, relocation_target};
 use crate::fixup::{InvalidProbes, band_truncation_errors, check_finite};
-use crate::place::{check_settings, far_from_origin};
+use crate::place::{check_settings, start_session};
 use crate::scene::{Aabb, Scene};
 use crate::trace::probe::ProbeSettings;
-use crate::trace::{Backend, BackendStats, Session};
+use crate::trace::{Backend, BackendStats};
 
 /// Most probes one grid may hold (a 256³ grid); more is almost certainly a unit mistake.
 pub const MAX_PROBES: u64 = 1 << 24;
@@ -147,20 +147,7 @@ pub fn bake_grid(
         .map(|p| Vec3::from_array(*p))
         .collect();
     let tracer = settings.probe.tracer(scene, bvh);
-    tracer.check_inputs()?;
-    let rays = settings.probe.rays;
-    let warnings: Vec<String> = far_from_origin(bounds, settings.spacing)
-        .into_iter()
-        .collect();
-    let mut run = Session::start(
-        &settings.backend,
-        &tracer,
-        bvh,
-        control,
-        settings.bands,
-        rays,
-        warnings,
-    )?;
+    let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
 
     let start = Instant::now();
     let ids: Vec<u64> = (0..positions.len() as u64).collect();

@@ -18,9 +18,35 @@ pub mod path;
 pub mod points;
 
 use crate::BakeError;
+use crate::accel::Bvh;
+use crate::control::BakeControl;
 use crate::scene::Aabb;
-use crate::trace::MAX_BANDS;
+use crate::trace::integrator::Tracer;
+use crate::trace::{MAX_BANDS, Session};
 use grid::GridSettings;
+
+/// The tracing session of a bake of `settings` over `bounds`: the backend they choose
+/// for their bands and rays, with the far-from-origin warning first. Selecting the
+/// backend checks the tracer's inputs.
+pub(crate) fn start_session<'a, 't>(
+    settings: &GridSettings,
+    tracer: &'t Tracer<'t>,
+    bvh: &'t Bvh,
+    bounds: Aabb,
+    control: BakeControl<'a>,
+) -> Result<Session<'a, 't>, BakeError> {
+    Session::start(
+        &settings.backend,
+        tracer,
+        bvh,
+        control,
+        settings.bands,
+        settings.probe.rays,
+        far_from_origin(bounds, settings.spacing)
+            .into_iter()
+            .collect(),
+    )
+}
 
 /// The checks every bake makes of its grid settings and box (the gradient step is a
 /// fraction of the spacing, or of the finest cell at a sample in an octree).

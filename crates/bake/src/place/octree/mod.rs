@@ -53,9 +53,8 @@ use crate::fixup::bands::Measure;
 use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::validity::dilate;
 use crate::place::grid::{GridBake, GridSettings};
-use crate::place::{check_settings, far_from_origin};
+use crate::place::{check_settings, start_session};
 use crate::scene::{Aabb, Scene};
-use crate::trace::Session;
 use lattice::{Ctx, Store};
 
 /// Deepest level an octree may have below its root cells.
@@ -237,19 +236,7 @@ pub fn bake_octree(
     let nb = ctx.measure.nb;
 
     let tracer = settings.probe.tracer(scene, bvh);
-    tracer.check_inputs()?;
-    let warnings: Vec<String> = far_from_origin(bounds, settings.spacing)
-        .into_iter()
-        .collect();
-    let mut run = Session::start(
-        &settings.backend,
-        &tracer,
-        bvh,
-        control,
-        settings.bands,
-        settings.probe.rays,
-        warnings,
-    )?;
+    let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
     let mut store = Store::new(nb);
     let trace_start = Instant::now();
     let (mut cells, heuristic_time) =
