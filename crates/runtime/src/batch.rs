@@ -120,7 +120,7 @@ impl<'a> Volume<'a> {
             if start + LANES < n {
                 // Where blocks cross leaves (random points), the root nodes of the block
                 // after next are asked for too, so that locating the next block does not
-                // wait on them: random batches at depth 0 took ~0.77x the time.
+                // wait on them (docs/BENCHMARKS.md has what it saves).
                 if matches!(blocks[b % 2], Located::Each(_)) {
                     self.prefetch_roots(x, y, z, start + 2 * LANES);
                 }

@@ -55,8 +55,8 @@ impl<'a> Volume<'a> {
 
     /// Asks for the cache lines a query in `node` will read (a hint: it never faults).
     /// The addresses come from the whole arrays and the corner index, without slicing
-    /// per sample: a prefetch needs no bounds check, and the slicing took ~10x the
-    /// instructions of the prefetches themselves (callgrind, random batches).
+    /// per sample: a prefetch needs no bounds check, and slicing would cost more than
+    /// the prefetches themselves.
     #[inline]
     pub(crate) fn prefetch(&self, node: u32, gradients: bool) {
         let Some(n) = self.file.nodes().get(node as usize) else {

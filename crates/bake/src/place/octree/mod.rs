@@ -108,8 +108,8 @@ impl Default for OctreeSettings {
             tolerance: 0.1,
             error_floor: 0.05,
             geometry: true,
-            // Off: on the bundled scenes it made the bake trace 2-6x more positions for
-            // the same tree (the error test already finds what it would).
+            // Off: it makes the bake trace several times more positions for the same tree
+            // (the error test already finds what it would; docs/BENCHMARKS.md).
             depth_ratio: 0.0,
             depth_rays: 64,
             gradient_threshold: 0.5,
