@@ -3,16 +3,14 @@
 //! runs of points in one direct leaf blended with one set-up; results bit for bit
 //! [`Volume::sample`]'s.
 
-use irv_format::layout::Node;
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
-use crate::cursor::LeafCell;
-use crate::locate::{Leaf, NO_LEAF};
-use crate::query::CornerTerms;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
-use crate::simd;
-use crate::stencil::{self, LANES, LaneWeights, Lanes};
+use crate::kernel::Avx2;
+use crate::kernel::{Kernel, Portable};
+use crate::locate::{Leaf, LeafCell, NO_LEAF};
+use crate::stencil::{LANES, Lanes};
 use crate::volume::Volume;
 use crate::{Mode, RuntimeError};
 
@@ -25,23 +23,6 @@ pub(crate) enum Located {
     /// Each point's own leaf: a block that crosses leaves, the batch's first, or its
     /// short last one (of which only the first points are set).
     Each([Leaf; LANES]),
-}
-
-/// Points `start..start + LANES` of a batch as lanes; lanes past the end are zero.
-#[inline(always)]
-pub(crate) fn lanes_at(x: &[f32], y: &[f32], z: &[f32], start: usize) -> Lanes<3> {
-    let mut p = [[0.0; LANES]; 3];
-    for (p, c) in p.iter_mut().zip([x, y, z]) {
-        match c.get(start..start + LANES) {
-            Some(c) => p.copy_from_slice(c),
-            None => {
-                for (p, c) in p.iter_mut().zip(c.get(start..).unwrap_or(&[])) {
-                    *p = *c;
-                }
-            }
-        }
-    }
-    p
 }
 
 impl<'a> Volume<'a> {
@@ -72,12 +53,12 @@ impl<'a> Volume<'a> {
             });
         }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused {
-            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
-            unsafe { self.sample_batch_fused::<N>(x, y, z, mode, out) };
+        if let Some(avx2) = self.avx2() {
+            // SAFETY: an `Avx2` exists only where the CPU has the features enabled.
+            unsafe { self.sample_batch_fused::<N>(avx2, x, y, z, mode, out) };
             return Ok(());
         }
-        self.sample_batch_impl::<N>(x, y, z, mode, out);
+        self.sample_batch_impl::<_, N>(Portable, x, y, z, mode, out);
         Ok(())
     }
 
@@ -86,20 +67,22 @@ impl<'a> Volume<'a> {
     #[target_feature(enable = "avx2,fma,f16c,popcnt")]
     pub(crate) fn sample_batch_fused<const N: usize>(
         &self,
+        avx2: Avx2,
         x: &[f32],
         y: &[f32],
         z: &[f32],
         mode: Mode,
         out: &mut [ShRgb<N>],
     ) {
-        self.sample_batch_impl::<N>(x, y, z, mode, out)
+        self.sample_batch_impl::<_, N>(avx2, x, y, z, mode, out)
     }
 
     /// The batch's body; the slices have equal lengths.
     #[cfg_attr(not(debug_assertions), inline(always))]
     #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn sample_batch_impl<const N: usize>(
+    pub(crate) fn sample_batch_impl<K: Kernel, const N: usize>(
         &self,
+        kernel: K,
         x: &[f32],
         y: &[f32],
         z: &[f32],
@@ -109,10 +92,10 @@ impl<'a> Volume<'a> {
         let n = out.len();
         let mut blocks = [Located::Each([NO_LEAF; LANES]); 2];
         let mut prev: Option<LeafCell> = None;
-        let gradients = matches!(mode, Mode::Taylor | Mode::Tricubic);
+        let gradients = mode.uses_gradients();
         let nodes = self.file.nodes();
         if n > 0 {
-            blocks[0] = self.locate_block(x, y, z, 0, &mut prev, gradients);
+            blocks[0] = self.locate_block(kernel, x, y, z, 0, &mut prev, gradients);
         }
         for (b, start) in (0..n).step_by(LANES).enumerate() {
             // Located a block ahead, so that a new leaf's data is prefetched while this
@@ -125,20 +108,23 @@ impl<'a> Volume<'a> {
                     self.prefetch_roots(x, y, z, start + 2 * LANES);
                 }
                 blocks[(b + 1) % 2] =
-                    self.locate_block(x, y, z, start + LANES, &mut prev, gradients);
+                    self.locate_block(kernel, x, y, z, start + LANES, &mut prev, gradients);
             }
             let end = (start + LANES).min(n);
             let out = &mut out[start..end];
             // Runs of points in one direct leaf (along a path, mostly whole blocks):
             // weights lane by lane and the leaf's checks once per run.
-            let lanes = matches!(mode, Mode::Trilinear | Mode::Taylor);
+            let lanes = mode.blends_lanes();
+            let block = (x, y, z, start);
             match &blocks[b % 2] {
                 Located::Shared { cell, local } => {
                     let node = &nodes[cell.node as usize];
                     let direct = self.direct(cell.node);
-                    if lanes && direct {
-                        self.lanes_into(node, local, 0..out.len(), (x, y, z, start), mode, out);
-                    } else {
+                    let points = 0..out.len();
+                    if !(lanes
+                        && direct
+                        && mode.direct_lanes(self, kernel, node, local, points, block, out))
+                    {
                         for (j, out) in out.iter_mut().enumerate() {
                             let leaf = Leaf {
                                 node: cell.node,
@@ -148,7 +134,7 @@ impl<'a> Volume<'a> {
                             };
                             let i = start + j;
                             let p = Vec3::new(x[i], y[i], z[i]);
-                            self.sample_leaf_into::<N>(&leaf, node, direct, p, mode, out);
+                            self.sample_leaf_into(kernel, &leaf, node, direct, p, mode, out);
                         }
                     }
                 }
@@ -160,20 +146,21 @@ impl<'a> Volume<'a> {
                         let run = j + leaves[j..].iter().take_while(|l| l.node == at).count();
                         let node = &nodes[at as usize];
                         let direct = self.direct(at);
-                        if lanes && direct && run - j > 1 {
+                        let blended = lanes && direct && run - j > 1 && {
                             let mut local = [[0.0; LANES]; 3];
                             for (k, leaf) in leaves.iter().enumerate().take(run).skip(j) {
                                 for (a, l) in local.iter_mut().enumerate() {
                                     l[k] = leaf.local[a];
                                 }
                             }
-                            self.lanes_into(node, &local, j..run, (x, y, z, start), mode, out);
-                        } else {
+                            mode.direct_lanes(self, kernel, node, &local, j..run, block, out)
+                        };
+                        if !blended {
                             for k in j..run {
                                 let i = start + k;
                                 let p = Vec3::new(x[i], y[i], z[i]);
-                                let out = &mut out[k];
-                                self.sample_leaf_into::<N>(&leaves[k], node, direct, p, mode, out);
+                                let (leaf, out) = (&leaves[k], &mut out[k]);
+                                self.sample_leaf_into(kernel, leaf, node, direct, p, mode, out);
                             }
                         }
                         j = run;
@@ -183,87 +170,16 @@ impl<'a> Volume<'a> {
         }
     }
 
-    /// The direct path for points `points` of a batch block in leaf `node` (trilinear or
-    /// Taylor), their local coordinates given lane by lane: weights lane by lane, then the
-    /// corner kernel over the points. `batch` is the batch's coordinates and the block's
-    /// start (Taylor reads the points).
-    #[cfg_attr(not(debug_assertions), inline(always))]
-    #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn lanes_into<const N: usize>(
-        &self,
-        node: &Node,
-        local: &Lanes<3>,
-        points: core::ops::Range<usize>,
-        batch: (&[f32], &[f32], &[f32], usize),
-        mode: Mode,
-        out: &mut [ShRgb<N>],
-    ) {
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused {
-            let (x, y, z, start) = batch;
-            // SAFETY: as in `block_within`.
-            let w = unsafe { simd::block_trilinear(local) };
-            if mode == Mode::Trilinear {
-                let weights = LaneWeights {
-                    points,
-                    w: &w,
-                    d: &stencil::NO_LANE_STEPS,
-                };
-                return self.corners_into::<N, _>(
-                    &node.corners,
-                    &weights,
-                    CornerTerms::Values,
-                    out,
-                );
-            }
-            // SAFETY: as in `block_within`.
-            if let Some(p) = unsafe { simd::block_points(x, y, z, start, self.min, self.max) } {
-                let corners = stencil::corner_positions(self.file.positions(), node);
-                // SAFETY: as in `block_within`.
-                let d = unsafe { simd::block_taylor(&w, &p, &corners) };
-                let weights = LaneWeights {
-                    points,
-                    w: &w,
-                    d: &d,
-                };
-                return self.corners_into::<N, _>(
-                    &node.corners,
-                    &weights,
-                    CornerTerms::Taylor,
-                    out,
-                );
-            }
-        }
-        let w = stencil::trilinear_lanes(local);
-        if mode == Mode::Trilinear {
-            let weights = LaneWeights {
-                points,
-                w: &w,
-                d: &stencil::NO_LANE_STEPS,
-            };
-            self.corners_into::<N, _>(&node.corners, &weights, CornerTerms::Values, out);
-        } else {
-            let (x, y, z, start) = batch;
-            let p = self.clamp_lanes(lanes_at(x, y, z, start));
-            let corners = stencil::corner_positions(self.file.positions(), node);
-            let d = stencil::taylor_lanes(&w, &p, &corners);
-            let weights = LaneWeights {
-                points,
-                w: &w,
-                d: &d,
-            };
-            self.corners_into::<N, _>(&node.corners, &weights, CornerTerms::Taylor, out);
-        }
-    }
-
     /// Locates the batch's points from `start` (a block of [`LANES`] or what is left):
     /// all in `prev`, the previous point's leaf, tested lane by lane (a path's usual
     /// block), or else point by point, each first against the previous point's leaf as
     /// a cursor does. A new leaf's data is prefetched.
     #[cfg_attr(not(debug_assertions), inline(always))]
     #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn locate_block(
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn locate_block<K: Kernel>(
         &self,
+        kernel: K,
         x: &[f32],
         y: &[f32],
         z: &[f32],
@@ -274,7 +190,7 @@ impl<'a> Volume<'a> {
         let end = (start + LANES).min(x.len());
         if end - start == LANES
             && let Some(c) = prev
-            && let Some(local) = self.block_within(c, (x, y, z, start))
+            && let Some(local) = kernel.block_within(self, c, (x, y, z, start))
         {
             return Located::Shared { cell: *c, local };
         }
@@ -323,69 +239,5 @@ impl<'a> Volume<'a> {
             }
         }
         Located::Each(leaves)
-    }
-
-    /// [`within_lanes`](Self::within_lanes) for the [`LANES`] points of a batch from
-    /// `start` (`batch`: the coordinates and `start`), in AVX registers where the fused
-    /// kernel runs (the same values).
-    #[inline(always)]
-    pub(crate) fn block_within(
-        &self,
-        c: &LeafCell,
-        batch: (&[f32], &[f32], &[f32], usize),
-    ) -> Option<Lanes<3>> {
-        let (x, y, z, start) = batch;
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused {
-            // SAFETY: `fused` is set only where the CPU has the features
-            // (`fused_available`); this is inlined into `sample_batch_fused` (or into the
-            // portable entry point, where `fused` is false).
-            return unsafe {
-                let p = simd::block_points(x, y, z, start, self.min, self.max)?;
-                simd::block_within(&p, self.min, self.inv_root_cell, c.scale, c.cell)
-            };
-        }
-        self.within_lanes(c, lanes_at(x, y, z, start))
-    }
-
-    /// [`within`](Self::within) for [`LANES`] points at once (`p[axis][j]`): their local
-    /// coordinates in `c` when every one lies in it, computed with the same operations
-    /// lane by lane (so bit for bit what `within` gives each).
-    #[inline(always)]
-    pub(crate) fn within_lanes(&self, c: &LeafCell, p: Lanes<3>) -> Option<Lanes<3>> {
-        let p = self.clamp_lanes(p);
-        let mut local = [[0.0; LANES]; 3];
-        let mut inside = [1u32; LANES];
-        for a in 0..3 {
-            let g = stencil::lanes_mul(
-                stencil::lanes_sub(p[a], [self.min[a]; LANES]),
-                [self.inv_root_cell[a]; LANES],
-            );
-            local[a] =
-                stencil::lanes_sub(stencil::lanes_mul(g, [c.scale; LANES]), [c.cell[a]; LANES]);
-            for j in 0..LANES {
-                // NaN counts as outside, as in `within`.
-                let t = local[a][j];
-                inside[j] &= (t >= 0.0) as u32 & (t <= 1.0) as u32;
-            }
-        }
-        let mut all = 1;
-        for i in inside {
-            all &= i;
-        }
-        (all == 1).then_some(local)
-    }
-
-    /// `p` clamped to the bounds lane by lane, as `Vec3::clamp` does per point.
-    #[inline(always)]
-    pub(crate) fn clamp_lanes(&self, p: Lanes<3>) -> Lanes<3> {
-        let mut out = [[0.0; LANES]; 3];
-        for a in 0..3 {
-            let (lo, hi) = (self.min[a], self.max[a]);
-            for j in 0..LANES {
-                out[a][j] = p[a][j].max(lo).min(hi);
-            }
-        }
-        out
     }
 }

@@ -6,7 +6,10 @@ use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
 use crate::Mode;
-use crate::locate::Leaf;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+use crate::kernel::Avx2;
+use crate::kernel::{Kernel, Portable};
+use crate::locate::{Leaf, LeafCell};
 use crate::volume::Volume;
 
 /// The leaf of an object's last query: [`Volume::sample_at_cursor`] reuses it while the
@@ -28,18 +31,6 @@ pub(crate) struct CursorLeaf {
     pub(crate) volume: usize,
 }
 
-/// A leaf as `locate` found it, kept to test later points against it without a descent.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct LeafCell {
-    pub(crate) node: u32,
-    /// `2^level` and the cell's lattice coordinates at its level, as `locate` computes
-    /// them, so the local coordinates come out bit for bit the same.
-    pub(crate) scale: f32,
-    pub(crate) cell: Vec3,
-    pub(crate) min: Vec3,
-    pub(crate) size: Vec3,
-}
-
 impl<'a> Volume<'a> {
     /// [`sample`](Self::sample) through a per-object [`Cursor`]: while `p` stays in the
     /// leaf of the cursor's last query, the descent is skipped. The result equals
@@ -54,39 +45,60 @@ impl<'a> Volume<'a> {
     ) -> ShRgb<N> {
         let mut out = ShRgb::<N>::ZERO;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused {
-            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
-            unsafe { self.sample_at_cursor_fused::<N>(cursor, p, mode, &mut out) };
+        if let Some(avx2) = self.avx2() {
+            // SAFETY: an `Avx2` exists only where the CPU has the features enabled.
+            unsafe {
+                self.sample_at_cursor_fused::<N>(avx2, cursor, p.x, p.y, p.z, mode, &mut out)
+            };
             return out;
         }
-        self.sample_at_cursor_impl::<N>(cursor, p, mode, &mut out);
+        self.sample_at_cursor_portable::<N>(cursor, p, mode, &mut out);
         out
     }
 
-    /// [`sample_at_cursor`](Self::sample_at_cursor) compiled for AVX2 + FMA + F16C + POPCNT.
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma,f16c,popcnt")]
-    pub(crate) fn sample_at_cursor_fused<const N: usize>(
+    /// [`sample_at_cursor`](Self::sample_at_cursor) with the portable kernel, out of
+    /// line as `Volume::sample_portable` is.
+    #[cfg_attr(all(feature = "std", target_arch = "x86_64"), inline(never))]
+    pub(crate) fn sample_at_cursor_portable<const N: usize>(
         &self,
         cursor: &mut Cursor,
         p: Vec3,
         mode: Mode,
         out: &mut ShRgb<N>,
     ) {
-        self.sample_at_cursor_impl::<N>(cursor, p, mode, out)
+        self.sample_at_cursor_impl::<_, N>(Portable, cursor, p, mode, out)
+    }
+
+    /// [`sample_at_cursor`](Self::sample_at_cursor) compiled for AVX2 + FMA + F16C + POPCNT,
+    /// the point in registers as in `Volume::sample_fused`.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma,f16c,popcnt")]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn sample_at_cursor_fused<const N: usize>(
+        &self,
+        avx2: Avx2,
+        cursor: &mut Cursor,
+        x: f32,
+        y: f32,
+        z: f32,
+        mode: Mode,
+        out: &mut ShRgb<N>,
+    ) {
+        self.sample_at_cursor_impl::<_, N>(avx2, cursor, Vec3::new(x, y, z), mode, out)
     }
 
     #[cfg_attr(not(debug_assertions), inline(always))]
     #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn sample_at_cursor_impl<const N: usize>(
+    pub(crate) fn sample_at_cursor_impl<K: Kernel, const N: usize>(
         &self,
+        kernel: K,
         cursor: &mut Cursor,
         p: Vec3,
         mode: Mode,
         out: &mut ShRgb<N>,
     ) {
         if let Some((leaf, node, direct)) = self.cursor_leaf(cursor, p) {
-            return self.sample_leaf_into::<N>(&leaf, node, direct, p, mode, out);
+            return self.sample_leaf_into(kernel, &leaf, node, direct, p, mode, out);
         }
         let leaf = self.locate(p);
         let node = &self.file.nodes()[leaf.node as usize];
@@ -96,33 +108,7 @@ impl<'a> Volume<'a> {
             direct,
             volume: self.id,
         });
-        self.sample_leaf_into::<N>(&leaf, node, direct, p, mode, out)
-    }
-
-    /// What later queries need to test points against `leaf` (whose node is `node`).
-    #[inline(always)]
-    pub(crate) fn leaf_cell(&self, leaf: &Leaf, node: &Node) -> LeafCell {
-        LeafCell {
-            node: leaf.node,
-            scale: (1u32 << node.level as u32) as f32,
-            cell: ((leaf.min - self.min) / leaf.size).round(),
-            min: leaf.min,
-            size: leaf.size,
-        }
-    }
-
-    /// `p` located in `c`, if it lies in that leaf (faces included): the same local
-    /// coordinates `locate` computes, without the descent.
-    #[inline(always)]
-    pub(crate) fn within(&self, c: &LeafCell, p: Vec3) -> Option<Leaf> {
-        let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
-        let local = g * c.scale - c.cell;
-        (local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all()).then_some(Leaf {
-            node: c.node,
-            min: c.min,
-            size: c.size,
-            local,
-        })
+        self.sample_leaf_into(kernel, &leaf, node, direct, p, mode, out)
     }
 
     /// The cursor's leaf with `p`'s position in it, its node and whether it takes the

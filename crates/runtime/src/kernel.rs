@@ -1,15 +1,262 @@
 //! The blend: a stencil's or a direct leaf's weights applied to the samples'
-//! coefficients (f32, f16 or 8-bit), by the AVX2 kernels in `simd.rs` where the volume
-//! chose them, or a portable loop computing the same.
+//! coefficients (f32, f16 or 8-bit), and the [`Kernel`] that runs it: the AVX2 kernels
+//! in `simd.rs` ([`Avx2`], where the volume detected the features) or portable loops
+//! computing the same ([`Portable`]).
+//!
+//! Each public query chooses its kernel once, at its entry point, and passes it down as
+//! a type parameter: the layers below have no branch on the CPU of their own, and the
+//! `Avx2` entry points are compiled with its features so that its kernels inline.
 
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
-use crate::query::CornerTerms;
+use crate::locate::{Block, LeafCell, lanes_at};
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 use crate::simd;
-use crate::stencil::CornerWeights;
+use crate::stencil::{self, CornerWeights, Lanes};
 use crate::volume::Volume;
+
+/// What the direct path's blend adds to its corners' values.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum CornerTerms {
+    /// Nothing (trilinear).
+    Values,
+    /// Their gradients, each with its own weight (tricubic).
+    Gradients,
+    /// Their gradients with Taylor's weights, which along each axis are equal and
+    /// opposite for the two corners of a pair on a direct leaf (`simd::paired_points`).
+    Taylor,
+}
+
+/// The instructions a query's blend and lane arithmetic run on. Every method computes
+/// what [`Portable`]'s does (the AVX2 blend rounds each multiply-add once, so its sums
+/// differ in the last bits; the lane arithmetic is bit for bit the same).
+pub(crate) trait Kernel: Copy {
+    /// `Σ w·value + Σ g·∇value` over `samples` into `out`, or `false` where this kernel
+    /// does not take the file's encoding or `N` (the portable loop runs then). `INLINE`:
+    /// the caller is compiled with this kernel's features, so its code is inlined into
+    /// it; otherwise it is called out of line.
+    fn blend<const N: usize, const INLINE: bool>(
+        self,
+        volume: &Volume<'_>,
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+        out: &mut ShRgb<N>,
+    ) -> bool;
+
+    /// A direct leaf's eight `corners` blended with `weights`' points into `out`, or
+    /// `false` where this kernel does not take the case.
+    fn blend_corners<const N: usize, W: CornerWeights>(
+        self,
+        volume: &Volume<'_>,
+        corners: &[u32; 8],
+        weights: &W,
+        terms: CornerTerms,
+        out: &mut [ShRgb<N>],
+    ) -> bool;
+
+    /// [`stencil::trilinear_lanes`].
+    fn trilinear_lanes(self, t: &Lanes<3>) -> Lanes<8>;
+
+    /// [`stencil::taylor_lanes`] for `block`'s points clamped to the bounds.
+    fn taylor_lanes(
+        self,
+        volume: &Volume<'_>,
+        w: &Lanes<8>,
+        block: Block<'_>,
+        corners: &[Vec3; 8],
+    ) -> [Lanes<3>; 8];
+
+    /// [`Volume::within_lanes`] for `block`'s points.
+    fn block_within(self, volume: &Volume<'_>, c: &LeafCell, block: Block<'_>) -> Option<Lanes<3>>;
+}
+
+/// Plain Rust on any target; the compiler vectorises what it can.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Portable;
+
+impl Kernel for Portable {
+    #[inline(always)]
+    fn blend<const N: usize, const INLINE: bool>(
+        self,
+        _: &Volume<'_>,
+        _: &[u32],
+        _: &[f32],
+        _: Option<&[Vec3]>,
+        _: &mut ShRgb<N>,
+    ) -> bool {
+        false
+    }
+
+    #[inline(always)]
+    fn blend_corners<const N: usize, W: CornerWeights>(
+        self,
+        _: &Volume<'_>,
+        _: &[u32; 8],
+        _: &W,
+        _: CornerTerms,
+        _: &mut [ShRgb<N>],
+    ) -> bool {
+        false
+    }
+
+    #[inline(always)]
+    fn trilinear_lanes(self, t: &Lanes<3>) -> Lanes<8> {
+        stencil::trilinear_lanes(t)
+    }
+
+    #[inline(always)]
+    fn taylor_lanes(
+        self,
+        volume: &Volume<'_>,
+        w: &Lanes<8>,
+        block: Block<'_>,
+        corners: &[Vec3; 8],
+    ) -> [Lanes<3>; 8] {
+        stencil::taylor_lanes(w, &volume.clamp_lanes(lanes_at(block)), corners)
+    }
+
+    #[inline(always)]
+    fn block_within(self, volume: &Volume<'_>, c: &LeafCell, block: Block<'_>) -> Option<Lanes<3>> {
+        volume.within_lanes(c, lanes_at(block))
+    }
+}
+
+/// AVX2, FMA, F16C and POPCNT intrinsics (`simd.rs`). Only [`Volume::avx2`] makes one,
+/// where the volume detected the features: holding one is what makes the intrinsics
+/// sound to call.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2 {
+    _detected: (),
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+impl Kernel for Avx2 {
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
+    fn blend<const N: usize, const INLINE: bool>(
+        self,
+        volume: &Volume<'_>,
+        samples: &[u32],
+        weights: &[f32],
+        gradient_weights: Option<&[Vec3]>,
+        out: &mut ShRgb<N>,
+    ) -> bool {
+        let nb = volume.coefficient_count;
+        if !simd::supports(N) || nb < N {
+            return false;
+        }
+        let gradients = gradient_weights.map(|g| (volume, g));
+        let acc = simd::coefficients_mut(out);
+        // SAFETY: an `Avx2` exists only where the CPU has the features.
+        unsafe {
+            if let Some(all) = volume.coefficients_f32 {
+                if INLINE {
+                    simd::blend::<N, _>(all, nb, samples, weights, gradients, acc)
+                } else {
+                    simd::blend_fused::<N, _>(all, nb, samples, weights, gradients, acc)
+                }
+                return true;
+            }
+            if let Some(all) = volume.coefficients_f16 {
+                let all = simd::HalfLanes(all);
+                if INLINE {
+                    simd::blend::<N, _>(all, nb, samples, weights, gradients, acc)
+                } else {
+                    simd::blend_fused::<N, _>(all, nb, samples, weights, gradients, acc)
+                }
+                return true;
+            }
+        }
+        false
+    }
+
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
+    fn blend_corners<const N: usize, W: CornerWeights>(
+        self,
+        volume: &Volume<'_>,
+        corners: &[u32; 8],
+        weights: &W,
+        terms: CornerTerms,
+        out: &mut [ShRgb<N>],
+    ) -> bool {
+        if !simd::supports(N) {
+            return false;
+        }
+        let paired = terms == CornerTerms::Taylor;
+        let gradients = (terms != CornerTerms::Values).then_some(volume);
+        let nb = volume.coefficient_count;
+        // SAFETY: an `Avx2` exists only where the CPU has the features; optimised
+        // builds inline this only into functions compiled with them.
+        unsafe {
+            match (volume.coefficients_f32, volume.coefficients_f16) {
+                (Some(all), _) => simd::blend_corners::<N, _, W>(
+                    all, nb, corners, weights, gradients, paired, out,
+                ),
+                (None, Some(all)) => simd::blend_corners::<N, _, W>(
+                    simd::HalfLanes(all),
+                    nb,
+                    corners,
+                    weights,
+                    gradients,
+                    paired,
+                    out,
+                ),
+                _ => false,
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn trilinear_lanes(self, t: &Lanes<3>) -> Lanes<8> {
+        // SAFETY: an `Avx2` exists only where the CPU has the features.
+        unsafe { simd::block_trilinear(t) }
+    }
+
+    #[inline(always)]
+    fn taylor_lanes(
+        self,
+        volume: &Volume<'_>,
+        w: &Lanes<8>,
+        block: Block<'_>,
+        corners: &[Vec3; 8],
+    ) -> [Lanes<3>; 8] {
+        let (x, y, z, start) = block;
+        // SAFETY: an `Avx2` exists only where the CPU has the features.
+        unsafe {
+            match simd::block_points(x, y, z, start, volume.min, volume.max) {
+                Some(p) => simd::block_taylor(w, &p, corners),
+                // A short last block: the same values lane by lane.
+                None => Portable.taylor_lanes(volume, w, block, corners),
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn block_within(self, volume: &Volume<'_>, c: &LeafCell, block: Block<'_>) -> Option<Lanes<3>> {
+        let (x, y, z, start) = block;
+        // SAFETY: an `Avx2` exists only where the CPU has the features.
+        unsafe {
+            let p = simd::block_points(x, y, z, start, volume.min, volume.max)?;
+            simd::block_within(&p, volume.min, volume.inv_root_cell, c.scale, c.cell)
+        }
+    }
+}
+
+impl Volume<'_> {
+    /// The AVX2 kernel, where this volume runs it ([`uses_fused_kernel`]).
+    ///
+    /// [`uses_fused_kernel`]: Volume::uses_fused_kernel
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    pub(crate) fn avx2(&self) -> Option<Avx2> {
+        // `fused` is set only where the CPU reports the features (`fused_available`).
+        self.fused.then_some(Avx2 { _detected: () })
+    }
+}
 
 /// Coefficients the dense kernel reads: f32 in place, or f16 converted on load. Callers
 /// check `at + 8 <= len()` (`at < len()` for `one`).
@@ -61,47 +308,22 @@ impl DenseCoefficients for Halves<'_> {
 
 impl<'a> Volume<'a> {
     /// The direct path's blend of a leaf's eight valid corners: `weights`' point `j`
-    /// into `out[j]`, with the `terms` given, the checks done once. The corner kernel
-    /// where the CPU has it (inlined: the callers are the `*_fused` entry points or run
-    /// the portable kernel), the general one otherwise.
+    /// into `out[j]`, with the `terms` given, the checks done once. `kernel`'s corner
+    /// blend where it takes the case, the general one otherwise.
     #[cfg_attr(not(debug_assertions), inline(always))]
     #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn corners_into<const N: usize, W: CornerWeights>(
+    pub(crate) fn corners_into<K: Kernel, const N: usize, W: CornerWeights>(
         &self,
+        kernel: K,
         corners: &[u32; 8],
         weights: &W,
         terms: CornerTerms,
         out: &mut [ShRgb<N>],
     ) {
-        let gradients = terms != CornerTerms::Values;
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused && simd::supports(N) {
-            let paired = terms == CornerTerms::Taylor;
-            let gradients = gradients.then_some(self);
-            let nb = self.coefficient_count;
-            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`), and
-            // optimised builds inline this only into functions compiled with them.
-            let done = unsafe {
-                match (self.coefficients_f32, self.coefficients_f16) {
-                    (Some(all), _) => simd::blend_corners::<N, _, W>(
-                        all, nb, corners, weights, gradients, paired, out,
-                    ),
-                    (None, Some(all)) => simd::blend_corners::<N, _, W>(
-                        simd::HalfLanes(all),
-                        nb,
-                        corners,
-                        weights,
-                        gradients,
-                        paired,
-                        out,
-                    ),
-                    _ => false,
-                }
-            };
-            if done {
-                return;
-            }
+        if kernel.blend_corners(self, corners, weights, terms, out) {
+            return;
         }
+        let gradients = terms != CornerTerms::Values;
         for j in weights.points() {
             let Some(out) = out.get_mut(j) else { break };
             let (mut w, mut gw) = ([0.0; 8], [Vec3::ZERO; 8]);
@@ -109,46 +331,33 @@ impl<'a> Volume<'a> {
                 w[c] = weights.weight(j, c);
                 gw[c] = weights.step(j, c);
             }
-            self.accumulate_into::<N, true>(corners, &w, gradients.then_some(&gw[..]), out)
+            self.accumulate_into::<K, N, true>(
+                kernel,
+                corners,
+                &w,
+                gradients.then_some(&gw[..]),
+                out,
+            )
         }
     }
 
-    /// The kernel every query ends in: `Σ w·value + Σ g·∇value` over the samples, into
-    /// `out` (every coefficient written). `INLINE`: the caller is compiled for the fused
-    /// features (one of the `*_fused` entry points), so the intrinsics kernel is inlined
-    /// into it; otherwise it is called out of line.
+    /// The blend every query ends in: `Σ w·value + Σ g·∇value` over the samples, into
+    /// `out` (every coefficient written), by `kernel` where it takes the case. `INLINE`:
+    /// as in [`Kernel::blend`].
     #[cfg_attr(not(debug_assertions), inline(always))]
     #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn accumulate_into<const N: usize, const INLINE: bool>(
+    pub(crate) fn accumulate_into<K: Kernel, const N: usize, const INLINE: bool>(
         &self,
+        kernel: K,
         samples: &[u32],
         weights: &[f32],
         gradient_weights: Option<&[Vec3]>,
         out: &mut ShRgb<N>,
     ) {
-        let nb = self.coefficient_count;
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused && simd::supports(N) && nb >= N {
-            let gradients = gradient_weights.map(|g| (self, g));
-            let acc = simd::coefficients_mut(out);
-            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
-            unsafe {
-                if let Some(all) = self.coefficients_f32 {
-                    return if INLINE {
-                        simd::blend::<N, _>(all, nb, samples, weights, gradients, acc)
-                    } else {
-                        simd::blend_fused::<N, _>(all, nb, samples, weights, gradients, acc)
-                    };
-                } else if let Some(all) = self.coefficients_f16 {
-                    let all = simd::HalfLanes(all);
-                    return if INLINE {
-                        simd::blend::<N, _>(all, nb, samples, weights, gradients, acc)
-                    } else {
-                        simd::blend_fused::<N, _>(all, nb, samples, weights, gradients, acc)
-                    };
-                }
-            }
+        if kernel.blend::<N, INLINE>(self, samples, weights, gradient_weights, out) {
+            return;
         }
+        let nb = self.coefficient_count;
         let acc = match (self.coefficients_f32, self.coefficients_f16) {
             (Some(all), _) if nb >= N => {
                 self.accumulate_f32::<N, _>(all, samples, weights, gradient_weights, nb)

@@ -4,7 +4,7 @@
 use irv_format::layout::{NO_CHILD, Node};
 use irv_sh::glam::Vec3;
 
-use crate::stencil::LANES;
+use crate::stencil::{self, LANES, Lanes};
 use crate::volume::{LATTICE, LATTICE_BITS, Volume};
 
 /// The leaf cell holding a point.
@@ -37,6 +37,39 @@ pub(crate) const NO_LEAF: Leaf = Leaf {
     size: Vec3::ZERO,
     local: Vec3::ZERO,
 };
+
+/// A leaf as `locate` found it, kept to test later points against it without a descent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LeafCell {
+    pub(crate) node: u32,
+    /// `2^level` and the cell's lattice coordinates at its level, as `locate` computes
+    /// them, so the local coordinates come out bit for bit the same.
+    pub(crate) scale: f32,
+    pub(crate) cell: Vec3,
+    pub(crate) min: Vec3,
+    pub(crate) size: Vec3,
+}
+
+/// Points `start..start + LANES` of a batch: its `x`, `y` and `z` slices and `start`.
+pub(crate) type Block<'b> = (&'b [f32], &'b [f32], &'b [f32], usize);
+
+/// A [`Block`]'s points as lanes; lanes past the end are zero.
+#[inline(always)]
+pub(crate) fn lanes_at(block: Block<'_>) -> Lanes<3> {
+    let (x, y, z, start) = block;
+    let mut p = [[0.0; LANES]; 3];
+    for (p, c) in p.iter_mut().zip([x, y, z]) {
+        match c.get(start..start + LANES) {
+            Some(c) => p.copy_from_slice(c),
+            None => {
+                for (p, c) in p.iter_mut().zip(c.get(start..).unwrap_or(&[])) {
+                    *p = *c;
+                }
+            }
+        }
+    }
+    p
+}
 
 /// `v as u32` per component for `v` in `[0, 2^31)`, in one SSE2 conversion on x86-64
 /// instead of three saturating ones (a quarter of `locate`'s instructions otherwise).
@@ -174,5 +207,72 @@ impl<'a> Volume<'a> {
             leaves[j] = self.leaf_at(&from[j], node[j], level[j]);
         }
         leaves
+    }
+
+    /// What later queries need to test points against `leaf` (whose node is `node`).
+    #[inline(always)]
+    pub(crate) fn leaf_cell(&self, leaf: &Leaf, node: &Node) -> LeafCell {
+        LeafCell {
+            node: leaf.node,
+            scale: (1u32 << node.level as u32) as f32,
+            cell: ((leaf.min - self.min) / leaf.size).round(),
+            min: leaf.min,
+            size: leaf.size,
+        }
+    }
+
+    /// `p` located in `c`, if it lies in that leaf (faces included): the same local
+    /// coordinates `locate` computes, without the descent.
+    #[inline(always)]
+    pub(crate) fn within(&self, c: &LeafCell, p: Vec3) -> Option<Leaf> {
+        let g = (p.clamp(self.min, self.max) - self.min) * self.inv_root_cell;
+        let local = g * c.scale - c.cell;
+        (local.cmpge(Vec3::ZERO).all() && local.cmple(Vec3::ONE).all()).then_some(Leaf {
+            node: c.node,
+            min: c.min,
+            size: c.size,
+            local,
+        })
+    }
+
+    /// [`within`](Self::within) for [`LANES`] points at once (`p[axis][j]`): their local
+    /// coordinates in `c` when every one lies in it, computed with the same operations
+    /// lane by lane (so bit for bit what `within` gives each).
+    #[inline(always)]
+    pub(crate) fn within_lanes(&self, c: &LeafCell, p: Lanes<3>) -> Option<Lanes<3>> {
+        let p = self.clamp_lanes(p);
+        let mut local = [[0.0; LANES]; 3];
+        let mut inside = [1u32; LANES];
+        for a in 0..3 {
+            let g = stencil::lanes_mul(
+                stencil::lanes_sub(p[a], [self.min[a]; LANES]),
+                [self.inv_root_cell[a]; LANES],
+            );
+            local[a] =
+                stencil::lanes_sub(stencil::lanes_mul(g, [c.scale; LANES]), [c.cell[a]; LANES]);
+            for j in 0..LANES {
+                // NaN counts as outside, as in `within`.
+                let t = local[a][j];
+                inside[j] &= (t >= 0.0) as u32 & (t <= 1.0) as u32;
+            }
+        }
+        let mut all = 1;
+        for i in inside {
+            all &= i;
+        }
+        (all == 1).then_some(local)
+    }
+
+    /// `p` clamped to the bounds lane by lane, as `Vec3::clamp` does per point.
+    #[inline(always)]
+    pub(crate) fn clamp_lanes(&self, p: Lanes<3>) -> Lanes<3> {
+        let mut out = [[0.0; LANES]; 3];
+        for a in 0..3 {
+            let (lo, hi) = (self.min[a], self.max[a]);
+            for j in 0..LANES {
+                out[a][j] = p[a][j].max(lo).min(hi);
+            }
+        }
+        out
     }
 }

@@ -1,29 +1,19 @@
 //! The queries of one point: [`Volume::sample`], [`Volume::stencil`] and
 //! [`Volume::apply`], [`Volume::sample_with_fallback`], [`Volume::irradiance`]; where a
-//! leaf's query takes the direct path or the general stencil.
-
-use core::slice;
+//! leaf's query takes its mode's direct path or the general stencil.
 
 use irv_format::layout::Node;
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
 use crate::Mode;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+use crate::kernel::Avx2;
+use crate::kernel::{Kernel, Portable};
 use crate::locate::Leaf;
-use crate::stencil::{self, MAX_STENCIL, PointWeights, Stencil, StencilOf};
+use crate::mode::At;
+use crate::stencil::{Base, MAX_STENCIL, Stencil, StencilOf};
 use crate::volume::Volume;
-
-/// What the direct path's blend adds to its corners' values.
-#[derive(Clone, Copy, PartialEq, Eq)]
-pub(crate) enum CornerTerms {
-    /// Nothing (trilinear).
-    Values,
-    /// Their gradients, each with its own weight (tricubic).
-    Gradients,
-    /// Their gradients with Taylor's weights, which along each axis are equal and
-    /// opposite for the two corners of a pair on a direct leaf (`simd::paired_points`).
-    Taylor,
-}
 
 /// Radiance used outside the volume's bounds, blended in over a distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,10 +34,22 @@ impl<'a> Volume<'a> {
         self.build::<MAX_STENCIL>(&leaf, p, mode)
     }
 
+    /// The base stencil of `p` in `leaf`, finished by `mode`.
     pub(crate) fn build<const C: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> StencilOf<C> {
         let node = &self.file.nodes()[leaf.node as usize];
-        let p = p.clamp(self.min, self.max);
-        StencilOf::<C>::build(&self.file, leaf.node, node, leaf.local, leaf.size, p, mode)
+        let (mut s, base) = StencilOf::<C>::base(&self.file, leaf.node, node, leaf.local);
+        if base != Base::Empty {
+            let at = At {
+                inputs: &self.file,
+                node,
+                local: leaf.local,
+                size: leaf.size,
+                p: p.clamp(self.min, self.max),
+                all_valid: base == Base::AllValid,
+            };
+            mode.finish(&mut s, &at);
+        }
+        s
     }
 
     /// Radiance SH at `p` with `N` coefficients (bands beyond the file's are zero).
@@ -59,50 +61,64 @@ impl<'a> Volume<'a> {
         // would leave a copy whose loads straddle those stores and stall forwarding.
         let mut out = ShRgb::<N>::ZERO;
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if self.fused {
-            // SAFETY: `fused` is set only where the CPU has the features (`fused_available`).
-            unsafe { self.sample_fused::<N>(p, mode, &mut out) };
+        if let Some(avx2) = self.avx2() {
+            // SAFETY: an `Avx2` exists only where the CPU has the features enabled.
+            unsafe { self.sample_fused::<N>(avx2, p.x, p.y, p.z, mode, &mut out) };
             return out;
         }
-        self.sample_impl::<N>(p, mode, &mut out);
+        self.sample_portable::<N>(p, mode, &mut out);
         out
+    }
+
+    /// [`sample`](Self::sample) with the portable kernel. Its own function, out of line
+    /// where the AVX2 one may run, so that `sample` is small enough to inline into its
+    /// callers and write straight into their value.
+    #[cfg_attr(all(feature = "std", target_arch = "x86_64"), inline(never))]
+    pub(crate) fn sample_portable<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
+        self.sample_impl::<_, N>(Portable, p, mode, out)
     }
 
     /// [`sample`](Self::sample) compiled for AVX2 + FMA + F16C + POPCNT: the descent, the
     /// weights and the blend in one function, the blend's registers never leaving it.
+    /// The point comes as three floats, in registers: a `Vec3` is passed by pointer, and
+    /// loads that straddle the caller's stores of it stall store forwarding.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2,fma,f16c,popcnt")]
-    pub(crate) fn sample_fused<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
-        self.sample_impl::<N>(p, mode, out)
-    }
-
-    #[cfg_attr(not(debug_assertions), inline(always))]
-    #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn sample_impl<const N: usize>(&self, p: Vec3, mode: Mode, out: &mut ShRgb<N>) {
-        let leaf = self.locate(p);
-        self.sample_in_into::<N>(&leaf, p, mode, out)
-    }
-
-    /// [`sample`](Self::sample) for a point already located in `leaf`, into `out`.
-    #[cfg_attr(not(debug_assertions), inline(always))]
-    #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn sample_in_into<const N: usize>(
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn sample_fused<const N: usize>(
         &self,
-        leaf: &Leaf,
+        avx2: Avx2,
+        x: f32,
+        y: f32,
+        z: f32,
+        mode: Mode,
+        out: &mut ShRgb<N>,
+    ) {
+        self.sample_impl::<_, N>(avx2, Vec3::new(x, y, z), mode, out)
+    }
+
+    #[cfg_attr(not(debug_assertions), inline(always))]
+    #[cfg_attr(debug_assertions, inline)]
+    pub(crate) fn sample_impl<K: Kernel, const N: usize>(
+        &self,
+        kernel: K,
         p: Vec3,
         mode: Mode,
         out: &mut ShRgb<N>,
     ) {
+        let leaf = self.locate(p);
         let node = &self.file.nodes()[leaf.node as usize];
-        self.sample_leaf_into(leaf, node, self.direct(leaf.node), p, mode, out)
+        self.sample_leaf_into(kernel, &leaf, node, self.direct(leaf.node), p, mode, out)
     }
 
-    /// [`sample_in_into`](Self::sample_in_into) with the leaf's node and its
-    /// [`direct`](Self::direct) verdict at hand.
+    /// `p`, located in `leaf` (whose node is `node`, and whose
+    /// [`direct`](Self::direct) verdict is `direct`), into `out`.
     #[cfg_attr(not(debug_assertions), inline(always))]
     #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn sample_leaf_into<const N: usize>(
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn sample_leaf_into<K: Kernel, const N: usize>(
         &self,
+        kernel: K,
         leaf: &Leaf,
         node: &Node,
         direct: bool,
@@ -110,61 +126,22 @@ impl<'a> Volume<'a> {
         mode: Mode,
         out: &mut ShRgb<N>,
     ) {
-        // Most leaves have no links and eight valid, traced corners: blend them directly
-        // (the same weights the stencil would give, without building one).
-        if direct && matches!(mode, Mode::Trilinear | Mode::Taylor | Mode::Tricubic) {
-            let mut w = stencil::trilinear_all(leaf.local);
-            if mode == Mode::Trilinear {
-                let weights = PointWeights {
-                    w: &w,
-                    d: &stencil::NO_STEPS,
-                };
-                return self.corners_into::<N, _>(
-                    &node.corners,
-                    &weights,
-                    CornerTerms::Values,
-                    slice::from_mut(out),
-                );
-            }
-            let p = p.clamp(self.min, self.max);
-            let corners = stencil::corner_positions(self.file.positions(), node);
-            let mut gw = stencil::taylor_weights(&w, p, &corners);
-            if mode == Mode::Tricubic {
-                // Files where every sample has gradients need no lookup per corner.
-                let with_gradient = match self.all_gradients {
-                    Some(_) => 0xff,
-                    None => stencil::gradient_mask(&self.file, node),
-                };
-                if let Some((dv, dg)) = stencil::hermite_correction(
-                    leaf.local,
-                    leaf.size,
-                    node.junctions,
-                    with_gradient,
-                    &w,
-                    &gw,
-                ) {
-                    for k in 0..8 {
-                        w[k] += dv[k];
-                        gw[k] += dg[k];
-                    }
-                }
-            }
-            let weights = PointWeights { w: &w, d: &gw };
-            let terms = match mode {
-                Mode::Taylor => CornerTerms::Taylor,
-                _ => CornerTerms::Gradients,
-            };
-            return self.corners_into::<N, _>(&node.corners, &weights, terms, slice::from_mut(out));
+        // Most leaves have no links and eight valid, traced corners: the modes that can
+        // blend them directly do (the same weights the stencil would give, without
+        // building one).
+        if direct && mode.direct(self, kernel, leaf, node, p, out) {
+            return;
         }
-        self.sample_general_into(leaf, p, mode, out);
+        self.sample_general_into(kernel, leaf, p, mode, out);
     }
 
-    /// Leaves with links or invalid corners, and the nearest and inverse-distance modes:
+    /// Leaves with links or invalid corners, and the modes without a direct path:
     /// through a stencil. Kept out of line so its large stack frame does not burden the
     /// fast path above.
     #[inline(never)]
-    pub(crate) fn sample_general_into<const N: usize>(
+    pub(crate) fn sample_general_into<K: Kernel, const N: usize>(
         &self,
+        kernel: K,
         leaf: &Leaf,
         p: Vec3,
         mode: Mode,
@@ -172,29 +149,37 @@ impl<'a> Volume<'a> {
     ) {
         let node = &self.file.nodes()[leaf.node as usize];
         if node.link_count == 0 {
-            self.apply_into(&self.build::<8>(leaf, p, mode), out)
+            self.apply_into(kernel, &self.build::<8>(leaf, p, mode), out)
         } else {
-            self.apply_into(&self.build::<MAX_STENCIL>(leaf, p, mode), out)
+            self.apply_into(kernel, &self.build::<MAX_STENCIL>(leaf, p, mode), out)
         }
     }
 
     /// Applies a stencil: `Σ w·value + Σ g·∇value` per coefficient.
     pub fn apply<const N: usize, const C: usize>(&self, st: &StencilOf<C>) -> ShRgb<N> {
         let mut out = ShRgb::<N>::ZERO;
-        self.apply_into(st, &mut out);
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if let Some(avx2) = self.avx2() {
+            self.apply_into(avx2, st, &mut out);
+            return out;
+        }
+        self.apply_into(Portable, st, &mut out);
         out
     }
 
-    /// [`apply`](Self::apply) into `out`.
+    /// [`apply`](Self::apply) into `out`, by `kernel` (called out of line: the callers
+    /// are not compiled with its features).
     #[cfg_attr(not(debug_assertions), inline(always))]
     #[cfg_attr(debug_assertions, inline)]
-    pub(crate) fn apply_into<const N: usize, const C: usize>(
+    pub(crate) fn apply_into<K: Kernel, const N: usize, const C: usize>(
         &self,
+        kernel: K,
         st: &StencilOf<C>,
         out: &mut ShRgb<N>,
     ) {
         let len = st.len.min(C);
-        self.accumulate_into::<N, false>(
+        self.accumulate_into::<K, N, false>(
+            kernel,
             &st.samples[..len],
             &st.weights[..len],
             st.uses_gradients.then_some(&st.gradient_weights[..len]),

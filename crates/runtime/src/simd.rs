@@ -11,8 +11,9 @@
 //! store forwarding.
 //!
 //! The kernel's layers are forced inline only without debug assertions (see the note at
-//! the top of `lib.rs`); where they stay calls, each still runs with the CPU's features,
-//! as `fused` is set only where the CPU reports them.
+//! the top of `lib.rs`); where they stay calls, each still runs with the CPU's features:
+//! they are reached only through a `kernel::Avx2`, which exists only where the CPU
+//! reports them.
 
 use core::mem::MaybeUninit;
 

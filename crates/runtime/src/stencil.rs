@@ -7,8 +7,6 @@ use irv_format::layout::{LINK_ONE, Node, validity};
 
 use irv_sh::glam::Vec3;
 
-use crate::Mode;
-
 /// Most links of one leaf a query resolves (the ones whose tents can reach the point;
 /// more only happen where neighbours are many levels finer, and the finest are dropped).
 pub const MAX_LINKS: usize = 32;
@@ -35,6 +33,17 @@ pub struct StencilOf<const C: usize> {
     pub gradient_weights: [Vec3; C],
     /// Whether any gradient weight may be non-zero (Taylor and tricubic).
     pub uses_gradients: bool,
+}
+
+/// What [`StencilOf::base`] found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Base {
+    /// No sample may contribute: every weight is zero, and stays so.
+    Empty,
+    /// Some samples were dropped and the rest renormalised.
+    Partial,
+    /// Every sample contributes.
+    AllValid,
 }
 
 /// The stencil [`Volume::stencil`](crate::Volume::stencil) returns.
@@ -224,16 +233,10 @@ fn tent(t: Vec3, at: Vec3, inv_width: f32) -> f32 {
 }
 
 impl<const C: usize> StencilOf<C> {
-    /// Builds the stencil of `p` (clamped, world space) in leaf `node` at local `t`.
-    pub(crate) fn build(
-        inputs: &Inputs<'_>,
-        node_index: u32,
-        node: &Node,
-        t: Vec3,
-        size: Vec3,
-        p: Vec3,
-        mode: Mode,
-    ) -> Self {
+    /// The base stencil in leaf `node` at local `t`: the corners' trilinear weights
+    /// corrected by the links, over the samples that may contribute, which a mode then
+    /// turns into its own (`mode/`).
+    pub(crate) fn base(inputs: &Inputs<'_>, node_index: u32, node: &Node, t: Vec3) -> (Self, Base) {
         let mut s = StencilOf {
             node: node_index,
             len: 8,
@@ -272,22 +275,17 @@ impl<const C: usize> StencilOf<C> {
                 s.weights[..s.len].iter_mut().for_each(|w| *w *= inv);
             } else {
                 s.weights = [0.0; C];
-                return s;
+                return (s, Base::Empty);
             }
         }
-        match mode {
-            Mode::Trilinear => {}
-            Mode::Taylor => s.add_taylor(inputs, p),
-            Mode::Tricubic => {
-                s.add_taylor(inputs, p);
-                if all_valid {
-                    s.add_hermite(inputs, node, t, size, p);
-                }
-            }
-            Mode::InverseDistance => s.inverse_distance(inputs, p, size),
-            Mode::Nearest => s.nearest(inputs, p),
-        }
-        s
+        (
+            s,
+            if all_valid {
+                Base::AllValid
+            } else {
+                Base::Partial
+            },
+        )
     }
 
     /// Hierarchical correction by the leaf's links (the talk's "samples on the faces of
@@ -342,87 +340,6 @@ impl<const C: usize> StencilOf<C> {
             }
         }
     }
-
-    /// First-order Taylor: each sample extrapolated to `p` by its gradient.
-    fn add_taylor(&mut self, inputs: &Inputs<'_>, p: Vec3) {
-        self.uses_gradients = true;
-        // Set for every weighted sample; samples without gradients ignore it when the
-        // stencil is applied (looking that up once, there, is cheaper).
-        for j in 0..self.len {
-            let s = self.samples[j];
-            if self.weights[j] != 0.0 {
-                self.gradient_weights[j] =
-                    self.weights[j] * (p - Vec3::from_array(inputs.positions()[s as usize]));
-            }
-        }
-    }
-
-    /// Tricubic Hermite on the leaf (values, gradients, and twists estimated from the
-    /// corner values), blended in with `B(t)`, the trilinear blend of "this corner is not
-    /// a level junction". `B` vanishes wherever leaves of different levels meet, so there
-    /// the result is the continuous Taylor scheme, and between equal-level leaves the
-    /// Hermite parts match because each face's trace depends only on that face's data.
-    fn add_hermite(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3, size: Vec3, p: Vec3) {
-        let with_gradient = gradient_mask(inputs, node);
-        let corners = corner_positions(inputs.positions(), node);
-        let tri = trilinear_all(t);
-        let taylor = taylor_weights(&tri, p, &corners);
-        if let Some((dv, dg)) =
-            hermite_correction(t, size, node.junctions, with_gradient, &tri, &taylor)
-        {
-            for c in 0..8 {
-                self.weights[c] += dv[c];
-                self.gradient_weights[c] += dg[c];
-            }
-        }
-    }
-
-    /// Inverse squared distance over the samples with positive interpolation weight,
-    /// windowed by that weight, so it is continuous across cells and levels.
-    fn inverse_distance(&mut self, inputs: &Inputs<'_>, p: Vec3, size: Vec3) {
-        let eps = 1e-12 * size.length_squared();
-        let mut total = 0.0;
-        for j in 0..self.len {
-            let w = self.weights[j].max(0.0);
-            if w == 0.0 {
-                self.weights[j] = 0.0;
-                continue;
-            }
-            let d2 = (Vec3::from_array(inputs.positions()[self.samples[j] as usize]) - p)
-                .length_squared();
-            if d2 <= eps {
-                self.weights = [0.0; C];
-                self.weights[j] = 1.0;
-                return;
-            }
-            self.weights[j] = w / d2;
-            total += self.weights[j];
-        }
-        if total > 0.0 {
-            let inv = 1.0 / total;
-            self.weights[..self.len].iter_mut().for_each(|w| *w *= inv);
-        }
-    }
-
-    /// The nearest of the samples with positive interpolation weight.
-    fn nearest(&mut self, inputs: &Inputs<'_>, p: Vec3) {
-        let mut best = None;
-        let mut best_d2 = f32::INFINITY;
-        for j in 0..self.len {
-            if self.weights[j] > 0.0 {
-                let d2 = (Vec3::from_array(inputs.positions()[self.samples[j] as usize]) - p)
-                    .length_squared();
-                if d2 < best_d2 {
-                    best_d2 = d2;
-                    best = Some(j);
-                }
-            }
-        }
-        self.weights = [0.0; C];
-        if let Some(j) = best {
-            self.weights[j] = 1.0;
-        }
-    }
 }
 
 /// World positions of a leaf's corners.
@@ -434,87 +351,4 @@ pub(crate) fn corner_positions(positions: &[[f32; 3]], node: &Node) -> [Vec3; 8]
         *o = Vec3::from_array(positions[s as usize]);
     }
     out
-}
-
-/// What tricubic adds to the trilinear-Taylor weights of a leaf's corners: `B(t) · (H −
-/// T)`, with `H` the Hermite weights (secants for corners without gradients, twists from
-/// the corner values), `T` the trilinear-Taylor ones (`tri`, and `taylor` as
-/// [`taylor_weights`] gives them) and `B` the trilinear blend of "not a level junction".
-/// `None` when `B = 0` (every corner a junction: plain Taylor). Inlined so that the
-/// fused entry points compile it with their features.
-#[inline(always)]
-pub(crate) fn hermite_correction(
-    t: Vec3,
-    size: Vec3,
-    junctions: u8,
-    with_gradient: u8,
-    tri: &[f32; 8],
-    taylor: &[Vec3; 8],
-) -> Option<([f32; 8], [Vec3; 8])> {
-    let mut blend = 0.0;
-    for (k, w) in tri.iter().enumerate() {
-        if junctions >> k & 1 == 0 {
-            blend += w;
-        }
-    }
-    if blend <= 0.0 {
-        return None;
-    }
-    // The Hermite interpolant is linear in its data, and with secants for every slope it
-    // is exactly trilinear (twists come from the values either way). So H − T is the
-    // slope basis times (stored slope − secant), for the corners that store gradients.
-    let h = crate::hermite::Hermite::new(t);
-    let mut values = [0.0f32; 8];
-    let mut gradients = [Vec3::ZERO; 8];
-    // One call per corner, each with its index fixed at compile time, so that the
-    // scattered updates of `values` stay in registers (a loop over the corners is too
-    // long for the compiler to unroll).
-    let mut corner = HermiteCorner {
-        h: &h,
-        blend,
-        size,
-        with_gradient,
-        taylor,
-        values: &mut values,
-        gradients: &mut gradients,
-    };
-    corner.add::<0>();
-    corner.add::<1>();
-    corner.add::<2>();
-    corner.add::<3>();
-    corner.add::<4>();
-    corner.add::<5>();
-    corner.add::<6>();
-    corner.add::<7>();
-    Some((values, gradients))
-}
-
-/// [`hermite_correction`]'s per-corner step and what it updates.
-struct HermiteCorner<'a> {
-    h: &'a crate::hermite::Hermite,
-    blend: f32,
-    size: Vec3,
-    with_gradient: u8,
-    taylor: &'a [Vec3; 8],
-    values: &'a mut [f32; 8],
-    gradients: &'a mut [Vec3; 8],
-}
-
-impl HermiteCorner<'_> {
-    /// Corner `C`'s slope correction, if it stores gradients: its gradient weight, and
-    /// the values along each axis edge through it.
-    #[inline(always)]
-    fn add<const C: usize>(&mut self) {
-        if self.with_gradient >> C & 1 == 0 {
-            return;
-        }
-        let g = self.h.gradient_weights(C);
-        // Local slope = world gradient × cell size; minus the Taylor part already in.
-        self.gradients[C] = self.blend * (g * self.size - self.taylor[C]);
-        for a in 0..3 {
-            let (lo, hi) = (C & !(1 << a), C | (1 << a));
-            self.values[hi] -= self.blend * g[a];
-            self.values[lo] += self.blend * g[a];
-        }
-    }
 }

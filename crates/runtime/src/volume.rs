@@ -36,7 +36,7 @@ pub struct Volume<'a> {
     /// before, and on a volume whose validity outgrows L2, eight more cache misses).
     pub(crate) direct_leaves: Vec<u64>,
     /// The CPU has AVX2, FMA, F16C and POPCNT: queries run the `*_fused` entry points
-    /// and the intrinsics kernels (`simd.rs`).
+    /// and the intrinsics kernels (`simd.rs`), with the `kernel::Avx2` made from this.
     pub(crate) fused: bool,
     /// Unique per [`Volume::new`] (clones share it: they read the same data), so a
     /// [`Cursor`](crate::Cursor) knows whether its leaf, and the verdict it keeps about it, belong to
