@@ -87,7 +87,7 @@ fn path_bytes(_: &mut Criterion) {
         let mut config = BakeConfig::load(&dir.join(format!("{name}.toml"))).expect("config");
         config.octree.max_level = 0;
         config.probes.rays = 16;
-        config.probes.bounces = 0;
+        config.probes.path.bounces = 0;
         config.grid.gradient_step = Some(0.25);
         let settings = config.grid_settings(config.sky().expect("sky"));
         let bvh = Bvh::build(&scene.triangles);

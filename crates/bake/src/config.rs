@@ -8,11 +8,10 @@
 //!
 //! Unknown keys are errors (a misspelt key would otherwise be silently ignored).
 //!
-//! Settings types that a section holds whole are read directly (`[octree]` is
-//! [`OctreeSettings`]; `invalid` is [`InvalidProbes`], `encoding`
-//! [`irv_format::Encoding`]); [`GridSettings`] gathers `[grid]`, `[probes]`,
-//! `[validity]` and the sky, so those sections have their own structs, and
-//! [`BakeConfig::grid_settings`] assembles it.
+//! Sections are the settings types themselves: `[grid]` is [`GridSettings`] (its own
+//! keys), `[probes]` [`ProbeSettings`], `[validity]` [`ValiditySettings`], `[octree]`
+//! [`OctreeSettings`]. `[sky]` names files, which [`BakeConfig::sky`] loads, and
+//! [`BakeConfig::grid_settings`] puts the grid's parts together.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -22,28 +21,29 @@ use serde::Deserialize;
 
 use crate::BakeError;
 use crate::error::{ImportError, SettingsError};
-use crate::fixup::InvalidProbes;
+use crate::fixup::validity::ValiditySettings;
 use crate::place::grid::GridSettings;
 use crate::place::octree::OctreeSettings;
 use crate::place::path::PathSampleSettings;
 use crate::scene::animation::AnimationPath;
 use crate::scene::sky::Sky;
 use crate::scene::{Aabb, Scene};
-use crate::trace::integrator::PathSettings;
 use crate::trace::probe::ProbeSettings;
 
 /// A parsed bake configuration; see the module docs for the file format.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BakeConfig {
-    /// Grid layout.
-    pub grid: GridConfig,
+    /// `[grid]`: spacing, bands, gradients and encoding; the rest of the
+    /// [`GridSettings`] comes from `[probes]`, `[validity]`, `[sky]` and `[run]`
+    /// ([`grid_settings`](Self::grid_settings)).
+    pub grid: GridSettings,
     /// Adaptive refinement (`max_level = 0`, the default: a uniform grid).
     pub octree: OctreeSettings,
-    /// Per-probe tracing.
-    pub probes: ProbesConfig,
+    /// Per-probe tracing (the sky is `[sky]`).
+    pub probes: ProbeSettings,
     /// Probes inside geometry.
-    pub validity: ValidityConfig,
+    pub validity: ValiditySettings,
     /// What escaping rays see.
     pub sky: SkyConfig,
     /// The box to fill (overrides the scene's).
@@ -55,50 +55,6 @@ pub struct BakeConfig {
     /// Directory relative paths are resolved against (the config file's).
     #[serde(skip)]
     pub base_dir: PathBuf,
-}
-
-/// `[grid]`.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct GridConfig {
-    /// Metres between probes.
-    pub spacing: f32,
-    /// SH bands, 1..=7 (`trace::MAX_BANDS`; Vulkan bakes at most 5).
-    pub bands: u8,
-    /// Bake SH gradients at ± this fraction of the spacing; off when absent.
-    pub gradient_step: Option<f32>,
-    /// How coefficients are stored.
-    pub encoding: irv_format::Encoding,
-}
-
-/// `[probes]`.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ProbesConfig {
-    /// Directions per probe.
-    pub rays: u32,
-    /// Diffuse bounces.
-    pub bounces: u32,
-    /// First vertex Russian roulette may end a path at.
-    pub russian_roulette_from: u32,
-    /// Seed of every random choice.
-    pub seed: u64,
-    /// Per-ray radiance limit, off when absent.
-    pub firefly_clamp: Option<f32>,
-}
-
-/// `[validity]`.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ValidityConfig {
-    /// Above this share of back-face hits a probe is inside geometry.
-    pub max_back_face_fraction: f32,
-    /// What to do with such probes.
-    pub invalid: InvalidProbes,
-    /// Furthest relocation, in spacings.
-    pub max_relocation: f32,
-    /// Dilation passes.
-    pub dilation_passes: u32,
 }
 
 /// `[sky]`.
@@ -169,55 +125,18 @@ impl Default for BakeConfig {
     /// `octree.max_level` is 0 here, while [`OctreeSettings::default`] is for octrees.
     fn default() -> Self {
         Self {
-            grid: GridConfig::default(),
+            grid: GridSettings::default(),
             octree: OctreeSettings {
                 max_level: 0,
                 ..OctreeSettings::default()
             },
-            probes: ProbesConfig::default(),
-            validity: ValidityConfig::default(),
+            probes: ProbeSettings::default(),
+            validity: ValiditySettings::default(),
             sky: SkyConfig::default(),
             bake_box: None,
             run: RunConfig::default(),
             path: None,
             base_dir: PathBuf::new(),
-        }
-    }
-}
-
-impl Default for GridConfig {
-    fn default() -> Self {
-        let g = GridSettings::default();
-        Self {
-            spacing: g.spacing,
-            bands: g.bands,
-            gradient_step: g.gradient_step,
-            encoding: g.encoding,
-        }
-    }
-}
-
-impl Default for ProbesConfig {
-    fn default() -> Self {
-        let (p, path) = (ProbeSettings::default(), PathSettings::default());
-        Self {
-            rays: p.rays,
-            bounces: path.bounces,
-            russian_roulette_from: path.russian_roulette_from,
-            seed: p.seed,
-            firefly_clamp: path.firefly_clamp,
-        }
-    }
-}
-
-impl Default for ValidityConfig {
-    fn default() -> Self {
-        let g = GridSettings::default();
-        Self {
-            max_back_face_fraction: g.max_back_face_fraction,
-            invalid: g.invalid,
-            max_relocation: g.max_relocation,
-            dilation_passes: g.dilation_passes,
         }
     }
 }
@@ -279,7 +198,7 @@ impl BakeConfig {
                 s.intensity
             ));
         }
-        if let Some(c) = self.probes.firefly_clamp
+        if let Some(c) = self.probes.path.firefly_clamp
             && !(c.is_finite() && c > 0.0)
         {
             return bad(format!(
@@ -377,28 +296,14 @@ impl BakeConfig {
 
     /// The grid settings, with `sky` (from [`sky`](Self::sky)).
     pub fn grid_settings(&self, sky: Sky) -> GridSettings {
-        let p = &self.probes;
-        let v = &self.validity;
         GridSettings {
-            spacing: self.grid.spacing,
-            bands: self.grid.bands,
             probe: ProbeSettings {
-                rays: p.rays,
                 sky,
-                seed: p.seed,
-                path: PathSettings {
-                    bounces: p.bounces,
-                    russian_roulette_from: p.russian_roulette_from,
-                    firefly_clamp: p.firefly_clamp,
-                },
+                ..self.probes.clone()
             },
-            max_back_face_fraction: v.max_back_face_fraction,
-            invalid: v.invalid,
-            max_relocation: v.max_relocation,
-            dilation_passes: v.dilation_passes,
-            gradient_step: self.grid.gradient_step,
-            encoding: self.grid.encoding,
+            validity: self.validity,
             backend: self.run.backend.clone(),
+            ..self.grid.clone()
         }
     }
 

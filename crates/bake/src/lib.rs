@@ -35,7 +35,7 @@ pub use accel::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin, triangle_over
 pub use config::BakeConfig;
 pub use control::{BakeControl, Progress};
 pub use error::{BakeError, DeviceError, ImportError, SettingsError};
-pub use fixup::InvalidProbes;
+pub use fixup::{InvalidProbes, ValiditySettings};
 pub use place::grid::{GridBake, GridSettings};
 pub use place::octree::{OctreeBake, OctreeSettings};
 pub use scene::sky::Sky;

@@ -27,12 +27,12 @@ fn keys_override_and_mistakes_are_named() {
     .unwrap();
     assert_eq!(c.grid.spacing, 0.25);
     assert_eq!(c.grid.gradient_step, Some(0.2));
-    assert_eq!(c.probes.bounces, 0);
-    assert_eq!(c.probes.firefly_clamp, Some(50.0));
+    assert_eq!(c.probes.path.bounces, 0);
+    assert_eq!(c.probes.path.firefly_clamp, Some(50.0));
     assert_eq!(c.validity.invalid, irv_bake::InvalidProbes::Dilate);
     let s = c.grid_settings(Sky::default());
     assert_eq!(s.probe.path.firefly_clamp, Some(50.0));
-    assert_eq!(s.invalid, irv_bake::fixup::InvalidProbes::Dilate);
+    assert_eq!(s.validity.invalid, irv_bake::fixup::InvalidProbes::Dilate);
 
     // `[octree]` is `OctreeSettings` itself; without `max_level` it stays a grid.
     let c = BakeConfig::parse("[octree]\ntolerance = 0.2\n", PathBuf::new()).unwrap();
@@ -50,6 +50,17 @@ fn keys_override_and_mistakes_are_named() {
     assert!(e.contains("spaceing"), "{e}");
     let e = err("[probes]\nrays = -4\n");
     assert!(e.contains("rays"), "{e}");
+    // Each section takes its own keys only, the flattened path keys of `[probes]` too.
+    for (text, key) in [
+        ("[probes]\nbounce = 2\n", "bounce"),
+        ("[grid]\nrays = 64\n", "rays"),
+        ("[grid]\ninvalid = \"keep\"\n", "invalid"),
+        ("[validity]\nmax_relocations = 1.0\n", "max_relocations"),
+        ("[validity]\nbounces = 1\n", "bounces"),
+    ] {
+        let e = err(text);
+        assert!(e.contains(key) && e.contains("unknown"), "{text}: {e}");
+    }
     let e = err("[sky]\ncolor = [1.0, nan, 0.0]\n");
     assert!(e.contains("sky.color"), "{e}");
     let e = err("[validity]\ninvalid = \"hide\"\n");

@@ -5,7 +5,7 @@ mod common;
 
 use irv_bake::Backend;
 use irv_bake::control::BakeControl;
-use irv_bake::fixup::InvalidProbes;
+use irv_bake::fixup::{InvalidProbes, ValiditySettings};
 use irv_bake::place::grid::{GridSettings, bake_grid};
 use irv_bake::trace::probe::{ProbeSettings, trace_probe};
 use irv_bake::{Aabb, Bvh};
@@ -76,7 +76,10 @@ fn probes_inside_closed_geometry_are_invalid() {
             rays: 256,
             ..Default::default()
         },
-        invalid: InvalidProbes::Keep,
+        validity: ValiditySettings {
+            invalid: InvalidProbes::Keep,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let bounds = Aabb {
@@ -199,7 +202,10 @@ fn probes_inside_geometry_are_relocated_or_dilated() {
             sky: irv_bake::Sky::Constant(Vec3::ONE),
             ..Default::default()
         },
-        invalid,
+        validity: ValiditySettings {
+            invalid,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let bounds = Aabb {

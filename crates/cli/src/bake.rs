@@ -273,7 +273,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         config.probes.rays = r;
     }
     if let Some(b) = args.bounces {
-        config.probes.bounces = b;
+        config.probes.path.bounces = b;
     }
     if let Some(t) = args.threads {
         config.run.threads = t;
@@ -517,7 +517,7 @@ fn print_octree_summary(bake: &irv_bake::place::grid::GridBake, o: &OctreeBake) 
 pub(crate) fn run_reference(args: &ReferenceArgs) -> Result<()> {
     let mut config = load_config(args.config.as_deref())?;
     if let Some(b) = args.bounces {
-        config.probes.bounces = b;
+        config.probes.path.bounces = b;
     }
     let (scene, bvh, _, _) = load_scene(&args.scene)?;
     let points = read_vectors(&args.points)?;

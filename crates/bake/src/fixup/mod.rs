@@ -16,7 +16,7 @@ use irv_sh::glam::Vec3;
 use crate::BakeError;
 
 pub use bands::band_truncation_errors;
-pub use validity::InvalidProbes;
+pub use validity::{InvalidProbes, ValiditySettings};
 
 /// An error naming sample `s` at `p` when any of its coefficients is NaN or infinite.
 pub(crate) fn check_finite(coeffs: &[f32], s: usize, p: Vec3) -> Result<(), BakeError> {

@@ -26,6 +26,34 @@ pub enum InvalidProbes {
     RelocateThenDilate,
 }
 
+/// Which probes are inside geometry and what becomes of them; `[validity]` in a bake
+/// config.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ValiditySettings {
+    /// A probe whose rays hit back faces more often than this is inside geometry.
+    pub max_back_face_fraction: f32,
+    /// What to do with such probes.
+    pub invalid: InvalidProbes,
+    /// Furthest a probe may be relocated, in units of the spacing (of the cell's size in
+    /// an octree).
+    pub max_relocation: f32,
+    /// Dilation passes: a probe is filled only if a valid probe lies within this many
+    /// grid steps.
+    pub dilation_passes: u32,
+}
+
+impl Default for ValiditySettings {
+    fn default() -> Self {
+        Self {
+            max_back_face_fraction: 0.25,
+            invalid: InvalidProbes::default(),
+            max_relocation: 0.5,
+            dilation_passes: 2,
+        }
+    }
+}
+
 impl InvalidProbes {
     /// Whether probes inside geometry are moved out.
     pub fn relocates(self) -> bool {

@@ -4,7 +4,7 @@
 //! index and position (counter-based random numbers), and results are stored by index,
 //! so the file is bit-identical for any thread count. Probes inside geometry are then
 //! relocated out of it (virtual offset) and/or filled from valid neighbours (dilation),
-//! as [`InvalidProbes`] says; their flags go into the file.
+//! as [`InvalidProbes`](crate::fixup::InvalidProbes) says; their flags go into the file.
 
 use std::time::{Duration, Instant};
 
@@ -17,8 +17,8 @@ use crate::accel::Bvh;
 use crate::control::BakeControl;
 use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::gradients::{difference, usable_side};
-use crate::fixup::validity::{dilate, flag, relocate, relocation_target};
-use crate::fixup::{InvalidProbes, band_truncation_errors, check_finite};
+use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocation_target};
+use crate::fixup::{band_truncation_errors, check_finite};
 use crate::place::{check_settings, start_session};
 use crate::scene::{Aabb, Scene};
 use crate::trace::probe::ProbeSettings;
@@ -27,8 +27,12 @@ use crate::trace::{Backend, BackendStats};
 /// Most probes one grid may hold (a 256³ grid); more is almost certainly a unit mistake.
 pub const MAX_PROBES: u64 = 1 << 24;
 
-/// How to lay out and bake a grid.
-#[derive(Clone, Debug, PartialEq)]
+/// How to lay out and bake a grid. In a bake config `[grid]` holds the layout, the
+/// bands, the gradients and the encoding; `probe` is `[probes]` (with `[sky]`),
+/// `validity` is `[validity]`, and the caller chooses the backend
+/// (`BakeConfig::grid_settings` puts them together).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GridSettings {
     /// Distance between neighbouring probes (metres).
     pub spacing: f32,
@@ -37,16 +41,11 @@ pub struct GridSettings {
     /// more bake on the CPU).
     pub bands: u8,
     /// Per-probe settings.
+    #[serde(skip)]
     pub probe: ProbeSettings,
-    /// A probe whose rays hit back faces more often than this is inside geometry.
-    pub max_back_face_fraction: f32,
-    /// What to do with such probes.
-    pub invalid: InvalidProbes,
-    /// Furthest a probe may be relocated, in units of the spacing.
-    pub max_relocation: f32,
-    /// Dilation passes: a probe is filled only if a valid probe lies within this many
-    /// grid steps.
-    pub dilation_passes: u32,
+    /// Probes inside geometry.
+    #[serde(skip)]
+    pub validity: ValiditySettings,
     /// Bake per-coefficient SH gradients by central differences at ± this fraction of
     /// the spacing along each axis (six more probes each, traced with the probe's own
     /// rotation and random numbers so that Monte Carlo noise largely cancels in the
@@ -57,6 +56,7 @@ pub struct GridSettings {
     /// third of the sample bytes (`docs/BENCHMARKS.md`, the sweep, says what each costs).
     pub encoding: irv_format::Encoding,
     /// What traces the probes.
+    #[serde(skip)]
     pub backend: Backend,
 }
 
@@ -66,10 +66,7 @@ impl Default for GridSettings {
             spacing: 0.5,
             bands: 3,
             probe: ProbeSettings::default(),
-            max_back_face_fraction: 0.25,
-            invalid: InvalidProbes::default(),
-            max_relocation: 0.5,
-            dilation_passes: 2,
+            validity: ValiditySettings::default(),
             gradient_step: None,
             encoding: irv_format::Encoding::F32,
             backend: Backend::Cpu,
@@ -166,14 +163,14 @@ pub fn bake_grid(
         total_rays += t.rays;
         clamped += t.clamped;
         energy += t.energy;
-        flags.push(flag(t, settings.max_back_face_fraction));
+        flags.push(flag(t, settings.validity.max_back_face_fraction));
     }
 
     // Relocation: bake each invalid probe again, moved through the nearest back face,
     // with its own id (the same directions and random numbers).
     let mut relocated = 0;
-    if settings.invalid.relocates() {
-        let limit = settings.max_relocation * settings.spacing;
+    if settings.validity.invalid.relocates() {
+        let limit = settings.validity.max_relocation * settings.spacing;
         let push = 0.05 * settings.spacing;
         let moves: Vec<(usize, Vec3)> = flags
             .iter()
@@ -188,7 +185,7 @@ pub fn bake_grid(
             &mut run,
             &moves,
             &moved_ids,
-            settings.max_back_face_fraction,
+            settings.validity.max_back_face_fraction,
             &mut values,
             &mut flags,
             width,
@@ -199,7 +196,7 @@ pub fn bake_grid(
 
     // Dilation: fill from the mean of valid face neighbours on the grid.
     let mut dilated = 0;
-    if settings.invalid.dilates() {
+    if settings.validity.invalid.dilates() {
         let grid = |p: Vec3| -> [u32; 3] {
             ((p - bounds.min) / settings.spacing)
                 .round()
@@ -227,7 +224,7 @@ pub fn bake_grid(
             }
         };
         dilated = dilate(
-            settings.dilation_passes,
+            settings.validity.dilation_passes,
             &mut values,
             &mut flags,
             width,

@@ -33,7 +33,9 @@ use irv_sh::env::EnvMap;
 use core::f32::consts::PI;
 
 /// How paths are traced.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+// Flattened into `[probes]`, which rejects unknown keys (serde cannot do that here too).
+#[serde(default)]
 pub struct PathSettings {
     /// Diffuse reflections after the first surface a probe ray finds (0: only what the
     /// probe sees directly).

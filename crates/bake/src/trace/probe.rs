@@ -15,16 +15,20 @@ use crate::scene::Scene;
 use crate::scene::sky::Sky;
 pub use crate::trace::integrator::{PathSettings, ProbeResult, Tracer, hash64, probe_rotation};
 
-/// What a probe bake needs beyond the scene.
-#[derive(Clone, Debug, PartialEq)]
+/// What a probe bake needs beyond the scene; `[probes]` in a bake config (the sky is
+/// `[sky]`, loaded by `BakeConfig::sky`).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ProbeSettings {
     /// Directions per probe.
     pub rays: u32,
     /// What rays that escape the scene see.
+    #[serde(skip)]
     pub sky: Sky,
     /// Seed of the per-probe rotations and of every path's random numbers.
     pub seed: u64,
-    /// Bounces, Russian roulette and the firefly clamp.
+    /// Bounces, Russian roulette and the firefly clamp (keys of `[probes]` itself).
+    #[serde(flatten)]
     pub path: PathSettings,
 }
 

@@ -89,16 +89,16 @@ impl Store {
         let ids = vec![0u64; fresh.len()];
         let traced = run.trace(&positions, &ids, stage)?;
         let mut moves: Vec<(usize, Vec3)> = Vec::new();
-        let limit = ctx.settings.max_relocation * ctx.length(size);
+        let limit = ctx.settings.validity.max_relocation * ctx.length(size);
         let push = 0.05 * ctx.length(size);
-        let relocates = ctx.settings.invalid.relocates();
+        let relocates = ctx.settings.validity.invalid.relocates();
         let first = self.keys.len();
         for (k, (p, t)) in fresh.iter().zip(&traced).enumerate() {
             check_finite(&t.coeffs, first + k, positions[k])?;
             self.rays += t.rays;
             self.clamped += t.clamped;
             self.energy += t.energy;
-            let flag = flag(t, ctx.settings.max_back_face_fraction);
+            let flag = flag(t, ctx.settings.validity.max_back_face_fraction);
             self.index.insert(*p, (first + k) as u32);
             self.keys.push(*p);
             self.coeffs.extend(&t.coeffs);
@@ -116,7 +116,7 @@ impl Store {
                 run,
                 &moves,
                 &vec![0u64; moves.len()],
-                ctx.settings.max_back_face_fraction,
+                ctx.settings.validity.max_back_face_fraction,
                 &mut self.coeffs,
                 &mut self.flags,
                 self.nb * 3,

@@ -265,7 +265,7 @@ pub fn bake_octree(
     // Dilation along the leaves' edges, pass by pass.
     let fix_start = Instant::now();
     let mut dilated = 0;
-    if settings.invalid.dilates() {
+    if settings.validity.invalid.dilates() {
         let mut edges: BTreeSet<(u32, u32)> = BTreeSet::new();
         for n in nodes.iter().filter(|n| n.first_child == NO_CHILD) {
             for k in 0..8 {
@@ -284,7 +284,7 @@ pub fn bake_octree(
             around[s as usize].push(n);
         }
         dilated = dilate(
-            settings.dilation_passes,
+            settings.validity.dilation_passes,
             &mut values,
             &mut flags,
             nb * 3,
