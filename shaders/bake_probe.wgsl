@@ -309,6 +309,8 @@ struct Surface {
     emission: vec3<f32>,
     albedo: vec3<f32>,
     back_face: bool,
+    // The back by winding, single- or double-sided: what validity counts.
+    facing_away: bool,
     triangle: u32,
     t: f32,
     extent: f32,
@@ -359,6 +361,7 @@ fn surface_hit(origin: vec3<f32>, dir: vec3<f32>) -> Surface {
         }
         s.albedo = clamp(base.xyz, vec3<f32>(0.0), vec3<f32>(1.0));
         s.back_face = back_face;
+        s.facing_away = !front;
         s.extent = triangle_extent(bt.v0, bt.v1, bt.v2, p);
         s.triangle = bt.source;
         s.t = travelled + h.t;
@@ -513,8 +516,13 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
         result[params.first_ray + k] = RayResult(sky_radiance(pr.dir), -1.0, traced, 0u, 0u, 0u);
         return;
     }
+    // The distance to a first surface met from its back (by winding), else -1.
+    var back_distance = -1.0;
+    if first.facing_away {
+        back_distance = first.t;
+    }
     if first.back_face {
-        result[params.first_ray + k] = RayResult(vec3<f32>(0.0), first.t, traced, 0u, 0u, 0u);
+        result[params.first_ray + k] = RayResult(vec3<f32>(0.0), back_distance, traced, 0u, 0u, 0u);
         return;
     }
     var total = first.emission;
@@ -560,5 +568,5 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if !all_finite(total) {
         total = vec3<f32>(0.0);
     }
-    result[params.first_ray + k] = RayResult(total, -1.0, traced, 0u, 0u, 0u);
+    result[params.first_ray + k] = RayResult(total, back_distance, traced, 0u, 0u, 0u);
 }

@@ -470,3 +470,75 @@ fn point_light(position: Vec3, intensity: f32) -> irv_bake::scene::Light {
         range: None,
     }
 }
+
+/// Which probes count as inside geometry depends on the triangles' winding, not on the
+/// material's `doubleSided`: a closed block and an open-bottomed box on a floor flag the
+/// same probes whether the scene is single- or double-sided.
+#[test]
+fn probes_inside_solids_are_found_however_the_material_is_flagged() {
+    let inside = |p: Vec3| {
+        [common::SOLID_BLOCK, common::OPEN_BOX]
+            .iter()
+            .any(|(min, max)| p.cmpgt(*min).all() && p.cmplt(*max).all())
+    };
+    // Probes at odd multiples of 0.125 m: none on a face.
+    let bounds = Aabb {
+        min: Vec3::new(-0.375, 0.125, -0.375),
+        max: Vec3::new(3.375, 1.625, 1.875),
+    };
+    let settings = |invalid| GridSettings {
+        spacing: 0.25,
+        bands: 1,
+        probe: ProbeSettings {
+            rays: 128,
+            sky: irv_bake::Sky::Constant(Vec3::ONE),
+            ..Default::default()
+        },
+        validity: ValiditySettings {
+            invalid,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let run = |double_sided: bool, invalid| {
+        let mut scene = common::solids_on_a_floor();
+        scene.materials[0].double_sided = double_sided;
+        let bvh = Bvh::build(&scene.triangles);
+        bake_grid(
+            &scene,
+            &bvh,
+            bounds,
+            &settings(invalid),
+            BakeControl::default(),
+        )
+        .unwrap()
+    };
+    let kept = run(false, InvalidProbes::Keep);
+    let expected = kept
+        .volume
+        .positions
+        .iter()
+        .filter(|p| inside(Vec3::from_array(**p)))
+        .count();
+    assert!(expected >= 50, "{expected} probes inside the solids");
+    for (p, f) in kept.volume.positions.iter().zip(&kept.volume.validity) {
+        let want = !inside(Vec3::from_array(*p));
+        assert_eq!(f & validity::VALID != 0, want, "{p:?} single-sided");
+    }
+    assert_eq!(kept.invalid, expected);
+    let double = run(true, InvalidProbes::Keep);
+    assert_eq!(double.volume.validity, kept.volume.validity, "double-sided");
+    assert_eq!(double.invalid, expected);
+
+    // Relocation and dilation do the same for both.
+    let single = run(false, InvalidProbes::RelocateThenDilate);
+    let double = run(true, InvalidProbes::RelocateThenDilate);
+    assert_eq!(single.volume.validity, double.volume.validity);
+    assert_eq!(single.volume.positions, double.volume.positions);
+    assert_eq!(
+        (single.relocated, single.dilated, single.invalid),
+        (double.relocated, double.dilated, double.invalid)
+    );
+    assert_eq!(single.relocated + single.dilated + single.invalid, expected);
+    assert!(single.relocated > 0 && single.invalid == 0, "{single:?}");
+}

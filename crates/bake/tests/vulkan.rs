@@ -399,3 +399,51 @@ fn an_octree_bake_on_the_device_builds_the_cpu_tree() {
         "{close} of {shared} shared samples agree ({a} on the CPU)"
     );
 }
+
+/// The device counts a hit's side by winding as the CPU does: on the double-sided
+/// variant of `common::solids_on_a_floor` it flags the same probes inside the solids.
+#[test]
+fn the_device_finds_probes_inside_double_sided_solids() {
+    use irv_bake::Backend;
+    use irv_bake::control::BakeControl;
+    use irv_bake::fixup::{InvalidProbes, ValiditySettings};
+    use irv_bake::place::grid::{GridSettings, bake_grid};
+    use irv_bake::trace::probe::ProbeSettings;
+    use irv_bake::trace::vulkan::VulkanOptions;
+    if gpu().is_none() {
+        return;
+    }
+    let mut scene = common::solids_on_a_floor();
+    scene.materials[0].double_sided = true;
+    let bvh = Bvh::build(&scene.triangles);
+    let bounds = irv_bake::Aabb {
+        min: Vec3::new(-0.375, 0.125, -0.375),
+        max: Vec3::new(3.375, 1.125, 1.875),
+    };
+    let settings = GridSettings {
+        spacing: 0.25,
+        bands: 1,
+        probe: ProbeSettings {
+            rays: 64,
+            sky: irv_bake::Sky::Constant(Vec3::ONE),
+            ..Default::default()
+        },
+        validity: ValiditySettings {
+            invalid: InvalidProbes::Keep,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let cpu = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
+    let device = GridSettings {
+        backend: Backend::Vulkan(VulkanOptions {
+            validation: true,
+            ..Default::default()
+        }),
+        ..settings.clone()
+    };
+    let gpu = bake_grid(&scene, &bvh, bounds, &device, BakeControl::default()).unwrap();
+    assert!(gpu.backend.starts_with("vulkan ("), "{}", gpu.backend);
+    assert!(cpu.invalid >= 40, "{} invalid", cpu.invalid);
+    assert_eq!(gpu.volume.validity, cpu.volume.validity);
+}

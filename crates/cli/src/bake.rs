@@ -39,9 +39,9 @@ pub(crate) struct BakeArgs {
     /// Bake settings (TOML; every key optional, see `irv_bake::config`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Which backend traces the probes: `auto` uses the best Vulkan device where there is
-    /// one (discrete > integrated > virtual > CPU implementation), else the CPU, and says
-    /// which.
+    /// Which backend traces the probes: `auto` uses the best Vulkan GPU where there is one
+    /// (discrete > integrated > virtual), else the CPU backend, never a CPU implementation
+    /// of Vulkan unless `--device` names it; it says which.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
     /// The Vulkan device to use: a substring of its name (see the names `--backend
@@ -241,15 +241,16 @@ fn choose_backend(backend: BackendArg, device: Option<&str>) -> Result<Option<Vu
             Ok(Some(options))
         }
         BackendArg::Auto => match Gpu::find(&options) {
-            // Any device, ranked discrete > integrated > virtual > CPU. A CPU
-            // implementation (lavapipe, SwiftShader) is still picked, but said so: on such
-            // machines the CPU backend is usually faster.
-            Ok(info) if info.kind == DeviceKind::Cpu => {
+            // Any device, ranked discrete > integrated > virtual > CPU; but a CPU
+            // implementation of Vulkan (lavapipe, SwiftShader) traces several times slower
+            // than the CPU backend on the same cores, so auto takes the CPU backend
+            // instead, unless `--device` asked for that device by name.
+            Ok(info) if info.kind == DeviceKind::Cpu && device.is_none() => {
                 eprintln!(
-                    "backend: vulkan on {} ({:?}; auto) -- it runs on the CPU; `--backend cpu` is usually faster on machines without a GPU",
-                    info.name, info.kind
+                    "backend: cpu (auto: the only Vulkan device, {}, is a CPU implementation; `--backend vulkan` uses it)",
+                    info.name
                 );
-                Ok(Some(options))
+                Ok(None)
             }
             Ok(info) => {
                 eprintln!("backend: vulkan on {} ({:?}; auto)", info.name, info.kind);

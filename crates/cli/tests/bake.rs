@@ -348,7 +348,7 @@ fn the_vulkan_backend_bakes_the_same_volume() {
 }
 
 #[test]
-fn auto_uses_a_vulkan_device_where_one_exists_else_the_cpu() {
+fn auto_uses_a_vulkan_gpu_where_one_exists_else_the_cpu() {
     let scene = root().join("assets/scenes/open-yard.gltf");
     let options = [
         "--spacing",
@@ -393,14 +393,33 @@ fn auto_uses_a_vulkan_device_where_one_exists_else_the_cpu() {
         eprintln!("no Vulkan device here: only the CPU branch was checked");
         return;
     }
-    assert!(stderr.contains("backend: vulkan on "), "{stderr}");
-    assert!(stderr.contains("; auto)"), "{stderr}");
-    if stderr.contains("(Cpu;") {
+    // A CPU implementation of Vulkan (lavapipe here) is never auto's choice: the CPU
+    // backend is faster on the same cores.
+    if stderr.contains("is a CPU implementation") {
         assert!(
-            stderr.contains("`--backend cpu` is usually faster"),
+            stderr.contains("backend: cpu (auto: the only Vulkan device"),
             "{stderr}"
         );
+        // Named, it is used.
+        let start = stderr.find("device, ").unwrap() + "device, ".len();
+        let end = stderr.rfind(", is a CPU implementation").unwrap();
+        let name = stderr[start..end].to_owned();
+        let mut named = args.clone();
+        named.insert(3, out.to_str().unwrap());
+        named.extend(["--device", &name]);
+        let named = Command::new(env!("CARGO_BIN_EXE_irv"))
+            .args(&named)
+            .output()
+            .unwrap();
+        let named_err = String::from_utf8_lossy(&named.stderr);
+        assert!(named.status.success(), "{named_err}");
+        assert!(named_err.contains("backend: vulkan on "), "{named_err}");
+        assert!(named_err.contains("(Cpu; auto)"), "{named_err}");
+        return;
     }
+    assert!(stderr.contains("backend: vulkan on "), "{stderr}");
+    assert!(stderr.contains("; auto)"), "{stderr}");
+    assert!(!stderr.contains("(Cpu;"), "{stderr}");
 }
 
 #[test]

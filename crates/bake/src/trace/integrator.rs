@@ -62,8 +62,8 @@ impl Default for PathSettings {
 pub struct ProbeResult<const N: usize> {
     /// Radiance SH (irv convention).
     pub sh: ShRgb<N>,
-    /// Fraction of rays whose first surface was the back of a single-sided one: near 1
-    /// inside closed geometry, where the probe must not be used.
+    /// Fraction of rays whose first surface was seen from its back (by winding, single-
+    /// or double-sided): near 1 inside closed geometry, where the probe must not be used.
     pub back_face_fraction: f32,
     /// Energy the firefly clamp removed (Σ over rays of the luminance cut, × 4π/N).
     pub clamped_energy: f64,
@@ -121,8 +121,12 @@ struct SurfaceHit {
     emission: Vec3,
     /// Lambertian albedo, each channel in [0, 1].
     albedo: Vec3,
-    /// The back of a single-sided surface (inside geometry).
+    /// The back of a single-sided surface: black, and the path ends.
     back_face: bool,
+    /// The side the triangle's winding calls the back, single- or double-sided: what
+    /// validity counts, so that a probe inside a closed solid is found however its
+    /// material is flagged (a double-sided back is still shaded as a front).
+    facing_away: bool,
     /// The hit scene triangle.
     triangle: u32,
     /// Distance along the unit direction.
@@ -369,8 +373,9 @@ impl<'a> Tracer<'a> {
     }
 
     /// Radiance arriving at `origin` from `dir` along one path (ray `ray` of probe
-    /// `probe`, which key its random numbers), the distance to the first surface when that
-    /// was a back face, and the rays traced for it.
+    /// `probe`, which key its random numbers), the distance to the first surface when the
+    /// ray met its back (by winding, whether or not it is double-sided), and the rays
+    /// traced for it.
     pub fn radiance(
         &self,
         origin: Vec3,
@@ -382,8 +387,9 @@ impl<'a> Tracer<'a> {
         let Some(first) = self.hit(origin, dir, &mut traced) else {
             return (self.sky.radiance(dir), None, traced);
         };
+        let back_distance = first.facing_away.then_some(first.t);
         if first.back_face {
-            return (Vec3::ZERO, Some(first.t), traced);
+            return (Vec3::ZERO, back_distance, traced);
         }
         let mut total = first.emission;
         let mut throughput = Vec3::ONE;
@@ -426,7 +432,7 @@ impl<'a> Tracer<'a> {
             }
         }
         let total = if total.is_finite() { total } else { Vec3::ZERO };
-        (total, None, traced)
+        (total, back_distance, traced)
     }
 
     /// `Σ Le · cos / pdf · w` over the light samples at a surface point `o` with normal
@@ -608,6 +614,7 @@ impl<'a> Tracer<'a> {
                 emission,
                 albedo: base.truncate().clamp(Vec3::ZERO, Vec3::ONE),
                 back_face,
+                facing_away: !front,
                 triangle: bt.source,
                 t: travelled + hit.t,
                 extent: triangle_extent(&tri.p, p),

@@ -110,3 +110,35 @@ pub fn ground_plane(side: f32, albedo: f32) -> Scene {
     s.materials[0].base_color = Vec4::new(albedo, albedo, albedo, 1.0);
     s
 }
+
+/// A floor of side 6 m at height 0 (centred on x = z = 1.5) carrying a closed block
+/// (`SOLID_BLOCK`) and an open-bottomed box (`OPEN_BOX`: four walls and a lid, standing
+/// on the floor), every face wound to point out of its solid, all single-sided; set the
+/// material's `double_sided` for the variant Blender's exporter writes by default.
+pub fn solids_on_a_floor() -> Scene {
+    let floor = ground_plane(6.0, 0.5);
+    let shift = Vec3::new(1.5, 0.0, 1.5);
+    let mut tris: Vec<Triangle> = floor
+        .triangles
+        .iter()
+        .map(|tri| t(tri.p.map(|p| p + shift)))
+        .collect();
+    tris.extend(closed_box(SOLID_BLOCK.0, SOLID_BLOCK.1).triangles);
+    let open = closed_box(OPEN_BOX.0, OPEN_BOX.1);
+    // Triangles 4 and 5 are the y = min face ([0, 1, 5, 4] in `closed_box`).
+    tris.extend(
+        open.triangles
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != 4 && *k != 5)
+            .map(|(_, tri)| *tri),
+    );
+    let mut s = scene(tris, Vec3::ZERO);
+    s.materials[0].base_color = Vec4::new(0.5, 0.5, 0.5, 1.0);
+    s
+}
+
+/// The closed block of [`solids_on_a_floor`]: min and max corners.
+pub const SOLID_BLOCK: (Vec3, Vec3) = (Vec3::new(0.3, 0.0, 0.3), Vec3::new(1.3, 1.0, 1.3));
+/// Its open-bottomed box.
+pub const OPEN_BOX: (Vec3, Vec3) = (Vec3::new(1.8, 0.0, 0.3), Vec3::new(2.8, 1.0, 1.3));
