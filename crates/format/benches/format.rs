@@ -26,7 +26,7 @@ fn big_volume() -> VolumeData {
             level: 0,
             flags: 0,
             junctions: 0,
-            reserved: [0; 3],
+            visibility: [0; 3],
         })
         .collect();
     let values: Vec<f32> = (0..samples * nb * 3)
@@ -56,6 +56,7 @@ fn big_volume() -> VolumeData {
             ..Default::default()
         },
         path: None,
+        visibility: None,
     }
 }
 

@@ -23,7 +23,7 @@ fn scene(
         level,
         flags: 0,
         junctions: 0,
-        reserved: [0; 3],
+        visibility: [0; 3],
     };
     let mut nodes: Vec<Node> = (0..roots).map(|i| leaf(i, 0)).collect();
     // Refine roots in order until the node budget is spent (8 children each).
@@ -63,6 +63,7 @@ fn scene(
             ..Default::default()
         },
         path: None,
+        visibility: None,
     }
 }
 

@@ -139,6 +139,13 @@ pub enum FormatError {
         /// What is wrong.
         what: &'static str,
     },
+    /// The visibility section, or a node's reference to it, is invalid. Code 25.
+    Visibility {
+        /// The entry (or `u32::MAX` for the section as a whole).
+        entry: u32,
+        /// What is wrong.
+        what: &'static str,
+    },
     /// A file could not be read or written. Code 21.
     #[cfg(feature = "std")]
     Io {
@@ -176,6 +183,7 @@ impl FormatError {
             FormatError::OctreeLinks { .. } => 22,
             FormatError::WrongFileType { .. } => 23,
             FormatError::Transfer { .. } => 24,
+            FormatError::Visibility { .. } => 25,
             #[cfg(feature = "std")]
             FormatError::Io { .. } => 21,
         }
@@ -286,6 +294,13 @@ impl fmt::Display for FormatError {
             } => write!(f, "transfer file: {what}"),
             FormatError::Transfer { mesh, what } => {
                 write!(f, "transfer file, mesh {mesh}: {what}")
+            }
+            FormatError::Visibility {
+                entry: u32::MAX,
+                what,
+            } => write!(f, "visibility: {what}"),
+            FormatError::Visibility { entry, what } => {
+                write!(f, "visibility entry {entry}: {what}")
             }
             #[cfg(feature = "std")]
             FormatError::Io { path, .. } => write!(f, "{}: input/output error", path.display()),

@@ -9,7 +9,7 @@ pub const MAGIC: [u8; 8] = [0x89, b'I', b'R', b'V', b'\r', b'\n', 0x1A, b'\n'];
 /// Major version this crate writes and the newest it reads.
 pub const VERSION_MAJOR: u16 = 1;
 /// Minor version this crate writes (readers of the same major accept any minor).
-pub const VERSION_MINOR: u16 = 0;
+pub const VERSION_MINOR: u16 = 1;
 /// Size of the fixed header.
 pub const HEADER_SIZE: usize = 64;
 /// Size of one section-table entry.
@@ -44,11 +44,13 @@ pub enum SectionKind {
     Metadata = 6,
     /// Samples along an animation path (optional).
     PathSamples = 7,
+    /// Which corners each part of a leaf sees (optional, minor version 1).
+    Visibility = 8,
 }
 
 impl SectionKind {
     /// Every kind this version knows, in the order the writer emits them.
-    pub const ALL: [SectionKind; 7] = [
+    pub const ALL: [SectionKind; 8] = [
         SectionKind::Volume,
         SectionKind::Octree,
         SectionKind::Samples,
@@ -56,6 +58,7 @@ impl SectionKind {
         SectionKind::Validity,
         SectionKind::Metadata,
         SectionKind::PathSamples,
+        SectionKind::Visibility,
     ];
 
     /// The kind with this number, if this version knows it.
@@ -73,12 +76,16 @@ impl SectionKind {
             SectionKind::Validity => "validity",
             SectionKind::Metadata => "metadata",
             SectionKind::PathSamples => "path samples",
+            SectionKind::Visibility => "visibility",
         }
     }
 
     /// Whether a file must have this section.
     pub fn required(self) -> bool {
-        !matches!(self, SectionKind::Gradients | SectionKind::PathSamples)
+        !matches!(
+            self,
+            SectionKind::Gradients | SectionKind::PathSamples | SectionKind::Visibility
+        )
     }
 }
 
@@ -150,8 +157,56 @@ pub struct Node {
     /// interpolation blends to the linear scheme there so that it stays continuous.
     /// Derived from the tree by [`crate::link_octree`].
     pub junctions: u8,
+    /// A leaf's entry in the visibility section plus one, as a 24-bit little-endian
+    /// number; 0: none (every part of the leaf sees every corner). Minor version 1; the
+    /// writer fills it from [`crate::VolumeData::visibility`].
+    pub visibility: [u8; 3],
+}
+
+impl Node {
+    /// The leaf's entry in the visibility section, if it has one.
+    #[inline]
+    pub fn visibility_entry(&self) -> Option<u32> {
+        let [a, b, c] = self.visibility;
+        let v = a as u32 | (b as u32) << 8 | (c as u32) << 16;
+        v.checked_sub(1)
+    }
+}
+
+/// Points along each axis of a leaf's visibility lattice are `side + 1`; the largest
+/// `side` a file may use.
+pub const MAX_VISIBILITY_SIDE: u32 = 8;
+
+/// Header of the visibility section (16 bytes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
+#[repr(C)]
+pub struct VisibilityRecord {
+    /// Lattice intervals per axis, 1..=[`MAX_VISIBILITY_SIDE`]: each entry holds
+    /// `(side + 1)³` points, x fastest.
+    pub side: u32,
+    /// Entries that follow.
+    pub entry_count: u32,
+    /// Bytes of the pool after the entries.
+    pub pool_bytes: u32,
     /// Zero.
-    pub reserved: [u8; 3],
+    pub reserved: u32,
+}
+
+/// One leaf's lattice (8 bytes): `palette_len` bytes at `offset` in the pool, then an
+/// index of `index_bits` bits (0, 1, 2, 4 or 8) per lattice point, packed from the
+/// lowest bit of each byte. A point's byte (the palette entry) has bit `k` set when the
+/// point sees corner `k` of the leaf.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
+#[repr(C)]
+pub struct VisibilityEntry {
+    /// Start of the palette in the pool.
+    pub offset: u32,
+    /// Palette entries, 1..=256 (at most `2^index_bits`).
+    pub palette_len: u16,
+    /// Bits per lattice point's index.
+    pub index_bits: u8,
+    /// Zero.
+    pub reserved: u8,
 }
 
 /// A face/edge link (16 bytes): a sample lying on the boundary of a coarser leaf, where
@@ -231,4 +286,6 @@ const _: () = {
     assert!(core::mem::size_of::<Link>() == 16);
     assert!(core::mem::size_of::<GradientsRecord>() == 16);
     assert!(core::mem::size_of::<PathRecord>() == 16);
+    assert!(core::mem::size_of::<VisibilityRecord>() == 16);
+    assert!(core::mem::size_of::<VisibilityEntry>() == 8);
 };

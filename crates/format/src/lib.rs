@@ -39,13 +39,13 @@ pub use error::FormatError;
 pub use octree::{BuiltOctree, LinkSummary, build_octree, link_octree};
 #[cfg(feature = "mmap")]
 pub use read::map_file;
-pub use read::{AlignedBytes, PathView, Volume};
+pub use read::{AlignedBytes, PathView, VisibilityView, Volume};
 #[cfg(feature = "std")]
 pub use transfer::write_transfer_atomic;
 pub use transfer::{
     Transfer, TransferData, TransferKind, TransferMesh, TransferMetadata, transfer_to_bytes,
 };
-pub use volume::{Gradients, Metadata, PathSamples, VolumeData};
+pub use volume::{Gradients, Metadata, PathSamples, Visibility, VolumeData};
 pub use write::to_bytes;
 #[cfg(feature = "std")]
 pub use write::write_atomic;

@@ -302,7 +302,7 @@ pub fn build_octree(
         level,
         flags: 0,
         junctions: 0,
-        reserved: [0; 3],
+        visibility: [0; 3],
     };
     for r in 0..roots {
         let d = root_dims.map(|d| d as u64);

@@ -23,6 +23,51 @@ pub struct Volume<'a> {
     validity: &'a [u8],
     metadata: Metadata,
     path: Option<PathView<'a>>,
+    visibility: Option<VisibilityView<'a>>,
+}
+
+/// The visibility section, in place (see [`crate::Visibility`] for what it means and
+/// [`VisibilityEntry`] for the packing).
+#[derive(Clone, Copy, Debug)]
+pub struct VisibilityView<'a> {
+    /// Lattice intervals per axis.
+    pub side: u32,
+    /// One per leaf that has a lattice, in node order.
+    pub entries: &'a [VisibilityEntry],
+    /// Palettes and packed indices.
+    pub pool: &'a [u8],
+}
+
+impl VisibilityView<'_> {
+    /// Lattice points per entry, `(side + 1)³`.
+    #[inline]
+    pub fn points(&self) -> usize {
+        let n = self.side as usize + 1;
+        n * n * n
+    }
+
+    /// Entry `entry`'s byte at lattice point `point` (bit `k`: the point sees corner
+    /// `k`). Out-of-range arguments read as "every corner visible".
+    #[inline]
+    pub fn byte(&self, entry: u32, point: usize) -> u8 {
+        let Some(e) = self.entries.get(entry as usize) else {
+            return 0xff;
+        };
+        let at = e.offset as usize;
+        let bits = e.index_bits as usize;
+        let index = if bits == 0 {
+            0
+        } else {
+            let bit = point * bits;
+            let word = self
+                .pool
+                .get(at + e.palette_len as usize + bit / 8)
+                .copied()
+                .unwrap_or(0);
+            (word >> (bit % 8)) as usize & ((1 << bits) - 1)
+        };
+        self.pool.get(at + index).copied().unwrap_or(0xff)
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -155,7 +200,7 @@ impl<'a> Volume<'a> {
     /// [`AlignedBytes`]). Never panics; allocation is bounded by the input length (a
     /// byte per octree node and the parsed metadata).
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, FormatError> {
-        let mut found: [Option<&'a [u8]>; 8] = [None; 8];
+        let mut found: [Option<&'a [u8]>; 9] = [None; 9];
         let expect = crate::container::Expect {
             magic: MAGIC,
             major: VERSION_MAJOR,
@@ -256,6 +301,7 @@ impl<'a> Volume<'a> {
             None => None,
             Some(pb) => Some(validate_path(pb)?),
         };
+        let visibility = validate_visibility(found[SectionKind::Visibility as usize], nodes)?;
 
         Ok(Volume {
             version: (major, minor),
@@ -269,7 +315,14 @@ impl<'a> Volume<'a> {
             validity,
             metadata,
             path,
+            visibility,
         })
+    }
+
+    /// The visibility section, when the file has one.
+    #[inline]
+    pub fn visibility(&self) -> Option<VisibilityView<'a>> {
+        self.visibility
     }
 
     /// `(major, minor)` of the file.
@@ -478,7 +531,15 @@ impl<'a> Volume<'a> {
             min_level: r.min_level,
             max_level: r.max_level,
             bands: r.bands,
-            nodes: self.nodes.to_vec(),
+            // Each node's entry is carried by `visibility`; the writer sets them again.
+            nodes: self
+                .nodes
+                .iter()
+                .map(|n| Node {
+                    visibility: [0; 3],
+                    ..*n
+                })
+                .collect(),
             links: self.links.to_vec(),
             positions: self.positions.to_vec(),
             coefficients,
@@ -491,6 +552,21 @@ impl<'a> Volume<'a> {
                 positions: p.positions.to_vec(),
                 coefficients: p.coefficients.to_vec(),
                 gradients: p.gradients.map(<[f32]>::to_vec),
+            }),
+            visibility: self.visibility.map(|vis| crate::Visibility {
+                side: vis.side as u8,
+                leaves: self
+                    .nodes
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, n)| {
+                        let e = n.visibility_entry()?;
+                        Some((
+                            i as u32,
+                            (0..vis.points()).map(|p| vis.byte(e, p)).collect(),
+                        ))
+                    })
+                    .collect(),
             }),
         }
     }
@@ -750,4 +826,92 @@ fn validate_path<'a>(pb: &'a [u8]) -> Result<PathView<'a>, FormatError> {
         coefficients: k,
         gradients: (rec.has_gradients == 1).then_some(g),
     })
+}
+
+/// The visibility section and the nodes' references to it (code 25): a known lattice
+/// side, entries whose palettes and indices lie in the pool and address only palette
+/// entries, each entry referred to by exactly one leaf, and no reference without the
+/// section.
+fn validate_visibility<'a>(
+    section: Option<&'a [u8]>,
+    nodes: &[Node],
+) -> Result<Option<VisibilityView<'a>>, FormatError> {
+    let bad = |entry: u32, what| FormatError::Visibility { entry, what };
+    let Some(vb) = section else {
+        if nodes.iter().any(|n| n.visibility_entry().is_some()) {
+            return Err(bad(
+                u32::MAX,
+                "a node refers to a missing visibility section",
+            ));
+        }
+        return Ok(None);
+    };
+    if vb.len() < 16 {
+        return Err(FormatError::SectionSize {
+            kind: SectionKind::Visibility as u32,
+            expected: 16,
+            found: vb.len() as u64,
+        });
+    }
+    let record: VisibilityRecord = bytemuck::pod_read_unaligned(&vb[..16]);
+    if !(1..=MAX_VISIBILITY_SIDE).contains(&record.side) {
+        return Err(bad(u32::MAX, "lattice side outside 1..=8"));
+    }
+    let entry_bytes = mul(record.entry_count as u64, 8, "visibility entries")?;
+    let expected = add(
+        16 + entry_bytes,
+        record.pool_bytes as u64,
+        "visibility size",
+    )?;
+    size_check(SectionKind::Visibility, expected, vb.len())?;
+    // The section starts 16-byte aligned, so the entries after the header are 8-aligned.
+    let entries: &[VisibilityEntry] = cast(&vb[16..16 + entry_bytes as usize]);
+    let pool = &vb[16 + entry_bytes as usize..];
+    let view = VisibilityView {
+        side: record.side,
+        entries,
+        pool,
+    };
+    let points = view.points();
+    for (k, e) in entries.iter().enumerate() {
+        let k = k as u32;
+        let bits = e.index_bits as u32;
+        if !matches!(bits, 0 | 1 | 2 | 4 | 8) {
+            return Err(bad(k, "index bits not 0, 1, 2, 4 or 8"));
+        }
+        let len = e.palette_len as u64;
+        if len == 0 || len > 1 << bits {
+            return Err(bad(k, "palette length outside 1..=2^bits"));
+        }
+        let end = e.offset as u64 + len + (points as u64 * bits as u64).div_ceil(8);
+        if end > pool.len() as u64 {
+            return Err(bad(k, "palette or indices past the pool"));
+        }
+        if bits > 0
+            && (0..points).any(|p| {
+                let bit = p * bits as usize;
+                let word = pool[e.offset as usize + len as usize + bit / 8];
+                ((word >> (bit % 8)) as u64 & ((1 << bits) - 1)) >= len
+            })
+        {
+            return Err(bad(k, "an index past the palette"));
+        }
+    }
+    let mut used = alloc::vec![false; entries.len()];
+    for n in nodes {
+        let Some(e) = n.visibility_entry() else {
+            continue;
+        };
+        if n.first_child != NO_CHILD {
+            return Err(bad(e, "only leaves have visibility"));
+        }
+        let slot = used
+            .get_mut(e as usize)
+            .ok_or(bad(e, "a node refers to an entry past the section"))?;
+        if *slot {
+            return Err(bad(e, "two nodes share an entry"));
+        }
+        *slot = true;
+    }
+    Ok(Some(view))
 }

@@ -41,6 +41,21 @@ pub struct VolumeData {
     pub metadata: Metadata,
     /// Samples along an animation path.
     pub path: Option<PathSamples>,
+    /// Which corners each part of a leaf sees, for the leaves that need it.
+    pub visibility: Option<Visibility>,
+}
+
+/// Per leaf that contains geometry: a lattice of `(side + 1)³` points over the leaf
+/// (x fastest, the leaf's min corner first, its max corner last), each a byte whose bit
+/// `k` says the point sees corner `k` (the segment to the corner sample's position
+/// crosses no surface). The runtime interpolates the bits trilinearly and scales each
+/// corner's weight by the result; leaves not listed see every corner everywhere.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Visibility {
+    /// Lattice intervals per axis, 1..=[`crate::layout::MAX_VISIBILITY_SIDE`].
+    pub side: u8,
+    /// The leaves and their lattices, each `(side + 1)³` bytes, nodes distinct.
+    pub leaves: Vec<(u32, Vec<u8>)>,
 }
 
 /// Gradients of the samples that need them.

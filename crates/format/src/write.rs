@@ -51,8 +51,17 @@ pub fn to_bytes(v: &VolumeData) -> Result<Vec<u8>, FormatError> {
     };
     payloads.push((SectionKind::Volume, bytemuck::bytes_of(&record).to_vec()));
 
+    // Each node's visibility entry comes from `v.visibility` (nodes not listed: none).
+    let mut nodes = v.nodes.clone();
+    let visibility = match &v.visibility {
+        Some(vis) => Some(pack_visibility(vis, &mut nodes)?),
+        None => {
+            nodes.iter_mut().for_each(|n| n.visibility = [0; 3]);
+            None
+        }
+    };
     let mut octree = Vec::with_capacity(v.nodes.len() * 48 + v.links.len() * 16);
-    push_slice(&mut octree, &v.nodes);
+    push_slice(&mut octree, &nodes);
     push_slice(&mut octree, &v.links);
     payloads.push((SectionKind::Octree, octree));
 
@@ -134,6 +143,10 @@ pub fn to_bytes(v: &VolumeData) -> Result<Vec<u8>, FormatError> {
         payloads.push((SectionKind::PathSamples, out));
     }
 
+    if let Some(section) = visibility {
+        payloads.push((SectionKind::Visibility, section));
+    }
+
     let payloads: Vec<(u32, Vec<u8>)> = payloads.into_iter().map(|(k, p)| (k as u32, p)).collect();
     let out = crate::container::write(MAGIC, (VERSION_MAJOR, VERSION_MINOR), &payloads);
 
@@ -185,4 +198,89 @@ pub(crate) fn write_bytes_atomic(path: &std::path::Path, bytes: &[u8]) -> Result
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// The visibility section for `vis`, setting each listed leaf's entry in `nodes` (and
+/// clearing the others'): entries in node order, each lattice as a palette of its
+/// distinct bytes and the fewest index bits that address it.
+fn pack_visibility(vis: &crate::Visibility, nodes: &mut [Node]) -> Result<Vec<u8>, FormatError> {
+    let bad = |entry: u32, what| FormatError::Visibility { entry, what };
+    let side = vis.side as u32;
+    if !(1..=MAX_VISIBILITY_SIDE).contains(&side) {
+        return Err(bad(u32::MAX, "lattice side outside 1..=8"));
+    }
+    let points = ((side + 1) * (side + 1) * (side + 1)) as usize;
+    if vis.leaves.len() >= 1 << 24 {
+        return Err(FormatError::CountOverflow {
+            what: "visibility entries",
+        });
+    }
+    nodes.iter_mut().for_each(|n| n.visibility = [0; 3]);
+    let mut order: Vec<usize> = (0..vis.leaves.len()).collect();
+    order.sort_by_key(|&k| vis.leaves[k].0);
+    let mut entries: Vec<VisibilityEntry> = Vec::with_capacity(order.len());
+    let mut pool: Vec<u8> = Vec::new();
+    for (e, &k) in order.iter().enumerate() {
+        let (node, lattice) = &vis.leaves[k];
+        let e = e as u32;
+        let n = nodes
+            .get_mut(*node as usize)
+            .ok_or(bad(e, "node out of range"))?;
+        if n.first_child != NO_CHILD {
+            return Err(bad(e, "only leaves have visibility"));
+        }
+        if n.visibility != [0; 3] {
+            return Err(bad(e, "a leaf listed twice"));
+        }
+        if lattice.len() != points {
+            return Err(bad(e, "lattice size is not (side + 1)^3"));
+        }
+        let id = e + 1;
+        n.visibility = [id as u8, (id >> 8) as u8, (id >> 16) as u8];
+        let mut palette = lattice.clone();
+        palette.sort_unstable();
+        palette.dedup();
+        let bits: u8 = match palette.len() {
+            1 => 0,
+            2 => 1,
+            3..=4 => 2,
+            5..=16 => 4,
+            _ => 8,
+        };
+        let offset = u32::try_from(pool.len()).map_err(|_| FormatError::CountOverflow {
+            what: "visibility pool",
+        })?;
+        entries.push(VisibilityEntry {
+            offset,
+            palette_len: palette.len() as u16,
+            index_bits: bits,
+            reserved: 0,
+        });
+        pool.extend_from_slice(&palette);
+        if bits > 0 {
+            let start = pool.len();
+            pool.resize(start + (points * bits as usize).div_ceil(8), 0);
+            for (i, b) in lattice.iter().enumerate() {
+                // The palette is sorted: the index is the byte's rank.
+                let index = palette.binary_search(b).unwrap_or(0) as u8;
+                let bit = i * bits as usize;
+                pool[start + bit / 8] |= index << (bit % 8);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    push_pod(
+        &mut out,
+        &VisibilityRecord {
+            side,
+            entry_count: entries.len() as u32,
+            pool_bytes: u32::try_from(pool.len()).map_err(|_| FormatError::CountOverflow {
+                what: "visibility pool",
+            })?,
+            reserved: 0,
+        },
+    );
+    push_slice(&mut out, &entries);
+    out.extend_from_slice(&pool);
+    Ok(out)
 }

@@ -76,6 +76,11 @@ fn cases() -> Vec<Case> {
         .find(|v| {
             v.gradients.is_some()
                 && v.path.as_ref().is_some_and(|p| p.times.len() >= 2)
+                && v.visibility.as_ref().is_some_and(|vis| {
+                    // Entries with packed indices, so their checks are reachable.
+                    vis.leaves.len() >= 2
+                        && vis.leaves.iter().all(|(_, b)| b.iter().any(|&x| x != b[0]))
+                })
                 && !v.links.is_empty()
                 && (16..80).contains(&v.nodes.len())
                 && v.bands <= 2
@@ -603,6 +608,99 @@ fn cases() -> Vec<Case> {
             p[i + 2] = b'"';
         }),
         18,
+    );
+    // Visibility (code 25), each edit keeping the section's size.
+    let vis = rich.visibility.as_ref().unwrap();
+    let first_leaf = vis.leaves[0].0 as usize;
+    let entries = vis.leaves.len();
+    let entry = |k: usize| 16 + 8 * k;
+    add(
+        "visibility-side-zero",
+        edit(&base, SectionKind::Visibility, |p| put_u32(p, 0, 0)),
+        25,
+    );
+    add(
+        "visibility-side-nine",
+        edit(&base, SectionKind::Visibility, |p| put_u32(p, 0, 9)),
+        25,
+    );
+    add(
+        "visibility-index-bits-three",
+        edit(&base, SectionKind::Visibility, |p| p[entry(0) + 6] = 3),
+        25,
+    );
+    add(
+        "visibility-empty-palette",
+        edit(&base, SectionKind::Visibility, |p| {
+            p[entry(0) + 4] = 0;
+            p[entry(0) + 5] = 0;
+        }),
+        25,
+    );
+    add(
+        "visibility-palette-past-pool",
+        edit(&base, SectionKind::Visibility, |p| {
+            let pool = u32_at(p, 8);
+            put_u32(p, entry(0), pool);
+        }),
+        25,
+    );
+    add(
+        "visibility-index-past-palette",
+        edit(&base, SectionKind::Visibility, |p| {
+            // Palette of one entry while the indices still address more.
+            let bits = p[entry(0) + 6];
+            p[entry(0) + 4] = 1;
+            p[entry(0) + 5] = 0;
+            if bits == 0 {
+                p[entry(0) + 6] = 1;
+            }
+        }),
+        25,
+    );
+    add(
+        "visibility-size-mismatch",
+        edit(&base, SectionKind::Visibility, |p| {
+            let pool = u32_at(p, 8);
+            put_u32(p, 8, pool + 1);
+        }),
+        11,
+    );
+    add(
+        "visibility-entry-past-section",
+        edit(&base, SectionKind::Octree, |p| {
+            let at = 48 * first_leaf + 45;
+            let past = entries as u32 + 1;
+            p[at..at + 3].copy_from_slice(&past.to_le_bytes()[..3]);
+        }),
+        25,
+    );
+    add(
+        "visibility-on-an-inner-node",
+        edit(&base, SectionKind::Octree, |p| {
+            let inner = (0..nodes).find(|&i| u32_at(p, 48 * i) != u32::MAX).unwrap();
+            p[48 * inner + 45] = 1;
+        }),
+        25,
+    );
+    add(
+        "visibility-entry-shared",
+        edit(&base, SectionKind::Octree, |p| {
+            let other = vis.leaves[1].0 as usize;
+            let (a, b) = (48 * first_leaf + 45, 48 * other + 45);
+            let id = [p[a], p[a + 1], p[a + 2]];
+            p[b..b + 3].copy_from_slice(&id);
+        }),
+        25,
+    );
+    add(
+        "visibility-section-missing",
+        edit_header(&base, |b| {
+            // Renumber the section to an unknown kind: readers skip it.
+            let (e, _, _) = section(b, SectionKind::Visibility);
+            put_u32(b, e, 200);
+        }),
+        25,
     );
     add(
         "validity-wrong-length",

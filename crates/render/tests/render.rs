@@ -71,6 +71,7 @@ fn volume_data(field: impl Fn(Vec3) -> [f32; 27], invalid: impl Fn(Vec3) -> bool
             ..Default::default()
         },
         path: None,
+        visibility: None,
     }
 }
 

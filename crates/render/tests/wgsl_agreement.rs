@@ -77,6 +77,7 @@ fn volume() -> VolumeData {
             ..Default::default()
         },
         path: None,
+        visibility: None,
     }
 }
 

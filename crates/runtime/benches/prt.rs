@@ -122,7 +122,7 @@ fn path(c: &mut Criterion) {
             level: 0,
             flags: 0,
             junctions: 0,
-            reserved: [0; 3],
+            visibility: [0; 3],
         }],
         links: Vec::new(),
         positions: (0..8)
@@ -139,6 +139,7 @@ fn path(c: &mut Criterion) {
             coefficients: (0..n * 27).map(|_| rng.f32()).collect(),
             gradients: Some((0..n * 81).map(|_| rng.f32()).collect()),
         }),
+        visibility: None,
     };
     let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&volume).expect("valid"));
     let file = irv_format::Volume::from_bytes(bytes.as_bytes()).expect("valid");

@@ -67,6 +67,7 @@ fn volume(depth: u8, leaves_per_axis: u32) -> (VolumeData, f32) {
             ..Default::default()
         },
         path: None,
+        visibility: None,
     };
     (data, region)
 }

@@ -269,6 +269,7 @@ mod tests {
             validity: alloc::vec![validity::VALID; n],
             metadata: Metadata::default(),
             path: None,
+            visibility: None,
         }
     }
 

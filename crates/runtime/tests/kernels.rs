@@ -83,6 +83,7 @@ fn volume_data(bands: u32, encoding: Encoding, every_gradient: bool) -> VolumeDa
             ..Default::default()
         },
         path: None,
+        visibility: None,
     }
 }
 

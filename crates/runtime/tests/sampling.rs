@@ -76,6 +76,7 @@ fn build(
             ..Default::default()
         },
         path: None,
+        visibility: None,
     }
 }
 

@@ -62,6 +62,7 @@ fn refined_towards(
             ..Default::default()
         },
         path: None,
+        visibility: None,
     };
     (data, report)
 }

@@ -313,6 +313,7 @@ pub fn bake_grid(
                 [],
             ),
             path: None,
+            visibility: None,
         },
         probes: positions.len(),
         invalid,

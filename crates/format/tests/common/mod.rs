@@ -2,7 +2,9 @@
 #![allow(dead_code, unreachable_pub)]
 
 use irv_format::layout::{LINK_BITS, Link, NO_CHILD, Node, validity};
-use irv_format::{Coefficients, Encoding, Gradients, Metadata, PathSamples, VolumeData};
+use irv_format::{
+    Coefficients, Encoding, Gradients, Metadata, PathSamples, Visibility, VolumeData,
+};
 
 /// SplitMix64.
 pub struct Rng(pub u64);
@@ -148,6 +150,28 @@ pub fn volume(seed: u64, encoding: Encoding) -> VolumeData {
     metadata
         .settings
         .insert("bounces".into(), serde_json::json!(rng.below(4)));
+    let visibility = (rng.below(2) == 0).then(|| {
+        let side = 1 + rng.below(4) as u8;
+        let points = (side as usize + 1).pow(3);
+        // Palettes of every index width: 0, 1, 2, 4 and 8 bits.
+        let palette_size = [1, 2, 3, 5, 17, 40][rng.below(6) as usize];
+        let palette: Vec<u8> = (0..palette_size).map(|_| rng.next() as u8).collect();
+        Visibility {
+            side,
+            leaves: {
+                let mut leaves = Vec::new();
+                for i in 0..nodes.len() as u32 {
+                    if nodes[i as usize].first_child == NO_CHILD && rng.below(3) == 0 {
+                        let bytes = (0..points)
+                            .map(|_| palette[rng.below(palette.len() as u64) as usize])
+                            .collect();
+                        leaves.push((i, bytes));
+                    }
+                }
+                leaves
+            },
+        }
+    });
     VolumeData {
         bounds_min: [-1.0, 0.0, -2.0],
         bounds_max: [9.0, 3.0, 3.0],
@@ -165,6 +189,7 @@ pub fn volume(seed: u64, encoding: Encoding) -> VolumeData {
             .collect(),
         metadata,
         path,
+        visibility,
     }
 }
 
@@ -177,6 +202,6 @@ fn leaf(rng: &mut Rng, samples: usize, level: u8) -> Node {
         level,
         flags: (rng.next() & 1) as u8,
         junctions: rng.next() as u8,
-        reserved: [0; 3],
+        visibility: [0; 3],
     }
 }

@@ -402,6 +402,7 @@ pub fn bake_octree(
                 validity: flags,
                 metadata: meta,
                 path: None,
+                visibility: None,
             },
             probes,
             invalid,
