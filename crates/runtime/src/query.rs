@@ -37,7 +37,7 @@ impl<'a> Volume<'a> {
     /// The base stencil of `p` in `leaf`, finished by `mode`.
     pub(crate) fn build<const C: usize>(&self, leaf: &Leaf, p: Vec3, mode: Mode) -> StencilOf<C> {
         let node = &self.file.nodes()[leaf.node as usize];
-        let (mut s, base) = StencilOf::<C>::base(&self.file, leaf.node, node, leaf.local);
+        let (mut s, base, visible) = StencilOf::<C>::base(&self.file, leaf.node, node, leaf.local);
         if base != Base::Empty {
             let at = At {
                 inputs: &self.file,
@@ -46,6 +46,7 @@ impl<'a> Volume<'a> {
                 size: leaf.size,
                 p: p.clamp(self.min, self.max),
                 all_valid: base == Base::AllValid,
+                least_visible: visible,
             };
             mode.finish(&mut s, &at);
         }

@@ -3,6 +3,7 @@
 //! (computed from the leaf's geometry, links and flags) applied to the coefficients.
 
 use core::ops::Range;
+use irv_format::VisibilityView;
 use irv_format::layout::{LINK_ONE, Node, validity};
 
 use irv_sh::glam::Vec3;
@@ -234,9 +235,16 @@ fn tent(t: Vec3, at: Vec3, inv_width: f32) -> f32 {
 
 impl<const C: usize> StencilOf<C> {
     /// The base stencil in leaf `node` at local `t`: the corners' trilinear weights
-    /// corrected by the links, over the samples that may contribute, which a mode then
-    /// turns into its own (`mode/`).
-    pub(crate) fn base(inputs: &Inputs<'_>, node_index: u32, node: &Node, t: Vec3) -> (Self, Base) {
+    /// corrected by the links, each corner's scaled by its visibility from `t` where the
+    /// leaf has a lattice, over the samples that may contribute, which a mode then turns
+    /// into its own (`mode/`). Also the least visibility of a corner (1 without a
+    /// lattice), which tricubic blends its correction by.
+    pub(crate) fn base(
+        inputs: &Inputs<'_>,
+        node_index: u32,
+        node: &Node,
+        t: Vec3,
+    ) -> (Self, Base, f32) {
         let mut s = StencilOf {
             node: node_index,
             len: 8,
@@ -249,6 +257,21 @@ impl<const C: usize> StencilOf<C> {
         s.weights[..8].copy_from_slice(&trilinear_all(t));
         if C > 8 && node.link_count > 0 {
             s.add_links(inputs, node, t);
+        }
+        // A surface between the point and a corner removes that corner's weight, in
+        // proportion to the lattice points around the point that do not see it. Where
+        // the point sees no corner at all (inside a wall) the weights stay as they are.
+        let mut least_visible = 1.0f32;
+        let mut scaled = false;
+        if let (Some(entry), Some(vis)) = (node.visibility_entry(), inputs.visibility()) {
+            let v = corner_visibility(&vis, entry, t);
+            if v.iter().any(|&v| v > 0.0) {
+                for c in 0..8 {
+                    s.weights[c] *= v[c];
+                    least_visible = least_visible.min(v[c]);
+                }
+                scaled = least_visible < 1.0;
+            }
         }
         // Invalid samples never contribute: drop them and renormalise the rest. Dilated
         // samples (inside geometry, filled from neighbours on both sides of a wall) are
@@ -269,23 +292,21 @@ impl<const C: usize> StencilOf<C> {
             }
             total += s.weights[j];
         }
-        if !all_valid {
+        if !all_valid || scaled {
             if total > 1e-6 {
                 let inv = 1.0 / total;
                 s.weights[..s.len].iter_mut().for_each(|w| *w *= inv);
             } else {
                 s.weights = [0.0; C];
-                return (s, Base::Empty);
+                return (s, Base::Empty, 0.0);
             }
         }
-        (
-            s,
-            if all_valid {
-                Base::AllValid
-            } else {
-                Base::Partial
-            },
-        )
+        let base = if all_valid {
+            Base::AllValid
+        } else {
+            Base::Partial
+        };
+        (s, base, least_visible)
     }
 
     /// Hierarchical correction by the leaf's links (the talk's "samples on the faces of
@@ -351,4 +372,28 @@ pub(crate) fn corner_positions(positions: &[[f32; 3]], node: &Node) -> [Vec3; 8]
         *o = Vec3::from_array(positions[s as usize]);
     }
     out
+}
+
+/// The visibility of a leaf's eight corners at local position `t`: the bits of the
+/// lattice points around `t` (entry `entry` of `vis`) blended trilinearly.
+#[inline]
+pub(crate) fn corner_visibility(vis: &VisibilityView<'_>, entry: u32, t: Vec3) -> [f32; 8] {
+    let side = vis.side.max(1);
+    let n = side as usize + 1;
+    let g = t.clamp(Vec3::ZERO, Vec3::ONE) * side as f32;
+    let cell = g.floor().min(Vec3::splat((side - 1) as f32));
+    let f = g - cell;
+    let (i, j, k) = (cell.x as usize, cell.y as usize, cell.z as usize);
+    let w = trilinear_all(f);
+    let mut v = [0.0f32; 8];
+    for (o, w) in w.iter().enumerate() {
+        let at = (k + (o >> 2 & 1)) * n * n + (j + (o >> 1 & 1)) * n + i + (o & 1);
+        let bits = vis.byte(entry, at);
+        for (c, v) in v.iter_mut().enumerate() {
+            if bits >> c & 1 == 1 {
+                *v += w;
+            }
+        }
+    }
+    v
 }

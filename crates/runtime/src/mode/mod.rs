@@ -43,6 +43,9 @@ pub(crate) struct At<'v, 'a> {
     pub(crate) p: Vec3,
     /// Every sample of the base stencil contributes (none was dropped).
     pub(crate) all_valid: bool,
+    /// The least visibility of a corner from the point (1 where the leaf has no
+    /// visibility lattice).
+    pub(crate) least_visible: f32,
 }
 
 /// What one interpolation mode is and does.

@@ -30,7 +30,9 @@ impl Interpolation for Tricubic {
     /// Hermite parts match because each face's trace depends only on that face's data.
     fn finish<const C: usize>(s: &mut StencilOf<C>, at: &At<'_, '_>) {
         taylor::add_steps(s, at);
-        if !at.all_valid {
+        // Blended out as corners go out of sight, so it stays continuous.
+        let fade = at.least_visible;
+        if !at.all_valid || fade <= 0.0 {
             return;
         }
         let (node, t) = (at.node, at.local);
@@ -42,8 +44,8 @@ impl Interpolation for Tricubic {
             hermite_correction(t, at.size, node.junctions, with_gradient, &tri, &taylor)
         {
             for c in 0..8 {
-                s.weights[c] += dv[c];
-                s.gradient_weights[c] += dg[c];
+                s.weights[c] += fade * dv[c];
+                s.gradient_weights[c] += fade * dg[c];
             }
         }
     }
