@@ -403,7 +403,28 @@ fn main() {
                 let scores = near_surface::score(&points, &reference, &read, FLOOR);
                 print_scores(&how.name(), &scores);
             }
-            println!();
+            // The same bake storing its lattices (`validity.visibility`), read as a game
+            // reads it.
+            let mut stored = config.clone();
+            stored.validity.visibility = true;
+            let bake = irv_bake::bake(&stored, &scene, BakeControl::default()).expect("bakes");
+            let bytes_with = AlignedBytes::copy_from(&irv_format::to_bytes(bake.volume()).unwrap());
+            let vol = Volume::from_bytes(bytes_with.as_bytes()).unwrap();
+            for mode in [Mode::Trilinear, Mode::Taylor, Mode::Tricubic] {
+                let read: Vec<[Vec3; 6]> = points
+                    .iter()
+                    .map(|p| near_surface::axis_irradiance(&vol.sample::<9>(p.p, mode)))
+                    .collect();
+                let scores = near_surface::score(&points, &reference, &read, FLOOR);
+                print_scores(&format!("{}, stored lattice", mode.name()), &scores);
+            }
+            println!(
+                "\nstored lattice: {} bytes against {} without ({:+.1} bytes a sample)\n",
+                bytes_with.as_bytes().len(),
+                bytes.as_bytes().len(),
+                (bytes_with.as_bytes().len() as f64 - bytes.as_bytes().len() as f64)
+                    / bake.volume().positions.len() as f64
+            );
             lattice_sizes(&reader.vol, &bvh);
         }
         let _: &[NearPoint] = &points;

@@ -542,3 +542,81 @@ fn probes_inside_solids_are_found_however_the_material_is_flagged() {
     assert_eq!(single.relocated + single.dilated + single.invalid, expected);
     assert!(single.relocated > 0 && single.invalid == 0, "{single:?}");
 }
+
+/// With `validity.visibility` the file says which corners each part of a leaf sees: on
+/// the dark side of a wall lit from the other, the runtime reads almost none of the
+/// light the lit side's probes hold, and without it much of it.
+#[test]
+fn visibility_keeps_light_on_its_side_of_a_wall() {
+    use irv_bake::scene::{Alpha, Material};
+    use irv_sh::glam::Vec4;
+    // A wall slab at x in [0.95, 1.2]; an emitter at x = 0.2 facing it; no sky.
+    let mut scene = common::closed_box(Vec3::new(0.95, -1.0, -1.0), Vec3::new(1.2, 3.0, 3.0));
+    scene.materials.push(Material {
+        name: "lamp".into(),
+        base_color: Vec4::ONE,
+        base_color_texture: None,
+        emissive: Vec3::splat(5.0),
+        emissive_texture: None,
+        double_sided: false,
+        alpha: Alpha::Opaque,
+    });
+    let q = |y: f32, z: f32| Vec3::new(0.2, y, z);
+    // Counter-clockwise seen from +x: the front faces the wall.
+    for tri in [
+        [q(-1.0, -1.0), q(3.0, -1.0), q(3.0, 3.0)],
+        [q(-1.0, -1.0), q(3.0, 3.0), q(-1.0, 3.0)],
+    ] {
+        scene.triangles.push(irv_bake::Triangle {
+            p: tri,
+            uv: [irv_sh::glam::Vec2::ZERO; 3],
+            material: 1,
+        });
+    }
+    let bvh = Bvh::build(&scene.triangles);
+    let bounds = Aabb {
+        min: Vec3::new(0.25, 0.25, 0.25),
+        max: Vec3::new(1.75, 1.75, 1.75),
+    };
+    let bake = |visibility: bool| {
+        let settings = GridSettings {
+            spacing: 0.5,
+            bands: 3,
+            probe: ProbeSettings {
+                rays: 256,
+                ..Default::default()
+            },
+            validity: ValiditySettings {
+                visibility,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let b = bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap();
+        AlignedBytes::copy_from(&irv_format::to_bytes(&b.volume).unwrap())
+    };
+    let (with, without) = (bake(true), bake(false));
+    let with = Volume::from_bytes(with.as_bytes()).unwrap();
+    let without = Volume::from_bytes(without.as_bytes()).unwrap();
+    let vis = with.file().visibility().expect("a visibility section");
+    // Only the leaves the wall passes through (x in [0.75, 1.25]) have lattices.
+    assert_eq!(vis.entries.len(), 9);
+    assert!(without.file().visibility().is_none());
+    let lit = |v: &Volume<'_>, p: Vec3| v.irradiance(p, Vec3::NEG_X, Mode::Trilinear).x;
+    let mut dark_side = (0.0, 0.0);
+    for (y, z) in [(0.5, 0.5), (1.0, 1.3), (1.4, 0.8)] {
+        // 1 cm behind the wall, in a cell whose far corners are on the lit side.
+        let p = Vec3::new(1.21, y, z);
+        dark_side.0 += lit(&with, p);
+        dark_side.1 += lit(&without, p);
+        // The lit side reads its light either way.
+        let l = Vec3::new(0.8, y, z);
+        assert!(lit(&with, l) > 0.5 * lit(&without, l), "{l}");
+    }
+    assert!(
+        dark_side.1 > 0.1 && dark_side.0 < 0.05 * dark_side.1,
+        "dark side with visibility {}, without {}",
+        dark_side.0,
+        dark_side.1
+    );
+}

@@ -403,6 +403,13 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         ),
         Some(o) => print_octree_summary(bake, o),
     }
+    if let Some(vis) = &bake.volume.visibility {
+        println!(
+            "visibility: {} leaves with geometry carry a lattice of {}^3 points (no light from behind their surfaces)",
+            vis.leaves.len(),
+            vis.side as u32 + 1
+        );
+    }
     if let Some((p, t0, t1, volume_bytes)) = path_report {
         let path_bytes = bytes.len() - volume_bytes;
         println!(

@@ -1,6 +1,7 @@
 //! The passes every placement strategy runs on traced samples, written once: validity
 //! (relocation and dilation of probes inside geometry), SH gradients by differences,
-//! band truncation errors, and the file's encoding and scene identity.
+//! band truncation errors, the file's encoding and scene identity, and the visibility
+//! lattices (segment tests against the BVH, after relocation).
 //!
 //! Layer rule: fixups trace only through [`crate::trace::Session`], never a backend by
 //! name, and know nothing of how samples were placed (a strategy passes positions,
@@ -10,6 +11,7 @@ pub(crate) mod bands;
 pub(crate) mod encode;
 pub(crate) mod gradients;
 pub(crate) mod validity;
+pub(crate) mod visibility;
 
 use irv_sh::glam::Vec3;
 

@@ -41,6 +41,9 @@ pub struct ValiditySettings {
     /// Dilation passes: a probe is filled only if a valid probe lies within this many
     /// grid steps.
     pub dilation_passes: u32,
+    /// Store, per leaf that contains geometry, which corners each part of it sees, so
+    /// queries take no light from behind a surface (the file's visibility section).
+    pub visibility: bool,
 }
 
 impl Default for ValiditySettings {
@@ -50,6 +53,7 @@ impl Default for ValiditySettings {
             invalid: InvalidProbes::default(),
             max_relocation: 0.5,
             dilation_passes: 2,
+            visibility: false,
         }
     }
 }

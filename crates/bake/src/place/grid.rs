@@ -291,30 +291,34 @@ pub fn bake_grid(
     );
     let coefficients =
         encode_coefficients(&values, settings.bands, settings.encoding, &mut warnings);
+    let mut volume = VolumeData {
+        bounds_min: bounds.min.to_array(),
+        bounds_max: max.to_array(),
+        root_dims: dims,
+        min_level: 0,
+        max_level: 0,
+        bands: settings.bands,
+        nodes: tree.nodes,
+        links: tree.links,
+        positions: tree.positions,
+        coefficients,
+        gradients,
+        validity: flags,
+        metadata: metadata(
+            scene,
+            &settings.probe,
+            settings.spacing,
+            settings.gradient_step,
+            [],
+        ),
+        path: None,
+        visibility: None,
+    };
+    if settings.validity.visibility {
+        volume.visibility = Some(crate::fixup::visibility::lattices(&volume, bvh, control)?);
+    }
     Ok(GridBake {
-        volume: VolumeData {
-            bounds_min: bounds.min.to_array(),
-            bounds_max: max.to_array(),
-            root_dims: dims,
-            min_level: 0,
-            max_level: 0,
-            bands: settings.bands,
-            nodes: tree.nodes,
-            links: tree.links,
-            positions: tree.positions,
-            coefficients,
-            gradients,
-            validity: flags,
-            metadata: metadata(
-                scene,
-                &settings.probe,
-                settings.spacing,
-                settings.gradient_step,
-                [],
-            ),
-            path: None,
-            visibility: None,
-        },
+        volume,
         probes: positions.len(),
         invalid,
         relocated,

@@ -385,25 +385,29 @@ pub fn bake_octree(
     );
     let probes = keys.len();
 
+    let mut volume = VolumeData {
+        bounds_min: bounds.min.to_array(),
+        bounds_max: bmax,
+        root_dims: dims,
+        min_level,
+        max_level: levels,
+        bands,
+        nodes,
+        links: tree.links,
+        positions: tree.positions,
+        coefficients,
+        gradients,
+        validity: flags,
+        metadata: meta,
+        path: None,
+        visibility: None,
+    };
+    if settings.validity.visibility {
+        volume.visibility = Some(crate::fixup::visibility::lattices(&volume, bvh, control)?);
+    }
     Ok(OctreeBake {
         bake: GridBake {
-            volume: VolumeData {
-                bounds_min: bounds.min.to_array(),
-                bounds_max: bmax,
-                root_dims: dims,
-                min_level,
-                max_level: levels,
-                bands,
-                nodes,
-                links: tree.links,
-                positions: tree.positions,
-                coefficients,
-                gradients,
-                validity: flags,
-                metadata: meta,
-                path: None,
-                visibility: None,
-            },
+            volume,
             probes,
             invalid,
             relocated: relocated_kept,
