@@ -3,7 +3,8 @@
 // The same queries as the `irv-runtime` crate (it is the reference; the agreement test in
 // crates/render/tests/wgsl_agreement.rs runs both on random points): octree descent, the
 // face/edge links that keep interpolation continuous across levels, invalid samples never
-// contributing, and every mode:
+// contributing, corners a surface hides never contributing (the visibility lattices),
+// and every mode:
 //
 //   IRV_MODE_NEAREST 0, IRV_MODE_TRILINEAR 1, IRV_MODE_INVERSE_DISTANCE 2,
 //   IRV_MODE_TAYLOR 3, IRV_MODE_TRICUBIC 4.
@@ -21,6 +22,9 @@
 //   4 validity flags, 4 bytes per u32 (little-endian)
 //   5 per sample: index of its gradients in binding 6, or 0xffffffff
 //   6 gradients, `9 B²` f32 per sample with gradients, one block per axis
+// The octree buffer (binding 1) ends with the file's visibility section as u32 words
+// (header, entries, pool; zero-padded) at word `IrvHeader.visibility_at` (0: none), so
+// the module needs no eighth storage buffer (WebGPU's default limit per stage is 8).
 //
 // Loops are bounded by the validated file (depth <= 20, at most IRV_MAX_LINKS links per
 // query, as on the CPU).
@@ -31,7 +35,7 @@ struct IrvHeader {
     bounds_max: vec3<f32>,
     node_count: u32,
     inv_root_cell: vec3<f32>,
-    _pad0: u32,
+    visibility_at: u32,
     root_cell: vec3<f32>,
     _pad1: u32,
     dims: vec3<u32>,
@@ -185,7 +189,7 @@ fn irv_hermite_basis(t: f32) -> vec4<f32> {
 
 // Tricubic: B(t) · (Hermite − trilinear-Taylor) on the corners, B the trilinear blend of
 // "not a level junction"; Hermite − trilinear is the slope basis times (slope − secant).
-fn irv_add_hermite(node: u32, t: vec3<f32>, size: vec3<f32>, p: vec3<f32>) {
+fn irv_add_hermite(node: u32, t: vec3<f32>, size: vec3<f32>, p: vec3<f32>, fade: f32) {
     let junctions = irv_octree[node * 12u + 11u] & 0xffu;
     var blend = 0.0;
     for (var k = 0u; k < 8u; k += 1u) {
@@ -196,6 +200,7 @@ fn irv_add_hermite(node: u32, t: vec3<f32>, size: vec3<f32>, p: vec3<f32>) {
     if blend <= 0.0 {
         return;
     }
+    blend *= fade;
     let bx = irv_hermite_basis(t.x);
     let by = irv_hermite_basis(t.y);
     let bz = irv_hermite_basis(t.z);
@@ -220,6 +225,32 @@ fn irv_add_hermite(node: u32, t: vec3<f32>, size: vec3<f32>, p: vec3<f32>) {
     }
 }
 
+// Word `k` of the visibility section.
+fn irv_visibility_word(k: u32) -> u32 {
+    return irv_octree[irv_header.visibility_at + k];
+}
+
+// Byte `addr` of the visibility section.
+fn irv_visibility_byte(addr: u32) -> u32 {
+    return (irv_visibility_word(addr >> 2u) >> ((addr & 3u) * 8u)) & 0xffu;
+}
+
+// Entry `entry`'s byte at lattice point `point`: its palette entry, by the packed index.
+fn irv_lattice_byte(entry: u32, point: u32) -> u32 {
+    let pool = 16u + 8u * irv_visibility_word(1);
+    let offset = irv_visibility_word(4u + 2u * entry);
+    let e = irv_visibility_word(5u + 2u * entry);
+    let palette = e & 0xffffu;
+    let bits = (e >> 16u) & 0xffu;
+    var index = 0u;
+    if bits > 0u {
+        let bit = point * bits;
+        let word = irv_visibility_byte(pool + offset + palette + bit / 8u);
+        index = (word >> (bit % 8u)) & ((1u << bits) - 1u);
+    }
+    return irv_visibility_byte(pool + offset + index);
+}
+
 // Fills the stencil of p (what irv-runtime's Volume::stencil returns).
 fn irv_build(p_in: vec3<f32>, mode: u32) {
     let leaf = irv_locate(p_in);
@@ -234,6 +265,42 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
     irv_len = 8u;
     if (irv_octree[base + 10u] & 0xffffu) > 0u {
         irv_add_links(leaf.node, t);
+    }
+    // A corner a surface hides loses its weight in proportion to the lattice points
+    // around p that do not see it; where p sees no corner the weights stay.
+    var least_visible = 1.0;
+    var scaled = false;
+    let entry = irv_octree[base + 11u] >> 8u;
+    if entry != 0u && irv_header.visibility_at != 0u {
+        let side = max(irv_visibility_word(0), 1u);
+        let n = side + 1u;
+        let g = clamp(t, vec3<f32>(0.0), vec3<f32>(1.0)) * f32(side);
+        let cell = min(floor(g), vec3<f32>(f32(side - 1u)));
+        let f = g - cell;
+        let c0 = vec3<u32>(cell);
+        var v = array<f32, 8>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (var o = 0u; o < 8u; o += 1u) {
+            let at = (c0.z + ((o >> 2u) & 1u)) * n * n + (c0.y + ((o >> 1u) & 1u)) * n
+                + c0.x + (o & 1u);
+            let bits = irv_lattice_byte(entry - 1u, at);
+            let w = irv_trilinear(f, o);
+            for (var c = 0u; c < 8u; c += 1u) {
+                if ((bits >> c) & 1u) == 1u {
+                    v[c] += w;
+                }
+            }
+        }
+        var any_visible = false;
+        for (var c = 0u; c < 8u; c += 1u) {
+            any_visible = any_visible || v[c] > 0.0;
+        }
+        if any_visible {
+            for (var c = 0u; c < 8u; c += 1u) {
+                irv_w[c] *= v[c];
+                least_visible = min(least_visible, v[c]);
+            }
+            scaled = least_visible < 1.0;
+        }
     }
     // Invalid samples never contribute; dilated ones only where no traced sample has
     // weight (as irv-runtime's stencil: a room must not blend in the far side of a wall).
@@ -253,7 +320,7 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
         }
         total += irv_w[j];
     }
-    if !all_valid {
+    if !all_valid || scaled {
         if total > 1e-6 {
             for (var j = 0u; j < irv_len; j += 1u) {
                 irv_w[j] /= total;
@@ -271,8 +338,9 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
                 irv_gw[j] = irv_w[j] * (p - irv_position(irv_s[j]));
             }
         }
-        if mode == IRV_MODE_TRICUBIC && all_valid {
-            irv_add_hermite(leaf.node, t, leaf.size, p);
+        // Faded out as corners go out of sight, so it stays continuous.
+        if mode == IRV_MODE_TRICUBIC && all_valid && least_visible > 0.0 {
+            irv_add_hermite(leaf.node, t, leaf.size, p, least_visible);
         }
     } else if mode == IRV_MODE_INVERSE_DISTANCE {
         let eps = 1e-12 * dot(leaf.size, leaf.size);

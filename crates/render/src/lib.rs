@@ -114,7 +114,7 @@ impl GpuVolume {
         let root_cell =
             (max - min) / irv_sh::glam::Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
         let inv = root_cell.recip();
-        let header: [u32; 20] = [
+        let mut header: [u32; 20] = [
             min.x.to_bits(),
             min.y.to_bits(),
             min.z.to_bits(),
@@ -154,6 +154,28 @@ impl GpuVolume {
                 *slot = (gradients.len() / (9 * nb)) as u32;
                 gradients.extend_from_slice(g);
             }
+        }
+        // The visibility section as the shader reads it (header, entries, pool), after
+        // the links in the octree buffer.
+        let mut visibility: Vec<u32> = Vec::new();
+        if let Some(vis) = file.visibility() {
+            let mut bytes = Vec::with_capacity(16 + 8 * vis.entries.len() + vis.pool.len());
+            for word in [vis.side, vis.entries.len() as u32, vis.pool.len() as u32, 0] {
+                bytes.extend_from_slice(&word.to_le_bytes());
+            }
+            bytes.extend_from_slice(bytemuck::cast_slice(vis.entries));
+            bytes.extend_from_slice(vis.pool);
+            bytes.resize(bytes.len().div_ceil(4) * 4, 0);
+            visibility = bytes
+                .chunks_exact(4)
+                .map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]))
+                .collect();
+        }
+        if !visibility.is_empty() {
+            // `IrvHeader.visibility_at`: where the section starts (nodes come first, so
+            // never at 0).
+            header[11] = octree.len() as u32;
+            octree.extend_from_slice(&visibility);
         }
         let limit = device.limits().max_storage_buffer_binding_size;
         let mut total = 0u64;

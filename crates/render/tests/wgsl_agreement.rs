@@ -1,5 +1,6 @@
 //! `shaders/irv_sample.wgsl` against `irv-runtime`: the same irradiance on random points
-//! of a random adaptive volume (links, junctions, sparse gradients, invalid samples), in
+//! of a random adaptive volume (links, junctions, sparse gradients, invalid samples,
+//! visibility lattices), in
 //! every mode, run through wgpu on Vulkan (lavapipe in CI). With `CI=true` a missing
 //! Vulkan adapter fails the test instead of skipping it.
 
@@ -59,6 +60,28 @@ fn volume() -> VolumeData {
     for s in (7..n).step_by(29) {
         flags[s] = 0;
     }
+    // Visibility lattices on every third leaf, with palettes of every index width: a
+    // wall-like split along a random axis, some points seeing nothing, the rest random.
+    let mut leaves = Vec::new();
+    for (i, node) in tree.nodes.iter().enumerate() {
+        if node.first_child != irv_format::layout::NO_CHILD || i % 3 != 0 {
+            continue;
+        }
+        let axis = rng.next() as usize % 3;
+        let colours = [1u64, 2, 3, 9, 40][rng.next() as usize % 5];
+        let palette: Vec<u8> = (0..colours).map(|_| rng.next() as u8).collect();
+        let lattice = (0..125)
+            .map(|p: usize| {
+                let along = [p % 5, p / 5 % 5, p / 25][axis];
+                match (along, rng.next() % 4) {
+                    (2, _) => 0,
+                    (a, 0) if a < 2 => 0b0101_0101 << (axis.min(1)),
+                    _ => palette[rng.next() as usize % palette.len()],
+                }
+            })
+            .collect();
+        leaves.push((i as u32, lattice));
+    }
     VolumeData {
         bounds_min: min,
         bounds_max: max,
@@ -77,7 +100,7 @@ fn volume() -> VolumeData {
             ..Default::default()
         },
         path: None,
-        visibility: None,
+        visibility: Some(irv_format::Visibility { side: 4, leaves }),
     }
 }
 
