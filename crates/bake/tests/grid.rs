@@ -397,7 +397,8 @@ fn gradients_do_not_difference_across_a_wall() {
     scene.triangles.clear();
     let wall = common::emitter_scene(20.0, 0.0);
     // The emitter scene's square lies in y = h, facing down: turn it into the plane
-    // x = 0.2 (y → x), double-sided and dark.
+    // x = 0.2 (y → x), double-sided and dark, its front (by winding) towards the probes:
+    // validity goes by winding, so a plane's back side counts as the inside of a solid.
     scene.triangles = wall
         .triangles
         .iter()
@@ -406,6 +407,7 @@ fn gradients_do_not_difference_across_a_wall() {
             for p in &mut t.p {
                 *p = Vec3::new(0.2, p.x, p.z);
             }
+            t.p.swap(1, 2);
             t
         })
         .collect();

@@ -26,8 +26,10 @@ fn scene() -> irv_bake::Scene {
     let mut scene = common::emitter_scene(200.0, -50.0);
     scene.materials[0].emissive = Vec3::ZERO;
     scene.materials[0].base_color = irv_sh::glam::Vec4::new(0.0, 0.0, 0.0, 1.0);
-    // It faces down: double-sided, so the probes above do not count it as a back face.
-    scene.materials[0].double_sided = true;
+    // It faces down: turned to face the probes above (validity goes by winding).
+    for t in &mut scene.triangles {
+        t.p.swap(1, 2);
+    }
     scene.lights.push(irv_bake::scene::Light::Point {
         position: LIGHT,
         intensity: Vec3::splat(INTENSITY),
