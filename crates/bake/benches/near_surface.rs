@@ -276,6 +276,32 @@ fn lattice_sizes(vol: &Volume<'_>, bvh: &Bvh) {
     println!("{line}\n");
 }
 
+/// Median nanoseconds per trilinear L2 query at 65,536 random points of the box, over
+/// five rounds.
+fn query_ns(vol: &Volume<'_>, min: Vec3, max: Vec3) -> f64 {
+    let mut state = 0x51ce_u64;
+    let mut next = move || {
+        state = irv_bake::trace::integrator::hash64(state);
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let points: Vec<Vec3> = (0..65_536)
+        .map(|_| min + Vec3::new(next(), next(), next()) * (max - min))
+        .collect();
+    let mut rounds: Vec<f64> = (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            let mut acc = 0.0f32;
+            for p in &points {
+                acc += vol.sample::<9>(*p, Mode::Trilinear).coeffs[0].x;
+            }
+            std::hint::black_box(acc);
+            t.elapsed().as_secs_f64() * 1e9 / points.len() as f64
+        })
+        .collect();
+    rounds.sort_by(f64::total_cmp);
+    rounds[2]
+}
+
 fn print_scores(label: &str, scores: &[(Group, GroupScore)]) {
     let cells: Vec<String> = scores
         .iter()
@@ -364,6 +390,8 @@ fn main() {
                 config.probes.rays = 64;
                 config.octree.max_level = config.octree.max_level.min(1);
             }
+            // The candidates are read from the bake without its own lattices.
+            config.validity.visibility = false;
             // Separating leaks from Monte Carlo noise: the same bakes with more rays.
             if let Some(rays) = std::env::var("IRV_NEAR_BAKE_RAYS")
                 .ok()
@@ -418,8 +446,16 @@ fn main() {
                 let scores = near_surface::score(&points, &reference, &read, FLOOR);
                 print_scores(&format!("{}, stored lattice", mode.name()), &scores);
             }
+            let (plain_ns, stored_ns) = (
+                query_ns(&reader.vol, bounds.min, bounds.max),
+                query_ns(&vol, bounds.min, bounds.max),
+            );
             println!(
-                "\nstored lattice: {} bytes against {} without ({:+.1} bytes a sample)\n",
+                "\ntrilinear query at random points of the box: {plain_ns:.1} ns without the lattices, {stored_ns:.1} ns with ({:.2}x)",
+                stored_ns / plain_ns
+            );
+            println!(
+                "stored lattice: {} bytes against {} without ({:+.1} bytes a sample)\n",
                 bytes_with.as_bytes().len(),
                 bytes.as_bytes().len(),
                 (bytes_with.as_bytes().len() as f64 - bytes.as_bytes().len() as f64)

@@ -157,6 +157,9 @@ struct Info {
     leaves_per_level: Vec<usize>,
     links: usize,
     path_samples: usize,
+    /// Leaves with a visibility lattice, and its points per axis (0 without).
+    visibility_leaves: usize,
+    visibility_points_per_axis: u32,
     sections: Vec<SectionInfo>,
     metadata: serde_json::Value,
 }
@@ -204,6 +207,8 @@ pub(crate) fn info(path: &Path, json: bool) -> Result<()> {
         leaves_per_level: leaves,
         links: v.links().len(),
         path_samples: v.path_sample_count(),
+        visibility_leaves: v.visibility().map_or(0, |vis| vis.entries.len()),
+        visibility_points_per_axis: v.visibility().map_or(0, |vis| vis.side + 1),
         sections: v
             .sections()
             .iter()
@@ -245,6 +250,12 @@ pub(crate) fn info(path: &Path, json: bool) -> Result<()> {
     println!("octree      {} nodes, {} links", info.nodes, info.links);
     if info.path_samples > 0 {
         println!("path        {} samples", info.path_samples);
+    }
+    if info.visibility_leaves > 0 {
+        println!(
+            "visibility  {} leaves, lattices of {}^3 points",
+            info.visibility_leaves, info.visibility_points_per_axis
+        );
     }
     println!("sections");
     for s in &info.sections {

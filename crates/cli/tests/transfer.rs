@@ -197,10 +197,12 @@ fn render_lights_a_prt_object_from_the_volume() {
             "320",
             "--height",
             "240",
+            // In open space, 1 m and more from every surface: the lighting there is the
+            // probes' own, not an interpolation across a block's shadow.
             "--camera",
-            "2.8,1.9,2.6:2.8,1.0,2.8",
+            "1.5,3.4,4.3:1.5,2.5,4.5",
             "--object",
-            "2.8,1.0,2.8",
+            "1.5,2.5,4.5",
             "--object-transfer",
             transfer.to_str().unwrap(),
             "--object-yaw",

@@ -22,7 +22,7 @@ fn validate_reports_the_verdict_and_code() {
     let out = irv(&["validate", ok.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
-    assert!(text.contains("valid (format 1.0"), "{text}");
+    assert!(text.contains("valid (format 1.1"), "{text}");
 
     for (file, code) in [
         ("flip-samples-0.irv", 8),
@@ -51,7 +51,9 @@ fn info_summarises_as_text_and_json() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["encoding"], "f32");
-    assert_eq!(v["format_version"], serde_json::json!([1, 0]));
+    assert_eq!(v["format_version"], serde_json::json!([1, 1]));
+    assert!(v["visibility_leaves"].as_u64().unwrap() >= 2);
+    assert!((2..=9).contains(&v["visibility_points_per_axis"].as_u64().unwrap()));
     assert!(v["samples"].as_u64().unwrap() > 0);
     assert!(v["samples_with_gradients"].as_u64().unwrap() > 0);
     assert!(v["path_samples"].as_u64().unwrap() > 0);
@@ -70,7 +72,8 @@ fn info_summarises_as_text_and_json() {
             "gradients",
             "validity",
             "metadata",
-            "path samples"
+            "path samples",
+            "visibility"
         ]
     );
     assert_eq!(v["metadata"]["generator"], "irv-format tests");

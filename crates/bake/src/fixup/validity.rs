@@ -53,7 +53,7 @@ impl Default for ValiditySettings {
             invalid: InvalidProbes::default(),
             max_relocation: 0.5,
             dilation_passes: 2,
-            visibility: false,
+            visibility: true,
         }
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod accuracy;
 pub mod gltf;
+pub mod near_surface;
 
 use std::path::PathBuf;
 

@@ -1,0 +1,108 @@
+//! Where objects go (issue 27): the doorway room's default grid read at points 0.05–0.3 m
+//! from floors and both sides of its walls against `trace_points` at 65,536 rays, with
+//! and without the visibility lattices; and its double-sided variant finding the same
+//! probes inside geometry as the single-sided scene.
+
+mod common;
+
+use std::path::Path;
+
+use common::near_surface::{self, Group, GroupScore};
+use irv_bake::control::BakeControl;
+use irv_bake::trace::integrator::Tracer;
+use irv_bake::{BakeConfig, Bvh, Scene};
+use irv_format::AlignedBytes;
+use irv_runtime::{Mode, Volume};
+use irv_sh::glam::Vec3;
+
+fn doorway() -> (Scene, BakeConfig) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    let scene = Scene::load(&dir.join("doorway-room.gltf")).unwrap();
+    let own = BakeConfig::load(&dir.join("doorway-room.toml")).unwrap();
+    // What `irv bake` does without a config, under the scene's sky.
+    let config = BakeConfig {
+        sky: own.sky.clone(),
+        base_dir: own.base_dir.clone(),
+        ..BakeConfig::default()
+    };
+    (scene, config)
+}
+
+fn group(scores: &[(Group, GroupScore)], g: Group) -> GroupScore {
+    match scores.iter().find(|(x, _)| *x == g) {
+        Some((_, s)) => *s,
+        None => panic!("no {} points: {scores:?}", g.name()),
+    }
+}
+
+#[test]
+fn visibility_keeps_the_sun_on_its_side_of_the_doorway_wall() {
+    let (scene, config) = doorway();
+    let bvh = Bvh::build(&scene.triangles);
+    let probe = config.grid_settings(config.sky().unwrap()).probe;
+    let tracer = Tracer::new(&scene, &bvh, &probe.sky, probe.path, 0x0e57);
+    let (bounds, _) = config.bake_box(&scene);
+    let mut points =
+        near_surface::near_surface_points(&scene, &bvh, &tracer, bounds.min, bounds.max, 24, 7);
+    points.extend(near_surface::open_space_points(
+        &bvh, &tracer, bounds.min, bounds.max, 16, 11,
+    ));
+    let reference = near_surface::reference(&tracer, &points, 65_536);
+    near_surface::assign_sides(&mut points, &reference);
+    let read = |visibility: bool| {
+        let mut c = config.clone();
+        c.validity.visibility = visibility;
+        let bake = irv_bake::bake(&c, &scene, BakeControl::default()).unwrap();
+        assert_eq!(bake.volume().visibility.is_some(), visibility);
+        let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(bake.volume()).unwrap());
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        let read: Vec<[Vec3; 6]> = points
+            .iter()
+            .map(|p| near_surface::axis_irradiance(&vol.sample::<9>(p.p, Mode::Trilinear)))
+            .collect();
+        near_surface::score(&points, &reference, &read, 0.05)
+    };
+    let (with, without) = (read(true), read(false));
+    let dark = (
+        group(&with, Group::DarkSide),
+        group(&without, Group::DarkSide),
+    );
+    let wall = (group(&with, Group::Wall), group(&without, Group::Wall));
+    let floor = (group(&with, Group::Floor), group(&without, Group::Floor));
+    assert!(dark.0.points >= 4 && wall.0.points >= 4, "{with:?}");
+    // Without lattices the sun leaks through the wall: several times the reference.
+    assert!(dark.1.energy_ratio > 4.0, "{without:?}");
+    assert!(wall.1.energy_ratio > 2.0, "{without:?}");
+    // With them the excess on the dark side shrinks by at least four times, and the
+    // walls and floor read their energy to 10 %.
+    assert!(
+        dark.0.energy_ratio - 1.0 < 0.25 * (dark.1.energy_ratio - 1.0),
+        "dark side {} against {}",
+        dark.0.energy_ratio,
+        dark.1.energy_ratio
+    );
+    assert!((wall.0.energy_ratio - 1.0).abs() < 0.1, "{with:?}");
+    assert!((floor.0.energy_ratio - 1.0).abs() < 0.1, "{with:?}");
+    // Open space is not touched.
+    let open = (group(&with, Group::Open), group(&without, Group::Open));
+    assert_eq!(open.0, open.1);
+}
+
+#[test]
+fn the_double_sided_doorway_room_finds_the_same_probes_inside_walls() {
+    let (scene, config) = doorway();
+    let mut double = scene.clone();
+    for m in &mut double.materials {
+        m.double_sided = true;
+    }
+    let bake = |s: &Scene| irv_bake::bake(&config, s, BakeControl::default()).unwrap();
+    let (single, double) = (bake(&scene), bake(&double));
+    let (a, b) = (single.grid(), double.grid());
+    assert!(a.relocated > 100, "{} relocated", a.relocated);
+    assert_eq!(
+        (a.relocated, a.dilated, a.invalid),
+        (b.relocated, b.dilated, b.invalid)
+    );
+    assert_eq!(a.volume.validity, b.volume.validity);
+    assert_eq!(a.volume.positions, b.volume.positions);
+}
