@@ -267,7 +267,7 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
         irv_add_links(leaf.node, t);
     }
     // A corner a surface hides loses its weight in proportion to the lattice points
-    // around p that do not see it; where p sees no corner the weights stay.
+    // around p that do not see it; where p sees no weighted corner the weights stay.
     var least_visible = 1.0;
     var scaled = false;
     let entry = irv_octree[base + 11u] >> 8u;
@@ -290,11 +290,11 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
                 }
             }
         }
-        var any_visible = false;
+        var seen = 0.0;
         for (var c = 0u; c < 8u; c += 1u) {
-            any_visible = any_visible || v[c] > 0.0;
+            seen += irv_w[c] * v[c];
         }
-        if any_visible {
+        if seen > 1e-6 {
             for (var c = 0u; c < 8u; c += 1u) {
                 irv_w[c] *= v[c];
                 least_visible = min(least_visible, v[c]);

@@ -388,12 +388,70 @@ fn locate(c: &mut Criterion) {
     g.finish();
 }
 
+/// Visibility lattices (issue 27's budget: at most 1.5 × plain trilinear): the depth-0
+/// volume with a lattice on every leaf, each cut by a wall (a third of its points see the
+/// x-min corners, a third the x-max ones, the middle plane none), so every query takes
+/// the lattice's stencil path, against the same volume without lattices. The worst case:
+/// a bake gives lattices only to the leaves that contain geometry.
+fn visibility(c: &mut Criterion) {
+    if std::env::var_os("IRV_BENCH_SKIP_LOCATE").is_some() {
+        return;
+    }
+    let (mut data, region) = volume(0, leaves_per_axis());
+    let plain = VolumeBytes::new(&to_bytes(&data).unwrap());
+    let lattice: Vec<u8> = (0..125)
+        .map(|p| match p % 5 {
+            0 | 1 => 0b0101_0101,
+            2 => 0,
+            _ => 0b1010_1010,
+        })
+        .collect();
+    let leaves: Vec<(u32, Vec<u8>)> = (0..data.nodes.len() as u32)
+        .filter(|&i| data.nodes[i as usize].first_child == NO_CHILD)
+        .map(|i| (i, lattice.clone()))
+        .collect();
+    data.visibility = Some(irv_format::Visibility { side: 4, leaves });
+    let with = VolumeBytes::new(&to_bytes(&data).unwrap());
+    drop(data);
+    let volumes = [
+        (
+            "without lattices",
+            Volume::from_bytes(plain.as_bytes()).unwrap(),
+        ),
+        (
+            "every leaf a lattice",
+            Volume::from_bytes(with.as_bytes()).unwrap(),
+        ),
+    ];
+    let mut g = c.benchmark_group("visibility L2 depth 0");
+    g.throughput(Throughput::Elements(QUERIES as u64));
+    for (name, pts) in [
+        ("random", random_points(region, 1)),
+        ("walk", walk_points(region)),
+    ] {
+        for (vname, vol) in &volumes {
+            for (mname, mode) in [("trilinear", Mode::Trilinear), ("taylor", Mode::Taylor)] {
+                g.bench_function(format!("{mname} {name}, {vname}"), |b| {
+                    b.iter(|| {
+                        let mut acc = Vec3::ZERO;
+                        for p in pts.iter() {
+                            acc += vol.sample::<9>(black_box(*p), mode).coeffs[4];
+                        }
+                        black_box(acc)
+                    })
+                });
+            }
+        }
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .sample_size(10)
         .warm_up_time(std::time::Duration::from_millis(300))
         .measurement_time(std::time::Duration::from_millis(800));
-    targets = queries, locate
+    targets = queries, locate, visibility
 }
 criterion_main!(benches);

@@ -121,6 +121,7 @@ impl<'a> Volume<'a> {
                     let node = &nodes[cell.node as usize];
                     let direct = self.direct(cell.node);
                     let points = 0..out.len();
+                    let lanes = lanes && node.visibility_entry().is_none();
                     if !(lanes
                         && direct
                         && mode.direct_lanes(self, kernel, node, local, points, block, out))
@@ -146,6 +147,7 @@ impl<'a> Volume<'a> {
                         let run = j + leaves[j..].iter().take_while(|l| l.node == at).count();
                         let node = &nodes[at as usize];
                         let direct = self.direct(at);
+                        let lanes = lanes && node.visibility_entry().is_none();
                         let blended = lanes && direct && run - j > 1 && {
                             let mut local = [[0.0; LANES]; 3];
                             for (k, leaf) in leaves.iter().enumerate().take(run).skip(j) {

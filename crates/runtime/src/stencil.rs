@@ -260,12 +260,13 @@ impl<const C: usize> StencilOf<C> {
         }
         // A surface between the point and a corner removes that corner's weight, in
         // proportion to the lattice points around the point that do not see it. Where
-        // the point sees no corner at all (inside a wall) the weights stay as they are.
+        // the point sees no weighted corner (inside a wall) the weights stay as they are.
         let mut least_visible = 1.0f32;
         let mut scaled = false;
         if let (Some(entry), Some(vis)) = (node.visibility_entry(), inputs.visibility()) {
             let v = corner_visibility(&vis, entry, t);
-            if v.iter().any(|&v| v > 0.0) {
+            let seen: f32 = (0..8).map(|c| s.weights[c] * v[c]).sum();
+            if seen > 1e-6 {
                 for c in 0..8 {
                     s.weights[c] *= v[c];
                     least_visible = least_visible.min(v[c]);
@@ -396,4 +397,38 @@ pub(crate) fn corner_visibility(vis: &VisibilityView<'_>, entry: u32, t: Vec3) -
         }
     }
     v
+}
+
+/// A direct leaf's trilinear weights `w` scaled by the corners' visibility at `t` and
+/// renormalised, as the base stencil does for a leaf with a lattice; `None` where the
+/// leaf has none, or every corner is fully visible (the weights stay), or none is
+/// visible at all (they stay too). Also the least visibility, which tricubic fades by.
+#[inline(always)]
+pub(crate) fn visible_corner_weights(
+    inputs: &Inputs<'_>,
+    node: &Node,
+    t: Vec3,
+    w: &[f32; 8],
+) -> Option<([f32; 8], f32)> {
+    let entry = node.visibility_entry()?;
+    let vis = inputs.visibility()?;
+    let v = corner_visibility(&vis, entry, t);
+    let least = v.iter().copied().fold(1.0f32, f32::min);
+    if least >= 1.0 {
+        return None;
+    }
+    let mut out = [0.0f32; 8];
+    let mut total = 0.0;
+    for c in 0..8 {
+        out[c] = w[c] * v[c];
+        total += out[c];
+    }
+    if total <= 1e-6 {
+        return None;
+    }
+    let inv = 1.0 / total;
+    for o in &mut out {
+        *o *= inv;
+    }
+    Some((out, least))
 }

@@ -133,7 +133,6 @@ pub(crate) fn corners_on_cell(
 pub(crate) fn leaf_is_direct(node: &Node, validity: &[u8]) -> bool {
     node.first_child == NO_CHILD
         && node.link_count == 0
-        && node.visibility_entry().is_none()
         && node.corners.iter().all(|&c| {
             validity
                 .get(c as usize)

@@ -148,3 +148,26 @@ fn visibility_is_continuous_away_from_the_wall_and_across_the_face() {
         }
     }
 }
+
+/// A leaf with a lattice takes the direct path when its corners allow it; it computes
+/// what the stencil does.
+#[test]
+fn the_direct_path_with_a_lattice_is_the_stencil() {
+    let bytes = volume(true, false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    for mode in Mode::ALL {
+        for k in 0..500 {
+            let t = k as f32 / 499.0;
+            let p = Vec3::new(1.0 + t, 0.1 + 0.8 * (7.0 * t).fract(), 0.9 - 0.8 * t);
+            let direct = vol.sample::<1>(p, mode).coeffs[0];
+            let stencil = vol
+                .apply::<1, { irv_runtime::MAX_STENCIL }>(&vol.stencil(p, mode))
+                .coeffs[0];
+            assert!(
+                (direct - stencil).abs().max_element()
+                    <= 1e-5 * stencil.abs().max_element().max(1.0),
+                "{mode} at {p}: {direct} against the stencil's {stencil}"
+            );
+        }
+    }
+}

@@ -52,7 +52,11 @@ impl Interpolation for Taylor {
         p: Vec3,
         out: &mut ShRgb<N>,
     ) -> bool {
-        let w = stencil::trilinear_all(leaf.local);
+        let mut w = stencil::trilinear_all(leaf.local);
+        if let Some((seen, _)) = stencil::visible_corner_weights(&volume.file, node, leaf.local, &w)
+        {
+            w = seen;
+        }
         let p = p.clamp(volume.min, volume.max);
         let corners = stencil::corner_positions(volume.file.positions(), node);
         let gw = stencil::taylor_weights(&w, p, &corners);

@@ -64,22 +64,35 @@ impl Interpolation for Tricubic {
         let p = p.clamp(volume.min, volume.max);
         let corners = stencil::corner_positions(volume.file.positions(), node);
         let mut gw = stencil::taylor_weights(&w, p, &corners);
+        // Behind a surface: Taylor on the visible corners, the correction (from the plain
+        // weights) faded by the least visibility, as the stencil does.
+        let mut fade = 1.0;
+        let (plain_w, plain_gw) = (w, gw);
+        if let Some((seen, least)) =
+            stencil::visible_corner_weights(&volume.file, node, leaf.local, &w)
+        {
+            w = seen;
+            gw = stencil::taylor_weights(&w, p, &corners);
+            fade = least;
+        }
         // Files where every sample has gradients need no lookup per corner.
         let with_gradient = match volume.all_gradients {
             Some(_) => 0xff,
             None => stencil::gradient_mask(&volume.file, node),
         };
-        if let Some((dv, dg)) = hermite_correction(
-            leaf.local,
-            leaf.size,
-            node.junctions,
-            with_gradient,
-            &w,
-            &gw,
-        ) {
+        if fade > 0.0
+            && let Some((dv, dg)) = hermite_correction(
+                leaf.local,
+                leaf.size,
+                node.junctions,
+                with_gradient,
+                &plain_w,
+                &plain_gw,
+            )
+        {
             for k in 0..8 {
-                w[k] += dv[k];
-                gw[k] += dg[k];
+                w[k] += fade * dv[k];
+                gw[k] += fade * dg[k];
             }
         }
         let weights = PointWeights { w: &w, d: &gw };
