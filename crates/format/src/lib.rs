@@ -39,7 +39,7 @@ pub use error::FormatError;
 pub use octree::{BuiltOctree, LinkSummary, build_octree, link_octree};
 #[cfg(feature = "mmap")]
 pub use read::map_file;
-pub use read::{AlignedBytes, PathView, VisibilityView, Volume};
+pub use read::{AlignedBytes, LatticeView, PathView, VisibilityView, Volume};
 #[cfg(feature = "std")]
 pub use transfer::write_transfer_atomic;
 pub use transfer::{

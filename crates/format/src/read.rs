@@ -38,6 +38,47 @@ pub struct VisibilityView<'a> {
     pub pool: &'a [u8],
 }
 
+/// One entry's lattice: its palette and packed indices, found once for several points.
+#[derive(Clone, Copy, Debug)]
+pub struct LatticeView<'a> {
+    palette: &'a [u8],
+    indices: &'a [u8],
+    bits: u32,
+}
+
+impl LatticeView<'_> {
+    /// The byte at lattice point `point` (bit `k`: the point sees corner `k`);
+    /// out-of-range points read as "every corner visible".
+    #[inline]
+    pub fn byte(&self, point: usize) -> u8 {
+        let index = if self.bits == 0 {
+            0
+        } else {
+            let bit = point * self.bits as usize;
+            let word = self.indices.get(bit / 8).copied().unwrap_or(0);
+            (word >> (bit % 8)) as usize & ((1 << self.bits) - 1)
+        };
+        self.palette.get(index).copied().unwrap_or(0xff)
+    }
+}
+
+impl<'a> VisibilityView<'a> {
+    /// Entry `entry`'s lattice, if there is such an entry.
+    #[inline]
+    pub fn lattice(&self, entry: u32) -> Option<LatticeView<'a>> {
+        let e = self.entries.get(entry as usize)?;
+        let at = e.offset as usize;
+        let len = e.palette_len as usize;
+        let palette = self.pool.get(at..at + len)?;
+        let indices = self.pool.get(at + len..).unwrap_or(&[]);
+        Some(LatticeView {
+            palette,
+            indices,
+            bits: e.index_bits as u32,
+        })
+    }
+}
+
 impl VisibilityView<'_> {
     /// Lattice points per entry, `(side + 1)³`.
     #[inline]

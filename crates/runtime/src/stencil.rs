@@ -387,9 +387,12 @@ pub(crate) fn corner_visibility(vis: &VisibilityView<'_>, entry: u32, t: Vec3) -
     let (i, j, k) = (cell.x as usize, cell.y as usize, cell.z as usize);
     let w = trilinear_all(f);
     let mut v = [0.0f32; 8];
+    let Some(lattice) = vis.lattice(entry) else {
+        return [1.0; 8];
+    };
     for (o, w) in w.iter().enumerate() {
         let at = (k + (o >> 2 & 1)) * n * n + (j + (o >> 1 & 1)) * n + i + (o & 1);
-        let bits = vis.byte(entry, at);
+        let bits = lattice.byte(at);
         for (c, v) in v.iter_mut().enumerate() {
             if bits >> c & 1 == 1 {
                 *v += w;
