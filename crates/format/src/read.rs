@@ -91,23 +91,7 @@ impl VisibilityView<'_> {
     /// `k`). Out-of-range arguments read as "every corner visible".
     #[inline]
     pub fn byte(&self, entry: u32, point: usize) -> u8 {
-        let Some(e) = self.entries.get(entry as usize) else {
-            return 0xff;
-        };
-        let at = e.offset as usize;
-        let bits = e.index_bits as usize;
-        let index = if bits == 0 {
-            0
-        } else {
-            let bit = point * bits;
-            let word = self
-                .pool
-                .get(at + e.palette_len as usize + bit / 8)
-                .copied()
-                .unwrap_or(0);
-            (word >> (bit % 8)) as usize & ((1 << bits) - 1)
-        };
-        self.pool.get(at + index).copied().unwrap_or(0xff)
+        self.lattice(entry).map_or(0xff, |l| l.byte(point))
     }
 }
 

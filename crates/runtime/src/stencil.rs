@@ -263,16 +263,11 @@ impl<const C: usize> StencilOf<C> {
         // the point sees no weighted corner (inside a wall) the weights stay as they are.
         let mut least_visible = 1.0f32;
         let mut scaled = false;
-        if let (Some(entry), Some(vis)) = (node.visibility_entry(), inputs.visibility()) {
-            let v = corner_visibility(&vis, entry, t);
-            let seen: f32 = (0..8).map(|c| s.weights[c] * v[c]).sum();
-            if seen > 1e-6 {
-                for c in 0..8 {
-                    s.weights[c] *= v[c];
-                    least_visible = least_visible.min(v[c]);
-                }
-                scaled = least_visible < 1.0;
-            }
+        let corners: &[f32; 8] = s.weights[..8].try_into().unwrap_or(&[0.0; 8]);
+        if let Some((seen, least)) = visibility_scaled(inputs, node, t, corners) {
+            s.weights[..8].copy_from_slice(&seen);
+            least_visible = least;
+            scaled = true;
         }
         // Invalid samples never contribute: drop them and renormalise the rest. Dilated
         // samples (inside geometry, filled from neighbours on both sides of a wall) are
@@ -402,12 +397,13 @@ pub(crate) fn corner_visibility(vis: &VisibilityView<'_>, entry: u32, t: Vec3) -
     v
 }
 
-/// A direct leaf's trilinear weights `w` scaled by the corners' visibility at `t` and
-/// renormalised, as the base stencil does for a leaf with a lattice; `None` where the
-/// leaf has none, or every corner is fully visible (the weights stay), or none is
-/// visible at all (they stay too). Also the least visibility, which tricubic fades by.
+/// The corner weights `w` at `t` scaled by the corners' visibility where `node` has a
+/// lattice (not renormalised), and the least visibility; `None` where it has none, every
+/// corner is fully visible, or the visible weight is at most 1e-6 (inside a wall): the
+/// weights then stay as they are. The one rule the stencil, the direct paths and the
+/// WGSL module share.
 #[inline(always)]
-pub(crate) fn visible_corner_weights(
+fn visibility_scaled(
     inputs: &Inputs<'_>,
     node: &Node,
     t: Vec3,
@@ -417,21 +413,37 @@ pub(crate) fn visible_corner_weights(
     let vis = inputs.visibility()?;
     let v = corner_visibility(&vis, entry, t);
     let least = v.iter().copied().fold(1.0f32, f32::min);
-    if least >= 1.0 {
-        return None;
-    }
     let mut out = [0.0f32; 8];
-    let mut total = 0.0;
+    let mut seen = 0.0;
     for c in 0..8 {
         out[c] = w[c] * v[c];
-        total += out[c];
+        seen += out[c];
     }
-    if total <= 1e-6 {
-        return None;
-    }
-    let inv = 1.0 / total;
+    (least < 1.0 && seen > 1e-6).then_some((out, least))
+}
+
+/// A direct leaf's trilinear weights `w` scaled by the corners' visibility at `t` and
+/// renormalised, as the base stencil does for a leaf with a lattice ([`visibility_scaled`]
+/// says where), and the least visibility, which tricubic fades by.
+#[inline(always)]
+pub(crate) fn visible_corner_weights(
+    inputs: &Inputs<'_>,
+    node: &Node,
+    t: Vec3,
+    w: &[f32; 8],
+) -> Option<([f32; 8], f32)> {
+    let (mut out, least) = visibility_scaled(inputs, node, t, w)?;
+    let inv = 1.0 / out.iter().sum::<f32>();
     for o in &mut out {
         *o *= inv;
     }
     Some((out, least))
+}
+
+/// Trilinear weights at `t`, scaled by the corners' visibility where the leaf has a
+/// lattice: the direct paths' corner weights for trilinear and Taylor.
+#[inline(always)]
+pub(crate) fn visible_trilinear(inputs: &Inputs<'_>, node: &Node, t: Vec3) -> [f32; 8] {
+    let w = trilinear_all(t);
+    visible_corner_weights(inputs, node, t, &w).map_or(w, |(w, _)| w)
 }

@@ -52,11 +52,7 @@ impl Interpolation for Taylor {
         p: Vec3,
         out: &mut ShRgb<N>,
     ) -> bool {
-        let mut w = stencil::trilinear_all(leaf.local);
-        if let Some((seen, _)) = stencil::visible_corner_weights(&volume.file, node, leaf.local, &w)
-        {
-            w = seen;
-        }
+        let w = stencil::visible_trilinear(&volume.file, node, leaf.local);
         let p = p.clamp(volume.min, volume.max);
         let corners = stencil::corner_positions(volume.file.positions(), node);
         let gw = stencil::taylor_weights(&w, p, &corners);

@@ -35,11 +35,7 @@ impl Interpolation for Trilinear {
         _: Vec3,
         out: &mut ShRgb<N>,
     ) -> bool {
-        let mut w = stencil::trilinear_all(leaf.local);
-        if let Some((seen, _)) = stencil::visible_corner_weights(&volume.file, node, leaf.local, &w)
-        {
-            w = seen;
-        }
+        let w = stencil::visible_trilinear(&volume.file, node, leaf.local);
         let weights = PointWeights {
             w: &w,
             d: &stencil::NO_STEPS,
