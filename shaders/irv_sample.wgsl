@@ -278,14 +278,22 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
         let cell = min(floor(g), vec3<f32>(f32(side - 1u)));
         let f = g - cell;
         let c0 = vec3<u32>(cell);
-        var v = array<f32, 8>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        var bytes = array<u32, 8>(0u, 0u, 0u, 0u, 0u, 0u, 0u, 0u);
+        var every = 0xffu;
+        var some = 0u;
         for (var o = 0u; o < 8u; o += 1u) {
             let at = (c0.z + ((o >> 2u) & 1u)) * n * n + (c0.y + ((o >> 1u) & 1u)) * n
                 + c0.x + (o & 1u);
-            let bits = irv_lattice_byte(entry - 1u, at);
-            let w = irv_trilinear(f, o);
+            bytes[o] = irv_lattice_byte(entry - 1u, at);
+            every &= bytes[o];
+            some |= bytes[o];
+        }
+        // Where the points agree, their bits exactly (as irv-runtime's stencil).
+        var v = array<f32, 8>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (var o = 0u; o < 8u; o += 1u) {
+            let w = select(irv_trilinear(f, o), select(0.0, 1.0, o == 0u), every == some);
             for (var c = 0u; c < 8u; c += 1u) {
-                if ((bits >> c) & 1u) == 1u {
+                if ((bytes[o] >> c) & 1u) == 1u {
                     v[c] += w;
                 }
             }

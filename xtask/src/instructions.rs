@@ -12,22 +12,60 @@ use anyhow::{Context, Result, bail};
 /// Queries per iteration in `crates/runtime/benches/runtime.rs`.
 const QUERIES: f64 = 4096.0;
 
-/// (bench row at depth 0, the fused entry point it calls, queries per call).
-const ROWS: [(&str, &str, f64); 12] = [
-    ("trilinear walk", "sample_fused", 1.0),
-    ("taylor walk", "sample_fused", 1.0),
-    ("tricubic walk", "sample_fused", 1.0),
-    ("cursor trilinear walk", "sample_at_cursor_fused", 1.0),
-    ("cursor taylor walk", "sample_at_cursor_fused", 1.0),
-    ("cursor tricubic walk", "sample_at_cursor_fused", 1.0),
-    ("batch trilinear walk", "sample_batch_fused", QUERIES),
-    ("batch taylor walk", "sample_batch_fused", QUERIES),
+/// (bench row at depth 0, its group, the fused entry point it calls, queries per call).
+const ROWS: [(&str, &str, &str, f64); 16] = [
+    ("trilinear walk", QUERY, "sample_fused", 1.0),
+    ("taylor walk", QUERY, "sample_fused", 1.0),
+    ("tricubic walk", QUERY, "sample_fused", 1.0),
+    (
+        "cursor trilinear walk",
+        QUERY,
+        "sample_at_cursor_fused",
+        1.0,
+    ),
+    ("cursor taylor walk", QUERY, "sample_at_cursor_fused", 1.0),
+    ("cursor tricubic walk", QUERY, "sample_at_cursor_fused", 1.0),
+    ("batch trilinear walk", QUERY, "sample_batch_fused", QUERIES),
+    ("batch taylor walk", QUERY, "sample_batch_fused", QUERIES),
     // Random points: the batch's locating and prefetching ahead against `sample`.
-    ("trilinear random", "sample_fused", 1.0),
-    ("taylor random", "sample_fused", 1.0),
-    ("batch trilinear random", "sample_batch_fused", QUERIES),
-    ("batch taylor random", "sample_batch_fused", QUERIES),
+    ("trilinear random", QUERY, "sample_fused", 1.0),
+    ("taylor random", QUERY, "sample_fused", 1.0),
+    (
+        "batch trilinear random",
+        QUERY,
+        "sample_batch_fused",
+        QUERIES,
+    ),
+    ("batch taylor random", QUERY, "sample_batch_fused", QUERIES),
+    // Every query in a leaf with a visibility lattice, against the same volume without.
+    (
+        "trilinear walk, without lattices",
+        VISIBILITY,
+        "sample_fused",
+        1.0,
+    ),
+    (
+        "trilinear walk, every leaf a lattice",
+        VISIBILITY,
+        "sample_fused",
+        1.0,
+    ),
+    (
+        "taylor walk, without lattices",
+        VISIBILITY,
+        "sample_fused",
+        1.0,
+    ),
+    (
+        "taylor walk, every leaf a lattice",
+        VISIBILITY,
+        "sample_fused",
+        1.0,
+    ),
 ];
+
+const QUERY: &str = "query L2 depth 0";
+const VISIBILITY: &str = "visibility L2 depth 0";
 
 /// Builds the runtime bench binary and counts its walk and random rows; or counts `binary`, a bench
 /// binary built elsewhere (say in a `git worktree` of an older commit, to compare).
@@ -77,15 +115,16 @@ fn run(bench: &Path, out_dir: &Path) -> Result<()> {
     );
     println!("| row | instructions |");
     println!("|---|---|");
-    for (row, entry, per_call) in ROWS {
-        let out = out_dir.join(format!("{}.callgrind", row.replace(' ', "_")));
+    for (row, group, entry, per_call) in ROWS {
+        let file = format!("{group} {row}").replace([' ', ','], "_");
+        let out = out_dir.join(format!("{file}.callgrind"));
         let status = Command::new("valgrind")
             .args(["--tool=callgrind", "--quiet"])
             .arg(format!("--callgrind-out-file={}", out.display()))
             .arg(bench)
             .args([
                 "--bench",
-                &format!("^query L2 depth 0/{row}$"),
+                &format!("^{group}/{row}$"),
                 "--profile-time",
                 "1",
             ])

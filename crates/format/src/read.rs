@@ -47,6 +47,17 @@ pub struct LatticeView<'a> {
 }
 
 impl LatticeView<'_> {
+    /// The byte every lattice point has, where the lattice has one palette entry (no
+    /// indices).
+    #[inline]
+    pub fn uniform(&self) -> Option<u8> {
+        if self.bits == 0 {
+            Some(self.palette.first().copied().unwrap_or(0xff))
+        } else {
+            None
+        }
+    }
+
     /// The byte at lattice point `point` (bit `k`: the point sees corner `k`);
     /// out-of-range points read as "every corner visible".
     #[inline]
@@ -59,6 +70,25 @@ impl LatticeView<'_> {
             (word >> (bit % 8)) as usize & ((1 << self.bits) - 1)
         };
         self.palette.get(index).copied().unwrap_or(0xff)
+    }
+
+    /// The bytes at lattice points `point` and `point + 1` (as [`Self::byte`]), from
+    /// one read of their indices: a power-of-two index width never straddles a byte, so
+    /// two neighbours' indices lie within 16 bits.
+    #[inline]
+    pub fn pair(&self, point: usize) -> [u8; 2] {
+        if self.bits == 0 {
+            let b = self.palette.first().copied().unwrap_or(0xff);
+            return [b, b];
+        }
+        let bit = point * self.bits as usize;
+        let at = bit / 8;
+        let lo = self.indices.get(at).copied().unwrap_or(0) as u32;
+        let hi = self.indices.get(at + 1).copied().unwrap_or(0) as u32;
+        let window = (lo | hi << 8) >> (bit % 8);
+        let mask = (1u32 << self.bits) - 1;
+        let entry = |index: u32| self.palette.get(index as usize).copied().unwrap_or(0xff);
+        [entry(window & mask), entry(window >> self.bits & mask)]
     }
 }
 

@@ -57,6 +57,12 @@ fn lattices_pack_to_the_fewest_index_bits_and_read_back() {
         for (p, &b) in lattice.iter().enumerate() {
             assert_eq!(vis.byte(e, p), b, "leaf {node}, point {p}");
         }
+        // Neighbours read together, the runtime's way, read the same.
+        let view = vis.lattice(e).unwrap();
+        assert_eq!(view.uniform().is_some(), bits[k] == 0, "leaf {node}");
+        for p in 0..points - 1 {
+            assert_eq!(view.pair(p), [lattice[p], lattice[p + 1]], "leaf {node}, point {p}");
+        }
     }
     // Leaves without an entry, and the root, have none.
     assert!(file.nodes()[0].visibility_entry().is_none());

@@ -15,7 +15,9 @@
 //! `IRV_BENCH_ENCODING=f16` stores the coefficients as half floats (gradients stay f32);
 //! `IRV_BENCH_HUGEPAGES=1` (Linux) puts the query volumes' bytes in memory advised to use
 //! transparent huge pages, as a game may allocate a large volume. `locate` is
-//! compared with a linear scan over the leaves.
+//! compared with a linear scan over the leaves (`IRV_BENCH_SKIP_LOCATE=1` leaves it out);
+//! `visibility` compares queries in leaves with visibility lattices with the same volume
+//! without (`IRV_BENCH_SKIP_VISIBILITY=1` leaves it out).
 
 use std::hint::black_box;
 
@@ -394,7 +396,7 @@ fn locate(c: &mut Criterion) {
 /// the lattice's stencil path, against the same volume without lattices. The worst case:
 /// a bake gives lattices only to the leaves that contain geometry.
 fn visibility(c: &mut Criterion) {
-    if std::env::var_os("IRV_BENCH_SKIP_LOCATE").is_some() {
+    if std::env::var_os("IRV_BENCH_SKIP_VISIBILITY").is_some() {
         return;
     }
     let (mut data, region) = volume(0, leaves_per_axis());

@@ -6,7 +6,7 @@ use core::ops::Range;
 use irv_format::VisibilityView;
 use irv_format::layout::{LINK_ONE, Node, validity};
 
-use irv_sh::glam::Vec3;
+use irv_sh::glam::{Vec3, Vec4};
 
 /// Most links of one leaf a query resolves (the ones whose tents can reach the point;
 /// more only happen where neighbours are many levels finer, and the finest are dropped).
@@ -371,29 +371,70 @@ pub(crate) fn corner_positions(positions: &[[f32; 3]], node: &Node) -> [Vec3; 8]
 }
 
 /// The visibility of a leaf's eight corners at local position `t`: the bits of the
-/// lattice points around `t` (entry `entry` of `vis`) blended trilinearly.
-#[inline]
-pub(crate) fn corner_visibility(vis: &VisibilityView<'_>, entry: u32, t: Vec3) -> [f32; 8] {
-    let side = vis.side.max(1);
-    let n = side as usize + 1;
-    let g = t.clamp(Vec3::ZERO, Vec3::ONE) * side as f32;
-    let cell = g.floor().min(Vec3::splat((side - 1) as f32));
-    let f = g - cell;
-    let (i, j, k) = (cell.x as usize, cell.y as usize, cell.z as usize);
-    let w = trilinear_all(f);
-    let mut v = [0.0f32; 8];
-    let Some(lattice) = vis.lattice(entry) else {
-        return [1.0; 8];
-    };
-    for (o, w) in w.iter().enumerate() {
-        let at = (k + (o >> 2 & 1)) * n * n + (j + (o >> 1 & 1)) * n + i + (o & 1);
-        let bits = lattice.byte(at);
-        for (c, v) in v.iter_mut().enumerate() {
-            if bits >> c & 1 == 1 {
-                *v += w;
+/// lattice points around `t` (entry `entry` of `vis`) blended trilinearly. Where those
+/// points agree the blend is their bits exactly (the common case: a cell of the lattice
+/// a surface does not cross), so it is skipped; `None` where every corner is visible.
+#[inline(always)]
+pub(crate) fn corner_visibility(vis: &VisibilityView<'_>, entry: u32, t: Vec3) -> Option<[f32; 8]> {
+    let lattice = vis.lattice(entry)?;
+    let (bytes, f) = match lattice.uniform() {
+        Some(b) => ([b; 8], Vec3::ZERO),
+        None => {
+            let side = vis.side.max(1);
+            let n = side as usize + 1;
+            let g = t.clamp(Vec3::ZERO, Vec3::ONE) * side as f32;
+            let cell = g.floor().min(Vec3::splat((side - 1) as f32));
+            // The first point's index, exact in f32 (at most 9³): one conversion, not three.
+            let first = ((cell.z * n as f32 + cell.y) * n as f32 + cell.x) as usize;
+            let mut bytes = [0u8; 8];
+            for (o, b) in bytes.chunks_exact_mut(2).enumerate() {
+                b.copy_from_slice(&lattice.pair(first + (o >> 1) * n * n + (o & 1) * n));
             }
+            (bytes, g - cell)
         }
+    };
+    let every = bytes.iter().fold(0xff, |a, &b| a & b);
+    let some = bytes.iter().fold(0, |a, &b| a | b);
+    if every == 0xff {
+        return None;
     }
+    if every == some {
+        return Some(bit_lanes(every));
+    }
+    let (mut lo, mut hi) = (Vec4::ZERO, Vec4::ZERO);
+    for (&w, b) in trilinear_all(f).iter().zip(bytes) {
+        lo += w * NIBBLE[(b & 15) as usize];
+        hi += w * NIBBLE[(b >> 4) as usize];
+    }
+    let mut v = [0.0f32; 8];
+    v[..4].copy_from_slice(&lo.to_array());
+    v[4..].copy_from_slice(&hi.to_array());
+    Some(v)
+}
+
+/// Bit `k` of a nibble as lane `k`: a lattice byte's corners as weights without a branch
+/// per bit (which corners a lattice point sees is data, not a pattern).
+const NIBBLE: [Vec4; 16] = {
+    let mut out = [Vec4::ZERO; 16];
+    let mut n = 0;
+    while n < 16 {
+        out[n] = Vec4::new(
+            (n & 1) as f32,
+            (n >> 1 & 1) as f32,
+            (n >> 2 & 1) as f32,
+            (n >> 3 & 1) as f32,
+        );
+        n += 1;
+    }
+    out
+};
+
+/// Bit `k` of `b` as corner `k`'s visibility.
+#[inline]
+fn bit_lanes(b: u8) -> [f32; 8] {
+    let mut v = [0.0f32; 8];
+    v[..4].copy_from_slice(&NIBBLE[(b & 15) as usize].to_array());
+    v[4..].copy_from_slice(&NIBBLE[(b >> 4) as usize].to_array());
     v
 }
 
@@ -411,7 +452,7 @@ fn visibility_scaled(
 ) -> Option<([f32; 8], f32)> {
     let entry = node.visibility_entry()?;
     let vis = inputs.visibility()?;
-    let v = corner_visibility(&vis, entry, t);
+    let v = corner_visibility(&vis, entry, t)?;
     let least = v.iter().copied().fold(1.0f32, f32::min);
     let mut out = [0.0f32; 8];
     let mut seen = 0.0;
