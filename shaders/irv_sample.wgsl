@@ -122,7 +122,8 @@ fn irv_valid(s: u32) -> bool {
 // Valid, and not dilated unless `allow_dilated` (validity bits 0 and 2).
 fn irv_usable(s: u32, allow_dilated: bool) -> bool {
     let flags = (irv_validity[s >> 2u] >> ((s & 3u) * 8u)) & 0xffu;
-    return (flags & 1u) != 0u && (allow_dilated || (flags & 4u) == 0u);
+    // Dilated (4) and unreachable (16) samples only where nothing else has weight.
+    return (flags & 1u) != 0u && (allow_dilated || (flags & 20u) == 0u);
 }
 
 fn irv_position(s: u32) -> vec3<f32> {

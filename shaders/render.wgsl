@@ -194,11 +194,13 @@ fn vs_probe(@builtin(vertex_index) i: u32, @builtin(instance_index) j: u32) -> V
     o.clip = frame.view_proj * vec4<f32>(o.world, 1.0);
     o.sample = info.x;
     let flags = info.y;
-    // Validity colours (linear): red = invalid, yellow = relocated, cyan = dilated,
-    // grey-green = valid.
+    // Validity colours (linear): red = invalid, magenta = unreachable, yellow =
+    // relocated, cyan = dilated, grey-green = valid.
     var c = vec3<f32>(0.25, 0.45, 0.25);
     if (flags & 1u) == 0u {
         c = vec3<f32>(0.9, 0.02, 0.02);
+    } else if (flags & 16u) != 0u {
+        c = vec3<f32>(0.8, 0.05, 0.8);
     } else if (flags & 2u) != 0u {
         c = vec3<f32>(0.9, 0.7, 0.02);
     } else if (flags & 4u) != 0u {

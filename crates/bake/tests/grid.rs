@@ -622,3 +622,94 @@ fn visibility_keeps_light_on_its_side_of_a_wall() {
         dark_side.1
     );
 }
+
+#[test]
+fn samples_walled_off_from_the_light_are_flagged_and_not_blended() {
+    // A closed, lamp-lit room in a bake box 0.85 m larger on every side, no sky: the
+    // samples outside its walls, floor and ceiling receive no light and no segment joins
+    // them to the inside. The grid (0.5 m from the box's corner) puts samples 0.15 m
+    // outside the slabs' outer faces and 0.15 m inside the room, so the cells next to
+    // the floor and the walls reach outside.
+    let scene = common::lit_shell();
+    let bvh = Bvh::build(&scene.triangles);
+    let (lo, hi) = common::SHELL_ROOM;
+    let bounds = Aabb {
+        min: lo - Vec3::splat(0.85),
+        max: hi + Vec3::splat(0.85),
+    };
+    let bake = |unreachable: bool| {
+        let settings = GridSettings {
+            spacing: 0.5,
+            bands: 3,
+            probe: ProbeSettings {
+                rays: 256,
+                ..Default::default()
+            },
+            validity: ValiditySettings {
+                unreachable,
+                // The flags alone, without the lattices that also hide the outside.
+                visibility: false,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap()
+    };
+    let (flagged, plain) = (bake(true), bake(false));
+    let outer = |p: Vec3| {
+        let w = common::SHELL_WALL;
+        p.cmplt(lo - Vec3::splat(w)).any() || p.cmpgt(hi + Vec3::splat(w)).any()
+    };
+    let v = &flagged.volume;
+    let traced = |f: u8| f & (validity::VALID | validity::DILATED | validity::RELOCATED) == 1;
+    let outside: Vec<usize> = (0..v.positions.len())
+        .filter(|&s| traced(v.validity[s]) && outer(Vec3::from_array(v.positions[s])))
+        .collect();
+    let marked: Vec<usize> = (0..v.positions.len())
+        .filter(|&s| v.validity[s] & validity::UNREACHABLE != 0)
+        .collect();
+    // Every sample beyond the slabs' outer faces that was traced where it stands, and
+    // only those, in one group spanning the box.
+    assert!(outside.len() > 200, "{} outside", outside.len());
+    assert_eq!(marked, outside);
+    assert_eq!(flagged.unreachable.len(), 1, "{:?}", flagged.unreachable);
+    let region = &flagged.unreachable[0];
+    assert_eq!(region.samples, outside.len());
+    assert_eq!(region.min, bounds.min);
+    assert_eq!(region.max, Vec3::from_array(v.bounds_max));
+    assert!(plain.unreachable.is_empty());
+    assert!(
+        plain
+            .volume
+            .validity
+            .iter()
+            .all(|f| f & validity::UNREACHABLE == 0)
+    );
+
+    // Queries inside, next to the floor and the walls, whose cells reach outside: no
+    // flagged sample carries weight, and they read brighter than with the outside
+    // blended in.
+    let with = AlignedBytes::copy_from(&irv_format::to_bytes(&flagged.volume).unwrap());
+    let without = AlignedBytes::copy_from(&irv_format::to_bytes(&plain.volume).unwrap());
+    let with = Volume::from_bytes(with.as_bytes()).unwrap();
+    let without = Volume::from_bytes(without.as_bytes()).unwrap();
+    let points = [
+        Vec3::new(1.3, 0.05, 1.6),
+        Vec3::new(0.05, 1.2, 1.4),
+        Vec3::new(1.7, 1.1, 0.05),
+    ];
+    for p in points {
+        let st = with.stencil(p, Mode::Trilinear);
+        let weighted_outside = (0..st.len)
+            .filter(|&j| st.weights[j] != 0.0)
+            .any(|j| marked.contains(&(st.samples[j] as usize)));
+        assert!(!weighted_outside, "{p}: a flagged sample has weight");
+        let e = |v: &Volume<'_>| v.irradiance(p, Vec3::Y, Mode::Trilinear).x;
+        assert!(
+            e(&with) > 1.2 * e(&without),
+            "{p}: {} against {}",
+            e(&with),
+            e(&without)
+        );
+    }
+}

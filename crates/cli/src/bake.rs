@@ -403,6 +403,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         ),
         Some(o) => print_octree_summary(bake, o),
     }
+    print_unreachable(&bake.unreachable);
     if let Some(vis) = &bake.volume.visibility {
         println!(
             "visibility: {} leaves with geometry carry a lattice of {}^3 points (no light from behind their surfaces)",
@@ -471,6 +472,26 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         secs(total.elapsed())
     );
     Ok(())
+}
+
+/// Where the samples nobody can reach are: how many, and the largest groups' boxes.
+fn print_unreachable(regions: &[irv_bake::fixup::UnreachableRegion]) {
+    if regions.is_empty() {
+        return;
+    }
+    let samples: usize = regions.iter().map(|r| r.samples).sum();
+    let v = |p: Vec3| format!("({:.2}, {:.2}, {:.2})", p.x, p.y, p.z);
+    let shown: Vec<String> = regions
+        .iter()
+        .take(3)
+        .map(|r| format!("{} from {} to {}", r.samples, v(r.min), v(r.max)))
+        .collect();
+    println!(
+        "unreachable: {samples} samples in {} groups received no light and are walled off from those that did (blended only where nothing else has weight; a bake box around the playable space leaves them out): {}{}",
+        regions.len(),
+        shown.join("; "),
+        if regions.len() > 3 { "; ..." } else { "" }
+    );
 }
 
 fn print_octree_summary(bake: &irv_bake::place::grid::GridBake, o: &OctreeBake) {

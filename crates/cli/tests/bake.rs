@@ -476,3 +476,50 @@ fn an_octree_bake_reports_its_levels_and_loads_in_the_runtime() {
     let a = vol.sample::<9>(irv_sh::glam::Vec3::new(3.0, 1.0, 4.5), Mode::Trilinear);
     assert!(a[0].min_element() > 0.0, "{a:?}");
 }
+
+/// Samples the grid puts outside the Cornell box (its 0.4 m lattice overshoots the +x
+/// wall) get no light and no clear segment to those inside: flagged unreachable, and the
+/// summary says how many and where.
+#[test]
+fn the_summary_says_which_samples_nobody_can_reach() {
+    let scene = root().join("assets/scenes/cornell-box.gltf");
+    let config = scratch("outside.toml");
+    std::fs::write(
+        &config,
+        "[grid]\nspacing = 0.4\n[probes]\nrays = 32\nbounces = 1\n",
+    )
+    .unwrap();
+    let out = scratch("outside.irv");
+    let run = bake(&scene, &out, &["--config", config.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let bytes = AlignedBytes::read_file(&out).unwrap();
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let file = vol.file();
+    let flagged: Vec<[f32; 3]> = (0..file.positions().len())
+        .filter(|&s| file.validity()[s] & irv_format::layout::validity::UNREACHABLE != 0)
+        .map(|s| file.positions()[s])
+        .collect();
+    assert!(!flagged.is_empty());
+    // The box spans [0, 5.56] x [0, 5.49] x [0, 5.59].
+    let beyond = [5.56, 5.49, 5.59];
+    for p in &flagged {
+        assert!(
+            (0..3).any(|a| p[a] < 0.0 || p[a] > beyond[a]),
+            "{p:?} is in the box"
+        );
+    }
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("unreachable: "))
+        .unwrap_or_else(|| panic!("no unreachable line in\n{stdout}"));
+    assert!(
+        line.starts_with(&format!("unreachable: {} samples in ", flagged.len())),
+        "{line}"
+    );
+    assert!(line.contains(" from (5.63, "), "{line}");
+}

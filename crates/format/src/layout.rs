@@ -277,6 +277,10 @@ pub mod validity {
     pub const DILATED: u8 = 4;
     /// The sample's position is inside solid geometry.
     pub const INSIDE_GEOMETRY: u8 = 8;
+    /// The sample received no light and is cut off, by surfaces, from every sample that
+    /// did (under a floor slab, outside a closed building): blended, like a dilated one,
+    /// only where no other sample carries weight.
+    pub const UNREACHABLE: u8 = 16;
 }
 
 const _: () = {

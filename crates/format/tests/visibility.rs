@@ -61,7 +61,11 @@ fn lattices_pack_to_the_fewest_index_bits_and_read_back() {
         let view = vis.lattice(e).unwrap();
         assert_eq!(view.uniform().is_some(), bits[k] == 0, "leaf {node}");
         for p in 0..points - 1 {
-            assert_eq!(view.pair(p), [lattice[p], lattice[p + 1]], "leaf {node}, point {p}");
+            assert_eq!(
+                view.pair(p),
+                [lattice[p], lattice[p + 1]],
+                "leaf {node}, point {p}"
+            );
         }
     }
     // Leaves without an entry, and the root, have none.

@@ -206,8 +206,8 @@ pub enum View<'r> {
     Probes,
     /// Leaf cells as wireframe coloured by level ([`debug::level_colour`]) over the scene.
     Cells,
-    /// The probes coloured by validity: red invalid, yellow relocated, cyan dilated,
-    /// green valid.
+    /// The probes coloured by validity: red invalid, magenta unreachable, yellow
+    /// relocated, cyan dilated, green valid.
     Validity,
     /// A plane through the volume showing irradiance or its error against a reference.
     Slice(Slice<'r>),

@@ -53,11 +53,12 @@ pub type Stencil = StencilOf<MAX_STENCIL>;
 /// The file the stencil builder reads (validity, positions, links, gradients).
 pub(crate) type Inputs<'v> = irv_format::Volume<'v>;
 
-/// Whether a sample with validity `flags` may contribute: valid, and not dilated unless
-/// `allow_dilated` (no traced sample of the stencil has weight).
+/// Whether a sample with validity `flags` may contribute: valid, and neither dilated nor
+/// unreachable unless `allow_dilated` (no other sample of the stencil has weight).
 #[inline]
 pub(crate) fn usable(flags: u8, allow_dilated: bool) -> bool {
-    flags & validity::VALID != 0 && (allow_dilated || flags & validity::DILATED == 0)
+    let fallback = validity::DILATED | validity::UNREACHABLE;
+    flags & validity::VALID != 0 && (allow_dilated || flags & fallback == 0)
 }
 
 /// Bit `k` set when corner `k` of `node` stores gradients.

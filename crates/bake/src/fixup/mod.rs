@@ -1,7 +1,8 @@
 //! The passes every placement strategy runs on traced samples, written once: validity
 //! (relocation and dilation of probes inside geometry), SH gradients by differences,
 //! band truncation errors, the file's encoding and scene identity, and the visibility
-//! lattices (segment tests against the BVH, after relocation).
+//! lattices and the samples nobody can reach (segment tests against the BVH, after
+//! relocation).
 //!
 //! Layer rule: fixups trace only through [`crate::trace::Session`], never a backend by
 //! name, and know nothing of how samples were placed (a strategy passes positions,
@@ -10,6 +11,7 @@
 pub(crate) mod bands;
 pub(crate) mod encode;
 pub(crate) mod gradients;
+pub(crate) mod reach;
 pub(crate) mod validity;
 pub(crate) mod visibility;
 
@@ -18,6 +20,7 @@ use irv_sh::glam::Vec3;
 use crate::BakeError;
 
 pub use bands::band_truncation_errors;
+pub use reach::UnreachableRegion;
 pub use validity::{InvalidProbes, ValiditySettings};
 
 /// An error naming sample `s` at `p` when any of its coefficients is NaN or infinite.

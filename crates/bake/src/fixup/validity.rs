@@ -44,6 +44,10 @@ pub struct ValiditySettings {
     /// Store, per leaf that contains geometry, which corners each part of it sees, so
     /// queries take no light from behind a surface (the file's visibility section).
     pub visibility: bool,
+    /// Flag the samples that received no light and that surfaces cut off from every
+    /// sample that did (under floor slabs, outside closed buildings), so queries blend
+    /// them only where nothing else has weight; the summary says where they are.
+    pub unreachable: bool,
 }
 
 impl Default for ValiditySettings {
@@ -54,6 +58,7 @@ impl Default for ValiditySettings {
             max_relocation: 0.5,
             dilation_passes: 2,
             visibility: true,
+            unreachable: true,
         }
     }
 }

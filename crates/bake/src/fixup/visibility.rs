@@ -1,7 +1,8 @@
 //! Visibility lattices (`irv_format::Visibility`): per leaf that contains geometry,
 //! which of its corners each point of a `(SIDE + 1)³` lattice sees, so the runtime never
 //! blends light from a sample behind a surface. A point sees a corner when the segment
-//! to the corner sample's position (after relocation) crosses no triangle; the lattice's
+//! to the corner sample's position in the file (a relocated sample keeps its lattice
+//! position) crosses no triangle; the lattice's
 //! points on a face are the same for both leaves that share it, so neighbours agree.
 
 use irv_format::VolumeData;

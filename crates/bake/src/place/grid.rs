@@ -18,7 +18,7 @@ use crate::control::BakeControl;
 use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::gradients::{difference, usable_side};
 use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocation_target};
-use crate::fixup::{band_truncation_errors, check_finite};
+use crate::fixup::{UnreachableRegion, band_truncation_errors, check_finite};
 use crate::place::{check_settings, start_session};
 use crate::scene::{Aabb, Scene};
 use crate::trace::probe::ProbeSettings;
@@ -87,6 +87,8 @@ pub struct GridBake {
     pub relocated: usize,
     /// Probes filled from their neighbours.
     pub dilated: usize,
+    /// Groups of samples nobody can reach, flagged `UNREACHABLE` (largest first).
+    pub unreachable: Vec<UnreachableRegion>,
     /// Rays traced, shadow rays included.
     pub rays: u64,
     /// Share of the traced energy the firefly clamp removed (0 without a clamp).
@@ -317,12 +319,18 @@ pub fn bake_grid(
     if settings.validity.visibility {
         volume.visibility = Some(crate::fixup::visibility::lattices(&volume, bvh, control)?);
     }
+    let unreachable = if settings.validity.unreachable {
+        crate::fixup::reach::flag_unreachable(&mut volume, bvh, control)?
+    } else {
+        Vec::new()
+    };
     Ok(GridBake {
         volume,
         probes: positions.len(),
         invalid,
         relocated,
         dilated,
+        unreachable,
         rays: total_rays,
         clamped_fraction: if energy > 0.0 { clamped / energy } else { 0.0 },
         trace_time,

@@ -143,3 +143,49 @@ pub fn solids_on_a_floor() -> Scene {
 pub const SOLID_BLOCK: (Vec3, Vec3) = (Vec3::new(0.3, 0.0, 0.3), Vec3::new(1.3, 1.0, 1.3));
 /// Its open-bottomed box.
 pub const OPEN_BOX: (Vec3, Vec3) = (Vec3::new(1.8, 0.0, 0.3), Vec3::new(2.8, 1.0, 1.3));
+
+/// The inside of [`lit_shell`]: a room of 3 × 2.5 × 3 m from the origin.
+pub const SHELL_ROOM: (Vec3, Vec3) = (Vec3::ZERO, Vec3::new(3.0, 2.5, 3.0));
+/// The thickness of [`lit_shell`]'s walls, floor and ceiling.
+pub const SHELL_WALL: f32 = 0.2;
+
+/// A closed room ([`SHELL_ROOM`]) of six slabs [`SHELL_WALL`] thick, each a closed box,
+/// lit only by a 1 m emitter facing down under its ceiling: outside it no light arrives.
+pub fn lit_shell() -> Scene {
+    let (lo, hi) = SHELL_ROOM;
+    let w = SHELL_WALL;
+    let out_lo = lo - Vec3::splat(w);
+    let out_hi = hi + Vec3::splat(w);
+    let slabs = [
+        (out_lo, Vec3::new(out_hi.x, lo.y, out_hi.z)),
+        (Vec3::new(out_lo.x, hi.y, out_lo.z), out_hi),
+        (
+            Vec3::new(out_lo.x, lo.y, out_lo.z),
+            Vec3::new(lo.x, hi.y, out_hi.z),
+        ),
+        (
+            Vec3::new(hi.x, lo.y, out_lo.z),
+            Vec3::new(out_hi.x, hi.y, out_hi.z),
+        ),
+        (Vec3::new(lo.x, lo.y, out_lo.z), Vec3::new(hi.x, hi.y, lo.z)),
+        (Vec3::new(lo.x, lo.y, hi.z), Vec3::new(hi.x, hi.y, out_hi.z)),
+    ];
+    let mut tris: Vec<Triangle> = slabs
+        .iter()
+        .flat_map(|&(a, b)| closed_box(a, b).triangles)
+        .collect();
+    let centre = Vec3::new((lo.x + hi.x) / 2.0, 0.0, (lo.z + hi.z) / 2.0);
+    let lamp = emitter_scene(1.0, hi.y - 0.05);
+    tris.extend(lamp.triangles.iter().map(|tri| Triangle {
+        p: tri.p.map(|p| p + centre),
+        material: 1,
+        ..*tri
+    }));
+    let mut s = scene(tris, Vec3::ZERO);
+    s.materials[0].base_color = Vec4::new(0.6, 0.6, 0.6, 1.0);
+    let mut lamp_material = s.materials[0].clone();
+    lamp_material.name = "lamp".into();
+    lamp_material.emissive = Vec3::splat(10.0);
+    s.materials.push(lamp_material);
+    s
+}

@@ -405,6 +405,11 @@ pub fn bake_octree(
     if settings.validity.visibility {
         volume.visibility = Some(crate::fixup::visibility::lattices(&volume, bvh, control)?);
     }
+    let unreachable = if settings.validity.unreachable {
+        crate::fixup::reach::flag_unreachable(&mut volume, bvh, control)?
+    } else {
+        Vec::new()
+    };
     Ok(OctreeBake {
         bake: GridBake {
             volume,
@@ -412,6 +417,7 @@ pub fn bake_octree(
             invalid,
             relocated: relocated_kept,
             dilated,
+            unreachable,
             rays: store.rays + grads.rays,
             clamped_fraction: if store.energy > 0.0 {
                 store.clamped / store.energy
