@@ -11,6 +11,13 @@
 //! |E − E_ref| over the reference's mean irradiance at that point plus 5 % of the
 //! scene's mean; RMS and maximum over all pairs.
 //!
+//! Near surfaces (issue 27): points 0.05–0.3 m in front of floors, furniture tops and
+//! walls, both sides (`tests/common/near_surface.rs`), against `trace_points` at
+//! `IRV_SWEEP_NEAR_RAYS` rays (65,536 by default; cached as the open-space reference);
+//! per row the mean and largest error over those points (the same measure, per point the
+//! largest over six axis normals) and the range of the groups' energy ratios (Σ read ÷
+//! Σ reference per group: floor, furniture, walls, lit side, dark side).
+//!
 //! Writes `target/irv/sweep.csv` (one row per setting and mode) and prints Markdown
 //! tables; `cargo xtask bench sweep` then draws the Pareto plots from the CSV.
 //! `IRV_SWEEP_SCENES=a,b` limits the scenes. Under `cargo test` (no `--bench`
@@ -18,6 +25,8 @@
 
 #[path = "../tests/common/accuracy.rs"]
 mod accuracy;
+#[path = "../tests/common/near_surface.rs"]
+mod near_surface;
 
 use std::fmt::Write as _;
 use std::hint::black_box;
@@ -38,6 +47,7 @@ use irv_format::{AlignedBytes, Coefficients, Encoding, VolumeData};
 use irv_runtime::{Mode, Volume};
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
+use near_surface::{Group, NearPoint};
 
 /// Bumped when the reference's meaning changes, so that old caches are not reused.
 const REFERENCE_VERSION: u32 = 2;
@@ -258,6 +268,109 @@ fn query_ns(vol: &Volume<'_>, mode: Mode, bands: u8, points: &[(Vec3, Vec3)]) ->
 }
 
 /// One bake's settings.
+/// The near-surface points of a scene with their reference (irradiance for the six
+/// axis normals), groups assigned.
+struct NearReference {
+    points: Vec<NearPoint>,
+    reference: Vec<[Vec3; 6]>,
+    cached: bool,
+}
+
+impl NearReference {
+    /// Loads the cached points and reference for `cache`, or places and traces them and
+    /// writes the cache.
+    fn load_or_trace(
+        cache: Option<&Path>,
+        scene: &Scene,
+        bvh: &Bvh,
+        tracer: &irv_bake::trace::integrator::Tracer<'_>,
+        bounds: (Vec3, Vec3),
+        per_group: usize,
+        rays: u32,
+    ) -> Self {
+        if let Some(text) = cache.and_then(|c| std::fs::read_to_string(c).ok()) {
+            let rows: Option<Vec<(NearPoint, [Vec3; 6])>> = text
+                .lines()
+                .filter(|l| !l.starts_with('#'))
+                .map(|l| {
+                    let v: Vec<f32> = l
+                        .split(',')
+                        .map(|x| x.parse().ok())
+                        .collect::<Option<_>>()?;
+                    (v.len() == 23).then(|| {
+                        let point = NearPoint {
+                            p: Vec3::new(v[0], v[1], v[2]),
+                            group: Group::ALL[(v[3] as usize).min(Group::ALL.len() - 1)],
+                            distance: v[4],
+                            pair: None,
+                        };
+                        let e = std::array::from_fn(|k| {
+                            Vec3::new(v[5 + 3 * k], v[6 + 3 * k], v[7 + 3 * k])
+                        });
+                        (point, e)
+                    })
+                })
+                .collect();
+            if let Some(rows) = rows.filter(|r| !r.is_empty()) {
+                let (points, reference) = rows.into_iter().unzip();
+                return Self {
+                    points,
+                    reference,
+                    cached: true,
+                };
+            }
+        }
+        let mut points =
+            near_surface::near_surface_points(scene, bvh, tracer, bounds.0, bounds.1, per_group, 7);
+        let reference = near_surface::reference(tracer, &points, rays);
+        near_surface::assign_sides(&mut points, &reference);
+        if let Some(c) = cache {
+            let mut text = format!(
+                "# irv sweep near-surface reference v{REFERENCE_VERSION}: {per_group} points a group, {rays} rays\n# px,py,pz,group,distance,then (r,g,b) for +x,-x,+y,-y,+z,-z\n"
+            );
+            for (p, e) in points.iter().zip(&reference) {
+                let group = Group::ALL.iter().position(|g| *g == p.group).unwrap_or(0);
+                let _ = write!(text, "{},{},{},{group},{}", p.p.x, p.p.y, p.p.z, p.distance);
+                for v in e {
+                    let _ = write!(text, ",{},{},{}", v.x, v.y, v.z);
+                }
+                text.push('\n');
+            }
+            if let Some(d) = c.parent() {
+                std::fs::create_dir_all(d).unwrap();
+            }
+            std::fs::write(c, text).unwrap();
+        }
+        Self {
+            points,
+            reference,
+            cached: false,
+        }
+    }
+
+    /// (mean, max) error over the points and the least and largest group energy ratio,
+    /// reading `vol` in `mode`.
+    fn error(&self, vol: &Volume<'_>, mode: Mode) -> (f32, f32, f32, f32) {
+        let read: Vec<[Vec3; 6]> = self
+            .points
+            .iter()
+            .map(|p| near_surface::axis_irradiance(&vol.sample::<9>(p.p, mode)))
+            .collect();
+        let scores = near_surface::score(&self.points, &self.reference, &read, ERROR_FLOOR);
+        let n: usize = scores.iter().map(|(_, s)| s.points).sum();
+        let mean = scores
+            .iter()
+            .map(|(_, s)| s.mean_error * s.points as f32)
+            .sum::<f32>()
+            / n.max(1) as f32;
+        let max = scores.iter().map(|(_, s)| s.max_error).fold(0.0, f32::max);
+        let ratios = scores.iter().map(|(_, s)| s.energy_ratio);
+        let least = ratios.clone().fold(f32::INFINITY, f32::min);
+        let most = ratios.fold(0.0, f32::max);
+        (mean, max, least, most)
+    }
+}
+
 #[derive(Clone)]
 struct Setting {
     sweep: &'static str,
@@ -285,6 +398,10 @@ struct Row {
     query_ns: f64,
     err_rms: f32,
     err_max: f32,
+    near_mean: f32,
+    near_max: f32,
+    near_energy_min: f32,
+    near_energy_max: f32,
 }
 
 fn encoding_name(e: Encoding) -> &'static str {
@@ -471,6 +588,11 @@ fn main() {
         .ok()
         .map(|s| s.split(',').map(str::to_owned).collect());
     let (points, reference_rays) = if smoke { (8, 64) } else { (256, 8192) };
+    let near_rays: u32 = std::env::var("IRV_SWEEP_NEAR_RAYS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(if smoke { 64 } else { 65_536 });
+    let near_per_group = if smoke { 3 } else { 24 };
     let vulkan = VulkanOptions::default();
     let mut rows: Vec<Row> = Vec::new();
     let mut notes: Vec<String> = Vec::new();
@@ -532,6 +654,32 @@ fn main() {
                 format!("traced in {:.1} s", reference.seconds)
             }
         );
+        let mut h_near = h;
+        fnv1a(
+            &mut h_near,
+            format!("near {near_per_group} {near_rays}").as_bytes(),
+        );
+        let near_cache = (!smoke).then(|| {
+            root.join(format!(
+                "target/irv/reference/{}-near-{h_near:016x}.csv",
+                sc.name
+            ))
+        });
+        let near = NearReference::load_or_trace(
+            near_cache.as_deref(),
+            &scene,
+            &bvh,
+            &tracer,
+            (bounds.min, bounds.max),
+            near_per_group,
+            near_rays,
+        );
+        eprintln!(
+            "{}: near-surface reference at {} points, {near_rays} rays{}",
+            sc.name,
+            near.points.len(),
+            if near.cached { " (cached)" } else { "" }
+        );
         // Query points: uniform in the bounds, with random normals.
         let mut state = 0x9e37_79b9_u64;
         let queries: Vec<(Vec3, Vec3)> = (0..if smoke { 64 } else { QUERY_POINTS })
@@ -581,6 +729,8 @@ fn main() {
             };
             for (mode, mode_name) in modes {
                 let (err_rms, err_max) = reference.error(&vol, mode);
+                let (near_mean, near_max, near_energy_min, near_energy_max) =
+                    near.error(&vol, mode);
                 let ns = query_ns(&vol, mode, volume.bands, &queries);
                 let row = Row {
                     scene: sc.name,
@@ -599,9 +749,13 @@ fn main() {
                     query_ns: ns,
                     err_rms,
                     err_max,
+                    near_mean,
+                    near_max,
+                    near_energy_min,
+                    near_energy_max,
                 };
                 eprintln!(
-                    "  {:<9} {:<22} {:<9} {:>7} samples {:>9} B {:>7.2} s {:>6.1} ns  error rms {:.4} max {:.3}",
+                    "  {:<9} {:<22} {:<9} {:>7} samples {:>9} B {:>7.2} s {:>6.1} ns  error rms {:.4} max {:.3}; near surfaces mean {:.3} max {:.3}, energy x{:.2}..x{:.2}",
                     row.sweep,
                     row.label,
                     row.mode,
@@ -610,7 +764,11 @@ fn main() {
                     row.bake_s,
                     row.query_ns,
                     row.err_rms,
-                    row.err_max
+                    row.err_max,
+                    row.near_mean,
+                    row.near_max,
+                    row.near_energy_min,
+                    row.near_energy_max
                 );
                 rows.push(row);
             }
@@ -624,17 +782,20 @@ fn main() {
             rows.iter()
                 .all(|r| r.err_rms.is_finite() && r.err_max >= r.err_rms)
         );
+        assert!(rows.iter().all(|r| r.near_mean.is_finite()
+            && r.near_max >= r.near_mean
+            && r.near_energy_max >= r.near_energy_min));
         return;
     }
     let mut csv = String::from(
-        "scene,sweep,setting,rays,bounces,bands,layout,encoding,backend,mode,samples,bytes,bake_s,query_ns,err_rms,err_max\n",
+        "scene,sweep,setting,rays,bounces,bands,layout,encoding,backend,mode,samples,bytes,bake_s,query_ns,err_rms,err_max,near_mean,near_max,near_energy_min,near_energy_max\n",
     );
     // Fields are plain text without commas (a device name may have them).
     let field = |s: &str| s.replace(',', ";");
     for r in &rows {
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.1},{:.5},{:.5}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.1},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4}",
             r.scene,
             r.sweep,
             field(&r.label),
@@ -650,19 +811,23 @@ fn main() {
             r.bake_s,
             r.query_ns,
             r.err_rms,
-            r.err_max
+            r.err_max,
+            r.near_mean,
+            r.near_max,
+            r.near_energy_min,
+            r.near_energy_max
         );
     }
     let out = root.join("target/irv/sweep.csv");
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();
     std::fs::write(&out, csv).unwrap();
     println!(
-        "\n| scene | sweep | setting | mode | samples | bytes | bake s | query ns | error rms | error max |"
+        "\n| scene | sweep | setting | mode | samples | bytes | bake s | query ns | error rms | error max | near mean | near max | near energy |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {} | {} | {} | {:.2} | {:.1} | {:.4} | {:.3} |",
+            "| {} | {} | {} | {} | {} | {} | {:.2} | {:.1} | {:.4} | {:.3} | {:.3} | {:.3} | ×{:.2}–{:.2} |",
             r.scene,
             r.sweep,
             r.label,
@@ -672,7 +837,11 @@ fn main() {
             r.bake_s,
             r.query_ns,
             r.err_rms,
-            r.err_max
+            r.err_max,
+            r.near_mean,
+            r.near_max,
+            r.near_energy_min,
+            r.near_energy_max
         );
     }
     for n in notes {
