@@ -16,7 +16,8 @@
 //!
 //! Prints one table per scene: mean / max error and energy ratio per group.
 //! `IRV_NEAR_SCENES=a,b` limits the scenes, `IRV_NEAR_POINTS` sets the points per group
-//! (24), `IRV_NEAR_BAKE_RAYS` the bakes' rays per probe (to tell leaks from noise).
+//! (24), `IRV_NEAR_BAKE_RAYS` the bakes' rays per probe (to tell leaks from noise),
+//! `IRV_NEAR_WORST=n` lists each group's `n` points read furthest from the reference.
 //! Under `cargo test` (no `--bench` argument) it makes a smoke run: one scene, few rays.
 
 #[path = "../tests/common/near_surface.rs"]
@@ -302,6 +303,33 @@ fn query_ns(vol: &Volume<'_>, min: Vec3, max: Vec3) -> f64 {
     rounds[2]
 }
 
+/// The `n` points of each group whose mean luminance read is furthest above or below
+/// the reference's (`IRV_NEAR_WORST=n`): where a group's error comes from.
+fn print_worst(points: &[NearPoint], reference: &[[Vec3; 6]], read: &[[Vec3; 6]], n: usize) {
+    let luma = |e: &[Vec3; 6]| {
+        e.iter()
+            .map(|v| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z)
+            .sum::<f32>()
+            / 6.0
+    };
+    for g in Group::ALL {
+        let mut at: Vec<(f32, usize)> = (0..points.len())
+            .filter(|&k| points[k].group == g)
+            .map(|k| (luma(&read[k]) / luma(&reference[k]).max(1e-6), k))
+            .collect();
+        at.sort_by(|a, b| (b.0.ln().abs()).total_cmp(&a.0.ln().abs()));
+        for &(ratio, k) in at.iter().take(n) {
+            println!(
+                "  worst {}: {:.3} m from its surface at {:.3}: reads {ratio:.2} x the reference ({:.4})",
+                g.name(),
+                points[k].distance,
+                points[k].p,
+                luma(&reference[k])
+            );
+        }
+    }
+}
+
 fn print_scores(label: &str, scores: &[(Group, GroupScore)]) {
     let cells: Vec<String> = scores
         .iter()
@@ -323,6 +351,7 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let rays: u32 = env_or("IRV_NEAR_RAYS", if smoke { 256 } else { 65_536 });
     let per_group: usize = env_or("IRV_NEAR_POINTS", if smoke { 4 } else { 24 });
+    let worst: usize = env_or("IRV_NEAR_WORST", 0);
     let wanted: Option<Vec<String>> = std::env::var("IRV_NEAR_SCENES")
         .ok()
         .map(|s| s.split(',').map(str::to_owned).collect());
@@ -445,6 +474,9 @@ fn main() {
                     .collect();
                 let scores = near_surface::score(&points, &reference, &read, FLOOR);
                 print_scores(&format!("{}, stored lattice", mode.name()), &scores);
+                if worst > 0 && mode == Mode::Trilinear {
+                    print_worst(&points, &reference, &read, worst);
+                }
             }
             let (plain_ns, stored_ns) = (
                 query_ns(&reader.vol, bounds.min, bounds.max),
