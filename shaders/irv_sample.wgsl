@@ -137,7 +137,7 @@ fn irv_link_depth(c: vec3<u32>) -> u32 {
 
 // Corrections by the samples finer neighbours put on the leaf's faces and edges: each
 // sample's tent at its own grid level, scaled by its surplus (see irv-runtime's stencil).
-fn irv_add_links(node: u32, t: vec3<f32>) {
+fn irv_add_links(node: u32, t: vec3<f32>, v: array<f32, 8>) {
     let base = node * 12u;
     let first = irv_octree[base + 9u];
     let count = irv_octree[base + 10u] & 0xffffu;
@@ -159,7 +159,12 @@ fn irv_add_links(node: u32, t: vec3<f32>) {
         irv_link_at[n] = u;
         irv_link_inv_width[n] = 1.0 / width;
         irv_s[irv_len] = s;
-        irv_w[irv_len] = irv_tent(t, u, 1.0 / width);
+        // A link is as visible as the corners around it (irv-runtime's stencil).
+        var visible = 0.0;
+        for (var k = 0u; k < 8u; k += 1u) {
+            visible += irv_trilinear(u, k) * v[k];
+        }
+        irv_w[irv_len] = visible * irv_tent(t, u, 1.0 / width);
         irv_gw[irv_len] = vec3<f32>(0.0);
         irv_len += 1u;
         n += 1u;
@@ -264,13 +269,9 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
         irv_gw[k] = vec3<f32>(0.0);
     }
     irv_len = 8u;
-    if (irv_octree[base + 10u] & 0xffffu) > 0u {
-        irv_add_links(leaf.node, t);
-    }
-    // A corner a surface hides loses its weight in proportion to the lattice points
-    // around p that do not see it; where p sees no weighted corner the weights stay.
-    var least_visible = 1.0;
-    var scaled = false;
+    // Which corners p sees (the lattice's bits around p, blended), where the leaf has a
+    // lattice; a link counts as visible as the corners around it.
+    var v = array<f32, 8>(1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0);
     let entry = irv_octree[base + 11u] >> 8u;
     if entry != 0u && irv_header.visibility_at != 0u {
         let side = max(irv_visibility_word(0), 1u);
@@ -289,8 +290,10 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
             every &= bytes[o];
             some |= bytes[o];
         }
-        // Where the points agree, their bits exactly (as irv-runtime's stencil).
-        var v = array<f32, 8>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        // Where the points agree, their bits exactly.
+        for (var c = 0u; c < 8u; c += 1u) {
+            v[c] = 0.0;
+        }
         for (var o = 0u; o < 8u; o += 1u) {
             let w = select(irv_trilinear(f, o), select(0.0, 1.0, o == 0u), every == some);
             for (var c = 0u; c < 8u; c += 1u) {
@@ -299,6 +302,19 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
                 }
             }
         }
+    }
+    var least = 1.0;
+    for (var c = 0u; c < 8u; c += 1u) {
+        least = min(least, v[c]);
+    }
+    if (irv_octree[base + 10u] & 0xffffu) > 0u {
+        irv_add_links(leaf.node, t, v);
+    }
+    // A corner a surface hides loses its weight in proportion to the lattice points
+    // around p that do not see it; where p sees no weighted corner the weights stay.
+    var least_visible = 1.0;
+    var scaled = false;
+    if least < 1.0 {
         var seen = 0.0;
         for (var c = 0u; c < 8u; c += 1u) {
             seen += irv_w[c] * v[c];
@@ -306,9 +322,9 @@ fn irv_build(p_in: vec3<f32>, mode: u32) {
         if seen > 1e-6 {
             for (var c = 0u; c < 8u; c += 1u) {
                 irv_w[c] *= v[c];
-                least_visible = min(least_visible, v[c]);
             }
-            scaled = least_visible < 1.0;
+            least_visible = least;
+            scaled = true;
         }
     }
     // Invalid samples never contribute; dilated ones only where no traced sample has

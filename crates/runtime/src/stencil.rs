@@ -256,8 +256,14 @@ impl<const C: usize> StencilOf<C> {
         };
         s.samples[..8].copy_from_slice(&node.corners);
         s.weights[..8].copy_from_slice(&trilinear_all(t));
+        // The lattice says which corners the point sees, not which links: a link counts
+        // as visible as the corners around it (their visibility blended trilinearly at
+        // the link), so no light comes through a link from behind a surface, and on the
+        // face a link lies on, where those corners are seen, it is whole, as in the
+        // finer neighbour.
+        let visibility = leaf_visibility(inputs, node, t);
         if C > 8 && node.link_count > 0 {
-            s.add_links(inputs, node, t);
+            s.add_links(inputs, node, t, visibility.as_ref());
         }
         // A surface between the point and a corner removes that corner's weight, in
         // proportion to the lattice points around the point that do not see it. Where
@@ -265,7 +271,7 @@ impl<const C: usize> StencilOf<C> {
         let mut least_visible = 1.0f32;
         let mut scaled = false;
         let corners: &[f32; 8] = s.weights[..8].try_into().unwrap_or(&[0.0; 8]);
-        if let Some((seen, least)) = visibility_scaled(inputs, node, t, corners) {
+        if let Some((seen, least)) = visibility.and_then(|v| scaled_by(&v, corners)) {
             s.weights[..8].copy_from_slice(&seen);
             least_visible = least;
             scaled = true;
@@ -313,7 +319,7 @@ impl<const C: usize> StencilOf<C> {
     /// trilinear blend of the corners plus the tents of the links, with surpluses that
     /// resolve coarse to fine; here the same linear map is applied transposed, fine to
     /// coarse, to get one weight per sample.
-    fn add_links(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3) {
+    fn add_links(&mut self, inputs: &Inputs<'_>, node: &Node, t: Vec3, seen: Option<&[f32; 8]>) {
         let first = node.first_link as usize;
         let links = &inputs.links()[first..first + node.link_count as usize];
         // Candidates: a chain of corrections from p to a link of depth d stays within
@@ -336,7 +342,14 @@ impl<const C: usize> StencilOf<C> {
             at[n] = u;
             inv_width[n] = 1.0 / width;
             self.samples[self.len] = l.sample;
-            self.weights[self.len] = tent(t, u, 1.0 / width);
+            let visible = seen.map_or(1.0, |v| {
+                trilinear_all(u)
+                    .iter()
+                    .zip(v)
+                    .map(|(w, v)| w * v)
+                    .sum::<f32>()
+            });
+            self.weights[self.len] = visible * tent(t, u, 1.0 / width);
             self.len += 1;
             n += 1;
         }
@@ -451,10 +464,25 @@ fn visibility_scaled(
     t: Vec3,
     w: &[f32; 8],
 ) -> Option<([f32; 8], f32)> {
+    scaled_by(&leaf_visibility(inputs, node, t)?, w)
+}
+
+/// The visibility of `node`'s corners at `t` where it has a lattice that hides some.
+#[inline(always)]
+fn leaf_visibility(inputs: &Inputs<'_>, node: &Node, t: Vec3) -> Option<[f32; 8]> {
     let entry = node.visibility_entry()?;
-    let vis = inputs.visibility()?;
-    let v = corner_visibility(&vis, entry, t)?;
-    let least = v.iter().copied().fold(1.0f32, f32::min);
+    corner_visibility(&inputs.visibility()?, entry, t)
+}
+
+#[inline(always)]
+fn least_of(v: &[f32; 8]) -> f32 {
+    v.iter().copied().fold(1.0f32, f32::min)
+}
+
+/// [`visibility_scaled`]'s rule for corner visibility `v`.
+#[inline(always)]
+fn scaled_by(v: &[f32; 8], w: &[f32; 8]) -> Option<([f32; 8], f32)> {
+    let least = least_of(v);
     let mut out = [0.0f32; 8];
     let mut seen = 0.0;
     for c in 0..8 {

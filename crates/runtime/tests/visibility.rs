@@ -171,3 +171,100 @@ fn the_direct_path_with_a_lattice_is_the_stencil() {
         }
     }
 }
+
+/// The left unit leaf of [`volume`]'s box split once, so the right one (coarse, node 1)
+/// has links on its x-min face; the finer face-centre sample holds a bump of 5 over the
+/// linear values. `wall`: a lattice on the right leaf with a wall at its local x = 0.25
+/// (lattice points at x index 0 see the x-min corners, at 1 none, beyond the x-max ones).
+fn linked_volume(wall: bool) -> AlignedBytes {
+    let tree =
+        irv_format::build_octree([0.0; 3], [2.0, 1.0, 1.0], [2, 1, 1], 1, |level, min, _| {
+            level == 0 && min[0] < 0.5
+        })
+        .unwrap();
+    assert!(tree.nodes[1].link_count > 0, "the coarse leaf has links");
+    let n = tree.positions.len();
+    let values: Vec<f32> = tree
+        .positions
+        .iter()
+        .flat_map(|p| {
+            let bump = if *p == [1.0, 0.5, 0.5] { 5.0 } else { 0.0 };
+            let v = 1.0 + p[0] * 10.0 + p[1] * 3.0 + p[2] + bump;
+            [v, v, v]
+        })
+        .collect();
+    let lattice: Vec<u8> = (0..125)
+        .map(|i| match i % 5 {
+            0 => 0b0101_0101,
+            1 => 0,
+            _ => 0b1010_1010,
+        })
+        .collect();
+    let data = VolumeData {
+        bounds_min: [0.0; 3],
+        bounds_max: [2.0, 1.0, 1.0],
+        root_dims: [2, 1, 1],
+        min_level: 0,
+        max_level: 1,
+        bands: 1,
+        nodes: tree.nodes,
+        links: tree.links,
+        positions: tree.positions,
+        coefficients: Coefficients::encode(&values, 1, Encoding::F32).0,
+        gradients: None,
+        validity: vec![validity::VALID; n],
+        metadata: Metadata::default(),
+        path: None,
+        visibility: wall.then(|| Visibility {
+            side: 4,
+            leaves: vec![(1, lattice)],
+        }),
+    };
+    AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap())
+}
+
+#[test]
+fn a_link_behind_a_surface_gives_no_light_and_is_whole_on_its_face() {
+    let bytes = linked_volume(true);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let plain_bytes = linked_volume(false);
+    let plain = Volume::from_bytes(plain_bytes.as_bytes()).unwrap();
+    for mode in [Mode::Trilinear, Mode::Taylor, Mode::Tricubic] {
+        for (y, z) in [(0.5f32, 0.5f32), (0.4, 0.6), (0.6, 0.45)] {
+            // Beyond the wall but within the face-centre link's tent: only the x = 2
+            // corners, 21 + 3y + z; without the lattice the bump comes through.
+            for x in [1.3f32, 1.35, 1.45] {
+                let p = Vec3::new(x, y, z);
+                let got = value(&vol, p, mode);
+                let want = 21.0 + 3.0 * y + z;
+                assert!(
+                    (got - want).abs() < 1e-4,
+                    "{mode}: at {p} read {got}, want {want}"
+                );
+                let st = vol.stencil(p, mode);
+                assert!(
+                    st.weights[8..st.len].iter().all(|&w| w == 0.0),
+                    "{mode}: at {p} a link behind the wall has weight"
+                );
+                let through = value(&plain, p, mode) - (1.0 + 10.0 * x + 3.0 * y + z);
+                assert!(
+                    through > 0.1,
+                    "{mode}: at {p} the plain volume reads no bump"
+                );
+            }
+            // On the face the links lie on, the coarse leaf meets its finer neighbour as
+            // it does without the lattice: continuous, bump included.
+            let (left, right) = (Vec3::new(0.9999, y, z), Vec3::new(1.0001, y, z));
+            let (l, r) = (value(&vol, left, mode), value(&vol, right, mode));
+            assert!(
+                (l - r).abs() < 2e-2,
+                "{mode}: {l} left of the face, {r} right"
+            );
+            assert!(
+                (r - value(&plain, right, mode)).abs() < 2e-2,
+                "{mode}: at the face {r}, without the lattice {}",
+                value(&plain, right, mode)
+            );
+        }
+    }
+}
