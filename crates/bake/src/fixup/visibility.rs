@@ -1,9 +1,11 @@
 //! Visibility lattices (`irv_format::Visibility`): per leaf that contains geometry,
 //! which of its corners each point of a `(SIDE + 1)³` lattice sees, so the runtime never
 //! blends light from a sample behind a surface. A point sees a corner when the segment
-//! to the corner sample's position in the file (a relocated sample keeps its lattice
-//! position) crosses no triangle; the lattice's
+//! to where the corner's sample was traced (its position, or for a relocated sample the
+//! point it was moved to, whose light its value holds) crosses no triangle; the lattice's
 //! points on a face are the same for both leaves that share it, so neighbours agree.
+
+use std::collections::HashMap;
 
 use irv_format::VolumeData;
 use irv_format::layout::NO_CHILD;
@@ -66,6 +68,7 @@ fn leaves(v: &VolumeData) -> Vec<(u32, Vec3, Vec3)> {
 pub(crate) fn lattices(
     v: &VolumeData,
     bvh: &Bvh,
+    traced_at: &HashMap<u32, Vec3>,
     control: BakeControl<'_>,
 ) -> Result<irv_format::Visibility, BakeError> {
     let with_geometry: Vec<(u32, Vec3, Vec3)> = leaves(v)
@@ -75,9 +78,12 @@ pub(crate) fn lattices(
     let n = SIDE as u32 + 1;
     let lattices = parallel_map(with_geometry.len(), control, "visibility", |k| {
         let (node, lo, size) = with_geometry[k];
-        let corners = v.nodes[node as usize]
-            .corners
-            .map(|c| Vec3::from_array(v.positions[c as usize]));
+        let corners = v.nodes[node as usize].corners.map(|c| {
+            traced_at
+                .get(&c)
+                .copied()
+                .unwrap_or_else(|| Vec3::from_array(v.positions[c as usize]))
+        });
         let mut bytes = Vec::with_capacity((n * n * n) as usize);
         for z in 0..n {
             for y in 0..n {

@@ -6,6 +6,7 @@
 //! relocated out of it (virtual offset) and/or filled from valid neighbours (dilation),
 //! as [`InvalidProbes`](crate::fixup::InvalidProbes) says; their flags go into the file.
 
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use irv_format::layout::validity;
@@ -171,6 +172,8 @@ pub fn bake_grid(
     // Relocation: bake each invalid probe again, moved through the nearest back face,
     // with its own id (the same directions and random numbers).
     let mut relocated = 0;
+    // Where each relocated probe was traced: the visibility lattices test segments to it.
+    let mut traced_at: HashMap<u32, Vec3> = HashMap::new();
     if settings.validity.invalid.relocates() {
         let limit = settings.validity.max_relocation * settings.spacing;
         let push = 0.05 * settings.spacing;
@@ -194,6 +197,11 @@ pub fn bake_grid(
         )?;
         relocated = moved;
         total_rays += rays;
+        traced_at = moves
+            .iter()
+            .filter(|(s, _)| flags[*s] & validity::RELOCATED != 0)
+            .map(|&(s, p)| (s as u32, p))
+            .collect();
     }
 
     // Dilation: fill from the mean of valid face neighbours on the grid.
@@ -317,7 +325,9 @@ pub fn bake_grid(
         visibility: None,
     };
     if settings.validity.visibility {
-        volume.visibility = Some(crate::fixup::visibility::lattices(&volume, bvh, control)?);
+        volume.visibility = Some(crate::fixup::visibility::lattices(
+            &volume, bvh, &traced_at, control,
+        )?);
     }
     let unreachable = if settings.validity.unreachable {
         crate::fixup::reach::flag_unreachable(&mut volume, bvh, control)?

@@ -34,6 +34,8 @@ pub(super) struct Store {
     pub(super) coeffs: Vec<f32>,
     pub(super) flags: Vec<u8>,
     pub(super) depth: Vec<f32>,
+    /// Where each relocated sample was traced.
+    pub(super) relocated_to: HashMap<u32, Vec3>,
     /// Coefficients per sample.
     pub(super) nb: usize,
     /// Rays traced, shadow rays included.
@@ -52,6 +54,7 @@ impl Store {
             coeffs: Vec::new(),
             flags: Vec::new(),
             depth: Vec::new(),
+            relocated_to: HashMap::new(),
             nb,
             rays: 0,
             clamped: 0.0,
@@ -122,6 +125,11 @@ impl Store {
                 self.nb * 3,
             )?;
             self.rays += rays;
+            for (s, to) in moves {
+                if self.flags[s] & validity::RELOCATED != 0 {
+                    self.relocated_to.insert(s as u32, to);
+                }
+            }
         }
         Ok(())
     }

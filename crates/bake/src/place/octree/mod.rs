@@ -37,7 +37,7 @@ mod gradients;
 mod lattice;
 mod refine;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashMap};
 use std::time::{Duration, Instant};
 
 use irv_format::layout::{NO_CHILD, validity};
@@ -403,7 +403,14 @@ pub fn bake_octree(
         visibility: None,
     };
     if settings.validity.visibility {
-        volume.visibility = Some(crate::fixup::visibility::lattices(&volume, bvh, control)?);
+        let traced_at: HashMap<u32, Vec3> = sample_of
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &s)| store.relocated_to.get(&(s as u32)).map(|&p| (i as u32, p)))
+            .collect();
+        volume.visibility = Some(crate::fixup::visibility::lattices(
+            &volume, bvh, &traced_at, control,
+        )?);
     }
     let unreachable = if settings.validity.unreachable {
         crate::fixup::reach::flag_unreachable(&mut volume, bvh, control)?
