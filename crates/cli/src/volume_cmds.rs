@@ -153,6 +153,11 @@ struct Info {
     samples: usize,
     samples_with_gradients: usize,
     valid_samples: usize,
+    /// Valid samples by how they came to be: moved out of geometry, filled from
+    /// neighbours, walled off from the light (blended only where nothing else has weight).
+    relocated_samples: usize,
+    dilated_samples: usize,
+    unreachable_samples: usize,
     nodes: usize,
     leaves_per_level: Vec<usize>,
     links: usize,
@@ -182,6 +187,8 @@ pub(crate) fn info(path: &Path, json: bool) -> Result<()> {
     for n in v.nodes().iter().filter(|n| n.first_child == NO_CHILD) {
         leaves[n.level as usize] += 1;
     }
+    use irv_format::layout::validity;
+    let flagged = |bits: u8| v.validity().iter().filter(|&&f| f & bits == bits).count();
     let info = Info {
         file: path.display().to_string(),
         format_version: [v.version().0, v.version().1],
@@ -198,11 +205,10 @@ pub(crate) fn info(path: &Path, json: bool) -> Result<()> {
         encoding: v.encoding().name(),
         samples: v.sample_count(),
         samples_with_gradients: v.gradient_count(),
-        valid_samples: v
-            .validity()
-            .iter()
-            .filter(|f| *f & irv_format::layout::validity::VALID != 0)
-            .count(),
+        valid_samples: flagged(validity::VALID),
+        relocated_samples: flagged(validity::VALID | validity::RELOCATED),
+        dilated_samples: flagged(validity::VALID | validity::DILATED),
+        unreachable_samples: flagged(validity::VALID | validity::UNREACHABLE),
         nodes: v.nodes().len(),
         leaves_per_level: leaves,
         links: v.links().len(),
@@ -246,6 +252,10 @@ pub(crate) fn info(path: &Path, json: bool) -> Result<()> {
         info.samples_with_gradients,
         info.bands - 1,
         info.encoding
+    );
+    println!(
+        "validity    {} relocated, {} dilated, {} unreachable",
+        info.relocated_samples, info.dilated_samples, info.unreachable_samples
     );
     println!("octree      {} nodes, {} links", info.nodes, info.links);
     if info.path_samples > 0 {

@@ -522,4 +522,7 @@ fn the_summary_says_which_samples_nobody_can_reach() {
         "{line}"
     );
     assert!(line.contains(" from (5.63, "), "{line}");
+    let info = common::irv(&["info", out.to_str().unwrap(), "--json"]);
+    let info: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(info["unreachable_samples"], flagged.len());
 }
