@@ -271,7 +271,7 @@ impl<const C: usize> StencilOf<C> {
         let mut least_visible = 1.0f32;
         let mut scaled = false;
         let corners: &[f32; 8] = s.weights[..8].try_into().unwrap_or(&[0.0; 8]);
-        if let Some((seen, least)) = visibility.and_then(|v| scaled_by(&v, corners)) {
+        if let Some((seen, least, _)) = visibility.and_then(|v| scaled_by(&v, corners)) {
             s.weights[..8].copy_from_slice(&seen);
             least_visible = least;
             scaled = true;
@@ -453,7 +453,7 @@ fn bit_lanes(b: u8) -> [f32; 8] {
 }
 
 /// The corner weights `w` at `t` scaled by the corners' visibility where `node` has a
-/// lattice (not renormalised), and the least visibility; `None` where it has none, every
+/// lattice (not renormalised), the least visibility and their sum; `None` where it has none, every
 /// corner is fully visible, or the visible weight is at most 1e-6 (inside a wall): the
 /// weights then stay as they are. The one rule the stencil, the direct paths and the
 /// WGSL module share.
@@ -463,7 +463,7 @@ fn visibility_scaled(
     node: &Node,
     t: Vec3,
     w: &[f32; 8],
-) -> Option<([f32; 8], f32)> {
+) -> Option<([f32; 8], f32, f32)> {
     scaled_by(&leaf_visibility(inputs, node, t)?, w)
 }
 
@@ -481,7 +481,7 @@ fn least_of(v: &[f32; 8]) -> f32 {
 
 /// [`visibility_scaled`]'s rule for corner visibility `v`.
 #[inline(always)]
-fn scaled_by(v: &[f32; 8], w: &[f32; 8]) -> Option<([f32; 8], f32)> {
+fn scaled_by(v: &[f32; 8], w: &[f32; 8]) -> Option<([f32; 8], f32, f32)> {
     let least = least_of(v);
     let mut out = [0.0f32; 8];
     let mut seen = 0.0;
@@ -489,7 +489,7 @@ fn scaled_by(v: &[f32; 8], w: &[f32; 8]) -> Option<([f32; 8], f32)> {
         out[c] = w[c] * v[c];
         seen += out[c];
     }
-    (least < 1.0 && seen > 1e-6).then_some((out, least))
+    (least < 1.0 && seen > 1e-6).then_some((out, least, seen))
 }
 
 /// A direct leaf's trilinear weights `w` scaled by the corners' visibility at `t` and
@@ -502,8 +502,8 @@ pub(crate) fn visible_corner_weights(
     t: Vec3,
     w: &[f32; 8],
 ) -> Option<([f32; 8], f32)> {
-    let (mut out, least) = visibility_scaled(inputs, node, t, w)?;
-    let inv = 1.0 / out.iter().sum::<f32>();
+    let (mut out, least, seen) = visibility_scaled(inputs, node, t, w)?;
+    let inv = 1.0 / seen;
     for o in &mut out {
         *o *= inv;
     }
