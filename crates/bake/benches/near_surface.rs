@@ -306,12 +306,7 @@ fn query_ns(vol: &Volume<'_>, min: Vec3, max: Vec3) -> f64 {
 /// The `n` points of each group whose mean luminance read is furthest above or below
 /// the reference's (`IRV_NEAR_WORST=n`): where a group's error comes from.
 fn print_worst(points: &[NearPoint], reference: &[[Vec3; 6]], read: &[[Vec3; 6]], n: usize) {
-    let luma = |e: &[Vec3; 6]| {
-        e.iter()
-            .map(|v| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z)
-            .sum::<f32>()
-            / 6.0
-    };
+    let luma = |e: &[Vec3; 6]| e.iter().copied().map(near_surface::luma).sum::<f32>() / 6.0;
     for g in Group::ALL {
         let mut at: Vec<(f32, usize)> = (0..points.len())
             .filter(|&k| points[k].group == g)

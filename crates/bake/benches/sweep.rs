@@ -158,23 +158,17 @@ impl Reference {
         rays: u32,
     ) -> Self {
         if let Some(text) = cache.and_then(|c| std::fs::read_to_string(c).ok()) {
-            let pairs: Option<Vec<_>> = text
-                .lines()
-                .filter(|l| !l.starts_with('#'))
-                .map(|l| {
-                    let v: Vec<f32> = l
-                        .split(',')
-                        .map(|x| x.parse().ok())
-                        .collect::<Option<_>>()?;
-                    (v.len() == 9).then(|| {
+            let pairs: Option<Vec<_>> = cached_rows(&text, 9).map(|rows| {
+                rows.iter()
+                    .map(|v| {
                         (
                             Vec3::new(v[0], v[1], v[2]),
                             Vec3::new(v[3], v[4], v[5]),
                             Vec3::new(v[6], v[7], v[8]),
                         )
                     })
-                })
-                .collect();
+                    .collect()
+            });
             if let Some(pairs) = pairs.filter(|p| p.len() == points * NORMALS_PER_POINT) {
                 return Self::from_pairs(pairs, 0.0, true);
             }
@@ -268,6 +262,21 @@ fn query_ns(vol: &Volume<'_>, mode: Mode, bands: u8, points: &[(Vec3, Vec3)]) ->
 }
 
 /// One bake's settings.
+/// A reference cache's rows of `width` numbers (lines starting `#` skipped); `None` if
+/// any row does not parse or has another width (the cache is then traced again).
+fn cached_rows(text: &str, width: usize) -> Option<Vec<Vec<f32>>> {
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| {
+            let v: Vec<f32> = l
+                .split(',')
+                .map(|x| x.parse().ok())
+                .collect::<Option<_>>()?;
+            (v.len() == width).then_some(v)
+        })
+        .collect()
+}
+
 /// The near-surface points of a scene with their reference (irradiance for the six
 /// axis normals), groups assigned.
 struct NearReference {
@@ -288,37 +297,29 @@ impl NearReference {
         per_group: usize,
         rays: u32,
     ) -> Self {
-        if let Some(text) = cache.and_then(|c| std::fs::read_to_string(c).ok()) {
-            let rows: Option<Vec<(NearPoint, [Vec3; 6])>> = text
-                .lines()
-                .filter(|l| !l.starts_with('#'))
-                .map(|l| {
-                    let v: Vec<f32> = l
-                        .split(',')
-                        .map(|x| x.parse().ok())
-                        .collect::<Option<_>>()?;
-                    (v.len() == 23).then(|| {
-                        let point = NearPoint {
-                            p: Vec3::new(v[0], v[1], v[2]),
-                            group: Group::ALL[(v[3] as usize).min(Group::ALL.len() - 1)],
-                            distance: v[4],
-                            pair: None,
-                        };
-                        let e = std::array::from_fn(|k| {
-                            Vec3::new(v[5 + 3 * k], v[6 + 3 * k], v[7 + 3 * k])
-                        });
-                        (point, e)
-                    })
+        if let Some(text) = cache.and_then(|c| std::fs::read_to_string(c).ok())
+            && let Some(rows) = cached_rows(&text, 23).filter(|r| !r.is_empty())
+        {
+            let (points, reference) = rows
+                .iter()
+                .map(|v| {
+                    let point = NearPoint {
+                        p: Vec3::new(v[0], v[1], v[2]),
+                        group: Group::ALL[(v[3] as usize).min(Group::ALL.len() - 1)],
+                        distance: v[4],
+                        pair: None,
+                    };
+                    let e: [Vec3; 6] = std::array::from_fn(|k| {
+                        Vec3::new(v[5 + 3 * k], v[6 + 3 * k], v[7 + 3 * k])
+                    });
+                    (point, e)
                 })
-                .collect();
-            if let Some(rows) = rows.filter(|r| !r.is_empty()) {
-                let (points, reference) = rows.into_iter().unzip();
-                return Self {
-                    points,
-                    reference,
-                    cached: true,
-                };
-            }
+                .unzip();
+            return Self {
+                points,
+                reference,
+                cached: true,
+            };
         }
         let mut points =
             near_surface::near_surface_points(scene, bvh, tracer, bounds.0, bounds.1, per_group, 7);

@@ -15,7 +15,6 @@ use irv_sh::glam::Vec3;
 fn volume(wall: bool, all_visible: bool) -> AlignedBytes {
     let tree =
         irv_format::build_octree([0.0; 3], [2.0, 1.0, 1.0], [2, 1, 1], 0, |_, _, _| false).unwrap();
-    let n = tree.positions.len();
     let values: Vec<f32> = tree
         .positions
         .iter()
@@ -39,24 +38,36 @@ fn volume(wall: bool, all_visible: bool) -> AlignedBytes {
             }
         })
         .collect();
+    file(tree, &values, 0, wall.then_some(lattice))
+}
+
+/// The bytes of an L0 volume over `[0, 2] × [0, 1]²` of `tree` with `values`, every
+/// sample valid, and `lattice` (side 4) on node 1 if given.
+fn file(
+    tree: irv_format::BuiltOctree,
+    values: &[f32],
+    max_level: u8,
+    lattice: Option<Vec<u8>>,
+) -> AlignedBytes {
+    let n = tree.positions.len();
     let data = VolumeData {
         bounds_min: [0.0; 3],
         bounds_max: [2.0, 1.0, 1.0],
         root_dims: [2, 1, 1],
         min_level: 0,
-        max_level: 0,
+        max_level,
         bands: 1,
         nodes: tree.nodes,
         links: tree.links,
         positions: tree.positions,
-        coefficients: Coefficients::encode(&values, 1, Encoding::F32).0,
+        coefficients: Coefficients::encode(values, 1, Encoding::F32).0,
         gradients: None,
         validity: vec![validity::VALID; n],
         metadata: Metadata::default(),
         path: None,
-        visibility: wall.then(|| Visibility {
-            side: side as u8,
-            leaves: vec![(1, lattice)],
+        visibility: lattice.map(|l| Visibility {
+            side: 4,
+            leaves: vec![(1, l)],
         }),
     };
     AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap())
@@ -183,7 +194,6 @@ fn linked_volume(wall: bool) -> AlignedBytes {
         })
         .unwrap();
     assert!(tree.nodes[1].link_count > 0, "the coarse leaf has links");
-    let n = tree.positions.len();
     let values: Vec<f32> = tree
         .positions
         .iter()
@@ -200,27 +210,7 @@ fn linked_volume(wall: bool) -> AlignedBytes {
             _ => 0b1010_1010,
         })
         .collect();
-    let data = VolumeData {
-        bounds_min: [0.0; 3],
-        bounds_max: [2.0, 1.0, 1.0],
-        root_dims: [2, 1, 1],
-        min_level: 0,
-        max_level: 1,
-        bands: 1,
-        nodes: tree.nodes,
-        links: tree.links,
-        positions: tree.positions,
-        coefficients: Coefficients::encode(&values, 1, Encoding::F32).0,
-        gradients: None,
-        validity: vec![validity::VALID; n],
-        metadata: Metadata::default(),
-        path: None,
-        visibility: wall.then(|| Visibility {
-            side: 4,
-            leaves: vec![(1, lattice)],
-        }),
-    };
-    AlignedBytes::copy_from(&irv_format::to_bytes(&data).unwrap())
+    file(tree, &values, 1, wall.then_some(lattice))
 }
 
 #[test]

@@ -23,6 +23,27 @@ pub use bands::band_truncation_errors;
 pub use reach::UnreachableRegion;
 pub use validity::{InvalidProbes, ValiditySettings};
 
+/// The passes on a strategy's finished volume that test segments against the scene:
+/// its visibility lattices (segments to where each sample was traced, `traced_at` for
+/// the relocated ones) and the flags of the samples nobody can reach, as `validity`
+/// asks. Returns the unreachable groups.
+pub(crate) fn surface_passes(
+    volume: &mut irv_format::VolumeData,
+    bvh: &crate::accel::Bvh,
+    traced_at: &std::collections::HashMap<u32, Vec3>,
+    validity: &ValiditySettings,
+    control: crate::control::BakeControl<'_>,
+) -> Result<Vec<UnreachableRegion>, BakeError> {
+    if validity.visibility {
+        volume.visibility = Some(visibility::lattices(volume, bvh, traced_at, control)?);
+    }
+    if validity.unreachable {
+        reach::flag_unreachable(volume, bvh, control)
+    } else {
+        Ok(Vec::new())
+    }
+}
+
 /// An error naming sample `s` at `p` when any of its coefficients is NaN or infinite.
 pub(crate) fn check_finite(coeffs: &[f32], s: usize, p: Vec3) -> Result<(), BakeError> {
     if coeffs.iter().all(|c| c.is_finite()) {

@@ -2,9 +2,10 @@
 //! slabs and outside outer walls, where no light arrives. Samples are joined along their
 //! leaves' edges where the segment between them crosses no surface (samples traced where
 //! they stand: not relocated, not dilated); a group of joined samples none of which
-//! received any light, in a volume where others did, is cut off from where objects go. Its samples are flagged `UNREACHABLE`, which
-//! the runtime blends only where no other sample carries weight (as dilated ones), so
-//! they cannot darken the inside next to a wall or a floor.
+//! received any light, in a volume where others did, is cut off from where objects go.
+//! Its samples are flagged `UNREACHABLE`, which the runtime blends only where no other
+//! sample carries weight (as dilated ones), so they cannot darken the inside next to a
+//! wall or a floor.
 
 use irv_format::VolumeData;
 use irv_format::layout::{NO_CHILD, validity};
@@ -13,6 +14,7 @@ use irv_sh::glam::Vec3;
 use crate::BakeError;
 use crate::accel::Bvh;
 use crate::control::{BakeControl, parallel_map};
+use crate::fixup::visibility::blocked;
 
 /// A group of joined samples that received no light, flagged `UNREACHABLE`.
 #[derive(Clone, Debug, PartialEq)]
@@ -23,13 +25,6 @@ pub struct UnreachableRegion {
     pub min: Vec3,
     /// The box around their positions.
     pub max: Vec3,
-}
-
-/// Whether the segment from `a` to `b` crosses a surface.
-fn blocked(bvh: &Bvh, a: Vec3, b: Vec3) -> bool {
-    let d = b - a;
-    let len = d.length();
-    len > 1e-5 && bvh.any_hit(a, d / len, len * (1.0 - 1e-5))
 }
 
 /// A sample traced where it stands: valid, neither filled in from neighbours nor
@@ -59,13 +54,19 @@ pub(crate) fn flag_unreachable(
     let n = v.positions.len();
     let stride = v.bands as usize * v.bands as usize * 3;
     let mut values = vec![0.0f32; stride];
+    let joined: Vec<bool> = (0..n)
+        .map(|s| v.validity.get(s).is_some_and(|&f| traced(f)))
+        .collect();
+    // A joined sample that received light.
     let lit: Vec<bool> = (0..n)
         .map(|s| {
-            v.coefficients.decode_sample(v.bands as u32, s, &mut values);
-            values.iter().any(|&c| c != 0.0)
+            joined[s] && {
+                v.coefficients.decode_sample(v.bands as u32, s, &mut values);
+                values.iter().any(|&c| c != 0.0)
+            }
         })
         .collect();
-    if !(0..n).any(|s| lit[s] && traced(v.validity[s])) {
+    if !lit.contains(&true) {
         return Ok(Vec::new());
     }
     // Each leaf's twelve edges, between traced samples, once.
@@ -75,7 +76,7 @@ pub(crate) fn flag_unreachable(
             for axis in [1, 2, 4] {
                 if c & axis == 0 {
                     let (a, b) = (node.corners[c], node.corners[c | axis]);
-                    let usable = |s: u32| v.validity.get(s as usize).is_some_and(|&f| traced(f));
+                    let usable = |s: u32| joined.get(s as usize) == Some(&true);
                     if a != b && usable(a) && usable(b) {
                         edges.push((a.min(b), a.max(b)));
                     }
@@ -99,14 +100,14 @@ pub(crate) fn flag_unreachable(
     }
     let mut group_lit = vec![false; n];
     for s in 0..n as u32 {
-        if traced(v.validity[s as usize]) && lit[s as usize] {
+        if lit[s as usize] {
             let r = root(&mut parent, s);
             group_lit[r as usize] = true;
         }
     }
     let mut regions: std::collections::BTreeMap<u32, UnreachableRegion> = Default::default();
     for s in 0..n as u32 {
-        if !traced(v.validity[s as usize]) {
+        if !joined[s as usize] {
             continue;
         }
         let r = root(&mut parent, s);

@@ -19,11 +19,11 @@ use crate::control::{BakeControl, parallel_map};
 /// floors and both sides of walls on the bundled scenes (docs/BENCHMARKS.md).
 pub(crate) const SIDE: u8 = 4;
 
-/// Whether the segment from `a` to `b` crosses a surface.
-fn blocked(bvh: &Bvh, a: Vec3, b: Vec3) -> bool {
+/// Whether the segment from `a` to `b` crosses a surface (its ends excepted: a point on
+/// a sample sees it).
+pub(crate) fn blocked(bvh: &Bvh, a: Vec3, b: Vec3) -> bool {
     let d = b - a;
     let len = d.length();
-    // A lattice point on a corner sees it.
     len > 1e-5 && bvh.any_hit(a, d / len, len * (1.0 - 1e-5))
 }
 

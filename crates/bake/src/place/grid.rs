@@ -324,16 +324,8 @@ pub fn bake_grid(
         path: None,
         visibility: None,
     };
-    if settings.validity.visibility {
-        volume.visibility = Some(crate::fixup::visibility::lattices(
-            &volume, bvh, &traced_at, control,
-        )?);
-    }
-    let unreachable = if settings.validity.unreachable {
-        crate::fixup::reach::flag_unreachable(&mut volume, bvh, control)?
-    } else {
-        Vec::new()
-    };
+    let unreachable =
+        crate::fixup::surface_passes(&mut volume, bvh, &traced_at, &settings.validity, control)?;
     Ok(GridBake {
         volume,
         probes: positions.len(),

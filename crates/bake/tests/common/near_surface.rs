@@ -224,7 +224,8 @@ pub fn axis_irradiance(sh: &ShRgbL2) -> [Vec3; 6] {
     NORMALS.map(|n| sh.irradiance(n))
 }
 
-fn luma(v: Vec3) -> f32 {
+/// Rec. 709 luminance.
+pub fn luma(v: Vec3) -> f32 {
     0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z
 }
 

@@ -402,21 +402,13 @@ pub fn bake_octree(
         path: None,
         visibility: None,
     };
-    if settings.validity.visibility {
-        let traced_at: HashMap<u32, Vec3> = sample_of
-            .iter()
-            .enumerate()
-            .filter_map(|(i, &s)| store.relocated_to.get(&(s as u32)).map(|&p| (i as u32, p)))
-            .collect();
-        volume.visibility = Some(crate::fixup::visibility::lattices(
-            &volume, bvh, &traced_at, control,
-        )?);
-    }
-    let unreachable = if settings.validity.unreachable {
-        crate::fixup::reach::flag_unreachable(&mut volume, bvh, control)?
-    } else {
-        Vec::new()
-    };
+    let traced_at: HashMap<u32, Vec3> = sample_of
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &s)| store.relocated_to.get(&(s as u32)).map(|&p| (i as u32, p)))
+        .collect();
+    let unreachable =
+        crate::fixup::surface_passes(&mut volume, bvh, &traced_at, &settings.validity, control)?;
     Ok(OctreeBake {
         bake: GridBake {
             volume,
