@@ -25,7 +25,13 @@ struct Params {
     // 1 when the sky has a sampling table (non-black).
     sky_table: u32,
     sky_color: vec3<f32>,
-    pad: f32,
+    // Light samples each probe draws itself (0: none) and its rays: a probe ray that
+    // finds light those samples also draw is weighted against them (power heuristic).
+    probe_lights: u32,
+    probe_rays: u32,
+    // 1 when the probe's samples include sky directions (a peaked sky).
+    sky_at_probe: u32,
+    pad: vec2<u32>,
 }
 
 struct Material {
@@ -498,6 +504,15 @@ fn emitter_pdf(triangle: u32, t: f32, dir: vec3<f32>, n: vec3<f32>) -> f32 {
     return emitters[entry].pick / area * t * t / cos_l;
 }
 
+// `Tracer::probe_ray_weight`: a probe ray's weight against the probe's own light samples.
+fn probe_ray_weight(pdf_light: f32) -> f32 {
+    if params.probe_lights == 0u || pdf_light <= 0.0 {
+        return 1.0;
+    }
+    let uniform = f32(max(params.probe_rays, 1u)) / (4.0 * PI);
+    return power_heuristic(uniform, f32(params.probe_lights) * pdf_light);
+}
+
 fn all_finite(v: vec3<f32>) -> bool {
     // NaN fails every comparison; infinities exceed the largest float.
     return all(abs(v) <= vec3<f32>(INF));
@@ -513,7 +528,11 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     traced = 0u;
     let first = surface_hit(pr.origin, pr.dir);
     if !first.found {
-        result[params.first_ray + k] = RayResult(sky_radiance(pr.dir), -1.0, traced, 0u, 0u, 0u);
+        var w = 1.0;
+        if params.sky_at_probe != 0u {
+            w = probe_ray_weight(sky_pdf(pr.dir));
+        }
+        result[params.first_ray + k] = RayResult(sky_radiance(pr.dir) * w, -1.0, traced, 0u, 0u, 0u);
         return;
     }
     // The distance to a first surface met from its back (by winding), else -1.
@@ -526,6 +545,9 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     var total = first.emission;
+    if any(total != vec3<f32>(0.0)) {
+        total *= probe_ray_weight(emitter_pdf(first.triangle, first.t, pr.dir, first.n));
+    }
     var throughput = vec3<f32>(1.0);
     var at = first;
     for (var vertex = 1u; vertex <= params.bounces; vertex++) {

@@ -15,7 +15,9 @@
 //!
 //! `IRV_PROBES_SCENES=a,b` limits the scenes, `IRV_PROBES_POINTS` the points (32),
 //! `IRV_PROBES_REF_RAYS` the reference's rays (262,144), `IRV_PROBES_RAYS=a,b,..` the
-//! rays of the rows (the scene's own and ¼, 4 and 16 times that). References are cached
+//! rays of the rows (the scene's own and ¼, 4 and 16 times that), `IRV_PROBES_WORST=n` lists
+//! each row's `n` points of largest first-band error; `IRV_PROBES_CACHE_TEXEL` and
+//! `IRV_PROBES_CACHE_RAYS` override the cache's settings, `IRV_PROBES_BOUNCES` the bounces. References are cached
 //! under `target/irv/reference/`. Under `cargo test` it makes a smoke run.
 
 #[path = "../tests/common/near_surface.rs"]
@@ -28,7 +30,7 @@ use irv_bake::control::BakeControl;
 use irv_bake::place::points::trace_points;
 use irv_bake::trace::cpu::CpuBackend;
 use irv_bake::trace::integrator::Tracer;
-use irv_bake::trace::probe::ProbeSettings;
+use irv_bake::trace::probe::{CacheSettings, ProbeSettings};
 use irv_bake::trace::{Batch, TraceBackend};
 use irv_bake::{BakeConfig, Bvh, Scene};
 use irv_sh::glam::Vec3;
@@ -177,6 +179,7 @@ fn main() {
     let rows_rays: Option<Vec<u32>> = std::env::var("IRV_PROBES_RAYS")
         .ok()
         .map(|s| s.split(',').filter_map(|r| r.trim().parse().ok()).collect());
+    let worst: usize = env_or("IRV_PROBES_WORST", 0);
     for sc in scenes(&root) {
         if smoke && sc.name != "cornell-box" {
             continue;
@@ -187,7 +190,10 @@ fn main() {
         let scene = Scene::load(&sc.gltf).expect("scene");
         let bvh = Bvh::build(&scene.triangles);
         let sky = sc.config.sky().expect("sky");
-        let grid = sc.config.grid_settings(sky);
+        let mut grid = sc.config.grid_settings(sky);
+        grid.probe.path.bounces = env_or("IRV_PROBES_BOUNCES", grid.probe.path.bounces);
+        grid.probe.cache.texel = env_or("IRV_PROBES_CACHE_TEXEL", grid.probe.cache.texel);
+        grid.probe.cache.rays = env_or("IRV_PROBES_CACHE_RAYS", grid.probe.cache.rays);
         let probe = &grid.probe;
         let (bounds, _) = sc.config.bake_box(&scene);
         // Candidates, twice as many as wanted; the reference keeps the open ones.
@@ -202,7 +208,11 @@ fn main() {
         let mut h = sc.hash;
         fnv1a(
             &mut h,
-            format!("{REFERENCE_VERSION} {points_wanted} {ref_rays}").as_bytes(),
+            format!(
+                "{REFERENCE_VERSION} {points_wanted} {ref_rays} {}",
+                grid.probe.path.bounces
+            )
+            .as_bytes(),
         );
         let cache = (!smoke).then(|| {
             root.join(format!(
@@ -284,22 +294,71 @@ fn main() {
         } else {
             vec![own / 4, own, own * 4, own * 16]
         });
-        let tracer = probe.tracer(&scene, &bvh);
-        let mut cpu = CpuBackend::new(&tracer).expect("inputs");
-        for rays in rays_list {
-            let t = Instant::now();
-            let got =
-                trace_points(&mut cpu, &points, 2, rays, BakeControl::default()).expect("finite");
-            let ms = t.elapsed().as_secs_f64() * 1e3 / points.len().max(1) as f64;
-            let e: Vec<(f32, f32)> = got.iter().zip(&refs).map(|(c, r)| errors(c, r)).collect();
-            let s = summary(&e);
+        let lights_only = ProbeSettings {
+            cache: CacheSettings {
+                enabled: false,
+                ..probe.cache
+            },
+            ..probe.clone()
+        };
+        let t = Instant::now();
+        let cached = probe
+            .bake_tracer(&scene, &bvh, grid.spacing, BakeControl::default())
+            .expect("cache solves");
+        if let Some(c) = cached.cache() {
+            let s = c.stats();
             println!(
-                "| paths | {rays} | {ms:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
-                s[0] * 100.0,
-                s[1] * 100.0,
-                s[2] * 100.0,
-                s[3] * 100.0
+                "cache: {} records ({} unusable), texel {:.3} m, {} rays each, {} bounces, {:.2} M rays, {:.2} s",
+                s.records,
+                s.unusable,
+                s.texel,
+                s.rays_per_record,
+                s.passes,
+                s.rays as f64 * 1e-6,
+                t.elapsed().as_secs_f64()
             );
+        }
+        let estimators = [
+            ("paths", probe.tracer(&scene, &bvh)),
+            (
+                "paths + lights",
+                lights_only
+                    .bake_tracer(&scene, &bvh, grid.spacing, BakeControl::default())
+                    .expect("no cache"),
+            ),
+            ("cache + lights", cached),
+        ];
+        for (name, tracer) in &estimators {
+            let mut cpu = CpuBackend::new(tracer).expect("inputs");
+            for &rays in &rays_list {
+                let t = Instant::now();
+                let got = trace_points(&mut cpu, &points, 2, rays, BakeControl::default())
+                    .expect("finite");
+                let ms = t.elapsed().as_secs_f64() * 1e3 / points.len().max(1) as f64;
+                let e: Vec<(f32, f32)> = got.iter().zip(&refs).map(|(c, r)| errors(c, r)).collect();
+                let s = summary(&e);
+                if worst > 0 {
+                    let mut order: Vec<usize> = (0..e.len()).collect();
+                    order.sort_by(|&a, &b| e[b].1.total_cmp(&e[a].1));
+                    for &i in order.iter().take(worst) {
+                        eprintln!(
+                            "  {name} {rays}: point {i} {} L0 {:.2} % band 1 {:.2} % (ref L0 {:.4}, got {:.4})",
+                            points[i],
+                            e[i].0 * 100.0,
+                            e[i].1 * 100.0,
+                            luma(bands01(&refs[i]).0),
+                            luma(bands01(&got[i]).0)
+                        );
+                    }
+                }
+                println!(
+                    "| {name} | {rays} | {ms:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                    s[0] * 100.0,
+                    s[1] * 100.0,
+                    s[2] * 100.0,
+                    s[3] * 100.0
+                );
+            }
         }
     }
 }

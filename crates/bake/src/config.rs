@@ -28,7 +28,7 @@ use crate::place::path::PathSampleSettings;
 use crate::scene::animation::AnimationPath;
 use crate::scene::sky::Sky;
 use crate::scene::{Aabb, Scene};
-use crate::trace::probe::ProbeSettings;
+use crate::trace::probe::{CacheSettings, ProbeSettings};
 
 /// A parsed bake configuration; see the module docs for the file format.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -42,6 +42,8 @@ pub struct BakeConfig {
     pub octree: OctreeSettings,
     /// Per-probe tracing (the sky is `[sky]`).
     pub probes: ProbeSettings,
+    /// The surface radiance cache probe rays read.
+    pub cache: CacheSettings,
     /// Probes inside geometry.
     pub validity: ValiditySettings,
     /// What escaping rays see.
@@ -131,6 +133,7 @@ impl Default for BakeConfig {
                 ..OctreeSettings::default()
             },
             probes: ProbeSettings::default(),
+            cache: CacheSettings::default(),
             validity: ValiditySettings::default(),
             sky: SkyConfig::default(),
             bake_box: None,
@@ -299,6 +302,7 @@ impl BakeConfig {
         GridSettings {
             probe: ProbeSettings {
                 sky,
+                cache: self.cache,
                 ..self.probes.clone()
             },
             validity: self.validity,

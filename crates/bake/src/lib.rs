@@ -136,7 +136,9 @@ pub fn bake(
     done.path = match config.path(&scene.path)? {
         None => None,
         Some((walk, path_settings)) => {
-            let tracer = settings.probe.tracer(scene, &bvh);
+            let tracer = settings
+                .probe
+                .bake_tracer(scene, &bvh, settings.spacing, control)?;
             // A path holds a few hundred probes at most: the CPU traces them, whatever
             // traced the volume.
             let mut cpu = trace::cpu::CpuBackend::new(&tracer)?;

@@ -47,9 +47,15 @@ fn a_grid_bake_round_trips_through_the_runtime() {
     let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&bake.volume).unwrap());
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     assert_eq!(vol.file().metadata().settings["rays_per_probe"], 512);
+    // The bake's estimator: the probe's own light samples and the radiance cache.
+    let tracer = settings
+        .probe
+        .bake_tracer(&scene, &bvh, settings.spacing, BakeControl::default())
+        .unwrap();
+    assert!(tracer.cache().is_some());
     for (s, p) in vol.file().positions().iter().enumerate() {
         let p = Vec3::from_array(*p);
-        let want: ShRgbL2 = trace_probe(&scene, &bvh, p, s as u64, &settings.probe).sh;
+        let want: ShRgbL2 = tracer.trace_probe(p, s as u64, settings.probe.rays).sh;
         // At a probe, nearest and trilinear return that probe exactly.
         assert_eq!(vol.sample::<9>(p, Mode::Nearest), want, "probe {s} at {p}");
         let tri = vol.sample::<9>(p, Mode::Trilinear);

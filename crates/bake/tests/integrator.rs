@@ -25,6 +25,7 @@ fn settings(rays: u32, bounces: u32, sky: Sky) -> ProbeSettings {
             bounces,
             ..Default::default()
         },
+        ..Default::default()
     }
 }
 

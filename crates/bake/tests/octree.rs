@@ -124,8 +124,8 @@ fn doorway_bakes() -> &'static DoorwayBakes {
     static BAKES: OnceLock<DoorwayBakes> = OnceLock::new();
     BAKES.get_or_init(|| {
         let d = doorway(1024);
-        let r = reference(&d, 250, 4096);
-        let tolerance = 0.2;
+        let r = reference(&d, 250, 16384);
+        let tolerance = 0.08;
         let adaptive_settings = OctreeSettings {
             max_level: 3,
             tolerance,
@@ -204,8 +204,10 @@ fn the_doorway_octree_matches_the_finest_grid_with_a_quarter_of_the_samples() {
     let (u, a) = (mean(&b.uniform_errors), mean(&b.adaptive_errors));
     let (nu, na) = (b.uniform.bake.probes, b.adaptive.bake.probes);
     eprintln!("uniform {nu} samples error {u:.4}; adaptive {na} samples error {a:.4}");
+    // Issue 28's goal: with the probes' noise gone (and a reference clean enough to
+    // see the interpolation error under it), at most 1.1 x the grid's error.
     assert!(4 * na <= nu, "{na} samples against {nu}");
-    assert!(a <= 1.05 * u, "error {a} against the grid's {u}");
+    assert!(a <= 1.1 * u, "error {a} against the grid's {u}");
 }
 
 /// Clips a polygon to the half space `n · p <= d` (Sutherland–Hodgman).

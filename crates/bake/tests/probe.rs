@@ -4,6 +4,7 @@ mod common;
 
 use common::emitter_scene;
 use irv_bake::Bvh;
+use irv_bake::control::BakeControl;
 use irv_bake::trace::probe::{PathSettings, ProbeSettings, probe_radiance, probe_rotation};
 use irv_sh::ShRgbL1;
 use irv_sh::glam::Vec3;
@@ -73,6 +74,104 @@ fn probe_results_are_deterministic_and_rotations_differ_per_probe() {
                 .to_cols_array()
                 .iter()
                 .all(|e| *e < 1e-5)
+        );
+    }
+}
+
+/// L0 of a probe on the axis of a `w × w` emitter at height `h` under the bake's
+/// estimator (rays and the probe's own light samples) and the analytic value.
+fn bake_l0(w: f32, h: f32, rays: u32, probe: u64, per_ray: f32) -> (f64, f64) {
+    let scene = emitter_scene(w, h);
+    let bvh = Bvh::build(&scene.triangles);
+    let (a, d) = (w as f64, h as f64);
+    let omega = 4.0 * ((a * a) / ((a * a + 4.0 * d * d) * (a * a + 4.0 * d * d)).sqrt()).asin();
+    let settings = ProbeSettings {
+        rays,
+        light_samples_per_ray: per_ray,
+        path: PathSettings {
+            bounces: 0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let sh: ShRgbL1 = settings
+        .bake_tracer(&scene, &bvh, 0.5, BakeControl::default())
+        .unwrap()
+        .trace_probe(Vec3::ZERO, probe, rays)
+        .sh;
+    (sh[0].x as f64, omega / (2.0 * core::f64::consts::PI.sqrt()))
+}
+
+#[test]
+fn light_samples_at_the_probe_find_a_small_emitter_that_few_rays_hit() {
+    // A 0.2 m lamp 0.8 m up covers 0.06 sr: about five of 1024 evenly spread rays.
+    let mut worst_rays: f64 = 0.0;
+    for probe in 0..8 {
+        let (with, want) = bake_l0(0.2, 0.8, 1024, probe, 0.25);
+        let (without, _) = bake_l0(0.2, 0.8, 1024, probe, 0.0);
+        let err = (with - want).abs() / want;
+        assert!(err < 0.01, "probe {probe}: {with} vs {want} ({err:.4})");
+        worst_rays = worst_rays.max((without - want).abs() / want);
+    }
+    // What the light samples bring: rays alone are off by more than 10 % somewhere.
+    assert!(worst_rays > 0.1, "rays alone: worst {worst_rays:.3}");
+}
+
+#[test]
+fn light_samples_and_rays_together_are_unbiased_for_a_large_emitter() {
+    // A lamp covering a third of the lower hemisphere: rays and light samples both see it
+    // and share it by their weights, which must sum to one in every direction.
+    let n = 64;
+    let (mut sum, mut want) = (0.0, 0.0);
+    for probe in 0..n {
+        let (got, w) = bake_l0(2.0, 0.5, 64, probe, 1.0);
+        sum += got;
+        want = w;
+    }
+    let mean = sum / n as f64;
+    assert!(
+        (mean - want).abs() < 0.005 * want,
+        "mean over {n} probes {mean} vs {want}"
+    );
+}
+
+#[test]
+fn the_radiance_cache_holds_a_furnace_exactly() {
+    // A closed box glowing Le with albedo ρ: every ray sees Le (1 + ρ + ... + ρ^B) after B
+    // bounces, whatever it hits; the cache's records must hold E = π Le (1 + ... + ρ^(B-1)).
+    let (albedo, emission, bounces) = (0.5f32, 1.0f32, 3u32);
+    let scene = common::furnace_box(Vec3::ZERO, Vec3::splat(4.0), albedo, emission);
+    let bvh = Bvh::build(&scene.triangles);
+    let settings = ProbeSettings {
+        rays: 256,
+        path: PathSettings {
+            bounces,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let tracer = settings
+        .bake_tracer(&scene, &bvh, 0.5, BakeControl::default())
+        .unwrap();
+    let stats = tracer.cache().expect("a cache").stats();
+    assert!(stats.records > 100 && stats.unusable == 0, "{stats:?}");
+    assert_eq!(stats.passes, bounces);
+    let sum: f32 = (0..=bounces).map(|b| albedo.powi(b as i32)).sum();
+    let want = 2.0 * core::f32::consts::PI.sqrt() * emission * sum;
+    for (probe, p) in [
+        Vec3::splat(2.0),
+        Vec3::new(0.3, 3.5, 1.0),
+        Vec3::new(3.9, 0.2, 3.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let sh: ShRgbL1 = tracer.trace_probe(p, probe as u64, settings.rays).sh;
+        let err = (sh[0].x - want).abs() / want;
+        assert!(
+            err < 0.005,
+            "probe at {p}: {} vs {want} ({err:.4})",
+            sh[0].x
         );
     }
 }

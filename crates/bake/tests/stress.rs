@@ -41,6 +41,7 @@ fn settings(spacing: f32, rays: u32) -> GridSettings {
                 russian_roulette_from: BOUNCES + 1,
                 firefly_clamp: None,
             },
+            ..Default::default()
         },
         ..Default::default()
     }

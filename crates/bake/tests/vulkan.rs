@@ -177,7 +177,7 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
             let samples: Vec<Vec3> = tracer
                 .probe_directions(id, rays)
                 .enumerate()
-                .map(|(i, d)| tracer.radiance(*p, d, id, i as u32).0)
+                .map(|(i, d)| tracer.radiance(*p, d, id, i as u32, rays).0)
                 .collect();
             for c in 0..3 {
                 let v: Vec<f64> = samples
@@ -227,6 +227,7 @@ fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
     use irv_bake::Backend;
     use irv_bake::control::BakeControl;
     use irv_bake::place::grid::{GridSettings, bake_grid};
+    use irv_bake::trace::probe::CacheSettings;
     use irv_bake::trace::probe::{PathSettings, ProbeSettings};
     use irv_bake::trace::vulkan::SimulatedLoss;
     use std::sync::Arc;
@@ -241,6 +242,10 @@ fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
     let settings = GridSettings {
         spacing: 1.0,
         probe: ProbeSettings {
+            cache: CacheSettings {
+                enabled: false,
+                ..Default::default()
+            },
             rays: 64,
             path: PathSettings {
                 bounces: 2,
@@ -332,6 +337,8 @@ fn an_octree_bake_on_the_device_builds_the_cpu_tree() {
     let mut settings = config.grid_settings(config.sky().unwrap());
     settings.spacing = 0.5;
     settings.probe.rays = 64;
+    // The device reads no radiance cache yet: the device's estimator is the paths'.
+    settings.probe.cache.enabled = false;
     let octree = OctreeSettings {
         max_level: 2,
         tolerance: 0.2,
@@ -408,7 +415,7 @@ fn the_device_finds_probes_inside_double_sided_solids() {
     use irv_bake::control::BakeControl;
     use irv_bake::fixup::{InvalidProbes, ValiditySettings};
     use irv_bake::place::grid::{GridSettings, bake_grid};
-    use irv_bake::trace::probe::ProbeSettings;
+    use irv_bake::trace::probe::{CacheSettings, ProbeSettings};
     use irv_bake::trace::vulkan::VulkanOptions;
     if gpu().is_none() {
         return;
@@ -424,6 +431,10 @@ fn the_device_finds_probes_inside_double_sided_solids() {
         spacing: 0.25,
         bands: 1,
         probe: ProbeSettings {
+            cache: CacheSettings {
+                enabled: false,
+                ..Default::default()
+            },
             rays: 64,
             sky: irv_bake::Sky::Constant(Vec3::ONE),
             ..Default::default()

@@ -461,10 +461,17 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             secs(o.tree_time)
         );
     }
+    if let Some(c) = &bake.cache {
+        println!(
+            "radiance cache: {} records {:.3} m apart ({} unusable: under or inside geometry), {} gather rays each, {} bounces, {} rays",
+            c.records, c.texel, c.unusable, c.rays_per_record, c.passes, c.rays
+        );
+    }
     println!(
-        "time: load {}, bvh {}, trace {}, relocate/dilate {}, gradients {}, write {}, total {}",
+        "time: load {}, bvh {}, cache {}, trace {}, relocate/dilate {}, gradients {}, write {}, total {}",
         secs(load_time),
         secs(done.bvh_time),
+        secs(bake.cache_time),
         secs(bake.trace_time),
         secs(bake.fix_time),
         secs(bake.gradient_time),

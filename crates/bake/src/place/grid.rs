@@ -22,6 +22,7 @@ use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocatio
 use crate::fixup::{UnreachableRegion, band_truncation_errors, check_finite};
 use crate::place::{check_settings, start_session};
 use crate::scene::{Aabb, Scene};
+use crate::trace::cache::CacheStats;
 use crate::trace::probe::ProbeSettings;
 use crate::trace::{Backend, BackendStats};
 
@@ -96,6 +97,10 @@ pub struct GridBake {
     pub clamped_fraction: f64,
     /// Time tracing probes.
     pub trace_time: Duration,
+    /// What the radiance cache probe rays read held and cost, when there was one.
+    pub cache: Option<CacheStats>,
+    /// Time solving it.
+    pub cache_time: Duration,
     /// Time relocating and dilating.
     pub fix_time: Duration,
     /// Time tracing the gradients' extra probes.
@@ -146,7 +151,11 @@ pub fn bake_grid(
         .iter()
         .map(|p| Vec3::from_array(*p))
         .collect();
-    let tracer = settings.probe.tracer(scene, bvh);
+    let cache_start = Instant::now();
+    let tracer = settings
+        .probe
+        .bake_tracer(scene, bvh, settings.spacing, control)?;
+    let cache_time = cache_start.elapsed();
     let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
 
     let start = Instant::now();
@@ -336,6 +345,8 @@ pub fn bake_grid(
         rays: total_rays,
         clamped_fraction: if energy > 0.0 { clamped / energy } else { 0.0 },
         trace_time,
+        cache: tracer.cache().map(|c| c.stats()),
+        cache_time,
         fix_time,
         gradient_time,
         backend: report.backend,

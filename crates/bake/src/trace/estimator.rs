@@ -40,6 +40,9 @@ pub(crate) struct Emitters {
 pub(crate) struct SkyTable {
     pub(crate) cdf: Vec<f32>,
     pub(crate) pdf_cell: Vec<f32>,
+    /// The largest cell's density over the uniform one's: 1 for a constant sky, large
+    /// where a sun or a bright window dominates.
+    pub(crate) peak: f32,
 }
 
 pub(crate) const SKY_Z: usize = 32;
@@ -214,7 +217,12 @@ impl SkyTable {
         if let Some(last) = cdf.last_mut() {
             *last = 1.0;
         }
-        Some(Self { cdf, pdf_cell })
+        let peak = pdf_cell.iter().fold(0.0f32, |m, &p| m.max(p)) * cells as f32;
+        Some(Self {
+            cdf,
+            pdf_cell,
+            peak,
+        })
     }
 
     /// A direction and its solid-angle density.

@@ -26,11 +26,16 @@ use crate::BakeError;
 use crate::accel::{Bvh, Hit, offset_ray_origin, triangle_extent};
 use crate::scene::sky::Sky;
 use crate::scene::{Alpha, Light, Scene};
+use crate::trace::cache::RadianceCache;
 use crate::trace::estimator::{Emitters, LightTables, Rng, SkyTable, luminance};
 pub use crate::trace::estimator::{hash32, hash64, probe_rotation, seed32};
 use irv_sh::env::EnvMap;
 
 use core::f32::consts::PI;
+
+/// How peaked a sky must be ([`SkyTable`]'s brightest cell over the uniform density)
+/// for probes to draw sky samples of their own.
+pub const SKY_PEAK_AT_PROBE: f32 = 8.0;
 
 /// How paths are traced.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
@@ -87,6 +92,22 @@ pub struct Tracer<'a> {
     seed: u64,
     emitters: Emitters,
     sky_table: Option<SkyTable>,
+    /// Light samples each probe draws itself per ray ([`Tracer::with_probe_lights`]).
+    probe_lights: f32,
+    /// What probe rays read where they hit ([`Tracer::with_cache`]).
+    cache: Option<RadianceCache>,
+}
+
+/// What one gather ray of a [`RadianceCache`] record found.
+pub(crate) struct Gather {
+    /// Its estimate of the record's direct irradiance: next-event estimation plus the
+    /// emitter or sky it hit, weighted by MIS.
+    pub(crate) direct: Vec3,
+    /// Whether it met a back face (by winding).
+    pub(crate) back_face: bool,
+    /// The lit surface it hit: the cache span (`2·triangle + side`), barycentrics and
+    /// albedo there.
+    pub(crate) hit: Option<(u32, Vec2, Vec3)>,
 }
 
 /// An orthonormal basis around unit `n` (Duff et al. 2017).
@@ -129,6 +150,8 @@ struct SurfaceHit {
     facing_away: bool,
     /// The hit scene triangle.
     triangle: u32,
+    /// Barycentrics of its second and third vertex at `p`.
+    b: Vec2,
     /// Distance along the unit direction.
     t: f32,
     /// The hit triangle's reach around `p`, for [`offset_ray_origin`].
@@ -152,7 +175,69 @@ impl<'a> Tracer<'a> {
             seed,
             emitters: Emitters::build(scene),
             sky_table: SkyTable::build(sky),
+            probe_lights: 0.0,
+            cache: None,
         }
+    }
+
+    /// The same tracer, its probe rays reading `cache` (solved for this tracer by
+    /// [`RadianceCache::solve`]) where they hit a surface instead of tracing on: `Le +
+    /// ρ/π · E` there. `None`: paths.
+    pub fn with_cache(mut self, cache: Option<RadianceCache>) -> Self {
+        self.cache = cache;
+        self
+    }
+
+    /// The radiance cache probe rays read, if any.
+    pub fn cache(&self) -> Option<&RadianceCache> {
+        self.cache.as_ref()
+    }
+
+    /// The same tracer, each probe of `N` rays also drawing `⌈per_ray · N⌉` points on
+    /// emitters (by power) and, where the sky is peaked
+    /// ([`Tracer::samples_sky_at_probe`]), as many sky directions, weighted against its
+    /// rays by the power heuristic: a lamp or a sun in a sky map the probe sees directly
+    /// gets its share from many samples instead of the few rays that happen to hit it. A
+    /// count in proportion to the rays keeps the weights, and so the noise's balance,
+    /// the same at every ray count. 0 (what [`Tracer::new`] makes): rays only, the
+    /// estimator of `irv reference`.
+    pub fn with_probe_lights(mut self, per_ray: f32) -> Self {
+        self.probe_lights = if per_ray.is_finite() {
+            per_ray.max(0.0)
+        } else {
+            0.0
+        };
+        self
+    }
+
+    /// Light samples a probe of `rays` rays draws itself (0: none).
+    pub fn probe_lights(&self, rays: u32) -> u32 {
+        (self.probe_lights as f64 * rays.max(1) as f64)
+            .ceil()
+            .min(u32::MAX as f64) as u32
+    }
+
+    /// Whether probes draw sky samples of their own: the sky's table is peaked enough
+    /// (its brightest cell at least [`SKY_PEAK_AT_PROBE`] times the uniform density) that
+    /// samples by luminance beat the probe's evenly spread rays.
+    pub fn samples_sky_at_probe(&self) -> bool {
+        self.probe_lights > 0.0
+            && self
+                .sky_table
+                .as_ref()
+                .is_some_and(|t| t.peak >= SKY_PEAK_AT_PROBE)
+    }
+
+    /// The weight of a probe ray, one of `rays` evenly spread directions, that found
+    /// light which the probe's own light samples draw with solid-angle density
+    /// `pdf_light` (power heuristic over the sample counts; 1 without light samples).
+    fn probe_ray_weight(&self, rays: u32, pdf_light: f32) -> f32 {
+        let m = self.probe_lights(rays);
+        if m == 0 || pdf_light <= 0.0 {
+            return 1.0;
+        }
+        let uniform = rays.max(1) as f32 / (4.0 * PI);
+        power_heuristic(uniform, m as f32 * pdf_light)
     }
 
     /// Checks what the glTF importer and the config checks also guarantee, for scenes and
@@ -248,9 +333,14 @@ impl<'a> Tracer<'a> {
         probe: u64,
         rays: u32,
     ) -> ProbeResult<N> {
-        self.project_probe(position, probe, rays, |dir, i| {
-            self.radiance(position, dir, probe, i)
-        })
+        match &self.cache {
+            Some(cache) => self.project_probe(position, probe, rays, |dir, _| {
+                self.cached_radiance(cache, position, dir, rays)
+            }),
+            None => self.project_probe(position, probe, rays, |dir, i| {
+                self.radiance(position, dir, probe, i, rays)
+            }),
+        }
     }
 
     /// The directions a probe's rays take: [`probe_rotation`] applied to the spherical
@@ -307,6 +397,7 @@ impl<'a> Tracer<'a> {
             }
         }
         traced += self.add_punctual(position, &mut acc);
+        traced += self.add_probe_lights(position, probe, n, &mut acc);
         let mut sh = ShRgb::<N>::ZERO;
         for k in 0..N {
             sh.coeffs[k] = acc[k].as_vec3();
@@ -335,14 +426,64 @@ impl<'a> Tracer<'a> {
         self.scene.lights.len() as u64
     }
 
+    /// Adds the probe's own light samples ([`with_probe_lights`](Self::with_probe_lights))
+    /// at `position` for a probe of `rays` rays; returns the shadow rays traced. Sample
+    /// `j` draws its numbers from vertex 0 of ray `j` (paths start at vertex 1).
+    fn add_probe_lights<const N: usize>(
+        &self,
+        position: Vec3,
+        probe: u64,
+        rays: u32,
+        acc: &mut [DVec3; N],
+    ) -> u64 {
+        let m = self.probe_lights(rays);
+        if m == 0 {
+            return 0;
+        }
+        let uniform = rays.max(1) as f32 / (4.0 * PI);
+        let sky = self.samples_sky_at_probe();
+        let mut traced = 0u64;
+        let mut add = |dir: Vec3, radiance: Vec3, pdf: f32| {
+            let mp = m as f32 * pdf;
+            let w = power_heuristic(mp, uniform) / mp;
+            let y: [f32; N] = basis::eval_basis_fixed(dir);
+            let l = (radiance * w).as_dvec3();
+            if l.is_finite() {
+                for k in 0..N {
+                    acc[k] += l * y[k] as f64;
+                }
+            }
+        };
+        for j in 0..m {
+            let mut rng = Rng::new(seed32(self.seed), probe as u32, j, 0);
+            let (u0, u1, u2) = (rng.uniform(), rng.uniform(), rng.uniform());
+            if let Some((dir, le, pdf)) =
+                self.emitter_sample(position, None, u0, u1, u2, &mut traced)
+            {
+                add(dir, le, pdf);
+            }
+            if sky && let Some(table) = &self.sky_table {
+                let (dir, pdf) = table.sample(rng.uniform(), rng.uniform(), rng.uniform());
+                if pdf > 0.0 {
+                    traced += 1;
+                    if !self.bvh.any_hit(position, dir, f32::INFINITY) {
+                        add(dir, self.sky.radiance(dir), pdf);
+                    }
+                }
+            }
+        }
+        traced
+    }
+
     /// A probe whose rays were projected elsewhere (the Vulkan backend's reduction):
     /// `sums[k]` is `Σ L(ω_i) Y_k(ω_i)` over the `rays` directions (clamped), the
-    /// energies `Σ luminance`; the 4π/N weight and the punctual lights are added here,
-    /// as [`project_probe`](Self::project_probe) does.
+    /// energies `Σ luminance`; the 4π/N weight, the punctual lights and the probe's own
+    /// light samples are added here, as [`project_probe`](Self::project_probe) does.
     #[allow(clippy::too_many_arguments)]
     pub fn finish_probe<const N: usize>(
         &self,
         position: Vec3,
+        probe: u64,
         rays: u32,
         sums: &[Vec3],
         back_faces: u32,
@@ -357,7 +498,9 @@ impl<'a> Tracer<'a> {
         for (a, s) in acc.iter_mut().zip(sums) {
             *a = s.as_dvec3() * weight;
         }
-        let traced = traced + self.add_punctual(position, &mut acc);
+        let traced = traced
+            + self.add_punctual(position, &mut acc)
+            + self.add_probe_lights(position, probe, n, &mut acc);
         let mut sh = ShRgb::<N>::ZERO;
         for k in 0..N {
             sh.coeffs[k] = acc[k].as_vec3();
@@ -373,25 +516,36 @@ impl<'a> Tracer<'a> {
     }
 
     /// Radiance arriving at `origin` from `dir` along one path (ray `ray` of probe
-    /// `probe`, which key its random numbers), the distance to the first surface when the
-    /// ray met its back (by winding, whether or not it is double-sided), and the rays
-    /// traced for it.
+    /// `probe`, which key its random numbers; one of the probe's `rays`), the distance to
+    /// the first surface when the ray met its back (by winding, whether or not it is
+    /// double-sided), and the rays traced for it. Light the probe's own samples also
+    /// find is weighted against them.
     pub fn radiance(
         &self,
         origin: Vec3,
         dir: Vec3,
         probe: u64,
         ray: u32,
+        rays: u32,
     ) -> (Vec3, Option<f32>, u64) {
         let mut traced = 0u64;
         let Some(first) = self.hit(origin, dir, &mut traced) else {
-            return (self.sky.radiance(dir), None, traced);
+            let w = if self.samples_sky_at_probe() {
+                self.probe_ray_weight(rays, self.sky_pdf(dir).unwrap_or(0.0))
+            } else {
+                1.0
+            };
+            return (self.sky.radiance(dir) * w, None, traced);
         };
         let back_distance = first.facing_away.then_some(first.t);
         if first.back_face {
             return (Vec3::ZERO, back_distance, traced);
         }
         let mut total = first.emission;
+        if total != Vec3::ZERO {
+            let pdf = self.emitter_pdf(first.triangle, first.t, dir, first.n);
+            total *= self.probe_ray_weight(rays, pdf);
+        }
         let mut throughput = Vec3::ONE;
         let mut at = first;
         for vertex in 1..=self.path.bounces {
@@ -435,6 +589,85 @@ impl<'a> Tracer<'a> {
         (total, back_distance, traced)
     }
 
+    /// [`radiance`](Self::radiance) read from `cache` at the first surface: its
+    /// emission (weighted against the probe's light samples) and `ρ/π · E` there.
+    pub fn cached_radiance(
+        &self,
+        cache: &RadianceCache,
+        origin: Vec3,
+        dir: Vec3,
+        rays: u32,
+    ) -> (Vec3, Option<f32>, u64) {
+        let mut traced = 0u64;
+        let Some(first) = self.hit(origin, dir, &mut traced) else {
+            let w = if self.samples_sky_at_probe() {
+                self.probe_ray_weight(rays, self.sky_pdf(dir).unwrap_or(0.0))
+            } else {
+                1.0
+            };
+            return (self.sky.radiance(dir) * w, None, traced);
+        };
+        let back_distance = first.facing_away.then_some(first.t);
+        if first.back_face {
+            return (Vec3::ZERO, back_distance, traced);
+        }
+        let mut total = first.emission;
+        if total != Vec3::ZERO {
+            let pdf = self.emitter_pdf(first.triangle, first.t, dir, first.n);
+            total *= self.probe_ray_weight(rays, pdf);
+        }
+        let span = 2 * first.triangle + first.facing_away as u32;
+        total += first.albedo / PI * cache.irradiance(span, first.b);
+        let total = if total.is_finite() { total } else { Vec3::ZERO };
+        (total, back_distance, traced)
+    }
+
+    /// One gather ray of a cache record at `o` (already off its surface) with normal
+    /// `n`: next-event estimation there and a cosine-distributed ray from `(u1, u2)`.
+    pub(crate) fn gather(
+        &self,
+        o: Vec3,
+        n: Vec3,
+        u1: f32,
+        u2: f32,
+        rng: &mut Rng,
+        traced: &mut u64,
+    ) -> Gather {
+        let mut direct = self.light_samples(o, n, rng, traced);
+        let dir = cosine_hemisphere(n, u1, u2);
+        let pdf_bsdf = dir.dot(n).max(0.0) / PI;
+        // A cosine-distributed ray estimates irradiance as π × the radiance it finds.
+        match self.hit(o, dir, traced) {
+            None => {
+                let w = self
+                    .sky_pdf(dir)
+                    .map_or(1.0, |pdf_sky| power_heuristic(pdf_bsdf, pdf_sky));
+                direct += PI * w * self.sky.radiance(dir);
+                Gather {
+                    direct: finite_or_zero(direct),
+                    back_face: false,
+                    hit: None,
+                }
+            }
+            Some(h) if h.back_face => Gather {
+                direct: finite_or_zero(direct),
+                back_face: true,
+                hit: None,
+            },
+            Some(h) => {
+                if h.emission != Vec3::ZERO {
+                    let pdf_light = self.emitter_pdf(h.triangle, h.t, dir, h.n);
+                    direct += PI * power_heuristic(pdf_bsdf, pdf_light) * h.emission;
+                }
+                Gather {
+                    direct: finite_or_zero(direct),
+                    back_face: h.facing_away,
+                    hit: Some((2 * h.triangle + h.facing_away as u32, h.b, h.albedo)),
+                }
+            }
+        }
+    }
+
     /// `Σ Le · cos / pdf · w` over the light samples at a surface point `o` with normal
     /// `n`: the punctual lights, one emitter point, one sky direction.
     fn light_samples(&self, o: Vec3, n: Vec3, rng: &mut Rng, traced: &mut u64) -> Vec3 {
@@ -448,40 +681,10 @@ impl<'a> Tracer<'a> {
             }
         }
         let (u0, u1, u2) = (rng.uniform(), rng.uniform(), rng.uniform());
-        if let Some((entry, pick)) = self.emitters.choose(u0) {
-            let tri = &self.scene.triangles[self.emitters.triangle[entry] as usize];
-            let su = u1.sqrt();
-            let (b1, b2) = (su * (1.0 - u2), su * u2);
-            let q = tri.p[0] * (1.0 - b1 - b2) + tri.p[1] * b1 + tri.p[2] * b2;
-            let to = q - o;
-            let d2 = to.length_squared();
-            let cross = (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]);
-            let area = 0.5 * cross.length();
-            if d2 > 0.0 && area > 0.0 {
-                let d = d2.sqrt();
-                let w = to / d;
-                let cos_x = w.dot(n);
-                let ng = cross / (2.0 * area);
-                let m = &self.scene.materials[tri.material as usize];
-                let cos_l = -w.dot(ng);
-                let facing = cos_l > 0.0 || m.double_sided;
-                if cos_x > 0.0 && facing {
-                    *traced += 1;
-                    // The shadow ray ends just off the emitter on this side, as bounce
-                    // rays start off their surface, and tests the whole way there: a
-                    // relative margin would skip any wall close to the emitter.
-                    let side = if cos_l > 0.0 { ng } else { -ng };
-                    let end = offset_ray_origin(q, side, triangle_extent(&tri.p, q));
-                    let d_end = (end - o).length();
-                    if d_end > 0.0 && !self.bvh.any_hit(o, (end - o) / d_end, d_end) {
-                        let uv = tri.uv[0] * (1.0 - b1 - b2) + tri.uv[1] * b1 + tri.uv[2] * b2;
-                        let le = m.emissive * self.texel(m.emissive_texture, uv).truncate();
-                        let pdf_light = pick / area * d2 / cos_l.abs().max(1e-8);
-                        let pdf_bsdf = cos_x / PI;
-                        sum += le * (cos_x / pdf_light * power_heuristic(pdf_light, pdf_bsdf));
-                    }
-                }
-            }
+        if let Some((w, le, pdf_light)) = self.emitter_sample(o, Some(n), u0, u1, u2, traced) {
+            let cos_x = w.dot(n);
+            let pdf_bsdf = cos_x / PI;
+            sum += le * (cos_x / pdf_light * power_heuristic(pdf_light, pdf_bsdf));
         }
         if let Some(table) = &self.sky_table {
             let (w, pdf_sky) = table.sample(rng.uniform(), rng.uniform(), rng.uniform());
@@ -496,6 +699,54 @@ impl<'a> Tracer<'a> {
             }
         }
         sum
+    }
+
+    /// One point on an emitter drawn by power (`u0`) and uniformly on its triangle
+    /// (`u1`, `u2`), seen from `o` (on a surface of normal `n`: only in front of it):
+    /// the unit direction to it, its radiance and the solid-angle density of drawing
+    /// it, if it faces `o` and nothing is between.
+    fn emitter_sample(
+        &self,
+        o: Vec3,
+        n: Option<Vec3>,
+        u0: f32,
+        u1: f32,
+        u2: f32,
+        traced: &mut u64,
+    ) -> Option<(Vec3, Vec3, f32)> {
+        let (entry, pick) = self.emitters.choose(u0)?;
+        let tri = &self.scene.triangles[self.emitters.triangle[entry] as usize];
+        let su = u1.sqrt();
+        let (b1, b2) = (su * (1.0 - u2), su * u2);
+        let q = tri.p[0] * (1.0 - b1 - b2) + tri.p[1] * b1 + tri.p[2] * b2;
+        let to = q - o;
+        let d2 = to.length_squared();
+        let cross = (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]);
+        let area = 0.5 * cross.length();
+        if d2.is_nan() || area.is_nan() || d2 <= 0.0 || area <= 0.0 {
+            return None;
+        }
+        let w = to / d2.sqrt();
+        let ng = cross / (2.0 * area);
+        let m = &self.scene.materials[tri.material as usize];
+        let cos_l = -w.dot(ng);
+        let facing = cos_l > 0.0 || m.double_sided;
+        if !facing || n.is_some_and(|n| w.dot(n) <= 0.0) {
+            return None;
+        }
+        *traced += 1;
+        // The shadow ray ends just off the emitter on this side, as bounce rays start
+        // off their surface, and tests the whole way there: a relative margin would skip
+        // any wall close to the emitter.
+        let side = if cos_l > 0.0 { ng } else { -ng };
+        let end = offset_ray_origin(q, side, triangle_extent(&tri.p, q));
+        let d_end = (end - o).length();
+        if d_end.is_nan() || d_end <= 0.0 || self.bvh.any_hit(o, (end - o) / d_end, d_end) {
+            return None;
+        }
+        let uv = tri.uv[0] * (1.0 - b1 - b2) + tri.uv[1] * b1 + tri.uv[2] * b2;
+        let le = m.emissive * self.texel(m.emissive_texture, uv).truncate();
+        Some((w, le, pick / area * d2 / cos_l.abs().max(1e-8)))
     }
 
     /// Direction to `light` from `p` and the irradiance it gives there (on a surface of
@@ -616,12 +867,17 @@ impl<'a> Tracer<'a> {
                 back_face,
                 facing_away: !front,
                 triangle: bt.source,
+                b: Vec2::new(hit.b1, hit.b2),
                 t: travelled + hit.t,
                 extent: triangle_extent(&tri.p, p),
             });
         }
         None
     }
+}
+
+fn finite_or_zero(v: Vec3) -> Vec3 {
+    if v.is_finite() { v } else { Vec3::ZERO }
 }
 
 /// KHR_lights_punctual's recommended window towards the range: `clamp(1 − (d/r)⁴, 0, 1)`

@@ -16,6 +16,7 @@
 //! ray count, never on the batch it came in or the backend's batch size, so any
 //! backend may split a batch as it likes.
 
+pub mod cache;
 pub mod cpu;
 pub mod estimator;
 pub mod fallback;
@@ -190,6 +191,13 @@ pub fn select<'t>(
                 vulkan::GPU_MAX_BANDS,
                 vulkan::GPU_MAX_BANDS - 1
             ));
+            Box::new(cpu)
+        }
+        Backend::Vulkan(_) if tracer.cache().is_some() => {
+            warnings.push(
+                "the Vulkan backend does not read the radiance cache yet; baking on the CPU"
+                    .to_owned(),
+            );
             Box::new(cpu)
         }
         Backend::Vulkan(options) => {

@@ -10,9 +10,12 @@
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
 
+use crate::BakeError;
 use crate::accel::Bvh;
+use crate::control::BakeControl;
 use crate::scene::Scene;
 use crate::scene::sky::Sky;
+pub use crate::trace::cache::{CacheSettings, CacheStats, RadianceCache};
 pub use crate::trace::integrator::{PathSettings, ProbeResult, Tracer, hash64, probe_rotation};
 
 /// What a probe bake needs beyond the scene; `[probes]` in a bake config (the sky is
@@ -22,11 +25,18 @@ pub use crate::trace::integrator::{PathSettings, ProbeResult, Tracer, hash64, pr
 pub struct ProbeSettings {
     /// Directions per probe.
     pub rays: u32,
+    /// Light samples each probe draws itself per ray, towards emitters and a peaked
+    /// sky, weighted against its rays ([`Tracer::with_probe_lights`]); 0: rays only.
+    pub light_samples_per_ray: f32,
     /// What rays that escape the scene see.
     #[serde(skip)]
     pub sky: Sky,
     /// Seed of the per-probe rotations and of every path's random numbers.
     pub seed: u64,
+    /// The surface radiance cache probe rays read (`[cache]`, filled in by
+    /// `BakeConfig::grid_settings`).
+    #[serde(skip)]
+    pub cache: CacheSettings,
     /// Bounces, Russian roulette and the firefly clamp (keys of `[probes]` itself).
     #[serde(flatten)]
     pub path: PathSettings,
@@ -36,17 +46,42 @@ impl Default for ProbeSettings {
     fn default() -> Self {
         Self {
             rays: 1024,
+            light_samples_per_ray: 0.25,
             sky: Sky::default(),
             seed: 0,
+            cache: CacheSettings::default(),
             path: PathSettings::default(),
         }
     }
 }
 
 impl ProbeSettings {
-    /// A tracer for `scene` with these settings.
+    /// The unbiased path tracer for `scene` with these settings' sky, seed and paths:
+    /// rays only, what `irv reference` runs and every estimator is measured against.
     pub fn tracer<'a>(&'a self, scene: &'a Scene, bvh: &'a Bvh) -> Tracer<'a> {
         Tracer::new(scene, bvh, &self.sky, self.path, self.seed)
+    }
+
+    /// The estimator a bake traces its probes with: [`tracer`](Self::tracer) with the
+    /// probe's own light samples and, where [`CacheSettings::enabled`], the radiance
+    /// cache solved for a bake of `spacing` (its records `texel × spacing` apart).
+    pub fn bake_tracer<'a>(
+        &'a self,
+        scene: &'a Scene,
+        bvh: &'a Bvh,
+        spacing: f32,
+        control: BakeControl<'_>,
+    ) -> Result<Tracer<'a>, BakeError> {
+        let tracer = self
+            .tracer(scene, bvh)
+            .with_probe_lights(self.light_samples_per_ray);
+        if !self.cache.enabled {
+            return Ok(tracer);
+        }
+        tracer.check_inputs()?;
+        let cache =
+            RadianceCache::solve(&tracer, self.cache.texel * spacing, &self.cache, control)?;
+        Ok(tracer.with_cache(cache))
     }
 }
 

@@ -235,7 +235,11 @@ pub fn bake_octree(
     };
     let nb = ctx.measure.nb;
 
-    let tracer = settings.probe.tracer(scene, bvh);
+    let cache_start = Instant::now();
+    let tracer = settings
+        .probe
+        .bake_tracer(scene, bvh, settings.spacing, control)?;
+    let cache_time = cache_start.elapsed();
     let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
     let mut store = Store::new(nb);
     let trace_start = Instant::now();
@@ -424,6 +428,8 @@ pub fn bake_octree(
                 0.0
             },
             trace_time,
+            cache: tracer.cache().map(|c| c.stats()),
+            cache_time,
             fix_time,
             gradient_time,
             backend: report.backend,

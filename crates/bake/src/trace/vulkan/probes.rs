@@ -64,7 +64,10 @@ pub(crate) struct ProbeParams {
     pub(crate) sky_offset: u32,
     pub(crate) sky_table: u32,
     pub(crate) sky_color: [f32; 3],
-    pub(crate) pad: f32,
+    pub(crate) probe_lights: u32,
+    pub(crate) probe_rays: u32,
+    pub(crate) sky_at_probe: u32,
+    pub(crate) pad: [u32; 2],
 }
 
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -378,7 +381,10 @@ impl<'t> GpuProbeTracer<'t> {
             sky_offset,
             sky_table: tables.sky.is_some() as u32,
             sky_color: sky_color.to_array(),
-            pad: 0.0,
+            probe_lights: 0,
+            probe_rays: 0,
+            sky_at_probe: tracer.samples_sky_at_probe() as u32,
+            pad: [0; 2],
         };
         Ok(Self {
             gpu: gpu_arc.clone(),
@@ -457,6 +463,8 @@ impl<'t> GpuProbeTracer<'t> {
                 let p = ProbeParams {
                     ray_count: count as u32,
                     first_ray: first as u32,
+                    probe_rays: rays,
+                    probe_lights: self.tracer.probe_lights(rays),
                     ..self.params
                 };
                 gpu.write_host(params_b, bytemuck::bytes_of(&p))?;
@@ -540,6 +548,7 @@ impl<'t> GpuProbeTracer<'t> {
                 let nearest = (t >= 0.0).then(|| (t, primary[k * per + ray as usize].dir.into()));
                 self.tracer.finish_probe::<N>(
                     *p,
+                    ids[k],
                     rays,
                     &sums,
                     back as u32,

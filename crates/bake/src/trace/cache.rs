@@ -1,0 +1,411 @@
+//! The surface radiance cache: irradiance on every surface, solved once per bake, which
+//! probe rays read where they hit instead of tracing paths of their own.
+//!
+//! Records sit on a lattice of barycentric points over each triangle, `k` steps per
+//! edge with `k` from the longest edge over the texel size (`[cache] texel` × the bake
+//! spacing), per side that can be lit (both sides of a double-sided material).
+//! Triangles shorter than half a texel (`k = 0`) share one record per texel-sized cell
+//! and facing axis, at the centroid of the first of them. A lookup interpolates the three records of the lattice
+//! cell the point lies in, linearly, so the cache has no blocks; records whose gather
+//! rays mostly met back faces (under a wall that stands on the floor, inside a solid)
+//! are left out of the interpolation where a neighbour is usable.
+//!
+//! The solve, for `B` = [`PathSettings::bounces`](super::integrator::PathSettings):
+//! each record traces `[cache] rays` cosine-distributed gather rays (a Hammersley set,
+//! shifted per record), with next-event estimation at the record exactly as a path
+//! vertex does it; what they find directly (emitters and sky, weighted by MIS against
+//! the light samples) is the record's direct irradiance `D`, and each pass `b` adds
+//! the irradiance reflected off what the rays hit: `E_b = D + (1/G) Σ ρ(hit)·E_{b−1}(hit)`,
+//! `E_0 = 0`, so `E_B` holds the light of `B` diffuse bounces and a probe ray that hits
+//! a surface sees `Le + ρ/π · E_B` there, as a path of `B` bounces would. The hits of
+//! the gather rays are kept, so passes after the first trace nothing.
+//!
+//! The cache is biased where irradiance bends faster than its lattice (a shadow's edge
+//! is blurred over a texel) and by its records' own noise (shared by every probe that
+//! sees them, so smooth between neighbouring probes); `cargo xtask bench probes`
+//! measures both against the unbiased path tracer.
+
+use std::collections::HashMap;
+
+use irv_sh::glam::{Vec2, Vec3};
+
+use crate::BakeError;
+use crate::accel::{offset_ray_origin, triangle_extent};
+use crate::control::{BakeControl, parallel_map};
+use crate::trace::estimator::{Rng, seed32};
+use crate::trace::integrator::Tracer;
+
+/// `[cache]`: the surface radiance cache probe rays read ([`RadianceCache`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CacheSettings {
+    /// Probe rays read the cache where they hit; `false`: each ray traces its own path
+    /// (unbiased, far noisier for the same time).
+    pub enabled: bool,
+    /// Distance between records on a surface, in units of the bake spacing.
+    pub texel: f32,
+    /// Gather rays per record.
+    pub rays: u32,
+}
+
+impl Default for CacheSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            texel: 0.5,
+            rays: 64,
+        }
+    }
+}
+
+impl CacheSettings {
+    /// Checks the values a config or a caller may get wrong.
+    pub fn check(&self) -> Result<(), BakeError> {
+        if !(self.texel.is_finite() && self.texel > 0.0) {
+            return Err(BakeError::settings(format!(
+                "cache texel {} must be positive (a multiple of the spacing)",
+                self.texel
+            )));
+        }
+        if self.rays == 0 {
+            return Err(BakeError::settings(
+                "cache rays must be at least 1".to_owned(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Most lattice steps along a triangle's edge (33,153 records on one side).
+const MAX_STEPS: u32 = 256;
+/// A record whose gather rays met back faces more often than this is not interpolated
+/// where a neighbour is usable.
+const MAX_BACK_FACES: f32 = 0.5;
+/// Salt of the gather rays' random numbers, apart from every probe's.
+const GATHER_SALT: u32 = 0x6a7e_c4c3;
+/// No records on this side of this triangle.
+const NONE: u32 = u32::MAX;
+
+/// What a solve cost and found, for the bake summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CacheStats {
+    /// Records, over every triangle and lit side.
+    pub records: usize,
+    /// Records not interpolated (their gather rays mostly met back faces).
+    pub unusable: usize,
+    /// Gather rays per record.
+    pub rays_per_record: u32,
+    /// Rays traced, shadow rays included.
+    pub rays: u64,
+    /// Bounces solved (passes).
+    pub passes: u32,
+    /// The texel size in metres.
+    pub texel: f32,
+}
+
+/// Irradiance on the scene's surfaces ([module docs](self)).
+#[derive(Clone, Debug)]
+pub struct RadianceCache {
+    /// Per scene triangle and side (`2·t` front, `2·t + 1` back): its first record and
+    /// its lattice steps `k`, or [`NONE`] first.
+    spans: Vec<[u32; 2]>,
+    /// Per record: irradiance (lux, RGB) and 1 where usable, 0 where not.
+    records: Vec<[f32; 4]>,
+    stats: CacheStats,
+}
+
+/// One gather ray's hit, kept for the passes after the first.
+#[derive(Clone, Copy, Debug)]
+struct GatherHit {
+    /// `2·triangle + side`.
+    span: u32,
+    b: Vec2,
+    albedo: Vec3,
+}
+
+/// Records on a lattice of `k` steps.
+fn lattice_len(k: u32) -> u32 {
+    (k + 1) * (k + 2) / 2
+}
+
+/// Index of lattice point `(i, j)` (`i` steps towards the second vertex, `j` towards
+/// the third, `i + j ≤ k`).
+fn lattice_index(k: u32, i: u32, j: u32) -> u32 {
+    i * (k + 1) - i * i.saturating_sub(1) / 2 + j
+}
+
+/// The three lattice points around barycentric `b` (of the second and third vertex) on
+/// a lattice of `k ≥ 1` steps, and their weights (summing to one).
+fn lattice_cell(k: u32, b: Vec2) -> ([u32; 3], [f32; 3]) {
+    let kf = k as f32;
+    let u = (b.x * kf).clamp(0.0, kf);
+    let v = (b.y * kf).clamp(0.0, kf);
+    let i = (u.floor() as u32).min(k - 1);
+    let j = (v.floor() as u32).min(k - 1 - i);
+    let (fu, fv) = (
+        (u - i as f32).clamp(0.0, 1.0),
+        (v - j as f32).clamp(0.0, 1.0),
+    );
+    if fu + fv <= 1.0 || i + j + 1 >= k {
+        let w0 = (1.0 - fu - fv).max(0.0);
+        let s = w0 + fu + fv;
+        (
+            [
+                lattice_index(k, i, j),
+                lattice_index(k, i + 1, j),
+                lattice_index(k, i, j + 1),
+            ],
+            [w0 / s, fu / s, fv / s],
+        )
+    } else {
+        (
+            [
+                lattice_index(k, i + 1, j + 1),
+                lattice_index(k, i, j + 1),
+                lattice_index(k, i + 1, j),
+            ],
+            [fu + fv - 1.0, 1.0 - fu, 1.0 - fv],
+        )
+    }
+}
+
+/// Radical inverse in base 2 of `i`, in [0, 1).
+fn radical_inverse(i: u32) -> f32 {
+    (i.reverse_bits() >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+impl RadianceCache {
+    /// Solves the cache for `tracer`'s scene, sky and bounces with records `texel`
+    /// metres apart and `settings.rays` gather rays each. `None` where probes need
+    /// no cache (0 bounces: they see only what shines).
+    pub fn solve(
+        tracer: &Tracer<'_>,
+        texel: f32,
+        settings: &CacheSettings,
+        control: BakeControl<'_>,
+    ) -> Result<Option<Self>, BakeError> {
+        settings.check()?;
+        if !(texel.is_finite() && texel > 0.0) {
+            return Err(BakeError::settings(format!(
+                "cache texel {texel} m must be positive"
+            )));
+        }
+        let passes = tracer.path().bounces;
+        if passes == 0 {
+            return Ok(None);
+        }
+        let scene = tracer.scene();
+        // Lattices: per triangle, both sides where double-sided.
+        let mut spans = vec![[NONE, 0]; scene.triangles.len() * 2];
+        let mut clusters: HashMap<(i64, i64, i64, u8), u32> = HashMap::new();
+        let mut sites: Vec<(u32, Vec3, Vec3, f32)> = Vec::new();
+        for (t, tri) in scene.triangles.iter().enumerate() {
+            let cross = (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]);
+            let ng = cross.normalize_or_zero();
+            if ng == Vec3::ZERO || !ng.is_finite() {
+                continue;
+            }
+            let longest = (0..3)
+                .map(|e| (tri.p[(e + 1) % 3] - tri.p[e]).length())
+                .fold(0.0f32, f32::max);
+            let k = ((longest / texel).round() as u32).min(MAX_STEPS);
+            let double = scene
+                .materials
+                .get(tri.material as usize)
+                .is_some_and(|m| m.double_sided);
+            let centroid = (tri.p[0] + tri.p[1] + tri.p[2]) / 3.0;
+            for side in 0..(1 + double as usize) {
+                let n = if side == 0 { ng } else { -ng };
+                if k == 0 {
+                    // Triangles under half a texel share one record per texel-sized
+                    // cell and facing axis: a record per triangle would cost a dense
+                    // mesh's triangle count in gathers, for detail no lookup resolves.
+                    let cell = (centroid / texel).floor();
+                    let axis = n.abs().max_position();
+                    let facing = 2 * axis as u8 + (n[axis] < 0.0) as u8;
+                    let key = (cell.x as i64, cell.y as i64, cell.z as i64, facing);
+                    let next = sites.len() as u32;
+                    let first = *clusters.entry(key).or_insert(next);
+                    spans[2 * t + side] = [first, 0];
+                    if first == next {
+                        sites.push((
+                            (2 * t + side) as u32,
+                            centroid,
+                            n,
+                            triangle_extent(&tri.p, centroid),
+                        ));
+                    }
+                    continue;
+                }
+                spans[2 * t + side] = [sites.len() as u32, k];
+                sites.reserve(lattice_len(k) as usize);
+                let span = (2 * t + side) as u32;
+                let mut push = |b1: f32, b2: f32| {
+                    let q = tri.p[0] * (1.0 - b1 - b2) + tri.p[1] * b1 + tri.p[2] * b2;
+                    // A vertex or an edge is shared with whatever meets it there: gather
+                    // from just inside this triangle. (Further in, records on a lit
+                    // floor move towards its centre, which the measurements show
+                    // biases more than the corners' dips they avoid.)
+                    let to_c = centroid - q;
+                    let d = to_c.length();
+                    let p = if d > 0.0 {
+                        q + to_c * ((0.05 * texel).min(0.01 * d) / d)
+                    } else {
+                        q
+                    };
+                    sites.push((span, p, n, triangle_extent(&tri.p, p)));
+                };
+                for i in 0..=k {
+                    for j in 0..=(k - i) {
+                        push(i as f32 / k as f32, j as f32 / k as f32);
+                    }
+                }
+            }
+        }
+        let g = settings.rays;
+        let seed = seed32(tracer.seed()) ^ GATHER_SALT;
+        // The first pass: direct irradiance and the hits, per record.
+        let gathered = parallel_map(sites.len(), control, "cache", |r| {
+            let (_, p, n, extent) = sites[r];
+            let o = offset_ray_origin(p, n, extent);
+            let mut rng = Rng::new(seed, r as u32, 0, 0);
+            let shift = Vec2::new(rng.uniform(), rng.uniform());
+            let mut traced = 0u64;
+            let mut direct = Vec3::ZERO;
+            let mut back = 0u32;
+            let mut hits = Vec::with_capacity(g as usize);
+            for j in 0..g {
+                let mut ray_rng = Rng::new(seed, r as u32, j + 1, 0);
+                let u1 = ((j as f32 + 0.5) / g as f32 + shift.x).fract();
+                let u2 = (radical_inverse(j) + shift.y).fract();
+                let gather = tracer.gather(o, n, u1, u2, &mut ray_rng, &mut traced);
+                direct += gather.direct;
+                back += gather.back_face as u32;
+                if let Some((span, b, albedo)) = gather.hit {
+                    hits.push(GatherHit { span, b, albedo });
+                }
+            }
+            let usable = (back as f32) <= MAX_BACK_FACES * g as f32;
+            ((direct / g as f32, usable, hits, traced), traced)
+        })?;
+        let rays = gathered.iter().map(|x| x.3).sum();
+        let mut records: Vec<[f32; 4]> = gathered
+            .iter()
+            .map(|(d, usable, _, _)| [d.x, d.y, d.z, *usable as u32 as f32])
+            .collect();
+        let mut cache = Self {
+            spans,
+            records: records.clone(),
+            stats: CacheStats {
+                records: sites.len(),
+                unusable: gathered.iter().filter(|x| !x.1).count(),
+                rays_per_record: g,
+                rays,
+                passes,
+                texel,
+            },
+        };
+        for _ in 1..passes {
+            let next = parallel_map(gathered.len(), control, "cache bounce", |r| {
+                let (d, usable, hits, _) = &gathered[r];
+                let mut sum = Vec3::ZERO;
+                for h in hits {
+                    sum += h.albedo * cache.irradiance(h.span, h.b);
+                }
+                let e = *d + sum / g as f32;
+                ([e.x, e.y, e.z, *usable as u32 as f32], 0)
+            })?;
+            records = next;
+            cache.records.clone_from(&records);
+        }
+        Ok(Some(cache))
+    }
+
+    /// What the solve cost and found.
+    pub fn stats(&self) -> CacheStats {
+        self.stats
+    }
+
+    /// Irradiance on side `span & 1` of scene triangle `span >> 1` at barycentric `b`
+    /// (of its second and third vertex); zero where the side has no records.
+    pub fn irradiance(&self, span: u32, b: Vec2) -> Vec3 {
+        let Some(&[first, k]) = self.spans.get(span as usize) else {
+            return Vec3::ZERO;
+        };
+        if first == NONE {
+            return Vec3::ZERO;
+        }
+        let rec = |i: u32| self.records[(first + i) as usize];
+        if k == 0 {
+            let r = rec(0);
+            return Vec3::new(r[0], r[1], r[2]);
+        }
+        let (idx, w) = lattice_cell(k, b);
+        let (mut sum, mut wsum, mut plain) = (Vec3::ZERO, 0.0f32, Vec3::ZERO);
+        for (i, w) in idx.into_iter().zip(w) {
+            let r = rec(i);
+            let e = Vec3::new(r[0], r[1], r[2]);
+            plain += e * w;
+            sum += e * (w * r[3]);
+            wsum += w * r[3];
+        }
+        if wsum > 1e-6 { sum / wsum } else { plain }
+    }
+
+    /// Per triangle side, first record and lattice steps, for a device to upload.
+    pub fn spans(&self) -> &[[u32; 2]] {
+        &self.spans
+    }
+
+    /// Per record, irradiance and usability, for a device to upload.
+    pub fn records(&self) -> &[[f32; 4]] {
+        &self.records
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lattice_indices_cover_each_point_once() {
+        for k in 1..12 {
+            let mut seen = vec![false; lattice_len(k) as usize];
+            for i in 0..=k {
+                for j in 0..=(k - i) {
+                    let x = lattice_index(k, i, j) as usize;
+                    assert!(!seen[x], "k {k} ({i}, {j})");
+                    seen[x] = true;
+                }
+            }
+            assert!(seen.iter().all(|s| *s));
+        }
+    }
+
+    #[test]
+    fn lattice_cells_interpolate_linear_functions_exactly() {
+        // A linear function of the barycentrics is reproduced anywhere on the triangle.
+        let f = |b1: f32, b2: f32| 2.0 + 3.0 * b1 - 5.0 * b2;
+        for k in 1..7u32 {
+            let mut values = vec![0.0f32; lattice_len(k) as usize];
+            for i in 0..=k {
+                for j in 0..=(k - i) {
+                    values[lattice_index(k, i, j) as usize] =
+                        f(i as f32 / k as f32, j as f32 / k as f32);
+                }
+            }
+            for s in 0..200 {
+                let b1 = radical_inverse(s);
+                let b2 = ((s as f32 * 0.618_034).fract()) * (1.0 - b1);
+                let (idx, w) = lattice_cell(k, Vec2::new(b1, b2));
+                let got: f32 = idx
+                    .iter()
+                    .zip(w)
+                    .map(|(&i, w)| values[i as usize] * w)
+                    .sum();
+                assert!((got - f(b1, b2)).abs() < 1e-4, "k {k} at ({b1}, {b2})");
+                assert!(w.iter().all(|w| *w >= -1e-6));
+            }
+        }
+    }
+}
