@@ -16,6 +16,18 @@ fn bake(scene: &std::path::Path, out: &std::path::Path, options: &[&str]) -> Out
     irv(&args)
 }
 
+/// A config whose bake traces what `irv reference` traces: rays and paths only, no
+/// light samples at the probe and no radiance cache.
+fn paths_only_config(name: &str) -> PathBuf {
+    let path = scratch(name);
+    std::fs::write(
+        &path,
+        "[probes]\nlight_samples_per_ray = 0.0\n\n[cache]\nenabled = false\n",
+    )
+    .unwrap();
+    path
+}
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("irv-cli-bake-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -77,10 +89,13 @@ fn encoding_option_stores_f16() {
 fn bake_writes_a_volume_whose_probes_equal_the_reference_tracer() {
     let scene = root().join("assets/scenes/cornell-box.gltf");
     let out = scratch("cornell.irv");
+    let config = paths_only_config("paths.toml");
     let run = bake(
         &scene,
         &out,
         &[
+            "--config",
+            config.to_str().unwrap(),
             "--spacing",
             "1.0",
             "--rays",
@@ -284,11 +299,15 @@ fn the_vulkan_backend_bakes_the_same_volume() {
     // On lavapipe in CI (a missing device is a failure there); elsewhere whatever device
     // exists, or a note and nothing.
     let scene = root().join("assets/scenes/doorway-room.gltf");
+    // The device reads no radiance cache yet: both bake the paths' estimator.
+    let config = paths_only_config("doorway-paths.toml");
     let bake_with = |backend: &str, out: &PathBuf| {
         bake(
             &scene,
             out,
             &[
+                "--config",
+                config.to_str().unwrap(),
                 "--spacing",
                 "1.0",
                 "--rays",
