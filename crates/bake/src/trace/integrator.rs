@@ -33,7 +33,7 @@ use irv_sh::env::EnvMap;
 
 use core::f32::consts::PI;
 
-/// How peaked a sky must be ([`SkyTable`]'s brightest cell over the uniform density)
+/// How peaked a sky must be (the sky table's brightest cell over the uniform density)
 /// for probes to draw sky samples of their own.
 pub const SKY_PEAK_AT_PROBE: f32 = 8.0;
 
