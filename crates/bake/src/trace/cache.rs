@@ -5,10 +5,11 @@
 //! edge with `k` from the longest edge over the texel size (`[cache] texel` × the bake
 //! spacing), per side that can be lit (both sides of a double-sided material).
 //! Triangles shorter than half a texel (`k = 0`) share one record per texel-sized cell
-//! and facing axis, at the centroid of the first of them. A lookup interpolates the three records of the lattice
-//! cell the point lies in, linearly, so the cache has no blocks; records whose gather
-//! rays mostly met back faces (under a wall that stands on the floor, inside a solid)
-//! are left out of the interpolation where a neighbour is usable.
+//! and facing axis, at the centroid of the first of them. A lookup interpolates the
+//! three records of the lattice cell the point lies in, linearly, so the cache has no
+//! blocks; records whose gather rays mostly met back faces (under a wall that stands on
+//! the floor, inside a solid) are left out of the interpolation where a neighbour is
+//! usable.
 //!
 //! The solve, for `B` = [`PathSettings::bounces`](super::integrator::PathSettings):
 //! each record traces `[cache] rays` cosine-distributed gather rays (a Hammersley set,
@@ -198,7 +199,8 @@ impl RadianceCache {
         // Lattices: per triangle, both sides where double-sided.
         let mut spans = vec![[NONE, 0]; scene.triangles.len() * 2];
         let mut clusters: HashMap<(i64, i64, i64, u8), u32> = HashMap::new();
-        let mut sites: Vec<(u32, Vec3, Vec3, f32)> = Vec::new();
+        // Per record: where it gathers from, its normal, and its triangle's extent there.
+        let mut sites: Vec<(Vec3, Vec3, f32)> = Vec::new();
         for (t, tri) in scene.triangles.iter().enumerate() {
             let cross = (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]);
             let ng = cross.normalize_or_zero();
@@ -228,18 +230,12 @@ impl RadianceCache {
                     let first = *clusters.entry(key).or_insert(next);
                     spans[2 * t + side] = [first, 0];
                     if first == next {
-                        sites.push((
-                            (2 * t + side) as u32,
-                            centroid,
-                            n,
-                            triangle_extent(&tri.p, centroid),
-                        ));
+                        sites.push((centroid, n, triangle_extent(&tri.p, centroid)));
                     }
                     continue;
                 }
                 spans[2 * t + side] = [sites.len() as u32, k];
                 sites.reserve(lattice_len(k) as usize);
-                let span = (2 * t + side) as u32;
                 let mut push = |b1: f32, b2: f32| {
                     let q = tri.p[0] * (1.0 - b1 - b2) + tri.p[1] * b1 + tri.p[2] * b2;
                     // A vertex or an edge is shared with whatever meets it there: gather
@@ -253,7 +249,7 @@ impl RadianceCache {
                     } else {
                         q
                     };
-                    sites.push((span, p, n, triangle_extent(&tri.p, p)));
+                    sites.push((p, n, triangle_extent(&tri.p, p)));
                 };
                 for i in 0..=k {
                     for j in 0..=(k - i) {
@@ -266,7 +262,7 @@ impl RadianceCache {
         let seed = seed32(tracer.seed()) ^ GATHER_SALT;
         // The first pass: direct irradiance and the hits, per record.
         let gathered = parallel_map(sites.len(), control, "cache", |r| {
-            let (_, p, n, extent) = sites[r];
+            let (p, n, extent) = sites[r];
             let o = offset_ray_origin(p, n, extent);
             let mut rng = Rng::new(seed, r as u32, 0, 0);
             let shift = Vec2::new(rng.uniform(), rng.uniform());
@@ -289,13 +285,13 @@ impl RadianceCache {
             ((direct / g as f32, usable, hits, traced), traced)
         })?;
         let rays = gathered.iter().map(|x| x.3).sum();
-        let mut records: Vec<[f32; 4]> = gathered
+        let records: Vec<[f32; 4]> = gathered
             .iter()
             .map(|(d, usable, _, _)| [d.x, d.y, d.z, *usable as u32 as f32])
             .collect();
         let mut cache = Self {
             spans,
-            records: records.clone(),
+            records,
             stats: CacheStats {
                 records: sites.len(),
                 unusable: gathered.iter().filter(|x| !x.1).count(),
@@ -315,8 +311,7 @@ impl RadianceCache {
                 let e = *d + sum / g as f32;
                 ([e.x, e.y, e.z, *usable as u32 as f32], 0)
             })?;
-            records = next;
-            cache.records.clone_from(&records);
+            cache.records = next;
         }
         Ok(Some(cache))
     }

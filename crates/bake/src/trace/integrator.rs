@@ -133,6 +133,15 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
     if a2 + b2 > 0.0 { a2 / (a2 + b2) } else { 0.0 }
 }
 
+/// What a probe ray found first ([`Tracer::probe_hit`]); each carries the distance to
+/// a back face it met, if it did.
+enum ProbeHit {
+    /// The sky or a black back face: the ray's radiance, nothing to continue from.
+    Done(Vec3, Option<f32>),
+    /// A surface that reflects, and its emission weighted against the light samples.
+    Surface(SurfaceHit, Option<f32>, Vec3),
+}
+
 /// What a ray found at a surface.
 struct SurfaceHit {
     p: Vec3,
@@ -529,23 +538,11 @@ impl<'a> Tracer<'a> {
         rays: u32,
     ) -> (Vec3, Option<f32>, u64) {
         let mut traced = 0u64;
-        let Some(first) = self.hit(origin, dir, &mut traced) else {
-            let w = if self.samples_sky_at_probe() {
-                self.probe_ray_weight(rays, self.sky_pdf(dir).unwrap_or(0.0))
-            } else {
-                1.0
-            };
-            return (self.sky.radiance(dir) * w, None, traced);
+        let (first, back_distance, mut total) = match self.probe_hit(origin, dir, rays, &mut traced)
+        {
+            ProbeHit::Done(radiance, back_distance) => return (radiance, back_distance, traced),
+            ProbeHit::Surface(first, back_distance, emission) => (first, back_distance, emission),
         };
-        let back_distance = first.facing_away.then_some(first.t);
-        if first.back_face {
-            return (Vec3::ZERO, back_distance, traced);
-        }
-        let mut total = first.emission;
-        if total != Vec3::ZERO {
-            let pdf = self.emitter_pdf(first.triangle, first.t, dir, first.n);
-            total *= self.probe_ray_weight(rays, pdf);
-        }
         let mut throughput = Vec3::ONE;
         let mut at = first;
         for vertex in 1..=self.path.bounces {
@@ -585,8 +582,7 @@ impl<'a> Tracer<'a> {
                 }
             }
         }
-        let total = if total.is_finite() { total } else { Vec3::ZERO };
-        (total, back_distance, traced)
+        (finite_or_zero(total), back_distance, traced)
     }
 
     /// [`radiance`](Self::radiance) read from `cache` at the first surface: its
@@ -599,27 +595,37 @@ impl<'a> Tracer<'a> {
         rays: u32,
     ) -> (Vec3, Option<f32>, u64) {
         let mut traced = 0u64;
-        let Some(first) = self.hit(origin, dir, &mut traced) else {
+        let (first, back_distance, mut total) = match self.probe_hit(origin, dir, rays, &mut traced)
+        {
+            ProbeHit::Done(radiance, back_distance) => return (radiance, back_distance, traced),
+            ProbeHit::Surface(first, back_distance, emission) => (first, back_distance, emission),
+        };
+        let span = 2 * first.triangle + first.facing_away as u32;
+        total += first.albedo / PI * cache.irradiance(span, first.b);
+        (finite_or_zero(total), back_distance, traced)
+    }
+
+    /// What a probe ray (one of the probe's `rays`) from `origin` along `dir` finds
+    /// first, the sky and emission weighted against the probe's light samples.
+    fn probe_hit(&self, origin: Vec3, dir: Vec3, rays: u32, traced: &mut u64) -> ProbeHit {
+        let Some(first) = self.hit(origin, dir, traced) else {
             let w = if self.samples_sky_at_probe() {
                 self.probe_ray_weight(rays, self.sky_pdf(dir).unwrap_or(0.0))
             } else {
                 1.0
             };
-            return (self.sky.radiance(dir) * w, None, traced);
+            return ProbeHit::Done(self.sky.radiance(dir) * w, None);
         };
         let back_distance = first.facing_away.then_some(first.t);
         if first.back_face {
-            return (Vec3::ZERO, back_distance, traced);
+            return ProbeHit::Done(Vec3::ZERO, back_distance);
         }
-        let mut total = first.emission;
-        if total != Vec3::ZERO {
+        let mut emission = first.emission;
+        if emission != Vec3::ZERO {
             let pdf = self.emitter_pdf(first.triangle, first.t, dir, first.n);
-            total *= self.probe_ray_weight(rays, pdf);
+            emission *= self.probe_ray_weight(rays, pdf);
         }
-        let span = 2 * first.triangle + first.facing_away as u32;
-        total += first.albedo / PI * cache.irradiance(span, first.b);
-        let total = if total.is_finite() { total } else { Vec3::ZERO };
-        (total, back_distance, traced)
+        ProbeHit::Surface(first, back_distance, emission)
     }
 
     /// One gather ray of a cache record at `o` (already off its surface) with normal
