@@ -1,9 +1,10 @@
 // The probe integrator in compute (build.rs prepends bake_bvh.wgsl): one invocation
 // traces one primary ray of one probe, a port of `Tracer::radiance` in
-// crates/bake/src/integrator.rs — the same estimator (next-event estimation to punctual
-// lights, one emissive triangle chosen by power and one sky direction from the luminance
-// table; power-heuristic MIS against cosine sampling; Russian roulette) and the same
-// counter-based 32-bit random numbers. Per-ray radiance goes to bake_project.wgsl, which
+// crates/bake/src/trace/integrator.rs — the same estimator (next-event estimation to
+// punctual lights, one emissive triangle chosen by power and one sky direction from the
+// luminance table; power-heuristic MIS against cosine sampling; Russian roulette) and the
+// same counter-based 32-bit random numbers; or, with a radiance cache, `cached_radiance`:
+// the cache's irradiance read where the ray first hits (`RadianceCache::irradiance`). Per-ray radiance goes to bake_project.wgsl, which
 // projects and reduces it per probe in a fixed order (no float atomics).
 //
 // Loops are bounded: traversal by its stack, alpha-masked pass-throughs by 16, bounces
@@ -31,7 +32,9 @@ struct Params {
     probe_rays: u32,
     // 1 when the probe's samples include sky directions (a peaked sky).
     sky_at_probe: u32,
-    pad: vec2<u32>,
+    // 1 when probe rays read the radiance cache where they hit.
+    cache: u32,
+    pad: u32,
 }
 
 struct Material {
@@ -89,6 +92,11 @@ struct Emitter {
 @group(0) @binding(10) var<storage, read> sky_cells: array<vec2<f32>>;
 @group(0) @binding(11) var<storage, read> primary: array<PrimaryRay>;
 @group(0) @binding(12) var<storage, read_write> result: array<RayResult>;
+// The radiance cache: per scene triangle and side (2·t front, 2·t + 1 back) its first
+// record and lattice steps k (first NO_ENTRY: none); per record irradiance and 1 where
+// usable. One dummy entry each where there is no cache.
+@group(0) @binding(13) var<storage, read> cache_spans: array<vec2<u32>>;
+@group(0) @binding(14) var<storage, read> cache_records: array<vec4<f32>>;
 
 var<private> traced: u32;
 
@@ -318,6 +326,8 @@ struct Surface {
     // The back by winding, single- or double-sided: what validity counts.
     facing_away: bool,
     triangle: u32,
+    // Barycentrics of the second and third vertex.
+    b: vec2<f32>,
     t: f32,
     extent: f32,
 }
@@ -370,6 +380,7 @@ fn surface_hit(origin: vec3<f32>, dir: vec3<f32>) -> Surface {
         s.facing_away = !front;
         s.extent = triangle_extent(bt.v0, bt.v1, bt.v2, p);
         s.triangle = bt.source;
+        s.b = vec2<f32>(h.b1, h.b2);
         s.t = travelled + h.t;
         return s;
     }
@@ -513,6 +524,62 @@ fn probe_ray_weight(pdf_light: f32) -> f32 {
     return power_heuristic(uniform, f32(params.probe_lights) * pdf_light);
 }
 
+// `lattice_index` of cache.rs.
+fn lattice_index(k: u32, i: u32, j: u32) -> u32 {
+    var below = 0u;
+    if i > 0u {
+        below = i * (i - 1u) / 2u;
+    }
+    return i * (k + 1u) - below + j;
+}
+
+// `RadianceCache::irradiance`: the three records of the lattice cell around b,
+// interpolated linearly, those not usable left out where a neighbour is usable.
+fn cache_irradiance(span: u32, b: vec2<f32>) -> vec3<f32> {
+    if span >= arrayLength(&cache_spans) {
+        return vec3<f32>(0.0);
+    }
+    let first = cache_spans[span].x;
+    let k = cache_spans[span].y;
+    if first == NO_ENTRY {
+        return vec3<f32>(0.0);
+    }
+    if k == 0u {
+        return cache_records[first].xyz;
+    }
+    let kf = f32(k);
+    let u = clamp(b.x * kf, 0.0, kf);
+    let v = clamp(b.y * kf, 0.0, kf);
+    let i = min(u32(floor(u)), k - 1u);
+    let j = min(u32(floor(v)), k - 1u - i);
+    let fu = clamp(u - f32(i), 0.0, 1.0);
+    let fv = clamp(v - f32(j), 0.0, 1.0);
+    var idx: array<u32, 3>;
+    var w: array<f32, 3>;
+    if fu + fv <= 1.0 || i + j + 1u >= k {
+        let w0 = max(1.0 - fu - fv, 0.0);
+        let s = w0 + fu + fv;
+        idx = array<u32, 3>(lattice_index(k, i, j), lattice_index(k, i + 1u, j), lattice_index(k, i, j + 1u));
+        w = array<f32, 3>(w0 / s, fu / s, fv / s);
+    } else {
+        idx = array<u32, 3>(lattice_index(k, i + 1u, j + 1u), lattice_index(k, i, j + 1u), lattice_index(k, i + 1u, j));
+        w = array<f32, 3>(fu + fv - 1.0, 1.0 - fu, 1.0 - fv);
+    }
+    var sum = vec3<f32>(0.0);
+    var wsum = 0.0;
+    var plain = vec3<f32>(0.0);
+    for (var c = 0u; c < 3u; c++) {
+        let r = cache_records[first + idx[c]];
+        plain += r.xyz * w[c];
+        sum += r.xyz * (w[c] * r.w);
+        wsum += w[c] * r.w;
+    }
+    if wsum > 1e-6 {
+        return sum / wsum;
+    }
+    return plain;
+}
+
 fn all_finite(v: vec3<f32>) -> bool {
     // NaN fails every comparison; infinities exceed the largest float.
     return all(abs(v) <= vec3<f32>(INF));
@@ -547,6 +614,18 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     var total = first.emission;
     if any(total != vec3<f32>(0.0)) {
         total *= probe_ray_weight(emitter_pdf(first.triangle, first.t, pr.dir, first.n));
+    }
+    if params.cache != 0u {
+        var side = 0u;
+        if first.facing_away {
+            side = 1u;
+        }
+        total += first.albedo / PI * cache_irradiance(2u * first.triangle + side, first.b);
+        if !all_finite(total) {
+            total = vec3<f32>(0.0);
+        }
+        result[params.first_ray + k] = RayResult(total, back_distance, traced, 0u, 0u, 0u);
+        return;
     }
     var throughput = vec3<f32>(1.0);
     var at = first;

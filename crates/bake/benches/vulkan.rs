@@ -2,7 +2,8 @@
 //! xtask bench vulkan`, which prints the table). Each iteration traces 32 probes of 256
 //! rays at random points of a bundled scene's bake box, with its bake settings: the CPU
 //! on every core (as `irv bake` runs it), Vulkan on the best device (`IRV_VULKAN_DEVICE`
-//! picks one by name). Throughput is in rays (shadow rays included); the benchmark id's
+//! picks one by name). Each scene twice: every ray its own path (the unbiased tracer),
+//! and "cache", the bake's estimator, its radiance cache solved once before timing. Throughput is in rays (shadow rays included); the benchmark id's
 //! parameter is rays per probe, so probes/s follow. Made to finish in well under five
 //! minutes on a machine with a real GPU; without any Vulkan device only the CPU rows run.
 
@@ -44,7 +45,11 @@ fn vulkan(c: &mut Criterion) {
         let config = BakeConfig::load(&assets.join(format!("{name}.toml"))).expect("config");
         let settings = config.grid_settings(config.sky().expect("sky"));
         let bvh = Bvh::build(&scene.triangles);
-        let tracer = settings.probe.tracer(&scene, &bvh);
+        let paths = settings.probe.tracer(&scene, &bvh);
+        let cached = settings
+            .probe
+            .bake_tracer(&scene, &bvh, settings.spacing, BakeControl::default())
+            .expect("cache solves");
         let (bounds, _) = config.bake_box(&scene);
         let mut s = 1u64;
         let mut r = move || {
@@ -55,41 +60,48 @@ fn vulkan(c: &mut Criterion) {
             .map(|_| bounds.min + (bounds.max - bounds.min) * Vec3::new(r(), r(), r()))
             .collect();
         let ids: Vec<u64> = (0..PROBES as u64).collect();
-        let cpu_rays: u64 = points
-            .iter()
-            .zip(&ids)
-            .map(|(p, &id)| tracer.trace_probe::<9>(*p, id, RAYS).rays_traced)
-            .sum();
-        g.throughput(Throughput::Elements(cpu_rays));
-        g.bench_function(
-            BenchmarkId::new(format!("{name} cpu"), cpu_rays / PROBES as u64),
-            |b| {
-                b.iter(|| {
-                    let control = BakeControl::default();
-                    let mut cpu = CpuBackend::new(&tracer).expect("valid inputs");
-                    black_box(trace_points(&mut cpu, &points, 3, RAYS, control).expect("traced"))
-                })
-            },
-        );
-        if let Some(gpu) = &gpu {
-            let device = GpuProbeTracer::new(gpu.clone(), &tracer, &bvh).expect("scene uploads");
-            // A first call sizes the dispatches.
-            let (_, stats) = device
-                .trace_probes::<9>(&points, &ids, RAYS)
-                .expect("traced");
-            g.throughput(Throughput::Elements(stats.rays));
+        for (tracer, label) in [
+            (&paths, name.to_owned()),
+            (&cached, format!("{name} cache")),
+        ] {
+            let cpu_rays: u64 = points
+                .iter()
+                .zip(&ids)
+                .map(|(p, &id)| tracer.trace_probe::<9>(*p, id, RAYS).rays_traced)
+                .sum();
+            g.throughput(Throughput::Elements(cpu_rays));
             g.bench_function(
-                BenchmarkId::new(format!("{name} vulkan"), stats.rays / PROBES as u64),
+                BenchmarkId::new(format!("{label} cpu"), cpu_rays / PROBES as u64),
                 |b| {
                     b.iter(|| {
+                        let control = BakeControl::default();
+                        let mut cpu = CpuBackend::new(tracer).expect("valid inputs");
                         black_box(
-                            device
-                                .trace_probes::<9>(&points, &ids, RAYS)
-                                .expect("traced"),
+                            trace_points(&mut cpu, &points, 3, RAYS, control).expect("traced"),
                         )
                     })
                 },
             );
+            if let Some(gpu) = &gpu {
+                let device = GpuProbeTracer::new(gpu.clone(), tracer, &bvh).expect("scene uploads");
+                // A first call sizes the dispatches.
+                let (_, stats) = device
+                    .trace_probes::<9>(&points, &ids, RAYS)
+                    .expect("traced");
+                g.throughput(Throughput::Elements(stats.rays));
+                g.bench_function(
+                    BenchmarkId::new(format!("{label} vulkan"), stats.rays / PROBES as u64),
+                    |b| {
+                        b.iter(|| {
+                            black_box(
+                                device
+                                    .trace_probes::<9>(&points, &ids, RAYS)
+                                    .expect("traced"),
+                            )
+                        })
+                    },
+                );
+            }
         }
     }
     g.finish();

@@ -142,19 +142,38 @@ fn the_debug_messenger_canary_is_heard() {
     assert!(m.iter().any(|m| m.contains("irv canary")), "{m:?}");
 }
 
+/// Both estimators: each ray tracing its own path, and the bake's (rays reading the
+/// radiance cache, solved once on the CPU and uploaded).
 #[test]
 fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
     use irv_bake::BakeConfig;
+    use irv_bake::control::BakeControl;
     use irv_bake::trace::vulkan::GpuProbeTracer;
     let Some(gpu) = gpu() else { return };
     let gpu = std::sync::Arc::new(gpu);
     let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
-    for name in ["cornell-box", "doorway-room", "open-yard"] {
+    for (name, cached) in ["cornell-box", "doorway-room", "open-yard"]
+        .into_iter()
+        .flat_map(|n| [(n, false), (n, true)])
+    {
         let scene = Scene::load(&assets.join(format!("{name}.gltf"))).unwrap();
         let config = BakeConfig::load(&assets.join(format!("{name}.toml"))).unwrap();
         let settings = config.grid_settings(config.sky().unwrap());
         let bvh = Bvh::build(&scene.triangles);
-        let tracer = settings.probe.tracer(&scene, &bvh);
+        let tracer = if cached {
+            let t = settings
+                .probe
+                .bake_tracer(&scene, &bvh, settings.spacing, BakeControl::default())
+                .unwrap();
+            assert!(
+                t.cache().is_some(),
+                "{name}: the bundled config bakes with a cache"
+            );
+            t
+        } else {
+            settings.probe.tracer(&scene, &bvh)
+        };
+        let name = format!("{name}{}", if cached { " (cache)" } else { "" });
         let device = GpuProbeTracer::new(gpu.clone(), &tracer, &bvh).unwrap();
         let (bounds, _) = config.bake_box(&scene);
         let mut rng = Rng(17);
@@ -177,7 +196,10 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
             let samples: Vec<Vec3> = tracer
                 .probe_directions(id, rays)
                 .enumerate()
-                .map(|(i, d)| tracer.radiance(*p, d, id, i as u32, rays).0)
+                .map(|(i, d)| match tracer.cache() {
+                    Some(c) => tracer.cached_radiance(c, *p, d, rays).0,
+                    None => tracer.radiance(*p, d, id, i as u32, rays).0,
+                })
                 .collect();
             for c in 0..3 {
                 let v: Vec<f64> = samples
@@ -213,11 +235,14 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
             positions.len(),
             stats.dispatches
         );
-        // Same estimator and random numbers: most probes match to rounding.
-        assert!(
-            identical * 2 >= positions.len(),
-            "{name}: only {identical} probes match"
-        );
+        // Same estimator and random numbers: most probes match to rounding. With the
+        // cache a ray's radiance draws no random numbers on the device, so nearly all do.
+        let least = if cached {
+            positions.len() * 9 / 10
+        } else {
+            positions.len().div_ceil(2)
+        };
+        assert!(identical >= least, "{name}: only {identical} probes match");
     }
     assert_no_validation_messages(&gpu);
 }
@@ -227,7 +252,6 @@ fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
     use irv_bake::Backend;
     use irv_bake::control::BakeControl;
     use irv_bake::place::grid::{GridSettings, bake_grid};
-    use irv_bake::trace::probe::CacheSettings;
     use irv_bake::trace::probe::{PathSettings, ProbeSettings};
     use irv_bake::trace::vulkan::SimulatedLoss;
     use std::sync::Arc;
@@ -242,10 +266,6 @@ fn a_lost_device_is_recreated_once_then_the_cpu_finishes() {
     let settings = GridSettings {
         spacing: 1.0,
         probe: ProbeSettings {
-            cache: CacheSettings {
-                enabled: false,
-                ..Default::default()
-            },
             rays: 64,
             path: PathSettings {
                 bounces: 2,
@@ -337,8 +357,6 @@ fn an_octree_bake_on_the_device_builds_the_cpu_tree() {
     let mut settings = config.grid_settings(config.sky().unwrap());
     settings.spacing = 0.5;
     settings.probe.rays = 64;
-    // The device reads no radiance cache yet: the device's estimator is the paths'.
-    settings.probe.cache.enabled = false;
     let octree = OctreeSettings {
         max_level: 2,
         tolerance: 0.2,
@@ -415,7 +433,7 @@ fn the_device_finds_probes_inside_double_sided_solids() {
     use irv_bake::control::BakeControl;
     use irv_bake::fixup::{InvalidProbes, ValiditySettings};
     use irv_bake::place::grid::{GridSettings, bake_grid};
-    use irv_bake::trace::probe::{CacheSettings, ProbeSettings};
+    use irv_bake::trace::probe::ProbeSettings;
     use irv_bake::trace::vulkan::VulkanOptions;
     if gpu().is_none() {
         return;
@@ -431,10 +449,6 @@ fn the_device_finds_probes_inside_double_sided_solids() {
         spacing: 0.25,
         bands: 1,
         probe: ProbeSettings {
-            cache: CacheSettings {
-                enabled: false,
-                ..Default::default()
-            },
             rays: 64,
             sky: irv_bake::Sky::Constant(Vec3::ONE),
             ..Default::default()

@@ -299,8 +299,9 @@ fn the_vulkan_backend_bakes_the_same_volume() {
     // On lavapipe in CI (a missing device is a failure there); elsewhere whatever device
     // exists, or a note and nothing.
     let scene = root().join("assets/scenes/doorway-room.gltf");
-    // The device reads no radiance cache yet: both bake the paths' estimator.
-    let config = paths_only_config("doorway-paths.toml");
+    // The bundled config: light samples at the probe and the radiance cache, which the
+    // CPU solves and the device reads.
+    let config = root().join("assets/scenes/doorway-room.toml");
     let bake_with = |backend: &str, out: &PathBuf| {
         bake(
             &scene,

@@ -193,13 +193,6 @@ pub fn select<'t>(
             ));
             Box::new(cpu)
         }
-        Backend::Vulkan(_) if tracer.cache().is_some() => {
-            warnings.push(
-                "the Vulkan backend does not read the radiance cache yet; baking on the CPU"
-                    .to_owned(),
-            );
-            Box::new(cpu)
-        }
         Backend::Vulkan(options) => {
             let options = options.clone();
             let open = move || {

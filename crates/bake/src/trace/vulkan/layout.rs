@@ -52,7 +52,7 @@ mirrors! {
     ProbeParams = bake_probe::Params {
         ray_count, first_ray, bounces, rr_from, seed32, light_count, emitter_count, sky_kind,
         sky_width, sky_height, sky_offset, sky_table, sky_color, probe_lights, probe_rays,
-        sky_at_probe; pad = pad
+        sky_at_probe, cache; pad = pad
     };
     GpuMaterial = bake_probe::Material {
         base, emissive, flags, cutoff, base_tex, emissive_tex; pad = pad

@@ -30,8 +30,8 @@ pub(crate) const PROJECTED_PER_PROBE: usize = 27;
 /// How long one dispatch may take before the device counts as lost.
 pub(crate) const DISPATCH_TIMEOUT: Duration = Duration::from_secs(10);
 
-/// Bindings of the probe kernel: the uniform and twelve storage buffers.
-pub(crate) const PROBE_BINDINGS: u32 = 13;
+/// Bindings of the probe kernel: the uniform and fourteen storage buffers.
+pub(crate) const PROBE_BINDINGS: u32 = 15;
 
 /// Aim for dispatches of this length (the watchdog limit on desktops is ~2 s; the issue
 /// asks for ≤ 100 ms).
@@ -67,7 +67,8 @@ pub(crate) struct ProbeParams {
     pub(crate) probe_lights: u32,
     pub(crate) probe_rays: u32,
     pub(crate) sky_at_probe: u32,
-    pub(crate) pad: [u32; 2],
+    pub(crate) cache: u32,
+    pub(crate) pad: u32,
 }
 
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -144,6 +145,9 @@ pub struct GpuProbeTracer<'t> {
     /// Bindings 1..=10: nodes, triangles, uvs, materials, texels, textures, lights,
     /// emitters, entry_of, sky cells.
     pub(crate) scene: Vec<Buffer>,
+    /// Bindings 13 and 14: the radiance cache's spans and records (one dummy entry
+    /// each without a cache).
+    pub(crate) cache: Vec<Buffer>,
     pub(crate) params: ProbeParams,
     /// Rays per dispatch, adapted from the timestamps.
     pub(crate) batch: std::cell::Cell<usize>,
@@ -178,8 +182,8 @@ pub struct GpuStats {
 }
 
 impl<'t> GpuProbeTracer<'t> {
-    /// Uploads `bvh` (built over `tracer`'s scene), the materials, textures, lights and
-    /// light-sampling tables.
+    /// Uploads `bvh` (built over `tracer`'s scene), the materials, textures, lights,
+    /// light-sampling tables and the tracer's radiance cache.
     pub fn new(
         gpu: Arc<Gpu>,
         tracer: &'t crate::trace::integrator::Tracer<'t>,
@@ -358,6 +362,16 @@ impl<'t> GpuProbeTracer<'t> {
         for bytes in uploads {
             buffers.push(gpu.upload(bytes, storage)?);
         }
+        let no_spans = [[u32::MAX, 0u32]];
+        let no_records = [[0.0f32; 4]];
+        let (spans, records) = match tracer.cache() {
+            Some(c) if !c.spans().is_empty() && !c.records().is_empty() => (c.spans(), c.records()),
+            _ => (&no_spans[..], &no_records[..]),
+        };
+        let cache = vec![
+            gpu.upload(bytemuck::cast_slice(spans), storage)?,
+            gpu.upload(bytemuck::cast_slice(records), storage)?,
+        ];
         let kernel = Kernel::new(gpu, BAKE_PROBE_SPV, PROBE_BINDINGS)?;
         let project = match Kernel::new(gpu, BAKE_PROJECT_SPV, 4) {
             Ok(k) => k,
@@ -384,7 +398,8 @@ impl<'t> GpuProbeTracer<'t> {
             probe_lights: 0,
             probe_rays: 0,
             sky_at_probe: tracer.samples_sky_at_probe() as u32,
-            pad: [0; 2],
+            cache: tracer.cache().is_some() as u32,
+            pad: 0,
         };
         Ok(Self {
             gpu: gpu_arc.clone(),
@@ -392,6 +407,7 @@ impl<'t> GpuProbeTracer<'t> {
             kernel,
             project,
             scene: buffers,
+            cache,
             params,
             // Small first: a CPU device (lavapipe) may be a thousand times slower than a
             // GPU; the timestamps grow it from there.
@@ -456,6 +472,7 @@ impl<'t> GpuProbeTracer<'t> {
             bind.extend(self.scene.iter());
             bind.push(prim_b);
             bind.push(out_b);
+            bind.extend(self.cache.iter());
             self.kernel.bind(gpu, &bind);
             let mut first = 0;
             while first < n {
@@ -575,5 +592,6 @@ impl Drop for GpuProbeTracer<'_> {
         // Before the fields drop: `gpu` (the last `Arc` may destroy the device) comes
         // first among them.
         self.scene.clear();
+        self.cache.clear();
     }
 }
