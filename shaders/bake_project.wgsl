@@ -6,7 +6,9 @@
 // l(l+1)+m). The firefly clamp and the statistics the bake reports (back faces, the
 // nearest back face, rays traced, clamped and total energy) are reduced the same way;
 // the host adds the punctual lights the probe sees and the 4π/N weight's rounding is the
-// same on every device.
+// same on every device. The probe's noise comes from the tree too: after its first three
+// steps lanes 0–7 hold the sums of rays i ≡ lane (mod 8), the interleaved groups of
+// `NoiseGroups` (crates/bake/src/trace/estimator.rs), whose spread is reported.
 
 struct Params {
     probe_count: u32,
@@ -24,13 +26,31 @@ struct Params {
 @group(0) @binding(1) var<storage, read> primary: array<PrimaryRay>;
 @group(0) @binding(2) var<storage, read> result: array<RayResult>;
 // Per probe, 27 vec4: 25 coefficients (rgb), then (back faces, nearest back t or -1,
-// its ray, rays traced) and (clamped energy, total energy, 0, 0), energies as Σ luminance.
+// its ray, rays traced) and (clamped energy, total energy, groups' spread, 0), energies as
+// Σ luminance, the spread Σ_k Â_k² Σ_g (8·s_gk − S_k)² of luminance over bands 0–2.
 @group(0) @binding(3) var<storage, read_write> projected: array<vec4<f32>>;
 
 const PER_PROBE: u32 = 27u;
 const NO_BACK: f32 = 0x1.fffffep+127f;
 
 var<workgroup> partial: array<vec4<f32>, 64>;
+// Luminance of the eight groups' sums of one coefficient.
+var<workgroup> groups: array<f32, 8>;
+
+const NOISE_GROUPS: u32 = 8u;
+const NOISE_COEFFS: u32 = 9u;
+
+// `NOISE_WEIGHTS`: Â_l² of coefficient k (bands 0–2).
+fn noise_weight(k: u32) -> f32 {
+    let pi2 = 9.869604401089358;
+    if k == 0u {
+        return pi2;
+    }
+    if k < 4u {
+        return pi2 * 4.0 / 9.0;
+    }
+    return pi2 / 16.0;
+}
 
 fn basis(d: vec3<f32>, k: u32) -> f32 {
     let x = d.x;
@@ -89,6 +109,20 @@ fn reduce_sum(lane: u32) {
     }
 }
 
+// `reduce_sum`, keeping the luminance of the eight groups' sums in `groups` on the way.
+fn reduce_sum_groups(lane: u32) {
+    workgroupBarrier();
+    for (var s = 32u; s > 0u; s = s / 2u) {
+        if lane < s {
+            partial[lane] += partial[lane + s];
+        }
+        workgroupBarrier();
+        if s == NOISE_GROUPS && lane < NOISE_GROUPS {
+            groups[lane] = luminance(partial[lane].xyz);
+        }
+    }
+}
+
 @compute @workgroup_size(64)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
     let probe = params.first_probe + wg.x;
@@ -133,11 +167,21 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) l
         }
     }
     let out = probe * PER_PROBE;
+    var spread = 0.0;
     for (var k = 0u; k < params.coeffs; k++) {
         partial[lane] = vec4<f32>(acc[k], 0.0);
-        reduce_sum(lane);
+        reduce_sum_groups(lane);
         if lane == 0u {
             projected[out + k] = partial[0];
+            if k < NOISE_COEFFS {
+                let whole = luminance(partial[0].xyz);
+                var sum = 0.0;
+                for (var g = 0u; g < NOISE_GROUPS; g++) {
+                    let d = f32(NOISE_GROUPS) * groups[g] - whole;
+                    sum += d * d;
+                }
+                spread += noise_weight(k) * sum;
+            }
         }
         workgroupBarrier();
     }
@@ -164,6 +208,6 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) l
             t = -1.0;
         }
         projected[out + 25u] = vec4<f32>(sums.x, t, partial[0].y, sums.y);
-        projected[out + 26u] = vec4<f32>(sums.z, sums.w, 0.0, 0.0);
+        projected[out + 26u] = vec4<f32>(sums.z, sums.w, spread, 0.0);
     }
 }

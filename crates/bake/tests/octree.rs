@@ -742,3 +742,44 @@ fn bad_octree_settings_are_errors_not_panics() {
         assert!(e.to_string().contains(want), "{e} should mention {want}");
     }
 }
+
+/// A noisy bake (rays tracing their own paths, 32 of them, at 0.5 m): with the noise
+/// margin the error test stops refining what only the samples' noise makes differ, so
+/// the tree is smaller at the same tolerance, and the bake reports that noise.
+#[test]
+fn the_noise_margin_leaves_noise_unrefined() {
+    let mut d = doorway(32);
+    d.settings.spacing = 0.5;
+    d.settings.probe.cache.enabled = false;
+    d.settings.probe.light_samples_per_ray = 0.0;
+    let with = |noise_margin: f32| {
+        bake(
+            &d,
+            &OctreeSettings {
+                max_level: 2,
+                tolerance: 0.05,
+                gradient_threshold: 0.0,
+                noise_margin,
+                ..Default::default()
+            },
+        )
+    };
+    let (plain, margin) = (with(0.0), with(1.0));
+    eprintln!(
+        "noisy doorway: {} samples without the margin, {} with; noise mean {:.4} max {:.4}; error beyond noise mean {:.4}, plain {:.4}",
+        plain.bake.probes,
+        margin.bake.probes,
+        margin.bake.noise.mean,
+        margin.bake.noise.max,
+        margin.error_mean,
+        plain.error_mean
+    );
+    assert!(margin.bake.noise.mean > 0.01, "{:?}", margin.bake.noise);
+    assert!(
+        margin.bake.probes * 10 < plain.bake.probes * 9,
+        "{} against {} samples",
+        margin.bake.probes,
+        plain.bake.probes
+    );
+    assert!(margin.error_mean < plain.error_mean);
+}

@@ -175,3 +175,63 @@ fn the_radiance_cache_holds_a_furnace_exactly() {
         );
     }
 }
+
+/// The RMS irradiance over the sphere (lux, luminance, bands 0–2) of the difference of
+/// two L2 radiance estimates: what `ProbeResult::noise` is the standard error of.
+fn irradiance_rms_difference(a: &irv_sh::ShRgbL2, b: &irv_sh::ShRgbL2) -> f64 {
+    use core::f64::consts::PI;
+    let luminance = |c: Vec3| 0.2126 * c.x as f64 + 0.7152 * c.y as f64 + 0.0722 * c.z as f64;
+    let zonal = [PI, 2.0 * PI / 3.0, PI / 4.0];
+    let sum: f64 = (0..9)
+        .map(|k| {
+            let l = (k as f64).sqrt() as usize;
+            (zonal[l] * luminance(a[k] - b[k])).powi(2)
+        })
+        .sum();
+    (sum / (4.0 * PI)).sqrt()
+}
+
+/// Each probe's own standard error bounds its error against a converged estimate, and
+/// not loosely: over 24 points of the Cornell box, the mean squared error at 256 rays
+/// over the mean estimated variance is between 0.1 and 1 (the estimate is at most
+/// √10 ≈ 3.2× the actual error, never below it on average), for the unbiased path
+/// tracer and for the bake's estimator (against itself at 16,384 rays: the cache's
+/// noise, shared by both, is not the probe's). The groups are coarser sets than the
+/// whole, so they see less of its stratification: an upper estimate by design.
+#[test]
+fn each_probe_knows_its_own_noise() {
+    use irv_bake::{BakeConfig, Scene};
+    let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    let scene = Scene::load(&assets.join("cornell-box.gltf")).unwrap();
+    let config = BakeConfig::load(&assets.join("cornell-box.toml")).unwrap();
+    let settings = config.grid_settings(config.sky().unwrap());
+    let bvh = Bvh::build(&scene.triangles);
+    let (bounds, _) = config.bake_box(&scene);
+    let paths = settings.probe.tracer(&scene, &bvh);
+    let cached = settings
+        .probe
+        .bake_tracer(&scene, &bvh, settings.spacing, BakeControl::default())
+        .unwrap();
+    for (name, tracer) in [("paths", &paths), ("cache + lights", &cached)] {
+        let (mut err2, mut var, mut fine_noise) = (0.0f64, 0.0f64, 0.0f64);
+        let points = 24;
+        for i in 0..points {
+            let t = |k: u32| ((i * 3 + k) as f32 * 0.618_034 + 0.25).fract();
+            let p = bounds.min + (bounds.max - bounds.min) * Vec3::new(t(0), t(1), t(2));
+            let probe = 100 + i as u64;
+            let coarse = tracer.trace_probe::<9>(p, probe, 256);
+            let fine = tracer.trace_probe::<9>(p, probe, 16384);
+            err2 += irradiance_rms_difference(&coarse.sh, &fine.sh).powi(2);
+            var += (coarse.noise as f64).powi(2);
+            fine_noise += fine.noise as f64 / coarse.noise.max(1e-12) as f64;
+        }
+        let ratio = err2 / var;
+        let fine_noise = fine_noise / points as f64;
+        println!(
+            "{name}: mean squared error / mean estimated variance {ratio:.3}; noise at 16384 rays {fine_noise:.3} x that at 256"
+        );
+        assert!((0.1..=1.0).contains(&ratio), "{name}: {ratio}");
+        // 64× the rays: at least 8× less noise (1/√N), more where stratification pays.
+        assert!(fine_noise < 0.2, "{name}: {fine_noise}");
+    }
+}

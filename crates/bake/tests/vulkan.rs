@@ -223,6 +223,13 @@ fn gpu_probes_agree_with_the_cpu_backend_on_every_bundled_scene() {
                 got[k].back_face_fraction, want.back_face_fraction,
                 "{name}, probe {id}"
             );
+            // The noise from the device's reduction tree is the CPU's groups'.
+            assert!(
+                (got[k].noise - want.noise).abs() <= 1e-3 * want.noise + 1e-6,
+                "{name}, probe {id}: noise {} on the device, {} on the CPU",
+                got[k].noise,
+                want.noise
+            );
             if (0..9).all(|i| {
                 (got[k].sh[i] - want.sh[i]).abs().max_element()
                     <= 1e-4 * want.sh[0].abs().max_element().max(1e-6)

@@ -440,6 +440,10 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         octree.as_ref().map_or(bake.volume.bands, |o| o.baked_bands),
         bake.volume.bands
     );
+    println!(
+        "probe noise (relative standard error, an upper estimate from each probe's own rays; the radiance cache's not included): mean {:.4}, max {:.4}",
+        bake.noise.mean, bake.noise.max
+    );
     if settings.probe.path.firefly_clamp.is_some() {
         println!(
             "firefly clamp removed {:.3} % of the energy",
@@ -525,7 +529,7 @@ fn print_octree_summary(bake: &irv_bake::place::grid::GridBake, o: &OctreeBake) 
     println!("samples per level: {}", list(&o.samples_per_level));
     println!("leaves per level: {}", list(&o.leaves_per_level));
     println!(
-        "estimated interpolation error (relative, at {} tested leaves' child points): mean {:.4}, max {:.4}",
+        "estimated interpolation error beyond the samples' noise (relative, at {} tested leaves' child points): mean {:.4}, max {:.4}",
         o.tested_leaves, o.error_mean, o.error_max
     );
     if o.gradient_samples + o.gradients_dropped > 0 {

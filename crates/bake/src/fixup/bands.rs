@@ -38,10 +38,12 @@ impl Measure {
     /// Relative RMS irradiance difference of `diff` (coefficient-major RGB) against the
     /// sample `reference`, the largest over channels; bands `>= from` only.
     pub(crate) fn relative(&self, diff: &[f32], reference: &[f32], from: usize) -> f32 {
-        let mean = reference[..3].iter().map(|c| c.max(0.0)).sum::<f32>() / 3.0
-            * core::f32::consts::PI
-            * 0.5
-            * core::f32::consts::FRAC_1_PI.sqrt();
+        self.rms(diff, from) / (self.mean_irradiance_clamped(reference) + self.floor)
+    }
+
+    /// RMS irradiance of `diff` over the sphere, the largest over channels; bands
+    /// `>= from` only.
+    fn rms(&self, diff: &[f32], from: usize) -> f32 {
         let mut worst = 0.0f32;
         for c in 0..3 {
             let mut sum = 0.0f32;
@@ -50,14 +52,35 @@ impl Measure {
             }
             worst = worst.max(sum);
         }
-        let rms = (worst / (4.0 * core::f32::consts::PI)).sqrt();
-        rms / (mean + self.floor)
+        (worst / (4.0 * core::f32::consts::PI)).sqrt()
     }
 
-    /// Relative error of `predicted` against `actual`.
-    pub(crate) fn error(&self, actual: &[f32], predicted: &[f32]) -> f32 {
+    /// Relative error of `predicted` against `actual` beyond `noise` (an RMS
+    /// irradiance, lux; 0: the plain relative error): zero where the difference is
+    /// within it.
+    pub(crate) fn error_beyond(&self, actual: &[f32], predicted: &[f32], noise: f32) -> f32 {
         let diff: Vec<f32> = actual.iter().zip(predicted).map(|(a, b)| a - b).collect();
-        self.relative(&diff, actual, 0)
+        let excess = (self.rms(&diff, 0) - noise).max(0.0);
+        if excess == 0.0 {
+            return 0.0;
+        }
+        excess / (self.mean_irradiance_clamped(actual) + self.floor)
+    }
+
+    /// `noise` (an RMS irradiance, lux) relative to the sample `reference`, as
+    /// [`relative`](Self::relative) scales a difference.
+    pub(crate) fn relative_noise(&self, noise: f32, reference: &[f32]) -> f32 {
+        if noise == 0.0 {
+            return 0.0;
+        }
+        noise / (self.mean_irradiance_clamped(reference) + self.floor)
+    }
+
+    fn mean_irradiance_clamped(&self, c: &[f32]) -> f32 {
+        c[..3].iter().map(|c| c.max(0.0)).sum::<f32>() / 3.0
+            * core::f32::consts::PI
+            * 0.5
+            * core::f32::consts::FRAC_1_PI.sqrt()
     }
 }
 
@@ -94,4 +117,53 @@ pub fn band_truncation_errors(
             (sum / valid.len() as f64) as f32
         })
         .collect()
+}
+
+/// The probes' own Monte Carlo noise in the octree's error measure: each sample's
+/// standard error, over those valid where they were traced (not relocated or dilated), ([`ProbeResult::noise`](crate::trace::integrator::ProbeResult)) over
+/// its mean irradiance plus the floor.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NoiseStats {
+    /// Mean over the valid samples.
+    pub mean: f32,
+    /// Largest.
+    pub max: f32,
+}
+
+/// [`NoiseStats`] of samples of `bands²` RGB coefficients (`values`), their validity
+/// `flags` and standard errors `noise`, with the floor `error_floor` × the valid
+/// samples' mean irradiance.
+pub fn noise_stats(
+    values: &[f32],
+    flags: &[u8],
+    noise: &[f32],
+    bands: u8,
+    error_floor: f32,
+) -> NoiseStats {
+    let mut measure = Measure::new(bands);
+    let nb = measure.nb;
+    let valid: Vec<(&[f32], f32)> = values
+        .chunks_exact(nb * 3)
+        .zip(flags)
+        .zip(noise)
+        .filter(|((_, f), _)| **f == validity::VALID)
+        .map(|((c, _), n)| (c, *n))
+        .collect();
+    if valid.is_empty() {
+        return NoiseStats::default();
+    }
+    let mean = valid
+        .iter()
+        .map(|(c, _)| measure.mean_irradiance(c).max(0.0) as f64)
+        .sum::<f64>()
+        / valid.len() as f64;
+    measure.floor = error_floor * mean as f32;
+    let relative: Vec<f32> = valid
+        .iter()
+        .map(|(c, n)| measure.relative_noise(*n, c))
+        .collect();
+    NoiseStats {
+        mean: (relative.iter().map(|&r| r as f64).sum::<f64>() / relative.len() as f64) as f32,
+        max: relative.iter().copied().fold(0.0, f32::max),
+    }
 }

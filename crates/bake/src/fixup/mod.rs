@@ -19,7 +19,7 @@ use irv_sh::glam::Vec3;
 
 use crate::BakeError;
 
-pub use bands::band_truncation_errors;
+pub use bands::{NoiseStats, band_truncation_errors, noise_stats};
 pub use reach::UnreachableRegion;
 pub use validity::{InvalidProbes, ValiditySettings};
 

@@ -19,7 +19,9 @@ use crate::control::BakeControl;
 use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::gradients::{difference, usable_side};
 use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocation_target};
-use crate::fixup::{UnreachableRegion, band_truncation_errors, check_finite};
+use crate::fixup::{
+    NoiseStats, UnreachableRegion, band_truncation_errors, check_finite, noise_stats,
+};
 use crate::place::{check_settings, start_session};
 use crate::scene::{Aabb, Scene};
 use crate::trace::cache::CacheStats;
@@ -112,6 +114,8 @@ pub struct GridBake {
     /// Per band count `b` in `1..=bands`: the mean relative irradiance error of keeping
     /// only bands `< b` ([`band_truncation_errors`], floor 0.05).
     pub band_errors: Vec<f32>,
+    /// The probes' own Monte Carlo noise, in the same measure (floor 0.05).
+    pub noise: NoiseStats,
     /// Things the user should know (a device that failed and what took over).
     pub warnings: Vec<String>,
 }
@@ -168,6 +172,7 @@ pub fn bake_grid(
     let width = nb * 3;
     let mut values: Vec<f32> = Vec::with_capacity(positions.len() * width);
     let mut flags = Vec::with_capacity(positions.len());
+    let noise: Vec<f32> = traced.iter().map(|t| t.noise).collect();
     let (mut total_rays, mut clamped, mut energy) = (0u64, 0.0f64, 0.0f64);
     for (s, t) in traced.iter().enumerate() {
         check_finite(&t.coeffs, s, positions[s])?;
@@ -302,12 +307,9 @@ pub fn bake_grid(
     let report = run.finish();
     let mut warnings = report.warnings;
 
-    let band_errors = band_truncation_errors(
-        &values,
-        &flags,
-        settings.bands,
-        crate::place::octree::OctreeSettings::default().error_floor,
-    );
+    let floor = crate::place::octree::OctreeSettings::default().error_floor;
+    let band_errors = band_truncation_errors(&values, &flags, settings.bands, floor);
+    let noise = noise_stats(&values, &flags, &noise, settings.bands, floor);
     let coefficients =
         encode_coefficients(&values, settings.bands, settings.encoding, &mut warnings);
     let mut volume = VolumeData {
@@ -352,6 +354,7 @@ pub fn bake_grid(
         backend: report.backend,
         backend_stats: report.stats,
         band_errors,
+        noise,
         warnings,
     })
 }

@@ -259,3 +259,61 @@ pub(crate) fn cell_direction(z: f32, phi: f32) -> Vec3 {
     let a = 2.0 * PI * phi;
     Vec3::new(r * a.cos(), y, r * a.sin())
 }
+
+/// Interleaved groups a probe's estimate is split into to measure its own noise: ray
+/// (and light sample) `i` belongs to group `i mod NOISE_GROUPS`, so on the device the
+/// groups are the lanes of the projection's tree left after its first three steps.
+pub(crate) const NOISE_GROUPS: usize = 8;
+/// Coefficients the noise is measured on (bands 0–2: the irradiance beyond them is
+/// under 0.2 % of the total weight).
+pub(crate) const NOISE_COEFFS: usize = 9;
+
+/// `Â_l²` per coefficient of bands 0–2: irradiance weights of the radiance coefficients
+/// (Parseval, as the octree's error measure). `shaders/bake_project.wgsl` has the same.
+pub(crate) const NOISE_WEIGHTS: [f64; NOISE_COEFFS] = {
+    let a0 = core::f64::consts::PI * core::f64::consts::PI;
+    let a1 = a0 * 4.0 / 9.0;
+    let a2 = a0 / 16.0;
+    [a0, a1, a1, a1, a2, a2, a2, a2, a2]
+};
+
+/// A probe's estimate split into [`NOISE_GROUPS`] interleaved groups, in luminance:
+/// the spread of the groups' own estimates measures the Monte Carlo error of the whole.
+/// Each group is a coarser direction set than the whole and misses part of its
+/// stratification, so this is an upper estimate (`tests/probe.rs` holds it between 1×
+/// and 3.2× the actual error on the Cornell box).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct NoiseGroups {
+    sums: [[f64; NOISE_COEFFS]; NOISE_GROUPS],
+}
+
+impl NoiseGroups {
+    /// Adds term `index`, of luminance `value` (already weighted as in the estimate), in
+    /// direction basis values `y`.
+    pub(crate) fn add(&mut self, index: usize, y: &[f32], value: f64) {
+        let group = &mut self.sums[index % NOISE_GROUPS];
+        for (s, y) in group.iter_mut().zip(y) {
+            *s += value * *y as f64;
+        }
+    }
+
+    /// `Σ_k Â_k² Var(ĉ_k)`: the estimate's variance in the irradiance weights, from the
+    /// groups' spread `Σ_g (K·s_g − S)²` over `K(K−1)`.
+    pub(crate) fn variance(&self) -> f64 {
+        let k = NOISE_GROUPS as f64;
+        (0..NOISE_COEFFS)
+            .map(|c| {
+                let total: f64 = self.sums.iter().map(|g| g[c]).sum();
+                let spread: f64 = self.sums.iter().map(|g| (k * g[c] - total).powi(2)).sum();
+                NOISE_WEIGHTS[c] * spread
+            })
+            .sum::<f64>()
+            / (k * (k - 1.0))
+    }
+}
+
+/// The standard error of a probe's RMS irradiance over the sphere (lux, luminance) from
+/// the variance of its independent parts ([`NoiseGroups::variance`]).
+pub(crate) fn irradiance_noise(variance: f64) -> f32 {
+    (variance.max(0.0) / (4.0 * core::f64::consts::PI)).sqrt() as f32
+}

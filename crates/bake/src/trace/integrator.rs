@@ -27,7 +27,9 @@ use crate::accel::{Bvh, Hit, offset_ray_origin, triangle_extent};
 use crate::scene::sky::Sky;
 use crate::scene::{Alpha, Light, Scene};
 use crate::trace::cache::RadianceCache;
-use crate::trace::estimator::{Emitters, LightTables, Rng, SkyTable, luminance};
+use crate::trace::estimator::{
+    Emitters, LightTables, NOISE_GROUPS, NoiseGroups, Rng, SkyTable, irradiance_noise, luminance,
+};
 pub use crate::trace::estimator::{hash32, hash64, probe_rotation, seed32};
 use irv_sh::env::EnvMap;
 
@@ -80,6 +82,11 @@ pub struct ProbeResult<const N: usize> {
     /// direction (moving the probe that far along it, and a little more, leaves the
     /// geometry it is in).
     pub nearest_back_face: Option<(f32, Vec3)>,
+    /// The estimate's own standard error: of its RMS irradiance over the sphere (lux,
+    /// luminance, bands 0–2), from the spread of interleaved groups of its rays and
+    /// light samples, an upper estimate. Noise of the radiance cache the rays read is
+    /// not in it.
+    pub noise: f32,
 }
 
 /// Traces probes in one scene (the emitter and sky tables are built once).
@@ -379,6 +386,7 @@ impl<'a> Tracer<'a> {
         let mut nearest_back: Option<(f32, Vec3)> = None;
         let mut traced = 0u64;
         let (mut clamped, mut total) = (0.0f64, 0.0f64);
+        let mut groups = NoiseGroups::default();
         for (i, dir) in self.probe_directions(probe, n).enumerate() {
             let (mut radiance, back_face, count) = ray(dir, i as u32);
             traced += count;
@@ -404,9 +412,11 @@ impl<'a> Tracer<'a> {
             for k in 0..N {
                 acc[k] += radiance.as_dvec3() * (y[k] as f64 * weight);
             }
+            groups.add(i, &y, luminance(radiance) as f64 * weight);
         }
         traced += self.add_punctual(position, &mut acc);
-        traced += self.add_probe_lights(position, probe, n, &mut acc);
+        let (light_rays, light_variance) = self.add_probe_lights(position, probe, n, &mut acc);
+        traced += light_rays;
         let mut sh = ShRgb::<N>::ZERO;
         for k in 0..N {
             sh.coeffs[k] = acc[k].as_vec3();
@@ -418,6 +428,7 @@ impl<'a> Tracer<'a> {
             total_energy: total,
             rays_traced: traced,
             nearest_back_face: nearest_back,
+            noise: irradiance_noise(groups.variance() + light_variance),
         }
     }
 
@@ -436,7 +447,8 @@ impl<'a> Tracer<'a> {
     }
 
     /// Adds the probe's own light samples ([`with_probe_lights`](Self::with_probe_lights))
-    /// at `position` for a probe of `rays` rays; returns the shadow rays traced. Sample
+    /// at `position` for a probe of `rays` rays; returns the shadow rays traced and the
+    /// samples' variance ([`NoiseGroups::variance`]; independent of the rays'). Sample
     /// `j` draws its numbers from vertex 0 of ray `j` (paths start at vertex 1).
     fn add_probe_lights<const N: usize>(
         &self,
@@ -444,15 +456,16 @@ impl<'a> Tracer<'a> {
         probe: u64,
         rays: u32,
         acc: &mut [DVec3; N],
-    ) -> u64 {
+    ) -> (u64, f64) {
         let m = self.probe_lights(rays);
         if m == 0 {
-            return 0;
+            return (0, 0.0);
         }
         let uniform = rays.max(1) as f32 / (4.0 * PI);
         let sky = self.samples_sky_at_probe();
         let mut traced = 0u64;
-        let mut add = |dir: Vec3, radiance: Vec3, pdf: f32| {
+        let mut groups = NoiseGroups::default();
+        let mut add = |j: u32, dir: Vec3, radiance: Vec3, pdf: f32| {
             let mp = m as f32 * pdf;
             let w = power_heuristic(mp, uniform) / mp;
             let y: [f32; N] = basis::eval_basis_fixed(dir);
@@ -461,6 +474,7 @@ impl<'a> Tracer<'a> {
                 for k in 0..N {
                     acc[k] += l * y[k] as f64;
                 }
+                groups.add(j as usize, &y, luminance(radiance * w) as f64);
             }
         };
         for j in 0..m {
@@ -469,25 +483,27 @@ impl<'a> Tracer<'a> {
             if let Some((dir, le, pdf)) =
                 self.emitter_sample(position, None, u0, u1, u2, &mut traced)
             {
-                add(dir, le, pdf);
+                add(j, dir, le, pdf);
             }
             if sky && let Some(table) = &self.sky_table {
                 let (dir, pdf) = table.sample(rng.uniform(), rng.uniform(), rng.uniform());
                 if pdf > 0.0 {
                     traced += 1;
                     if !self.bvh.any_hit(position, dir, f32::INFINITY) {
-                        add(dir, self.sky.radiance(dir), pdf);
+                        add(j, dir, self.sky.radiance(dir), pdf);
                     }
                 }
             }
         }
-        traced
+        (traced, groups.variance())
     }
 
     /// A probe whose rays were projected elsewhere (the Vulkan backend's reduction):
     /// `sums[k]` is `Σ L(ω_i) Y_k(ω_i)` over the `rays` directions (clamped), the
-    /// energies `Σ luminance`; the 4π/N weight, the punctual lights and the probe's own
-    /// light samples are added here, as [`project_probe`](Self::project_probe) does.
+    /// energies `Σ luminance`, `ray_spread` the groups' spread of those sums
+    /// (`Σ_k Â_k² Σ_g (K·s_gk − S_k)²` in luminance); the 4π/N weight, the punctual lights
+    /// and the probe's own light samples are added here, as
+    /// [`project_probe`](Self::project_probe) does.
     #[allow(clippy::too_many_arguments)]
     pub fn finish_probe<const N: usize>(
         &self,
@@ -500,6 +516,7 @@ impl<'a> Tracer<'a> {
         traced: u64,
         clamped_luminance: f64,
         total_luminance: f64,
+        ray_spread: f64,
     ) -> ProbeResult<N> {
         let n = rays.max(1);
         let weight = 4.0 * core::f64::consts::PI / n as f64;
@@ -507,9 +524,11 @@ impl<'a> Tracer<'a> {
         for (a, s) in acc.iter_mut().zip(sums) {
             *a = s.as_dvec3() * weight;
         }
-        let traced = traced
-            + self.add_punctual(position, &mut acc)
-            + self.add_probe_lights(position, probe, n, &mut acc);
+        let traced = traced + self.add_punctual(position, &mut acc);
+        let (light_rays, light_variance) = self.add_probe_lights(position, probe, n, &mut acc);
+        let traced = traced + light_rays;
+        let groups = NOISE_GROUPS as f64;
+        let ray_variance = ray_spread * weight * weight / (groups * (groups - 1.0));
         let mut sh = ShRgb::<N>::ZERO;
         for k in 0..N {
             sh.coeffs[k] = acc[k].as_vec3();
@@ -521,6 +540,7 @@ impl<'a> Tracer<'a> {
             total_energy: total_luminance * weight,
             rays_traced: traced,
             nearest_back_face,
+            noise: irradiance_noise(ray_variance + light_variance),
         }
     }
 

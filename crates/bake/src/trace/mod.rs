@@ -103,6 +103,8 @@ pub struct Traced {
     pub clamped: f64,
     /// Energy before clamping.
     pub energy: f64,
+    /// The estimate's standard error ([`ProbeResult::noise`]).
+    pub noise: f32,
 }
 
 impl<const N: usize> From<ProbeResult<N>> for Traced {
@@ -114,6 +116,7 @@ impl<const N: usize> From<ProbeResult<N>> for Traced {
             rays: r.rays_traced,
             clamped: r.clamped_energy,
             energy: r.total_energy,
+            noise: r.noise,
         }
     }
 }

@@ -34,6 +34,8 @@ pub(super) struct Store {
     pub(super) coeffs: Vec<f32>,
     pub(super) flags: Vec<u8>,
     pub(super) depth: Vec<f32>,
+    /// Each sample's standard error ([`Traced::noise`](crate::trace::Traced)).
+    pub(super) noise: Vec<f32>,
     /// Where each relocated sample was traced.
     pub(super) relocated_to: HashMap<u32, Vec3>,
     /// Coefficients per sample.
@@ -54,6 +56,7 @@ impl Store {
             coeffs: Vec::new(),
             flags: Vec::new(),
             depth: Vec::new(),
+            noise: Vec::new(),
             relocated_to: HashMap::new(),
             nb,
             rays: 0,
@@ -107,6 +110,7 @@ impl Store {
             self.coeffs.extend(&t.coeffs);
             self.flags.push(flag);
             self.depth.push(f32::NAN);
+            self.noise.push(t.noise);
             if flag == validity::INSIDE_GEOMETRY
                 && relocates
                 && let Some(to) = relocation_target(t, positions[k], limit, push)
@@ -145,6 +149,11 @@ impl Store {
     pub(super) fn coeffs_at(&self, p: [u32; 3]) -> &[f32] {
         let s = self.index[&p] as usize;
         &self.coeffs[s * self.nb * 3..(s + 1) * self.nb * 3]
+    }
+
+    /// The standard error of the sample at `p`.
+    pub(super) fn noise_at(&self, p: [u32; 3]) -> f32 {
+        self.noise[self.index[&p] as usize]
     }
 }
 

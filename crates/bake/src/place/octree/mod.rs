@@ -21,7 +21,10 @@
 //! The error of a prediction is the RMS over the sphere of the irradiance difference
 //! (each band weighted by the clamped-cosine factor, Parseval), divided by the sample's
 //! mean irradiance plus `error_floor` × the volume's mean: a relative error that does
-//! not demand precision in near-black corners.
+//! not demand precision in near-black corners. With `noise_margin` > 0 only what exceeds
+//! that many standard errors of the difference counts (the samples' own noise,
+//! [`Traced::noise`](crate::trace::Traced), the point's and its prediction's, taken as
+//! independent), so noise is not refined.
 //!
 //! All samples use the same directions and random numbers (common random numbers), so
 //! Monte Carlo noise is smooth across the volume and the error test measures lighting,
@@ -48,10 +51,10 @@ use serde_json::json;
 use crate::BakeError;
 use crate::accel::Bvh;
 use crate::control::BakeControl;
-use crate::fixup::band_truncation_errors;
 use crate::fixup::bands::Measure;
 use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::validity::dilate;
+use crate::fixup::{band_truncation_errors, noise_stats};
 use crate::place::grid::{GridBake, GridSettings};
 use crate::place::{check_settings, start_session};
 use crate::scene::{Aabb, Scene};
@@ -80,6 +83,9 @@ pub struct OctreeSettings {
     pub tolerance: f32,
     /// Fraction of the volume's mean irradiance added to every error's denominator.
     pub error_floor: f32,
+    /// Standard errors of the samples' own noise discounted from every error (error
+    /// test, edge heuristic); 0 compares the samples as they are.
+    pub noise_margin: f32,
     /// Look deeper in cells that contain geometry.
     pub geometry: bool,
     /// Look deeper where a corner's harmonic mean scene depth is below this multiple of
@@ -107,6 +113,10 @@ impl Default for OctreeSettings {
             min_level: 0,
             tolerance: 0.1,
             error_floor: 0.05,
+            // Off: samples share their directions and random numbers, so neighbours'
+            // noise largely cancels in the error test, and discounting each sample's
+            // own (larger) noise leaves real error unrefined (docs/BENCHMARKS.md).
+            noise_margin: 0.0,
             geometry: true,
             // Off: it makes the bake trace several times more positions for the same tree
             // (the error test already finds what it would; docs/BENCHMARKS.md).
@@ -134,7 +144,8 @@ pub struct OctreeBake {
     pub traced_samples: usize,
     /// Leaves whose error was tested (all but those at the deepest level).
     pub tested_leaves: usize,
-    /// Mean of the tested leaves' largest errors.
+    /// Mean of the tested leaves' largest errors (beyond the samples' noise,
+    /// [`OctreeSettings::noise_margin`]).
     pub error_mean: f32,
     /// Largest error of a tested leaf.
     pub error_max: f32,
@@ -188,6 +199,7 @@ pub fn bake_octree(
     for (name, v) in [
         ("tolerance", octree.tolerance),
         ("error_floor", octree.error_floor),
+        ("noise_margin", octree.noise_margin),
         ("depth_ratio", octree.depth_ratio),
         ("gradient_threshold", octree.gradient_threshold),
         ("gradient_gain", octree.gradient_gain),
@@ -257,9 +269,11 @@ pub fn bake_octree(
     let kept_cells = tree.kept_cells;
     let mut values: Vec<f32> = Vec::with_capacity(keys.len() * nb * 3);
     let mut flags: Vec<u8> = Vec::with_capacity(keys.len());
+    let mut noise: Vec<f32> = Vec::with_capacity(keys.len());
     for &s in &sample_of {
         values.extend(&store.coeffs[s * nb * 3..(s + 1) * nb * 3]);
         flags.push(store.flags[s]);
+        noise.push(store.noise[s]);
     }
     let relocated_kept = flags
         .iter()
@@ -314,6 +328,7 @@ pub fn bake_octree(
     // Bands: what truncating each sample to fewer bands costs, and the choice.
     let baked_bands = settings.bands;
     let band_errors = band_truncation_errors(&values, &flags, baked_bands, octree.error_floor);
+    let noise = noise_stats(&values, &flags, &noise, baked_bands, octree.error_floor);
     let bands = match octree.band_target {
         Some(target) => (1..=baked_bands)
             .find(|&b| band_errors[b as usize - 1] <= target)
@@ -385,6 +400,9 @@ pub fn bake_octree(
             ("error_floor", json!(octree.error_floor)),
             ("estimated_error_mean", json!(error_mean)),
             ("estimated_error_max", json!(error_max)),
+            ("noise_margin", json!(octree.noise_margin)),
+            ("noise_mean", json!(noise.mean)),
+            ("noise_max", json!(noise.max)),
         ],
     );
     let probes = keys.len();
@@ -435,6 +453,7 @@ pub fn bake_octree(
             backend: report.backend,
             backend_stats: report.stats,
             band_errors: band_errors.clone(),
+            noise,
             warnings,
         },
         samples_per_level,

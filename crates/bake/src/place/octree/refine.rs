@@ -137,7 +137,9 @@ pub(super) fn refine(
                             continue;
                         }
                         let (x, y) = (store.coeffs_at(corners[k]), store.coeffs_at(corners[j]));
-                        if ctx.measure.error(x, y) > octree.gradient_threshold {
+                        let noise = store.noise_at(corners[k]).hypot(store.noise_at(corners[j]));
+                        let e = ctx.measure.error_beyond(x, y, octree.noise_margin * noise);
+                        if e > octree.gradient_threshold {
                             forced = true;
                             break 'edges;
                         }
@@ -178,6 +180,8 @@ pub(super) fn refine(
                 }
                 let mut predicted = vec![0.0f32; nb * 3];
                 let mut total = 0.0f32;
+                // Σ w² σ² of the corners, for the prediction's own noise.
+                let mut noise2 = 0.0f32;
                 for (k, v) in values.iter().enumerate() {
                     let w: f32 = (0..3)
                         .map(|a| {
@@ -189,6 +193,7 @@ pub(super) fn refine(
                         && w > 0.0
                     {
                         total += w;
+                        noise2 += (w * store.noise_at(corners[k])).powi(2);
                         for (q, x) in predicted.iter_mut().zip(v.iter()) {
                             *q += w * x;
                         }
@@ -196,7 +201,11 @@ pub(super) fn refine(
                 }
                 let e = if total > 0.0 {
                     predicted.iter_mut().for_each(|q| *q /= total);
-                    ctx.measure.error(store.coeffs_at(p), &predicted)
+                    let actual = store.coeffs_at(p);
+                    // Only what exceeds the difference's noise is interpolation error.
+                    let noise = (store.noise_at(p).powi(2) + noise2 / (total * total)).sqrt();
+                    ctx.measure
+                        .error_beyond(actual, &predicted, octree.noise_margin * noise)
                 } else {
                     f32::INFINITY
                 };

@@ -560,7 +560,7 @@ impl<'t> GpuProbeTracer<'t> {
                     .map(|c| Vec3::new(c[0], c[1], c[2]))
                     .collect();
                 let [back, t, ray, traced] = rows[25];
-                let [clamped, total, _, _] = rows[26];
+                let [clamped, total, spread, _] = rows[26];
                 total_rays += traced as u64;
                 let nearest = (t >= 0.0).then(|| (t, primary[k * per + ray as usize].dir.into()));
                 self.tracer.finish_probe::<N>(
@@ -573,6 +573,7 @@ impl<'t> GpuProbeTracer<'t> {
                     traced as u64,
                     clamped as f64,
                     total as f64,
+                    spread as f64,
                 )
             })
             .collect();
