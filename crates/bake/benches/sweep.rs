@@ -1,15 +1,18 @@
 //! Run time against error (`cargo xtask bench sweep`): for every bundled scene, one bake
 //! per setting around the scene's own settings (`assets/scenes/NAME.toml`), varying one
 //! thing at a time — rays per probe, bounces, bands, uniform spacing against adaptive
-//! tolerance, interpolation mode, gradient step, encoding, backend — and for each: bake time, file
-//! bytes, query time and the irradiance error against a reference.
+//! tolerance, interpolation mode, gradient step, the probe estimator (paths only, the
+//! radiance cache's texel and gather rays), encoding, backend — and for each: bake time,
+//! file bytes, query time and the irradiance error against a reference.
 //!
 //! The reference is `trace_points` (what `irv reference` runs) at K random points in
 //! open space with many rays and L6, cached under `target/irv/reference/` by a hash of
 //! the scene, its settings and the reference's own settings. The error is measured at
 //! those points for random unit normals: per (point, normal), the largest channel's
 //! |E − E_ref| over the reference's mean irradiance at that point plus 5 % of the
-//! scene's mean; RMS and maximum over all pairs.
+//! scene's mean; RMS and maximum over all pairs. The reference's own noise is bounded
+//! by tracing the same points at 1/16 of its rays (a quarter of their difference) and
+//! printed beside the smallest error the sweep scores.
 //!
 //! Near surfaces (issue 27): points 0.05–0.3 m in front of floors, furniture tops and
 //! walls, both sides (`tests/common/near_surface.rs`), against `trace_points` at
@@ -216,6 +219,21 @@ impl Reference {
             std::fs::write(c, text).unwrap();
         }
         reference
+    }
+
+    /// (RMS, max) of the relative irradiance error of `other` (the same points and
+    /// normals, traced with fewer rays) against this one.
+    fn difference(&self, other: &Reference) -> (f32, f32) {
+        let mut sum = 0.0f64;
+        let mut max = 0.0f32;
+        for (k, ((_, _, want), (_, _, got))) in self.pairs.iter().zip(&other.pairs).enumerate() {
+            let denominator =
+                self.point_mean[k / NORMALS_PER_POINT].max(0.0) + ERROR_FLOOR * self.mean;
+            let e = (*got - *want).abs().max_element() / denominator;
+            sum += (e as f64) * (e as f64);
+            max = max.max(e);
+        }
+        (((sum / self.pairs.len().max(1) as f64).sqrt()) as f32, max)
     }
 
     /// (RMS, max) of the relative irradiance error of `vol` in `mode`.
@@ -574,6 +592,32 @@ fn settings_for(
             s.encoding = e
         }));
     }
+    // The estimator (issue 28): rays tracing their own paths as before the cache, and
+    // the cache's resolution and gather rays around the scene's own.
+    if !smoke {
+        let cache = base_grid.probe.cache;
+        for k in [1u32, 4] {
+            out.push(with(
+                "estimator",
+                format!("paths only, {}x rays", k),
+                &|s| {
+                    s.grid.probe.cache.enabled = false;
+                    s.grid.probe.light_samples_per_ray = 0.0;
+                    s.grid.probe.rays *= k;
+                },
+            ));
+        }
+        for texel in [cache.texel * 0.5, cache.texel * 2.0] {
+            out.push(with("estimator", format!("cache texel {texel}"), &|s| {
+                s.grid.probe.cache.texel = texel
+            }));
+        }
+        for rays in [cache.rays / 4, cache.rays * 4] {
+            out.push(with("estimator", format!("cache {rays} rays"), &|s| {
+                s.grid.probe.cache.rays = rays
+            }));
+        }
+    }
     // The smoke run leaves Vulkan to tests/vulkan.rs (device start-up is most of it).
     if !smoke {
         out.push(with("backend", "vulkan".into(), &|s| s.vulkan = true));
@@ -588,7 +632,7 @@ fn main() {
     let only: Option<Vec<String>> = std::env::var("IRV_SWEEP_SCENES")
         .ok()
         .map(|s| s.split(',').map(str::to_owned).collect());
-    let (points, reference_rays) = if smoke { (8, 64) } else { (256, 8192) };
+    let (points, reference_rays) = if smoke { (8, 64) } else { (256, 65_536) };
     let near_rays: u32 = std::env::var("IRV_SWEEP_NEAR_RAYS")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -597,6 +641,8 @@ fn main() {
     let vulkan = VulkanOptions::default();
     let mut rows: Vec<Row> = Vec::new();
     let mut notes: Vec<String> = Vec::new();
+    // Per scene: the bound on the reference's own noise (rms, max).
+    let mut reference_noise: Vec<(&str, f32, f32)> = Vec::new();
     let scenes: Vec<&SweepScene> = SCENES
         .iter()
         .filter(|s| {
@@ -644,6 +690,28 @@ fn main() {
             (bounds.min, bounds.max),
             points,
             reference_rays,
+        );
+        // The reference's own noise: the same points at 1/16 of the rays differ from it
+        // by about 4x its noise (1/√N, or less where the directions' stratification
+        // pays), so a quarter of that difference bounds it.
+        let check_rays = (reference_rays / 16).max(1);
+        let check_cache = cache
+            .as_ref()
+            .map(|c| c.with_file_name(format!("{}-{h:016x}-check.csv", sc.name)));
+        let check = Reference::load_or_trace(
+            check_cache.as_deref(),
+            &tracer,
+            (bounds.min, bounds.max),
+            points,
+            check_rays,
+        );
+        let (check_rms, check_max) = reference.difference(&check);
+        reference_noise.push((sc.name, check_rms / 4.0, check_max / 4.0));
+        eprintln!(
+            "{}: reference noise at most rms {:.4} / max {:.4} ({check_rays} rays differ by {check_rms:.4} / {check_max:.4})",
+            sc.name,
+            check_rms / 4.0,
+            check_max / 4.0
         );
         eprintln!(
             "{}: reference at {} points x {NORMALS_PER_POINT} normals, {reference_rays} rays ({})",
@@ -843,6 +911,21 @@ fn main() {
             r.near_max,
             r.near_energy_min,
             r.near_energy_max
+        );
+    }
+    println!(
+        "\n| scene | reference noise, at most (rms / max) | smallest error rms of the sweep | ratio |"
+    );
+    println!("|---|---|---|---|");
+    for (name, rms, max) in &reference_noise {
+        let least = rows
+            .iter()
+            .filter(|r| r.scene == *name)
+            .map(|r| r.err_rms)
+            .fold(f32::INFINITY, f32::min);
+        println!(
+            "| {name} | {rms:.4} / {max:.4} | {least:.4} | {:.2} |",
+            rms / least
         );
     }
     for n in notes {
