@@ -97,20 +97,10 @@ fn all_finite(v: vec3<f32>) -> bool {
     return all(abs(v) <= vec3<f32>(NO_BACK));
 }
 
-// Sums `partial` over the 64 lanes in a fixed tree; lane 0 ends with the total. Called
-// in uniform control flow by the whole workgroup.
+// Sums `partial` over the 64 lanes in a fixed tree; lane 0 ends with the total, and
+// `groups` holds the luminance of the eight groups' sums (rgb in `partial.xyz`) met on
+// the way. Called in uniform control flow by the whole workgroup.
 fn reduce_sum(lane: u32) {
-    workgroupBarrier();
-    for (var s = 32u; s > 0u; s = s / 2u) {
-        if lane < s {
-            partial[lane] += partial[lane + s];
-        }
-        workgroupBarrier();
-    }
-}
-
-// `reduce_sum`, keeping the luminance of the eight groups' sums in `groups` on the way.
-fn reduce_sum_groups(lane: u32) {
     workgroupBarrier();
     for (var s = 32u; s > 0u; s = s / 2u) {
         if lane < s {
@@ -170,7 +160,7 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_index) l
     var spread = 0.0;
     for (var k = 0u; k < params.coeffs; k++) {
         partial[lane] = vec4<f32>(acc[k], 0.0);
-        reduce_sum_groups(lane);
+        reduce_sum(lane);
         if lane == 0u {
             projected[out + k] = partial[0];
             if k < NOISE_COEFFS {

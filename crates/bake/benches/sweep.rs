@@ -224,31 +224,26 @@ impl Reference {
     /// (RMS, max) of the relative irradiance error of `other` (the same points and
     /// normals, traced with fewer rays) against this one.
     fn difference(&self, other: &Reference) -> (f32, f32) {
-        let mut sum = 0.0f64;
-        let mut max = 0.0f32;
-        for (k, ((_, _, want), (_, _, got))) in self.pairs.iter().zip(&other.pairs).enumerate() {
-            let denominator =
-                self.point_mean[k / NORMALS_PER_POINT].max(0.0) + ERROR_FLOOR * self.mean;
-            let e = (*got - *want).abs().max_element() / denominator;
-            sum += (e as f64) * (e as f64);
-            max = max.max(e);
-        }
-        (((sum / self.pairs.len().max(1) as f64).sqrt()) as f32, max)
+        self.score(|k, _, _| other.pairs[k].2)
     }
 
     /// (RMS, max) of the relative irradiance error of `vol` in `mode`.
     fn error(&self, vol: &Volume<'_>, mode: Mode) -> (f32, f32) {
+        self.score(|_, p, n| vol.sample::<25>(p, mode).irradiance(n))
+    }
+
+    /// (RMS, max) over the pairs of the relative error of `got(pair, point, normal)`.
+    fn score(&self, got: impl Fn(usize, Vec3, Vec3) -> Vec3) -> (f32, f32) {
         let mut sum = 0.0f64;
         let mut max = 0.0f32;
         for (k, (p, n, want)) in self.pairs.iter().enumerate() {
-            let got = vol.sample::<25>(*p, mode).irradiance(*n);
             let denominator =
                 self.point_mean[k / NORMALS_PER_POINT].max(0.0) + ERROR_FLOOR * self.mean;
-            let e = (got - *want).abs().max_element() / denominator;
+            let e = (got(k, *p, *n) - *want).abs().max_element() / denominator;
             sum += (e as f64) * (e as f64);
             max = max.max(e);
         }
-        (((sum / self.pairs.len() as f64).sqrt()) as f32, max)
+        (((sum / self.pairs.len().max(1) as f64).sqrt()) as f32, max)
     }
 }
 

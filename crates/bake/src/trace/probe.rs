@@ -45,7 +45,7 @@ pub struct ProbeSettings {
 impl Default for ProbeSettings {
     fn default() -> Self {
         Self {
-            rays: 1024,
+            rays: 2048,
             light_samples_per_ray: 0.25,
             sky: Sky::default(),
             seed: 0,
