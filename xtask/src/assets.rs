@@ -18,7 +18,7 @@ const CORNELL_TOML: &str = "\
 spacing = 0.5
 
 [probes]
-rays = 1024
+rays = 2048
 bounces = 4
 ";
 
@@ -34,7 +34,7 @@ max_level = 3
 tolerance = 0.2
 
 [probes]
-rays = 1024
+rays = 2048
 bounces = 3
 
 [sky]
@@ -58,6 +58,12 @@ bounces = 2
 [sky]
 map = \"../env/sky.hdr\"
 intensity = 300.0
+
+[cache]
+# Records 0.5 m apart (1 x the spacing) on its 40 m floor instead of 0.25 m: the sky
+# and the sun vary slowly there, and the finer cache only costs time (the sweep's
+# \"cache texel\" rows, `cargo xtask bench sweep`).
+texel = 1.0
 ";
 
 /// Every generated file: path relative to the root, contents.
