@@ -4,8 +4,8 @@
 //! Records sit on a lattice of barycentric points over each triangle, `k` steps per
 //! edge with `k` from the longest edge over the texel size (`[cache] texel` × the bake
 //! spacing), per side that can be lit (both sides of a double-sided material).
-//! Triangles shorter than half a texel (`k = 0`) share one record per texel-sized cell
-//! and facing axis, at the centroid of the first of them. A lookup interpolates the
+//! Triangles shorter than half a texel (`k = 0`) share one record per cell of half a
+//! texel and facing axis, at the centroid of the first of them. A lookup interpolates the
 //! three records of the lattice cell the point lies in, linearly, so the cache has no
 //! blocks; records whose gather rays mostly met back faces (under a wall that stands on
 //! the floor, inside a solid) are left out of the interpolation where a neighbour is
@@ -77,6 +77,11 @@ impl CacheSettings {
     }
 }
 
+/// The cell small triangles share a record in, in texels: a cluster's record holds for
+/// its whole cell, where a lattice interpolates between records a texel apart, so
+/// cells of half a texel resolve about what a lattice does (docs/BENCHMARKS.md,
+/// "Probe noise against time per probe").
+const CLUSTER_CELL: f32 = 0.5;
 /// Most lattice steps along a triangle's edge (33,153 records on one side).
 const MAX_STEPS: u32 = 256;
 /// A record whose gather rays met back faces more often than this is not interpolated
@@ -219,10 +224,11 @@ impl RadianceCache {
             for side in 0..(1 + double as usize) {
                 let n = if side == 0 { ng } else { -ng };
                 if k == 0 {
-                    // Triangles under half a texel share one record per texel-sized
-                    // cell and facing axis: a record per triangle would cost a dense
-                    // mesh's triangle count in gathers, for detail no lookup resolves.
-                    let cell = (centroid / texel).floor();
+                    // Triangles under half a texel share one record per cell
+                    // (`CLUSTER_CELL`) and facing axis: a record per triangle would cost
+                    // a dense mesh's triangle count in gathers, for detail no lookup
+                    // resolves.
+                    let cell = (centroid / (CLUSTER_CELL * texel)).floor();
                     let axis = n.abs().max_position();
                     let facing = 2 * axis as u8 + (n[axis] < 0.0) as u8;
                     let key = (cell.x as i64, cell.y as i64, cell.z as i64, facing);
