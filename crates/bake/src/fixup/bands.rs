@@ -28,6 +28,22 @@ impl Measure {
         }
     }
 
+    /// The measure with the floor `error_floor` × the mean irradiance of `samples`.
+    pub(crate) fn floored<'a>(
+        bands: u8,
+        error_floor: f32,
+        samples: impl ExactSizeIterator<Item = &'a [f32]>,
+    ) -> Self {
+        let mut measure = Self::new(bands);
+        let n = samples.len().max(1) as f64;
+        let mean = samples
+            .map(|c| measure.mean_irradiance(c).max(0.0) as f64)
+            .sum::<f64>()
+            / n;
+        measure.floor = error_floor * mean as f32;
+        measure
+    }
+
     /// Mean irradiance of one RGB SH sample (average over channels).
     pub(crate) fn mean_irradiance(&self, c: &[f32]) -> f32 {
         let y00 = 0.5 * core::f32::consts::FRAC_1_PI.sqrt();
@@ -94,8 +110,7 @@ pub fn band_truncation_errors(
     bands: u8,
     error_floor: f32,
 ) -> Vec<f32> {
-    let mut measure = Measure::new(bands);
-    let nb = measure.nb;
+    let nb = (bands as usize).pow(2);
     let valid: Vec<&[f32]> = values
         .chunks_exact(nb * 3)
         .zip(flags)
@@ -105,12 +120,7 @@ pub fn band_truncation_errors(
     if valid.is_empty() {
         return vec![0.0; bands as usize];
     }
-    let mean = valid
-        .iter()
-        .map(|c| measure.mean_irradiance(c).max(0.0) as f64)
-        .sum::<f64>()
-        / valid.len() as f64;
-    measure.floor = error_floor * mean as f32;
+    let measure = Measure::floored(bands, error_floor, valid.iter().copied());
     (1..=bands as usize)
         .map(|b| {
             let sum: f64 = valid.iter().map(|c| measure.relative(c, c, b) as f64).sum();
@@ -120,8 +130,9 @@ pub fn band_truncation_errors(
 }
 
 /// The probes' own Monte Carlo noise in the octree's error measure: each sample's
-/// standard error, over those valid where they were traced (not relocated or dilated), ([`ProbeResult::noise`](crate::trace::integrator::ProbeResult)) over
-/// its mean irradiance plus the floor.
+/// standard error ([`ProbeResult::noise`](crate::trace::integrator::ProbeResult)) over
+/// its mean irradiance plus the floor, over the samples valid where they were traced
+/// (not relocated or dilated).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct NoiseStats {
     /// Mean over the valid samples.
@@ -140,8 +151,7 @@ pub fn noise_stats(
     bands: u8,
     error_floor: f32,
 ) -> NoiseStats {
-    let mut measure = Measure::new(bands);
-    let nb = measure.nb;
+    let nb = (bands as usize).pow(2);
     let valid: Vec<(&[f32], f32)> = values
         .chunks_exact(nb * 3)
         .zip(flags)
@@ -152,12 +162,7 @@ pub fn noise_stats(
     if valid.is_empty() {
         return NoiseStats::default();
     }
-    let mean = valid
-        .iter()
-        .map(|(c, _)| measure.mean_irradiance(c).max(0.0) as f64)
-        .sum::<f64>()
-        / valid.len() as f64;
-    measure.floor = error_floor * mean as f32;
+    let measure = Measure::floored(bands, error_floor, valid.iter().map(|(c, _)| *c));
     let relative: Vec<f32> = valid
         .iter()
         .map(|(c, n)| measure.relative_noise(*n, c))
