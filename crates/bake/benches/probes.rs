@@ -7,7 +7,9 @@
 //! bake keeps its probes). Per point, on the luminance of each coefficient's error:
 //! - L0 error: |ΔL0| / L0_ref;
 //! - first-band error: |ΔL1| / max(|L1_ref|, 0.1 · L0_ref), |·| the length of the three
-//!   band-1 coefficients (the floor keeps near-isotropic points from dividing by ~0).
+//!   band-1 coefficients (the floor keeps near-isotropic points from dividing by ~0);
+//! - L0 bias: the mean of the signed ΔL0 / L0_ref over the points, which noise averages
+//!   away and a biased estimator (the cache) does not.
 //!
 //! The reference's own noise is estimated from a second trace at 1/16 of its rays with
 //! another seed: at the 1/√N rate (or faster) its noise is at most a quarter of that
@@ -285,9 +287,9 @@ fn main() {
             noise[3] * 100.0
         );
         println!(
-            "| estimator | rays | ms / probe | L0 mean % | L0 max % | band 1 mean % | band 1 max % |"
+            "| estimator | rays | ms / probe | L0 mean % | L0 max % | L0 bias % | band 1 mean % | band 1 max % |"
         );
-        println!("|---|---:|---:|---:|---:|---:|---:|");
+        println!("|---|---:|---:|---:|---:|---:|---:|---:|");
         let own = probe.rays;
         let rays_list = rows_rays.clone().unwrap_or(if smoke {
             vec![16]
@@ -337,6 +339,15 @@ fn main() {
                 let ms = t.elapsed().as_secs_f64() * 1e3 / points.len().max(1) as f64;
                 let e: Vec<(f32, f32)> = got.iter().zip(&refs).map(|(c, r)| errors(c, r)).collect();
                 let s = summary(&e);
+                let bias = got
+                    .iter()
+                    .zip(&refs)
+                    .map(|(c, r)| {
+                        let (c0, r0) = (luma(bands01(c).0), luma(bands01(r).0));
+                        (c0 - r0) / r0.max(1e-12)
+                    })
+                    .sum::<f32>()
+                    / e.len().max(1) as f32;
                 if worst > 0 {
                     let mut order: Vec<usize> = (0..e.len()).collect();
                     order.sort_by(|&a, &b| e[b].1.total_cmp(&e[a].1));
@@ -352,9 +363,10 @@ fn main() {
                     }
                 }
                 println!(
-                    "| {name} | {rays} | {ms:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                    "| {name} | {rays} | {ms:.2} | {:.2} | {:.2} | {:+.2} | {:.2} | {:.2} |",
                     s[0] * 100.0,
                     s[1] * 100.0,
+                    bias * 100.0,
                     s[2] * 100.0,
                     s[3] * 100.0
                 );

@@ -7,9 +7,13 @@
 //! Triangles shorter than half a texel (`k = 0`) share one record per cell of half a
 //! texel and facing axis, at the centroid of the first of them. A lookup interpolates the
 //! three records of the lattice cell the point lies in, linearly, so the cache has no
-//! blocks; records whose gather rays mostly met back faces (under a wall that stands on
-//! the floor, inside a solid) are left out of the interpolation where a neighbour is
-//! usable.
+//! blocks. A lattice record's gather rays start at points spread as its interpolation
+//! weight over the cells around it, so it holds the weighted mean there and the
+//! interpolated cache keeps each triangle's light (point values would run below a
+//! peak and above a dip throughout); a ray that meets a single-sided face from behind
+//! started under or inside something and is left out of its record. Records whose
+//! gather rays mostly met back faces (under a wall that stands on the floor, inside a
+//! solid) are left out of the interpolation where a neighbour is usable.
 //!
 //! The solve, for `B` = [`PathSettings::bounces`](super::integrator::PathSettings):
 //! each record traces `[cache] rays` cosine-distributed gather rays (a Hammersley set,
@@ -33,6 +37,7 @@ use irv_sh::glam::{Vec2, Vec3};
 use crate::BakeError;
 use crate::accel::{offset_ray_origin, triangle_extent};
 use crate::control::{BakeControl, parallel_map};
+use crate::scene::Triangle;
 use crate::trace::estimator::{Rng, seed32};
 use crate::trace::integrator::Tracer;
 
@@ -120,6 +125,73 @@ pub struct RadianceCache {
     stats: CacheStats,
 }
 
+/// Where a record gathers from.
+#[derive(Clone, Copy, Debug)]
+enum Site {
+    /// A cluster's record: one point, its normal and its triangle's extent there.
+    Point { p: Vec3, n: Vec3, extent: f32 },
+    /// Lattice point `(i, j)` of `k` steps on a triangle's side with normal `n`.
+    Lattice {
+        triangle: u32,
+        n: Vec3,
+        k: u32,
+        i: u32,
+        j: u32,
+    },
+}
+
+/// A lattice point's six neighbours, in order around it, as `(Δi, Δj)`: consecutive
+/// pairs span the lattice cells that share the point.
+const AROUND: [(i32, i32); 6] = [(1, 0), (0, 1), (-1, 1), (-1, 0), (0, -1), (1, -1)];
+
+impl Site {
+    /// A gather ray's origin (off the surface) and normal. A lattice record gathers
+    /// from points spread as its interpolation weight (one at the record, falling
+    /// linearly to zero at its neighbours): the weights sum to one everywhere, so
+    /// records that hold weighted means interpolate to the triangle's own total.
+    fn origin(&self, triangles: &[Triangle], rng: &mut Rng) -> (Vec3, Vec3) {
+        match *self {
+            Site::Point { p, n, extent } => (offset_ray_origin(p, n, extent), n),
+            Site::Lattice {
+                triangle,
+                n,
+                k,
+                i,
+                j,
+            } => {
+                let inside = |d: (i32, i32)| {
+                    let (a, b) = (i as i32 + d.0, j as i32 + d.1);
+                    a >= 0 && b >= 0 && a + b <= k as i32
+                };
+                let mut cells = [(0, 0); 6];
+                let mut count = 0;
+                for c in 0..6 {
+                    let (a, b) = (AROUND[c], AROUND[(c + 1) % 6]);
+                    if inside(a) && inside(b) {
+                        cells[count] = (c, (c + 1) % 6);
+                        count += 1;
+                    }
+                }
+                // Every lattice cell has the same area, so the hat's mass is the same
+                // on each: a cell uniformly, then a point with density ∝ the record's
+                // barycentric weight in it (Dirichlet(2, 1, 1)).
+                let cell = cells[((rng.uniform() * count as f32) as usize).min(count - 1)];
+                let mut gamma = || -(1.0 - rng.uniform()).ln();
+                let (g0, g1, g2) = (gamma() + gamma(), gamma(), gamma());
+                let sum = g0 + g1 + g2;
+                let (w1, w2) = (g1 / sum, g2 / sum);
+                let (a, b) = (AROUND[cell.0], AROUND[cell.1]);
+                let u = i as f32 + w1 * a.0 as f32 + w2 * b.0 as f32;
+                let v = j as f32 + w1 * a.1 as f32 + w2 * b.1 as f32;
+                let (b1, b2) = (u / k as f32, v / k as f32);
+                let tri = &triangles[triangle as usize].p;
+                let q = tri[0] * (1.0 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
+                (offset_ray_origin(q, n, triangle_extent(tri, q)), n)
+            }
+        }
+    }
+}
+
 /// One gather ray's hit, kept for the passes after the first.
 #[derive(Clone, Copy, Debug)]
 struct GatherHit {
@@ -204,8 +276,7 @@ impl RadianceCache {
         // Lattices: per triangle, both sides where double-sided.
         let mut spans = vec![[NONE, 0]; scene.triangles.len() * 2];
         let mut clusters: HashMap<(i64, i64, i64, u8), u32> = HashMap::new();
-        // Per record: where it gathers from, its normal, and its triangle's extent there.
-        let mut sites: Vec<(Vec3, Vec3, f32)> = Vec::new();
+        let mut sites: Vec<Site> = Vec::new();
         for (t, tri) in scene.triangles.iter().enumerate() {
             let cross = (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]);
             let ng = cross.normalize_or_zero();
@@ -236,30 +307,25 @@ impl RadianceCache {
                     let first = *clusters.entry(key).or_insert(next);
                     spans[2 * t + side] = [first, 0];
                     if first == next {
-                        sites.push((centroid, n, triangle_extent(&tri.p, centroid)));
+                        sites.push(Site::Point {
+                            p: centroid,
+                            n,
+                            extent: triangle_extent(&tri.p, centroid),
+                        });
                     }
                     continue;
                 }
                 spans[2 * t + side] = [sites.len() as u32, k];
                 sites.reserve(lattice_len(k) as usize);
-                let mut push = |b1: f32, b2: f32| {
-                    let q = tri.p[0] * (1.0 - b1 - b2) + tri.p[1] * b1 + tri.p[2] * b2;
-                    // A vertex or an edge is shared with whatever meets it there: gather
-                    // from just inside this triangle. (Further in, records on a lit
-                    // floor move towards its centre, which the measurements show
-                    // biases more than the corners' dips they avoid.)
-                    let to_c = centroid - q;
-                    let d = to_c.length();
-                    let p = if d > 0.0 {
-                        q + to_c * ((0.05 * texel).min(0.01 * d) / d)
-                    } else {
-                        q
-                    };
-                    sites.push((p, n, triangle_extent(&tri.p, p)));
-                };
                 for i in 0..=k {
                     for j in 0..=(k - i) {
-                        push(i as f32 / k as f32, j as f32 / k as f32);
+                        sites.push(Site::Lattice {
+                            triangle: t as u32,
+                            n,
+                            k,
+                            i,
+                            j,
+                        });
                     }
                 }
             }
@@ -268,32 +334,46 @@ impl RadianceCache {
         let seed = seed32(tracer.seed()) ^ GATHER_SALT;
         // The first pass: direct irradiance and the hits, per record.
         let gathered = parallel_map(sites.len(), control, "cache", |r| {
-            let (p, n, extent) = sites[r];
-            let o = offset_ray_origin(p, n, extent);
+            let site = sites[r];
             let mut rng = Rng::new(seed, r as u32, 0, 0);
             let shift = Vec2::new(rng.uniform(), rng.uniform());
             let mut traced = 0u64;
-            let mut direct = Vec3::ZERO;
-            let mut back = 0u32;
+            let (mut direct, mut direct_all) = (Vec3::ZERO, Vec3::ZERO);
+            let (mut back, mut inside) = (0u32, 0u32);
             let mut hits = Vec::with_capacity(g as usize);
             for j in 0..g {
                 let mut ray_rng = Rng::new(seed, r as u32, j + 1, 0);
+                let (o, n) = site.origin(&scene.triangles, &mut Rng::new(seed, r as u32, j + 1, 1));
                 let u1 = ((j as f32 + 0.5) / g as f32 + shift.x).fract();
                 let u2 = (radical_inverse(j) + shift.y).fract();
                 let gather = tracer.gather(o, n, u1, u2, &mut ray_rng, &mut traced);
-                direct += gather.direct;
+                direct_all += gather.direct;
                 back += gather.back_face as u32;
+                if gather.back_face && gather.hit.is_none() {
+                    // A single-sided face seen from behind: this origin is under or
+                    // inside something, not on the surface the record stands for.
+                    inside += 1;
+                    continue;
+                }
+                direct += gather.direct;
                 if let Some((span, b, albedo)) = gather.hit {
                     hits.push(GatherHit { span, b, albedo });
                 }
             }
             let usable = (back as f32) <= MAX_BACK_FACES * g as f32;
-            ((direct / g as f32, usable, hits, traced), traced)
+            // A usable record averages the rays from its surface; an unusable one (read
+            // only where no neighbour is usable) keeps every ray, as a point inside would.
+            let (d, kept) = if usable && inside < g {
+                (direct / (g - inside) as f32, g - inside)
+            } else {
+                (direct_all / g as f32, g)
+            };
+            ((d, usable, hits, kept, traced), traced)
         })?;
-        let rays = gathered.iter().map(|x| x.3).sum();
+        let rays = gathered.iter().map(|x| x.4).sum();
         let records: Vec<[f32; 4]> = gathered
             .iter()
-            .map(|(d, usable, _, _)| [d.x, d.y, d.z, *usable as u32 as f32])
+            .map(|(d, usable, _, _, _)| [d.x, d.y, d.z, *usable as u32 as f32])
             .collect();
         let mut cache = Self {
             spans,
@@ -309,12 +389,12 @@ impl RadianceCache {
         };
         for _ in 1..passes {
             let next = parallel_map(gathered.len(), control, "cache bounce", |r| {
-                let (d, usable, hits, _) = &gathered[r];
+                let (d, usable, hits, kept, _) = &gathered[r];
                 let mut sum = Vec3::ZERO;
                 for h in hits {
                     sum += h.albedo * cache.irradiance(h.span, h.b);
                 }
-                let e = *d + sum / g as f32;
+                let e = *d + sum / *kept as f32;
                 ([e.x, e.y, e.z, *usable as u32 as f32], 0)
             })?;
             cache.records = next;
@@ -381,6 +461,81 @@ mod tests {
             }
             assert!(seen.iter().all(|s| *s));
         }
+    }
+
+    #[test]
+    fn records_of_weighted_means_keep_a_triangles_total() {
+        // A peaked irradiance over a right triangle in z = 0; its mean over the
+        // triangle, by a fine midpoint rule, against the interpolated cache's mean.
+        let tri = Triangle {
+            p: [Vec3::ZERO, Vec3::X, Vec3::Y],
+            uv: [Vec2::ZERO; 3],
+            material: 0,
+        };
+        let f = |p: Vec3| 1.0 / (0.05 + (p.x - 0.3).powi(2) + (p.y - 0.3).powi(2));
+        let at = |b1: f32, b2: f32| f(Vec3::new(b1, b2, 0.0));
+        let fine = 400;
+        let mean_over = |value: &dyn Fn(f32, f32) -> f32| {
+            let (mut sum, mut n) = (0.0f64, 0u32);
+            for i in 0..fine {
+                for j in 0..fine - i {
+                    let (b1, b2) = (
+                        (i as f32 + 1.0 / 3.0) / fine as f32,
+                        (j as f32 + 1.0 / 3.0) / fine as f32,
+                    );
+                    sum += value(b1, b2) as f64;
+                    n += 1;
+                }
+            }
+            sum / n as f64
+        };
+        let exact = mean_over(&at);
+        let k = 4;
+        let mut means = vec![0.0f32; lattice_len(k) as usize];
+        let mut points = vec![0.0f32; lattice_len(k) as usize];
+        for i in 0..=k {
+            for j in 0..=(k - i) {
+                let site = Site::Lattice {
+                    triangle: 0,
+                    n: Vec3::Z,
+                    k,
+                    i,
+                    j,
+                };
+                let mut rng = Rng::new(7, i, j, 0);
+                let draws = 20_000;
+                let sum: f64 = (0..draws)
+                    .map(|_| {
+                        let (o, n) = site.origin(&[tri], &mut rng);
+                        assert_eq!(n, Vec3::Z);
+                        assert!(o.x >= -1e-6 && o.y >= -1e-6 && o.x + o.y <= 1.0 + 1e-5);
+                        f(o) as f64
+                    })
+                    .sum();
+                let x = lattice_index(k, i, j) as usize;
+                means[x] = (sum / draws as f64) as f32;
+                points[x] = at(i as f32 / k as f32, j as f32 / k as f32);
+            }
+        }
+        let interpolated = |values: &[f32]| {
+            mean_over(&|b1, b2| {
+                let (idx, w) = lattice_cell(k, Vec2::new(b1, b2));
+                idx.iter()
+                    .zip(w)
+                    .map(|(&i, w)| values[i as usize] * w)
+                    .sum()
+            })
+        };
+        let (by_means, by_points) = (interpolated(&means), interpolated(&points));
+        assert!(
+            (by_means / exact - 1.0).abs() < 0.005,
+            "weighted means {by_means} against {exact}"
+        );
+        // What the test guards: point values of this peak lose a twentieth of it.
+        assert!(
+            (by_points / exact - 1.0).abs() > 0.03,
+            "point values {by_points} against {exact}"
+        );
     }
 
     #[test]
