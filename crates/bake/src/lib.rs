@@ -7,8 +7,9 @@
 //! - [`scene`]: data in. glTF import into world-space triangles, Lambertian materials,
 //!   punctual lights, the bake box ([`scene::sky`], [`scene::animation`]), with the
 //!   units and bad-input rules.
-//! - [`accel`]: the flattened BVH (layout documented; the Vulkan backend uploads it
-//!   unchanged) with watertight closest- and any-hit queries and ulp ray offsets.
+//! - [`accel`]: the flattened BVH and its 8-wide form (layouts documented; the Vulkan
+//!   backend uploads the wide one unchanged) with watertight closest- and any-hit
+//!   queries and ulp ray offsets.
 //! - [`trace`]: [`TraceBackend`] and its backends: the path tracer
 //!   ([`trace::integrator`]) on the CPU ([`trace::cpu`]) or in Vulkan compute
 //!   ([`trace::vulkan`]), and the lost-device policy ([`trace::fallback`]).
@@ -31,7 +32,9 @@ pub mod prt;
 pub mod scene;
 pub mod trace;
 
-pub use accel::{Bvh, BvhNode, BvhTriangle, Hit, offset_ray_origin, triangle_overlaps_box};
+pub use accel::{
+    Bvh, BvhNode, BvhTriangle, Hit, WideNode, offset_ray_origin, triangle_overlaps_box,
+};
 pub use config::BakeConfig;
 pub use control::{BakeControl, Progress};
 pub use error::{BakeError, DeviceError, ImportError, SettingsError};

@@ -1,7 +1,8 @@
 //! The BVH the path tracer walks: built by `obvhs` (PLOC with parallel reinsertion, a
 //! well-kept pure-Rust builder whose trees are as good as a binned SAH build and much
-//! faster to make), then flattened into two plain arrays that the CPU traverses here and
-//! the Vulkan backend uploads unchanged.
+//! faster to make), flattened into plain arrays, and collapsed 8 wide ([`wide`]): the
+//! wide nodes and the triangles are what the CPU traverses here and what the Vulkan
+//! backend uploads unchanged.
 //!
 //! # Layout (`repr(C)`, little-endian, 32 + 48 bytes)
 //! - [`BvhNode`]: `min: [f32; 3], count: u32, max: [f32; 3], first: u32`. `count == 0`:
@@ -16,10 +17,17 @@
 //! *Ray Tracing Gems* ch. 6), an offset in units in the last place, so there is no
 //! self-intersection at any distance from the origin.
 
+use core::mem::MaybeUninit;
+
 use bytemuck::{Pod, Zeroable};
 use irv_sh::glam::Vec3;
 
 use crate::scene::Triangle;
+
+pub mod wide;
+
+pub use wide::WideNode;
+use wide::{BoxRay, EMPTY, WIDTH};
 
 /// A node (32 bytes).
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
@@ -69,13 +77,17 @@ pub struct Hit {
 /// The flattened BVH.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Bvh {
-    /// Nodes, root first.
+    /// Nodes of the binary tree, root first.
     pub nodes: Vec<BvhNode>,
+    /// The same tree 8 wide ([`wide`]), which the CPU traverses.
+    pub wide: Vec<WideNode>,
     /// Triangles in leaf order.
     pub triangles: Vec<BvhTriangle>,
 }
 
 const STACK: usize = 64;
+/// Entries of the wide traversal's stack: up to `WIDTH − 1` a level.
+const WIDE_STACK: usize = 256;
 
 impl Bvh {
     /// Builds over `triangles` (any count, including none).
@@ -113,7 +125,7 @@ impl Bvh {
                 }
             })
             .collect();
-        let nodes = bvh
+        let nodes: Vec<BvhNode> = bvh
             .nodes
             .iter()
             .map(|n| BvhNode {
@@ -124,6 +136,7 @@ impl Bvh {
             })
             .collect();
         Self {
+            wide: wide::collapse(&nodes),
             nodes,
             triangles: out_tris,
         }
@@ -136,6 +149,7 @@ impl Bvh {
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
         let mut best_faces = false;
+        let shear = Shear::new(origin, dir);
         self.traverse(origin, dir, |i, tri| {
             // While the best faces away, look a hair further for a coincident front face.
             let limit = if best.is_some() && !best_faces {
@@ -143,7 +157,7 @@ impl Bvh {
             } else {
                 t_best
             };
-            if let Some(h) = intersect(origin, dir, tri, limit) {
+            if let Some(h) = shear.intersect(tri, limit) {
                 let faces = faces_ray(tri, dir);
                 let take = match best {
                     None => true,
@@ -214,32 +228,43 @@ impl Bvh {
     /// Whether anything lies on the ray with `0 < t < t_max` (shadow rays).
     pub fn any_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
         let mut hit = false;
+        let shear = Shear::new(origin, dir);
         self.traverse(origin, dir, |_, tri| {
-            hit = intersect(origin, dir, tri, t_max).is_some_and(|h| h.0 < t_max);
+            hit = shear.intersect(tri, t_max).is_some_and(|h| h.0 < t_max);
             (hit, t_max)
         });
         hit
     }
 
-    /// Stack traversal, nearer child first; `visit` returns (stop, current t_max).
+    /// Stack traversal of the wide tree, nearer children first; `visit` returns (stop,
+    /// current t_max).
     fn traverse(
         &self,
         origin: Vec3,
         dir: Vec3,
         mut visit: impl FnMut(u32, &BvhTriangle) -> (bool, f32),
     ) {
-        if self.nodes.is_empty() {
+        if self.wide.is_empty() {
             return;
         }
-        let inv = dir.recip();
+        let ray = BoxRay::new(origin, dir);
         let mut t_max = f32::INFINITY;
-        let mut stack = [0u32; STACK];
+        // (first, count as in `WideNode`, entry distance). Uninitialised: zeroing it
+        // would cost a small scene's ray as much as its traversal.
+        let mut stack = [MaybeUninit::<(u32, u32, f32)>::uninit(); WIDE_STACK];
+        stack[0].write((0, 0, 0.0));
         let mut sp = 1;
         while sp > 0 {
             sp -= 1;
-            let node = &self.nodes[stack[sp] as usize];
-            if node.count > 0 {
-                for i in node.first..node.first + node.count {
+            // SAFETY: entries below `sp` are written before `sp` passes them.
+            let (first, count, t_entry) = unsafe { stack[sp].assume_init() };
+            // Popped after a nearer hit: the box test's own slack, as it would have been
+            // tested now.
+            if t_entry > t_max * 1.000_000_2 {
+                continue;
+            }
+            if count > 0 {
+                for i in first..first + count {
                     let (stop, t) = visit(i, &self.triangles[i as usize]);
                     t_max = t;
                     if stop {
@@ -248,34 +273,40 @@ impl Bvh {
                 }
                 continue;
             }
-            let a = node.first as usize;
-            let ta = slab(&self.nodes[a], origin, inv, t_max);
-            let tb = slab(&self.nodes[a + 1], origin, inv, t_max);
-            let (near, far, tn, tf) = if ta <= tb {
-                (a, a + 1, ta, tb)
-            } else {
-                (a + 1, a, tb, ta)
-            };
-            // Push far first so near is popped first; a full stack (a degenerate tree
-            // deeper than 64) skips the far subtree rather than overflowing.
-            if tf.is_finite() && sp < STACK {
-                stack[sp] = far as u32;
-                sp += 1;
+            let node = &self.wide[first as usize];
+            let (mut mask, near) = ray.children(node, t_max);
+            // Hit children by entry distance, nearest last (popped first); a full stack
+            // (a degenerate tree) skips the farthest rather than overflowing.
+            let mut order = [0usize; WIDTH];
+            let mut len = 0;
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let mut at = len;
+                while at > 0 && near[order[at - 1]] < near[k] {
+                    order[at] = order[at - 1];
+                    at -= 1;
+                }
+                order[at] = k;
+                len += 1;
             }
-            if tn.is_finite() && sp < STACK {
-                stack[sp] = near as u32;
+            let skip = len.saturating_sub(WIDE_STACK - sp);
+            for &k in &order[skip..len] {
+                debug_assert_ne!(node.count[k], EMPTY);
+                stack[sp].write((node.first[k], node.count[k], near[k]));
                 sp += 1;
             }
         }
     }
 }
 
-/// Entry distance into a node's box, or infinity for a miss.
+/// Entry distance into the box `[min, max]`, or infinity for a miss.
 #[inline]
-fn slab(n: &BvhNode, origin: Vec3, inv: Vec3, t_max: f32) -> f32 {
-    let t0 = (Vec3::from_array(n.min) - origin) * inv;
-    let t1 = (Vec3::from_array(n.max) - origin) * inv;
-    // `min`/`max` ignore the NaN of 0 · ∞ (a ray in a box's plane).
+pub(crate) fn slab_box(min: Vec3, max: Vec3, origin: Vec3, inv: Vec3, t_max: f32) -> f32 {
+    let t0 = (min - origin) * inv;
+    let t1 = (max - origin) * inv;
+    // The NaN of 0 · ∞ (a ray in a box's plane) passes glam's `min`/`max` as their
+    // second operand and is dropped by `f32::max`/`f32::min` (`wide` repeats this).
     let near = t0.min(t1).max_element().max(0.0);
     let far = t0.max(t1).min_element().min(t_max);
     if near <= far * 1.000_000_2 {
@@ -293,44 +324,72 @@ pub fn intersect(
     tri: &BvhTriangle,
     t_max: f32,
 ) -> Option<(f32, f32, f32)> {
-    let kz = dir.abs().max_position();
-    let mut kx = (kz + 1) % 3;
-    let mut ky = (kx + 1) % 3;
-    if dir[kz] < 0.0 {
-        core::mem::swap(&mut kx, &mut ky);
+    Shear::new(origin, dir).intersect(tri, t_max)
+}
+
+/// What the watertight test derives from the ray alone, once per ray: the axes of its
+/// largest direction component and the shear that maps it onto that axis.
+#[derive(Clone, Copy, Debug)]
+struct Shear {
+    origin: Vec3,
+    k: [usize; 3],
+    s: [f32; 3],
+}
+
+impl Shear {
+    #[inline]
+    fn new(origin: Vec3, dir: Vec3) -> Self {
+        let kz = dir.abs().max_position();
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if dir[kz] < 0.0 {
+            core::mem::swap(&mut kx, &mut ky);
+        }
+        Self {
+            origin,
+            k: [kx, ky, kz],
+            s: [dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]],
+        }
     }
-    let (sx, sy, sz) = (dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
-    let a = Vec3::from_array(tri.v0) - origin;
-    let b = Vec3::from_array(tri.v1) - origin;
-    let c = Vec3::from_array(tri.v2) - origin;
-    let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
-    let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
-    let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
-    let mut u = cx * by - cy * bx;
-    let mut v = ax * cy - ay * cx;
-    let mut w = bx * ay - by * ax;
-    if u == 0.0 || v == 0.0 || w == 0.0 {
-        // On an edge in f32: decide in f64 so neighbours agree.
-        let d = |p: f32, q: f32, r: f32, s: f32| (p as f64 * q as f64 - r as f64 * s as f64) as f32;
-        u = d(cx, by, cy, bx);
-        v = d(ax, cy, ay, cx);
-        w = d(bx, ay, by, ax);
+
+    #[inline]
+    fn intersect(&self, tri: &BvhTriangle, t_max: f32) -> Option<(f32, f32, f32)> {
+        let origin = self.origin;
+        let [kx, ky, kz] = self.k;
+        let [sx, sy, sz] = self.s;
+        let a = Vec3::from_array(tri.v0) - origin;
+        let b = Vec3::from_array(tri.v1) - origin;
+        let c = Vec3::from_array(tri.v2) - origin;
+        let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
+        let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
+        let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
+        let mut u = cx * by - cy * bx;
+        let mut v = ax * cy - ay * cx;
+        let mut w = bx * ay - by * ax;
+        if u == 0.0 || v == 0.0 || w == 0.0 {
+            // On an edge in f32: decide in f64 so neighbours agree.
+            let d =
+                |p: f32, q: f32, r: f32, s: f32| (p as f64 * q as f64 - r as f64 * s as f64) as f32;
+            u = d(cx, by, cy, bx);
+            v = d(ax, cy, ay, cx);
+            w = d(bx, ay, by, ax);
+        }
+        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+            return None;
+        }
+        let det = u + v + w;
+        if det == 0.0 {
+            return None;
+        }
+        let t_scaled = u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz]);
+        if (det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
+            || (det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det))
+        {
+            return None;
+        }
+        let rcp = 1.0 / det;
+        Some((t_scaled * rcp, v * rcp, w * rcp))
     }
-    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-        return None;
-    }
-    let det = u + v + w;
-    if det == 0.0 {
-        return None;
-    }
-    let t_scaled = u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz]);
-    if (det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
-        || (det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det))
-    {
-        return None;
-    }
-    let rcp = 1.0 / det;
-    Some((t_scaled * rcp, v * rcp, w * rcp))
 }
 
 /// Relative distance within which two hits count as one place ([`Bvh::closest_hit`]):

@@ -348,7 +348,7 @@ impl<'t> GpuProbeTracer<'t> {
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let mut buffers = Vec::new();
         let uploads: [&[u8]; 10] = [
-            bytemuck::cast_slice(&bvh.nodes),
+            bytemuck::cast_slice(&bvh.wide),
             bytemuck::cast_slice(&bvh.triangles),
             bytemuck::cast_slice(&uv),
             bytemuck::cast_slice(&materials),
