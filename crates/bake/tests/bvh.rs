@@ -2,7 +2,7 @@
 //! on closed meshes (rays aimed exactly at shared vertices and edges), and free of
 //! self-intersection acne at 1 km from the origin.
 
-use irv_bake::accel::intersect;
+use irv_bake::accel::{PADDING, intersect};
 use irv_bake::{Bvh, BvhTriangle, Triangle, offset_ray_origin};
 use irv_sh::glam::{Vec2, Vec3};
 
@@ -67,8 +67,12 @@ fn queries_match_brute_force_on_random_soups() {
             })
             .collect();
         let bvh = Bvh::build(&tris);
-        assert_eq!(bvh.triangles.len(), n as usize);
-        let mut sources: Vec<u32> = bvh.triangles.iter().map(|t| t.source).collect();
+        let mut sources: Vec<u32> = bvh
+            .triangles
+            .iter()
+            .map(|t| t.source)
+            .filter(|&s| s != PADDING)
+            .collect();
         sources.sort();
         assert_eq!(
             sources,

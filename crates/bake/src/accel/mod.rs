@@ -24,8 +24,10 @@ use irv_sh::glam::Vec3;
 
 use crate::scene::Triangle;
 
+mod triangle;
 pub mod wide;
 
+use triangle::Shear;
 pub use wide::WideNode;
 use wide::{BoxRay, EMPTY, WIDTH};
 
@@ -81,8 +83,25 @@ pub struct Bvh {
     pub nodes: Vec<BvhNode>,
     /// The same tree 8 wide ([`wide`]), which the CPU traverses.
     pub wide: Vec<WideNode>,
-    /// Triangles in leaf order.
+    /// Triangles in leaf order, each leaf starting at a multiple of [`LANES`] and the
+    /// gaps filled with [`PADDING`] triangles, which no leaf holds.
     pub triangles: Vec<BvhTriangle>,
+    /// The triangles by [`LANES`], coordinates side by side for the SIMD test: block
+    /// `i` holds triangles `LANES·i ..`.
+    pub blocks: Vec<TriangleBlock>,
+}
+
+/// Triangles a [`TriangleBlock`] holds, and the multiple a leaf starts at.
+pub const LANES: usize = 8;
+/// The `source` of a triangle that only fills a gap between leaves.
+pub const PADDING: u32 = u32::MAX;
+
+/// [`LANES`] triangles' vertices: `v[vertex][axis][lane]` (288 bytes).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(32))]
+pub struct TriangleBlock {
+    /// Vertex, axis, lane.
+    pub v: [[[f32; LANES]; 3]; 3],
 }
 
 const STACK: usize = 64;
@@ -125,7 +144,7 @@ impl Bvh {
                 }
             })
             .collect();
-        let nodes: Vec<BvhNode> = bvh
+        let mut nodes: Vec<BvhNode> = bvh
             .nodes
             .iter()
             .map(|n| BvhNode {
@@ -135,10 +154,39 @@ impl Bvh {
                 first: n.first_index,
             })
             .collect();
+        // Each leaf from a multiple of `LANES`, so that its triangles are whole blocks.
+        let gap = BvhTriangle {
+            source: PADDING,
+            ..BvhTriangle::zeroed()
+        };
+        let mut laid = Vec::with_capacity(out_tris.len() + out_tris.len() / 2);
+        for node in nodes.iter_mut().filter(|n| n.count > 0) {
+            let first = laid.len() as u32;
+            laid.extend_from_slice(
+                &out_tris[node.first as usize..(node.first + node.count) as usize],
+            );
+            laid.resize(laid.len().next_multiple_of(LANES), gap);
+            node.first = first;
+        }
+        let blocks = laid
+            .chunks(LANES)
+            .map(|c| {
+                let mut b = TriangleBlock::zeroed();
+                for (lane, t) in c.iter().enumerate() {
+                    for (vertex, p) in [t.v0, t.v1, t.v2].into_iter().enumerate() {
+                        for axis in 0..3 {
+                            b.v[vertex][axis][lane] = p[axis];
+                        }
+                    }
+                }
+                b
+            })
+            .collect();
         Self {
             wide: wide::collapse(&nodes),
             nodes,
-            triangles: out_tris,
+            triangles: laid,
+            blocks,
         }
     }
 
@@ -150,14 +198,21 @@ impl Bvh {
         let mut t_best = t_max;
         let mut best_faces = false;
         let shear = Shear::new(origin, dir);
-        self.traverse(origin, dir, |i, tri| {
+        self.traverse(origin, dir, |first, count, _| {
             // While the best faces away, look a hair further for a coincident front face.
-            let limit = if best.is_some() && !best_faces {
-                t_best * (1.0 + COINCIDENT)
-            } else {
-                t_best
+            let limit = |best: &Option<Hit>, t_best: f32, best_faces: bool| {
+                if best.is_some() && !best_faces {
+                    t_best * (1.0 + COINCIDENT)
+                } else {
+                    t_best
+                }
             };
-            if let Some(h) = shear.intersect(tri, limit) {
+            let at_entry = limit(&best, t_best, best_faces);
+            self.leaf_candidates(&shear, first, count, at_entry, |i| {
+                let tri = &self.triangles[i as usize];
+                let Some(h) = shear.intersect(tri, limit(&best, t_best, best_faces)) else {
+                    return false;
+                };
                 let faces = faces_ray(tri, dir);
                 let take = match best {
                     None => true,
@@ -174,15 +229,39 @@ impl Bvh {
                         b2: h.2,
                     });
                 }
-            }
-            let prune = if best.is_some() && !best_faces {
-                t_best * (1.0 + COINCIDENT)
-            } else {
-                t_best
-            };
-            (false, prune)
+                false
+            });
+            (false, limit(&best, t_best, best_faces))
         });
         best
+    }
+
+    /// Calls `each` on the triangles of the leaf `first .. first + count` that the SIMD
+    /// filter keeps against `t_max`, in order, until it returns true (whether it did).
+    #[inline]
+    fn leaf_candidates(
+        &self,
+        shear: &Shear,
+        first: u32,
+        count: u32,
+        t_max: f32,
+        mut each: impl FnMut(u32) -> bool,
+    ) -> bool {
+        let end = first + count;
+        let mut start = first;
+        while start < end {
+            let lanes = ((end - start) as usize).min(LANES);
+            let mut mask = shear.candidates(&self.blocks[start as usize / LANES], lanes, t_max);
+            while mask != 0 {
+                let k = mask.trailing_zeros();
+                mask &= mask - 1;
+                if each(start + k) {
+                    return true;
+                }
+            }
+            start += LANES as u32;
+        }
+        false
     }
 
     /// Whether any triangle overlaps the closed box `[min, max]` (exact separating-axis
@@ -229,20 +308,24 @@ impl Bvh {
     pub fn any_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
         let mut hit = false;
         let shear = Shear::new(origin, dir);
-        self.traverse(origin, dir, |_, tri| {
-            hit = shear.intersect(tri, t_max).is_some_and(|h| h.0 < t_max);
+        self.traverse(origin, dir, |first, count, _| {
+            hit = self.leaf_candidates(&shear, first, count, t_max, |i| {
+                shear
+                    .intersect(&self.triangles[i as usize], t_max)
+                    .is_some_and(|h| h.0 < t_max)
+            });
             (hit, t_max)
         });
         hit
     }
 
-    /// Stack traversal of the wide tree, nearer children first; `visit` returns (stop,
-    /// current t_max).
+    /// Stack traversal of the wide tree, nearer children first; `leaf` gets a leaf's
+    /// first triangle, its count and the current t_max, and returns (stop, new t_max).
     fn traverse(
         &self,
         origin: Vec3,
         dir: Vec3,
-        mut visit: impl FnMut(u32, &BvhTriangle) -> (bool, f32),
+        mut leaf: impl FnMut(u32, u32, f32) -> (bool, f32),
     ) {
         if self.wide.is_empty() {
             return;
@@ -264,12 +347,10 @@ impl Bvh {
                 continue;
             }
             if count > 0 {
-                for i in first..first + count {
-                    let (stop, t) = visit(i, &self.triangles[i as usize]);
-                    t_max = t;
-                    if stop {
-                        return;
-                    }
+                let (stop, t) = leaf(first, count, t_max);
+                t_max = t;
+                if stop {
+                    return;
                 }
                 continue;
             }
@@ -325,71 +406,6 @@ pub fn intersect(
     t_max: f32,
 ) -> Option<(f32, f32, f32)> {
     Shear::new(origin, dir).intersect(tri, t_max)
-}
-
-/// What the watertight test derives from the ray alone, once per ray: the axes of its
-/// largest direction component and the shear that maps it onto that axis.
-#[derive(Clone, Copy, Debug)]
-struct Shear {
-    origin: Vec3,
-    k: [usize; 3],
-    s: [f32; 3],
-}
-
-impl Shear {
-    #[inline]
-    fn new(origin: Vec3, dir: Vec3) -> Self {
-        let kz = dir.abs().max_position();
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        if dir[kz] < 0.0 {
-            core::mem::swap(&mut kx, &mut ky);
-        }
-        Self {
-            origin,
-            k: [kx, ky, kz],
-            s: [dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]],
-        }
-    }
-
-    #[inline]
-    fn intersect(&self, tri: &BvhTriangle, t_max: f32) -> Option<(f32, f32, f32)> {
-        let origin = self.origin;
-        let [kx, ky, kz] = self.k;
-        let [sx, sy, sz] = self.s;
-        let a = Vec3::from_array(tri.v0) - origin;
-        let b = Vec3::from_array(tri.v1) - origin;
-        let c = Vec3::from_array(tri.v2) - origin;
-        let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
-        let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
-        let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
-        let mut u = cx * by - cy * bx;
-        let mut v = ax * cy - ay * cx;
-        let mut w = bx * ay - by * ax;
-        if u == 0.0 || v == 0.0 || w == 0.0 {
-            // On an edge in f32: decide in f64 so neighbours agree.
-            let d =
-                |p: f32, q: f32, r: f32, s: f32| (p as f64 * q as f64 - r as f64 * s as f64) as f32;
-            u = d(cx, by, cy, bx);
-            v = d(ax, cy, ay, cx);
-            w = d(bx, ay, by, ax);
-        }
-        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-            return None;
-        }
-        let det = u + v + w;
-        if det == 0.0 {
-            return None;
-        }
-        let t_scaled = u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz]);
-        if (det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
-            || (det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det))
-        {
-            return None;
-        }
-        let rcp = 1.0 / det;
-        Some((t_scaled * rcp, v * rcp, w * rcp))
-    }
 }
 
 /// Relative distance within which two hits count as one place ([`Bvh::closest_hit`]):
