@@ -1,20 +1,20 @@
-// Shared by the baker's compute kernels (build.rs prepends it to each): the 8-wide
-// BVH irv-bake's `Bvh` builds (`Bvh::wide` and `Bvh::triangles`, layouts documented in
-// crates/bake/src/accel/; these structs have the same offsets and strides) at bindings
-// 1 and 2, watertight triangle tests and closest- and any-hit traversal, ported from
-// crates/bake/src/accel/.
+// Shared by the baker's compute kernels (build.rs prepends it to each): the binary BVH
+// irv-bake's `Bvh` builds (`Bvh::nodes` and `Bvh::triangles`, layout documented in
+// crates/bake/src/accel/mod.rs; these structs have the same offsets and strides) at
+// bindings 1 and 2, watertight triangle tests and closest- and any-hit traversal,
+// ported from crates/bake/src/accel/. (The CPU walks the 8-wide form of the same tree;
+// this traversal of it made llvmpipe's compile of the probe kernel, four inlined
+// copies, outlast the dispatch timeout.)
 //
 // Differences from the CPU code, by necessity: no f64 fallback for rays exactly through
 // an edge (WGSL has no f64; such rays keep the f32 decision), and zero direction
 // components are nudged to ±1e-30 so that slab tests never compute 0 · ∞.
 
-// `WideNode`: per child its box, and its node (count 0), its leaf's triangles (count
-// > 0) or nothing (count `EMPTY`).
 struct Node {
-    lo: array<array<f32, 8>, 3>,
-    hi: array<array<f32, 8>, 3>,
-    first: array<u32, 8>,
-    count: array<u32, 8>,
+    min: vec3<f32>,
+    count: u32,
+    max: vec3<f32>,
+    first: u32,
 }
 
 struct Triangle {
@@ -37,13 +37,12 @@ struct RayHit {
     b2: f32,
 }
 
-const STACK: u32 = 96u;
+const STACK: u32 = 64u;
 const INF: f32 = 0x1.fffffep+127f;
-const EMPTY: u32 = 0xffffffffu;
 
-fn slab(lo_box: vec3<f32>, hi_box: vec3<f32>, origin: vec3<f32>, inv: vec3<f32>, t_max: f32) -> f32 {
-    let t0 = (lo_box - origin) * inv;
-    let t1 = (hi_box - origin) * inv;
+fn slab(n: Node, origin: vec3<f32>, inv: vec3<f32>, t_max: f32) -> f32 {
+    let t0 = (n.min - origin) * inv;
+    let t1 = (n.max - origin) * inv;
     let lo = min(t0, t1);
     let hi = max(t0, t1);
     let near = max(max(max(lo.x, lo.y), lo.z), 0.0);
@@ -132,20 +131,14 @@ fn traverse(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32, any: bool) -> Ra
     // that does, as `Bvh::closest_hit`), and how far to look while it does not.
     var best_faces = false;
     var t_look = t_limit;
-    // (first, count) as in `Node`, and the entry distance.
-    var stack: array<vec2<u32>, 96>;
-    var stack_t: array<f32, 96>;
+    var stack: array<u32, 64>;
     var sp = 1u;
-    stack[0] = vec2<u32>(0u, 0u);
-    stack_t[0] = 0.0;
+    stack[0] = 0u;
     while sp > 0u {
         sp -= 1u;
-        let entry = stack[sp];
-        if stack_t[sp] > t_look * 1.0000002 {
-            continue;
-        }
-        if entry.y > 0u {
-            for (var i = entry.x; i < entry.x + entry.y; i++) {
+        let node = nodes[stack[sp]];
+        if node.count > 0u {
+            for (var i = node.first; i < node.first + node.count; i++) {
                 let tri = triangles[i];
                 let h = intersect(origin, dir, tri, t_look);
                 if h.w != 0.0 {
@@ -177,41 +170,26 @@ fn traverse(origin: vec3<f32>, dir_in: vec3<f32>, t_limit: f32, any: bool) -> Ra
             }
             continue;
         }
-        let node = entry.x;
-        // Hit children by entry distance, farthest first (pushed first, popped last).
-        var order: array<u32, 8>;
-        var near: array<f32, 8>;
-        var len = 0u;
-        for (var k = 0u; k < 8u; k++) {
-            let count = nodes[node].count[k];
-            if count == EMPTY {
-                continue;
-            }
-            let lo_box = vec3<f32>(nodes[node].lo[0][k], nodes[node].lo[1][k], nodes[node].lo[2][k]);
-            let hi_box = vec3<f32>(nodes[node].hi[0][k], nodes[node].hi[1][k], nodes[node].hi[2][k]);
-            let t = slab(lo_box, hi_box, origin, inv, t_look);
-            if t >= INF {
-                continue;
-            }
-            var at = len;
-            while at > 0u && near[at - 1u] < t {
-                order[at] = order[at - 1u];
-                near[at] = near[at - 1u];
-                at -= 1u;
-            }
-            order[at] = k;
-            near[at] = t;
-            len += 1u;
+        let a = node.first;
+        let ta = slab(nodes[a], origin, inv, t_look);
+        let tb = slab(nodes[a + 1u], origin, inv, t_look);
+        var near = a;
+        var far = a + 1u;
+        var tn = ta;
+        var tf = tb;
+        if tb < ta {
+            near = a + 1u;
+            far = a;
+            tn = tb;
+            tf = ta;
         }
-        // A full stack skips the farthest children.
-        var skip = 0u;
-        if len > STACK - sp {
-            skip = len - (STACK - sp);
+        // Push far first so near is popped first; a full stack skips the far subtree.
+        if tf < INF && sp < STACK {
+            stack[sp] = far;
+            sp += 1u;
         }
-        for (var j = skip; j < len; j++) {
-            let k = order[j];
-            stack[sp] = vec2<u32>(nodes[node].first[k], nodes[node].count[k]);
-            stack_t[sp] = near[j];
+        if tn < INF && sp < STACK {
+            stack[sp] = near;
             sp += 1u;
         }
     }

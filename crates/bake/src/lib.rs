@@ -7,9 +7,9 @@
 //! - [`scene`]: data in. glTF import into world-space triangles, Lambertian materials,
 //!   punctual lights, the bake box ([`scene::sky`], [`scene::animation`]), with the
 //!   units and bad-input rules.
-//! - [`accel`]: the flattened BVH and its 8-wide form (layouts documented; the Vulkan
-//!   backend uploads the wide one unchanged) with watertight closest- and any-hit
-//!   queries and ulp ray offsets.
+//! - [`accel`]: the flattened BVH and its 8-wide form (layouts documented; the CPU
+//!   walks the wide one, the Vulkan backend uploads the binary one unchanged) with
+//!   watertight closest- and any-hit queries and ulp ray offsets.
 //! - [`trace`]: [`TraceBackend`] and its backends: the path tracer
 //!   ([`trace::integrator`]) on the CPU ([`trace::cpu`]) or in Vulkan compute
 //!   ([`trace::vulkan`]), and the lost-device policy ([`trace::fallback`]).

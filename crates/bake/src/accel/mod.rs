@@ -1,8 +1,9 @@
 //! The BVH the path tracer walks: built by `obvhs` (PLOC with parallel reinsertion, a
 //! well-kept pure-Rust builder whose trees are as good as a binned SAH build and much
-//! faster to make), flattened into plain arrays, and collapsed 8 wide ([`wide`]): the
-//! wide nodes and the triangles are what the CPU traverses here and what the Vulkan
-//! backend uploads unchanged.
+//! faster to make), flattened into plain arrays, and collapsed 8 wide ([`wide`]). The
+//! CPU traverses the wide nodes here; the Vulkan backend uploads the binary nodes and
+//! the same triangles unchanged (its kernels' wide traversal compiled too slowly on
+//! llvmpipe).
 //!
 //! # Layout (`repr(C)`, little-endian, 32 + 48 bytes)
 //! - [`BvhNode`]: `min: [f32; 3], count: u32, max: [f32; 3], first: u32`. `count == 0`:

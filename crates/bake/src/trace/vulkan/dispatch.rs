@@ -13,6 +13,10 @@ use super::device::{Gpu, vk_err};
 use super::memory::Buffer;
 use super::timer::Timer;
 
+/// How long one dispatch may take before the device counts as lost: long enough for a
+/// software device shared with other work (lavapipe in CI) to finish one.
+pub(crate) const DISPATCH_TIMEOUT: Duration = Duration::from_secs(10);
+
 /// A compute pipeline over `bindings` descriptors: binding 0 a uniform buffer, the rest
 /// storage buffers.
 pub(crate) struct Kernel {

@@ -7,7 +7,7 @@
 
 use core::mem::{offset_of, size_of};
 
-use crate::accel::{BvhTriangle, WideNode};
+use crate::accel::{BvhNode, BvhTriangle};
 
 use super::probes::{
     GpuEmitter, GpuLight, GpuMaterial, GpuPrimary, GpuRayResult, GpuTexInfo, ProbeParams,
@@ -44,7 +44,7 @@ macro_rules! mirrors {
 }
 
 mirrors! {
-    WideNode = bake_trace::Node { lo, hi, first, count; };
+    BvhNode = bake_trace::Node { min, count, max, first; };
     BvhTriangle = bake_trace::Triangle { v0, material, v1, source, v2; pad = pad };
     GpuRay = bake_trace::Ray { origin, t_max, dir; pad = pad };
     GpuHit = bake_trace::RayHit { t, triangle, b1, b2; };

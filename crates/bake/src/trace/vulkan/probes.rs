@@ -13,7 +13,7 @@ use crate::accel::Bvh;
 use crate::error::DeviceError;
 
 use super::device::Gpu;
-use super::dispatch::Kernel;
+use super::dispatch::{DISPATCH_TIMEOUT, Kernel};
 use super::memory::Buffer;
 use super::timer::Timer;
 
@@ -26,9 +26,6 @@ pub(crate) const BAKE_PROJECT_SPV: &[u8] =
 
 /// vec4s per probe in the projection's output: 25 coefficients and two of statistics.
 pub(crate) const PROJECTED_PER_PROBE: usize = 27;
-
-/// How long one dispatch may take before the device counts as lost.
-pub(crate) const DISPATCH_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Bindings of the probe kernel: the uniform and fourteen storage buffers.
 pub(crate) const PROBE_BINDINGS: u32 = 15;
@@ -348,7 +345,7 @@ impl<'t> GpuProbeTracer<'t> {
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let mut buffers = Vec::new();
         let uploads: [&[u8]; 10] = [
-            bytemuck::cast_slice(&bvh.wide),
+            bytemuck::cast_slice(&bvh.nodes),
             bytemuck::cast_slice(&bvh.triangles),
             bytemuck::cast_slice(&uv),
             bytemuck::cast_slice(&materials),

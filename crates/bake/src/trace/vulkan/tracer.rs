@@ -11,7 +11,7 @@ use crate::BakeError;
 use crate::accel::{Bvh, Hit};
 
 use super::device::Gpu;
-use super::dispatch::Kernel;
+use super::dispatch::{DISPATCH_TIMEOUT, Kernel};
 use super::memory::Buffer;
 use super::timer::Timer;
 
@@ -85,7 +85,7 @@ impl<'g> GpuTracer<'g> {
     /// Uploads `bvh` (its arrays unchanged) and builds the kernel.
     pub fn new(gpu: &'g Gpu, bvh: &Bvh) -> Result<Self, BakeError> {
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        let nodes = gpu.upload(bytemuck::cast_slice(&bvh.wide), storage)?;
+        let nodes = gpu.upload(bytemuck::cast_slice(&bvh.nodes), storage)?;
         let triangles = gpu.upload(bytemuck::cast_slice(&bvh.triangles), storage)?;
         let kernel = Kernel::new(gpu, BAKE_TRACE_SPV, 5)?;
         Ok(Self {
@@ -93,7 +93,7 @@ impl<'g> GpuTracer<'g> {
             kernel,
             nodes,
             triangles,
-            node_count: bvh.wide.len() as u32,
+            node_count: bvh.nodes.len() as u32,
             triangle_count: bvh.triangles.len() as u32,
         })
     }
@@ -152,7 +152,7 @@ impl<'g> GpuTracer<'g> {
                     gpu,
                     &timer,
                     (count as u32).div_ceil(64),
-                    Duration::from_secs(2),
+                    DISPATCH_TIMEOUT,
                 )?;
                 dispatches += 1;
                 gpu_time = match (gpu_time, took) {
