@@ -130,21 +130,6 @@ impl Bvh {
             obvhs::BvhBuildParams::medium_build(),
             &mut std::time::Duration::default(),
         );
-        let out_tris: Vec<BvhTriangle> = bvh
-            .primitive_indices
-            .iter()
-            .map(|&i| {
-                let t = &triangles[i as usize];
-                BvhTriangle {
-                    v0: t.p[0].to_array(),
-                    material: t.material,
-                    v1: t.p[1].to_array(),
-                    source: i,
-                    v2: t.p[2].to_array(),
-                    pad: 0,
-                }
-            })
-            .collect();
         let mut nodes: Vec<BvhNode> = bvh
             .nodes
             .iter()
@@ -160,12 +145,22 @@ impl Bvh {
             source: PADDING,
             ..BvhTriangle::zeroed()
         };
-        let mut laid = Vec::with_capacity(out_tris.len() + out_tris.len() / 2);
+        let n = bvh.primitive_indices.len();
+        let mut laid = Vec::with_capacity(n + n / 2);
         for node in nodes.iter_mut().filter(|n| n.count > 0) {
             let first = laid.len() as u32;
-            laid.extend_from_slice(
-                &out_tris[node.first as usize..(node.first + node.count) as usize],
-            );
+            let leaf = &bvh.primitive_indices[node.first as usize..][..node.count as usize];
+            laid.extend(leaf.iter().map(|&i| {
+                let t = &triangles[i as usize];
+                BvhTriangle {
+                    v0: t.p[0].to_array(),
+                    material: t.material,
+                    v1: t.p[1].to_array(),
+                    source: i,
+                    v2: t.p[2].to_array(),
+                    pad: 0,
+                }
+            }));
             laid.resize(laid.len().next_multiple_of(LANES), gap);
             node.first = first;
         }
@@ -199,15 +194,15 @@ impl Bvh {
         let mut t_best = t_max;
         let mut best_faces = false;
         let shear = Shear::new(origin, dir);
-        self.traverse(origin, dir, |first, count, _| {
-            // While the best faces away, look a hair further for a coincident front face.
-            let limit = |best: &Option<Hit>, t_best: f32, best_faces: bool| {
-                if best.is_some() && !best_faces {
-                    t_best * (1.0 + COINCIDENT)
-                } else {
-                    t_best
-                }
-            };
+        // While the best faces away, look a hair further for a coincident front face.
+        let limit = |best: &Option<Hit>, t_best: f32, best_faces: bool| {
+            if best.is_some() && !best_faces {
+                t_best * (1.0 + COINCIDENT)
+            } else {
+                t_best
+            }
+        };
+        self.traverse(origin, dir, |first, count| {
             let at_entry = limit(&best, t_best, best_faces);
             self.leaf_candidates(&shear, first, count, at_entry, |i| {
                 let tri = &self.triangles[i as usize];
@@ -309,7 +304,7 @@ impl Bvh {
     pub fn any_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
         let mut hit = false;
         let shear = Shear::new(origin, dir);
-        self.traverse(origin, dir, |first, count, _| {
+        self.traverse(origin, dir, |first, count| {
             hit = self.leaf_candidates(&shear, first, count, t_max, |i| {
                 shear
                     .intersect(&self.triangles[i as usize], t_max)
@@ -321,13 +316,8 @@ impl Bvh {
     }
 
     /// Stack traversal of the wide tree, nearer children first; `leaf` gets a leaf's
-    /// first triangle, its count and the current t_max, and returns (stop, new t_max).
-    fn traverse(
-        &self,
-        origin: Vec3,
-        dir: Vec3,
-        mut leaf: impl FnMut(u32, u32, f32) -> (bool, f32),
-    ) {
+    /// first triangle and its count, and returns (stop, new t_max).
+    fn traverse(&self, origin: Vec3, dir: Vec3, mut leaf: impl FnMut(u32, u32) -> (bool, f32)) {
         if self.wide.is_empty() {
             return;
         }
@@ -348,7 +338,7 @@ impl Bvh {
                 continue;
             }
             if count > 0 {
-                let (stop, t) = leaf(first, count, t_max);
+                let (stop, t) = leaf(first, count);
                 t_max = t;
                 if stop {
                     return;

@@ -37,8 +37,8 @@ impl Shear {
         }
     }
 
-    #[inline]
     /// `(t, b1, b2)` for `0 < t <= t_max`, as [`intersect`](super::intersect).
+    #[inline]
     pub(crate) fn intersect(&self, tri: &BvhTriangle, t_max: f32) -> Option<(f32, f32, f32)> {
         let origin = self.origin;
         let [kx, ky, kz] = self.k;
