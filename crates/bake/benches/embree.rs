@@ -6,6 +6,7 @@
 //! ships (`rtcIntersect1`, medium build quality) and with `RTC_SCENE_FLAG_ROBUST`, its
 //! watertight mode, which is what irv's intersection always is. Both must find the same
 //! hits (counted) or the comparison is void. Prints a Markdown table; medians of 9 runs.
+//! `IRV_EMBREE_SCENES` (comma-separated parts of names) picks scenes.
 
 use std::ffi::{CString, c_char, c_uint, c_void};
 use std::hint::black_box;
@@ -217,7 +218,13 @@ fn main() {
         "| scene | build ms: irv / Embree / robust | closest Mrays/s: irv / Embree / robust | irv ÷ robust | any-hit Mrays/s: irv / robust | irv ÷ robust |"
     );
     println!("|---|---|---|---|---|---|");
-    for (name, tris) in common::scenes() {
+    // `IRV_EMBREE_SCENES=doorway,soup`: only the scenes whose names contain one of these.
+    let only = std::env::var("IRV_EMBREE_SCENES").ok();
+    let chosen = |name: &str| {
+        only.as_deref()
+            .is_none_or(|o| o.split(',').any(|part| name.contains(part)))
+    };
+    for (name, tris) in common::scenes().into_iter().filter(|(n, _)| chosen(n)) {
         let (lo, hi) = common::bounds(&tris);
         let rays = common::rays(lo, hi, RAYS);
         let shadow_t = (hi - lo).length() * 0.25;

@@ -25,9 +25,13 @@ use irv_sh::glam::Vec3;
 
 use crate::scene::Triangle;
 
+mod simd;
 mod triangle;
 pub mod wide;
 
+#[cfg(target_arch = "x86_64")]
+use simd::Avx;
+use simd::{Portable, Tests};
 use triangle::Shear;
 pub use wide::WideNode;
 use wide::{BoxRay, EMPTY, WIDTH};
@@ -190,10 +194,33 @@ impl Bvh {
     /// other (coincident surfaces: two rooms' back-to-back walls), the one facing the
     /// ray wins, so a ray never sees the far room's wall from behind through its own.
     pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx::detect() {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.closest_hit_avx(avx, origin, dir, t_max) };
+        }
+        self.closest_hit_with(Portable, origin, dir, t_max)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn closest_hit_avx(&self, avx: Avx, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
+        self.closest_hit_with(avx, origin, dir, t_max)
+    }
+
+    #[inline(always)]
+    fn closest_hit_with(
+        &self,
+        tests: impl Tests,
+        origin: Vec3,
+        dir: Vec3,
+        t_max: f32,
+    ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
         let mut best_faces = false;
-        let shear = Shear::new(origin, dir);
+        // Made at the first leaf: most rays of a small scene meet none.
+        let mut shear = None;
         // While the best faces away, look a hair further for a coincident front face.
         let limit = |best: &Option<Hit>, t_best: f32, best_faces: bool| {
             if best.is_some() && !best_faces {
@@ -202,14 +229,14 @@ impl Bvh {
                 t_best
             }
         };
-        self.traverse(origin, dir, |first, count| {
+        self.traverse(tests, origin, dir, t_max, |first, count| {
+            let shear = shear.get_or_insert_with(|| Shear::new(origin, dir));
             let at_entry = limit(&best, t_best, best_faces);
-            self.leaf_candidates(&shear, first, count, at_entry, |i| {
-                let tri = &self.triangles[i as usize];
-                let Some(h) = shear.intersect(tri, limit(&best, t_best, best_faces)) else {
+            self.leaf_hits(tests, shear, first, count, at_entry, |i, h| {
+                let Some(h) = h(limit(&best, t_best, best_faces)) else {
                     return false;
                 };
-                let faces = faces_ray(tri, dir);
+                let faces = faces_ray(&self.triangles[i as usize], dir);
                 let take = match best {
                     None => true,
                     Some(_) if (h.0 - t_best).abs() <= COINCIDENT * t_best => faces && !best_faces,
@@ -232,26 +259,37 @@ impl Bvh {
         best
     }
 
-    /// Calls `each` on the triangles of the leaf `first .. first + count` that the SIMD
-    /// filter keeps against `t_max`, in order, until it returns true (whether it did).
-    #[inline]
-    fn leaf_candidates(
+    /// Calls `each` on the triangles of the leaf `first .. first + count` that the block
+    /// test keeps against `t_max`, in order, with the one-triangle test's answer for a
+    /// `t_max` at most that one, until it returns true (whether it did).
+    #[inline(always)]
+    fn leaf_hits(
         &self,
+        tests: impl Tests,
         shear: &Shear,
         first: u32,
         count: u32,
         t_max: f32,
-        mut each: impl FnMut(u32) -> bool,
+        mut each: impl FnMut(u32, &dyn Fn(f32) -> Option<(f32, f32, f32)>) -> bool,
     ) -> bool {
         let end = first + count;
         let mut start = first;
         while start < end {
             let lanes = ((end - start) as usize).min(LANES);
-            let mut mask = shear.candidates(&self.blocks[start as usize / LANES], lanes, t_max);
+            let test = tests.block(shear, &self.blocks[start as usize / LANES], lanes, t_max);
+            let mut mask = test.kept | test.edge;
             while mask != 0 {
                 let k = mask.trailing_zeros();
                 mask &= mask - 1;
-                if each(start + k) {
+                let i = start + k;
+                let stop = if test.kept & (1 << k) != 0 {
+                    each(i, &|t_max| test.hit(k as usize, t_max))
+                } else {
+                    each(i, &|t_max| {
+                        shear.intersect(&self.triangles[i as usize], t_max)
+                    })
+                };
+                if stop {
                     return true;
                 }
             }
@@ -302,71 +340,116 @@ impl Bvh {
 
     /// Whether anything lies on the ray with `0 < t < t_max` (shadow rays).
     pub fn any_hit(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx) = Avx::detect() {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.any_hit_avx(avx, origin, dir, t_max) };
+        }
+        self.any_hit_with(Portable, origin, dir, t_max)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn any_hit_avx(&self, avx: Avx, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+        self.any_hit_with(avx, origin, dir, t_max)
+    }
+
+    #[inline(always)]
+    fn any_hit_with(&self, tests: impl Tests, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
         let mut hit = false;
-        let shear = Shear::new(origin, dir);
-        self.traverse(origin, dir, |first, count| {
-            hit = self.leaf_candidates(&shear, first, count, t_max, |i| {
-                shear
-                    .intersect(&self.triangles[i as usize], t_max)
-                    .is_some_and(|h| h.0 < t_max)
+        let mut shear = None;
+        self.traverse(tests, origin, dir, t_max, |first, count| {
+            let shear = shear.get_or_insert_with(|| Shear::new(origin, dir));
+            hit = self.leaf_hits(tests, shear, first, count, t_max, |_, h| {
+                h(t_max).is_some_and(|h| h.0 < t_max)
             });
             (hit, t_max)
         });
         hit
     }
 
-    /// Stack traversal of the wide tree, nearer children first; `leaf` gets a leaf's
-    /// first triangle and its count, and returns (stop, new t_max).
-    fn traverse(&self, origin: Vec3, dir: Vec3, mut leaf: impl FnMut(u32, u32) -> (bool, f32)) {
+    /// Stack traversal of the wide tree, nearer children first, from `t_max`; `leaf`
+    /// gets a leaf's first triangle and its count, and returns (stop, new t_max).
+    #[inline(always)]
+    fn traverse(
+        &self,
+        tests: impl Tests,
+        origin: Vec3,
+        dir: Vec3,
+        mut t_max: f32,
+        mut leaf: impl FnMut(u32, u32) -> (bool, f32),
+    ) {
         if self.wide.is_empty() {
             return;
         }
         let ray = BoxRay::new(origin, dir);
-        let mut t_max = f32::INFINITY;
-        // (first, count as in `WideNode`, entry distance). Uninitialised: zeroing it
-        // would cost a small scene's ray as much as its traversal.
+        // (first, count as in `WideNode`, entry distance) of children still to visit.
+        // Uninitialised: zeroing it would cost a small scene's ray as much as its
+        // traversal.
         let mut stack = [MaybeUninit::<(u32, u32, f32)>::uninit(); WIDE_STACK];
-        stack[0].write((0, 0, 0.0));
-        let mut sp = 1;
-        while sp > 0 {
-            sp -= 1;
-            // SAFETY: entries below `sp` are written before `sp` passes them.
-            let (first, count, t_entry) = unsafe { stack[sp].assume_init() };
-            // Popped after a nearer hit: the box test's own slack, as it would have been
-            // tested now.
-            if t_entry > t_max * 1.000_000_2 {
-                continue;
-            }
+        let mut sp = 0;
+        // The child being visited, kept out of the stack.
+        let (mut first, mut count) = (0u32, 0u32);
+        loop {
             if count > 0 {
                 let (stop, t) = leaf(first, count);
                 t_max = t;
                 if stop {
                     return;
                 }
-                continue;
-            }
-            let node = &self.wide[first as usize];
-            let (mut mask, near) = ray.children(node, t_max);
-            // Hit children by entry distance, nearest last (popped first); a full stack
-            // (a degenerate tree) skips the farthest rather than overflowing.
-            let mut order = [0usize; WIDTH];
-            let mut len = 0;
-            while mask != 0 {
-                let k = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let mut at = len;
-                while at > 0 && near[order[at - 1]] < near[k] {
-                    order[at] = order[at - 1];
-                    at -= 1;
+            } else {
+                let node = &self.wide[first as usize];
+                let (mut mask, near) = tests.children(&ray, node, t_max);
+                if mask != 0 {
+                    let k = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    if mask == 0 {
+                        // One child entered: visit it next, nothing to order.
+                        (first, count) = (node.first[k], node.count[k]);
+                        continue;
+                    }
+                    // Entered children by entry distance, nearest last; the nearest is
+                    // visited next and the rest stacked, so the nearer pop first. A
+                    // full stack (a degenerate tree) drops the farthest rather than
+                    // overflowing.
+                    let mut order = [0usize; WIDTH];
+                    order[0] = k;
+                    let mut len = 1;
+                    while mask != 0 {
+                        let k = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        let mut at = len;
+                        while at > 0 && near[order[at - 1]] < near[k] {
+                            order[at] = order[at - 1];
+                            at -= 1;
+                        }
+                        order[at] = k;
+                        len += 1;
+                    }
+                    let skip = (len - 1).saturating_sub(WIDE_STACK - sp);
+                    for &k in &order[skip..len - 1] {
+                        debug_assert_ne!(node.count[k], EMPTY);
+                        stack[sp].write((node.first[k], node.count[k], near[k]));
+                        sp += 1;
+                    }
+                    let k = order[len - 1];
+                    (first, count) = (node.first[k], node.count[k]);
+                    continue;
                 }
-                order[at] = k;
-                len += 1;
             }
-            let skip = len.saturating_sub(WIDE_STACK - sp);
-            for &k in &order[skip..len] {
-                debug_assert_ne!(node.count[k], EMPTY);
-                stack[sp].write((node.first[k], node.count[k], near[k]));
-                sp += 1;
+            // Pop the nearest child left that a nearer hit has not ruled out (with the
+            // box test's own slack, as it would have been tested now).
+            loop {
+                if sp == 0 {
+                    return;
+                }
+                sp -= 1;
+                // SAFETY: entries below `sp` are written before `sp` passes them.
+                let (f, c, t_entry) = unsafe { stack[sp].assume_init() };
+                if t_entry <= t_max * 1.000_000_2 {
+                    (first, count) = (f, c);
+                    break;
+                }
             }
         }
     }

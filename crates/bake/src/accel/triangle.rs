@@ -1,12 +1,13 @@
 //! The watertight ray–triangle test (Woop, Benthin and Wald 2013): per ray, the shear
 //! that maps the ray onto its major axis ([`Shear`]), then per triangle the test in f32
-//! with an f64 decision on edges. Eight triangles of a block are first filtered at
-//! once (AVX): a lane the filter keeps is decided by the one-triangle test, so the hits
-//! are that test's, whatever the CPU.
+//! with an f64 decision on edges. A block of eight triangles is tested at once (AVX,
+//! [`Shear::block_avx`]) in the one-triangle test's operations and order, so a lane's
+//! values are that test's bits; lanes on an edge go to the one-triangle test, so the
+//! hits are that test's, whatever the CPU.
 
 use irv_sh::glam::Vec3;
 
-use super::{BvhTriangle, TriangleBlock};
+use super::{BvhTriangle, LANES, TriangleBlock};
 
 /// What the watertight test derives from the ray alone, once per ray: the axes of its
 /// largest direction component and the shear that maps it onto that axis.
@@ -15,8 +16,6 @@ pub(crate) struct Shear {
     origin: Vec3,
     k: [usize; 3],
     s: [f32; 3],
-    #[cfg(target_arch = "x86_64")]
-    avx: bool,
 }
 
 impl Shear {
@@ -32,8 +31,6 @@ impl Shear {
             origin,
             k: [kx, ky, kz],
             s: [dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]],
-            #[cfg(target_arch = "x86_64")]
-            avx: std::arch::is_x86_feature_detected!("avx"),
         }
     }
 
@@ -68,35 +65,35 @@ impl Shear {
             return None;
         }
         let t_scaled = u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz]);
-        if (det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
-            || (det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det))
-        {
-            return None;
-        }
-        let rcp = 1.0 / det;
-        Some((t_scaled * rcp, v * rcp, w * rcp))
+        finish(v, w, t_scaled, det, t_max)
     }
 
-    /// The lanes of `block`'s first `lanes` triangles that [`Self::intersect`] may
-    /// accept with this `t_max` (a bit each): a superset, never missing one.
+    /// The block test where the CPU has no AVX: every lane left to the one-triangle
+    /// test.
     #[inline]
-    pub(crate) fn candidates(&self, block: &TriangleBlock, lanes: usize, t_max: f32) -> u32 {
-        let all = (1u32 << lanes) - 1;
-        #[cfg(target_arch = "x86_64")]
-        if self.avx {
-            // SAFETY: the CPU has AVX (checked when the shear was made).
-            return unsafe { self.candidates_avx(block, t_max) } & all;
+    pub(crate) fn block_portable(lanes: usize) -> BlockTest {
+        BlockTest {
+            kept: 0,
+            edge: (1u32 << lanes) - 1,
+            v: [0.0; LANES],
+            w: [0.0; LANES],
+            t_scaled: [0.0; LANES],
+            det: [0.0; LANES],
         }
-        let _ = (block, t_max);
-        all
     }
 
-    /// `intersect`'s rejections, lane by lane, in its operations and order: a lane
-    /// with `u`, `v` or `w` exactly zero (an edge, decided in f64) and a lane with a
-    /// NaN (which no comparison rejects) stay candidates.
+    /// [`Self::intersect`] on the first `lanes` triangles of `block` at once, up to
+    /// its t-range test against `t_max`: its operations in its order, so the values
+    /// of a kept lane are its bits. A lane with `u`, `v` or `w` exactly zero (decided
+    /// in f64) goes to `edge`; a lane with a NaN, which no comparison rejects, is kept
+    /// as the one-triangle test keeps it.
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn candidates_avx(&self, block: &TriangleBlock, t_max: f32) -> u32 {
+    #[inline]
+    pub(crate) fn block_avx(&self, block: &TriangleBlock, lanes: usize, t_max: f32) -> BlockTest {
         use std::arch::x86_64::*;
         let [kx, ky, kz] = self.k;
         let [sx, sy, sz] = self.s.map(|x| _mm256_set1_ps(x));
@@ -166,20 +163,84 @@ impl Shear {
             _mm256_or_ps(outside, _mm256_cmp_ps::<_CMP_EQ_OQ>(det, zero)),
             _mm256_or_ps(behind_or_beyond_pos, behind_or_beyond_neg),
         );
-        // Lanes rejected but on an edge stay; the rest are kept where not rejected.
-        let kept = !(_mm256_movemask_ps(rejected) as u32);
-        kept | _mm256_movemask_ps(on_edge) as u32
+        let all = (1u32 << lanes) - 1;
+        let edge = _mm256_movemask_ps(on_edge) as u32 & all;
+        let kept = !(_mm256_movemask_ps(rejected) as u32) & !edge & all;
+        let mut out = BlockTest {
+            kept,
+            edge,
+            v: [0.0; LANES],
+            w: [0.0; LANES],
+            t_scaled: [0.0; LANES],
+            det: [0.0; LANES],
+        };
+        if kept != 0 {
+            // SAFETY: each array holds 8 floats.
+            unsafe {
+                _mm256_storeu_ps(out.v.as_mut_ptr(), v);
+                _mm256_storeu_ps(out.w.as_mut_ptr(), w);
+                _mm256_storeu_ps(out.t_scaled.as_mut_ptr(), t_scaled);
+                _mm256_storeu_ps(out.det.as_mut_ptr(), det);
+            }
+        }
+        out
+    }
+}
+
+/// [`Shear::intersect`]'s t-range test against `t_max` and its result, from its
+/// values `v`, `w`, `t_scaled` and `det` (non-zero).
+#[inline]
+pub(crate) fn finish(
+    v: f32,
+    w: f32,
+    t_scaled: f32,
+    det: f32,
+    t_max: f32,
+) -> Option<(f32, f32, f32)> {
+    if (det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det))
+        || (det < 0.0 && (t_scaled >= 0.0 || t_scaled < t_max * det))
+    {
+        return None;
+    }
+    let rcp = 1.0 / det;
+    Some((t_scaled * rcp, v * rcp, w * rcp))
+}
+
+/// A block's lanes after the block test.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BlockTest {
+    /// Lanes that pass every test but the t-range one against a nearer `t_max`: their
+    /// values below are the one-triangle test's, [`BlockTest::hit`] finishes them.
+    pub(crate) kept: u32,
+    /// Lanes the one-triangle test decides (on an edge, or no AVX).
+    pub(crate) edge: u32,
+    v: [f32; LANES],
+    w: [f32; LANES],
+    t_scaled: [f32; LANES],
+    det: [f32; LANES],
+}
+
+impl BlockTest {
+    /// `(t, b1, b2)` of kept lane `k` for `0 < t <= t_max`, as the one-triangle test.
+    #[inline]
+    pub(crate) fn hit(&self, k: usize, t_max: f32) -> Option<(f32, f32, f32)> {
+        finish(self.v[k], self.w[k], self.t_scaled[k], self.det[k], t_max)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::LANES;
     use bytemuck::Zeroable;
 
+    /// The block test's verdicts and values against the one-triangle test's, lane by
+    /// lane (the portable block leaves every lane to that test, so only AVX is checked).
+    #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_filter_keeps_every_triangle_the_test_accepts() {
+    fn the_block_test_gives_the_one_triangle_tests_bits() {
+        if !std::arch::is_x86_feature_detected!("avx") {
+            return;
+        }
         let mut state = 11u64;
         let mut next = move || {
             state = state
@@ -190,7 +251,8 @@ mod tests {
         // Coordinates on a coarse grid put rays through edges and vertices (u, v or
         // w exactly zero) as often as not.
         let mut coarse = || (next() * 4.0).floor() - 1.5;
-        let (mut accepted, mut dropped) = (0, 0);
+        let (mut kept_hits, mut edges, mut dropped) = (0, 0, 0);
+        let bits = |h: Option<(f32, f32, f32)>| h.map(|(t, b1, b2)| [t, b1, b2].map(f32::to_bits));
         for _ in 0..20_000 {
             let mut block = TriangleBlock::zeroed();
             let mut tris = [BvhTriangle::zeroed(); LANES];
@@ -206,23 +268,29 @@ mod tests {
             let origin = Vec3::new(coarse(), coarse(), coarse()) * 2.0;
             let dir = Vec3::new(coarse(), coarse(), coarse() + 0.25);
             let t_max = if coarse() < 0.0 { f32::INFINITY } else { 2.0 };
+            let nearer = t_max.min(4.0) * (coarse() + 1.5) * 0.25;
             let shear = Shear::new(origin, dir);
             let lanes = 1 + (coarse() + 1.5) as usize * 2;
-            let kept = shear.candidates(&block, lanes, t_max);
-            assert_eq!(kept >> lanes, 0, "only the first {lanes} lanes");
+            // SAFETY: the CPU has AVX (checked above).
+            let test = unsafe { shear.block_avx(&block, lanes, t_max) };
+            assert_eq!((test.kept | test.edge) >> lanes, 0, "only {lanes} lanes");
+            assert_eq!(test.kept & test.edge, 0);
             for (k, t) in tris.iter().enumerate().take(lanes) {
-                if shear.intersect(t, t_max).is_some() {
-                    accepted += 1;
-                    assert!(kept & (1 << k) != 0, "{origin} {dir} lane {k}");
-                } else if kept & (1 << k) == 0 {
+                let one = shear.intersect(t, t_max);
+                if test.kept & (1 << k) != 0 {
+                    kept_hits += 1;
+                    assert!(one.is_some(), "{origin} {dir} lane {k}");
+                    assert_eq!(bits(test.hit(k, t_max)), bits(one));
+                    assert_eq!(bits(test.hit(k, nearer)), bits(shear.intersect(t, nearer)));
+                } else if test.edge & (1 << k) != 0 {
+                    edges += 1;
+                } else {
+                    assert_eq!(one, None, "{origin} {dir} lane {k} dropped");
                     dropped += 1;
                 }
             }
         }
-        assert!(accepted > 500, "{accepted}");
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx") {
-            assert!(dropped > 10 * accepted, "the filter drops {dropped}");
-        }
+        assert!(kept_hits > 500 && edges > 500, "{kept_hits} {edges}");
+        assert!(dropped > 10 * kept_hits, "the block test drops {dropped}");
     }
 }

@@ -115,44 +115,23 @@ pub fn collapse(nodes: &[BvhNode]) -> Vec<WideNode> {
 pub(crate) struct BoxRay {
     pub(crate) origin: Vec3,
     pub(crate) inv: Vec3,
-    #[cfg(target_arch = "x86_64")]
-    avx: bool,
 }
 
 impl BoxRay {
+    #[inline]
     pub(crate) fn new(origin: Vec3, dir: Vec3) -> Self {
         Self {
             origin,
             inv: dir.recip(),
-            #[cfg(target_arch = "x86_64")]
-            avx: std::arch::is_x86_feature_detected!("avx"),
         }
-    }
-
-    /// The children of `node` the ray enters before `t_max` (a bit each) and their
-    /// entry distances.
-    #[inline]
-    pub(crate) fn children(&self, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.avx {
-            // SAFETY: the CPU has AVX (checked when the ray was made).
-            return unsafe { children_avx(node, self.origin, self.inv, t_max) };
-        }
-        children_portable(node, self.origin, self.inv, t_max)
-    }
-
-    /// The portable path, whatever the CPU.
-    #[cfg(test)]
-    fn portable(mut self) -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            self.avx = false;
-        }
-        self
     }
 }
 
-fn children_portable(node: &WideNode, origin: Vec3, inv: Vec3, t_max: f32) -> (u32, [f32; WIDTH]) {
+/// The children of `node` the ray enters before `t_max` (a bit each) and their entry
+/// distances, one at a time.
+#[inline]
+pub(crate) fn children_portable(ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]) {
+    let (origin, inv) = (ray.origin, ray.inv);
     let mut mask = 0;
     let mut near = [f32::INFINITY; WIDTH];
     for k in 0..WIDTH {
@@ -170,10 +149,16 @@ fn children_portable(node: &WideNode, origin: Vec3, inv: Vec3, t_max: f32) -> (u
     (mask, near)
 }
 
+/// [`children_portable`], eight at a time, with the same bits.
+///
+/// # Safety
+/// The CPU must have AVX.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-fn children_avx(node: &WideNode, origin: Vec3, inv: Vec3, t_max: f32) -> (u32, [f32; WIDTH]) {
+#[inline]
+pub(crate) fn children_avx(ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]) {
     use std::arch::x86_64::*;
+    let (origin, inv) = (ray.origin, ray.inv);
     // The operations of `slab_box` in its order, lane by lane: glam's `min`/`max` are
     // `a < b ? a : b` / `a > b ? a : b`, which is what `min_ps`/`max_ps` compute NaN
     // included, and the final `f32::max(0)` / `f32::min(t_max)` drop a NaN, as
@@ -240,8 +225,12 @@ mod tests {
         }
     }
 
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn both_box_tests_give_the_same_bits() {
+        if !std::arch::is_x86_feature_detected!("avx") {
+            return;
+        }
         let mut rng = Lcg(3);
         let mut hits = 0;
         for _ in 0..20_000 {
@@ -270,8 +259,9 @@ mod tests {
                 rng.f32() * 4.0
             };
             let ray = BoxRay::new(origin, dir);
-            let (m, near) = ray.children(&node, t_max);
-            let (pm, pnear) = ray.portable().children(&node, t_max);
+            // SAFETY: the CPU has AVX (checked above).
+            let (m, near) = unsafe { children_avx(&ray, &node, t_max) };
+            let (pm, pnear) = children_portable(&ray, &node, t_max);
             assert_eq!(m, pm, "{origin} {dir} {t_max}");
             for k in 0..WIDTH {
                 if m & (1 << k) != 0 {

@@ -1,0 +1,62 @@
+//! Which box and triangle-block tests a traversal is compiled with: [`Portable`]
+//! everywhere, [`Avx`] where the CPU has it. The traversals are generic over
+//! [`Tests`] and instantiated once per kind inside a function compiled for its
+//! instructions, so the tests inline into the loop; both give the same bits.
+
+use super::triangle::{BlockTest, Shear};
+use super::wide::{self, BoxRay, WIDTH, WideNode};
+use super::{LANES, TriangleBlock};
+
+/// The box and block tests of one instruction set.
+pub(crate) trait Tests: Copy {
+    /// [`wide::children_portable`].
+    fn children(self, ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]);
+    /// The first `lanes` (at most [`LANES`]) triangles of `block` against the ray.
+    fn block(self, shear: &Shear, block: &TriangleBlock, lanes: usize, t_max: f32) -> BlockTest;
+}
+
+/// One lane at a time.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Portable;
+
+impl Tests for Portable {
+    #[inline(always)]
+    fn children(self, ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]) {
+        wide::children_portable(ray, node, t_max)
+    }
+
+    #[inline(always)]
+    fn block(self, _: &Shear, _: &TriangleBlock, lanes: usize, _: f32) -> BlockTest {
+        debug_assert!(lanes <= LANES);
+        Shear::block_portable(lanes)
+    }
+}
+
+/// Eight lanes at once; only [`Avx::detect`] makes one, on a CPU with AVX.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx(());
+
+#[cfg(target_arch = "x86_64")]
+impl Avx {
+    #[inline]
+    pub(crate) fn detect() -> Option<Self> {
+        std::arch::is_x86_feature_detected!("avx").then_some(Self(()))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Tests for Avx {
+    #[inline(always)]
+    fn children(self, ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]) {
+        // SAFETY: an `Avx` exists only where the CPU has AVX.
+        unsafe { wide::children_avx(ray, node, t_max) }
+    }
+
+    #[inline(always)]
+    fn block(self, shear: &Shear, block: &TriangleBlock, lanes: usize, t_max: f32) -> BlockTest {
+        debug_assert!(lanes <= LANES);
+        // SAFETY: as above.
+        unsafe { shear.block_avx(block, lanes, t_max) }
+    }
+}
