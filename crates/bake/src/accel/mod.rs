@@ -144,30 +144,7 @@ impl Bvh {
                 first: n.first_index,
             })
             .collect();
-        // Each leaf from a multiple of `LANES`, so that its triangles are whole blocks.
-        let gap = BvhTriangle {
-            source: PADDING,
-            ..BvhTriangle::zeroed()
-        };
-        let n = bvh.primitive_indices.len();
-        let mut laid = Vec::with_capacity(n + n / 2);
-        for node in nodes.iter_mut().filter(|n| n.count > 0) {
-            let first = laid.len() as u32;
-            let leaf = &bvh.primitive_indices[node.first as usize..][..node.count as usize];
-            laid.extend(leaf.iter().map(|&i| {
-                let t = &triangles[i as usize];
-                BvhTriangle {
-                    v0: t.p[0].to_array(),
-                    material: t.material,
-                    v1: t.p[1].to_array(),
-                    source: i,
-                    v2: t.p[2].to_array(),
-                    pad: 0,
-                }
-            }));
-            laid.resize(laid.len().next_multiple_of(LANES), gap);
-            node.first = first;
-        }
+        let (laid, wide_leaves) = lay_out(&mut nodes, &bvh.primitive_indices, triangles);
         let blocks = laid
             .chunks(LANES)
             .map(|c| {
@@ -183,7 +160,7 @@ impl Bvh {
             })
             .collect();
         Self {
-            wide: wide::collapse(&nodes),
+            wide: wide::collapse(&nodes, &wide_leaves),
             nodes,
             triangles: laid,
             blocks,
@@ -453,6 +430,77 @@ impl Bvh {
             }
         }
     }
+}
+
+/// Lays the triangles out for the wide tree's leaves: a binary subtree of at most
+/// [`LANES`] triangles is one leaf of the wide tree (one block test costs about what
+/// one node's box tests do, so a small subtree is cheaper tested whole), its binary
+/// leaves' triangles side by side from a multiple of [`LANES`], the gaps filled with
+/// [`PADDING`]. Rewrites the binary leaves' `first` to the layout; returns the
+/// triangles and, per binary node, the range it spans as a wide leaf (`count == 0`:
+/// not one).
+fn lay_out(
+    nodes: &mut [BvhNode],
+    order: &[u32],
+    triangles: &[Triangle],
+) -> (Vec<BvhTriangle>, Vec<(u32, u32)>) {
+    // Triangles under each node, children after their parent in `nodes`.
+    let mut under = vec![0u32; nodes.len()];
+    let mut stack = vec![(0usize, false)];
+    while let Some((n, children_done)) = stack.pop() {
+        let node = nodes[n];
+        if node.count > 0 {
+            under[n] = node.count;
+        } else if children_done {
+            let c = node.first as usize;
+            under[n] = under[c] + under[c + 1];
+        } else {
+            stack.push((n, true));
+            stack.push((node.first as usize, false));
+            stack.push((node.first as usize + 1, false));
+        }
+    }
+    let gap = BvhTriangle {
+        source: PADDING,
+        ..BvhTriangle::zeroed()
+    };
+    let mut laid = Vec::with_capacity(order.len() + order.len() / 4);
+    let mut wide_leaves = vec![(0u32, 0u32); nodes.len()];
+    let mut tops = vec![0usize];
+    let mut inside = Vec::new();
+    while let Some(top) = tops.pop() {
+        if nodes[top].count == 0 && under[top] as usize > LANES {
+            tops.push(nodes[top].first as usize);
+            tops.push(nodes[top].first as usize + 1);
+            continue;
+        }
+        let start = laid.len() as u32;
+        inside.push(top);
+        while let Some(n) = inside.pop() {
+            let node = &mut nodes[n];
+            if node.count == 0 {
+                inside.push(node.first as usize + 1);
+                inside.push(node.first as usize);
+                continue;
+            }
+            let leaf = &order[node.first as usize..][..node.count as usize];
+            node.first = laid.len() as u32;
+            laid.extend(leaf.iter().map(|&i| {
+                let t = &triangles[i as usize];
+                BvhTriangle {
+                    v0: t.p[0].to_array(),
+                    material: t.material,
+                    v1: t.p[1].to_array(),
+                    source: i,
+                    v2: t.p[2].to_array(),
+                    pad: 0,
+                }
+            }));
+        }
+        wide_leaves[top] = (start, under[top]);
+        laid.resize(laid.len().next_multiple_of(LANES), gap);
+    }
+    (laid, wide_leaves)
 }
 
 /// Entry distance into the box `[min, max]`, or infinity for a miss.

@@ -63,14 +63,18 @@ fn half_area(n: &BvhNode) -> f32 {
 
 /// Collapses a binary tree (root first) into a wide one: each wide node takes its
 /// binary node's two children and keeps opening the inner child of largest surface
-/// area until it holds [`WIDTH`] children or only leaves.
-pub fn collapse(nodes: &[BvhNode]) -> Vec<WideNode> {
+/// area until it holds [`WIDTH`] children or only leaves. `leaves[n]` is the triangle
+/// range of binary node `n` where it is a leaf of the wide tree (`count > 0`; a whole
+/// subtree may be one), and `(_, 0)` where it is not.
+pub fn collapse(nodes: &[BvhNode], leaves: &[(u32, u32)]) -> Vec<WideNode> {
     let Some(root) = nodes.first() else {
         return Vec::new();
     };
     let mut wide = vec![WideNode::NONE];
-    if root.count > 0 {
-        wide[0].set(0, root, root.first, root.count);
+    let inner = |n: u32| leaves[n as usize].1 == 0;
+    if !inner(0) {
+        let (first, count) = leaves[0];
+        wide[0].set(0, root, first, count);
         return wide;
     }
     let mut pending = vec![(0u32, 0usize)];
@@ -81,12 +85,9 @@ pub fn collapse(nodes: &[BvhNode]) -> Vec<WideNode> {
         kids[0] = b.first;
         kids[1] = b.first + 1;
         while len < WIDTH {
-            let open = (0..len)
-                .filter(|&i| nodes[kids[i] as usize].count == 0)
-                .max_by(|&i, &j| {
-                    half_area(&nodes[kids[i] as usize])
-                        .total_cmp(&half_area(&nodes[kids[j] as usize]))
-                });
+            let open = (0..len).filter(|&i| inner(kids[i])).max_by(|&i, &j| {
+                half_area(&nodes[kids[i] as usize]).total_cmp(&half_area(&nodes[kids[j] as usize]))
+            });
             let Some(i) = open else { break };
             let first = nodes[kids[i] as usize].first;
             kids[i] = first;
@@ -96,13 +97,14 @@ pub fn collapse(nodes: &[BvhNode]) -> Vec<WideNode> {
         let mut node = WideNode::NONE;
         for (slot, &k) in kids[..len].iter().enumerate() {
             let child = &nodes[k as usize];
-            if child.count > 0 {
-                node.set(slot, child, child.first, child.count);
-            } else {
+            if inner(k) {
                 let index = wide.len();
                 wide.push(WideNode::NONE);
                 pending.push((k, index));
                 node.set(slot, child, index as u32, 0);
+            } else {
+                let (first, count) = leaves[k as usize];
+                node.set(slot, child, first, count);
             }
         }
         wide[at] = node;
@@ -301,7 +303,8 @@ mod tests {
             });
         }
         leaves += 1;
-        let wide = collapse(&nodes);
+        let ranges: Vec<(u32, u32)> = nodes.iter().map(|n| (n.first, n.count)).collect();
+        let wide = collapse(&nodes, &ranges);
         let mut seen = Vec::new();
         let mut stack = vec![0usize];
         while let Some(n) = stack.pop() {
