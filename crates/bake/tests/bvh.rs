@@ -2,7 +2,8 @@
 //! on closed meshes (rays aimed exactly at shared vertices and edges), and free of
 //! self-intersection acne at 1 km from the origin.
 
-use irv_bake::accel::{PADDING, intersect};
+use irv_bake::accel::wide::WIDTH;
+use irv_bake::accel::{LANES, PADDING, intersect};
 use irv_bake::{Bvh, BvhTriangle, Triangle, offset_ray_origin};
 use irv_sh::glam::{Vec2, Vec3};
 
@@ -78,6 +79,31 @@ fn queries_match_brute_force_on_random_soups() {
             sources,
             (0..n).collect::<Vec<_>>(),
             "every triangle exactly once"
+        );
+        // The wide tree's leaves cover every triangle once, each within one block.
+        let mut covered: Vec<u32> = Vec::new();
+        for node in &bvh.wide {
+            for k in 0..WIDTH {
+                let (first, count) = (node.first[k], node.count[k]);
+                if count == 0 || count == u32::MAX {
+                    continue;
+                }
+                assert!(
+                    first as usize % LANES + count as usize <= LANES,
+                    "{first} {count}"
+                );
+                covered.extend(first..first + count);
+            }
+        }
+        let mut covered: Vec<u32> = covered
+            .iter()
+            .map(|&i| bvh.triangles[i as usize].source)
+            .collect();
+        covered.sort();
+        assert_eq!(
+            covered,
+            (0..n).collect::<Vec<_>>(),
+            "wide leaves: each once"
         );
         let mut hits = 0;
         for r in 0..2000 {

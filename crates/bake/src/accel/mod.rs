@@ -252,13 +252,16 @@ impl Bvh {
         let end = first + count;
         let mut start = first;
         while start < end {
-            let lanes = ((end - start) as usize).min(LANES);
-            let test = tests.block(shear, &self.blocks[start as usize / LANES], lanes, t_max);
-            let mut mask = test.kept | test.edge;
+            // A leaf may start inside a block: test the lanes up to its end and skip
+            // those before its start.
+            let (block, skip) = (start as usize / LANES, start as usize % LANES);
+            let lanes = (end as usize - block * LANES).min(LANES);
+            let test = tests.block(shear, &self.blocks[block], lanes, t_max);
+            let mut mask = (test.kept | test.edge) >> skip << skip;
             while mask != 0 {
                 let k = mask.trailing_zeros();
                 mask &= mask - 1;
-                let i = start + k;
+                let i = (block * LANES) as u32 + k;
                 let stop = if test.kept & (1 << k) != 0 {
                     each(i, &|t_max| test.hit(k as usize, t_max))
                 } else {
@@ -270,7 +273,7 @@ impl Bvh {
                     return true;
                 }
             }
-            start += LANES as u32;
+            start = ((block + 1) * LANES) as u32;
         }
         false
     }
@@ -437,8 +440,8 @@ impl Bvh {
 /// one node's box tests do, so a small subtree is cheaper tested whole), its binary
 /// leaves' triangles side by side from a multiple of [`LANES`], the gaps filled with
 /// [`PADDING`]. Rewrites the binary leaves' `first` to the layout; returns the
-/// triangles and, per binary node, the range it spans as a wide leaf (`count == 0`:
-/// not one).
+/// triangles and, per binary node in such a subtree, the range of its triangles
+/// (`(_, 0)` for a node above them).
 fn lay_out(
     nodes: &mut [BvhNode],
     order: &[u32],
@@ -474,9 +477,10 @@ fn lay_out(
             tops.push(nodes[top].first as usize + 1);
             continue;
         }
-        let start = laid.len() as u32;
         inside.push(top);
         while let Some(n) = inside.pop() {
+            // Left subtree first, so every node's triangles are contiguous.
+            wide_leaves[n] = (laid.len() as u32, under[n]);
             let node = &mut nodes[n];
             if node.count == 0 {
                 inside.push(node.first as usize + 1);
@@ -497,7 +501,6 @@ fn lay_out(
                 }
             }));
         }
-        wide_leaves[top] = (start, under[top]);
         laid.resize(laid.len().next_multiple_of(LANES), gap);
     }
     (laid, wide_leaves)

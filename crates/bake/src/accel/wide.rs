@@ -63,9 +63,10 @@ fn half_area(n: &BvhNode) -> f32 {
 
 /// Collapses a binary tree (root first) into a wide one: each wide node takes its
 /// binary node's two children and keeps opening the inner child of largest surface
-/// area until it holds [`WIDTH`] children or only leaves. `leaves[n]` is the triangle
-/// range of binary node `n` where it is a leaf of the wide tree (`count > 0`; a whole
-/// subtree may be one), and `(_, 0)` where it is not.
+/// area until it holds [`WIDTH`] children or only leaves; slots still free then open
+/// subtrees that are leaves of the wide tree, largest first, so that their parts'
+/// boxes are tested too. `leaves[n]` is the triangle range of binary node `n` where it
+/// lies in a subtree that is a leaf of the wide tree, and `(_, 0)` above those.
 pub fn collapse(nodes: &[BvhNode], leaves: &[(u32, u32)]) -> Vec<WideNode> {
     let Some(root) = nodes.first() else {
         return Vec::new();
@@ -84,10 +85,14 @@ pub fn collapse(nodes: &[BvhNode], leaves: &[(u32, u32)]) -> Vec<WideNode> {
         let mut len = 2;
         kids[0] = b.first;
         kids[1] = b.first + 1;
-        while len < WIDTH {
-            let open = (0..len).filter(|&i| inner(kids[i])).max_by(|&i, &j| {
+        let largest = |kids: &[u32], keep: &dyn Fn(u32) -> bool| {
+            (0..kids.len()).filter(|&i| keep(kids[i])).max_by(|&i, &j| {
                 half_area(&nodes[kids[i] as usize]).total_cmp(&half_area(&nodes[kids[j] as usize]))
-            });
+            })
+        };
+        while len < WIDTH {
+            let open = largest(&kids[..len], &inner)
+                .or_else(|| largest(&kids[..len], &|k| nodes[k as usize].count == 0));
             let Some(i) = open else { break };
             let first = nodes[kids[i] as usize].first;
             kids[i] = first;
