@@ -6,12 +6,15 @@
 //! ships (`rtcIntersect1`, medium build quality) and with `RTC_SCENE_FLAG_ROBUST`, its
 //! watertight mode, which is what irv's intersection always is. Both must find the same
 //! hits (counted) or the comparison is void. Prints a Markdown table; medians of 9 runs.
-//! `IRV_EMBREE_SCENES` (comma-separated parts of names) picks scenes.
+//! Then probe-origin rays (many directions from one point, as a probe traces them):
+//! irv one ray at a time and in packets against Embree's `rtcIntersect1` and
+//! `rtcIntersect8`. `IRV_EMBREE_SCENES` (comma-separated parts of names) picks scenes.
 
 use std::ffi::{CString, c_char, c_uint, c_void};
 use std::hint::black_box;
 use std::time::Instant;
 
+use irv_bake::accel::coherent_order;
 use irv_bake::{Bvh, Triangle};
 use irv_sh::glam::Vec3;
 
@@ -94,6 +97,69 @@ unsafe extern "C" {
     fn rtcCommitScene(scene: RTCScene);
     fn rtcIntersect1(scene: RTCScene, context: *mut IntersectContext, rayhit: *mut RayHit);
     fn rtcOccluded1(scene: RTCScene, context: *mut IntersectContext, ray: *mut Ray);
+    fn rtcIntersect8(
+        valid: *const i32,
+        scene: RTCScene,
+        context: *mut IntersectContext,
+        rayhit: *mut RayHit8,
+    );
+}
+
+/// `RTCRayHit8` (structure of arrays, one instance level).
+#[repr(C, align(32))]
+struct RayHit8 {
+    org: [[f32; 8]; 3],
+    tnear: [f32; 8],
+    dir: [[f32; 8]; 3],
+    time: [f32; 8],
+    tfar: [f32; 8],
+    mask: [c_uint; 8],
+    id: [c_uint; 8],
+    flags: [c_uint; 8],
+    ng: [[f32; 8]; 3],
+    u: [f32; 8],
+    v: [f32; 8],
+    prim_id: [c_uint; 8],
+    geom_id: [c_uint; 8],
+    inst_id: [c_uint; 8],
+}
+
+#[repr(C, align(32))]
+struct Valid([i32; 8]);
+
+const RTC_INTERSECT_CONTEXT_FLAG_COHERENT: c_uint = 1;
+
+/// Probe-origin rays: every probe's directions in packets of 8 through `rtcIntersect8`
+/// (a coherent context, as the rays of a packet share an origin and lie close).
+fn embree_packets(scene: RTCScene, probes: &[Vec3], dirs: &[Vec3]) -> u32 {
+    let mut ctx = context();
+    ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    let mut hits = 0;
+    for &o in probes {
+        for chunk in dirs.chunks(8) {
+            let mut valid = Valid([0; 8]);
+            // SAFETY: every field is plain data; zero is a valid bit pattern for each.
+            let mut rh: RayHit8 = unsafe { std::mem::zeroed() };
+            for (l, d) in chunk.iter().enumerate() {
+                valid.0[l] = -1;
+                for a in 0..3 {
+                    rh.org[a][l] = o[a];
+                    rh.dir[a][l] = d[a];
+                }
+                rh.tfar[l] = f32::INFINITY;
+                rh.mask[l] = u32::MAX;
+                rh.geom_id[l] = RTC_INVALID_GEOMETRY_ID;
+                rh.inst_id[l] = RTC_INVALID_GEOMETRY_ID;
+            }
+            // SAFETY: a committed scene, an initialised context, a 32-byte aligned valid
+            // mask and ray-hit packet.
+            unsafe { rtcIntersect8(valid.0.as_ptr(), scene, &mut ctx, &mut rh) };
+            hits += (0..chunk.len())
+                .filter(|&l| rh.geom_id[l] != RTC_INVALID_GEOMETRY_ID)
+                .count() as u32;
+        }
+    }
+    hits
 }
 
 fn context() -> IntersectContext {
@@ -207,6 +273,77 @@ fn median<T>(mut f: impl FnMut() -> T) -> (f64, T) {
     (times[4], last.expect("ran"))
 }
 
+/// Probe-origin rays: 800 probes at random points of each scene's bounds, each with 256
+/// spherical Fibonacci directions in [`coherent_order`], through irv one ray at a time,
+/// irv's packets, Embree robust one ray at a time and Embree robust 8 at a time.
+fn probe_packets(device: RTCDevice, chosen: &dyn Fn(&str) -> bool) {
+    const PROBES: usize = 800;
+    const DIRS: u32 = 256;
+    let fib: Vec<Vec3> = (0..DIRS)
+        .map(|i| irv_sh::project::spherical_fibonacci(i, DIRS))
+        .collect();
+    let dirs: Vec<Vec3> = coherent_order(&fib)
+        .iter()
+        .map(|&i| fib[i as usize])
+        .collect();
+    let rays = PROBES * DIRS as usize;
+    println!(
+        "\n| scene | probe rays Mrays/s: irv one by one / irv packets / Embree robust rtcIntersect1 / rtcIntersect8 | packets ÷ rtcIntersect1 | packets ÷ rtcIntersect8 |"
+    );
+    println!("|---|---|---|---|");
+    for (name, tris) in common::scenes().into_iter().filter(|(n, _)| chosen(n)) {
+        let (lo, hi) = common::bounds(&tris);
+        let probes: Vec<Vec3> = common::rays(lo, hi, PROBES).iter().map(|r| r.0).collect();
+        let bvh = Bvh::build(&tris);
+        let robust = embree_scene(device, &tris, true);
+        let (one, one_hits) = median(|| {
+            let mut hits = 0u32;
+            for &o in &probes {
+                for &d in &dirs {
+                    hits += bvh.closest_hit(o, d, f32::INFINITY).is_some() as u32;
+                }
+            }
+            hits
+        });
+        let mut out = vec![None; dirs.len()];
+        let (packets, packet_hits) = median(|| {
+            let mut hits = 0u32;
+            for &o in &probes {
+                bvh.closest_hits_from(o, &dirs, f32::INFINITY, &mut out);
+                hits += out.iter().filter(|h| h.is_some()).count() as u32;
+            }
+            hits
+        });
+        let all: Vec<(Vec3, Vec3)> = probes
+            .iter()
+            .flat_map(|&o| dirs.iter().map(move |&d| (o, d)))
+            .collect();
+        let (embree_one, embree_hits) = median(|| embree_closest(robust, &all));
+        let (embree_8, embree_8_hits) = median(|| embree_packets(robust, &probes, &dirs));
+        assert_eq!(
+            one_hits, packet_hits,
+            "{name}: packets must find each ray's hit"
+        );
+        let agree = |a: u32, b: u32| (a as f64 - b as f64).abs() <= 1e-3 * rays as f64;
+        assert!(
+            agree(one_hits, embree_hits) && agree(one_hits, embree_8_hits),
+            "{name}: hits differ: irv {one_hits}, Embree {embree_hits}, 8 wide {embree_8_hits}"
+        );
+        let mrays = |s: f64| rays as f64 / s / 1e6;
+        println!(
+            "| {name} | {:.2} / {:.2} / {:.2} / {:.2} | {:.2} | {:.2} |",
+            mrays(one),
+            mrays(packets),
+            mrays(embree_one),
+            mrays(embree_8),
+            embree_one / packets,
+            embree_8 / packets,
+        );
+        // SAFETY: made above and not used again.
+        unsafe { rtcReleaseScene(robust) };
+    }
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; nothing else is read.
     let config = CString::new("threads=1").expect("no NUL");
@@ -279,6 +416,7 @@ fn main() {
             rtcReleaseScene(robust);
         }
     }
+    probe_packets(device, &chosen);
     // SAFETY: every scene is released.
     unsafe { rtcReleaseDevice(device) };
 }

@@ -253,3 +253,66 @@ fn offset_origins_have_no_acne_at_a_kilometre() {
         "self-intersections at 1 km: {acne_offset} with offsets, {acne_naive} without (of 20000)"
     );
 }
+
+/// A hit's fields as bits, so that equality is exact.
+fn hit_bits(h: Option<irv_bake::Hit>) -> Option<(u32, [u32; 3])> {
+    h.map(|h| (h.triangle, [h.t, h.b1, h.b2].map(f32::to_bits)))
+}
+
+#[test]
+fn packets_give_each_ray_its_own_hit() {
+    let mut rng = Rng(5);
+    let assets = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    let mut scenes: Vec<Vec<Triangle>> = ["cornell-box", "doorway-room", "open-yard"]
+        .iter()
+        .map(|name| {
+            irv_bake::Scene::load(&assets.join(format!("{name}.gltf")))
+                .expect("bundled scene")
+                .triangles
+        })
+        .collect();
+    // A closed mesh with rays through its vertices and edges (ties between neighbours),
+    // and a soup.
+    scenes.push(cube(Vec3::ZERO, 4));
+    scenes.push(
+        (0..3000)
+            .map(|i| {
+                let c = rng.vec() * 10.0;
+                tri([c + rng.vec() - 0.5, c + rng.vec() - 0.5, c], i)
+            })
+            .collect(),
+    );
+    let (mut rays, mut hits) = (0, 0);
+    for tris in &scenes {
+        let bvh = Bvh::build(tris);
+        let (lo, hi) = tris.iter().flat_map(|t| t.p).fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(p), hi.max(p)),
+        );
+        for probe in 0..40 {
+            let o = lo + (hi - lo) * (rng.vec() * 0.8 + 0.1);
+            let mut dirs: Vec<Vec3> = (0..61).map(|_| rng.dir()).collect();
+            dirs.extend(tris.iter().take(40).map(|t| t.p[probe % 3] - o));
+            let order = irv_bake::accel::coherent_order(&dirs);
+            let sorted: Vec<Vec3> = order.iter().map(|&i| dirs[i as usize]).collect();
+            let t_max = if probe % 4 == 0 {
+                (hi - lo).length() * 0.2
+            } else {
+                f32::INFINITY
+            };
+            let mut out = vec![None; sorted.len()];
+            bvh.closest_hits_from(o, &sorted, t_max, &mut out);
+            for (d, got) in sorted.iter().zip(&out) {
+                let one = bvh.closest_hit(o, *d, t_max);
+                assert_eq!(
+                    hit_bits(*got),
+                    hit_bits(one),
+                    "from {o} along {d}, t_max {t_max}"
+                );
+                rays += 1;
+                hits += one.is_some() as u32;
+            }
+        }
+    }
+    assert!(hits > rays / 3 && hits < rays, "{hits} of {rays}");
+}

@@ -25,10 +25,12 @@ use irv_sh::glam::Vec3;
 
 use crate::scene::Triangle;
 
+mod packet;
 mod simd;
 mod triangle;
 pub mod wide;
 
+pub use packet::{PACKET, coherent_order};
 #[cfg(target_arch = "x86_64")]
 use simd::Avx;
 use simd::{Portable, Tests};
@@ -193,47 +195,37 @@ impl Bvh {
         dir: Vec3,
         t_max: f32,
     ) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut t_best = t_max;
-        let mut best_faces = false;
+        let mut nearest = Nearest::new(t_max);
         // Made at the first leaf: most rays of a small scene meet none.
         let mut shear = None;
-        // While the best faces away, look a hair further for a coincident front face.
-        let limit = |best: &Option<Hit>, t_best: f32, best_faces: bool| {
-            if best.is_some() && !best_faces {
-                t_best * (1.0 + COINCIDENT)
-            } else {
-                t_best
-            }
-        };
         self.traverse(tests, origin, dir, t_max, |first, count| {
             let shear = shear.get_or_insert_with(|| Shear::new(origin, dir));
-            let at_entry = limit(&best, t_best, best_faces);
-            self.leaf_hits(tests, shear, first, count, at_entry, |i, h| {
-                let Some(h) = h(limit(&best, t_best, best_faces)) else {
-                    return false;
-                };
-                let faces = faces_ray(&self.triangles[i as usize], dir);
-                let take = match best {
-                    None => true,
-                    Some(_) if (h.0 - t_best).abs() <= COINCIDENT * t_best => faces && !best_faces,
-                    Some(_) => h.0 < t_best,
-                };
-                if take {
-                    t_best = h.0;
-                    best_faces = faces;
-                    best = Some(Hit {
-                        t: h.0,
-                        triangle: i,
-                        b1: h.1,
-                        b2: h.2,
-                    });
-                }
-                false
-            });
-            (false, limit(&best, t_best, best_faces))
+            self.leaf_nearest(tests, shear, dir, first, count, &mut nearest);
+            (false, nearest.limit())
         });
-        best
+        nearest.hit
+    }
+
+    /// Offers `nearest` the hits in the leaf `first .. first + count`.
+    #[inline(always)]
+    fn leaf_nearest(
+        &self,
+        tests: impl Tests,
+        shear: &Shear,
+        dir: Vec3,
+        first: u32,
+        count: u32,
+        nearest: &mut Nearest,
+    ) {
+        self.leaf_hits(tests, shear, first, count, nearest.limit(), |i, h| {
+            if let Some(h) = h(nearest.limit()) {
+                let tri = &self.triangles[i as usize];
+                nearest.offer(h, i, faces_ray(tri, dir), |t| {
+                    self.triangles[t as usize].source
+                });
+            }
+            false
+        });
     }
 
     /// Calls `each` on the triangles of the leaf `first .. first + count` that the block
@@ -431,6 +423,72 @@ impl Bvh {
                     break;
                 }
             }
+        }
+    }
+}
+
+/// A ray's nearest hit so far, and the rule that picks between two hits, which makes
+/// the result independent of the order the hits are found in.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Nearest {
+    pub(crate) hit: Option<Hit>,
+    t: f32,
+    faces: bool,
+}
+
+impl Nearest {
+    pub(crate) fn new(t_max: f32) -> Self {
+        Self {
+            hit: None,
+            t: t_max,
+            faces: false,
+        }
+    }
+
+    /// How far the tests look for a hit to offer: `t_max` until there is one; then a
+    /// hair beyond the best (a hit at its distance may round either way in the
+    /// tests' range check, and [`Self::offer`] decides exactly), and while the best
+    /// faces away, beyond [`COINCIDENT`], for a coincident front face.
+    #[inline]
+    pub(crate) fn limit(&self) -> f32 {
+        match (self.hit, self.faces) {
+            (None, _) => self.t,
+            (Some(_), true) => self.t * (1.0 + COINCIDENT / 4.0),
+            (Some(_), false) => self.t * (1.0 + 2.0 * COINCIDENT),
+        }
+    }
+
+    /// Takes `(t, b1, b2)` on triangle `i` (facing the ray or not) if it beats the best:
+    /// within [`COINCIDENT`] of it a front face beats a back face, and otherwise the
+    /// nearer wins, the smaller scene triangle (`source`) on an exact tie.
+    #[inline]
+    pub(crate) fn offer(
+        &mut self,
+        h: (f32, f32, f32),
+        i: u32,
+        faces: bool,
+        source: impl Fn(u32) -> u32,
+    ) {
+        let take = match self.hit {
+            None => true,
+            Some(best) if (h.0 - self.t).abs() <= COINCIDENT * self.t => {
+                if faces != self.faces {
+                    faces
+                } else {
+                    h.0 < self.t || (h.0 == self.t && source(i) < source(best.triangle))
+                }
+            }
+            Some(_) => h.0 < self.t,
+        };
+        if take {
+            self.t = h.0;
+            self.faces = faces;
+            self.hit = Some(Hit {
+                t: h.0,
+                triangle: i,
+                b1: h.1,
+                b2: h.2,
+            });
         }
     }
 }

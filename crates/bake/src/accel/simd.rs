@@ -3,6 +3,7 @@
 //! [`Tests`] and instantiated once per kind inside a function compiled for its
 //! instructions, so the tests inline into the loop; both give the same bits.
 
+use super::packet::{self, PACKET, PacketRays};
 use super::triangle::{BlockTest, Shear};
 use super::wide::{self, BoxRay, WIDTH, WideNode};
 use super::{LANES, TriangleBlock};
@@ -13,6 +14,14 @@ pub(crate) trait Tests: Copy {
     fn children(self, ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]);
     /// The first `lanes` (at most [`LANES`]) triangles of `block` against the ray.
     fn block(self, shear: &Shear, block: &TriangleBlock, lanes: usize, t_max: f32) -> BlockTest;
+    /// [`packet::packet_children_portable`].
+    fn packet_children(
+        self,
+        rays: &PacketRays,
+        node: &WideNode,
+        t_max: &[f32; PACKET],
+        active: u32,
+    ) -> ([u32; WIDTH], [f32; WIDTH]);
 }
 
 /// One lane at a time.
@@ -29,6 +38,17 @@ impl Tests for Portable {
     fn block(self, _: &Shear, _: &TriangleBlock, lanes: usize, _: f32) -> BlockTest {
         debug_assert!(lanes <= LANES);
         Shear::block_portable(lanes)
+    }
+
+    #[inline(always)]
+    fn packet_children(
+        self,
+        rays: &PacketRays,
+        node: &WideNode,
+        t_max: &[f32; PACKET],
+        active: u32,
+    ) -> ([u32; WIDTH], [f32; WIDTH]) {
+        packet::packet_children_portable(rays, node, t_max, active)
     }
 }
 
@@ -58,5 +78,17 @@ impl Tests for Avx {
         debug_assert!(lanes <= LANES);
         // SAFETY: as above.
         unsafe { shear.block_avx(block, lanes, t_max) }
+    }
+
+    #[inline(always)]
+    fn packet_children(
+        self,
+        rays: &PacketRays,
+        node: &WideNode,
+        t_max: &[f32; PACKET],
+        active: u32,
+    ) -> ([u32; WIDTH], [f32; WIDTH]) {
+        // SAFETY: as above.
+        unsafe { packet::packet_children_avx(rays, node, t_max, active) }
     }
 }

@@ -39,7 +39,7 @@ pub struct WideNode {
 }
 
 impl WideNode {
-    const NONE: Self = Self {
+    pub(crate) const NONE: Self = Self {
         lo: [[f32::INFINITY; WIDTH]; 3],
         hi: [[f32::INFINITY; WIDTH]; 3],
         first: [0; WIDTH],
