@@ -287,9 +287,11 @@ pub fn coherent_order(dirs: &[Vec3]) -> Vec<u32> {
         };
         spread(q.x as u32) | (spread(q.y as u32) << 1)
     };
-    let mut order: Vec<u32> = (0..dirs.len() as u32).collect();
-    order.sort_by_key(|&i| (key(dirs[i as usize]), i));
-    order
+    let mut keyed: Vec<(u32, u32)> = (0..dirs.len() as u32)
+        .map(|i| (key(dirs[i as usize]), i))
+        .collect();
+    keyed.sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
 }
 
 #[cfg(test)]
