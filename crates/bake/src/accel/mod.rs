@@ -183,7 +183,7 @@ impl Bvh {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn closest_hit_avx(&self, avx: Avx, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
+    fn closest_hit_avx(&self, avx: Avx<0>, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
         self.closest_hit_with(avx, origin, dir, t_max)
     }
 
@@ -322,7 +322,7 @@ impl Bvh {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn any_hit_avx(&self, avx: Avx, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+    fn any_hit_avx(&self, avx: Avx<1>, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
         self.any_hit_with(avx, origin, dir, t_max)
     }
 

@@ -13,9 +13,9 @@ use irv_sh::glam::{Vec2, Vec3};
 #[cfg(target_arch = "x86_64")]
 use super::simd::Avx;
 use super::simd::{Portable, Tests};
-use super::triangle::Shear;
+use super::triangle::PacketShear;
 use super::wide::{self, BoxRay, EMPTY, WIDTH, WideNode};
-use super::{Bvh, Hit, Nearest, WIDE_STACK};
+use super::{Bvh, Hit, Nearest, WIDE_STACK, faces_ray};
 
 /// Rays in a packet.
 pub const PACKET: usize = 8;
@@ -64,7 +64,7 @@ pub(crate) fn packet_children_portable(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 #[inline]
-pub(crate) fn packet_children_avx(
+pub(crate) fn packet_children_avx<const SITE: u8>(
     rays: &PacketRays,
     node: &WideNode,
     t_max: &[f32; PACKET],
@@ -163,7 +163,7 @@ impl Bvh {
     #[target_feature(enable = "avx")]
     fn packet_avx(
         &self,
-        avx: Avx,
+        avx: Avx<2>,
         origin: Vec3,
         dirs: &[Vec3; PACKET],
         active: u32,
@@ -196,8 +196,14 @@ impl Bvh {
             }
         }
         let rays = PacketRays { origin, inv };
-        let mut shears: [Option<Shear>; PACKET] = [None; PACKET];
-        let limits = |nearest: &[Nearest; PACKET]| nearest.map(|n| n.limit());
+        let mut shears: Option<PacketShear> = None;
+        let limits = |nearest: &[Nearest; PACKET]| {
+            let mut t = [0.0; PACKET];
+            for (t, n) in t.iter_mut().zip(nearest) {
+                *t = n.limit();
+            }
+            t
+        };
         // (first, count as in `WideNode`, lanes, nearest entry). Uninitialised, as in
         // the single-ray traversal.
         let mut stack = [MaybeUninit::<(u32, u32, u32, f32)>::uninit(); WIDE_STACK];
@@ -205,12 +211,36 @@ impl Bvh {
         let (mut first, mut count, mut lanes) = (0u32, 0u32, active);
         loop {
             if count > 0 {
-                let mut left = lanes;
-                while left != 0 {
-                    let l = left.trailing_zeros() as usize;
-                    left &= left - 1;
-                    let shear = shears[l].get_or_insert_with(|| Shear::new(origin, dirs[l]));
-                    self.leaf_nearest(tests, shear, dirs[l], first, count, &mut nearest[l]);
+                let shears = shears.get_or_insert_with(|| PacketShear::new(origin, dirs));
+                if count < lanes.count_ones() {
+                    // Fewer triangles than rays: each triangle against the rays at once.
+                    for i in first..first + count {
+                        let tri = &self.triangles[i as usize];
+                        let test = tests.packet_triangle(shears, tri, lanes, &limits(&nearest));
+                        let mut left = test.kept | test.edge;
+                        while left != 0 {
+                            let l = left.trailing_zeros() as usize;
+                            left &= left - 1;
+                            let near = &mut nearest[l];
+                            let h = if test.kept & (1 << l) != 0 {
+                                test.hit(l, near.limit())
+                            } else {
+                                shears.rays[l].intersect(tri, near.limit())
+                            };
+                            if let Some(h) = h {
+                                let faces = faces_ray(tri, dirs[l]);
+                                near.offer(h, i, faces, |t| self.triangles[t as usize].source);
+                            }
+                        }
+                    }
+                } else {
+                    let mut left = lanes;
+                    while left != 0 {
+                        let l = left.trailing_zeros() as usize;
+                        left &= left - 1;
+                        let shear = &shears.rays[l];
+                        self.leaf_nearest(tests, shear, dirs[l], first, count, &mut nearest[l]);
+                    }
                 }
             } else {
                 let node = &self.wide[first as usize];
@@ -384,7 +414,7 @@ mod tests {
             let active = (rng.f32() * 255.0) as u32 | 1;
             let portable = packet_children_portable(&rays, &node, &t_max, active);
             // SAFETY: the CPU has AVX (checked above).
-            let avx = unsafe { packet_children_avx(&rays, &node, &t_max, active) };
+            let avx = unsafe { packet_children_avx::<0>(&rays, &node, &t_max, active) };
             assert_eq!(portable.0, avx.0);
             for k in 0..WIDTH {
                 if portable.0[k] != 0 {

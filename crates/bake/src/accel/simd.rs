@@ -4,9 +4,9 @@
 //! instructions, so the tests inline into the loop; both give the same bits.
 
 use super::packet::{self, PACKET, PacketRays};
-use super::triangle::{BlockTest, Shear};
+use super::triangle::{BlockTest, PacketShear, Shear};
 use super::wide::{self, BoxRay, WIDTH, WideNode};
-use super::{LANES, TriangleBlock};
+use super::{BvhTriangle, LANES, TriangleBlock};
 
 /// The box and block tests of one instruction set.
 pub(crate) trait Tests: Copy {
@@ -22,6 +22,14 @@ pub(crate) trait Tests: Copy {
         t_max: &[f32; PACKET],
         active: u32,
     ) -> ([u32; WIDTH], [f32; WIDTH]);
+    /// One triangle against the rays of `lanes`, each up to its `t_max`.
+    fn packet_triangle(
+        self,
+        shears: &PacketShear,
+        tri: &BvhTriangle,
+        lanes: u32,
+        t_max: &[f32; PACKET],
+    ) -> BlockTest;
 }
 
 /// One lane at a time.
@@ -50,15 +58,28 @@ impl Tests for Portable {
     ) -> ([u32; WIDTH], [f32; WIDTH]) {
         packet::packet_children_portable(rays, node, t_max, active)
     }
+
+    #[inline(always)]
+    fn packet_triangle(
+        self,
+        _: &PacketShear,
+        _: &BvhTriangle,
+        lanes: u32,
+        _: &[f32; PACKET],
+    ) -> BlockTest {
+        BlockTest::undecided(lanes)
+    }
 }
 
-/// Eight lanes at once; only [`Avx::detect`] makes one, on a CPU with AVX.
+/// Eight lanes at once; only [`Avx::detect`] makes one, on a CPU with AVX. `SITE`
+/// gives each traversal its own copy of the AVX tests: a function with one caller is
+/// always inlined, and a test that is not costs a traversal a fifth of its speed.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Avx(());
+pub(crate) struct Avx<const SITE: u8>(());
 
 #[cfg(target_arch = "x86_64")]
-impl Avx {
+impl<const SITE: u8> Avx<SITE> {
     #[inline]
     pub(crate) fn detect() -> Option<Self> {
         std::arch::is_x86_feature_detected!("avx").then_some(Self(()))
@@ -66,18 +87,18 @@ impl Avx {
 }
 
 #[cfg(target_arch = "x86_64")]
-impl Tests for Avx {
+impl<const SITE: u8> Tests for Avx<SITE> {
     #[inline(always)]
     fn children(self, ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]) {
         // SAFETY: an `Avx` exists only where the CPU has AVX.
-        unsafe { wide::children_avx(ray, node, t_max) }
+        unsafe { wide::children_avx::<SITE>(ray, node, t_max) }
     }
 
     #[inline(always)]
     fn block(self, shear: &Shear, block: &TriangleBlock, lanes: usize, t_max: f32) -> BlockTest {
         debug_assert!(lanes <= LANES);
         // SAFETY: as above.
-        unsafe { shear.block_avx(block, lanes, t_max) }
+        unsafe { shear.block_avx::<SITE>(block, lanes, t_max) }
     }
 
     #[inline(always)]
@@ -89,6 +110,18 @@ impl Tests for Avx {
         active: u32,
     ) -> ([u32; WIDTH], [f32; WIDTH]) {
         // SAFETY: as above.
-        unsafe { packet::packet_children_avx(rays, node, t_max, active) }
+        unsafe { packet::packet_children_avx::<SITE>(rays, node, t_max, active) }
+    }
+
+    #[inline(always)]
+    fn packet_triangle(
+        self,
+        shears: &PacketShear,
+        tri: &BvhTriangle,
+        lanes: u32,
+        t_max: &[f32; PACKET],
+    ) -> BlockTest {
+        // SAFETY: as above.
+        unsafe { shears.triangle_avx::<SITE>(tri, lanes, t_max) }
     }
 }

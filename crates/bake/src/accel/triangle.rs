@@ -9,6 +9,86 @@ use irv_sh::glam::Vec3;
 
 use super::{BvhTriangle, LANES, TriangleBlock};
 
+/// The watertight test's operations after the shear, eight lanes at once, from the
+/// sheared vertices (`__m256` lanes), `sz`, the lanes' `t_max` and the lanes in use:
+/// the [`BlockTest`] of those lanes. A macro, so that each AVX function inlines it.
+#[cfg(target_arch = "x86_64")]
+macro_rules! sheared_lanes {
+    ($ax:ident, $ay:ident, $az:ident, $bx:ident, $by:ident, $bz:ident,
+     $cx:ident, $cy:ident, $cz:ident, $sz:ident, $t_max:expr, $all:expr) => {{
+        use std::arch::x86_64::*;
+        let u = _mm256_sub_ps(_mm256_mul_ps($cx, $by), _mm256_mul_ps($cy, $bx));
+        let v = _mm256_sub_ps(_mm256_mul_ps($ax, $cy), _mm256_mul_ps($ay, $cx));
+        let w = _mm256_sub_ps(_mm256_mul_ps($bx, $ay), _mm256_mul_ps($by, $ax));
+        let zero = _mm256_setzero_ps();
+        let or3 = |a: __m256, b: __m256, c: __m256| _mm256_or_ps(_mm256_or_ps(a, b), c);
+        let on_edge = or3(
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(u, zero),
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(v, zero),
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(w, zero),
+        );
+        let outside = _mm256_and_ps(
+            or3(
+                _mm256_cmp_ps::<_CMP_LT_OQ>(u, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(v, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(w, zero),
+            ),
+            or3(
+                _mm256_cmp_ps::<_CMP_GT_OQ>(u, zero),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(v, zero),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(w, zero),
+            ),
+        );
+        let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
+        let t_scaled = _mm256_add_ps(
+            _mm256_add_ps(
+                _mm256_mul_ps(u, _mm256_mul_ps($sz, $az)),
+                _mm256_mul_ps(v, _mm256_mul_ps($sz, $bz)),
+            ),
+            _mm256_mul_ps(w, _mm256_mul_ps($sz, $cz)),
+        );
+        let limit = _mm256_mul_ps($t_max, det);
+        let behind_or_beyond_pos = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GT_OQ>(det, zero),
+            _mm256_or_ps(
+                _mm256_cmp_ps::<_CMP_LE_OQ>(t_scaled, zero),
+                _mm256_cmp_ps::<_CMP_GT_OQ>(t_scaled, limit),
+            ),
+        );
+        let behind_or_beyond_neg = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_LT_OQ>(det, zero),
+            _mm256_or_ps(
+                _mm256_cmp_ps::<_CMP_GE_OQ>(t_scaled, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(t_scaled, limit),
+            ),
+        );
+        let rejected = _mm256_or_ps(
+            _mm256_or_ps(outside, _mm256_cmp_ps::<_CMP_EQ_OQ>(det, zero)),
+            _mm256_or_ps(behind_or_beyond_pos, behind_or_beyond_neg),
+        );
+        let edge = _mm256_movemask_ps(on_edge) as u32 & $all;
+        let kept = !(_mm256_movemask_ps(rejected) as u32) & !edge & $all;
+        let mut out = BlockTest {
+            kept,
+            edge,
+            v: [0.0; LANES],
+            w: [0.0; LANES],
+            t_scaled: [0.0; LANES],
+            det: [0.0; LANES],
+        };
+        if kept != 0 {
+            // SAFETY: each array holds 8 floats.
+            unsafe {
+                _mm256_storeu_ps(out.v.as_mut_ptr(), v);
+                _mm256_storeu_ps(out.w.as_mut_ptr(), w);
+                _mm256_storeu_ps(out.t_scaled.as_mut_ptr(), t_scaled);
+                _mm256_storeu_ps(out.det.as_mut_ptr(), det);
+            }
+        }
+        out
+    }};
+}
+
 /// What the watertight test derives from the ray alone, once per ray: the axes of its
 /// largest direction component and the shear that maps it onto that axis.
 #[derive(Clone, Copy, Debug)]
@@ -72,16 +152,26 @@ impl Shear {
     /// test.
     #[inline]
     pub(crate) fn block_portable(lanes: usize) -> BlockTest {
-        BlockTest {
+        BlockTest::undecided((1u32 << lanes) - 1)
+    }
+}
+
+impl BlockTest {
+    /// Every lane of `lanes` left to the one-triangle test.
+    #[inline]
+    pub(crate) fn undecided(lanes: u32) -> Self {
+        Self {
             kept: 0,
-            edge: (1u32 << lanes) - 1,
+            edge: lanes,
             v: [0.0; LANES],
             w: [0.0; LANES],
             t_scaled: [0.0; LANES],
             det: [0.0; LANES],
         }
     }
+}
 
+impl Shear {
     /// [`Self::intersect`] on the first `lanes` triangles of `block` at once, up to
     /// its t-range test against `t_max`: its operations in its order, so the values
     /// of a kept lane are its bits. A lane with `u`, `v` or `w` exactly zero (decided
@@ -93,11 +183,26 @@ impl Shear {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     #[inline]
-    pub(crate) fn block_avx(&self, block: &TriangleBlock, lanes: usize, t_max: f32) -> BlockTest {
+    pub(crate) fn block_avx<const SITE: u8>(
+        &self,
+        block: &TriangleBlock,
+        lanes: usize,
+        t_max: f32,
+    ) -> BlockTest {
         use std::arch::x86_64::*;
         let [kx, ky, kz] = self.k;
-        let [sx, sy, sz] = self.s.map(|x| _mm256_set1_ps(x));
-        let o = [0, 1, 2].map(|a| _mm256_set1_ps(self.origin[a]));
+        // Arrays written out: `array::map` is not inlined into a function compiled for
+        // AVX, and its closure would be a call per block.
+        let [sx, sy, sz] = [
+            _mm256_set1_ps(self.s[0]),
+            _mm256_set1_ps(self.s[1]),
+            _mm256_set1_ps(self.s[2]),
+        ];
+        let o = [
+            _mm256_set1_ps(self.origin.x),
+            _mm256_set1_ps(self.origin.y),
+            _mm256_set1_ps(self.origin.z),
+        ];
         // SAFETY: `TriangleBlock` is 32-byte aligned and each row is 8 floats at a
         // multiple of 32 bytes.
         let load = |vertex: usize, axis: usize| unsafe {
@@ -114,76 +219,107 @@ impl Shear {
         let (ax, ay, az) = sheared(0);
         let (bx, by, bz) = sheared(1);
         let (cx, cy, cz) = sheared(2);
-        let u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
-        let v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
-        let w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
-        let zero = _mm256_setzero_ps();
-        let or3 = |a: __m256, b: __m256, c: __m256| _mm256_or_ps(_mm256_or_ps(a, b), c);
-        let on_edge = or3(
-            _mm256_cmp_ps::<_CMP_EQ_OQ>(u, zero),
-            _mm256_cmp_ps::<_CMP_EQ_OQ>(v, zero),
-            _mm256_cmp_ps::<_CMP_EQ_OQ>(w, zero),
-        );
-        let outside = _mm256_and_ps(
-            or3(
-                _mm256_cmp_ps::<_CMP_LT_OQ>(u, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(v, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(w, zero),
-            ),
-            or3(
-                _mm256_cmp_ps::<_CMP_GT_OQ>(u, zero),
-                _mm256_cmp_ps::<_CMP_GT_OQ>(v, zero),
-                _mm256_cmp_ps::<_CMP_GT_OQ>(w, zero),
-            ),
-        );
-        let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
-        let t_scaled = _mm256_add_ps(
-            _mm256_add_ps(
-                _mm256_mul_ps(u, _mm256_mul_ps(sz, az)),
-                _mm256_mul_ps(v, _mm256_mul_ps(sz, bz)),
-            ),
-            _mm256_mul_ps(w, _mm256_mul_ps(sz, cz)),
-        );
-        let limit = _mm256_mul_ps(_mm256_set1_ps(t_max), det);
-        let behind_or_beyond_pos = _mm256_and_ps(
-            _mm256_cmp_ps::<_CMP_GT_OQ>(det, zero),
-            _mm256_or_ps(
-                _mm256_cmp_ps::<_CMP_LE_OQ>(t_scaled, zero),
-                _mm256_cmp_ps::<_CMP_GT_OQ>(t_scaled, limit),
-            ),
-        );
-        let behind_or_beyond_neg = _mm256_and_ps(
-            _mm256_cmp_ps::<_CMP_LT_OQ>(det, zero),
-            _mm256_or_ps(
-                _mm256_cmp_ps::<_CMP_GE_OQ>(t_scaled, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(t_scaled, limit),
-            ),
-        );
-        let rejected = _mm256_or_ps(
-            _mm256_or_ps(outside, _mm256_cmp_ps::<_CMP_EQ_OQ>(det, zero)),
-            _mm256_or_ps(behind_or_beyond_pos, behind_or_beyond_neg),
-        );
-        let all = (1u32 << lanes) - 1;
-        let edge = _mm256_movemask_ps(on_edge) as u32 & all;
-        let kept = !(_mm256_movemask_ps(rejected) as u32) & !edge & all;
-        let mut out = BlockTest {
-            kept,
-            edge,
-            v: [0.0; LANES],
-            w: [0.0; LANES],
-            t_scaled: [0.0; LANES],
-            det: [0.0; LANES],
+        sheared_lanes!(
+            ax,
+            ay,
+            az,
+            bx,
+            by,
+            bz,
+            cx,
+            cy,
+            cz,
+            sz,
+            _mm256_set1_ps(t_max),
+            (1u32 << lanes) - 1
+        )
+    }
+}
+
+/// The shears of up to [`LANES`] rays from one origin, lane by lane, for testing one
+/// triangle against all of them ([`PacketShear::triangle_avx`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PacketShear {
+    pub(crate) rays: [Shear; LANES],
+    s: [[f32; LANES]; 3],
+    /// Per sheared axis, the lanes whose source axis is 0, and those whose is 1 (all
+    /// ones or zero, lane by lane).
+    axis_0: [[u32; LANES]; 3],
+    axis_1: [[u32; LANES]; 3],
+}
+
+impl PacketShear {
+    pub(crate) fn new(origin: Vec3, dirs: &[Vec3; LANES]) -> Self {
+        let rays = dirs.map(|d| Shear::new(origin, d));
+        let mut out = Self {
+            rays,
+            s: [[0.0; LANES]; 3],
+            axis_0: [[0; LANES]; 3],
+            axis_1: [[0; LANES]; 3],
         };
-        if kept != 0 {
-            // SAFETY: each array holds 8 floats.
-            unsafe {
-                _mm256_storeu_ps(out.v.as_mut_ptr(), v);
-                _mm256_storeu_ps(out.w.as_mut_ptr(), w);
-                _mm256_storeu_ps(out.t_scaled.as_mut_ptr(), t_scaled);
-                _mm256_storeu_ps(out.det.as_mut_ptr(), det);
+        for (l, r) in rays.iter().enumerate() {
+            for a in 0..3 {
+                out.s[a][l] = r.s[a];
+                out.axis_0[a][l] = if r.k[a] == 0 { u32::MAX } else { 0 };
+                out.axis_1[a][l] = if r.k[a] == 1 { u32::MAX } else { 0 };
             }
         }
         out
+    }
+
+    /// [`Shear::intersect`] of `tri` against the rays of `lanes` at once, each up to its
+    /// t-range test against its `t_max`, lane by lane that test's bits (as
+    /// [`Shear::block_avx`], with rays for lanes).
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(crate) fn triangle_avx<const SITE: u8>(
+        &self,
+        tri: &BvhTriangle,
+        lanes: u32,
+        t_max: &[f32; LANES],
+    ) -> BlockTest {
+        use std::arch::x86_64::*;
+        // SAFETY: each row holds 8 values of 4 bytes.
+        let load = |row: &[f32; LANES]| unsafe { _mm256_loadu_ps(row.as_ptr()) };
+        // SAFETY: as above.
+        let mask = |row: &[u32; LANES]| unsafe { _mm256_loadu_ps(row.as_ptr().cast()) };
+        let [sx, sy, sz] = [load(&self.s[0]), load(&self.s[1]), load(&self.s[2])];
+        let is_0 = [
+            mask(&self.axis_0[0]),
+            mask(&self.axis_0[1]),
+            mask(&self.axis_0[2]),
+        ];
+        let is_1 = [
+            mask(&self.axis_1[0]),
+            mask(&self.axis_1[1]),
+            mask(&self.axis_1[2]),
+        ];
+        let origin = self.rays[0].origin;
+        // Each lane's coordinate `a` of the sheared frame: its ray's source axis.
+        let pick = |a: usize, p: Vec3| {
+            _mm256_blendv_ps(
+                _mm256_blendv_ps(_mm256_set1_ps(p.z), _mm256_set1_ps(p.y), is_1[a]),
+                _mm256_set1_ps(p.x),
+                is_0[a],
+            )
+        };
+        let sheared = |v: [f32; 3]| {
+            let p = Vec3::from_array(v) - origin;
+            let z = pick(2, p);
+            (
+                _mm256_sub_ps(pick(0, p), _mm256_mul_ps(sx, z)),
+                _mm256_sub_ps(pick(1, p), _mm256_mul_ps(sy, z)),
+                z,
+            )
+        };
+        let (ax, ay, az) = sheared(tri.v0);
+        let (bx, by, bz) = sheared(tri.v1);
+        let (cx, cy, cz) = sheared(tri.v2);
+        sheared_lanes!(ax, ay, az, bx, by, bz, cx, cy, cz, sz, load(t_max), lanes)
     }
 }
 
@@ -272,7 +408,7 @@ mod tests {
             let shear = Shear::new(origin, dir);
             let lanes = 1 + (coarse() + 1.5) as usize * 2;
             // SAFETY: the CPU has AVX (checked above).
-            let test = unsafe { shear.block_avx(&block, lanes, t_max) };
+            let test = unsafe { shear.block_avx::<0>(&block, lanes, t_max) };
             assert_eq!((test.kept | test.edge) >> lanes, 0, "only {lanes} lanes");
             assert_eq!(test.kept & test.edge, 0);
             for (k, t) in tris.iter().enumerate().take(lanes) {

@@ -163,7 +163,11 @@ pub(crate) fn children_portable(ray: &BoxRay, node: &WideNode, t_max: f32) -> (u
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 #[inline]
-pub(crate) fn children_avx(ray: &BoxRay, node: &WideNode, t_max: f32) -> (u32, [f32; WIDTH]) {
+pub(crate) fn children_avx<const SITE: u8>(
+    ray: &BoxRay,
+    node: &WideNode,
+    t_max: f32,
+) -> (u32, [f32; WIDTH]) {
     use std::arch::x86_64::*;
     let (origin, inv) = (ray.origin, ray.inv);
     // The operations of `slab_box` in its order, lane by lane: glam's `min`/`max` are
@@ -267,7 +271,7 @@ mod tests {
             };
             let ray = BoxRay::new(origin, dir);
             // SAFETY: the CPU has AVX (checked above).
-            let (m, near) = unsafe { children_avx(&ray, &node, t_max) };
+            let (m, near) = unsafe { children_avx::<0>(&ray, &node, t_max) };
             let (pm, pnear) = children_portable(&ray, &node, t_max);
             assert_eq!(m, pm, "{origin} {dir} {t_max}");
             for k in 0..WIDTH {

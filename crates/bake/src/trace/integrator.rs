@@ -604,9 +604,13 @@ impl<'a> Tracer<'a> {
         let mut traced = 0u64;
         let (first, back_distance, mut total) =
             match self.probe_hit(origin, dir, rays, &mut traced, traced_hit) {
-            ProbeHit::Done(radiance, back_distance) => return (radiance, back_distance, traced),
-            ProbeHit::Surface(first, back_distance, emission) => (first, back_distance, emission),
-        };
+                ProbeHit::Done(radiance, back_distance) => {
+                    return (radiance, back_distance, traced);
+                }
+                ProbeHit::Surface(first, back_distance, emission) => {
+                    (first, back_distance, emission)
+                }
+            };
         let mut throughput = Vec3::ONE;
         let mut at = first;
         for vertex in 1..=self.path.bounces {
@@ -673,9 +677,13 @@ impl<'a> Tracer<'a> {
         let mut traced = 0u64;
         let (first, back_distance, mut total) =
             match self.probe_hit(origin, dir, rays, &mut traced, traced_hit) {
-            ProbeHit::Done(radiance, back_distance) => return (radiance, back_distance, traced),
-            ProbeHit::Surface(first, back_distance, emission) => (first, back_distance, emission),
-        };
+                ProbeHit::Done(radiance, back_distance) => {
+                    return (radiance, back_distance, traced);
+                }
+                ProbeHit::Surface(first, back_distance, emission) => {
+                    (first, back_distance, emission)
+                }
+            };
         let span = 2 * first.triangle + first.facing_away as u32;
         total += first.albedo / PI * cache.irradiance(span, first.b);
         (finite_or_zero(total), back_distance, traced)
