@@ -1,8 +1,10 @@
 //! The BVH the path tracer walks: built by `obvhs` (PLOC with parallel reinsertion, a
 //! well-kept pure-Rust builder whose trees are as good as a binned SAH build and much
-//! faster to make), flattened into plain arrays, and collapsed 8 wide ([`wide`]). The
-//! CPU traverses the wide nodes here; the Vulkan backend uploads the binary nodes and
-//! the same triangles unchanged (its kernels' wide traversal compiled too slowly on
+//! faster to make), flattened into plain arrays, and collapsed 8 wide ([`wide`]), with
+//! subtrees of up to [`LANES`] triangles as whole leaves tested [`LANES`] at a time. The
+//! CPU traverses the wide nodes here, one ray at a time or [`PACKET`] from one origin
+//! ([`Bvh::closest_hits_from`]); the Vulkan backend uploads the binary nodes and the
+//! same triangles unchanged (its kernels' wide traversal compiled too slowly on
 //! llvmpipe).
 //!
 //! # Layout (`repr(C)`, little-endian, 32 + 48 bytes)
@@ -90,8 +92,9 @@ pub struct Bvh {
     pub nodes: Vec<BvhNode>,
     /// The same tree 8 wide ([`wide`]), which the CPU traverses.
     pub wide: Vec<WideNode>,
-    /// Triangles in leaf order, each leaf starting at a multiple of [`LANES`] and the
-    /// gaps filled with [`PADDING`] triangles, which no leaf holds.
+    /// Triangles in leaf order: each subtree of at most [`LANES`] triangles (a leaf of
+    /// the wide tree) lies within one block, from a multiple of [`LANES`], and the gaps
+    /// are filled with [`PADDING`] triangles, which no leaf holds.
     pub triangles: Vec<BvhTriangle>,
     /// The triangles by [`LANES`], coordinates side by side for the SIMD test: block
     /// `i` holds triangles `LANES·i ..`.
@@ -348,12 +351,26 @@ impl Bvh {
         tests: impl Tests,
         origin: Vec3,
         dir: Vec3,
-        mut t_max: f32,
-        mut leaf: impl FnMut(u32, u32) -> (bool, f32),
+        t_max: f32,
+        leaf: impl FnMut(u32, u32) -> (bool, f32),
     ) {
         if self.wide.is_empty() {
             return;
         }
+        self.traverse_from(tests, 0, origin, dir, t_max, leaf);
+    }
+
+    /// [`Self::traverse`] of the subtree under wide node `root`.
+    #[inline(always)]
+    fn traverse_from(
+        &self,
+        tests: impl Tests,
+        root: u32,
+        origin: Vec3,
+        dir: Vec3,
+        mut t_max: f32,
+        mut leaf: impl FnMut(u32, u32) -> (bool, f32),
+    ) {
         let ray = BoxRay::new(origin, dir);
         // (first, count as in `WideNode`, entry distance) of children still to visit.
         // Uninitialised: zeroing it would cost a small scene's ray as much as its
@@ -361,7 +378,7 @@ impl Bvh {
         let mut stack = [MaybeUninit::<(u32, u32, f32)>::uninit(); WIDE_STACK];
         let mut sp = 0;
         // The child being visited, kept out of the stack.
-        let (mut first, mut count) = (0u32, 0u32);
+        let (mut first, mut count) = (root, 0u32);
         loop {
             if count > 0 {
                 let (stop, t) = leaf(first, count);

@@ -19,6 +19,10 @@ use super::{Bvh, Hit, Nearest, WIDE_STACK, faces_ray};
 
 /// Rays in a packet.
 pub const PACKET: usize = 8;
+/// Rays in a subtree at or below which the packet traces them one by one: a node test
+/// costs a packet a pass per child, whatever its rays, so a packet pays only while all
+/// its rays are in (measured on the bundled scenes and the shared Cornell box).
+const ONE_BY_ONE: u32 = PACKET as u32 - 1;
 
 /// A packet's rays as the box tests take them: per axis, each lane's inverse direction.
 #[derive(Clone, Copy, Debug)]
@@ -242,6 +246,21 @@ impl Bvh {
                         self.leaf_nearest(tests, shear, dirs[l], first, count, &mut nearest[l]);
                     }
                 }
+            } else if lanes.count_ones() <= ONE_BY_ONE {
+                // Few rays left in this subtree: a node test costs a packet eight
+                // children's passes, a ray one; trace them one by one from here.
+                let shears = shears.get_or_insert_with(|| PacketShear::new(origin, dirs));
+                let mut left = lanes;
+                while left != 0 {
+                    let l = left.trailing_zeros() as usize;
+                    left &= left - 1;
+                    let near = &mut nearest[l];
+                    let (dir, shear) = (dirs[l], &shears.rays[l]);
+                    self.traverse_from(tests, first, origin, dir, near.limit(), |f, c| {
+                        self.leaf_nearest(tests, shear, dir, f, c, near);
+                        (false, near.limit())
+                    });
+                }
             } else {
                 let node = &self.wide[first as usize];
                 let (entered, near) = tests.packet_children(&rays, node, &limits(&nearest), lanes);
@@ -364,7 +383,8 @@ mod tests {
             for d in &mut dirs {
                 *d = (rng.vec() - 0.5).normalize_or(Vec3::Y);
             }
-            let active = 0b1011_1111;
+            // All lanes, so that the packet tests run before it goes one by one.
+            let active = 0xff;
             let got = bvh.packet_with(Portable, o, &dirs, active, f32::INFINITY);
             for l in 0..PACKET {
                 let one = (active >> l & 1 == 1)

@@ -5,14 +5,14 @@
 //! # Layout (`repr(C)`, 256 bytes, 32-byte aligned)
 //! [`WideNode`]: `lo: [[f32; 8]; 3]` and `hi: [[f32; 8]; 3]`, the children's box minima
 //! and maxima by axis, then `first: [u32; 8]` and `count: [u32; 8]`. Per child: `count
-//! == 0`: an inner child, `nodes[first]`; [`EMPTY`]: no child; otherwise a leaf of the
-//! binary tree's triangles `first .. first + count` (the triangles keep the binary
-//! tree's order, so a hit names the same triangle in either tree). The root is
-//! `nodes[0]`.
+//! == 0`: an inner child, `nodes[first]`; [`EMPTY`]: no child; otherwise a leaf of
+//! triangles `first .. first + count`, a binary subtree's, within one block of the
+//! layout (the same triangles the binary tree names, so a hit names the same triangle
+//! in either tree). The root is `nodes[0]`.
 //!
 //! A child's box is tested exactly as the binary traversal tests one (the same
-//! operations in the same order, NaN of `0 · ∞` ignored the same way), so both visit
-//! the same leaves for a ray and find the same hits.
+//! operations in the same order, NaN of `0 · ∞` ignored the same way), so the wide
+//! tree's box tests never drop a leaf the binary tree's would visit.
 
 use bytemuck::{Pod, Zeroable};
 use irv_sh::glam::Vec3;
