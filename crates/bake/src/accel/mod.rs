@@ -136,7 +136,9 @@ impl Bvh {
             .collect();
         let bvh = obvhs::bvh2::builder::build_bvh2_from_tris(
             &tris,
-            obvhs::BvhBuildParams::medium_build(),
+            // The fast preset: after the wide collapse its trees trace as fast as the
+            // medium preset's, and build sooner (docs/BENCHMARKS.md).
+            obvhs::BvhBuildParams::fast_build(),
             &mut std::time::Duration::default(),
         );
         let mut nodes: Vec<BvhNode> = bvh
