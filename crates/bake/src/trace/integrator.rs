@@ -632,7 +632,7 @@ impl<'a> Tracer<'a> {
             // Continue by cosine sampling (pdf cos/π: the albedo is the whole weight).
             let next_dir = cosine_hemisphere(at.n, rng.uniform(), rng.uniform());
             let pdf_bsdf = next_dir.dot(at.n).max(0.0) / PI;
-            match self.hit(o, next_dir, &mut traced) {
+            match self.hit_from(o, next_dir, &mut traced, None) {
                 None => {
                     let w = self
                         .sky_pdf(next_dir)
@@ -734,7 +734,7 @@ impl<'a> Tracer<'a> {
         let dir = cosine_hemisphere(n, u1, u2);
         let pdf_bsdf = dir.dot(n).max(0.0) / PI;
         // A cosine-distributed ray estimates irradiance as π × the radiance it finds.
-        match self.hit(o, dir, traced) {
+        match self.hit_from(o, dir, traced, None) {
             None => {
                 let w = self
                     .sky_pdf(dir)
@@ -919,12 +919,8 @@ impl<'a> Tracer<'a> {
             .map_or(Vec4::ONE, |tex| tex.sample(uv))
     }
 
-    /// The first opaque surface along `dir` (alpha-masked cut-outs are passed through).
-    fn hit(&self, origin: Vec3, dir: Vec3, traced: &mut u64) -> Option<SurfaceHit> {
-        self.hit_from(origin, dir, traced, None)
-    }
-
-    /// [`Self::hit`], with the nearest hit from `origin` when it is traced already.
+    /// The first opaque surface along `dir` (alpha-masked cut-outs are passed through),
+    /// from the nearest hit from `origin` where it is traced already.
     fn hit_from(
         &self,
         origin: Vec3,
