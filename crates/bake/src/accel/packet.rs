@@ -346,21 +346,8 @@ pub fn coherent_order(dirs: &[Vec3]) -> Vec<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::accel::wide::tests::Lcg;
     use crate::scene::Triangle;
-
-    struct Lcg(u64);
-    impl Lcg {
-        fn f32(&mut self) -> f32 {
-            self.0 = self
-                .0
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (self.0 >> 40) as f32 / (1u64 << 24) as f32
-        }
-        fn vec(&mut self) -> Vec3 {
-            Vec3::new(self.f32(), self.f32(), self.f32())
-        }
-    }
 
     #[test]
     fn the_portable_packet_gives_each_ray_its_own_hit() {
@@ -404,25 +391,24 @@ mod tests {
             return;
         }
         let mut rng = Lcg(4);
-        let coarse = |rng: &mut Lcg| (rng.f32() * 5.0).floor() - 2.0;
         let mut entered = 0;
         for _ in 0..5000 {
             let mut node = WideNode::NONE;
             for k in 0..WIDTH {
-                let a = Vec3::new(coarse(&mut rng), coarse(&mut rng), coarse(&mut rng));
-                let b = Vec3::new(coarse(&mut rng), coarse(&mut rng), coarse(&mut rng));
+                let a = Vec3::new(rng.coarse(), rng.coarse(), rng.coarse());
+                let b = Vec3::new(rng.coarse(), rng.coarse(), rng.coarse());
                 for axis in 0..3 {
                     node.lo[axis][k] = a[axis].min(b[axis]);
                     node.hi[axis][k] = a[axis].max(b[axis]);
                 }
                 node.count[k] = if rng.f32() < 0.2 { EMPTY } else { 1 };
             }
-            let origin = Vec3::new(coarse(&mut rng), coarse(&mut rng), coarse(&mut rng));
+            let origin = Vec3::new(rng.coarse(), rng.coarse(), rng.coarse());
             let mut inv = [[0.0; PACKET]; 3];
             let mut t_max = [f32::INFINITY; PACKET];
             for l in 0..PACKET {
                 // Exact zeros in directions: rays in a box's plane.
-                let d = Vec3::new(coarse(&mut rng), coarse(&mut rng), coarse(&mut rng)).recip();
+                let d = Vec3::new(rng.coarse(), rng.coarse(), rng.coarse()).recip();
                 for a in 0..3 {
                     inv[a][l] = d[a];
                 }

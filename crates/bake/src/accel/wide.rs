@@ -217,12 +217,13 @@ pub(crate) fn children_avx<const SITE: u8>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    struct Lcg(u64);
+    /// The accel tests' random numbers.
+    pub(crate) struct Lcg(pub(crate) u64);
     impl Lcg {
-        fn f32(&mut self) -> f32 {
+        pub(crate) fn f32(&mut self) -> f32 {
             self.0 = self
                 .0
                 .wrapping_mul(6_364_136_223_846_793_005)
@@ -231,8 +232,11 @@ mod tests {
         }
         /// A coordinate from a small set, so that rays start on box planes and run
         /// inside them as often as not.
-        fn coarse(&mut self) -> f32 {
+        pub(crate) fn coarse(&mut self) -> f32 {
             (self.f32() * 5.0).floor() - 2.0
+        }
+        pub(crate) fn vec(&mut self) -> Vec3 {
+            Vec3::new(self.f32(), self.f32(), self.f32())
         }
     }
 
