@@ -148,6 +148,35 @@ impl Bvh {
         }
     }
 
+    /// [`Self::closest_hits_from`] with the rays traced in `order` (indices into
+    /// `dirs`, each once: a [`coherent_order`] of them or of a rotation of them) and
+    /// the hits written where their rays are in `dirs`.
+    pub fn closest_hits_in_order(
+        &self,
+        origin: Vec3,
+        dirs: &[Vec3],
+        order: &[u32],
+        t_max: f32,
+        out: &mut [Option<Hit>],
+    ) {
+        for chunk in order.chunks(PACKET) {
+            let mut packet = [Vec3::X; PACKET];
+            let mut active = 0u32;
+            for (l, &i) in chunk.iter().enumerate() {
+                if let Some(&d) = dirs.get(i as usize) {
+                    packet[l] = d;
+                    active |= 1 << l;
+                }
+            }
+            let hits = self.packet(origin, &packet, active, t_max);
+            for (l, &i) in chunk.iter().enumerate() {
+                if let Some(o) = out.get_mut(i as usize) {
+                    *o = hits[l];
+                }
+            }
+        }
+    }
+
     fn packet(
         &self,
         origin: Vec3,

@@ -23,7 +23,7 @@ use irv_sh::glam::{DVec3, Vec2, Vec3, Vec4};
 use irv_sh::{ShRgb, basis, project};
 
 use crate::BakeError;
-use crate::accel::{Bvh, Hit, coherent_order, offset_ray_origin, triangle_extent};
+use crate::accel::{Bvh, Hit, offset_ray_origin, triangle_extent};
 use crate::scene::sky::Sky;
 use crate::scene::{Alpha, Light, Scene};
 use crate::trace::cache::RadianceCache;
@@ -349,45 +349,14 @@ impl<'a> Tracer<'a> {
         probe: u64,
         rays: u32,
     ) -> ProbeResult<N> {
-        let first = self.first_hits(position, probe, rays);
         match &self.cache {
-            Some(cache) => self.project_probe(position, probe, rays, |dir, i| {
-                self.cached_radiance_from(cache, position, dir, rays, Some(first[i as usize]))
+            Some(cache) => self.project_probe(position, probe, rays, |dir, _| {
+                self.cached_radiance(cache, position, dir, rays)
             }),
             None => self.project_probe(position, probe, rays, |dir, i| {
-                self.radiance_from(position, dir, probe, i, rays, Some(first[i as usize]))
+                self.radiance(position, dir, probe, i, rays)
             }),
         }
-    }
-
-    /// The nearest hits of a probe's rays ([`Self::probe_directions`]), in ray order,
-    /// traced as packets: the spherical Fibonacci set's [`coherent_order`] is the
-    /// rotated set's too.
-    fn first_hits(&self, position: Vec3, probe: u64, rays: u32) -> Vec<Option<Hit>> {
-        thread_local! {
-            /// The order for the last ray count this thread traced.
-            static ORDER: core::cell::RefCell<(u32, Vec<u32>)> =
-                const { core::cell::RefCell::new((0, Vec::new())) };
-        }
-        let n = rays.max(1);
-        let dirs: Vec<Vec3> = self.probe_directions(probe, n).collect();
-        let order = ORDER.with_borrow_mut(|(count, order)| {
-            if *count != n {
-                let fib: Vec<Vec3> = (0..n).map(|i| project::spherical_fibonacci(i, n)).collect();
-                *order = coherent_order(&fib);
-                *count = n;
-            }
-            order.clone()
-        });
-        let sorted: Vec<Vec3> = order.iter().map(|&i| dirs[i as usize]).collect();
-        let mut hits = vec![None; sorted.len()];
-        self.bvh
-            .closest_hits_from(position, &sorted, f32::INFINITY, &mut hits);
-        let mut first = vec![None; dirs.len()];
-        for (&i, h) in order.iter().zip(hits) {
-            first[i as usize] = h;
-        }
-        first
     }
 
     /// The directions a probe's rays take: [`probe_rotation`] applied to the spherical
@@ -588,29 +557,12 @@ impl<'a> Tracer<'a> {
         ray: u32,
         rays: u32,
     ) -> (Vec3, Option<f32>, u64) {
-        self.radiance_from(origin, dir, probe, ray, rays, None)
-    }
-
-    /// [`Self::radiance`], with the ray's nearest hit when it is traced already.
-    fn radiance_from(
-        &self,
-        origin: Vec3,
-        dir: Vec3,
-        probe: u64,
-        ray: u32,
-        rays: u32,
-        traced_hit: Option<Option<Hit>>,
-    ) -> (Vec3, Option<f32>, u64) {
         let mut traced = 0u64;
-        let (first, back_distance, mut total) =
-            match self.probe_hit(origin, dir, rays, &mut traced, traced_hit) {
-                ProbeHit::Done(radiance, back_distance) => {
-                    return (radiance, back_distance, traced);
-                }
-                ProbeHit::Surface(first, back_distance, emission) => {
-                    (first, back_distance, emission)
-                }
-            };
+        let (first, back_distance, mut total) = match self.probe_hit(origin, dir, rays, &mut traced)
+        {
+            ProbeHit::Done(radiance, back_distance) => return (radiance, back_distance, traced),
+            ProbeHit::Surface(first, back_distance, emission) => (first, back_distance, emission),
+        };
         let mut throughput = Vec3::ONE;
         let mut at = first;
         for vertex in 1..=self.path.bounces {
@@ -632,7 +584,7 @@ impl<'a> Tracer<'a> {
             // Continue by cosine sampling (pdf cos/π: the albedo is the whole weight).
             let next_dir = cosine_hemisphere(at.n, rng.uniform(), rng.uniform());
             let pdf_bsdf = next_dir.dot(at.n).max(0.0) / PI;
-            match self.hit_from(o, next_dir, &mut traced, None) {
+            match self.hit(o, next_dir, &mut traced) {
                 None => {
                     let w = self
                         .sky_pdf(next_dir)
@@ -662,28 +614,12 @@ impl<'a> Tracer<'a> {
         dir: Vec3,
         rays: u32,
     ) -> (Vec3, Option<f32>, u64) {
-        self.cached_radiance_from(cache, origin, dir, rays, None)
-    }
-
-    /// [`Self::cached_radiance`], with the ray's nearest hit when it is traced already.
-    fn cached_radiance_from(
-        &self,
-        cache: &RadianceCache,
-        origin: Vec3,
-        dir: Vec3,
-        rays: u32,
-        traced_hit: Option<Option<Hit>>,
-    ) -> (Vec3, Option<f32>, u64) {
         let mut traced = 0u64;
-        let (first, back_distance, mut total) =
-            match self.probe_hit(origin, dir, rays, &mut traced, traced_hit) {
-                ProbeHit::Done(radiance, back_distance) => {
-                    return (radiance, back_distance, traced);
-                }
-                ProbeHit::Surface(first, back_distance, emission) => {
-                    (first, back_distance, emission)
-                }
-            };
+        let (first, back_distance, mut total) = match self.probe_hit(origin, dir, rays, &mut traced)
+        {
+            ProbeHit::Done(radiance, back_distance) => return (radiance, back_distance, traced),
+            ProbeHit::Surface(first, back_distance, emission) => (first, back_distance, emission),
+        };
         let span = 2 * first.triangle + first.facing_away as u32;
         total += first.albedo / PI * cache.irradiance(span, first.b);
         (finite_or_zero(total), back_distance, traced)
@@ -691,15 +627,8 @@ impl<'a> Tracer<'a> {
 
     /// What a probe ray (one of the probe's `rays`) from `origin` along `dir` finds
     /// first, the sky and emission weighted against the probe's light samples.
-    fn probe_hit(
-        &self,
-        origin: Vec3,
-        dir: Vec3,
-        rays: u32,
-        traced: &mut u64,
-        traced_hit: Option<Option<Hit>>,
-    ) -> ProbeHit {
-        let Some(first) = self.hit_from(origin, dir, traced, traced_hit) else {
+    fn probe_hit(&self, origin: Vec3, dir: Vec3, rays: u32, traced: &mut u64) -> ProbeHit {
+        let Some(first) = self.hit(origin, dir, traced) else {
             let w = if self.samples_sky_at_probe() {
                 self.probe_ray_weight(rays, self.sky_pdf(dir).unwrap_or(0.0))
             } else {
@@ -734,7 +663,7 @@ impl<'a> Tracer<'a> {
         let dir = cosine_hemisphere(n, u1, u2);
         let pdf_bsdf = dir.dot(n).max(0.0) / PI;
         // A cosine-distributed ray estimates irradiance as π × the radiance it finds.
-        match self.hit_from(o, dir, traced, None) {
+        match self.hit(o, dir, traced) {
             None => {
                 let w = self
                     .sky_pdf(dir)
@@ -919,24 +848,14 @@ impl<'a> Tracer<'a> {
             .map_or(Vec4::ONE, |tex| tex.sample(uv))
     }
 
-    /// The first opaque surface along `dir` (alpha-masked cut-outs are passed through),
-    /// from the nearest hit from `origin` where it is traced already.
-    fn hit_from(
-        &self,
-        origin: Vec3,
-        dir: Vec3,
-        traced: &mut u64,
-        mut traced_hit: Option<Option<Hit>>,
-    ) -> Option<SurfaceHit> {
+    /// The first opaque surface along `dir` (alpha-masked cut-outs are passed through).
+    fn hit(&self, origin: Vec3, dir: Vec3, traced: &mut u64) -> Option<SurfaceHit> {
         let mut o = origin;
         let mut travelled = 0.0;
         // A bounded number of alpha-masked surfaces passed through.
         for _ in 0..16 {
             *traced += 1;
-            let hit: Hit = match traced_hit.take() {
-                Some(hit) => hit?,
-                None => self.bvh.closest_hit(o, dir, f32::INFINITY)?,
-            };
+            let hit: Hit = self.bvh.closest_hit(o, dir, f32::INFINITY)?;
             let bt = &self.bvh.triangles[hit.triangle as usize];
             let tri = &self.scene.triangles[bt.source as usize];
             let m = &self.scene.materials[tri.material as usize];
