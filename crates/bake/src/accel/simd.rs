@@ -73,7 +73,7 @@ impl Tests for Portable {
 
 /// Eight lanes at once; only [`Avx::detect`] makes one, on a CPU with AVX. `SITE`
 /// gives each traversal its own copy of the AVX tests: a function with one caller is
-/// always inlined, and a test that is not costs a traversal a fifth of its speed.
+/// always inlined, and a test that is not inlined slows the traversal markedly.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Avx<const SITE: u8>(());
