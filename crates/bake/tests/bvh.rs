@@ -312,12 +312,6 @@ fn packets_give_each_ray_its_own_hit() {
                 rays += 1;
                 hits += one.is_some() as u32;
             }
-            // The same rays traced in that order, their hits where their rays are.
-            let mut in_place = vec![None; dirs.len()];
-            bvh.closest_hits_in_order(o, &dirs, &order, t_max, &mut in_place);
-            for (d, got) in dirs.iter().zip(&in_place) {
-                assert_eq!(hit_bits(*got), hit_bits(bvh.closest_hit(o, *d, t_max)));
-            }
         }
     }
     assert!(hits > rays / 3 && hits < rays, "{hits} of {rays}");

@@ -38,7 +38,7 @@ use simd::Avx;
 use simd::{Portable, Tests};
 use triangle::Shear;
 pub use wide::WideNode;
-use wide::{BoxRay, EMPTY, WIDTH};
+use wide::{BoxRay, EMPTY};
 
 /// A node (32 bytes).
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
@@ -390,33 +390,17 @@ impl Bvh {
                 }
             } else {
                 let node = &self.wide[first as usize];
-                let (mut mask, near) = tests.children(&ray, node, t_max);
+                let (mask, near) = tests.children(&ray, node, t_max);
                 if mask != 0 {
-                    let k = mask.trailing_zeros() as usize;
-                    mask &= mask - 1;
-                    if mask == 0 {
+                    if mask & (mask - 1) == 0 {
                         // One child entered: visit it next, nothing to order.
+                        let k = mask.trailing_zeros() as usize;
                         (first, count) = (node.first[k], node.count[k]);
                         continue;
                     }
-                    // Entered children by entry distance, nearest last; the nearest is
-                    // visited next and the rest stacked, so the nearer pop first. A
-                    // full stack (a degenerate tree) drops the farthest rather than
-                    // overflowing.
-                    let mut order = [0usize; WIDTH];
-                    order[0] = k;
-                    let mut len = 1;
-                    while mask != 0 {
-                        let k = mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        let mut at = len;
-                        while at > 0 && near[order[at - 1]] < near[k] {
-                            order[at] = order[at - 1];
-                            at -= 1;
-                        }
-                        order[at] = k;
-                        len += 1;
-                    }
+                    // The nearest is visited next and the rest stacked. A full stack (a
+                    // degenerate tree) drops the farthest rather than overflowing.
+                    let (order, len) = wide::by_entry(mask, &near);
                     let skip = (len - 1).saturating_sub(WIDE_STACK - sp);
                     for &k in &order[skip..len - 1] {
                         debug_assert_ne!(node.count[k], EMPTY);

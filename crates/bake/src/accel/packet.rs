@@ -148,35 +148,6 @@ impl Bvh {
         }
     }
 
-    /// [`Self::closest_hits_from`] with the rays traced in `order` (indices into
-    /// `dirs`, each once: a [`coherent_order`] of them or of a rotation of them) and
-    /// the hits written where their rays are in `dirs`.
-    pub fn closest_hits_in_order(
-        &self,
-        origin: Vec3,
-        dirs: &[Vec3],
-        order: &[u32],
-        t_max: f32,
-        out: &mut [Option<Hit>],
-    ) {
-        for chunk in order.chunks(PACKET) {
-            let mut packet = [Vec3::X; PACKET];
-            let mut active = 0u32;
-            for (l, &i) in chunk.iter().enumerate() {
-                if let Some(&d) = dirs.get(i as usize) {
-                    packet[l] = d;
-                    active |= 1 << l;
-                }
-            }
-            let hits = self.packet(origin, &packet, active, t_max);
-            for (l, &i) in chunk.iter().enumerate() {
-                if let Some(o) = out.get_mut(i as usize) {
-                    *o = hits[l];
-                }
-            }
-        }
-    }
-
     fn packet(
         &self,
         origin: Vec3,
@@ -293,21 +264,8 @@ impl Bvh {
             } else {
                 let node = &self.wide[first as usize];
                 let (entered, near) = tests.packet_children(&rays, node, &limits(&nearest), lanes);
-                let mut order = [0usize; WIDTH];
-                let mut len = 0;
-                for k in 0..WIDTH {
-                    if entered[k] == 0 {
-                        continue;
-                    }
-                    // By nearest entry, nearest last.
-                    let mut at = len;
-                    while at > 0 && near[order[at - 1]] < near[k] {
-                        order[at] = order[at - 1];
-                        at -= 1;
-                    }
-                    order[at] = k;
-                    len += 1;
-                }
+                let mask = (0..WIDTH).fold(0, |m, k| m | ((entered[k] != 0) as u32) << k);
+                let (order, len) = wide::by_entry(mask, &near);
                 if len > 0 {
                     let skip = (len - 1).saturating_sub(WIDE_STACK - sp);
                     for &k in &order[skip..len - 1] {

@@ -117,6 +117,26 @@ pub fn collapse(nodes: &[BvhNode], leaves: &[(u32, u32)]) -> Vec<WideNode> {
     wide
 }
 
+/// The children of `mask` (a bit each) by entry distance `near`, farthest first, so
+/// that stacked in this order the nearer pop first; and how many.
+#[inline(always)]
+pub(crate) fn by_entry(mut mask: u32, near: &[f32; WIDTH]) -> ([usize; WIDTH], usize) {
+    let mut order = [0usize; WIDTH];
+    let mut len = 0;
+    while mask != 0 {
+        let k = mask.trailing_zeros() as usize;
+        mask &= mask - 1;
+        let mut at = len;
+        while at > 0 && near[order[at - 1]] < near[k] {
+            order[at] = order[at - 1];
+            at -= 1;
+        }
+        order[at] = k;
+        len += 1;
+    }
+    (order, len)
+}
+
 /// A ray as the box tests take it.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BoxRay {
