@@ -2,7 +2,8 @@
 //! per setting around the scene's own settings (`assets/scenes/NAME.toml`), varying one
 //! thing at a time — rays per probe, bounces, bands, uniform spacing against adaptive
 //! tolerance, interpolation mode, gradient step, the probe estimator (paths only, the
-//! radiance cache's texel and gather rays), encoding, backend — and for each: bake time,
+//! radiance cache's texel and gather rays), encoding, backend, and a few cheap
+//! combinations of them ("budget") — and for each: bake time,
 //! file bytes, query time and the irradiance error against a reference.
 //!
 //! The reference is `trace_points` (what `irv reference` runs) at K random points in
@@ -23,7 +24,8 @@
 //!
 //! Writes `target/irv/sweep.csv` (one row per setting and mode) and prints Markdown
 //! tables; `cargo xtask bench sweep` then draws the Pareto plots from the CSV.
-//! `IRV_SWEEP_SCENES=a,b` limits the scenes. Under `cargo test` (no `--bench`
+//! `IRV_SWEEP_SCENES=a,b` limits the scenes, `IRV_SWEEP_ONLY=layout,budget` the
+//! families of settings (the scene's own settings are always baked). Under `cargo test` (no `--bench`
 //! argument) it makes a smoke run instead: one scene, a few rays, no files.
 
 #[path = "../tests/common/accuracy.rs"]
@@ -542,7 +544,7 @@ fn settings_for(
     let tolerances: &[f32] = if smoke {
         &[0.2]
     } else {
-        &[0.05, 0.1, 0.2, 0.4]
+        &[0.05, 0.1, 0.2, 0.4, 0.6, 0.8]
     };
     for &t in tolerances {
         out.push(with("layout", format!("adaptive tol {t}"), &|s| {
@@ -612,6 +614,50 @@ fn settings_for(
                 s.grid.probe.cache.rays = rays
             }));
         }
+    }
+    // Cheap combinations (issue 28's ¼-time goal): fewer rays with a coarser cache, more
+    // bands for the same rays, and gradients on a layout of twice the spacing.
+    if !smoke {
+        let cache = base_grid.probe.cache;
+        for rays in [64u32, 128] {
+            let coarse_cache = |s: &mut Setting| {
+                s.grid.probe.rays = rays;
+                s.grid.probe.cache.texel = cache.texel * 2.0;
+                s.grid.probe.cache.rays = cache.rays / 2;
+            };
+            out.push(with("budget", format!("{rays} rays, coarse cache"), &|s| {
+                coarse_cache(s)
+            }));
+            out.push(with(
+                "budget",
+                format!("{rays} rays, coarse cache, L4"),
+                &|s| {
+                    coarse_cache(s);
+                    s.grid.bands = 5;
+                },
+            ));
+        }
+        out.push(with(
+            "budget",
+            "64 rays, coarse cache, gradients, 2x spacing".into(),
+            &|s| {
+                s.grid.probe.rays = 64;
+                s.grid.probe.cache.texel = cache.texel * 2.0;
+                s.grid.probe.cache.rays = cache.rays / 2;
+                s.grid.gradient_step = Some(0.25);
+                s.grid.spacing *= 2.0;
+                if let Some(o) = &mut s.octree {
+                    // The same root cells, one level less deep.
+                    o.max_level = o.max_level.saturating_sub(1).max(1);
+                    o.min_level = o.min_level.min(o.max_level);
+                    o.gradient_gain = 0.0;
+                }
+            },
+        ));
+    }
+    if let Ok(only) = std::env::var("IRV_SWEEP_ONLY") {
+        // The base stays: the encodings re-encode it.
+        out.retain(|s| s.sweep == "base" || only.split(',').any(|o| o == s.sweep));
     }
     // The smoke run leaves Vulkan to tests/vulkan.rs (device start-up is most of it).
     if !smoke {
@@ -782,7 +828,7 @@ fn main() {
             let vol = Volume::from_bytes(aligned.as_bytes()).unwrap();
             let modes: Vec<(Mode, &'static str)> = if s.sweep == "modes" {
                 MODES.to_vec()
-            } else if s.sweep == "gradients" {
+            } else if s.sweep == "gradients" || s.grid.gradient_step.is_some() {
                 MODES[1..]
                     .iter()
                     .copied()

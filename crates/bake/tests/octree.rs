@@ -118,7 +118,12 @@ struct DoorwayBakes {
     tolerance: f32,
     uniform_errors: Vec<f32>,
     adaptive_errors: Vec<f32>,
+    weighted: OctreeBake,
+    weighted_errors: Vec<f32>,
 }
+
+/// The weighted bake's tolerance: the doorway room's own (`assets/scenes/doorway-room.toml`).
+const WEIGHTED_TOLERANCE: f32 = 0.2;
 
 fn doorway_bakes() -> &'static DoorwayBakes {
     static BAKES: OnceLock<DoorwayBakes> = OnceLock::new();
@@ -126,9 +131,11 @@ fn doorway_bakes() -> &'static DoorwayBakes {
         let d = doorway(1024);
         let r = reference(&d, 250, 16384);
         let tolerance = 0.08;
+        // Per-cell tolerances, so that the tolerance bounds each cell's error.
         let adaptive_settings = OctreeSettings {
             max_level: 3,
             tolerance,
+            volume_weight: false,
             ..Default::default()
         };
         // The uniform grid at the finest level: the same lattice, every cell refined.
@@ -140,9 +147,19 @@ fn doorway_bakes() -> &'static DoorwayBakes {
             },
         );
         let adaptive = bake(&d, &adaptive_settings);
+        // The default: tolerances weighted by the volume a cell covers.
+        let weighted = bake(
+            &d,
+            &OctreeSettings {
+                max_level: 3,
+                tolerance: WEIGHTED_TOLERANCE,
+                ..Default::default()
+            },
+        );
         let floor = adaptive_settings.error_floor;
         let uniform_errors = errors(&uniform.bake.volume, &r, floor);
         let adaptive_errors = errors(&adaptive.bake.volume, &r, floor);
+        let weighted_errors = errors(&weighted.bake.volume, &r, floor);
         eprintln!(
             "doorway: uniform {} samples, error mean {:.4} p90 {:.4}; adaptive (tolerance {tolerance}) {} samples ({} traced), leaves {:?}, estimated {:.4} / {:.4}, error mean {:.4} p90 {:.4}",
             uniform.bake.probes,
@@ -159,9 +176,11 @@ fn doorway_bakes() -> &'static DoorwayBakes {
         DoorwayBakes {
             uniform,
             adaptive,
+            weighted,
             tolerance,
             uniform_errors,
             adaptive_errors,
+            weighted_errors,
         }
     })
 }
@@ -201,13 +220,28 @@ fn doorway_interpolation_error_against_the_reference_stays_within_the_tolerance(
 #[test]
 fn the_doorway_octree_matches_the_finest_grid_with_a_quarter_of_the_samples() {
     let b = doorway_bakes();
-    let (u, a) = (mean(&b.uniform_errors), mean(&b.adaptive_errors));
-    let (nu, na) = (b.uniform.bake.probes, b.adaptive.bake.probes);
-    eprintln!("uniform {nu} samples error {u:.4}; adaptive {na} samples error {a:.4}");
-    // Issue 28's goal: with the probes' noise gone (and a reference clean enough to
-    // see the interpolation error under it), at most 1.1 x the grid's error.
-    assert!(4 * na <= nu, "{na} samples against {nu}");
-    assert!(a <= 1.1 * u, "error {a} against the grid's {u}");
+    let u = mean(&b.uniform_errors);
+    let nu = b.uniform.bake.probes;
+    for (name, bake, errors) in [
+        ("per-cell tolerance", &b.adaptive, &b.adaptive_errors),
+        ("volume-weighted", &b.weighted, &b.weighted_errors),
+    ] {
+        let (a, na) = (mean(errors), bake.bake.probes);
+        eprintln!("uniform {nu} samples error {u:.4}; {name} {na} samples error {a:.4}");
+        // Issue 28's goal: with the probes' noise gone (and a reference clean enough to
+        // see the interpolation error under it), at most 1.1 x the grid's error.
+        assert!(4 * na <= nu, "{name}: {na} samples against {nu}");
+        assert!(a <= 1.1 * u, "{name}: error {a} against the grid's {u}");
+    }
+    // Weighting spends the samples where a cell's error reaches many query points: the
+    // coarse cells in the open air are refined further than per-cell tolerances do.
+    let in_air = |v| leaf_levels(v, open_air).0;
+    assert!(
+        in_air(&b.weighted.bake.volume) > in_air(&b.adaptive.bake.volume),
+        "open air: weighted {} against per-cell {}",
+        in_air(&b.weighted.bake.volume),
+        in_air(&b.adaptive.bake.volume)
+    );
 }
 
 /// Clips a polygon to the half space `n · p <= d` (Sutherland–Hodgman).
@@ -414,9 +448,11 @@ fn a_point_light_is_refined_near_the_light_and_interpolated_within_the_tolerance
     let scene = point_light(light, 50.0);
     let bvh = Bvh::build(&scene.triangles);
     let tolerance = 0.06;
+    // Per-cell tolerances: the tolerance bounds each cell's error.
     let octree = OctreeSettings {
         max_level: 4,
         tolerance,
+        volume_weight: false,
         error_floor: 0.0,
         ..Default::default()
     };

@@ -52,7 +52,7 @@ pub(super) fn cull_and_build(
             }
             let f = cell.first_child as usize;
             let leaves = (f..f + 8).all(|k| cells[k].first_child == NO_CHILD);
-            if leaves && cell.error <= octree.tolerance {
+            if leaves && cell.error <= octree.threshold(cell.level) {
                 cells[c].first_child = NO_CHILD;
             }
         }

@@ -13,7 +13,8 @@
 //!    never refined.
 //! 2. The error test: the 19 points its children would add are traced and compared with
 //!    the parent's trilinear interpolation. The cell is refined when it is a candidate or
-//!    when that error exceeds `tolerance`.
+//!    when that error exceeds `tolerance` (with `volume_weight`, a tolerance scaled down
+//!    for coarser cells by the volume they cover; [`OctreeSettings::volume_weight`]).
 //! 3. After the deepest level, culling works bottom-up: a refined cell whose children are
 //!    all leaves and whose own error test passed loses its children again. Heuristics
 //!    thus say where to look deeper; the error says what to keep.
@@ -86,6 +87,11 @@ pub struct OctreeSettings {
     /// Standard errors of the samples' own noise discounted from every error (error
     /// test, edge heuristic); 0 compares the samples as they are.
     pub noise_margin: f32,
+    /// Weigh a cell's error by the share of the volume it covers: a cell of 2ᵏ times the
+    /// deepest tested size passes only below `tolerance · 2^{-3k/2}`, so every cell's
+    /// error² × volume has one bound and the tolerance buys the volume's RMS error, not
+    /// each cell's largest (a coarse cell's error reaches 8ᵏ times the query points).
+    pub volume_weight: bool,
     /// Look deeper in cells that contain geometry.
     pub geometry: bool,
     /// Look deeper where a corner's harmonic mean scene depth is below this multiple of
@@ -117,6 +123,7 @@ impl Default for OctreeSettings {
             // noise largely cancels in the error test, and discounting each sample's
             // own (larger) noise leaves real error unrefined (docs/BENCHMARKS.md).
             noise_margin: 0.0,
+            volume_weight: true,
             geometry: true,
             // Off: it makes the bake trace several times more positions for the same tree
             // (the error test already finds what it would; docs/BENCHMARKS.md).
@@ -127,6 +134,19 @@ impl Default for OctreeSettings {
             gradient_gain: 0.25,
             band_target: None,
         }
+    }
+}
+
+impl OctreeSettings {
+    /// The largest error a cell of `level` may have without being refined (or with its
+    /// children culled): `tolerance` at the deepest tested level; with `volume_weight`,
+    /// `tolerance · (s₁/s)^{3/2}` for a cell of size `s` against that level's `s₁`.
+    pub(crate) fn threshold(&self, level: u8) -> f32 {
+        if !self.volume_weight {
+            return self.tolerance;
+        }
+        let coarser = self.max_level.saturating_sub(1).saturating_sub(level);
+        self.tolerance * (-1.5 * coarser as f32).exp2()
     }
 }
 
@@ -397,6 +417,7 @@ pub fn bake_octree(
         [
             ("layout", json!("octree")),
             ("tolerance", json!(octree.tolerance)),
+            ("volume_weight", json!(octree.volume_weight)),
             ("error_floor", json!(octree.error_floor)),
             ("estimated_error_mean", json!(error_mean)),
             ("estimated_error_max", json!(error_max)),

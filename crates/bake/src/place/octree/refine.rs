@@ -212,7 +212,7 @@ pub(super) fn refine(
                 worst = worst.max(e);
             }
             cells[c].error = worst;
-            if forced || worst > octree.tolerance {
+            if forced || worst > octree.threshold(level) {
                 cells[c].first_child = cells.len() as u32;
                 for k in 0..8 {
                     next.push(cells.len());
