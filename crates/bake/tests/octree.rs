@@ -819,3 +819,50 @@ fn the_noise_margin_leaves_noise_unrefined() {
     );
     assert!(margin.error_mean < plain.error_mean);
 }
+
+#[test]
+fn the_cornell_octree_refines_at_the_blocks_and_stays_coarse_in_the_air_above() {
+    // The scene's own layout (`assets/scenes/cornell-box.toml`) at fewer rays: with the
+    // radiance cache and light samples their noise is small next to the lighting.
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    let scene = Scene::load(&assets.join("cornell-box.gltf")).unwrap();
+    let config = BakeConfig::load(&assets.join("cornell-box.toml")).unwrap();
+    let bvh = Bvh::build(&scene.triangles);
+    let (bounds, _) = config.bake_box(&scene);
+    let mut settings = config.grid_settings(config.sky().unwrap());
+    settings.probe.rays = 256;
+    let octree = config
+        .octree_settings()
+        .expect("the Cornell box bakes an octree");
+    let o = bake_octree(
+        &scene,
+        &bvh,
+        bounds,
+        &settings,
+        &octree,
+        BakeControl::default(),
+    )
+    .unwrap();
+    let v = &o.bake.volume;
+    // The two blocks stand on the floor in the middle (the taller 3.3 m high) and cast
+    // the scene's shadows; above them, under the ceiling lamp, the light is smooth.
+    let (blocks, n_blocks) = leaf_levels(v, |p| {
+        p.y < 3.3 && (1.0..4.5).contains(&p.x) && (0.5..4.7).contains(&p.z)
+    });
+    let (above, n_above) = leaf_levels(v, |p| p.y > 4.0);
+    eprintln!(
+        "cornell: {} samples, leaves {:?}; mean leaf level at the blocks {blocks:.2} ({n_blocks}), above them {above:.2} ({n_above})",
+        o.bake.probes, o.leaves_per_level
+    );
+    assert!(blocks >= above + 0.5, "blocks {blocks}, above {above}");
+    // Not everywhere: under a third of the finest grid's samples (the same lattice).
+    let finest: u32 = (0..3)
+        .map(|a| (bounds.max[a] - bounds.min[a]) / (settings.spacing * 4.0))
+        .map(|cells| cells.round() as u32 * 4 + 1)
+        .product();
+    assert!(
+        3 * o.bake.probes < finest as usize,
+        "{} of {finest}",
+        o.bake.probes
+    );
+}
