@@ -13,9 +13,16 @@ const SKY_SIZE: (u32, u32) = (256, 128);
 
 /// The bake settings that go with each scene (`assets/scenes/NAME.toml`).
 const CORNELL_TOML: &str = "\
-# The Cornell box: a closed interior lit by its ceiling light (no sky).
+# The Cornell box: a closed interior lit by its ceiling light (no sky). An adaptive
+# octree, 0.25 m at its finest: fine around the blocks and their shadows, coarse in the
+# air above them (`cargo xtask bench sweep`: the finest grid's error within 1.1x at
+# under a quarter of its samples).
 [grid]
-spacing = 0.5
+spacing = 0.25
+
+[octree]
+max_level = 2
+tolerance = 0.6
 
 [probes]
 rays = 2048
