@@ -129,7 +129,9 @@ impl Default for OctreeSettings {
             // (the error test already finds what it would; docs/BENCHMARKS.md).
             depth_ratio: 0.0,
             depth_rays: 64,
-            gradient_threshold: 0.5,
+            // Off: on every bundled scene the bake is byte for byte the same without it
+            // (the cull removes what it forces), and sooner (docs/BENCHMARKS.md).
+            gradient_threshold: 0.0,
             cull: true,
             gradient_gain: 0.25,
             band_target: None,
