@@ -34,6 +34,7 @@ pub use crate::trace::estimator::{hash32, hash64, probe_rotation, seed32};
 use irv_sh::env::EnvMap;
 
 use core::f32::consts::PI;
+use std::sync::OnceLock;
 
 /// How peaked a sky must be (the sky table's brightest cell over the uniform density)
 /// for probes to draw sky samples of their own.
@@ -103,6 +104,9 @@ pub struct Tracer<'a> {
     probe_lights: f32,
     /// What probe rays read where they hit ([`Tracer::with_cache`]).
     cache: Option<RadianceCache>,
+    /// The spherical Fibonacci set of the first ray count a probe asked for (the bake's),
+    /// made once: each probe only rotates it.
+    fibonacci: OnceLock<Vec<Vec3>>,
 }
 
 /// What one gather ray of a [`RadianceCache`] record found.
@@ -193,6 +197,7 @@ impl<'a> Tracer<'a> {
             sky_table: SkyTable::build(sky),
             probe_lights: 0.0,
             cache: None,
+            fibonacci: OnceLock::new(),
         }
     }
 
@@ -361,10 +366,16 @@ impl<'a> Tracer<'a> {
 
     /// The directions a probe's rays take: [`probe_rotation`] applied to the spherical
     /// Fibonacci set (what both backends trace).
-    pub fn probe_directions(&self, probe: u64, rays: u32) -> impl Iterator<Item = Vec3> {
+    pub fn probe_directions(&self, probe: u64, rays: u32) -> impl Iterator<Item = Vec3> + '_ {
         let n = rays.max(1);
         let rot = probe_rotation(self.seed, probe);
-        (0..n).map(move |i| rot * project::spherical_fibonacci(i, n))
+        let set = self
+            .fibonacci
+            .get_or_init(|| (0..n).map(|i| project::spherical_fibonacci(i, n)).collect());
+        let set = (set.len() == n as usize).then_some(set.as_slice());
+        (0..n).map(move |i| {
+            rot * set.map_or_else(|| project::spherical_fibonacci(i, n), |set| set[i as usize])
+        })
     }
 
     /// [`trace_probe`](Self::trace_probe) with the per-ray radiance supplied by `ray(dir,
