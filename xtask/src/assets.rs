@@ -23,6 +23,8 @@ spacing = 0.25
 [octree]
 max_level = 2
 tolerance = 0.6
+# The error tests at an eighth of the rays; the kept samples are traced again at 2048.
+test_rays = 256
 
 [probes]
 rays = 2048

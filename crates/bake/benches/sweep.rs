@@ -601,6 +601,10 @@ fn settings_for(
                     s.grid.probe.cache.enabled = false;
                     s.grid.probe.light_samples_per_ray = 0.0;
                     s.grid.probe.rays *= k;
+                    if let Some(o) = &mut s.octree {
+                        // As before issue 28: the error tests at the probes' rays.
+                        o.test_rays = Some(s.grid.probe.rays);
+                    }
                 },
             ));
         }

@@ -866,3 +866,62 @@ fn the_cornell_octree_refines_at_the_blocks_and_stays_coarse_in_the_air_above() 
         o.bake.probes
     );
 }
+
+#[test]
+fn error_tests_at_fewer_rays_keep_samples_traced_at_the_probes_rays() {
+    // A box with a near point light: the light changes enough to refine.
+    let scene = point_light(Vec3::new(1.0, 2.6, 1.0), 50.0);
+    let bvh = Bvh::build(&scene.triangles);
+    let grid = settings(64, 0, Vec3::ZERO);
+    let bake = |test_rays| {
+        let octree = OctreeSettings {
+            max_level: 2,
+            tolerance: 0.05,
+            test_rays,
+            ..Default::default()
+        };
+        bake_octree(
+            &scene,
+            &bvh,
+            unit_box(),
+            &grid,
+            &octree,
+            BakeControl::default(),
+        )
+        .unwrap()
+    };
+    let (once, twice) = (bake(None), bake(Some(16)));
+    let coefficients = |o: &OctreeBake| match &o.bake.volume.coefficients {
+        irv_format::Coefficients::F32(c) => c.clone(),
+        _ => panic!("f32 coefficients"),
+    };
+    let width = 27;
+    let once_at: std::collections::HashMap<[u32; 3], usize> = once
+        .bake
+        .volume
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.map(f32::to_bits), i))
+        .collect();
+    let (a, b) = (coefficients(&once), coefficients(&twice));
+    let mut same = 0;
+    for (j, p) in twice.bake.volume.positions.iter().enumerate() {
+        let Some(&i) = once_at.get(&p.map(f32::to_bits)) else {
+            continue;
+        };
+        // Samples traced where they stand (not moved, not filled in).
+        if once.bake.volume.validity[i] != irv_format::layout::validity::VALID
+            || twice.bake.volume.validity[j] != irv_format::layout::validity::VALID
+        {
+            continue;
+        }
+        assert_eq!(
+            a[i * width..(i + 1) * width],
+            b[j * width..(j + 1) * width],
+            "sample at {p:?}"
+        );
+        same += 1;
+    }
+    assert!(same > 50, "{same} samples in common");
+}

@@ -295,6 +295,16 @@ impl<'a, 't> Session<'a, 't> {
         self.backend.trace(batch, self.control, &mut self.warnings)
     }
 
+    /// Rays per probe from here on; returns the count before.
+    pub fn set_rays(&mut self, rays: u32) -> u32 {
+        core::mem::replace(&mut self.rays, rays)
+    }
+
+    /// Rays per probe.
+    pub fn rays(&self) -> u32 {
+        self.rays
+    }
+
     /// What traced, what it cost and what the user should know.
     pub fn finish(self) -> SessionReport {
         SessionReport {

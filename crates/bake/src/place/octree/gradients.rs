@@ -85,7 +85,9 @@ pub(super) fn octree_gradients(
                             .filter(|q| q.iter().all(|&v| v >= 0 && v <= u32::MAX as i64))
                             .and_then(|q| store.index.get(&q.map(|v| v as u32)))
                             .map(|&i| i as usize)
-                            .filter(|&i| store.flags[i] == validity::VALID);
+                            // Only what was traced at the probes' rays: the same
+                            // directions as the evaluations made here.
+                            .filter(|&i| store.flags[i] == validity::VALID && store.full[i]);
                         match shared {
                             Some(i) => {
                                 gradient_shared += 1;

@@ -45,11 +45,16 @@ pub(super) struct Store {
     /// Energy the firefly clamp removed, and the energy before it.
     pub(super) clamped: f64,
     pub(super) energy: f64,
+    /// Whether each sample was traced at the probes' rays (not only the error tests').
+    pub(super) full: Vec<bool>,
+    /// Whether [`Store::ensure`] traces at the probes' rays.
+    tracing_full: bool,
 }
 
 impl Store {
-    /// An empty store of samples of `nb` coefficients.
-    pub(super) fn new(nb: usize) -> Self {
+    /// An empty store of samples of `nb` coefficients, whose new positions are traced at
+    /// the probes' rays (`full`) or at the error tests' fewer.
+    pub(super) fn new(nb: usize, full: bool) -> Self {
         Store {
             index: HashMap::new(),
             keys: Vec::new(),
@@ -62,6 +67,8 @@ impl Store {
             rays: 0,
             clamped: 0.0,
             energy: 0.0,
+            full: Vec::new(),
+            tracing_full: full,
         }
     }
 
@@ -111,6 +118,7 @@ impl Store {
             self.flags.push(flag);
             self.depth.push(f32::NAN);
             self.noise.push(t.noise);
+            self.full.push(self.tracing_full);
             if flag == validity::INSIDE_GEOMETRY
                 && relocates
                 && let Some(to) = relocation_target(t, positions[k], limit, push)
@@ -133,6 +141,53 @@ impl Store {
                 if self.flags[s] & validity::RELOCATED != 0 {
                     self.relocated_to.insert(s as u32, to);
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Traces the samples `which` again at the session's rays (the probes'), where they
+    /// were traced: the error tests' values give way to the kept samples' own. A sample
+    /// inside geometry that was not relocated stays as it is; one that now comes out
+    /// inside geometry is marked so (dilation may fill it).
+    pub(super) fn retrace(
+        &mut self,
+        run: &mut Session<'_, '_>,
+        which: &[usize],
+        ctx: &Ctx<'_>,
+    ) -> Result<(), BakeError> {
+        let again: Vec<usize> = which
+            .iter()
+            .copied()
+            .filter(|&s| !self.full[s] && self.flags[s] & validity::VALID != 0)
+            .collect();
+        if again.is_empty() {
+            return Ok(());
+        }
+        let positions: Vec<Vec3> = again
+            .iter()
+            .map(|&s| {
+                self.relocated_to
+                    .get(&(s as u32))
+                    .copied()
+                    .unwrap_or_else(|| ctx.world(self.keys[s]))
+            })
+            .collect();
+        // Common random numbers: every sample is traced as probe 0.
+        let ids = vec![0u64; again.len()];
+        let traced = run.trace(&positions, &ids, "octree samples")?;
+        let width = self.nb * 3;
+        let max_back = ctx.settings.validity.max_back_face_fraction;
+        for ((&s, t), &p) in again.iter().zip(&traced).zip(&positions) {
+            check_finite(&t.coeffs, s, p)?;
+            self.rays += t.rays;
+            self.clamped += t.clamped;
+            self.energy += t.energy;
+            self.coeffs[s * width..(s + 1) * width].copy_from_slice(&t.coeffs);
+            self.noise[s] = t.noise;
+            self.full[s] = true;
+            if flag(t, max_back) != validity::VALID {
+                self.flags[s] = validity::INSIDE_GEOMETRY;
             }
         }
         Ok(())

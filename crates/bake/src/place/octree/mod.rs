@@ -99,6 +99,12 @@ pub struct OctreeSettings {
     pub depth_ratio: f32,
     /// Rays per sample for the harmonic mean depth.
     pub depth_rays: u32,
+    /// Rays per position in the error tests (at most the probes'); the samples the tree
+    /// keeps are traced again at the probes' rays, so the positions the cull drops cost
+    /// a fraction of a probe. `None`: the probes' rays, every position traced once. Fewer
+    /// rays make the tests noisier, which refines more where the tolerance is tight
+    /// (they compare samples of one ray count, with common random numbers).
+    pub test_rays: Option<u32>,
     /// Look deeper where irradiance changes by more than this (relative error units)
     /// along a cell edge; 0 disables it.
     pub gradient_threshold: f32,
@@ -129,6 +135,7 @@ impl Default for OctreeSettings {
             // (the error test already finds what it would; docs/BENCHMARKS.md).
             depth_ratio: 0.0,
             depth_rays: 64,
+            test_rays: None,
             // Off: on every bundled scene the bake is byte for byte the same without it
             // (the cull removes what it forces), and sooner (docs/BENCHMARKS.md).
             gradient_threshold: 0.0,
@@ -140,6 +147,11 @@ impl Default for OctreeSettings {
 }
 
 impl OctreeSettings {
+    /// The rays per position of the error tests for probes of `rays` rays.
+    pub fn test_rays_for(&self, rays: u32) -> u32 {
+        self.test_rays.unwrap_or(rays).clamp(1, rays.max(1))
+    }
+
     /// The largest error a cell of `level` may have without being refined (or with its
     /// children culled): `tolerance` at the deepest tested level; with `volume_weight`,
     /// `tolerance · (s₁/s)^{3/2}` for a cell of size `s` against that level's `s₁`.
@@ -233,6 +245,9 @@ pub fn bake_octree(
     if octree.tolerance <= 0.0 {
         return Err(bad("octree tolerance must be positive".into()));
     }
+    if octree.test_rays == Some(0) {
+        return Err(bad("octree test_rays must be at least 1".into()));
+    }
     if let Some(t) = octree.band_target
         && !(t.is_finite() && t >= 0.0)
     {
@@ -275,16 +290,25 @@ pub fn bake_octree(
         .bake_tracer(scene, bvh, settings.spacing, control)?;
     let cache_time = cache_start.elapsed();
     let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
-    let mut store = Store::new(nb);
     let trace_start = Instant::now();
-    let (mut cells, heuristic_time) =
-        refine::refine(&mut run, &mut store, &mut ctx, bvh, octree, dims)?;
-    let trace_time = trace_start.elapsed() - heuristic_time;
+    let probe_rays = run.rays();
+    let test_rays = octree.test_rays_for(probe_rays);
+    let mut store = Store::new(nb, test_rays == probe_rays);
+    run.set_rays(test_rays);
+    let refined = refine::refine(&mut run, &mut store, &mut ctx, bvh, octree, dims);
+    run.set_rays(probe_rays);
+    let (mut cells, heuristic_time) = refined?;
     let traced_samples = store.keys.len();
 
     // 3. Culling and the final tree.
     let tree_start = Instant::now();
     let tree = cull::cull_and_build(&mut cells, &store, octree, bounds, dims, step)?;
+    let retrace_start = Instant::now();
+    if test_rays != probe_rays {
+        store.retrace(&mut run, &tree.sample_of, &ctx)?;
+    }
+    let retrace_time = retrace_start.elapsed();
+    let trace_time = trace_start.elapsed() - heuristic_time - (retrace_start - tree_start);
     let nodes = tree.nodes;
     let keys = tree.keys;
     let sample_of = tree.sample_of;
@@ -420,6 +444,7 @@ pub fn bake_octree(
             ("layout", json!("octree")),
             ("tolerance", json!(octree.tolerance)),
             ("volume_weight", json!(octree.volume_weight)),
+            ("test_rays", json!(test_rays)),
             ("error_floor", json!(octree.error_floor)),
             ("estimated_error_mean", json!(error_mean)),
             ("estimated_error_max", json!(error_max)),
@@ -491,6 +516,6 @@ pub fn bake_octree(
         band_errors,
         baked_bands,
         heuristic_time,
-        tree_time: tree_start.elapsed() - fix_time - gradient_time,
+        tree_time: tree_start.elapsed() - fix_time - gradient_time - retrace_time,
     })
 }
