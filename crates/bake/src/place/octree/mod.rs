@@ -29,7 +29,8 @@
 //!
 //! All samples use the same directions and random numbers (common random numbers), so
 //! Monte Carlo noise is smooth across the volume and the error test measures lighting,
-//! not noise.
+//! not noise. With `test_rays` below the probes' rays the tests trace at that count and
+//! the samples the tree keeps are traced again at the probes' rays.
 //!
 //! The phases live in their own files: `lattice.rs` (cells, the store of traced
 //! positions, tracing new ones), `refine.rs` (the level loop), `cull.rs` (culling and the
