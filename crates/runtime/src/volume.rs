@@ -32,8 +32,7 @@ pub struct Volume<'a> {
     /// Bit `i % 64` of word `i / 64` set: node `i` is a leaf whose queries blend its eight
     /// corners directly ([`direct_leaves`]). Found once here, one bit per node, so that
     /// a query reads one word instead of its leaf's eight validity flags, which lie
-    /// scattered over the samples (a fifth of `sample`'s instructions on random points
-    /// before, and on a volume whose validity outgrows L2, eight more cache misses).
+    /// scattered over the samples (docs/BENCHMARKS.md, direct leaves by bit).
     pub(crate) direct_leaves: Vec<u64>,
     /// The CPU has AVX2, FMA, F16C and POPCNT: queries run the `*_fused` entry points
     /// and the intrinsics kernels (`simd.rs`), with the `kernel::Avx2` made from this.

@@ -606,9 +606,9 @@ fn faces_ray(tri: &BvhTriangle, dir: Vec3) -> bool {
 
 /// ULPs a secondary ray's origin moves off its surface ([`offset_ray_origin`]):
 /// Wächter and Binder's 256. Hit points are interpolated from the vertices, which alone
-/// would allow far less, but smaller offsets bias the stress suite's 1 mm furnace of
-/// 10 µm triangles: 32 darkens it by 1.2 %, 64 by 0.5 %, 128 by 0.1 %, 256 by 0.05 %
-/// (Monte Carlo). The cost is reach: 2 m of offset at 100 km from the origin.
+/// would allow far less, but smaller offsets darken the stress suite's 1 mm furnace of
+/// 10 µm triangles (docs/STRESS.md). The cost is reach: the offset grows with the
+/// distance from the origin.
 pub const OFFSET_ULPS: f32 = 256.0;
 
 /// `OFFSET_ULPS · 2^-23`: the offset as a fraction of `2^floor(log2 |x|)`.
