@@ -623,20 +623,21 @@ fn settings_for(
     // bands for the same rays, and gradients on a layout of twice the spacing.
     if !smoke {
         let cache = base_grid.probe.cache;
+        // `rays` rays a probe, the cache's records twice as far apart with half the gathers.
+        let coarse_cache = |s: &mut Setting, rays: u32| {
+            s.grid.probe.rays = rays;
+            s.grid.probe.cache.texel = cache.texel * 2.0;
+            s.grid.probe.cache.rays = cache.rays / 2;
+        };
         for rays in [64u32, 128] {
-            let coarse_cache = |s: &mut Setting| {
-                s.grid.probe.rays = rays;
-                s.grid.probe.cache.texel = cache.texel * 2.0;
-                s.grid.probe.cache.rays = cache.rays / 2;
-            };
             out.push(with("budget", format!("{rays} rays, coarse cache"), &|s| {
-                coarse_cache(s)
+                coarse_cache(s, rays)
             }));
             out.push(with(
                 "budget",
                 format!("{rays} rays, coarse cache, L4"),
                 &|s| {
-                    coarse_cache(s);
+                    coarse_cache(s, rays);
                     s.grid.bands = 5;
                 },
             ));
@@ -645,9 +646,7 @@ fn settings_for(
             "budget",
             "64 rays, coarse cache, gradients, 2x spacing".into(),
             &|s| {
-                s.grid.probe.rays = 64;
-                s.grid.probe.cache.texel = cache.texel * 2.0;
-                s.grid.probe.cache.rays = cache.rays / 2;
+                coarse_cache(s, 64);
                 s.grid.gradient_step = Some(0.25);
                 s.grid.spacing *= 2.0;
                 if let Some(o) = &mut s.octree {

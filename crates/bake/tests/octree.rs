@@ -47,16 +47,19 @@ fn doorway(rays: u32) -> Doorway {
     }
 }
 
+/// An octree bake that must succeed.
+fn octree_bake(
+    scene: &Scene,
+    bvh: &Bvh,
+    bounds: Aabb,
+    grid: &GridSettings,
+    octree: &OctreeSettings,
+) -> OctreeBake {
+    bake_octree(scene, bvh, bounds, grid, octree, BakeControl::default()).unwrap()
+}
+
 fn bake(d: &Doorway, octree: &OctreeSettings) -> OctreeBake {
-    bake_octree(
-        &d.scene,
-        &d.bvh,
-        d.bounds,
-        &d.settings,
-        octree,
-        BakeControl::default(),
-    )
-    .unwrap()
+    octree_bake(&d.scene, &d.bvh, d.bounds, &d.settings, octree)
 }
 
 /// Points in the open air of the bake box (not in or at the doorway wall), reproducible.
@@ -372,9 +375,7 @@ fn a_constant_field_is_culled_back_to_its_root_cells() {
         gradient_threshold: 0.0,
         ..Default::default()
     };
-    let run = |octree: &OctreeSettings| {
-        bake_octree(&scene, &bvh, bounds, &grid, octree, BakeControl::default()).unwrap()
-    };
+    let run = |octree: &OctreeSettings| octree_bake(&scene, &bvh, bounds, &grid, octree);
     let culled = run(&octree);
     // Root cells of 0.25 m × 8 = 2 m: one root cell.
     assert_eq!(culled.bake.volume.root_dims, [1, 1, 1]);
@@ -457,7 +458,7 @@ fn a_point_light_is_refined_near_the_light_and_interpolated_within_the_tolerance
         ..Default::default()
     };
     let grid = settings(16, 0, Vec3::ZERO);
-    let o = bake_octree(&scene, &bvh, bounds, &grid, &octree, BakeControl::default()).unwrap();
+    let o = octree_bake(&scene, &bvh, bounds, &grid, &octree);
     let v = &o.bake.volume;
     let (top, _) = leaf_levels(v, |p| p.y > 3.0);
     let (bottom, _) = leaf_levels(v, |p| p.y < 1.0);
@@ -504,15 +505,7 @@ fn octree_gradients_are_shared_stored_where_they_help_and_make_tricubic_better()
     let mut grid = settings(16, 0, Vec3::ZERO);
     // h = the cell size: most ± evaluations are lattice neighbours, already traced.
     grid.gradient_step = Some(1.0);
-    let o = bake_octree(
-        &scene,
-        &bvh,
-        unit_box(),
-        &grid,
-        &octree,
-        BakeControl::default(),
-    )
-    .unwrap();
+    let o = octree_bake(&scene, &bvh, unit_box(), &grid, &octree);
     eprintln!(
         "gradients: {} stored, {} dropped, {} evaluations shared",
         o.gradient_samples, o.gradients_dropped, o.gradient_shared
@@ -527,15 +520,7 @@ fn octree_gradients_are_shared_stored_where_they_help_and_make_tricubic_better()
     );
     // A small step: the gradients approach the analytic ones.
     grid.gradient_step = Some(0.05);
-    let o = bake_octree(
-        &scene,
-        &bvh,
-        unit_box(),
-        &grid,
-        &octree,
-        BakeControl::default(),
-    )
-    .unwrap();
+    let o = octree_bake(&scene, &bvh, unit_box(), &grid, &octree);
     let v = &o.bake.volume;
     let g = v.gradients.as_ref().expect("gradients");
     assert!(
@@ -586,15 +571,7 @@ fn the_band_count_follows_the_target_error() {
             ..Default::default()
         };
         let grid = settings(64, 0, Vec3::ONE);
-        bake_octree(
-            scene,
-            &bvh,
-            unit_box(),
-            &grid,
-            &octree,
-            BakeControl::default(),
-        )
-        .unwrap()
+        octree_bake(scene, &bvh, unit_box(), &grid, &octree)
     };
     // A constant sky has nothing above L0.
     let mut sky = common::emitter_scene(1.0, 100.0);
@@ -640,9 +617,7 @@ fn each_heuristic_refines_on_its_own_threshold() {
         cull: false,
         ..Default::default()
     };
-    let run = |o: &OctreeSettings| {
-        bake_octree(&scene, &bvh, bounds, &grid, o, BakeControl::default()).unwrap()
-    };
+    let run = |o: &OctreeSettings| octree_bake(&scene, &bvh, bounds, &grid, o);
     assert_eq!(run(&quiet).leaves_per_level, vec![8, 0, 0, 0]);
     // Irradiance changes across an edge: large near the light, small far from it. A
     // threshold between the two refines the top and leaves the bottom coarse.
@@ -668,7 +643,7 @@ fn each_heuristic_refines_on_its_own_threshold() {
     }
     floor.lights = scene.lights.clone();
     let floor_bvh = Bvh::build(&floor.triangles);
-    let o = bake_octree(
+    let o = octree_bake(
         &floor,
         &floor_bvh,
         bounds,
@@ -677,9 +652,7 @@ fn each_heuristic_refines_on_its_own_threshold() {
             geometry: true,
             ..quiet.clone()
         },
-        BakeControl::default(),
-    )
-    .unwrap();
+    );
     let v = &o.bake.volume;
     let (at, n_at) = leaf_levels(v, |p| {
         (p.y - 1.3).abs() < 0.25 && (p.x - 2.0).abs() < 1.3 && (p.z - 2.0).abs() < 1.3
@@ -691,7 +664,7 @@ fn each_heuristic_refines_on_its_own_threshold() {
     );
     assert!(v.nodes.iter().any(|n| n.flags & 1 != 0));
     // Harmonic mean depth: below 1x the cell size only near the slab.
-    let o = bake_octree(
+    let o = octree_bake(
         &floor,
         &floor_bvh,
         bounds,
@@ -700,9 +673,7 @@ fn each_heuristic_refines_on_its_own_threshold() {
             depth_ratio: 1.0,
             ..quiet
         },
-        BakeControl::default(),
-    )
-    .unwrap();
+    );
     let v = &o.bake.volume;
     let (near, _) = leaf_levels(v, |p| {
         (p.y - 1.3).abs() < 0.5 && (p.x - 2.0).abs() < 1.0 && (p.z - 2.0).abs() < 1.0
@@ -834,15 +805,7 @@ fn the_cornell_octree_refines_at_the_blocks_and_stays_coarse_in_the_air_above() 
     let octree = config
         .octree_settings()
         .expect("the Cornell box bakes an octree");
-    let o = bake_octree(
-        &scene,
-        &bvh,
-        bounds,
-        &settings,
-        &octree,
-        BakeControl::default(),
-    )
-    .unwrap();
+    let o = octree_bake(&scene, &bvh, bounds, &settings, &octree);
     let v = &o.bake.volume;
     // The two blocks stand on the floor in the middle (the taller 3.3 m high) and cast
     // the scene's shadows; above them, under the ceiling lamp, the light is smooth.
@@ -880,15 +843,7 @@ fn error_tests_at_fewer_rays_keep_samples_traced_at_the_probes_rays() {
             test_rays,
             ..Default::default()
         };
-        bake_octree(
-            &scene,
-            &bvh,
-            unit_box(),
-            &grid,
-            &octree,
-            BakeControl::default(),
-        )
-        .unwrap()
+        octree_bake(&scene, &bvh, unit_box(), &grid, &octree)
     };
     let (once, twice) = (bake(None), bake(Some(16)));
     let coefficients = |o: &OctreeBake| match &o.bake.volume.coefficients {

@@ -34,7 +34,7 @@ pub use crate::trace::estimator::{hash32, hash64, probe_rotation, seed32};
 use irv_sh::env::EnvMap;
 
 use core::f32::consts::PI;
-use std::sync::OnceLock;
+use std::sync::{Arc, RwLock};
 
 /// How peaked a sky must be (the sky table's brightest cell over the uniform density)
 /// for probes to draw sky samples of their own.
@@ -104,9 +104,9 @@ pub struct Tracer<'a> {
     probe_lights: f32,
     /// What probe rays read where they hit ([`Tracer::with_cache`]).
     cache: Option<RadianceCache>,
-    /// The spherical Fibonacci set of the first ray count a probe asked for (the bake's),
-    /// made once: each probe only rotates it.
-    fibonacci: OnceLock<Vec<Vec3>>,
+    /// The spherical Fibonacci sets of the ray counts probes asked for (the bake's, an
+    /// octree's error tests'), each made once: a probe only rotates its set.
+    fibonacci: RwLock<Vec<Arc<[Vec3]>>>,
 }
 
 /// What one gather ray of a [`RadianceCache`] record found.
@@ -197,7 +197,7 @@ impl<'a> Tracer<'a> {
             sky_table: SkyTable::build(sky),
             probe_lights: 0.0,
             cache: None,
-            fibonacci: OnceLock::new(),
+            fibonacci: RwLock::new(Vec::new()),
         }
     }
 
@@ -366,16 +366,27 @@ impl<'a> Tracer<'a> {
 
     /// The directions a probe's rays take: [`probe_rotation`] applied to the spherical
     /// Fibonacci set (what both backends trace).
-    pub fn probe_directions(&self, probe: u64, rays: u32) -> impl Iterator<Item = Vec3> + '_ {
+    pub fn probe_directions(&self, probe: u64, rays: u32) -> impl Iterator<Item = Vec3> {
         let n = rays.max(1);
         let rot = probe_rotation(self.seed, probe);
-        let set = self
-            .fibonacci
-            .get_or_init(|| (0..n).map(|i| project::spherical_fibonacci(i, n)).collect());
-        let set = (set.len() == n as usize).then_some(set.as_slice());
-        (0..n).map(move |i| {
-            rot * set.map_or_else(|| project::spherical_fibonacci(i, n), |set| set[i as usize])
-        })
+        let set = self.fibonacci_set(n);
+        (0..n as usize).map(move |i| rot * set[i])
+    }
+
+    /// The unrotated spherical Fibonacci set of `n` directions, made on first use.
+    fn fibonacci_set(&self, n: u32) -> Arc<[Vec3]> {
+        let find = |sets: &[Arc<[Vec3]>]| sets.iter().find(|s| s.len() == n as usize).cloned();
+        // A poisoned lock only means another thread panicked; the sets stay valid.
+        if let Some(set) = find(&self.fibonacci.read().unwrap_or_else(|e| e.into_inner())) {
+            return set;
+        }
+        let mut sets = self.fibonacci.write().unwrap_or_else(|e| e.into_inner());
+        if let Some(set) = find(&sets) {
+            return set;
+        }
+        let set: Arc<[Vec3]> = (0..n).map(|i| project::spherical_fibonacci(i, n)).collect();
+        sets.push(set.clone());
+        set
     }
 
     /// [`trace_probe`](Self::trace_probe) with the per-ray radiance supplied by `ray(dir,

@@ -300,11 +300,6 @@ impl<'a, 't> Session<'a, 't> {
         core::mem::replace(&mut self.rays, rays)
     }
 
-    /// Rays per probe.
-    pub fn rays(&self) -> u32 {
-        self.rays
-    }
-
     /// What traced, what it cost and what the user should know.
     pub fn finish(self) -> SessionReport {
         SessionReport {

@@ -146,8 +146,8 @@ impl Store {
         Ok(())
     }
 
-    /// Traces the samples `which` again at the session's rays (the probes'), where they
-    /// were traced: the error tests' values give way to the kept samples' own. A sample
+    /// Traces the samples `which` that only the error tests traced again at the session's
+    /// rays (the probes'), where they were traced (none where the tests used those): the error tests' values give way to the kept samples' own. A sample
     /// inside geometry that was not relocated stays as it is; one that now comes out
     /// inside geometry is marked so (dilation may fill it).
     pub(super) fn retrace(

@@ -292,10 +292,9 @@ pub fn bake_octree(
     let cache_time = cache_start.elapsed();
     let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
     let trace_start = Instant::now();
-    let probe_rays = run.rays();
-    let test_rays = octree.test_rays_for(probe_rays);
-    let mut store = Store::new(nb, test_rays == probe_rays);
-    run.set_rays(test_rays);
+    let test_rays = octree.test_rays_for(settings.probe.rays);
+    let mut store = Store::new(nb, test_rays == settings.probe.rays);
+    let probe_rays = run.set_rays(test_rays);
     let refined = refine::refine(&mut run, &mut store, &mut ctx, bvh, octree, dims);
     run.set_rays(probe_rays);
     let (mut cells, heuristic_time) = refined?;
@@ -305,9 +304,7 @@ pub fn bake_octree(
     let tree_start = Instant::now();
     let tree = cull::cull_and_build(&mut cells, &store, octree, bounds, dims, step)?;
     let retrace_start = Instant::now();
-    if test_rays != probe_rays {
-        store.retrace(&mut run, &tree.sample_of, &ctx)?;
-    }
+    store.retrace(&mut run, &tree.sample_of, &ctx)?;
     let retrace_time = retrace_start.elapsed();
     let trace_time = trace_start.elapsed() - heuristic_time - (retrace_start - tree_start);
     let nodes = tree.nodes;
