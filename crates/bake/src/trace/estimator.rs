@@ -9,7 +9,7 @@ use core::f32::consts::PI;
 use irv_sh::glam::{Mat3, Vec3};
 
 use crate::scene::Scene;
-use crate::scene::sky::Sky;
+use crate::scene::sky::{ANGLE_MARGIN, Sky, cell_clear_of_edges, fast_atan2};
 
 /// See [`Tracer::light_tables`].
 pub(crate) struct LightTables<'a> {
@@ -240,15 +240,34 @@ impl SkyTable {
 
     pub(crate) fn pdf(&self, d: Vec3) -> f32 {
         let z = (0.5 * (1.0 - d.y)).clamp(0.0, 1.0);
-        let mut phi = d.z.atan2(d.x) / (2.0 * PI);
-        if phi < 0.0 {
-            phi += 1.0;
-        }
         let j = ((z * SKY_Z as f32) as usize).min(SKY_Z - 1);
-        let i = ((phi * SKY_PHI as f32) as usize).min(SKY_PHI - 1);
+        let i = phi_cell(d);
         let cell_solid_angle = 4.0 * PI / (SKY_Z * SKY_PHI) as f32;
         self.pdf_cell[j * SKY_PHI + i] / cell_solid_angle
     }
+}
+
+/// The column of [`SkyTable`]'s cells that holds `d`: the fast angle where it picks the
+/// same cell as `atan2` (see `scene::sky`), `atan2` elsewhere.
+fn phi_cell(d: Vec3) -> usize {
+    let fast = {
+        let phi = fast_atan2(d.z, d.x) / (2.0 * PI);
+        let phi = if phi < 0.0 { phi + 1.0 } else { phi };
+        cell_clear_of_edges(
+            phi * SKY_PHI as f32,
+            SKY_PHI,
+            ANGLE_MARGIN * SKY_PHI as f32 / (2.0 * PI),
+        )
+    };
+    fast.unwrap_or_else(|| phi_cell_exact(d))
+}
+
+fn phi_cell_exact(d: Vec3) -> usize {
+    let mut phi = d.z.atan2(d.x) / (2.0 * PI);
+    if phi < 0.0 {
+        phi += 1.0;
+    }
+    ((phi * SKY_PHI as f32) as usize).min(SKY_PHI - 1)
 }
 
 /// The direction at fractional cell coordinates: `z` from +Y (0) to −Y (1) uniformly in
@@ -316,4 +335,36 @@ impl NoiseGroups {
 /// the variance of its independent parts ([`NoiseGroups::variance`]).
 pub(crate) fn irradiance_noise(variance: f64) -> f32 {
     (variance.max(0.0) / (4.0 * core::f64::consts::PI)).sqrt() as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sky_cells_found_by_the_fast_angle_are_the_exact_ones() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut directions: Vec<Vec3> = (0..200_000)
+            .map(|_| Vec3::new(next(), next(), next()).normalize_or(Vec3::Y))
+            .collect();
+        // On and beside every cell edge, where the fast path must step aside.
+        for i in 0..=SKY_PHI {
+            for off in [-1e-6f32, 0.0, 1e-6] {
+                let a = 2.0 * PI * (i as f32 / SKY_PHI as f32 + off);
+                directions.push(Vec3::new(a.cos(), 0.3, a.sin()).normalize());
+            }
+        }
+        directions.extend([Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z]);
+        directions.push(Vec3::new(-1.0, 0.0, -0.0));
+        directions.push(Vec3::new(f32::NAN, 0.0, 1.0));
+        for d in directions {
+            assert_eq!(phi_cell(d), phi_cell_exact(d), "{d:?}");
+        }
+    }
 }
