@@ -31,6 +31,7 @@ pub(crate) struct Emitters {
     pub(crate) pick: Vec<f32>,
     /// For each scene triangle, its entry or `u32::MAX`.
     pub(crate) entry_of: Vec<u32>,
+    guide: CdfGuide,
 }
 
 /// The sky as a table of equal-area cells (uniform in `cos θ` and `φ` about +Y) for
@@ -40,6 +41,7 @@ pub(crate) struct Emitters {
 pub(crate) struct SkyTable {
     pub(crate) cdf: Vec<f32>,
     pub(crate) pdf_cell: Vec<f32>,
+    guide: CdfGuide,
     /// The largest cell's density over the uniform one's: 1 for a constant sky, large
     /// where a sun or a bright window dominates.
     pub(crate) peak: f32,
@@ -48,6 +50,46 @@ pub(crate) struct SkyTable {
 pub(crate) const SKY_Z: usize = 32;
 pub(crate) const SKY_PHI: usize = 64;
 pub(crate) const SKY_UNIFORM: f32 = 0.1;
+
+/// Where in a CDF the first entry above `u` lies, by bucket of `u` (the guide table of
+/// Chen and Asau): a short search instead of one over the whole table, with the same
+/// answer as `partition_point`.
+#[derive(Clone, Debug, Default)]
+struct CdfGuide {
+    /// Per bucket `k` of [`CdfGuide::BUCKETS`], and one past the last: the first entry
+    /// above `k / BUCKETS`. Empty where the CDF is not sorted (then every search is
+    /// the whole table's, as before).
+    start: Vec<u32>,
+}
+
+impl CdfGuide {
+    /// A power of two, so that `u · BUCKETS` and the buckets' bounds are exact.
+    const BUCKETS: usize = 1024;
+
+    fn new(cdf: &[f32]) -> Self {
+        if !cdf.is_sorted() {
+            return Self::default();
+        }
+        let start = (0..=Self::BUCKETS)
+            .map(|k| {
+                let bound = k as f32 / Self::BUCKETS as f32;
+                cdf.partition_point(|&c| c <= bound) as u32
+            })
+            .collect();
+        Self { start }
+    }
+
+    /// `cdf.partition_point(|&c| c <= u)`: entries before bucket `k`'s start are at most
+    /// `k / BUCKETS <= u`, and the next bucket's start is above `(k + 1) / BUCKETS > u`.
+    fn find(&self, cdf: &[f32], u: f32) -> usize {
+        if self.start.is_empty() || !(0.0..1.0).contains(&u) {
+            return cdf.partition_point(|&c| c <= u);
+        }
+        let k = (u * Self::BUCKETS as f32) as usize;
+        let (lo, hi) = (self.start[k] as usize, self.start[k + 1] as usize);
+        lo + cdf[lo..hi].partition_point(|&c| c <= u)
+    }
+}
 
 /// SplitMix64 finaliser: a counter-based hash (same input, same output, any thread).
 pub fn hash64(mut z: u64) -> u64 {
@@ -161,6 +203,7 @@ impl Emitters {
             *last = 1.0;
         }
         Self {
+            guide: CdfGuide::new(&cdf),
             triangle,
             cdf,
             pick,
@@ -173,10 +216,7 @@ impl Emitters {
         if self.cdf.is_empty() {
             return None;
         }
-        let i = self
-            .cdf
-            .partition_point(|&c| c <= u)
-            .min(self.cdf.len() - 1);
+        let i = self.guide.find(&self.cdf, u).min(self.cdf.len() - 1);
         Some((i, self.pick[i]))
     }
 }
@@ -219,6 +259,7 @@ impl SkyTable {
         }
         let peak = pdf_cell.iter().fold(0.0f32, |m, &p| m.max(p)) * cells as f32;
         Some(Self {
+            guide: CdfGuide::new(&cdf),
             cdf,
             pdf_cell,
             peak,
@@ -227,10 +268,7 @@ impl SkyTable {
 
     /// A direction and its solid-angle density.
     pub(crate) fn sample(&self, u0: f32, u1: f32, u2: f32) -> (Vec3, f32) {
-        let c = self
-            .cdf
-            .partition_point(|&x| x <= u0)
-            .min(self.cdf.len() - 1);
+        let c = self.guide.find(&self.cdf, u0).min(self.cdf.len() - 1);
         let (j, i) = (c / SKY_PHI, c % SKY_PHI);
         let z = (j as f32 + u1) / SKY_Z as f32;
         let phi = (i as f32 + u2) / SKY_PHI as f32;
@@ -340,6 +378,55 @@ pub(crate) fn irradiance_noise(variance: f64) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn guided_searches_find_what_partition_point_finds() {
+        let mut state = 0x853c_49e6_748f_ea9bu64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for len in [1usize, 2, 7, 300, 2048, 5000] {
+            // Weights with runs of zeros (repeated entries) and a few large ones.
+            let weights: Vec<f64> = (0..len)
+                .map(|_| match next() % 4 {
+                    0 => 0.0,
+                    1 => (next() % 1000) as f64 * 1e3,
+                    _ => (next() % 1000) as f64,
+                })
+                .collect();
+            let sum = weights.iter().sum::<f64>().max(1.0);
+            let mut acc = 0.0;
+            let mut cdf: Vec<f32> = weights
+                .iter()
+                .map(|w| {
+                    acc += w;
+                    (acc / sum) as f32
+                })
+                .collect();
+            *cdf.last_mut().unwrap() = 1.0;
+            let guide = CdfGuide::new(&cdf);
+            assert!(cdf.is_sorted() && !guide.start.is_empty());
+            let mut us: Vec<f32> = (0..20_000)
+                .map(|_| (next() >> 40) as f32 / (1u64 << 24) as f32)
+                .collect();
+            // The entries themselves, beside them, and the buckets' bounds.
+            for &c in &cdf {
+                us.extend([c, c.next_down(), c.next_up()]);
+            }
+            us.extend((0..=CdfGuide::BUCKETS).map(|k| k as f32 / CdfGuide::BUCKETS as f32));
+            us.extend([0.0, -0.0, 1.0, 1.5, -1.0, f32::NAN, f32::INFINITY]);
+            for u in us {
+                assert_eq!(
+                    guide.find(&cdf, u),
+                    cdf.partition_point(|&c| c <= u),
+                    "{len} entries, u = {u}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn sky_cells_found_by_the_fast_angle_are_the_exact_ones() {
