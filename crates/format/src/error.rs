@@ -146,6 +146,13 @@ pub enum FormatError {
         /// What is wrong.
         what: &'static str,
     },
+    /// A tile index (`.irvset`) breaks a rule of its specification. Code 26.
+    TileSet {
+        /// The tile (or `u32::MAX` for the index as a whole).
+        tile: u32,
+        /// What is wrong.
+        what: &'static str,
+    },
     /// A file could not be read or written. Code 21.
     #[cfg(feature = "std")]
     Io {
@@ -184,6 +191,7 @@ impl FormatError {
             FormatError::WrongFileType { .. } => 23,
             FormatError::Transfer { .. } => 24,
             FormatError::Visibility { .. } => 25,
+            FormatError::TileSet { .. } => 26,
             #[cfg(feature = "std")]
             FormatError::Io { .. } => 21,
         }
@@ -302,6 +310,11 @@ impl fmt::Display for FormatError {
             FormatError::Visibility { entry, what } => {
                 write!(f, "visibility entry {entry}: {what}")
             }
+            FormatError::TileSet {
+                tile: u32::MAX,
+                what,
+            } => write!(f, "tile index: {what}"),
+            FormatError::TileSet { tile, what } => write!(f, "tile index, tile {tile}: {what}"),
             #[cfg(feature = "std")]
             FormatError::Io { path, .. } => write!(f, "{}: input/output error", path.display()),
         }

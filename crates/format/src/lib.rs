@@ -29,6 +29,7 @@ mod error;
 pub mod layout;
 mod octree;
 mod read;
+pub mod tileset;
 pub mod transfer;
 mod volume;
 mod write;
@@ -40,6 +41,7 @@ pub use octree::{BuiltOctree, LinkSummary, build_octree, link_octree};
 #[cfg(feature = "mmap")]
 pub use read::map_file;
 pub use read::{AlignedBytes, LatticeView, PathView, VisibilityView, Volume};
+pub use tileset::{TileBounds, TileEntry, TileSet};
 #[cfg(feature = "std")]
 pub use transfer::write_transfer_atomic;
 pub use transfer::{
