@@ -62,6 +62,7 @@ pub(crate) const LAYERED: &[Layered] = &[
             &["fixup"],
             &["place", "prt"],
             &["config"],
+            &["tiles"],
             &["lib"],
         ],
         root_items: &[("BakeError", "error")],

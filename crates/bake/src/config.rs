@@ -54,6 +54,8 @@ pub struct BakeConfig {
     pub run: RunConfig,
     /// Lighting sampled along an animation path too (stored in the volume file).
     pub path: Option<PathConfig>,
+    /// The bake split into tiles, each its own volume file ([`crate::tiles`]).
+    pub tiles: Option<TilesConfig>,
     /// Directory relative paths are resolved against (the config file's).
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -110,6 +112,16 @@ impl Default for PathConfig {
     }
 }
 
+/// `[tiles]`: the bake box split into tiles of about `size` metres, each its own
+/// volume file, named by a tile index (`.irvset`).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TilesConfig {
+    /// A tile's edge (metres), rounded to a whole number of root cells (`spacing ·
+    /// 2^max_level`), at least one.
+    pub size: f32,
+}
+
 /// `[run]`.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -139,6 +151,7 @@ impl Default for BakeConfig {
             bake_box: None,
             run: RunConfig::default(),
             path: None,
+            tiles: None,
             base_dir: PathBuf::new(),
         }
     }
@@ -231,6 +244,14 @@ impl BakeConfig {
                     "path.gradient_step {} must be >= 0 metres",
                     p.gradient_step
                 ));
+            }
+        }
+        if let Some(t) = &self.tiles {
+            if !(t.size.is_finite() && t.size > 0.0) {
+                return bad(format!("tiles.size {} must be a positive length", t.size));
+            }
+            if self.path.is_some() {
+                return bad("a [path] is stored in one volume; a tiled bake cannot hold it".into());
             }
         }
         if let Some(b) = &self.bake_box {

@@ -20,6 +20,7 @@
 //!   ([`place::points`], for `irv reference`).
 //! - [`prt`]: PRT transfer vectors of meshes in object space.
 //! - [`config`]: the TOML bake configuration ([`BakeConfig`]).
+//! - [`tiles`]: the bake box split into tiles, baked one by one or in shards.
 //! - [`bake`]: the one call that bakes a scene as a config says.
 
 pub mod accel;
@@ -30,6 +31,7 @@ pub mod fixup;
 pub mod place;
 pub mod prt;
 pub mod scene;
+pub mod tiles;
 pub mod trace;
 
 pub use accel::{
@@ -118,6 +120,11 @@ pub fn bake(
     scene: &Scene,
     control: BakeControl<'_>,
 ) -> Result<Bake, BakeError> {
+    if config.tiles.is_some() {
+        return Err(BakeError::settings(
+            "the config has [tiles]: bake each tile (bake_tile over a tiles::TilePlan)",
+        ));
+    }
     let t = Instant::now();
     let bvh = Bvh::build(&scene.triangles);
     let bvh_time = t.elapsed();
@@ -154,4 +161,54 @@ pub fn bake(
         }
     };
     Ok(done)
+}
+
+/// Bakes tile `t` of `plan` as `config` says (a grid or an octree over the tile's root
+/// cells, every sample traced against the whole scene), its metadata naming the tile
+/// and the settings hash.
+pub fn bake_tile(
+    config: &BakeConfig,
+    scene: &Scene,
+    bvh: &Bvh,
+    plan: &tiles::TilePlan,
+    t: usize,
+    control: BakeControl<'_>,
+) -> Result<Bake, BakeError> {
+    let tile = plan
+        .tiles
+        .get(t)
+        .ok_or_else(|| BakeError::settings(format!("no tile {t} in the plan")))?;
+    let settings = config.grid_settings(config.sky()?);
+    let mut layout = match config.octree_settings() {
+        Some(o) => Layout::Octree(place::octree::bake_octree_tile(
+            scene,
+            bvh,
+            &tile.frame,
+            &settings,
+            &o,
+            control,
+        )?),
+        None => Layout::Grid(place::grid::bake_grid_tile(
+            scene,
+            bvh,
+            &tile.frame,
+            &settings,
+            control,
+        )?),
+    };
+    let volume = match &mut layout {
+        Layout::Grid(g) => &mut g.volume,
+        Layout::Octree(o) => &mut o.bake.volume,
+    };
+    let settings = &mut volume.metadata.settings;
+    settings.insert("tile_index".into(), serde_json::json!(tile.index));
+    settings.insert(
+        "tile_settings_hash".into(),
+        serde_json::json!(format!("{:016x}", plan.settings_hash)),
+    );
+    Ok(Bake {
+        layout,
+        path: None,
+        bvh_time: Default::default(),
+    })
 }

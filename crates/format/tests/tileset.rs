@@ -90,7 +90,11 @@ fn every_reading_rule_has_its_code() {
             |s| s.settings_hash = "FEDCBA9876543210".into(),
             26,
         ),
-        ("set bounds infinite", |s| s.bounds.max[1] = f32::INFINITY, 14),
+        (
+            "set bounds infinite",
+            |s| s.bounds.max[1] = f32::INFINITY,
+            14,
+        ),
         ("set bounds empty", |s| s.bounds.max[2] = 0.0, 26),
         ("count", |s| s.tiles_per_axis = [3, 2, 2], 26),
         ("zero", |s| s.tiles_per_axis = [0, 2, 1], 26),

@@ -22,7 +22,7 @@ use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocatio
 use crate::fixup::{
     NoiseStats, UnreachableRegion, band_truncation_errors, check_finite, noise_stats,
 };
-use crate::place::{check_settings, start_session};
+use crate::place::{TileFrame, check_settings, start_session};
 use crate::scene::{Aabb, Scene};
 use crate::trace::cache::CacheStats;
 use crate::trace::probe::ProbeSettings;
@@ -129,10 +129,36 @@ pub fn bake_grid(
     settings: &GridSettings,
     control: BakeControl<'_>,
 ) -> Result<GridBake, BakeError> {
+    bake_grid_in(scene, bvh, bounds, None, settings, control)
+}
+
+/// Bakes one tile of a grid: the probes of `frame`'s cells, at the whole grid's positions
+/// with the whole grid's probe ids ([`TileFrame`]).
+pub fn bake_grid_tile(
+    scene: &Scene,
+    bvh: &Bvh,
+    frame: &TileFrame,
+    settings: &GridSettings,
+    control: BakeControl<'_>,
+) -> Result<GridBake, BakeError> {
+    bake_grid_in(scene, bvh, frame.bounds(1), Some(frame), settings, control)
+}
+
+fn bake_grid_in(
+    scene: &Scene,
+    bvh: &Bvh,
+    bounds: Aabb,
+    frame: Option<&TileFrame>,
+    settings: &GridSettings,
+    control: BakeControl<'_>,
+) -> Result<GridBake, BakeError> {
     let bad = |what: String| BakeError::settings(what);
     check_settings(settings, bounds)?;
     let extent = bounds.max - bounds.min;
-    let cells = (extent / settings.spacing).ceil().max(Vec3::ONE);
+    let cells = match frame {
+        Some(f) => Vec3::from_array(f.dims.map(|d| d as f32)),
+        None => (extent / settings.spacing).ceil().max(Vec3::ONE),
+    };
     // Saturating: a unit mistake can make each axis billions of cells.
     let probes = (cells + 1.0)
         .to_array()
@@ -145,11 +171,25 @@ pub fn bake_grid(
         )));
     }
     let dims = cells.to_array().map(|c| c as u32);
-    let max = bounds.min + cells * settings.spacing;
-    let tree = build_octree(bounds.min.to_array(), max.to_array(), dims, 0, |_, _, _| {
+    let max = match frame {
+        Some(_) => bounds.max,
+        None => bounds.min + cells * settings.spacing,
+    };
+    let mut tree = build_octree(bounds.min.to_array(), max.to_array(), dims, 0, |_, _, _| {
         false
     })
     .map_err(|e| bad(format!("grid layout: {e}")))?;
+    // A probe's id: its index here, or in a tile its index in the whole grid.
+    let mut ids: Vec<u64> = (0..tree.positions.len() as u64).collect();
+    if let Some(f) = frame {
+        let step = [0, 1, 2].map(|a| (max[a] as f64 - bounds.min[a] as f64) / dims[a] as f64);
+        for (p, id) in tree.positions.iter_mut().zip(&mut ids) {
+            let k =
+                [0, 1, 2].map(|a| ((p[a] as f64 - bounds.min[a] as f64) / step[a]).round() as u32);
+            *p = f.world(k).to_array();
+            *id = f.probe_id(k);
+        }
+    }
     let positions: Vec<Vec3> = tree
         .positions
         .iter()
@@ -163,7 +203,6 @@ pub fn bake_grid(
     let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
 
     let start = Instant::now();
-    let ids: Vec<u64> = (0..positions.len() as u64).collect();
     let traced = run.trace(&positions, &ids, "probes")?;
     let trace_time = start.elapsed();
 
@@ -199,7 +238,7 @@ pub fn bake_grid(
                 relocation_target(&traced[s], positions[s], limit, push).map(|p| (s, p))
             })
             .collect();
-        let moved_ids: Vec<u64> = moves.iter().map(|m| m.0 as u64).collect();
+        let moved_ids: Vec<u64> = moves.iter().map(|m| ids[m.0]).collect();
         let (moved, rays) = relocate(
             &mut run,
             &moves,
@@ -277,7 +316,7 @@ pub fn bake_grid(
                         d[axis] = sign * h;
                         at.push(positions[s as usize] + d);
                         // The probe's own id: the same directions and random numbers.
-                        at_ids.push(s as u64);
+                        at_ids.push(ids[s as usize]);
                     }
                 }
             }

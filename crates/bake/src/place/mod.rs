@@ -17,6 +17,8 @@ pub mod octree;
 pub mod path;
 pub mod points;
 
+use irv_sh::glam::Vec3;
+
 use crate::BakeError;
 use crate::accel::Bvh;
 use crate::control::BakeControl;
@@ -24,6 +26,52 @@ use crate::scene::Aabb;
 use crate::trace::integrator::Tracer;
 use crate::trace::{MAX_BANDS, Session};
 use grid::GridSettings;
+
+/// Where a tile's lattice lies in the lattice of the whole bake it is part of
+/// (`irv_bake::tiles`): the whole lattice's origin and step (finest cells, in f64 as the
+/// lattice formulas take them), the tile's first point in it and its root cells. Every
+/// tile computes a point's position from the whole lattice's integers, so the planes two
+/// neighbours share are at the same positions to the bit in both, and traced alike.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TileFrame {
+    /// The whole lattice's first point.
+    pub origin: [f64; 3],
+    /// The whole lattice's step along each axis (finest cells).
+    pub step: [f64; 3],
+    /// The tile's first lattice point, in the whole lattice's finest units (a multiple
+    /// of the root cell, so a point's level is the same in the tile as in the whole).
+    pub offset: [u32; 3],
+    /// The tile's root cells along each axis.
+    pub dims: [u32; 3],
+    /// The whole lattice's points along each axis: a grid probe's id is its point's
+    /// index in the whole lattice, so shared probes draw the same random numbers.
+    pub points: [u32; 3],
+}
+
+impl TileFrame {
+    /// The world position of the tile's lattice point `p` (finest units).
+    pub fn world(&self, p: [u32; 3]) -> Vec3 {
+        Vec3::from_array(
+            [0, 1, 2]
+                .map(|a| (self.origin[a] + (self.offset[a] + p[a]) as f64 * self.step[a]) as f32),
+        )
+    }
+
+    /// The tile's box, for root cells of `fine` finest cells.
+    pub fn bounds(&self, fine: u32) -> Aabb {
+        Aabb {
+            min: self.world([0; 3]),
+            max: self.world(self.dims.map(|d| d * fine)),
+        }
+    }
+
+    /// The id of the tile's grid point `p`: its index in the whole lattice.
+    pub fn probe_id(&self, p: [u32; 3]) -> u64 {
+        let g = [0, 1, 2].map(|a| (self.offset[a] + p[a]) as u64);
+        let n = self.points.map(|c| c as u64);
+        g[0] + n[0] * (g[1] + n[1] * g[2])
+    }
+}
 
 /// The tracing session of a bake of `settings` over `bounds`: the backend they choose
 /// for their bands and rays, with the far-from-origin warning first. Selecting the

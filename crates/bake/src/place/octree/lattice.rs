@@ -216,6 +216,9 @@ impl Store {
 pub(super) struct Ctx<'s> {
     pub(super) bmin: [f64; 3],
     pub(super) step: [f64; 3],
+    /// Where the box's lattice starts in the lattice of `bmin` and `step` (a tile's
+    /// place in the whole bake; zero otherwise).
+    pub(super) offset: [u32; 3],
     pub(super) settings: &'s GridSettings,
     pub(super) measure: Measure,
 }
@@ -223,7 +226,10 @@ pub(super) struct Ctx<'s> {
 impl Ctx<'_> {
     /// A lattice point's world position, computed exactly as `build_octree` does.
     pub(super) fn world(&self, p: [u32; 3]) -> Vec3 {
-        Vec3::from_array([0, 1, 2].map(|a| (self.bmin[a] + p[a] as f64 * self.step[a]) as f32))
+        Vec3::from_array(
+            [0, 1, 2]
+                .map(|a| (self.bmin[a] + (self.offset[a] + p[a]) as f64 * self.step[a]) as f32),
+        )
     }
 
     /// Length of `units` lattice steps (the shortest axis).

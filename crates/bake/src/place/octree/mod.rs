@@ -58,7 +58,7 @@ use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::validity::dilate;
 use crate::fixup::{band_truncation_errors, noise_stats};
 use crate::place::grid::{GridBake, GridSettings};
-use crate::place::{check_settings, start_session};
+use crate::place::{TileFrame, check_settings, start_session};
 use crate::scene::{Aabb, Scene};
 use lattice::{Ctx, Store};
 
@@ -223,6 +223,32 @@ pub fn bake_octree(
     octree: &OctreeSettings,
     control: BakeControl<'_>,
 ) -> Result<OctreeBake, BakeError> {
+    bake_octree_in(scene, bvh, bounds, None, settings, octree, control)
+}
+
+/// Bakes one tile of an octree: `frame`'s root cells, refined on their own, with the
+/// whole lattice's positions ([`TileFrame`]).
+pub fn bake_octree_tile(
+    scene: &Scene,
+    bvh: &Bvh,
+    frame: &TileFrame,
+    settings: &GridSettings,
+    octree: &OctreeSettings,
+    control: BakeControl<'_>,
+) -> Result<OctreeBake, BakeError> {
+    let bounds = frame.bounds(1 << octree.max_level);
+    bake_octree_in(scene, bvh, bounds, Some(frame), settings, octree, control)
+}
+
+fn bake_octree_in(
+    scene: &Scene,
+    bvh: &Bvh,
+    bounds: Aabb,
+    frame: Option<&TileFrame>,
+    settings: &GridSettings,
+    octree: &OctreeSettings,
+    control: BakeControl<'_>,
+) -> Result<OctreeBake, BakeError> {
     let bad = |what: String| BakeError::settings(what);
     check_settings(settings, bounds)?;
     if !(1..=MAX_LEVELS).contains(&octree.max_level) || octree.min_level > octree.max_level {
@@ -258,11 +284,14 @@ pub fn bake_octree(
     let fine = 1u32 << levels;
     let extent = bounds.max - bounds.min;
     let root_size = settings.spacing * fine as f32;
-    let dims = (extent / root_size)
-        .ceil()
-        .max(Vec3::ONE)
-        .to_array()
-        .map(|c| c as u32);
+    let dims = match frame {
+        Some(f) => f.dims,
+        None => (extent / root_size)
+            .ceil()
+            .max(Vec3::ONE)
+            .to_array()
+            .map(|c| c as u32),
+    };
 
     let root_samples = dims
         .iter()
@@ -273,13 +302,21 @@ pub fn bake_octree(
             "{dims:?} root cells of {levels} levels over a {extent} m box: raise the spacing"
         )));
     }
-    let bmin = bounds.min.to_array().map(|v| v as f64);
     let bmax = bounds.max.to_array();
-    let step: [f64; 3] =
-        [0, 1, 2].map(|a| (bmax[a] as f64 - bmin[a]) / (dims[a] as f64 * fine as f64));
+    // The lattice's frame: this box's, or the whole bake's for a tile.
+    let (bmin, step, offset) = match frame {
+        Some(f) => (f.origin, f.step, f.offset),
+        None => {
+            let bmin = bounds.min.to_array().map(|v| v as f64);
+            let step: [f64; 3] =
+                [0, 1, 2].map(|a| (bmax[a] as f64 - bmin[a]) / (dims[a] as f64 * fine as f64));
+            (bmin, step, [0; 3])
+        }
+    };
     let mut ctx = Ctx {
         bmin,
         step,
+        offset,
         settings,
         measure: Measure::new(settings.bands),
     };
@@ -302,7 +339,16 @@ pub fn bake_octree(
 
     // 3. Culling and the final tree.
     let tree_start = Instant::now();
-    let tree = cull::cull_and_build(&mut cells, &store, octree, bounds, dims, step)?;
+    let local_step =
+        [0, 1, 2].map(|a| (bmax[a] as f64 - bounds.min[a] as f64) / (dims[a] as f64 * fine as f64));
+    let mut tree = cull::cull_and_build(&mut cells, &store, octree, bounds, dims, local_step)?;
+    if frame.is_some() {
+        // The tile's own layout placed them in its box; the samples stand where the
+        // whole lattice puts them.
+        for (p, k) in tree.positions.iter_mut().zip(&tree.keys) {
+            *p = ctx.world(*k).to_array();
+        }
+    }
     let retrace_start = Instant::now();
     store.retrace(&mut run, &tree.sample_of, &ctx)?;
     let retrace_time = retrace_start.elapsed();
