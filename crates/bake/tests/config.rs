@@ -126,6 +126,26 @@ fn sky_maps_resolve_against_the_config_file() {
 }
 
 #[test]
+fn the_documented_tiles_section_parses() {
+    let text = include_str!("../default-bake.toml");
+    let block: String = text
+        .lines()
+        .skip_while(|l| !l.starts_with("# [tiles]"))
+        .take_while(|l| l.starts_with("# "))
+        .map(|l| l.trim_start_matches("# ").to_owned() + "\n")
+        .collect();
+    let c = BakeConfig::parse(&block, PathBuf::new()).unwrap();
+    assert_eq!(c.tiles, Some(irv_bake::config::TilesConfig { size: 32.0 }));
+    for bad in [
+        "[tiles]\nsize = 0.0\n",
+        "[tiles]\n",
+        "[tiles]\nsize = 1.0\nborder = 2\n",
+    ] {
+        assert!(BakeConfig::parse(bad, PathBuf::new()).is_err(), "{bad}");
+    }
+}
+
+#[test]
 fn path_sections_parse_and_their_documented_defaults_hold() {
     // The commented [path] block of default-bake.toml, uncommented (a polyline instead
     // of the example node), is the default PathConfig.
