@@ -163,9 +163,7 @@ pub fn bake(
     Ok(done)
 }
 
-/// Bakes tile `t` of `plan` as `config` says (a grid or an octree over the tile's root
-/// cells, every sample traced against the whole scene), its metadata naming the tile
-/// and the settings hash.
+/// Bakes tile `t` of `plan` as `config` says: [`bake_tiles`] of one tile.
 pub fn bake_tile(
     config: &BakeConfig,
     scene: &Scene,
@@ -174,41 +172,81 @@ pub fn bake_tile(
     t: usize,
     control: BakeControl<'_>,
 ) -> Result<Bake, BakeError> {
-    let tile = plan
-        .tiles
-        .get(t)
-        .ok_or_else(|| BakeError::settings(format!("no tile {t} in the plan")))?;
+    let mut out = None;
+    bake_tiles(config, scene, bvh, plan, &[t], control, |_, bake| {
+        out = Some(bake);
+        Ok(())
+    })?;
+    out.ok_or_else(|| BakeError::settings(format!("no tile {t} in the plan")))
+}
+
+/// Bakes the tiles `which` of `plan` as `config` says, in that order, handing each to
+/// `done` as it finishes (so a caller writes it and memory holds one tile at a time):
+/// a grid or an octree over the tile's root cells, every sample traced against the
+/// whole scene with one radiance cache for all of them, its metadata naming the tile
+/// and the settings hash ([`tiles::TilePlan::is_current`]).
+pub fn bake_tiles(
+    config: &BakeConfig,
+    scene: &Scene,
+    bvh: &Bvh,
+    plan: &tiles::TilePlan,
+    which: &[usize],
+    control: BakeControl<'_>,
+    mut done: impl FnMut(usize, Bake) -> Result<(), BakeError>,
+) -> Result<(), BakeError> {
+    if let Some(&t) = which.iter().find(|&&t| t >= plan.tiles.len()) {
+        return Err(BakeError::settings(format!(
+            "no tile {t} in a plan of {}",
+            plan.tiles.len()
+        )));
+    }
+    if which.is_empty() {
+        return Ok(());
+    }
     let settings = config.grid_settings(config.sky()?);
-    let mut layout = match config.octree_settings() {
-        Some(o) => Layout::Octree(place::octree::bake_octree_tile(
-            scene,
-            bvh,
-            &tile.frame,
-            &settings,
-            &o,
-            control,
-        )?),
-        None => Layout::Grid(place::grid::bake_grid_tile(
-            scene,
-            bvh,
-            &tile.frame,
-            &settings,
-            control,
-        )?),
-    };
-    let volume = match &mut layout {
-        Layout::Grid(g) => &mut g.volume,
-        Layout::Octree(o) => &mut o.bake.volume,
-    };
-    let settings = &mut volume.metadata.settings;
-    settings.insert("tile_index".into(), serde_json::json!(tile.index));
-    settings.insert(
-        "tile_settings_hash".into(),
-        serde_json::json!(format!("{:016x}", plan.settings_hash)),
-    );
-    Ok(Bake {
-        layout,
-        path: None,
-        bvh_time: Default::default(),
-    })
+    let octree = config.octree_settings();
+    let tracer = settings
+        .probe
+        .bake_tracer(scene, bvh, settings.spacing, control)?;
+    for &t in which {
+        let tile = &plan.tiles[t];
+        let mut layout = match &octree {
+            Some(o) => Layout::Octree(place::octree::bake_octree_tile(
+                scene,
+                bvh,
+                &tile.frame,
+                &settings,
+                o,
+                &tracer,
+                control,
+            )?),
+            None => Layout::Grid(place::grid::bake_grid_tile(
+                scene,
+                bvh,
+                &tile.frame,
+                &settings,
+                &tracer,
+                control,
+            )?),
+        };
+        let volume = match &mut layout {
+            Layout::Grid(g) => &mut g.volume,
+            Layout::Octree(o) => &mut o.bake.volume,
+        };
+        let meta = &mut volume.metadata.settings;
+        meta.insert("tile_index".into(), serde_json::json!(tile.index));
+        meta.insert(
+            "tile_settings_hash".into(),
+            serde_json::json!(format!("{:016x}", plan.settings_hash)),
+        );
+        done(
+            t,
+            Bake {
+                layout,
+                path: None,
+                bvh_time: Duration::ZERO,
+            },
+        )?;
+    }
+    Ok(())
 }

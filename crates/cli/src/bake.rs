@@ -73,6 +73,13 @@ pub(crate) struct BakeArgs {
     /// No progress line.
     #[arg(long, short)]
     quiet: bool,
+    /// A tiled bake (`[tiles]`): bake only shard I of N (`0/4`..`3/4`), a deterministic
+    /// share of the tiles; `--merge` then writes the index.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<crate::tiled::Shard>,
+    /// A tiled bake: write the index from the tiles the shards baked (naming any missing).
+    #[arg(long, conflicts_with = "shard")]
+    merge: bool,
 }
 
 /// `--encoding`.
@@ -340,6 +347,19 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         progress: Some(&report),
         cancel: Some(&cancel),
     };
+    if config.tiles.is_some() {
+        let run = crate::tiled::TiledRun {
+            output: &args.output,
+            shard: args.shard,
+            merge: args.merge,
+        };
+        crate::tiled::run_tiled(&run, &config, &scene, control)?;
+        println!("total: {}", secs(total.elapsed()));
+        return Ok(());
+    }
+    if args.shard.is_some() || args.merge {
+        bail!("--shard and --merge split a tiled bake: the config needs a [tiles] section");
+    }
     let mut done = match irv_bake::bake(&config, &scene, control) {
         Err(BakeError::Cancelled) => {
             eprintln!();

@@ -12,6 +12,7 @@ mod env_sh;
 mod query;
 mod render;
 mod show;
+mod tiled;
 mod transfer;
 #[cfg(feature = "view")]
 mod view;

@@ -22,9 +22,10 @@ use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocatio
 use crate::fixup::{
     NoiseStats, UnreachableRegion, band_truncation_errors, check_finite, noise_stats,
 };
-use crate::place::{TileFrame, check_settings, start_session};
+use crate::place::{InTile, TileFrame, check_settings, start_session};
 use crate::scene::{Aabb, Scene};
 use crate::trace::cache::CacheStats;
+use crate::trace::integrator::Tracer;
 use crate::trace::probe::ProbeSettings;
 use crate::trace::{Backend, BackendStats};
 
@@ -133,25 +134,35 @@ pub fn bake_grid(
 }
 
 /// Bakes one tile of a grid: the probes of `frame`'s cells, at the whole grid's positions
-/// with the whole grid's probe ids ([`TileFrame`]).
+/// with the whole grid's probe ids ([`TileFrame`]), traced by `tracer` (made once for
+/// every tile: its radiance cache is the whole scene's).
 pub fn bake_grid_tile(
     scene: &Scene,
     bvh: &Bvh,
     frame: &TileFrame,
     settings: &GridSettings,
+    tracer: &Tracer<'_>,
     control: BakeControl<'_>,
 ) -> Result<GridBake, BakeError> {
-    bake_grid_in(scene, bvh, frame.bounds(1), Some(frame), settings, control)
+    bake_grid_in(
+        scene,
+        bvh,
+        frame.bounds(1),
+        Some(InTile { frame, tracer }),
+        settings,
+        control,
+    )
 }
 
 fn bake_grid_in(
     scene: &Scene,
     bvh: &Bvh,
     bounds: Aabb,
-    frame: Option<&TileFrame>,
+    tile: Option<InTile<'_, '_>>,
     settings: &GridSettings,
     control: BakeControl<'_>,
 ) -> Result<GridBake, BakeError> {
+    let frame = tile.map(|t| t.frame);
     let bad = |what: String| BakeError::settings(what);
     check_settings(settings, bounds)?;
     let extent = bounds.max - bounds.min;
@@ -196,11 +207,18 @@ fn bake_grid_in(
         .map(|p| Vec3::from_array(*p))
         .collect();
     let cache_start = Instant::now();
-    let tracer = settings
-        .probe
-        .bake_tracer(scene, bvh, settings.spacing, control)?;
+    let owned;
+    let tracer = match tile {
+        Some(t) => t.tracer,
+        None => {
+            owned = settings
+                .probe
+                .bake_tracer(scene, bvh, settings.spacing, control)?;
+            &owned
+        }
+    };
     let cache_time = cache_start.elapsed();
-    let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
+    let mut run = start_session(settings, tracer, bvh, bounds, control)?;
 
     let start = Instant::now();
     let traced = run.trace(&positions, &ids, "probes")?;

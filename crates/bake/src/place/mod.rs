@@ -73,6 +73,14 @@ impl TileFrame {
     }
 }
 
+/// A tile's frame and the tracer every tile of a bake shares (its radiance cache is the
+/// whole scene's, solved once).
+#[derive(Clone, Copy)]
+pub(crate) struct InTile<'a, 't> {
+    pub(crate) frame: &'a TileFrame,
+    pub(crate) tracer: &'a Tracer<'t>,
+}
+
 /// The tracing session of a bake of `settings` over `bounds`: the backend they choose
 /// for their bands and rays, with the far-from-origin warning first. Selecting the
 /// backend checks the tracer's inputs.

@@ -58,8 +58,9 @@ use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::validity::dilate;
 use crate::fixup::{band_truncation_errors, noise_stats};
 use crate::place::grid::{GridBake, GridSettings};
-use crate::place::{TileFrame, check_settings, start_session};
+use crate::place::{InTile, TileFrame, check_settings, start_session};
 use crate::scene::{Aabb, Scene};
+use crate::trace::integrator::Tracer;
 use lattice::{Ctx, Store};
 
 /// Deepest level an octree may have below its root cells.
@@ -227,28 +228,39 @@ pub fn bake_octree(
 }
 
 /// Bakes one tile of an octree: `frame`'s root cells, refined on their own, with the
-/// whole lattice's positions ([`TileFrame`]).
+/// whole lattice's positions ([`TileFrame`]), traced by `tracer` (made once for every
+/// tile).
 pub fn bake_octree_tile(
     scene: &Scene,
     bvh: &Bvh,
     frame: &TileFrame,
     settings: &GridSettings,
     octree: &OctreeSettings,
+    tracer: &Tracer<'_>,
     control: BakeControl<'_>,
 ) -> Result<OctreeBake, BakeError> {
     let bounds = frame.bounds(1 << octree.max_level);
-    bake_octree_in(scene, bvh, bounds, Some(frame), settings, octree, control)
+    bake_octree_in(
+        scene,
+        bvh,
+        bounds,
+        Some(InTile { frame, tracer }),
+        settings,
+        octree,
+        control,
+    )
 }
 
 fn bake_octree_in(
     scene: &Scene,
     bvh: &Bvh,
     bounds: Aabb,
-    frame: Option<&TileFrame>,
+    tile: Option<InTile<'_, '_>>,
     settings: &GridSettings,
     octree: &OctreeSettings,
     control: BakeControl<'_>,
 ) -> Result<OctreeBake, BakeError> {
+    let frame = tile.map(|t| t.frame);
     let bad = |what: String| BakeError::settings(what);
     check_settings(settings, bounds)?;
     if !(1..=MAX_LEVELS).contains(&octree.max_level) || octree.min_level > octree.max_level {
@@ -323,11 +335,18 @@ fn bake_octree_in(
     let nb = ctx.measure.nb;
 
     let cache_start = Instant::now();
-    let tracer = settings
-        .probe
-        .bake_tracer(scene, bvh, settings.spacing, control)?;
+    let owned;
+    let tracer = match tile {
+        Some(t) => t.tracer,
+        None => {
+            owned = settings
+                .probe
+                .bake_tracer(scene, bvh, settings.spacing, control)?;
+            &owned
+        }
+    };
     let cache_time = cache_start.elapsed();
-    let mut run = start_session(settings, &tracer, bvh, bounds, control)?;
+    let mut run = start_session(settings, tracer, bvh, bounds, control)?;
     let trace_start = Instant::now();
     let test_rays = octree.test_rays_for(settings.probe.rays);
     let mut store = Store::new(nb, test_rays == settings.probe.rays);

@@ -1,0 +1,199 @@
+//! `irv bake` of a tiled config: shards and a merge write what one process writes, byte
+//! for byte; a rerun keeps finished tiles and bakes only what is missing or stale; the
+//! index names every tile with its length and CRC; bad requests fail with a reason.
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use irv_format::{TileEntry, TileSet};
+
+mod common;
+use common::{irv, root};
+
+const CONFIG: &str = "\
+[grid]
+spacing = 0.5
+
+[octree]
+max_level = 2
+tolerance = 0.3
+
+[probes]
+rays = 48
+bounces = 1
+
+[sky]
+color = [3000.0, 4500.0, 7000.0]
+
+[tiles]
+size = 2.0
+";
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("irv-cli-tiles-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn config(dir: &Path, text: &str) -> PathBuf {
+    let path = dir.join("tiles.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `irv bake` of the doorway room with `config` to `out`, plus `options`.
+fn bake(config: &Path, out: &Path, options: &[&str]) -> Output {
+    let scene = root().join("assets/scenes/doorway-room.gltf");
+    let mut args = vec![
+        "bake",
+        scene.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--quiet",
+    ];
+    args.extend_from_slice(options);
+    irv(&args)
+}
+
+fn ok(run: Output) -> String {
+    assert!(
+        run.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    String::from_utf8_lossy(&run.stdout).into_owned()
+}
+
+/// The files of `dir` other than the config, by name, with their bytes.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e != "toml"))
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).unwrap())
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn shards_and_a_merge_write_what_one_process_writes() {
+    let (one, three) = (scratch("one"), scratch("three"));
+    let whole = ok(bake(&config(&one, CONFIG), &one.join("world.irvset"), &[]));
+    let c = config(&three, CONFIG);
+    let out = three.join("world.irvset");
+    let mut shard_tiles = 0;
+    for shard in ["1/3", "0/3", "2/3"] {
+        let s = ok(bake(&c, &out, &["--shard", shard]));
+        assert!(s.contains("shard done"), "{s}");
+        shard_tiles += s.lines().filter(|l| l.contains(": baked ")).count();
+    }
+    ok(bake(&c, &out, &["--merge"]));
+    let (a, b) = (files(&one), files(&three));
+    assert_eq!(
+        a.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        b.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for (x, y) in a.iter().zip(&b) {
+        assert!(x.1 == y.1, "{} differs", x.0);
+    }
+    // The index names every tile once, with its file's length and CRC.
+    let set = TileSet::from_json(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(set.tiles.len() >= 8, "{:?}", set.tiles_per_axis);
+    assert_eq!(shard_tiles, set.tiles.len());
+    assert_eq!(
+        whole.lines().filter(|l| l.contains(": baked ")).count(),
+        set.tiles.len()
+    );
+    for t in &set.tiles {
+        let bytes = std::fs::read(three.join(&t.file)).unwrap();
+        assert_eq!(t.bytes, bytes.len() as u64);
+        assert_eq!(t.crc32c, TileEntry::crc_of(&bytes));
+    }
+    assert!(set.settings.contains_key("rays_per_probe"));
+    assert!(!set.settings.contains_key("tile_index"));
+}
+
+#[test]
+fn a_rerun_keeps_finished_tiles_and_bakes_what_is_missing_or_stale() {
+    let dir = scratch("resume");
+    let c = config(&dir, CONFIG);
+    let out = dir.join("world.irvset");
+    ok(bake(&c, &out, &[]));
+    let before = files(&dir);
+    let n = TileSet::from_json(&std::fs::read_to_string(&out).unwrap())
+        .unwrap()
+        .tiles
+        .len();
+    let again = ok(bake(&c, &out, &[]));
+    assert!(again.contains(&format!("0 baked, {n} kept")), "{again}");
+    assert_eq!(files(&dir), before);
+
+    // A killed shard leaves tiles missing: the merge names them and writes no index.
+    let lost = dir.join("world.1_0_0.irv");
+    std::fs::remove_file(&lost).unwrap();
+    std::fs::remove_file(&out).unwrap();
+    let merge = bake(&c, &out, &["--merge"]);
+    assert!(!merge.status.success());
+    let err = String::from_utf8_lossy(&merge.stderr);
+    assert!(
+        err.contains("1 of") && err.contains("world.1_0_0.irv"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let resumed = ok(bake(&c, &out, &[]));
+    assert!(
+        resumed.contains(&format!("1 baked, {} kept", n - 1)),
+        "{resumed}"
+    );
+    assert_eq!(files(&dir), before);
+
+    // A tile baked with other settings is baked again.
+    let stale = dir.join("world.0_0_0.irv");
+    let other = dir.join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    let c2 = config(&other, &CONFIG.replace("rays = 48", "rays = 40"));
+    ok(bake(&c2, &other.join("world.irvset"), &[]));
+    std::fs::copy(other.join("world.0_0_0.irv"), &stale).unwrap();
+    let rebaked = ok(bake(&c, &out, &[]));
+    assert!(
+        rebaked.contains(&format!("1 baked, {} kept", n - 1)),
+        "{rebaked}"
+    );
+    assert_eq!(files(&dir), before);
+}
+
+#[test]
+fn tiled_requests_that_cannot_work_fail_with_the_reason() {
+    let dir = scratch("bad");
+    let c = config(&dir, CONFIG);
+    let cases: [(&[&str], &str, &str); 4] = [
+        (&["--shard", "3/3"], "world.irvset", "below the count"),
+        (&["--shard", "x"], "world.irvset", "I/N"),
+        (&[], "world.irv", ".irvset"),
+        (
+            &["--shard", "0/2", "--merge"],
+            "world.irvset",
+            "cannot be used",
+        ),
+    ];
+    for (options, name, reason) in cases {
+        let run = bake(&c, &dir.join(name), options);
+        assert!(!run.status.success(), "{options:?}");
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(err.contains(reason), "{options:?}: {err}");
+    }
+    let untiled = config(&dir, &CONFIG.replace("[tiles]\nsize = 2.0\n", ""));
+    let run = bake(&untiled, &dir.join("v.irv"), &["--shard", "0/2"]);
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("[tiles]"));
+}
