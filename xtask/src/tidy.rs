@@ -84,6 +84,7 @@ pub(crate) const LAYERED: &[Layered] = &[
             &["object"],
             &["path"],
             &["prt"],
+            &["set"],
             &["lib"],
         ],
         root_items: &[
@@ -103,6 +104,7 @@ pub(crate) const LAYERED: &[Layered] = &[
             ("PrtObject", "prt"),
             ("PrtLighting", "prt"),
             ("PrtConstants", "prt"),
+            ("VolumeSet", "set"),
         ],
     },
 ];

@@ -70,7 +70,8 @@ enum Command {
 /// Arguments of `irv query`.
 #[derive(clap::Args)]
 struct QueryArgs {
-    /// The `.irv` file.
+    /// The `.irv` file, or a tiled bake's `.irvset` index (each point read from the tile
+    /// that holds it).
     file: PathBuf,
     /// Points, one `x,y,z` per line (blank lines and `#` comments skipped).
     #[arg(long)]

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use irv_format::AlignedBytes;
-use irv_runtime::Volume;
+use irv_runtime::{Volume, VolumeSet};
 use irv_sh::glam::Vec3;
 use serde::Serialize;
 
@@ -59,9 +59,6 @@ macro_rules! sample_dyn {
 }
 
 pub(crate) fn run(args: &QueryArgs) -> Result<()> {
-    let bytes = AlignedBytes::read_file(&args.file)?;
-    let vol = Volume::from_bytes(bytes.as_bytes())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", args.file.display()))?;
     let points = read_vectors(&args.points)?;
     let normals = match &args.normals {
         Some(n) => {
@@ -79,9 +76,8 @@ pub(crate) fn run(args: &QueryArgs) -> Result<()> {
         None => None,
     };
     let mode = args.mode;
-    let bands = vol.file().bands();
-    let mut rows = Vec::with_capacity(points.len());
-    for (i, p) in points.iter().enumerate() {
+    let row = |vol: &Volume<'_>, i: usize, p: &Vec3| -> Result<Row> {
+        let bands = vol.file().bands();
         let sh = sample_dyn!(vol, *p, mode, bands,
             1 => 1, 2 => 4, 3 => 9, 4 => 16, 5 => 25, 6 => 36, 7 => 49, 8 => 64,
             9 => 81, 10 => 100, 11 => 121, 12 => 144, 13 => 169, 14 => 196, 15 => 225, 16 => 256);
@@ -93,11 +89,39 @@ pub(crate) fn run(args: &QueryArgs) -> Result<()> {
                 .map(|s| s.irradiance(n).to_array())
                 .unwrap_or([0.0; 3])
         });
-        rows.push(Row {
+        Ok(Row {
             p: p.to_array(),
             sh,
             irradiance,
-        });
+        })
+    };
+    let mut rows = Vec::with_capacity(points.len());
+    if args.file.extension().is_some_and(|e| e == "irvset") {
+        // A tiled bake: each point from the tile holding it (the nearest point of the
+        // set's box outside it, as a volume answers outside its bounds).
+        let mut set = VolumeSet::open(&args.file, usize::MAX)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", args.file.display()))?;
+        let b = set.index().bounds;
+        let (lo, hi) = (Vec3::from_array(b.min), Vec3::from_array(b.max));
+        let inside: Vec<Vec3> = points.iter().map(|p| p.clamp(lo, hi)).collect();
+        for q in &inside {
+            set.request(*q, *q);
+        }
+        set.load_requested()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", args.file.display()))?;
+        for (i, (p, q)) in points.iter().zip(&inside).enumerate() {
+            let (_, vol) = set
+                .volume_at(*q)
+                .ok_or_else(|| anyhow::anyhow!("no tile holds {p}"))?;
+            rows.push(row(vol, i, p)?);
+        }
+    } else {
+        let bytes = AlignedBytes::read_file(&args.file)?;
+        let vol = Volume::from_bytes(bytes.as_bytes())
+            .map_err(|e| anyhow::anyhow!("{}: {e}", args.file.display()))?;
+        for (i, p) in points.iter().enumerate() {
+            rows.push(row(&vol, i, p)?);
+        }
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows)?);

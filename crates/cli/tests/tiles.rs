@@ -197,3 +197,69 @@ fn tiled_requests_that_cannot_work_fail_with_the_reason() {
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("[tiles]"));
 }
+
+#[test]
+fn irv_query_reads_a_tiled_bake_across_its_tile_borders() {
+    let dir = scratch("query");
+    let grid = CONFIG.replace("max_level = 2", "max_level = 0");
+    let c = config(&dir, &grid);
+    let out = dir.join("world.irvset");
+    ok(bake(&c, &out, &[]));
+    let set = TileSet::from_json(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(set.tiles_per_axis[0] >= 2);
+    let face = set.tiles[1].bounds.min[0];
+    let (y, z) = (1.2f32, 1.1f32);
+    let xs: Vec<f32> = (0..=60).map(|k| face - 0.3 + 0.01 * k as f32).collect();
+    let points = dir.join("walk.txt");
+    std::fs::write(
+        &points,
+        xs.iter()
+            .map(|x| format!("{x},{y},{z}\n"))
+            .collect::<String>(),
+    )
+    .unwrap();
+    let l0 = |file: &Path| -> Vec<f32> {
+        let json = ok(irv(&[
+            "query",
+            file.to_str().unwrap(),
+            "--points",
+            points.to_str().unwrap(),
+            "--json",
+        ]));
+        let rows: serde_json::Value = serde_json::from_str(&json).unwrap();
+        rows.as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["sh"][0][1].as_f64().unwrap() as f32)
+            .collect()
+    };
+    let walk = l0(&out);
+    // Across the face the light changes no more than elsewhere along the walk.
+    let steps: Vec<(f32, f32)> = xs
+        .windows(2)
+        .zip(walk.windows(2))
+        .map(|(x, v)| (x[0], (v[1] - v[0]).abs()))
+        .collect();
+    let at_face = steps
+        .iter()
+        .filter(|(x, _)| (x - face).abs() < 0.015)
+        .map(|s| s.1)
+        .fold(0.0f32, f32::max);
+    let elsewhere = steps
+        .iter()
+        .filter(|(x, _)| (x - face).abs() > 0.05)
+        .map(|s| s.1)
+        .fold(0.0f32, f32::max);
+    let scale = walk.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(
+        at_face <= 2.0 * elsewhere + 1e-4 * scale,
+        "step {at_face} at the face, {elsewhere} elsewhere"
+    );
+    // Each point is the tile's own answer.
+    let first = l0(&dir.join(&set.tiles[0].file));
+    let second = l0(&dir.join(&set.tiles[1].file));
+    for (k, x) in xs.iter().enumerate() {
+        let own = if *x < face { first[k] } else { second[k] };
+        assert_eq!(walk[k], own, "x = {x}");
+    }
+}

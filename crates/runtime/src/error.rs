@@ -43,6 +43,14 @@ pub enum RuntimeError {
     },
     /// An object's rotation or translation is NaN or infinite.
     NonFiniteTransform,
+    /// A tile handed to a [`VolumeSet`](crate::VolumeSet) is not the one its index
+    /// names (another length, CRC or bounds), or not one of its tiles.
+    Tile {
+        /// The tile's number in the index.
+        tile: usize,
+        /// What is wrong.
+        what: &'static str,
+    },
     /// A mode name that is none of [`Mode::ALL`](crate::Mode::ALL)'s ([`Mode::from_str`]).
     ///
     /// [`Mode::from_str`]: core::str::FromStr::from_str
@@ -76,6 +84,7 @@ impl fmt::Display for RuntimeError {
             RuntimeError::NonFiniteTransform => {
                 write!(f, "the object's rotation or translation is NaN or infinite")
             }
+            RuntimeError::Tile { tile, what } => write!(f, "tile {tile}: {what}"),
             RuntimeError::UnknownMode { name, known } => {
                 write!(f, "unknown interpolation mode `{name}` (known:")?;
                 for (k, m) in known.iter().enumerate() {

@@ -59,6 +59,7 @@ mod path;
 mod prefetch;
 pub mod prt;
 mod query;
+mod set;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod simd;
 mod stencil;
@@ -68,6 +69,7 @@ pub use cursor::Cursor;
 pub use error::RuntimeError;
 pub use locate::Leaf;
 pub use query::Fallback;
+pub use set::{TileRequest, VolumeSet};
 pub use volume::Volume;
 
 /// The same queries in WGSL, for wgpu engines: `irv_sample_l2`, `irv_irradiance`,
