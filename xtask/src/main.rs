@@ -12,6 +12,8 @@
 //!   of `test`).
 //! - `golden [--bless]`: bake the bundled scenes, render fixed views, compare them with
 //!   `tests/golden/*.png` (part of `test`).
+//! - `slurm`: a tiled bake as a Slurm job array on a one-node cluster started here
+//!   (`slurm.rs`; part of `test`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -26,6 +28,7 @@ mod instructions;
 mod plots;
 mod prereq;
 mod scenes;
+mod slurm;
 mod tidy;
 
 fn main() -> Result<()> {
@@ -41,9 +44,10 @@ fn main() -> Result<()> {
         Some("assets") => assets::run(&root, args.get(1).map(String::as_str) == Some("--check")),
         Some("tidy") => tidy::run(&root),
         Some("hashes") => hashes::run(&root, args.get(1).map(String::as_str) == Some("--bless")),
+        Some("slurm") => slurm::run(&root),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless] | hashes [--bless]>\n\n\
+                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless] | hashes [--bless] | slurm>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, tidy, clippy and every test\n\
                  tidy    check layering, module docs and file sizes\n\
@@ -228,6 +232,7 @@ fn test(root: &Path) -> Result<()> {
         .args(["doc", "--workspace", "--no-deps", "--quiet"])
         .env("RUSTDOCFLAGS", "-D warnings"))?;
     golden::run(root, false)?;
+    slurm::run(root)?;
     eprintln!(
         "xtask: all tests passed in {:.0} s",
         started.elapsed().as_secs_f64()
