@@ -200,11 +200,18 @@ pub(crate) fn ensure_package(present: impl Fn() -> bool, package: &str, why: &st
     }
     if Path::new("/etc/debian_version").exists() && is_root() {
         eprintln!("xtask: installing {package} for {why}");
-        crate::run(
-            Command::new("apt-get")
-                .args(["install", "-y", "--no-install-recommends", "-q", package])
-                .env("DEBIAN_FRONTEND", "noninteractive"),
-        )?;
+        let install = || {
+            crate::run(
+                Command::new("apt-get")
+                    .args(["install", "-y", "--no-install-recommends", "-q", package])
+                    .env("DEBIAN_FRONTEND", "noninteractive"),
+            )
+        };
+        if install().is_err() {
+            // A fresh machine may have empty package lists.
+            crate::run(Command::new("apt-get").args(["update", "-q"]))?;
+            install()?;
+        }
     }
     if !present() {
         bail!("{why} needs {package} (Debian/Ubuntu: sudo apt-get install {package})");
