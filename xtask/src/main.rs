@@ -5,7 +5,7 @@
 //!   preview render of it, `target/irv/SCENE.png`.
 //! - `test`: make prerequisites present, then formatting, tidy, lints, every test.
 //! - `tidy`: the structural rules (`tidy.rs`): layers, module docs, file sizes.
-//! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|instructions|all]`: criterion benchmarks (runtime also prints its table; `embree` installs libembree-dev and is not part of `all`; `instructions [BENCH_BINARY]` counts instructions per runtime query under valgrind, installing it, also not part of `all`).
+//! - `bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|set|instructions|all]`: criterion benchmarks (runtime also prints its table; `embree` installs libembree-dev and is not part of `all`; `instructions [BENCH_BINARY]` counts instructions per runtime query under valgrind, installing it, also not part of `all`).
 //! - `assets [--check]`: regenerate the procedural assets in `assets/` (or check them).
 //! - `hashes [--bless]`: bake fixed outputs on the CPU and compare their hashes with
 //!   `tests/hashes/hashes.txt`, what a refactoring must not change (`hashes.rs`; not part
@@ -47,7 +47,7 @@ fn main() -> Result<()> {
         Some("slurm") => slurm::run(&root),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless] | hashes [--bless] | slurm>\n\n\
+                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|set|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless] | hashes [--bless] | slurm>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, tidy, clippy and every test\n\
                  tidy    check layering, module docs and file sizes\n\
@@ -299,6 +299,7 @@ fn bench(args: &[String]) -> Result<()> {
         "probes" => &[("irv-bake", "probes")],
         "embree" => &[("irv-bake", "embree")],
         "prt" => &[("irv-bake", "prt"), ("irv-runtime", "prt")],
+        "set" => &[("irv-runtime", "set"), ("irv-bake", "tiles")],
         "all" => &[
             ("irv-sh", "sh"),
             ("irv-format", "format"),
@@ -311,10 +312,12 @@ fn bench(args: &[String]) -> Result<()> {
             ("irv-bake", "probes"),
             ("irv-bake", "prt"),
             ("irv-runtime", "prt"),
+            ("irv-runtime", "set"),
+            ("irv-bake", "tiles"),
         ],
         other => {
             bail!(
-                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, near, probes, embree, prt, instructions, all)"
+                "unknown benchmark suite `{other}` (known: sh, format, runtime, tracer, vulkan, octree, sweep, near, probes, embree, prt, set, instructions, all)"
             )
         }
     };

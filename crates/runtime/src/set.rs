@@ -13,6 +13,7 @@
 //! crossing a face reads the same samples from either side.
 
 use alloc::vec::Vec;
+use core::sync::atomic::{AtomicUsize, Ordering};
 
 use irv_format::{AlignedBytes, TileSet};
 use irv_sh::ShRgb;
@@ -52,6 +53,18 @@ pub struct TileRequest<'s> {
 /// The tiles of a tile index, loaded on demand; see the module docs.
 pub struct VolumeSet {
     index: TileSet,
+    /// Per axis, where the tiles along it begin, then where the last ends: a query's
+    /// tile from three short searches in contiguous memory.
+    edges: [Vec<f32>; 3],
+    /// Per axis, tiles per metre from the first edge (the guess's scale, so a lookup
+    /// multiplies instead of dividing).
+    scale: [f32; 3],
+    /// Per tile, `[min, max)` per axis (the last along an axis a float beyond its max,
+    /// so that box is closed there), for [`VolumeSet::tile_at`]'s first guess.
+    boxes: Vec<[f32; 6]>,
+    /// The tile the last query found: queries along a path stay in it (a hint, so
+    /// relaxed; written only when it changes).
+    last: AtomicUsize,
     slots: Vec<Slot>,
     /// Tiles requested and not loaded, oldest request first.
     pending: Vec<usize>,
@@ -74,8 +87,40 @@ impl VolumeSet {
     pub fn new(index: TileSet, budget: usize) -> Result<Self, RuntimeError> {
         index.validate().map_err(RuntimeError::Format)?;
         let slots = (0..index.tiles.len()).map(|_| Slot::default()).collect();
+        let [nx, ny, _] = index.tiles_per_axis.map(|n| n as usize);
+        let edges = core::array::from_fn(|a| {
+            let stride = [1, nx, nx * ny][a];
+            let mut e: Vec<f32> = (0..index.tiles_per_axis[a] as usize)
+                .map(|i| index.tiles[i * stride].bounds.min[a])
+                .collect();
+            e.push(index.bounds.max[a]);
+            e
+        });
+        let scale = core::array::from_fn(|a| {
+            let e: &Vec<f32> = &edges[a];
+            (e.len() - 1) as f32 / (e[e.len() - 1] - e[0])
+        });
+        let boxes = index
+            .tiles
+            .iter()
+            .map(|t| {
+                let hi = core::array::from_fn::<f32, 3, _>(|a| {
+                    if t.index[a] + 1 == index.tiles_per_axis[a] {
+                        t.bounds.max[a].next_up()
+                    } else {
+                        t.bounds.max[a]
+                    }
+                });
+                let [x0, y0, z0] = t.bounds.min;
+                [x0, y0, z0, hi[0], hi[1], hi[2]]
+            })
+            .collect();
         Ok(Self {
             index,
+            edges,
+            scale,
+            boxes,
+            last: AtomicUsize::new(0),
             slots,
             pending: Vec::new(),
             requests: 0,
@@ -136,9 +181,10 @@ impl VolumeSet {
         if !(lo.cmple(hi).all()) {
             return None;
         }
-        let first = self.index.tile_at(lo.to_array())?.index;
-        let last = self.index.tile_at(hi.to_array())?.index;
-        Some([0, 1, 2].map(|a| (first[a] as usize, last[a] as usize)))
+        let [nx, ny, _] = self.index.tiles_per_axis.map(|n| n as usize);
+        let coords = |t: usize| [t % nx, t / nx % ny, t / (nx * ny)];
+        let (first, last) = (coords(self.tile_at(lo)?), coords(self.tile_at(hi)?));
+        Some([0, 1, 2].map(|a| (first[a], last[a])))
     }
 
     /// The next tile to load, oldest request first (it leaves the queue: request it
@@ -219,19 +265,63 @@ impl VolumeSet {
         self.slots.get(tile).is_some_and(|s| s.loaded.is_some())
     }
 
+    /// The number of the tile whose box holds `p` (half-open boxes, the last along each
+    /// axis closed, as `TileSet::tile_at`), if any.
+    #[inline]
+    pub fn tile_at(&self, p: Vec3) -> Option<usize> {
+        let hint = self.last.load(Ordering::Relaxed);
+        if let Some(b) = self.boxes.get(hint)
+            && p.x >= b[0]
+            && p.y >= b[1]
+            && p.z >= b[2]
+            && p.x < b[3]
+            && p.y < b[4]
+            && p.z < b[5]
+        {
+            return Some(hint);
+        }
+        let t = self.search(p)?;
+        self.last.store(t, Ordering::Relaxed);
+        Some(t)
+    }
+
+    /// [`VolumeSet::tile_at`] without the hint.
+    fn search(&self, p: Vec3) -> Option<usize> {
+        let mut index = [0usize; 3];
+        for (a, slot) in index.iter_mut().enumerate() {
+            let e = self.edges[a].as_slice();
+            let n = e.len() - 1;
+            let (first, last) = (e[0], e[n]);
+            let v = p[a];
+            if !(v >= first && v <= last) {
+                return None;
+            }
+            // Tiles are of one size but the last: a guess, then a step or two.
+            let mut k = (((v - first) * self.scale[a]) as usize).min(n - 1);
+            while k > 0 && v < e[k] {
+                k -= 1;
+            }
+            while k + 1 < n && v >= e[k + 1] {
+                k += 1;
+            }
+            *slot = k;
+        }
+        let [nx, ny, _] = self.index.tiles_per_axis.map(|n| n as usize);
+        Some(index[0] + nx * (index[1] + ny * index[2]))
+    }
+
     /// The loaded tile whose box holds `p`, with its number; `None` outside the set or
     /// where that tile is not loaded.
+    #[inline]
     pub fn volume_at(&self, p: Vec3) -> Option<(usize, &Volume<'_>)> {
-        let entry = self.index.tile_at(p.to_array())?;
-        let [nx, ny, _] = self.index.tiles_per_axis.map(|n| n as usize);
-        let [x, y, z] = entry.index.map(|i| i as usize);
-        let t = x + nx * (y + ny * z);
+        let t = self.tile_at(p)?;
         let loaded = self.slots[t].loaded.as_ref()?;
         Some((t, shorten(&loaded.volume)))
     }
 
     /// Radiance SH at `p` from the tile that holds it ([`Volume::sample`]); `None`
     /// outside the set or where that tile is not loaded (request it first).
+    #[inline]
     pub fn sample<const N: usize>(&self, p: Vec3, mode: Mode) -> Option<ShRgb<N>> {
         self.volume_at(p).map(|(_, v)| v.sample::<N>(p, mode))
     }

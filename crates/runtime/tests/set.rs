@@ -201,3 +201,22 @@ fn queries_cross_shared_faces_without_a_seam() {
         }
     }
 }
+
+#[test]
+fn a_point_s_tile_is_the_index_s_on_and_between_the_faces() {
+    let set = loaded_all(true);
+    let mut xs: Vec<f32> = (0..=1200).map(|k| -0.1 + k as f32 * 0.0051).collect();
+    for face in [0.0f32, 2.0, 4.0, 6.0] {
+        xs.extend([face, face.next_down(), face.next_up()]);
+    }
+    for x in xs {
+        for (y, z) in [(0.5, 0.5), (0.0, 1.0), (1.0, 0.0), (1.0001, 0.5)] {
+            let p = Vec3::new(x, y, z);
+            let by_index = set
+                .index()
+                .tile_at(p.to_array())
+                .map(|t| t.index[0] as usize);
+            assert_eq!(set.tile_at(p), by_index, "{p}");
+        }
+    }
+}
