@@ -299,7 +299,7 @@ fn bench(args: &[String]) -> Result<()> {
         "probes" => &[("irv-bake", "probes")],
         "embree" => &[("irv-bake", "embree")],
         "prt" => &[("irv-bake", "prt"), ("irv-runtime", "prt")],
-        "set" => &[("irv-runtime", "set"), ("irv-bake", "tiles")],
+        "set" => &[("irv-runtime", "set"), ("irv", "shards")],
         "all" => &[
             ("irv-sh", "sh"),
             ("irv-format", "format"),
@@ -313,7 +313,7 @@ fn bench(args: &[String]) -> Result<()> {
             ("irv-bake", "prt"),
             ("irv-runtime", "prt"),
             ("irv-runtime", "set"),
-            ("irv-bake", "tiles"),
+            ("irv", "shards"),
         ],
         other => {
             bail!(

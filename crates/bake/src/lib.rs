@@ -173,27 +173,74 @@ pub fn bake_tile(
     control: BakeControl<'_>,
 ) -> Result<Bake, BakeError> {
     let mut out = None;
-    bake_tiles(config, scene, bvh, plan, &[t], control, |_, bake| {
+    let inputs = TileInputs {
+        config,
+        scene,
+        bvh,
+        plan,
+    };
+    bake_tiles(&inputs, &[t], CacheSource::Solve, control, |_, bake| {
         out = Some(bake);
         Ok(())
     })?;
     out.ok_or_else(|| BakeError::settings(format!("no tile {t} in the plan")))
 }
 
-/// Bakes the tiles `which` of `plan` as `config` says, in that order, handing each to
-/// `done` as it finishes (so a caller writes it and memory holds one tile at a time):
-/// a grid or an octree over the tile's root cells, every sample traced against the
-/// whole scene with one radiance cache for all of them, its metadata naming the tile
-/// and the settings hash ([`tiles::TilePlan::is_current`]).
-pub fn bake_tiles(
+/// What a tiled bake bakes from: the config, the scene, its BVH and the plan of tiles.
+#[derive(Clone, Copy)]
+pub struct TileInputs<'a> {
+    /// The config, with its `[tiles]`.
+    pub config: &'a BakeConfig,
+    /// The scene.
+    pub scene: &'a Scene,
+    /// Its BVH.
+    pub bvh: &'a Bvh,
+    /// The tiles.
+    pub plan: &'a tiles::TilePlan,
+}
+
+/// Where a tiled bake's radiance cache comes from.
+#[derive(Clone, Debug)]
+pub enum CacheSource {
+    /// Solved here, once for every tile baked.
+    Solve,
+    /// Solved before ([`solve_tile_cache`], saved and read back): what solving gives,
+    /// `None` where the config has no cache.
+    Given(Option<trace::cache::RadianceCache>),
+}
+
+/// The radiance cache every tile of `config`'s bake reads (`None` where it has none),
+/// solved once, for shards to share ([`CacheSource::Given`]).
+pub fn solve_tile_cache(
     config: &BakeConfig,
     scene: &Scene,
     bvh: &Bvh,
-    plan: &tiles::TilePlan,
+    control: BakeControl<'_>,
+) -> Result<Option<trace::cache::RadianceCache>, BakeError> {
+    let settings = config.grid_settings(config.sky()?);
+    settings
+        .probe
+        .solve_cache(scene, bvh, settings.spacing, control)
+}
+
+/// Bakes the tiles `which` of `inputs.plan` as its config says, in that order, handing
+/// each to `done` as it finishes (so a caller writes it and memory holds one tile at a
+/// time): a grid or an octree over the tile's root cells, every sample traced against
+/// the whole scene with one radiance cache for all of them (solved here or given), its
+/// metadata naming the tile and the settings hash ([`tiles::TilePlan::is_current`]).
+pub fn bake_tiles(
+    inputs: &TileInputs<'_>,
     which: &[usize],
+    cache: CacheSource,
     control: BakeControl<'_>,
     mut done: impl FnMut(usize, Bake) -> Result<(), BakeError>,
 ) -> Result<(), BakeError> {
+    let TileInputs {
+        config,
+        scene,
+        bvh,
+        plan,
+    } = *inputs;
     if let Some(&t) = which.iter().find(|&&t| t >= plan.tiles.len()) {
         return Err(BakeError::settings(format!(
             "no tile {t} in a plan of {}",
@@ -205,9 +252,13 @@ pub fn bake_tiles(
     }
     let settings = config.grid_settings(config.sky()?);
     let octree = config.octree_settings();
-    let tracer = settings
-        .probe
-        .bake_tracer(scene, bvh, settings.spacing, control)?;
+    let cache = match cache {
+        CacheSource::Solve => settings
+            .probe
+            .solve_cache(scene, bvh, settings.spacing, control)?,
+        CacheSource::Given(c) => c,
+    };
+    let tracer = settings.probe.bake_tracer_with(scene, bvh, cache)?;
     for &t in which {
         let tile = &plan.tiles[t];
         let mut layout = match &octree {

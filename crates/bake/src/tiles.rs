@@ -185,6 +185,12 @@ impl TilePlan {
         Ok(mine)
     }
 
+    /// What a saved radiance cache for this plan's tiles is keyed by: the scene and the
+    /// settings ([`crate::trace::cache::RadianceCache::to_bytes`]).
+    pub fn cache_key(&self) -> u64 {
+        hash64(self.settings_hash ^ hash64(self.scene_hash))
+    }
+
     /// Whether a volume's metadata and bounds are those of tile `t` of this plan, baked
     /// from this scene with these settings (a finished tile a rerun keeps).
     pub fn is_current(&self, t: usize, metadata: &irv_format::Metadata, bounds: Aabb) -> bool {

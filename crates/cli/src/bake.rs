@@ -80,6 +80,10 @@ pub(crate) struct BakeArgs {
     /// A tiled bake: write the index from the tiles the shards baked (naming any missing).
     #[arg(long, conflicts_with = "shard")]
     merge: bool,
+    /// A tiled bake: solve the radiance cache once and save it beside the index
+    /// (`NAME.cache`), for every shard to read instead of solving it again.
+    #[arg(long, conflicts_with_all = ["shard", "merge"])]
+    prepare: bool,
 }
 
 /// `--encoding`.
@@ -352,13 +356,16 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
             output: &args.output,
             shard: args.shard,
             merge: args.merge,
+            prepare: args.prepare,
         };
         crate::tiled::run_tiled(&run, &config, &scene, control)?;
         println!("total: {}", secs(total.elapsed()));
         return Ok(());
     }
-    if args.shard.is_some() || args.merge {
-        bail!("--shard and --merge split a tiled bake: the config needs a [tiles] section");
+    if args.shard.is_some() || args.merge || args.prepare {
+        bail!(
+            "--shard, --merge and --prepare split a tiled bake: the config needs a [tiles] section"
+        );
     }
     let mut done = match irv_bake::bake(&config, &scene, control) {
         Err(BakeError::Cancelled) => {

@@ -1,7 +1,8 @@
 //! `irv bake` of a config with `[tiles]`: each tile a volume file beside the tile index
 //! (`-o DIR/NAME.irvset`), baked all at once, or a shard at a time (`--shard I/N`) and
 //! merged (`--merge`); a tile already baked with the same scene and settings is kept, so
-//! a killed bake resumes where it stopped.
+//! a killed bake resumes where it stopped. `--prepare` solves the radiance cache once
+//! (`DIR/NAME.cache`) for every shard to read.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -9,7 +10,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use irv_bake::control::BakeControl;
 use irv_bake::tiles::TilePlan;
-use irv_bake::{Aabb, BakeConfig, BakeError, Bvh, Scene};
+use irv_bake::trace::cache::RadianceCache;
+use irv_bake::{Aabb, BakeConfig, BakeError, Bvh, CacheSource, Scene, TileInputs};
 use irv_format::tileset::{TILESET_FORMAT, TILESET_VERSION};
 use irv_format::{AlignedBytes, TileBounds, TileEntry, TileSet, Volume};
 use irv_sh::glam::Vec3;
@@ -51,6 +53,12 @@ pub(crate) struct TiledRun<'a> {
     pub(crate) output: &'a Path,
     pub(crate) shard: Option<Shard>,
     pub(crate) merge: bool,
+    pub(crate) prepare: bool,
+}
+
+/// Where `--prepare` saves the radiance cache for the shards of the set at `output`.
+fn cache_path(output: &Path) -> PathBuf {
+    output.with_extension("cache")
 }
 
 /// Where tile `index` of the set written to `output` lives.
@@ -109,8 +117,15 @@ pub(crate) fn run_tiled(
             run.output.display()
         );
     }
+    // The folder the tiles and the index go to (shards may start before anyone made it).
+    if let Some(dir) = run.output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let bvh = Bvh::build(&scene.triangles);
     let plan = TilePlan::new(config, scene, &bvh)?;
+    if run.prepare {
+        return prepare(run.output, config, scene, &bvh, &plan, control);
+    }
     let [nx, ny, nz] = plan.tiles_per_axis;
     let mine: Vec<usize> = match (run.shard, run.merge) {
         (_, true) => Vec::new(),
@@ -148,9 +163,20 @@ pub(crate) fn run_tiled(
         }
     }
     let which: Vec<usize> = todo.iter().map(|&(_, t)| t).collect();
+    let cache = if which.is_empty() {
+        CacheSource::Given(None)
+    } else {
+        prepared_cache(run.output, &plan, scene)
+    };
     let mut failed: Option<anyhow::Error> = None;
     let mut since = Instant::now();
-    let result = irv_bake::bake_tiles(config, scene, &bvh, &plan, &which, control, |t, bake| {
+    let inputs = TileInputs {
+        config,
+        scene,
+        bvh: &bvh,
+        plan: &plan,
+    };
+    let result = irv_bake::bake_tiles(&inputs, &which, cache, control, |t, bake| {
         let k = todo.iter().find(|&&(_, u)| u == t).map_or(0, |&(k, _)| k);
         let label = label(k, t);
         let written = tile_path(run.output, plan.tiles[t].index).and_then(|path| {
@@ -206,6 +232,59 @@ pub(crate) fn run_tiled(
         return Ok(());
     }
     write_index(&plan, run.output)
+}
+
+/// Solves the radiance cache every tile reads and saves it beside the index, for the
+/// shards to read instead of each solving it.
+fn prepare(
+    output: &Path,
+    config: &BakeConfig,
+    scene: &Scene,
+    bvh: &Bvh,
+    plan: &TilePlan,
+    control: BakeControl<'_>,
+) -> Result<()> {
+    let t = Instant::now();
+    let cache = match irv_bake::solve_tile_cache(config, scene, bvh, control) {
+        Err(BakeError::Cancelled) => bail!("cancelled: nothing was written"),
+        r => r?,
+    };
+    let Some(cache) = cache else {
+        println!("the config's probes read no radiance cache: nothing to prepare");
+        return Ok(());
+    };
+    let path = cache_path(output);
+    let bytes = cache.to_bytes(plan.cache_key());
+    write_atomically(&path, &bytes)?;
+    println!(
+        "radiance cache: {} records solved in {:.2} s, wrote {} ({} bytes); shards read it",
+        cache.stats().records,
+        t.elapsed().as_secs_f64(),
+        path.display(),
+        bytes.len()
+    );
+    Ok(())
+}
+
+/// The cache `--prepare` saved for this plan, or [`CacheSource::Solve`] (saying why).
+fn prepared_cache(output: &Path, plan: &TilePlan, scene: &Scene) -> CacheSource {
+    let path = cache_path(output);
+    let Ok(bytes) = std::fs::read(&path) else {
+        return CacheSource::Solve;
+    };
+    match RadianceCache::from_bytes(&bytes, plan.cache_key(), scene.triangles.len()) {
+        Some(cache) => {
+            eprintln!("radiance cache: read from {}", path.display());
+            CacheSource::Given(Some(cache))
+        }
+        None => {
+            eprintln!(
+                "radiance cache: {} was solved for another scene or settings (or is damaged); solving it here",
+                path.display()
+            );
+            CacheSource::Solve
+        }
+    }
 }
 
 /// Writes the index from the finished tiles, or fails naming those missing or stale.

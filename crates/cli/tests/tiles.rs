@@ -70,12 +70,12 @@ fn ok(run: Output) -> String {
     String::from_utf8_lossy(&run.stdout).into_owned()
 }
 
-/// The files of `dir` other than the config, by name, with their bytes.
+/// The volumes and the index in `dir`, by name, with their bytes.
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e != "toml"))
+        .filter(|p| p.extension().is_some_and(|e| e == "irv" || e == "irvset"))
         .map(|p| {
             let name = p.file_name().unwrap().to_string_lossy().into_owned();
             (name, std::fs::read(&p).unwrap())
@@ -91,9 +91,15 @@ fn shards_and_a_merge_write_what_one_process_writes() {
     let whole = ok(bake(&config(&one, CONFIG), &one.join("world.irvset"), &[]));
     let c = config(&three, CONFIG);
     let out = three.join("world.irvset");
+    // The radiance cache solved once, for every shard to read.
+    let prepared = ok(bake(&c, &out, &["--prepare"]));
+    assert!(prepared.contains("radiance cache:"), "{prepared}");
+    assert!(three.join("world.cache").exists());
     let mut shard_tiles = 0;
     for shard in ["1/3", "0/3", "2/3"] {
-        let s = ok(bake(&c, &out, &["--shard", shard]));
+        let run = bake(&c, &out, &["--shard", shard]);
+        assert!(String::from_utf8_lossy(&run.stderr).contains("read from"));
+        let s = ok(run);
         assert!(s.contains("shard done"), "{s}");
         shard_tiles += s.lines().filter(|l| l.contains(": baked ")).count();
     }
@@ -157,6 +163,19 @@ fn a_rerun_keeps_finished_tiles_and_bakes_what_is_missing_or_stale() {
     );
     assert_eq!(files(&dir), before);
 
+    // A cache saved for other settings is not read: the tile is solved and baked as
+    // before.
+    std::fs::remove_file(dir.join("world.0_1_0.irv")).unwrap();
+    let other_cache = dir.join("other-cache");
+    std::fs::create_dir_all(&other_cache).unwrap();
+    let c3 = config(&other_cache, &CONFIG.replace("bounces = 1", "bounces = 2"));
+    ok(bake(&c3, &other_cache.join("world.irvset"), &["--prepare"]));
+    std::fs::copy(other_cache.join("world.cache"), dir.join("world.cache")).unwrap();
+    let run = bake(&c, &out, &[]);
+    assert!(String::from_utf8_lossy(&run.stderr).contains("another scene or settings"));
+    assert!(ok(run).contains(&format!("1 baked, {} kept", n - 1)));
+    assert_eq!(files(&dir), before);
+
     // A tile baked with other settings is baked again.
     let stale = dir.join("world.0_0_0.irv");
     let other = dir.join("other");
@@ -176,7 +195,7 @@ fn a_rerun_keeps_finished_tiles_and_bakes_what_is_missing_or_stale() {
 fn tiled_requests_that_cannot_work_fail_with_the_reason() {
     let dir = scratch("bad");
     let c = config(&dir, CONFIG);
-    let cases: [(&[&str], &str, &str); 4] = [
+    let cases: [(&[&str], &str, &str); 5] = [
         (&["--shard", "3/3"], "world.irvset", "below the count"),
         (&["--shard", "x"], "world.irvset", "I/N"),
         (&[], "world.irv", ".irvset"),
@@ -185,6 +204,7 @@ fn tiled_requests_that_cannot_work_fail_with_the_reason() {
             "world.irvset",
             "cannot be used",
         ),
+        (&["--prepare", "--merge"], "world.irvset", "cannot be used"),
     ];
     for (options, name, reason) in cases {
         let run = bake(&c, &dir.join(name), options);

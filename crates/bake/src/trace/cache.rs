@@ -252,7 +252,101 @@ fn radical_inverse(i: u32) -> f32 {
     (i.reverse_bits() >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
+/// The first bytes of a saved cache ([`RadianceCache::to_bytes`]).
+const SAVED_MAGIC: &[u8; 8] = b"IRVCACH1";
+
 impl RadianceCache {
+    /// The cache as bytes (little-endian): [`SAVED_MAGIC`], `key` (what it was solved
+    /// for: the caller's hash of the scene and settings), the counts and stats, the spans
+    /// and the records. What a tiled bake's `--prepare` writes for its shards to read.
+    pub fn to_bytes(&self, key: u64) -> Vec<u8> {
+        let mut out = Vec::with_capacity(64 + self.spans.len() * 8 + self.records.len() * 16);
+        out.extend_from_slice(SAVED_MAGIC);
+        let s = &self.stats;
+        for v in [
+            key,
+            self.spans.len() as u64,
+            self.records.len() as u64,
+            s.records as u64,
+            s.unusable as u64,
+            s.rays,
+        ] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [s.rays_per_record, s.passes, s.texel.to_bits()] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(bytemuck::cast_slice(&self.spans));
+        out.extend_from_slice(bytemuck::cast_slice(&self.records));
+        out
+    }
+
+    /// Reads [`to_bytes`](Self::to_bytes)'s output for a scene of `triangles`
+    /// triangles, if it was saved with `key`; `None` for anything else (another key,
+    /// another scene's size, a truncated or corrupt file, spans past the records).
+    pub fn from_bytes(bytes: &[u8], key: u64, triangles: usize) -> Option<Self> {
+        let rest = bytes.strip_prefix(SAVED_MAGIC.as_slice())?;
+        let u64_at = |k: usize| -> Option<u64> {
+            Some(u64::from_le_bytes(
+                rest.get(8 * k..8 * k + 8)?.try_into().ok()?,
+            ))
+        };
+        let u32_at = |k: usize| -> Option<u32> {
+            Some(u32::from_le_bytes(
+                rest.get(48 + 4 * k..52 + 4 * k)?.try_into().ok()?,
+            ))
+        };
+        if u64_at(0)? != key {
+            return None;
+        }
+        let (spans, records) = (
+            usize::try_from(u64_at(1)?).ok()?,
+            usize::try_from(u64_at(2)?).ok()?,
+        );
+        if spans != 2 * triangles {
+            return None;
+        }
+        let body = rest.get(60..)?;
+        let span_bytes = spans.checked_mul(8)?;
+        if body.len() != span_bytes.checked_add(records.checked_mul(16)?)? {
+            return None;
+        }
+        let spans: Vec<[u32; 2]> = body[..span_bytes]
+            .chunks_exact(8)
+            .map(|c| {
+                let w = |k: usize| u32::from_le_bytes([c[k], c[k + 1], c[k + 2], c[k + 3]]);
+                [w(0), w(4)]
+            })
+            .collect();
+        let records: Vec<[f32; 4]> = body[span_bytes..]
+            .chunks_exact(16)
+            .map(|c| {
+                core::array::from_fn(|k| {
+                    f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]])
+                })
+            })
+            .collect();
+        let fits = |&[first, k]: &[u32; 2]| {
+            first == NONE
+                || (k <= MAX_STEPS && first as u64 + lattice_len(k) as u64 <= records.len() as u64)
+        };
+        if !spans.iter().all(fits) || !records.iter().flatten().all(|v| v.is_finite()) {
+            return None;
+        }
+        Some(Self {
+            spans,
+            records,
+            stats: CacheStats {
+                records: usize::try_from(u64_at(3)?).ok()?,
+                unusable: usize::try_from(u64_at(4)?).ok()?,
+                rays: u64_at(5)?,
+                rays_per_record: u32_at(0)?,
+                passes: u32_at(1)?,
+                texel: f32::from_bits(u32_at(2)?),
+            },
+        })
+    }
+
     /// Solves the cache for `tracer`'s scene, sky and bounces with records `texel`
     /// metres apart and `settings.rays` gather rays each. `None` where probes need
     /// no cache (0 bounces: they see only what shines).

@@ -72,6 +72,38 @@ impl ProbeSettings {
         spacing: f32,
         control: BakeControl<'_>,
     ) -> Result<Tracer<'a>, BakeError> {
+        let cache = self.solve_cache(scene, bvh, spacing, control)?;
+        self.bake_tracer_with(scene, bvh, cache)
+    }
+
+    /// The radiance cache [`bake_tracer`](Self::bake_tracer) solves (`None` where it has
+    /// none: disabled, or no bounces).
+    pub fn solve_cache(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        spacing: f32,
+        control: BakeControl<'_>,
+    ) -> Result<Option<RadianceCache>, BakeError> {
+        if !self.cache.enabled {
+            return Ok(None);
+        }
+        let tracer = self
+            .tracer(scene, bvh)
+            .with_probe_lights(self.light_samples_per_ray);
+        tracer.check_inputs()?;
+        RadianceCache::solve(&tracer, self.cache.texel * spacing, &self.cache, control)
+    }
+
+    /// [`bake_tracer`](Self::bake_tracer) with a cache solved before (by
+    /// [`solve_cache`](Self::solve_cache) with the same settings and scene, perhaps in
+    /// another process).
+    pub fn bake_tracer_with<'a>(
+        &'a self,
+        scene: &'a Scene,
+        bvh: &'a Bvh,
+        cache: Option<RadianceCache>,
+    ) -> Result<Tracer<'a>, BakeError> {
         let tracer = self
             .tracer(scene, bvh)
             .with_probe_lights(self.light_samples_per_ray);
@@ -79,8 +111,6 @@ impl ProbeSettings {
             return Ok(tracer);
         }
         tracer.check_inputs()?;
-        let cache =
-            RadianceCache::solve(&tracer, self.cache.texel * spacing, &self.cache, control)?;
         Ok(tracer.with_cache(cache))
     }
 }

@@ -1,0 +1,182 @@
+//! Tiled bakes as processes (`cargo xtask bench set`, after the runtime's set bench): a
+//! bundled scene's own settings with `[tiles]`, baked by one `irv bake --threads 1`
+//! and by two shards at once (`--shard 0/2` and `1/2`, one thread each), the merge,
+//! and each bake's peak memory at several tile sizes (`/usr/bin/time -f %M`). Medians of
+//! `IRV_SHARDS_RUNS` runs (default 3); prints a markdown table.
+//!
+//! Issue 30's goals: two shards' wall time at most 0.6x one process's; the merge at most
+//! 1 % of the bake; a bake's memory not growing with the number of tiles.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scratch() -> PathBuf {
+    root().join("target/irv/bench-shards")
+}
+
+/// The scene's config with `[tiles] size = size` and its sky map's path made absolute.
+fn config(scene: &str, size: f32) -> PathBuf {
+    let assets = root().join("assets/scenes");
+    let text = std::fs::read_to_string(assets.join(format!("{scene}.toml"))).unwrap();
+    let sky = root().join("assets/env/sky.hdr");
+    let text = text.replace(
+        "\"../env/sky.hdr\"",
+        &format!("{:?}", sky.display().to_string()),
+    ) + &format!("\n[tiles]\nsize = {size}\n");
+    let path = scratch().join(format!("{scene}-{size}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn bake(scene: &str, config: &Path, out: &Path, extra: &[&str]) -> Command {
+    let gltf = root().join(format!("assets/scenes/{scene}.gltf"));
+    let mut c = Command::new(env!("CARGO_BIN_EXE_irv"));
+    c.args([
+        "bake",
+        gltf.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+    ])
+    .args([
+        "-o",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--threads",
+        "1",
+        "--quiet",
+    ])
+    .args(extra);
+    c
+}
+
+fn fresh(dir: &Path) {
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).unwrap();
+}
+
+fn run(mut c: Command) {
+    let out = c.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn median(mut v: Vec<Duration>) -> Duration {
+    v.sort();
+    v[v.len() / 2]
+}
+
+/// Peak resident memory of a one-process bake, in MB, where `/usr/bin/time` is there.
+fn peak_mb(scene: &str, config: &Path, dir: &Path) -> Option<f64> {
+    let time = Path::new("/usr/bin/time");
+    if !time.exists() {
+        return None;
+    }
+    fresh(dir);
+    let inner = bake(scene, config, &dir.join("w.irvset"), &[]);
+    let mut c = Command::new(time);
+    c.args(["-f", "%M"])
+        .arg(inner.get_program())
+        .args(inner.get_args());
+    let out = c.output().ok()?;
+    let text = String::from_utf8_lossy(&out.stderr);
+    let kb: f64 = text.lines().last()?.trim().parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; a filter, if any, is ignored.
+    let runs: usize = std::env::var("IRV_SHARDS_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
+    std::fs::create_dir_all(scratch()).unwrap();
+    println!(
+        "| scene (tiles) | one process, 1 thread | 2 shards at once, 1 thread each | ratio | merge | merge ÷ bake |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (scene, size) in [("open-yard", 8.0f32), ("doorway-room", 2.0)] {
+        let c = config(scene, size);
+        let dir = scratch().join(scene);
+        let (mut one, mut two, mut merge) = (Vec::new(), Vec::new(), Vec::new());
+        let mut tiles = 0;
+        let mut shard_times = Vec::new();
+        for _ in 0..runs {
+            fresh(&dir);
+            let out = dir.join("w.irvset");
+            let t = Instant::now();
+            run(bake(scene, &c, &out, &[]));
+            one.push(t.elapsed());
+            tiles = std::fs::read_dir(&dir)
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .path()
+                        .extension()
+                        .is_some_and(|x| x == "irv")
+                })
+                .count();
+            fresh(&dir);
+            let t = Instant::now();
+            let children: Vec<_> = ["0/2", "1/2"]
+                .iter()
+                .map(|s| {
+                    let mut c = bake(scene, &c, &out, &["--shard", s]);
+                    c.stdout(std::process::Stdio::piped());
+                    (c.spawn().unwrap(), Instant::now())
+                })
+                .collect();
+            let mut each = Vec::new();
+            for (child, started) in children {
+                let out = child.wait_with_output().unwrap();
+                assert!(out.status.success());
+                each.push(started.elapsed());
+            }
+            two.push(t.elapsed());
+            shard_times.push(each);
+            let t = Instant::now();
+            run(bake(scene, &c, &out, &["--merge"]));
+            merge.push(t.elapsed());
+        }
+        let (one, two, merge) = (median(one), median(two), median(merge));
+        // Each shard's own time (one run): where the two differ, the split is uneven.
+        let each = shard_times[shard_times.len() / 2]
+            .iter()
+            .map(|d| format!("{:.2}", d.as_secs_f64()))
+            .collect::<Vec<_>>()
+            .join(" and ");
+        println!(
+            "| {scene} ({tiles} tiles of {size} m) | {:.2} s | {:.2} s ({each} s) | {:.2} | {:.3} s | {:.1} % |",
+            one.as_secs_f64(),
+            two.as_secs_f64(),
+            two.as_secs_f64() / one.as_secs_f64(),
+            merge.as_secs_f64(),
+            100.0 * merge.as_secs_f64() / one.as_secs_f64()
+        );
+    }
+    println!();
+    println!("| scene | tile size | peak memory of a one-process bake |");
+    println!("|---|---|---|");
+    for (scene, sizes) in [
+        ("open-yard", [8.0f32, 16.0, 40.0]),
+        ("doorway-room", [1.0, 2.0, 8.0]),
+    ] {
+        for size in sizes {
+            let c = config(scene, size);
+            let mb = peak_mb(scene, &c, &scratch().join(format!("{scene}-mem")));
+            println!(
+                "| {scene} | {size} m | {} |",
+                mb.map_or("(no /usr/bin/time)".to_owned(), |m| format!("{m:.1} MB"))
+            );
+        }
+    }
+}
