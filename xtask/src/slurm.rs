@@ -1,8 +1,8 @@
 //! `cargo xtask slurm` (part of `test`): a tiled bake of a bundled scene as a Slurm job
 //! array on a one-node cluster started here from Debian's packages (`munged`,
 //! `slurmctld`, `slurmd`, configured in a scratch folder, ports of their own), the way
-//! `deploy/slurm/README.md` tells users to run it. Four tasks bake the shards, one of
-//! them fails (a folder stands where one of its tiles must go), is resubmitted and
+//! `deploy/slurm/README.md` tells users to run it. A job solves the radiance cache,
+//! four tasks that depend on it bake the shards, one of them fails (a folder stands where one of its tiles must go), is resubmitted and
 //! resumes; a dependent job merges; every file must equal a one-process bake's, byte
 //! for byte. A daemon that does not start is a failure with its log, never a skip.
 
@@ -300,8 +300,15 @@ pub(crate) fn run(root: &Path) -> Result<()> {
         let log = format!("{}/logs/%a.log", dir.display());
         let irv_env = irv.to_str().context("path")?;
         let env = [("IRV", irv_env), ("IRV_BACKEND", "cpu")];
+        let prepare = root.join("deploy/slurm/prepare.sbatch");
+        let plog = format!("{}/logs/prepare.log", dir.display());
+        let prep = cluster.submit(
+            &env,
+            &["-o", &plog, prepare.to_str().context("path")?, s, c, index],
+        )?;
         let array = format!("--array=0-{}", SHARDS - 1);
-        let job = cluster.submit(&env, &[&array, "-o", &log, script, s, c, index])?;
+        let after = format!("--dependency=afterok:{prep}");
+        let job = cluster.submit(&env, &[&after, &array, "-o", &log, script, s, c, index])?;
         let states = cluster.wait(&job, Duration::from_secs(600))?;
         let failed: Vec<u32> = states
             .iter()
@@ -310,6 +317,12 @@ pub(crate) fn run(root: &Path) -> Result<()> {
             .collect();
         if states.len() != SHARDS as usize || failed.len() != 1 {
             bail!("expected one failed task of {SHARDS}, scontrol says {states:?}");
+        }
+        for t in 0..SHARDS {
+            let text = std::fs::read_to_string(dir.join(format!("logs/{t}.log")))?;
+            if !text.contains("radiance cache: read from") {
+                bail!("task {t} did not read the prepared cache:\n{text}");
+            }
         }
         // The disk is fixed; the failed task runs again, keeping what it had written.
         std::fs::remove_dir(many.join(&last))?;

@@ -32,8 +32,7 @@ pub struct Tile {
     pub frame: TileFrame,
     /// Its box (the volume file's bounds).
     pub bounds: Aabb,
-    /// Estimated cost, in finest-lattice points to trace (those of root cells that hold
-    /// geometry, which an octree refines, and a root cell's corners elsewhere).
+    /// Estimated cost, in points to trace ([`tile_cost`]).
     pub cost: u64,
 }
 
@@ -207,20 +206,28 @@ impl TilePlan {
     }
 }
 
-/// Finest-lattice points of the tile's root cells: all of a root cell's where it holds
-/// geometry (an octree refines there), its corners elsewhere.
+/// Points the tile's root cells are expected to trace: a grid's corners; in an octree,
+/// an eighth of a root cell's finest lattice where it holds geometry (refined there,
+/// not everywhere), at least the lattice two levels down that it traces elsewhere (what the error tests
+/// trace before they stop), which on the bundled scenes' bakes is within a factor of
+/// two of what the tiles traced.
 fn tile_cost(bvh: &Bvh, frame: &TileFrame, fine: u32) -> u64 {
     let mut cost = 0u64;
-    let full = (fine as u64 + 1).pow(3);
+    let (near, far) = if fine == 1 {
+        (1, 1)
+    } else {
+        let far = (fine.min(4) as u64 + 1).pow(3);
+        (((fine as u64 + 1).pow(3) / 8).max(far), far)
+    };
     for z in 0..frame.dims[2] {
         for y in 0..frame.dims[1] {
             for x in 0..frame.dims[0] {
                 let lo = frame.world([x * fine, y * fine, z * fine]);
                 let hi = frame.world([(x + 1) * fine, (y + 1) * fine, (z + 1) * fine]);
                 cost += if fine > 1 && bvh.overlaps_box(lo, hi) {
-                    full
+                    near
                 } else {
-                    1
+                    far
                 };
             }
         }

@@ -130,16 +130,14 @@ fn octree_tiles_trace_their_shared_faces_alike() {
 #[test]
 fn shards_split_the_tiles_once_each_and_evenly() {
     let (scene, bvh, config) =
-        doorway("[grid]\nspacing = 0.25\n\n[octree]\nmax_level = 2\n\n[tiles]\nsize = 1.0\n");
+        doorway("[grid]\nspacing = 0.0625\n\n[octree]\nmax_level = 4\n\n[tiles]\nsize = 1.0\n");
     let plan = TilePlan::new(&config, &scene, &bvh).unwrap();
     let total: u64 = plan.tiles.iter().map(|t| t.cost).sum();
     let largest = plan.tiles.iter().map(|t| t.cost).max().unwrap();
-    // Root cells that hold geometry cost more than empty ones.
-    assert!(
-        plan.tiles
-            .iter()
-            .any(|t| t.cost > 8 * plan.tiles[0].cost.min(t.cost))
-    );
+    // Root cells that hold geometry cost more than empty ones (in an octree four
+    // levels deep).
+    let least = plan.tiles.iter().map(|t| t.cost).min().unwrap();
+    assert!(largest > 3 * least, "{largest} against {least}");
     for count in 1..=5u32 {
         let mut seen = vec![0u32; plan.tiles.len()];
         for shard in 0..count {

@@ -1,6 +1,8 @@
 //! Tiled bakes as processes (`cargo xtask bench set`, after the runtime's set bench): a
 //! bundled scene's own settings with `[tiles]`, baked by one `irv bake --threads 1`
-//! and by two shards at once (`--shard 0/2` and `1/2`, one thread each), the merge,
+//! and by two shards at once (`--shard 0/2` and `1/2`, one thread each), each solving
+//! the radiance cache or both reading it from `--prepare` (run before them on both
+//! cores: the one step that does not shard), the merge,
 //! and each bake's peak memory at several tile sizes (`/usr/bin/time -f %M`). Medians of
 //! `IRV_SHARDS_RUNS` runs (default 3); prints a markdown table.
 //!
@@ -36,6 +38,11 @@ fn config(scene: &str, size: f32) -> PathBuf {
 fn bake(scene: &str, config: &Path, out: &Path, extra: &[&str]) -> Command {
     let gltf = root().join(format!("assets/scenes/{scene}.gltf"));
     let mut c = Command::new(env!("CARGO_BIN_EXE_irv"));
+    let threads = if extra.contains(&"--prepare") {
+        "0"
+    } else {
+        "1"
+    };
     c.args([
         "bake",
         gltf.to_str().unwrap(),
@@ -48,11 +55,36 @@ fn bake(scene: &str, config: &Path, out: &Path, extra: &[&str]) -> Command {
         "--backend",
         "cpu",
         "--threads",
-        "1",
-        "--quiet",
+        threads,
     ])
+    .arg("--quiet")
     .args(extra);
     c
+}
+
+/// Two shards at once; their wall time and each one's.
+fn shards(scene: &str, config: &Path, out: &Path) -> (Duration, Vec<Duration>) {
+    let t = Instant::now();
+    let children: Vec<_> = ["0/2", "1/2"]
+        .iter()
+        .map(|s| {
+            let mut c = bake(scene, config, out, &["--shard", s]);
+            c.stdout(std::process::Stdio::piped());
+            c.stderr(std::process::Stdio::piped());
+            (c.spawn().unwrap(), Instant::now())
+        })
+        .collect();
+    let mut each = Vec::new();
+    for (child, started) in children {
+        let out = child.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        each.push(started.elapsed());
+    }
+    (t.elapsed(), each)
 }
 
 fn fresh(dir: &Path) {
@@ -100,18 +132,17 @@ fn main() {
         .unwrap_or(3);
     std::fs::create_dir_all(scratch()).unwrap();
     println!(
-        "| scene (tiles) | one process, 1 thread | 2 shards at once, 1 thread each | ratio | merge | merge ÷ bake |"
+        "| scene (tiles) | one process, 1 thread | 2 shards, 1 thread each, each solving the cache | ratio | `--prepare` (2 threads), then 2 shards reading it | ratio | merge | merge ÷ bake |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for (scene, size) in [("open-yard", 8.0f32), ("doorway-room", 2.0)] {
         let c = config(scene, size);
         let dir = scratch().join(scene);
-        let (mut one, mut two, mut merge) = (Vec::new(), Vec::new(), Vec::new());
-        let mut tiles = 0;
-        let mut shard_times = Vec::new();
+        let out = dir.join("w.irvset");
+        let (mut one, mut two, mut prepared, mut merge) = (vec![], vec![], vec![], vec![]);
+        let (mut each, mut tiles) = (Vec::new(), 0);
         for _ in 0..runs {
             fresh(&dir);
-            let out = dir.join("w.irvset");
             let t = Instant::now();
             run(bake(scene, &c, &out, &[]));
             one.push(t.elapsed());
@@ -126,41 +157,34 @@ fn main() {
                 })
                 .count();
             fresh(&dir);
+            let (wall, times) = shards(scene, &c, &out);
+            two.push(wall);
+            each.push(times);
+            fresh(&dir);
             let t = Instant::now();
-            let children: Vec<_> = ["0/2", "1/2"]
-                .iter()
-                .map(|s| {
-                    let mut c = bake(scene, &c, &out, &["--shard", s]);
-                    c.stdout(std::process::Stdio::piped());
-                    (c.spawn().unwrap(), Instant::now())
-                })
-                .collect();
-            let mut each = Vec::new();
-            for (child, started) in children {
-                let out = child.wait_with_output().unwrap();
-                assert!(out.status.success());
-                each.push(started.elapsed());
-            }
-            two.push(t.elapsed());
-            shard_times.push(each);
+            run(bake(scene, &c, &out, &["--prepare"]));
+            shards(scene, &c, &out);
+            prepared.push(t.elapsed());
             let t = Instant::now();
             run(bake(scene, &c, &out, &["--merge"]));
             merge.push(t.elapsed());
         }
-        let (one, two, merge) = (median(one), median(two), median(merge));
-        // Each shard's own time (one run): where the two differ, the split is uneven.
-        let each = shard_times[shard_times.len() / 2]
+        let each = each[each.len() / 2]
             .iter()
             .map(|d| format!("{:.2}", d.as_secs_f64()))
             .collect::<Vec<_>>()
             .join(" and ");
+        let [one, two, prepared, merge] = [one, two, prepared, merge].map(median);
+        let s = |d: Duration| d.as_secs_f64();
         println!(
-            "| {scene} ({tiles} tiles of {size} m) | {:.2} s | {:.2} s ({each} s) | {:.2} | {:.3} s | {:.1} % |",
-            one.as_secs_f64(),
-            two.as_secs_f64(),
-            two.as_secs_f64() / one.as_secs_f64(),
-            merge.as_secs_f64(),
-            100.0 * merge.as_secs_f64() / one.as_secs_f64()
+            "| {scene} ({tiles} tiles of {size} m) | {:.2} s | {:.2} s ({each} s) | {:.2} | {:.2} s | {:.2} | {:.3} s | {:.1} % |",
+            s(one),
+            s(two),
+            s(two) / s(one),
+            s(prepared),
+            s(prepared) / s(one),
+            s(merge),
+            100.0 * s(merge) / s(one)
         );
     }
     println!();
