@@ -131,8 +131,13 @@ fn start(root: &Path) -> Result<Cluster> {
     for sub in ["state", "spool", "munge", "logs"] {
         std::fs::create_dir_all(dir.join(sub))?;
     }
-    let host = String::from_utf8(Command::new("hostname").output()?.stdout)?
+    // The short host name, which slurmd takes for its node's name.
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .context("reading the host name")?
         .trim()
+        .split('.')
+        .next()
+        .unwrap_or_default()
         .to_owned();
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let d = dir.display();

@@ -106,14 +106,15 @@ fn median(mut v: Vec<Duration>) -> Duration {
     v[v.len() / 2]
 }
 
-/// Peak resident memory of a one-process bake, in MB, where `/usr/bin/time` is there.
-fn peak_mb(scene: &str, config: &Path, dir: &Path) -> Option<f64> {
+/// Peak resident memory of a one-process bake with `config`, in MB (`None` without
+/// `/usr/bin/time`); `out` is the index, or the volume of an untiled config.
+fn peak_mb(scene: &str, config: &Path, out: &Path) -> Option<f64> {
     let time = Path::new("/usr/bin/time");
     if !time.exists() {
         return None;
     }
-    fresh(dir);
-    let inner = bake(scene, config, &dir.join("w.irvset"), &[]);
+    fresh(out.parent()?);
+    let inner = bake(scene, config, out, &[]);
     let mut c = Command::new(time);
     c.args(["-f", "%M"])
         .arg(inner.get_program())
@@ -191,14 +192,26 @@ fn main() {
     println!("| scene | tile size | peak memory of a one-process bake |");
     println!("|---|---|---|");
     for (scene, sizes) in [
-        ("open-yard", [8.0f32, 16.0, 40.0]),
-        ("doorway-room", [1.0, 2.0, 8.0]),
+        ("open-yard", [None, Some(8.0f32), Some(16.0), Some(40.0)]),
+        ("doorway-room", [None, Some(2.0), Some(4.0), Some(8.0)]),
     ] {
         for size in sizes {
-            let c = config(scene, size);
-            let mb = peak_mb(scene, &c, &scratch().join(format!("{scene}-mem")));
+            let dir = scratch().join(format!("{scene}-mem"));
+            let (c, out, label) = match size {
+                Some(size) => (
+                    config(scene, size),
+                    dir.join("w.irvset"),
+                    format!("{size} m"),
+                ),
+                None => (
+                    root().join(format!("assets/scenes/{scene}.toml")),
+                    dir.join("w.irv"),
+                    "untiled".to_owned(),
+                ),
+            };
+            let mb = peak_mb(scene, &c, &out);
             println!(
-                "| {scene} | {size} m | {} |",
+                "| {scene} | {label} | {} |",
                 mb.map_or("(no /usr/bin/time)".to_owned(), |m| format!("{m:.1} MB"))
             );
         }
