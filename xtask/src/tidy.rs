@@ -84,7 +84,7 @@ pub(crate) const LAYERED: &[Layered] = &[
             &["object"],
             &["path"],
             &["prt"],
-            &["set"],
+            &["set", "blend"],
             &["lib"],
         ],
         root_items: &[
@@ -105,6 +105,7 @@ pub(crate) const LAYERED: &[Layered] = &[
             ("PrtLighting", "prt"),
             ("PrtConstants", "prt"),
             ("VolumeSet", "set"),
+            ("VolumeBlend", "blend"),
         ],
     },
 ];

@@ -48,6 +48,7 @@
 extern crate alloc;
 
 mod batch;
+mod blend;
 mod cursor;
 mod error;
 mod hermite;
@@ -65,6 +66,7 @@ mod simd;
 mod stencil;
 mod volume;
 
+pub use blend::VolumeBlend;
 pub use cursor::Cursor;
 pub use error::RuntimeError;
 pub use locate::Leaf;
