@@ -34,7 +34,7 @@ pub struct VolumeBlend<'v> {
 /// 1 everywhere inside for a `blend` of 0.
 fn weight(volume: &Volume<'_>, p: Vec3, blend: f32) -> f32 {
     let inside = (p - volume.min).min(volume.max - p).min_element();
-    if !(inside >= 0.0) {
+    if inside.is_nan() || inside < 0.0 {
         return 0.0;
     }
     if blend <= 0.0 {
