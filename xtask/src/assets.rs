@@ -75,6 +75,35 @@ intensity = 300.0
 texel = 1.0
 ";
 
+const TOWN_TOML: &str = "\
+# The town: 260 m of streets and 50 buildings with interiors under sun and sky, baked
+# in tiles (irv bake assets/scenes/town.gltf --config assets/scenes/town.toml -o
+# DIR/town.irvset; --prepare, --shard I/N and --merge split it, docs/bake.md). An
+# octree of 8 m root cells, 1 m at its finest: fine indoors and at the walls, coarse in
+# the open streets.
+[grid]
+spacing = 1.0
+
+[octree]
+max_level = 3
+tolerance = 0.3
+
+[probes]
+rays = 256
+bounces = 2
+
+[sky]
+map = \"../env/sky.hdr\"
+intensity = 300.0
+
+[cache]
+# Records 2 m apart: the town's floors and facades are large and evenly lit.
+texel = 2.0
+
+[tiles]
+size = 32.0
+";
+
 /// Every generated file: path relative to the root, contents.
 fn files() -> Result<Vec<(&'static str, Vec<u8>)>> {
     Ok(vec![
@@ -103,6 +132,8 @@ fn files() -> Result<Vec<(&'static str, Vec<u8>)>> {
             "assets/scenes/open-yard.toml",
             YARD_TOML.as_bytes().to_vec(),
         ),
+        ("assets/scenes/town.gltf", scenes::town().into_bytes()),
+        ("assets/scenes/town.toml", TOWN_TOML.as_bytes().to_vec()),
         ("assets/objects/bowl.gltf", scenes::bowl().into_bytes()),
     ])
 }

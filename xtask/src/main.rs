@@ -125,13 +125,29 @@ fn bake(root: &Path, args: &[String]) -> Result<()> {
     }
     let out_dir = root.join("target/irv");
     std::fs::create_dir_all(&out_dir)?;
+    let config = scenes.join(format!("{name}.toml"));
+    let tiled =
+        std::fs::read_to_string(&config).is_ok_and(|t| t.lines().any(|l| l.trim() == "[tiles]"));
+    if tiled {
+        // A tiled config: the tiles and their index in `target/irv/NAME/` (`irv render`
+        // takes one volume, so no preview).
+        let out = out_dir.join(name).join(format!("{name}.irvset"));
+        let mut cmd = cargo();
+        cmd.args(["run", "--quiet", "--release", "-p", "irv", "--", "bake"])
+            .arg(&scene)
+            .arg("--config")
+            .arg(&config)
+            .arg("-o")
+            .arg(&out)
+            .args(rest);
+        return run(&mut cmd);
+    }
     let out = out_dir.join(format!("{name}.irv"));
     let mut cmd = cargo();
     cmd.args(["run", "--quiet", "--release", "-p", "irv", "--", "bake"])
         .arg(&scene)
         .arg("-o")
         .arg(&out);
-    let config = scenes.join(format!("{name}.toml"));
     if config.exists() {
         cmd.arg("--config").arg(&config);
     }

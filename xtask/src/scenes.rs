@@ -7,6 +7,8 @@
 //!   outside. Irradiance changes sharply at the threshold (the talk's example).
 //! - `open-yard`: a 40 m yard with a few boxes under sun and sky: mostly empty space,
 //!   what an adaptive bake should leave coarse.
+//! - `town`: 260 m of streets and 50 buildings with interiors, doorways and windows,
+//!   about 100 000 triangles, for tiled bakes (`[tiles]`).
 //! - `bowl` (an object, not a scene): a thick, closed bowl for PRT transfer (`irv
 //!   transfer`): its inside shadows and lights itself.
 //!
@@ -473,6 +475,242 @@ pub(crate) fn open_yard() -> String {
     b.sun(dir, [1.0, 0.95, 0.85], 100_000.0);
     b.bake_box([-18.0, 0.1, -18.0], [18.0, 6.0, 18.0]);
     b.finish("irv xtask assets: open-yard")
+}
+
+/// A town for tiled bakes (issue 30): 5 × 5 blocks of 40 m between 10 m streets
+/// (260 m across), two buildings a block of two or three storeys, each with 0.3 m
+/// walls, a street door, windows on every storey, floor slabs, a partition wall with a
+/// doorway inside and a few crates, on a ground of 2 m tiles, under sun and sky. About
+/// 100 000 triangles; deterministic (a fixed hash picks the sizes and colours).
+pub(crate) fn town() -> String {
+    let mut b = SceneBuilder::new();
+    let ground = b.material("street", [0.3, 0.3, 0.3], None);
+    let pavement = b.material("pavement", [0.45, 0.43, 0.4], None);
+    let walls: Vec<usize> = [
+        [0.7, 0.62, 0.5],
+        [0.6, 0.3, 0.25],
+        [0.75, 0.72, 0.68],
+        [0.5, 0.55, 0.6],
+    ]
+    .iter()
+    .enumerate()
+    .map(|(k, c)| b.material(&format!("wall {k}"), *c, None))
+    .collect();
+    let floor = b.material("floor", [0.45, 0.35, 0.25], None);
+    let roof = b.material("roof", [0.35, 0.2, 0.15], None);
+    let wood = b.material("crates", [0.5, 0.35, 0.2], None);
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let (block, street, blocks) = (40.0f32, 10.0f32, 5usize);
+    let size = blocks as f32 * block + (blocks + 1) as f32 * street;
+    let half = size / 2.0;
+    // The ground in 2 m tiles (a detailed scene's triangle count, and the streets' own
+    // colour between the blocks' pavement).
+    let tile = 2.0f32;
+    let n = (size / tile) as usize;
+    for i in 0..n {
+        for j in 0..n {
+            let (x, z) = (-half + i as f32 * tile, -half + j as f32 * tile);
+            let (cx, cz) = (x + tile / 2.0 + half, z + tile / 2.0 + half);
+            let in_block = |c: f32| (c % (block + street)) > street;
+            let m = if in_block(cx) && in_block(cz) {
+                pavement
+            } else {
+                ground
+            };
+            b.quad_normal(
+                m,
+                [
+                    [x, 0.0, z],
+                    [x + tile, 0.0, z],
+                    [x + tile, 0.0, z + tile],
+                    [x, 0.0, z + tile],
+                ],
+                [0.0, 1.0, 0.0],
+            );
+        }
+    }
+    let t = 0.3f32;
+    for bi in 0..blocks {
+        for bj in 0..blocks {
+            let x0 = -half + street + bi as f32 * (block + street);
+            let z0 = -half + street + bj as f32 * (block + street);
+            for k in 0..2 {
+                // Two buildings side by side along x, set back 2 m from the street.
+                let w = 14.0 + 4.0 * next();
+                let d = 12.0 + 6.0 * next();
+                let storeys = 2 + (next() * 2.0) as usize;
+                let bx = x0 + 2.0 + k as f32 * 20.0;
+                let bz = z0 + 2.0 + (block - 4.0 - d) * next();
+                let wall = walls[(next() * walls.len() as f32) as usize % walls.len()];
+                building(
+                    &mut b,
+                    wall,
+                    floor,
+                    roof,
+                    [bx, bz],
+                    [w, d],
+                    storeys,
+                    t,
+                    &mut next,
+                );
+                // Crates in the yard behind it.
+                for c in 0..3 {
+                    let cx = bx + 2.0 + c as f32 * 3.0 + next();
+                    let cz = (bz + d + 1.5).min(z0 + block - 1.5);
+                    let s = 0.6 + 0.6 * next();
+                    b.solid_box(wood, [cx, 0.0, cz], [cx + s, s, cz + s], true);
+                }
+            }
+        }
+    }
+    let dir = normalize([0.5, -1.2, 0.7]);
+    b.sun(dir, [1.0, 0.95, 0.85], 100_000.0);
+    b.bake_box(
+        [-half + 1.0, 0.1, -half + 1.0],
+        [half - 1.0, 12.0, half - 1.0],
+    );
+    b.finish("irv xtask assets: town")
+}
+
+/// One building of the town: outer walls of thickness `t` round `[x, x + w] × [z, z +
+/// d]` with a door in the front (−z) wall and windows on every storey of every wall,
+/// floor slabs, a partition across the middle with a doorway on each storey, and a roof.
+#[allow(clippy::too_many_arguments)]
+fn building(
+    b: &mut SceneBuilder,
+    wall: usize,
+    floor: usize,
+    roof: usize,
+    at: [f32; 2],
+    size: [f32; 2],
+    storeys: usize,
+    t: f32,
+    next: &mut impl FnMut() -> f32,
+) {
+    let ([x, z], [w, d]) = (at, size);
+    let h = storeys as f32 * STOREY;
+    let front = Facade {
+        wall,
+        along_x: true,
+        a: x,
+        c: z,
+        t,
+        h,
+        storeys,
+    };
+    front.build(b, w, true);
+    Facade {
+        c: z + d - t,
+        ..front
+    }
+    .build(b, w, false);
+    let side = Facade {
+        along_x: false,
+        a: z + t,
+        c: x,
+        ..front
+    };
+    side.build(b, d - 2.0 * t, false);
+    Facade {
+        c: x + w - t,
+        ..side
+    }
+    .build(b, d - 2.0 * t, false);
+    // Floor slabs between storeys and the roof.
+    for st in 1..storeys {
+        let y = st as f32 * STOREY;
+        b.solid_box(
+            floor,
+            [x + t, y - 0.2, z + t],
+            [x + w - t, y, z + d - t],
+            false,
+        );
+    }
+    b.solid_box(roof, [x, h, z], [x + w, h + 0.3, z + d], false);
+    // A partition across the middle, a doorway through it on every storey.
+    let px = x + w * (0.4 + 0.2 * next());
+    for st in 0..storeys {
+        let y0 = st as f32 * STOREY;
+        let y1 = y0 + STOREY - if st + 1 < storeys { 0.2 } else { 0.0 };
+        let door = z + t + 1.0 + (d - 2.0 * t - 3.0) * next();
+        b.solid_box(wall, [px, y0, z + t], [px + 0.15, y1, door], y0 == 0.0);
+        b.solid_box(
+            wall,
+            [px, y0, door + 1.0],
+            [px + 0.15, y1, z + d - t],
+            y0 == 0.0,
+        );
+        b.solid_box(
+            wall,
+            [px, y0 + 2.2, door],
+            [px + 0.15, y1, door + 1.0],
+            false,
+        );
+    }
+}
+
+/// A storey's height in the town (metres).
+const STOREY: f32 = 3.0;
+
+/// One wall of a town building: along x or z from `a`, at `c` on the other axis,
+/// `t` thick and `h` high.
+#[derive(Clone, Copy)]
+struct Facade {
+    wall: usize,
+    along_x: bool,
+    a: f32,
+    c: f32,
+    t: f32,
+    h: f32,
+    storeys: usize,
+}
+
+impl Facade {
+    /// The solid box over `[s0, s1]` along the wall and `[y0, y1]` up it, if not empty.
+    fn piece(&self, b: &mut SceneBuilder, s0: f32, s1: f32, y0: f32, y1: f32) {
+        if s1 - s0 > 1e-3 && y1 - y0 > 1e-3 {
+            let (a, c, t) = (self.a, self.c, self.t);
+            let (lo, hi) = if self.along_x {
+                ([a + s0, y0, c], [a + s1, y1, c + t])
+            } else {
+                ([c, y0, a + s0], [c + t, y1, a + s1])
+            };
+            b.solid_box(self.wall, lo, hi, y0 == 0.0);
+        }
+    }
+
+    /// The wall, `len` long: piers between columns of 1 m openings every 2.5 m, a window
+    /// on every storey of a column (a door on the ground floor of the middle column
+    /// where `door`), solid between them.
+    fn build(&self, b: &mut SceneBuilder, len: f32, door: bool) {
+        let count = ((len - 1.5) / 2.5) as usize;
+        let mut at = 0.0f32;
+        for k in 0..count {
+            let s0 = 1.0 + k as f32 * 2.5;
+            let s1 = s0 + 1.0;
+            self.piece(b, at, s0, 0.0, self.h);
+            let mut y = 0.0f32;
+            for st in 0..self.storeys {
+                let base = st as f32 * STOREY;
+                let (y0, y1) = if door && st == 0 && k == count / 2 {
+                    (0.0, 2.2)
+                } else {
+                    (base + 0.9, base + 2.2)
+                };
+                self.piece(b, s0, s1, y, y0);
+                y = y1;
+            }
+            self.piece(b, s0, s1, y, self.h);
+            at = s1;
+        }
+        self.piece(b, at, len, 0.0, self.h);
+    }
 }
 
 /// A closed bowl 0.3 m across opening towards +y (outer radius 0.15 m, inner 0.13 m,

@@ -32,7 +32,9 @@ pub struct Tile {
     pub frame: TileFrame,
     /// Its box (the volume file's bounds).
     pub bounds: Aabb,
-    /// Estimated cost, in points to trace ([`tile_cost`]).
+    /// Estimated cost, in points to trace: a grid's corners; in an octree, per root cell
+    /// an eighth of its finest lattice where it holds geometry, and at least its lattice
+    /// two levels down (what its error tests trace) everywhere.
     pub cost: u64,
 }
 

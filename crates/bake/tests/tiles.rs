@@ -171,3 +171,29 @@ fn settings_that_change_a_tile_change_its_hash_and_threads_do_not() {
     assert!(TilePlan::new(&no_tiles, &scene, &bvh).is_err());
     assert!(BakeConfig::parse("[tiles]\nsize = -1.0\n", ".".into()).is_err());
 }
+
+#[test]
+fn the_town_is_town_sized_and_plans_into_tiles() {
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    let scene = Scene::load(&assets.join("town.gltf")).unwrap();
+    let config = BakeConfig::load(&assets.join("town.toml")).unwrap();
+    let n = scene.triangles.len();
+    assert!((80_000..=120_000).contains(&n), "{n} triangles");
+    let extent = scene.bounds.max - scene.bounds.min;
+    assert!(extent.x >= 200.0 && extent.z >= 200.0, "{extent}");
+    let bvh = Bvh::build(&scene.triangles);
+    let plan = TilePlan::new(&config, &scene, &bvh).unwrap();
+    assert!(plan.tiles.len() >= 64, "{:?}", plan.tiles_per_axis);
+    // Four shards within a tile's cost of an even split.
+    let total: u64 = plan.tiles.iter().map(|t| t.cost).sum();
+    let largest = plan.tiles.iter().map(|t| t.cost).max().unwrap();
+    for s in 0..4 {
+        let load: u64 = plan
+            .shard(s, 4)
+            .unwrap()
+            .iter()
+            .map(|&t| plan.tiles[t].cost)
+            .sum();
+        assert!(load <= total / 4 + largest, "shard {s}: {load} of {total}");
+    }
+}

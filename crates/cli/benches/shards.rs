@@ -126,17 +126,24 @@ fn peak_mb(scene: &str, config: &Path, out: &Path) -> Option<f64> {
 }
 
 fn main() {
-    // `cargo bench` passes `--bench`; a filter, if any, is ignored.
+    // `cargo bench` passes `--bench` (a filter, if any, is ignored); `cargo test
+    // --all-targets` runs this without it: then one run of the yard, as a smoke test.
+    let bench = std::env::args().any(|a| a == "--bench");
     let runs: usize = std::env::var("IRV_SHARDS_RUNS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(3);
+        .unwrap_or(if bench { 3 } else { 1 });
     std::fs::create_dir_all(scratch()).unwrap();
     println!(
         "| scene (tiles) | one process, 1 thread | 2 shards, 1 thread each, each solving the cache | ratio | `--prepare` (2 threads), then 2 shards reading it | ratio | merge | merge ÷ bake |"
     );
     println!("|---|---|---|---|---|---|---|---|");
-    for (scene, size) in [("open-yard", 8.0f32), ("doorway-room", 2.0)] {
+    let scenes: &[(&str, f32)] = if bench {
+        &[("open-yard", 8.0), ("doorway-room", 2.0)]
+    } else {
+        &[("open-yard", 8.0)]
+    };
+    for &(scene, size) in scenes {
         let c = config(scene, size);
         let dir = scratch().join(scene);
         let out = dir.join("w.irvset");
@@ -187,6 +194,9 @@ fn main() {
             s(merge),
             100.0 * s(merge) / s(one)
         );
+    }
+    if !bench {
+        return;
     }
     println!();
     println!("| scene | tile size | peak memory of a one-process bake |");

@@ -256,7 +256,7 @@ fn radical_inverse(i: u32) -> f32 {
 const SAVED_MAGIC: &[u8; 8] = b"IRVCACH1";
 
 impl RadianceCache {
-    /// The cache as bytes (little-endian): [`SAVED_MAGIC`], `key` (what it was solved
+    /// The cache as bytes (little-endian): the magic `IRVCACH1`, `key` (what it was solved
     /// for: the caller's hash of the scene and settings), the counts and stats, the spans
     /// and the records. What a tiled bake's `--prepare` writes for its shards to read.
     pub fn to_bytes(&self, key: u64) -> Vec<u8> {
