@@ -111,6 +111,68 @@ fn grid_tiles_share_their_faces_bit_for_bit() {
     assert_eq!(samples.len(), points);
 }
 
+/// Per neighbouring pair along x, trilinear queries on their shared face from either
+/// tile: how many agree to 1e-4 of the larger, of how many.
+fn faces_agree(config: &BakeConfig, scene: &Scene, bvh: &Bvh, plan: &TilePlan) -> (usize, usize) {
+    let files: Vec<irv_format::AlignedBytes> = (0..plan.tiles.len())
+        .map(|t| {
+            let bake = bake_tile(config, scene, bvh, plan, t, BakeControl::default()).unwrap();
+            irv_format::AlignedBytes::copy_from(&irv_format::to_bytes(bake.volume()).unwrap())
+        })
+        .collect();
+    let volumes: Vec<irv_runtime::Volume> = files
+        .iter()
+        .map(|f| irv_runtime::Volume::from_bytes(f.as_bytes()).unwrap())
+        .collect();
+    let (mut agree, mut all) = (0, 0);
+    for (t, tile) in plan.tiles.iter().enumerate() {
+        if tile.index[0] + 1 == plan.tiles_per_axis[0] {
+            continue;
+        }
+        let (a, b) = (&volumes[t], &volumes[t + 1]);
+        let (lo, hi) = (tile.bounds.min, tile.bounds.max);
+        for i in 1..12 {
+            for j in 1..12 {
+                let p = irv_sh::glam::Vec3::new(
+                    hi.x,
+                    lo.y + (hi.y - lo.y) * i as f32 / 12.0,
+                    lo.z + (hi.z - lo.z) * j as f32 / 12.0,
+                );
+                let (x, y) = (
+                    a.sample::<9>(p, irv_runtime::Mode::Trilinear),
+                    b.sample::<9>(p, irv_runtime::Mode::Trilinear),
+                );
+                let scale = x.coeffs[0]
+                    .abs()
+                    .max(y.coeffs[0].abs())
+                    .max_element()
+                    .max(1e-6);
+                let worst = (0..9)
+                    .map(|c| (x.coeffs[c] - y.coeffs[c]).abs().max_element())
+                    .fold(0.0f32, f32::max);
+                all += 1;
+                agree += (worst <= 1e-4 * scale) as usize;
+            }
+        }
+    }
+    (agree, all)
+}
+
+#[test]
+fn octree_tiles_read_the_same_light_on_their_shared_faces() {
+    // Cells on a face two tiles share are refined to the finest level on both sides, so
+    // the face holds the same samples in both and queries on it agree.
+    let (scene, bvh, config) = doorway(
+        "[grid]\nspacing = 0.5\n\n[octree]\nmax_level = 2\ntolerance = 0.3\n\n[tiles]\nsize = 4.0\n",
+    );
+    let plan = TilePlan::new(&config, &scene, &bvh).unwrap();
+    let (agree, all) = faces_agree(&config, &scene, &bvh, &plan);
+    assert!(
+        all >= 100 && agree * 100 >= all * 95,
+        "{agree} of {all} face points agree"
+    );
+}
+
 #[test]
 fn octree_tiles_trace_their_shared_faces_alike() {
     let (scene, bvh, config) = doorway(

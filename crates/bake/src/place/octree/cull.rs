@@ -29,7 +29,8 @@ pub(super) struct Tree {
     pub(super) kept_cells: Vec<usize>,
 }
 
-/// Culls `cells` (when the settings say so) and builds the tree over `bounds`.
+/// Culls `cells` (when the settings say so; never those `keep` names) and builds the
+/// tree over `bounds`.
 pub(super) fn cull_and_build(
     cells: &mut [Cell],
     store: &Store,
@@ -37,6 +38,7 @@ pub(super) fn cull_and_build(
     bounds: Aabb,
     dims: [u32; 3],
     step: [f64; 3],
+    keep: impl Fn(&Cell) -> bool,
 ) -> Result<Tree, BakeError> {
     let bad = |what: String| BakeError::settings(what);
     let levels = octree.max_level;
@@ -52,7 +54,7 @@ pub(super) fn cull_and_build(
             }
             let f = cell.first_child as usize;
             let leaves = (f..f + 8).all(|k| cells[k].first_child == NO_CHILD);
-            if leaves && cell.error <= octree.threshold(cell.level) {
+            if leaves && cell.error <= octree.threshold(cell.level) && !keep(&cell) {
                 cells[c].first_child = NO_CHILD;
             }
         }

@@ -219,6 +219,10 @@ pub(super) struct Ctx<'s> {
     /// Where the box's lattice starts in the lattice of `bmin` and `step` (a tile's
     /// place in the whole bake; zero otherwise).
     pub(super) offset: [u32; 3],
+    /// Per axis, the box's lattice extent and whether its low and high faces are
+    /// shared with a neighbouring tile (never, outside a tiled bake).
+    pub(super) extent: [u32; 3],
+    pub(super) shared: [[bool; 2]; 3],
     pub(super) settings: &'s GridSettings,
     pub(super) measure: Measure,
 }
@@ -230,6 +234,16 @@ impl Ctx<'_> {
             [0, 1, 2]
                 .map(|a| (self.bmin[a] + (self.offset[a] + p[a]) as f64 * self.step[a]) as f32),
         )
+    }
+
+    /// Whether the cell at lattice `min` of `size` steps touches a face the box shares
+    /// with a neighbouring tile: such cells are refined to the finest level on both
+    /// sides, so that the face holds the same samples in both tiles.
+    pub(super) fn on_shared_face(&self, min: [u32; 3], size: u32) -> bool {
+        (0..3).any(|a| {
+            (self.shared[a][0] && min[a] == 0)
+                || (self.shared[a][1] && min[a] + size == self.extent[a])
+        })
     }
 
     /// Length of `units` lattice steps (the shortest axis).

@@ -325,10 +325,18 @@ fn bake_octree_in(
             (bmin, step, [0; 3])
         }
     };
+    let extent = dims.map(|d| d * fine);
+    // A tile's faces with a neighbour: the whole lattice goes on beyond them.
+    let shared = match frame {
+        Some(f) => [0, 1, 2].map(|a| [f.offset[a] > 0, f.offset[a] + extent[a] + 1 < f.points[a]]),
+        None => [[false; 2]; 3],
+    };
     let mut ctx = Ctx {
         bmin,
         step,
         offset,
+        extent,
+        shared,
         settings,
         measure: Measure::new(settings.bands),
     };
@@ -360,7 +368,9 @@ fn bake_octree_in(
     let tree_start = Instant::now();
     let local_step =
         [0, 1, 2].map(|a| (bmax[a] as f64 - bounds.min[a] as f64) / (dims[a] as f64 * fine as f64));
-    let mut tree = cull::cull_and_build(&mut cells, &store, octree, bounds, dims, local_step)?;
+    let keep = |c: &lattice::Cell| ctx.on_shared_face(c.min, fine >> c.level);
+    let mut tree =
+        cull::cull_and_build(&mut cells, &store, octree, bounds, dims, local_step, keep)?;
     if frame.is_some() {
         // The tile's own layout placed them in its box; the samples stand where the
         // whole lattice puts them.

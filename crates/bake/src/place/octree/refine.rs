@@ -115,7 +115,9 @@ pub(super) fn refine(
             if !geometry && corners.iter().all(|&p| !store.valid(p)) {
                 continue; // solid: nothing to see inside
             }
-            let mut forced = level < octree.min_level || (octree.geometry && geometry);
+            let mut forced = level < octree.min_level
+                || (octree.geometry && geometry)
+                || ctx.on_shared_face(cell.min, size);
             if !forced && octree.depth_ratio > 0.0 {
                 let limit = octree.depth_ratio * ctx.length(size);
                 for &p in &corners {
