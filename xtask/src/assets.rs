@@ -101,7 +101,7 @@ intensity = 300.0
 texel = 2.0
 
 [tiles]
-size = 32.0
+size = 64.0
 ";
 
 /// Every generated file: path relative to the root, contents.

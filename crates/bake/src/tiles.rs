@@ -51,6 +51,9 @@ pub struct TilePlan {
     pub root_cells_per_tile: [u32; 3],
     /// [`settings_hash`] of the config.
     pub settings_hash: u64,
+    /// [`settings_hash`] of the config without its `[tiles]`: what the radiance cache
+    /// depends on (the whole scene's, whatever the tiling).
+    pub cache_settings_hash: u64,
     /// The scene's hash, as each tile's metadata has it.
     pub scene_hash: u64,
 }
@@ -154,6 +157,10 @@ impl TilePlan {
             tiles: out,
             root_cells_per_tile: per_tile,
             settings_hash: settings_hash(config)?,
+            cache_settings_hash: settings_hash(&BakeConfig {
+                tiles: None,
+                ..config.clone()
+            })?,
             scene_hash: scene_hash(scene),
         })
     }
@@ -187,9 +194,9 @@ impl TilePlan {
     }
 
     /// What a saved radiance cache for this plan's tiles is keyed by: the scene and the
-    /// settings ([`crate::trace::cache::RadianceCache::to_bytes`]).
+    /// settings but the tiling ([`crate::trace::cache::RadianceCache::to_bytes`]).
     pub fn cache_key(&self) -> u64 {
-        hash64(self.settings_hash ^ hash64(self.scene_hash))
+        hash64(self.cache_settings_hash ^ hash64(self.scene_hash))
     }
 
     /// Whether a volume's metadata and bounds are those of tile `t` of this plan, baked

@@ -228,6 +228,14 @@ fn settings_that_change_a_tile_change_its_hash_and_threads_do_not() {
     let hash = |c: &BakeConfig| TilePlan::new(c, &scene, &bvh).unwrap().settings_hash;
     assert_ne!(hash(&more_rays), plan.settings_hash);
     assert_eq!(hash(&threads), plan.settings_hash);
+    // The radiance cache is the whole scene's: another tiling reads the same one.
+    let mut retiled = config.clone();
+    retiled.tiles = Some(irv_bake::config::TilesConfig { size: 4.0 });
+    let other = TilePlan::new(&retiled, &scene, &bvh).unwrap();
+    assert_ne!(other.settings_hash, plan.settings_hash);
+    assert_eq!(other.cache_key(), plan.cache_key());
+    let more = TilePlan::new(&more_rays, &scene, &bvh).unwrap();
+    assert_ne!(more.cache_key(), plan.cache_key());
     let mut no_tiles = config.clone();
     no_tiles.tiles = None;
     assert!(TilePlan::new(&no_tiles, &scene, &bvh).is_err());
@@ -245,7 +253,7 @@ fn the_town_is_town_sized_and_plans_into_tiles() {
     assert!(extent.x >= 200.0 && extent.z >= 200.0, "{extent}");
     let bvh = Bvh::build(&scene.triangles);
     let plan = TilePlan::new(&config, &scene, &bvh).unwrap();
-    assert!(plan.tiles.len() >= 64, "{:?}", plan.tiles_per_axis);
+    assert!(plan.tiles.len() >= 16, "{:?}", plan.tiles_per_axis);
     // Four shards within a tile's cost of an even split.
     let total: u64 = plan.tiles.iter().map(|t| t.cost).sum();
     let largest = plan.tiles.iter().map(|t| t.cost).max().unwrap();
