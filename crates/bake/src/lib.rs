@@ -261,7 +261,7 @@ pub fn bake_tiles(
     let tracer = settings.probe.bake_tracer_with(scene, bvh, cache)?;
     for &t in which {
         let tile = &plan.tiles[t];
-        let mut layout = match &octree {
+        let layout = match &octree {
             Some(o) => Layout::Octree(place::octree::bake_octree_tile(
                 scene,
                 bvh,
@@ -280,24 +280,18 @@ pub fn bake_tiles(
                 control,
             )?),
         };
-        let volume = match &mut layout {
-            Layout::Grid(g) => &mut g.volume,
-            Layout::Octree(o) => &mut o.bake.volume,
+        let mut bake = Bake {
+            layout,
+            path: None,
+            bvh_time: Duration::ZERO,
         };
-        let meta = &mut volume.metadata.settings;
+        let meta = &mut bake.volume_mut().metadata.settings;
         meta.insert("tile_index".into(), serde_json::json!(tile.index));
         meta.insert(
             "tile_settings_hash".into(),
             serde_json::json!(format!("{:016x}", plan.settings_hash)),
         );
-        done(
-            t,
-            Bake {
-                layout,
-                path: None,
-                bvh_time: Duration::ZERO,
-            },
-        )?;
+        done(t, bake)?;
     }
     Ok(())
 }

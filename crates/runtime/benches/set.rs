@@ -75,6 +75,21 @@ fn volume(min: Vec3, max: Vec3) -> Vec<u8> {
 const HEIGHT: f32 = 8.0;
 const TILES: u32 = 4;
 
+/// The index of `tiles` over `[0, max]`.
+fn index(max: [f32; 3], tiles_per_axis: [u32; 3], tiles: Vec<TileEntry>) -> TileSet {
+    TileSet {
+        format: "irvset".into(),
+        version: [1, 0],
+        generator: "bench".into(),
+        scene_hash: "0000000000000000".into(),
+        settings_hash: "0000000000000000".into(),
+        settings: Default::default(),
+        bounds: TileBounds { min: [0.0; 3], max },
+        tiles_per_axis,
+        tiles,
+    }
+}
+
 fn set() -> VolumeSet {
     let size = SIDE / TILES as f32;
     let mut files = Vec::new();
@@ -97,20 +112,7 @@ fn set() -> VolumeSet {
             files.push(bytes);
         }
     }
-    let index = TileSet {
-        format: "irvset".into(),
-        version: [1, 0],
-        generator: "bench".into(),
-        scene_hash: "0000000000000000".into(),
-        settings_hash: "0000000000000000".into(),
-        settings: Default::default(),
-        bounds: TileBounds {
-            min: [0.0; 3],
-            max: [SIDE, HEIGHT, SIDE],
-        },
-        tiles_per_axis: [TILES, 1, TILES],
-        tiles: entries,
-    };
+    let index = index([SIDE, HEIGHT, SIDE], [TILES, 1, TILES], entries);
     let mut set = VolumeSet::new(index, usize::MAX).unwrap();
     set.request(Vec3::ZERO, Vec3::new(SIDE, HEIGHT, SIDE));
     while let Some(r) = set.poll() {
@@ -177,19 +179,10 @@ fn queries(c: &mut Criterion) {
 fn load(c: &mut Criterion) {
     // 10 × 3 × 10 m of 0.25 m leaves with gradients: about 10 MB.
     let bytes = volume(Vec3::ZERO, Vec3::new(10.0, 3.0, 10.0));
-    let index = TileSet {
-        format: "irvset".into(),
-        version: [1, 0],
-        generator: "bench".into(),
-        scene_hash: "0000000000000000".into(),
-        settings_hash: "0000000000000000".into(),
-        settings: Default::default(),
-        bounds: TileBounds {
-            min: [0.0; 3],
-            max: [10.0, 3.0, 10.0],
-        },
-        tiles_per_axis: [1, 1, 1],
-        tiles: vec![TileEntry {
+    let index = index(
+        [10.0, 3.0, 10.0],
+        [1, 1, 1],
+        vec![TileEntry {
             index: [0, 0, 0],
             file: "t.irv".into(),
             bounds: TileBounds {
@@ -199,7 +192,7 @@ fn load(c: &mut Criterion) {
             bytes: bytes.len() as u64,
             crc32c: TileEntry::crc_of(&bytes),
         }],
-    };
+    );
     let mut g = c.benchmark_group("set load");
     g.sample_size(20);
     g.throughput(Throughput::Bytes(bytes.len() as u64));

@@ -22,7 +22,7 @@ use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocatio
 use crate::fixup::{
     NoiseStats, UnreachableRegion, band_truncation_errors, check_finite, noise_stats,
 };
-use crate::place::{InTile, TileFrame, check_settings, start_session};
+use crate::place::{InTile, TileFrame, check_settings, start_session, tile_or_own_tracer};
 use crate::scene::{Aabb, Scene};
 use crate::trace::cache::CacheStats;
 use crate::trace::integrator::Tracer;
@@ -207,16 +207,8 @@ fn bake_grid_in(
         .map(|p| Vec3::from_array(*p))
         .collect();
     let cache_start = Instant::now();
-    let owned;
-    let tracer = match tile {
-        Some(t) => t.tracer,
-        None => {
-            owned = settings
-                .probe
-                .bake_tracer(scene, bvh, settings.spacing, control)?;
-            &owned
-        }
-    };
+    let mut owned = None;
+    let tracer = tile_or_own_tracer(tile, &mut owned, settings, scene, bvh, control)?;
     let cache_time = cache_start.elapsed();
     let mut run = start_session(settings, tracer, bvh, bounds, control)?;
 

@@ -22,7 +22,7 @@ use irv_sh::glam::Vec3;
 use crate::BakeError;
 use crate::accel::Bvh;
 use crate::control::BakeControl;
-use crate::scene::Aabb;
+use crate::scene::{Aabb, Scene};
 use crate::trace::integrator::Tracer;
 use crate::trace::{MAX_BANDS, Session};
 use grid::GridSettings;
@@ -79,6 +79,25 @@ impl TileFrame {
 pub(crate) struct InTile<'a, 't> {
     pub(crate) frame: &'a TileFrame,
     pub(crate) tracer: &'a Tracer<'t>,
+}
+
+/// The tracer a bake traces with: a tile's, shared by every tile of the bake, or one
+/// made now in `owned` (its radiance cache solved here).
+pub(crate) fn tile_or_own_tracer<'o, 't>(
+    tile: Option<InTile<'o, 't>>,
+    owned: &'o mut Option<Tracer<'t>>,
+    settings: &'t GridSettings,
+    scene: &'t Scene,
+    bvh: &'t Bvh,
+    control: BakeControl<'_>,
+) -> Result<&'o Tracer<'t>, BakeError> {
+    if let Some(t) = tile {
+        return Ok(t.tracer);
+    }
+    let made = settings
+        .probe
+        .bake_tracer(scene, bvh, settings.spacing, control)?;
+    Ok(owned.insert(made))
 }
 
 /// The tracing session of a bake of `settings` over `bounds`: the backend they choose

@@ -58,7 +58,7 @@ use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::validity::dilate;
 use crate::fixup::{band_truncation_errors, noise_stats};
 use crate::place::grid::{GridBake, GridSettings};
-use crate::place::{InTile, TileFrame, check_settings, start_session};
+use crate::place::{InTile, TileFrame, check_settings, start_session, tile_or_own_tracer};
 use crate::scene::{Aabb, Scene};
 use crate::trace::integrator::Tracer;
 use lattice::{Ctx, Store};
@@ -343,16 +343,8 @@ fn bake_octree_in(
     let nb = ctx.measure.nb;
 
     let cache_start = Instant::now();
-    let owned;
-    let tracer = match tile {
-        Some(t) => t.tracer,
-        None => {
-            owned = settings
-                .probe
-                .bake_tracer(scene, bvh, settings.spacing, control)?;
-            &owned
-        }
-    };
+    let mut owned = None;
+    let tracer = tile_or_own_tracer(tile, &mut owned, settings, scene, bvh, control)?;
     let cache_time = cache_start.elapsed();
     let mut run = start_session(settings, tracer, bvh, bounds, control)?;
     let trace_start = Instant::now();
