@@ -41,6 +41,10 @@ struct Draw {
     kind: vec4<u32>,
     // Orientation, a unit quaternion (x, y, z, w): object to world.
     rotation: vec4<f32>,
+    // The box this draw's volume lights, [min, max) in xyz (irv_render::Tile): a scene or
+    // per-pixel fragment whose shading point lies outside it is another tile's.
+    clip_min: vec4<f32>,
+    clip_max: vec4<f32>,
     // ObjectConstants (29) for SHADE_OBJECT_PER_VERTEX, PrtConstants (37) for
     // SHADE_OBJECT_PRT.
     k: array<vec4<f32>, 37>,
@@ -78,6 +82,10 @@ fn tonemap(x: vec3<f32>) -> vec3<f32> {
     let d = 0.59;
     let e = 0.14;
     return clamp((x * (a * x + b)) / (x * (c * x + d) + e), vec3<f32>(0.0), vec3<f32>(1.0));
+}
+
+fn in_clip(p: vec3<f32>) -> bool {
+    return all(p >= draw.clip_min.xyz) && all(p < draw.clip_max.xyz);
 }
 
 fn out_radiance(radiance: vec3<f32>, scale: f32) -> Targets {
@@ -144,6 +152,9 @@ fn vs_mesh(@builtin(vertex_index) i: u32) -> Varyings {
 @fragment
 fn fs_mesh(in: Varyings) -> Targets {
     if draw.kind.x == SHADE_UNLIT {
+        if !in_clip(in.world) {
+            discard;
+        }
         var t: Targets;
         t.display = vec4<f32>(in.vertex_colour, 1.0);
         t.linear = vec4<f32>(in.vertex_colour, f32(draw.kind.y));
@@ -163,6 +174,9 @@ fn fs_mesh(in: Varyings) -> Targets {
     } else {
         // Lifted off the surface so that samples behind it do not leak through.
         let p = in.world + n * frame.params.y;
+        if !in_clip(p) {
+            discard;
+        }
         e = max(irv_irradiance(p, n, frame.mode.x), vec3<f32>(0.0));
     }
     let radiance = in.albedo * e / 3.14159265358979 + in.emission;

@@ -7,6 +7,10 @@
 //! Also a moving sphere crossing the doorway threshold, lit per vertex from the volume:
 //! its mean radiance along the path must be continuous — a quarter of the step must
 //! shrink the largest frame-to-frame change well below half (a pop would not shrink).
+//!
+//! The town is baked in tiles ([`TILED`]): its shot is `irv render` of the tile index, a
+//! street crossing the face between two tiles, and the same view of the same settings
+//! baked as one volume must look the same ([`TILED_MATCH_SSIM`]): a seam would not.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -27,6 +31,15 @@ const H: &str = "192";
 const CORNELL_CAMERA: &str = "2.78,2.74,0.3:2.78,2.5,5.5:70";
 const DOORWAY_CAMERA: &str = "1.0,2.2,0.5:3.6,1.0,4.0:70";
 const YARD_CAMERA: &str = "14.0,9.0,16.0:0.0,1.0,0.0:55";
+/// Down a street of the town, the face between its two golden tiles (x = 0) across the
+/// street and the facade beyond.
+const TOWN_CAMERA: &str = "-3.0,1.8,20.5:2.0,1.0,34.0:75";
+
+/// Scenes whose golden config has a `[tiles]` table (its last): baked to a tile index.
+const TILED: &[&str] = &["town"];
+/// SSIM the render of a tiled bake must reach against the render of the same settings
+/// baked as one volume.
+const TILED_MATCH_SSIM: f64 = 0.99;
 
 const SHOTS: &[Shot] = &[
     Shot {
@@ -117,7 +130,54 @@ const SHOTS: &[Shot] = &[
         args: &["--camera", YARD_CAMERA, "--object", "0.0,1.0,2.0,0.8"],
         min_ssim: 0.97,
     },
+    Shot {
+        name: "town-street-tiles",
+        scene: "town",
+        // The exposure of the sunlit street (the automatic one follows the median
+        // sample, most of them indoors).
+        args: &["--camera", TOWN_CAMERA, "--exposure", "0.000012"],
+        min_ssim: 0.97,
+    },
 ];
+
+/// Where the golden bake of `scene` goes: a volume, or a tiled scene's index.
+fn baked(work: &Path, scene: &str) -> PathBuf {
+    if TILED.contains(&scene) {
+        work.join(scene).join(format!("{scene}.irvset"))
+    } else {
+        work.join(format!("{scene}.irv"))
+    }
+}
+
+/// Bakes tiled `scene`'s golden settings as one volume: the config up to its `[tiles]`
+/// table, written to the work folder.
+fn bake_untiled(irv: &Path, root: &Path, work: &Path, scene: &str) -> Result<PathBuf> {
+    let config = root.join(format!("tests/golden/{scene}.toml"));
+    let text = std::fs::read_to_string(&config)
+        .with_context(|| format!("cannot read {}", config.display()))?;
+    let Some((untiled, tiles)) = text.split_once("\n[tiles]") else {
+        bail!("{} has no [tiles] table", config.display());
+    };
+    if tiles.lines().any(|l| l.trim_start().starts_with('[')) {
+        bail!(
+            "{}: [tiles] must be the last table (the untiled bake keeps what is before it)",
+            config.display()
+        );
+    }
+    let untiled_config = work.join(format!("{scene}-one.toml"));
+    std::fs::write(&untiled_config, format!("{untiled}\n"))?;
+    let out = work.join(format!("{scene}-one.irv"));
+    crate::run(
+        Command::new(irv)
+            .arg("bake")
+            .arg(root.join(format!("assets/scenes/{scene}.gltf")))
+            .arg("--config")
+            .arg(&untiled_config)
+            .args(["--backend", "cpu", "--quiet", "-o"])
+            .arg(&out),
+    )?;
+    Ok(out)
+}
 
 /// The doorway crossing: a sphere from inside the room out through the doorway.
 const CROSSING: &str = "3.0,1.0,2.6:3.0,1.0,5.6";
@@ -147,7 +207,7 @@ pub(crate) fn run(root: &Path, bless: bool) -> Result<()> {
                 .arg("--config")
                 .arg(golden.join(format!("{scene}.toml")))
                 .args(["--backend", "cpu", "--quiet", "-o"])
-                .arg(work.join(format!("{scene}.irv"))),
+                .arg(baked(&work, scene)),
         )?;
     }
     let mut failures = Vec::new();
@@ -168,20 +228,44 @@ pub(crate) fn run(root: &Path, bless: bool) -> Result<()> {
         }
         Ok(())
     };
-    for shot in SHOTS {
-        let actual = work.join(format!("{}.png", shot.name));
+    let render = |scene: &str, volume: &Path, args: &[&str], out: &Path| {
         crate::run(
             Command::new(&irv)
                 .arg("render")
-                .arg(root.join(format!("assets/scenes/{}.gltf", shot.scene)))
+                .arg(root.join(format!("assets/scenes/{scene}.gltf")))
                 .arg("--volume")
-                .arg(work.join(format!("{}.irv", shot.scene)))
+                .arg(volume)
                 .args(["--width", W, "--height", H])
-                .args(shot.args)
+                .args(args)
                 .arg("-o")
-                .arg(&actual),
-        )?;
+                .arg(out),
+        )
+    };
+    // Failures of the tiled-against-one-volume checks (`compare_one` holds `failures`).
+    let mut mismatched = Vec::new();
+    for shot in SHOTS {
+        let actual = work.join(format!("{}.png", shot.name));
+        render(shot.scene, &baked(&work, shot.scene), shot.args, &actual)?;
         compare_one(shot.name, &actual, shot.min_ssim)?;
+        if TILED.contains(&shot.scene) {
+            // The same view lit by one volume of the same settings.
+            let one = bake_untiled(&irv, root, &work, shot.scene)?;
+            let untiled = work.join(format!("{}-one.png", shot.name));
+            render(shot.scene, &one, shot.args, &untiled)?;
+            match compare(&untiled, &actual, TILED_MATCH_SSIM)? {
+                Ok(ssim) => eprintln!(
+                    "golden: {}: tiles against one volume: SSIM {ssim:.4} (>= {TILED_MATCH_SSIM})",
+                    shot.name
+                ),
+                Err(why) => {
+                    eprintln!(
+                        "golden: {}: tiles against one volume: FAILED: {why}",
+                        shot.name
+                    );
+                    mismatched.push(format!("{} (tiles against one volume)", shot.name));
+                }
+            }
+        }
     }
 
     // The crossing, at two step sizes over the same path.
@@ -254,6 +338,7 @@ pub(crate) fn run(root: &Path, bless: bool) -> Result<()> {
             largest_step[1]
         );
     }
+    failures.extend(mismatched);
     if !failures.is_empty() {
         bail!(
             "{} golden image check(s) failed: {} (see -actual.png and -difference.png in tests/golden/; \

@@ -49,8 +49,9 @@ enum Command {
     },
     /// Sample a volume at points read from a CSV file (`x,y,z` per line).
     Query(QueryArgs),
-    /// Render a baked volume lighting its scene to a PNG (headless): the lit scene, moving
-    /// objects, and the debug views (probes, cells, validity, slice).
+    /// Render a baked volume (or a tiled bake's index) lighting its scene to a PNG
+    /// (headless): the lit scene, moving objects, and the debug views (probes, cells,
+    /// validity, slice).
     Render(render::RenderArgs),
     /// Open a window onto a baked volume lighting its scene: an orbit camera, a moving
     /// object, keys for the debug views and interpolation modes (H lists them).

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use irv_render::{FrameSettings, Gpu, Object, Renderer};
+use irv_render::{FrameSettings, Gpu, Object, Renderer, Tile};
 use irv_sh::glam::{Quat, Vec3};
 use serde::Serialize;
 
@@ -29,7 +29,7 @@ pub(crate) struct RenderArgs {
     height: u32,
     /// A moving object: a sphere `X,Y,Z[,RADIUS]` (radius 0.25 m by default), or the
     /// `--object-mesh` placed there. Repeat for more.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     object: Vec<String>,
     /// A PRT transfer file (`irv transfer`): the objects are its first mesh, lit by
     /// precomputed radiance transfer (self-shadowing and bounce light) from the volume's
@@ -47,7 +47,7 @@ pub(crate) struct RenderArgs {
     #[arg(long, default_value_t = 1)]
     frames: u32,
     /// The slice plane's coordinate (default: the middle of the bounds).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     slice_at: Option<f32>,
     /// Print per frame, as JSON lines, the exposure and each object's position, pixel
     /// count and mean linear radiance.
@@ -77,8 +77,19 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
         bail!("--reference is for --view slice");
     }
     let loaded = show.load()?;
-    let vol = loaded.volume();
+    let volumes = loaded.tiles();
+    let tiles: Vec<Tile<'_>> = volumes
+        .iter()
+        .map(|(volume, min, max)| Tile {
+            volume,
+            min: *min,
+            max: *max,
+        })
+        .collect();
     let reference = loaded.reference();
+    if reference.is_some() && tiles.len() > 1 {
+        bail!("--reference compares one volume with another; name one tile's .irv, not an index");
+    }
     let mesh = &loaded.mesh;
     let transfer = args
         .object_transfer
@@ -131,10 +142,10 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
     if args.frames == 0 {
         bail!("--frames must be at least 1");
     }
-    let (min, max) = vol.bounds();
+    let (min, max) = loaded.bounds();
     let camera = match show.camera()? {
         Some(c) => c,
-        None => loaded.default_camera(&vol),
+        None => loaded.default_camera(&loaded.central_volume()),
     };
     let axis = show.slice_axis.index();
     let view = args.view.view(|| {
@@ -145,14 +156,19 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
         )
     });
     let gpu = Gpu::new(false)?;
+    let samples: usize = tiles.iter().map(|t| t.volume.file().sample_count()).sum();
     eprintln!(
-        "render: {} ({:?}), {} triangles, {} samples",
+        "render: {} ({:?}), {} triangles, {samples} samples{}",
         gpu.adapter.name,
         gpu.adapter.device_type,
         mesh.len() / 3,
-        vol.file().sample_count()
+        if tiles.len() > 1 {
+            format!(" in {} tiles", tiles.len())
+        } else {
+            String::new()
+        }
     );
-    let renderer = Renderer::new(&gpu, &vol, mesh)?;
+    let renderer = Renderer::tiled(&gpu, &tiles, mesh)?;
     let mut settings = FrameSettings {
         width: args.width,
         height: args.height,
@@ -172,7 +188,7 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
             };
             settings.objects[0].position = a.lerp(b, t);
         }
-        let img = renderer.render(&gpu, &vol, &settings)?;
+        let img = renderer.render_tiled(&gpu, &tiles, &settings)?;
         let out = if args.frames > 1 {
             let stem = args
                 .output

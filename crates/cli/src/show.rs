@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use irv_format::AlignedBytes;
 use irv_render::{Camera, Mesh, ObjectShading, Slice, SliceShows, View};
-use irv_runtime::{Mode, Volume};
+use irv_runtime::{Mode, Volume, VolumeSet};
 use irv_sh::glam::{Vec2, Vec3};
 
 /// The arguments `irv render` and `irv view` share.
@@ -15,7 +15,8 @@ use irv_sh::glam::{Vec2, Vec3};
 pub(crate) struct ShowArgs {
     /// The glTF scene the volume was baked from.
     pub(crate) scene: PathBuf,
-    /// The baked `.irv` volume.
+    /// The baked `.irv` volume, or a tiled bake's `.irvset` index (`render`: every tile,
+    /// each lighting the scene in its own box).
     #[arg(long)]
     pub(crate) volume: PathBuf,
     /// Interpolation mode (scene, objects, slice; `view`: M cycles).
@@ -24,7 +25,7 @@ pub(crate) struct ShowArgs {
     /// Camera `EX,EY,EZ:TX,TY,TZ[:FOV]`: eye, target, vertical field of view in degrees
     /// (default 60); `view` orbits about its target. Default: inside the volume's bounds
     /// near its -z face, looking +z (`view`: turning about the centre).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub(crate) camera: Option<String>,
     /// Exposure (radiance multiplier before the tone curve). Default: automatic, the
     /// volume's median sample brightness to mid-grey.
@@ -36,7 +37,7 @@ pub(crate) struct ShowArgs {
     /// The moving object's straight path `X,Y,Z:X,Y,Z`: `render` moves the first
     /// `--object` along it over `--frames`; `view` travels it back and forth (default:
     /// across the bounds' longest horizontal side, through the centre).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub(crate) path: Option<String>,
     /// A glTF mesh for the moving objects instead of a sphere (centred on its bounds'
     /// centre).
@@ -148,10 +149,20 @@ pub(crate) fn slice<'r>(
     }
 }
 
+/// `--volume`, read and validated.
+enum Volumes {
+    /// A `.irv` file's bytes.
+    One(AlignedBytes),
+    /// A tile index with every tile loaded.
+    Tiles(Box<VolumeSet>),
+}
+
 /// The files [`ShowArgs`] names, read and validated.
 pub(crate) struct Loaded {
-    /// The volume's bytes (validated: [`Loaded::volume`] views them).
-    volume: AlignedBytes,
+    /// What `--volume` names: [`Loaded::volume`] and [`Loaded::tiles`] view it.
+    volume: Volumes,
+    /// `--volume` as given, for messages.
+    volume_path: PathBuf,
     /// The reference volume's, when given.
     reference: Option<AlignedBytes>,
     /// The scene as the renderer draws it.
@@ -163,9 +174,77 @@ pub(crate) struct Loaded {
 }
 
 impl Loaded {
-    /// The volume.
-    pub(crate) fn volume(&self) -> Volume<'_> {
-        Volume::from_bytes(self.volume.as_bytes()).expect("validated when loaded")
+    /// The volume, where `--volume` names one file.
+    pub(crate) fn volume(&self) -> Result<Volume<'_>> {
+        match &self.volume {
+            Volumes::One(bytes) => {
+                Ok(Volume::from_bytes(bytes.as_bytes()).expect("validated when loaded"))
+            }
+            Volumes::Tiles(_) => bail!(
+                "{} is a tile index; this command shows one volume (`irv render` takes an \
+                 index, or name one tile's .irv)",
+                self.volume_path.display()
+            ),
+        }
+    }
+
+    /// The volumes with the boxes they light: one volume everywhere, or each tile of an
+    /// index in its box, the index's outer sides pushed to infinity so that the scene
+    /// beyond them is lit by the nearest tile (as a volume answers outside its bounds).
+    pub(crate) fn tiles(&self) -> Vec<(Volume<'_>, Vec3, Vec3)> {
+        match &self.volume {
+            Volumes::One(_) => {
+                let v = self.volume().expect("one volume");
+                vec![(v, Vec3::NEG_INFINITY, Vec3::INFINITY)]
+            }
+            Volumes::Tiles(set) => {
+                let index = set.index();
+                index
+                    .tiles
+                    .iter()
+                    .enumerate()
+                    .map(|(i, t)| {
+                        let mut lo = Vec3::from_array(t.bounds.min);
+                        let mut hi = Vec3::from_array(t.bounds.max);
+                        for a in 0..3 {
+                            if t.index[a] == 0 {
+                                lo[a] = f32::NEG_INFINITY;
+                            }
+                            if t.index[a] + 1 == index.tiles_per_axis[a] {
+                                hi[a] = f32::INFINITY;
+                            }
+                        }
+                        let v = set.volume(i).expect("every tile loaded").clone();
+                        (v, lo, hi)
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// The bounds of the volume or of the index.
+    pub(crate) fn bounds(&self) -> (Vec3, Vec3) {
+        match &self.volume {
+            Volumes::One(_) => self.volume().expect("one volume").bounds(),
+            Volumes::Tiles(set) => {
+                let b = set.index().bounds;
+                (Vec3::from_array(b.min), Vec3::from_array(b.max))
+            }
+        }
+    }
+
+    /// The volume, or the index's tile at its centre: what frames the default view.
+    pub(crate) fn central_volume(&self) -> Volume<'_> {
+        match &self.volume {
+            Volumes::One(_) => self.volume().expect("one volume"),
+            Volumes::Tiles(set) => {
+                let (lo, hi) = self.bounds();
+                set.volume_at(0.5 * (lo + hi))
+                    .map(|(_, v)| v.clone())
+                    .or_else(|| set.volume(0).cloned())
+                    .expect("every tile loaded")
+            }
+        }
     }
 
     /// The reference volume, when given.
@@ -197,7 +276,11 @@ impl ShowArgs {
         if !(self.max_error.is_finite() && self.max_error > 0.0) {
             bail!("--max-error must be a positive number");
         }
-        let volume = load_volume(&self.volume)?;
+        let volume = if self.volume.extension().is_some_and(|e| e == "irvset") {
+            Volumes::Tiles(Box::new(load_tiles(&self.volume)?))
+        } else {
+            Volumes::One(load_volume(&self.volume)?)
+        };
         let reference = self.reference.as_deref().map(load_volume).transpose()?;
         let scene = irv_bake::Scene::load(&self.scene)?;
         let object_mesh = self
@@ -207,6 +290,7 @@ impl ShowArgs {
             .transpose()?;
         Ok(Loaded {
             volume,
+            volume_path: self.volume.clone(),
             reference,
             mesh: scene_mesh(&scene),
             object_mesh,
@@ -411,6 +495,18 @@ pub(crate) fn load_transfer(path: &Path) -> Result<AlignedBytes> {
     irv_format::Transfer::from_bytes(bytes.as_bytes())
         .with_context(|| format!("{} is not a valid transfer file", path.display()))?;
     Ok(bytes)
+}
+
+/// Reads a tile index and every tile beside it, each checked against the index and
+/// validated.
+fn load_tiles(path: &Path) -> Result<VolumeSet> {
+    let mut set = VolumeSet::open(path, usize::MAX)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let b = set.index().bounds;
+    set.request(Vec3::from_array(b.min), Vec3::from_array(b.max));
+    set.load_requested()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(set)
 }
 
 /// Reads and validates a `.irv` file.

@@ -724,7 +724,7 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
         .transpose()?
         .unwrap_or_default();
     let loaded = show.load()?;
-    let volume = loaded.volume();
+    let volume = loaded.volume()?;
     let reference = loaded.reference();
     let mesh = &loaded.mesh;
     let (min, max) = volume.bounds();

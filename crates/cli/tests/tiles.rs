@@ -283,3 +283,72 @@ fn irv_query_reads_a_tiled_bake_across_its_tile_borders() {
         assert_eq!(walk[k], own, "x = {x}");
     }
 }
+
+#[test]
+fn irv_render_lights_each_part_of_the_scene_from_its_own_tile() {
+    let dir = scratch("render");
+    let c = config(&dir, CONFIG);
+    let out = dir.join("world.irvset");
+    ok(bake(&c, &out, &[]));
+    let set = TileSet::from_json(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let scene = root().join("assets/scenes/doorway-room.gltf");
+    let render = |volume: &Path, png: &Path| {
+        ok(irv(&[
+            "render",
+            scene.to_str().unwrap(),
+            "--volume",
+            volume.to_str().unwrap(),
+            "--camera",
+            "1.0,2.2,0.5:3.6,1.0,4.0:70",
+            "--exposure",
+            "0.002",
+            "--width",
+            "96",
+            "--height",
+            "72",
+            "-o",
+            png.to_str().unwrap(),
+        ]));
+        image::open(png).unwrap().to_rgba8().into_raw()
+    };
+    let whole = render(&out, &dir.join("set.png"));
+    let own: Vec<Vec<u8>> = set
+        .tiles
+        .iter()
+        .enumerate()
+        .map(|(i, t)| render(&dir.join(&t.file), &dir.join(format!("tile{i}.png"))))
+        .collect();
+    // Every pixel is what one tile alone draws there (no hole, no mixture), and the view
+    // takes in several tiles.
+    let mut used = vec![0usize; own.len()];
+    for (k, px) in whole.chunks_exact(4).enumerate() {
+        let from = own
+            .iter()
+            .position(|o| &o[4 * k..4 * k + 4] == px)
+            .unwrap_or_else(|| panic!("pixel {k} ({px:?}) is no tile's"));
+        used[from] += 1;
+    }
+    assert!(
+        used.iter().filter(|&&n| n > 100).count() >= 2,
+        "pixels per tile: {used:?}"
+    );
+    // A reference is for one volume.
+    let refused = irv(&[
+        "render",
+        scene.to_str().unwrap(),
+        "--volume",
+        out.to_str().unwrap(),
+        "--view",
+        "slice",
+        "--reference",
+        dir.join(&set.tiles[0].file).to_str().unwrap(),
+        "-o",
+        dir.join("refused.png").to_str().unwrap(),
+    ]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("index"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+}

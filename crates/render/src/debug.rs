@@ -27,18 +27,28 @@ pub const DEBUG_ALBEDO: f32 = 0.8;
 /// [`DEBUG_ALBEDO`] surface, goes to 0.5 before the tone curve. Deterministic, and the
 /// median ignores the few samples next to a light. 1 for a volume with no light.
 pub fn auto_exposure(volume: &Volume<'_>) -> f32 {
-    let file = volume.file();
-    let mut lum: Vec<f32> = (0..file.sample_count())
-        .filter(|&s| file.validity()[s] & validity::VALID != 0)
-        .map(|s| {
-            let p = Vec3::from_array(file.positions()[s]);
-            let sh = volume.sample::<9>(p, Mode::Nearest);
-            let mean = [Vec3::X, Vec3::Y, Vec3::Z]
-                .iter()
-                .map(|&n| sh.irradiance(n) + sh.irradiance(-n))
-                .sum::<Vec3>()
-                / 6.0;
-            luminance(mean) * DEBUG_ALBEDO / core::f32::consts::PI
+    auto_exposure_over(&[volume])
+}
+
+/// [`auto_exposure`] of several volumes together (the tiles of a tiled bake): the median
+/// over all their valid samples.
+pub fn auto_exposure_over(volumes: &[&Volume<'_>]) -> f32 {
+    let mut lum: Vec<f32> = volumes
+        .iter()
+        .flat_map(|volume| {
+            let file = volume.file();
+            (0..file.sample_count())
+                .filter(move |&s| file.validity()[s] & validity::VALID != 0)
+                .map(move |s| {
+                    let p = Vec3::from_array(file.positions()[s]);
+                    let sh = volume.sample::<9>(p, Mode::Nearest);
+                    let mean = [Vec3::X, Vec3::Y, Vec3::Z]
+                        .iter()
+                        .map(|&n| sh.irradiance(n) + sh.irradiance(-n))
+                        .sum::<Vec3>()
+                        / 6.0;
+                    luminance(mean) * DEBUG_ALBEDO / core::f32::consts::PI
+                })
         })
         .filter(|l| l.is_finite() && *l > 0.0)
         .collect();

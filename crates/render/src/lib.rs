@@ -11,7 +11,8 @@
 //!   [`Image`] comes back with its linear radiance and the objects' coverage, which the
 //!   tests and `irv render --stats` read. [`Renderer::with_format`] and
 //!   [`Renderer::draw`] put the same frame into a target of the caller's (a window's
-//!   surface, an engine's frame) instead.
+//!   surface, an engine's frame) instead. [`Renderer::tiled`] lights the scene from
+//!   several volumes, each in its own box ([`Tile`]: the tiles of a tiled bake).
 
 use std::fmt;
 
@@ -23,7 +24,9 @@ mod renderer;
 pub use camera::Camera;
 pub use debug::{Slice, SliceShows};
 pub use mesh::Mesh;
-pub use renderer::{FrameSettings, Gpu, Image, Object, ObjectShading, RENDER_WGSL, Renderer, View};
+pub use renderer::{
+    FrameSettings, Gpu, Image, Object, ObjectShading, RENDER_WGSL, Renderer, Tile, View,
+};
 /// The wgpu the renderer is built on, so that callers drawing into their own targets use
 /// the same version.
 pub use wgpu;
@@ -105,6 +108,43 @@ pub struct GpuVolume {
 impl GpuVolume {
     /// Uploads `volume`.
     pub fn new(device: &wgpu::Device, volume: &Volume<'_>) -> Result<Self, RenderError> {
+        Self::with_layout(device, volume, &Self::bind_group_layout(device))
+    }
+
+    /// The layout of group 0 as [`new`](Self::new) makes it.
+    pub fn bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = (0..7)
+            .map(|binding| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::VERTEX
+                    | wgpu::ShaderStages::FRAGMENT
+                    | wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: if binding == 0 {
+                        wgpu::BufferBindingType::Uniform
+                    } else {
+                        wgpu::BufferBindingType::Storage { read_only: true }
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("irv volume"),
+            entries: &entries,
+        })
+    }
+
+    /// Uploads `volume` with a bind group of `layout` (one from
+    /// [`bind_group_layout`](Self::bind_group_layout)), so that several volumes share one
+    /// pipeline layout.
+    pub fn with_layout(
+        device: &wgpu::Device,
+        volume: &Volume<'_>,
+        layout: &wgpu::BindGroupLayout,
+    ) -> Result<Self, RenderError> {
         let file = volume.file();
         let r = file.record();
         let n = file.sample_count();
@@ -213,28 +253,6 @@ impl GpuVolume {
             )?,
             buffer("gradients", bytemuck::cast_slice(&gradients), storage)?,
         ];
-        let entries: Vec<wgpu::BindGroupLayoutEntry> = (0..7)
-            .map(|binding| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::VERTEX
-                    | wgpu::ShaderStages::FRAGMENT
-                    | wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: if binding == 0 {
-                        wgpu::BufferBindingType::Uniform
-                    } else {
-                        wgpu::BufferBindingType::Storage { read_only: true }
-                    },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            })
-            .collect();
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("irv volume"),
-            entries: &entries,
-        });
         let bind_entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
             .enumerate()
@@ -245,11 +263,11 @@ impl GpuVolume {
             .collect();
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("irv volume"),
-            layout: &layout,
+            layout,
             entries: &bind_entries,
         });
         Ok(Self {
-            layout,
+            layout: layout.clone(),
             bind_group,
             bytes: total,
         })

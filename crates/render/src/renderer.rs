@@ -342,6 +342,8 @@ const SHADE_PROBE_FLAGS: u32 = 4;
 const SHADE_OBJECT_PRT: u32 = 5;
 /// `vec4`s of per-draw constants: `ObjectConstants` (29) or `PrtConstants` (37).
 const DRAW_CONSTANTS: usize = 37;
+/// `u32`s of a draw's uniforms before its constants: model, kind, rotation, clip box.
+const DRAW_HEADER: usize = 20;
 
 const DISPLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
@@ -350,10 +352,62 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Probe spheres' radius as a fraction of the smallest leaf side at the probe.
 const PROBE_SCALE: f32 = 0.12;
 
-/// A scene and a volume on the GPU, ready to render frames.
+/// A volume and the part of space it lights, for frames lit by several volumes (the
+/// tiles of a tiled bake, as `irv_runtime::VolumeSet` reads them): the scene and the
+/// per-pixel objects take their irradiance at a point in `[min, max)` (per axis) from
+/// `volume`. Boxes that partition space, infinite on the outer sides, light every
+/// point from exactly one volume.
+#[derive(Clone, Copy, Debug)]
+pub struct Tile<'v> {
+    /// The volume.
+    pub volume: &'v Volume<'v>,
+    /// The box's lower corner (included).
+    pub min: Vec3,
+    /// Its upper corner (excluded).
+    pub max: Vec3,
+}
+
+impl<'v> Tile<'v> {
+    /// `volume` lighting all of space.
+    pub fn everywhere(volume: &'v Volume<'v>) -> Self {
+        Self {
+            volume,
+            min: Vec3::NEG_INFINITY,
+            max: Vec3::INFINITY,
+        }
+    }
+
+    /// Whether `p` lies in the box.
+    pub fn holds(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmplt(self.max).all()
+    }
+
+    /// The box as the shader compares with it: infinities as the largest floats, which
+    /// every finite point lies within.
+    fn clip(&self) -> (Vec3, Vec3) {
+        (self.min.max(Vec3::MIN), self.max.min(Vec3::MAX))
+    }
+}
+
+/// A draw's clip box that holds every point.
+const UNCLIPPED: (Vec3, Vec3) = (Vec3::MIN, Vec3::MAX);
+
+/// One volume on the GPU with what its debug views draw, and the box it lights.
+#[derive(Debug)]
+struct Layer {
+    volume: GpuVolume,
+    min: Vec3,
+    max: Vec3,
+    probes: wgpu::Buffer,
+    probe_count: u32,
+    cells: wgpu::Buffer,
+    cell_vertices: u32,
+}
+
+/// A scene and its volumes on the GPU, ready to render frames.
 #[derive(Debug)]
 pub struct Renderer {
-    volume: GpuVolume,
+    layers: Vec<Layer>,
     frame_layout: wgpu::BindGroupLayout,
     draw_layout: wgpu::BindGroupLayout,
     mesh_pipeline: wgpu::RenderPipeline,
@@ -361,10 +415,6 @@ pub struct Renderer {
     line_pipeline: wgpu::RenderPipeline,
     scene: GpuMesh,
     probe_sphere: GpuMesh,
-    probes: wgpu::Buffer,
-    probe_count: u32,
-    cells: wgpu::Buffer,
-    cell_vertices: u32,
     auto_exposure: f32,
     display_format: wgpu::TextureFormat,
 }
@@ -395,9 +445,35 @@ impl Renderer {
         scene: &Mesh,
         display_format: wgpu::TextureFormat,
     ) -> Result<Self, RenderError> {
+        Self::with_tiles(gpu, &[Tile::everywhere(volume)], scene, display_format)
+    }
+
+    /// [`new`](Self::new) for a scene lit by several volumes, each in its own box:
+    /// frames come from [`render_tiled`](Self::render_tiled) with the same tiles.
+    pub fn tiled(gpu: &Gpu, tiles: &[Tile<'_>], scene: &Mesh) -> Result<Self, RenderError> {
+        Self::with_tiles(gpu, tiles, scene, DISPLAY_FORMAT)
+    }
+
+    fn with_tiles(
+        gpu: &Gpu,
+        tiles: &[Tile<'_>],
+        scene: &Mesh,
+        display_format: wgpu::TextureFormat,
+    ) -> Result<Self, RenderError> {
+        if tiles.is_empty() {
+            return Err(RenderError::BadSettings(
+                "a renderer needs at least one volume".into(),
+            ));
+        }
+        if let Some(t) = tiles.iter().find(|t| !(t.min.cmplt(t.max).all())) {
+            return Err(RenderError::BadSettings(format!(
+                "a tile's box {} .. {} is empty",
+                t.min, t.max
+            )));
+        }
         let device = &gpu.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let gpu_volume = GpuVolume::new(device, volume)?;
+        let volume_layout = GpuVolume::bind_group_layout(device);
         let uniform = |binding| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
@@ -429,7 +505,7 @@ impl Renderer {
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("irv render"),
             bind_group_layouts: &[
-                Some(&gpu_volume.layout),
+                Some(&volume_layout),
                 Some(&frame_layout),
                 Some(&draw_layout),
             ],
@@ -504,10 +580,23 @@ impl Renderer {
                 usage: wgpu::BufferUsages::STORAGE,
             })
         };
-        let probe_data = debug::probe_instances(volume, PROBE_SCALE);
-        let cell_data = debug::cell_lines(volume);
+        let mut layers = Vec::with_capacity(tiles.len());
+        for tile in tiles {
+            let probe_data = debug::probe_instances(tile.volume, PROBE_SCALE);
+            let cell_data = debug::cell_lines(tile.volume);
+            layers.push(Layer {
+                volume: GpuVolume::with_layout(device, tile.volume, &volume_layout)?,
+                min: tile.min,
+                max: tile.max,
+                probes: storage_buffer("probes", &probe_data),
+                probe_count: probe_data.len() as u32,
+                cells: storage_buffer("cells", &cell_data),
+                cell_vertices: cell_data.len() as u32,
+            });
+        }
+        let volumes: Vec<&Volume<'_>> = tiles.iter().map(|t| t.volume).collect();
         let renderer = Self {
-            volume: gpu_volume,
+            layers,
             frame_layout,
             draw_layout,
             mesh_pipeline,
@@ -515,11 +604,7 @@ impl Renderer {
             line_pipeline,
             scene: GpuMesh::new(device, scene, "scene"),
             probe_sphere: GpuMesh::new(device, &Mesh::sphere(1.0, 6, Vec3::ONE), "probe sphere"),
-            probes: storage_buffer("probes", &probe_data),
-            probe_count: probe_data.len() as u32,
-            cells: storage_buffer("cells", &cell_data),
-            cell_vertices: cell_data.len() as u32,
-            auto_exposure: debug::auto_exposure(volume),
+            auto_exposure: debug::auto_exposure_over(&volumes),
             display_format,
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -543,7 +628,7 @@ impl Renderer {
         frame: &FrameSettings<'_>,
         target: &wgpu::TextureView,
     ) -> Result<f32, RenderError> {
-        let rec = self.record(gpu, volume, frame, Some(target))?;
+        let rec = self.record(gpu, &[Tile::everywhere(volume)], frame, Some(target))?;
         gpu.queue.submit([rec.encoder.finish()]);
         if let Some(e) = pollster::block_on(rec.scope.pop()) {
             return Err(RenderError::Gpu(e.to_string()));
@@ -556,10 +641,23 @@ impl Renderer {
     fn record(
         &self,
         gpu: &Gpu,
-        volume: &Volume<'_>,
+        tiles: &[Tile<'_>],
         frame: &FrameSettings<'_>,
         target: Option<&wgpu::TextureView>,
     ) -> Result<Recorded, RenderError> {
+        if tiles.len() != self.layers.len()
+            || tiles
+                .iter()
+                .zip(&self.layers)
+                .any(|(t, l)| t.min != l.min || t.max != l.max)
+        {
+            return Err(RenderError::BadSettings(format!(
+                "{} volume(s) given; this renderer was made with {}, and a frame takes the \
+                 same ones in the same boxes",
+                tiles.len(),
+                self.layers.len()
+            )));
+        }
         let (w, h) = (frame.width, frame.height);
         let max = gpu.device.limits().max_texture_dimension_2d;
         if w == 0 || h == 0 || w > max || h > max {
@@ -622,26 +720,31 @@ impl Renderer {
             }],
         });
 
-        // The draws: (pipeline, bind group, vertices, instances).
-        let mut owned_meshes: Vec<GpuMesh> = Vec::new();
-        let mut draws: Vec<(&wgpu::RenderPipeline, wgpu::BindGroup, u32, u32)> = Vec::new();
+        // The draws: (layer, pipeline, bind group, vertices, instances), the layer's
+        // volume at group 0.
+        let mut draws: Vec<(usize, &wgpu::RenderPipeline, wgpu::BindGroup, u32, u32)> = Vec::new();
         let draw_group = |model: [f32; 4],
                           rotation: Quat,
                           kind: u32,
                           id: u32,
+                          clip: (Vec3, Vec3),
                           k: Option<&[f32]>,
                           vertices: &wgpu::Buffer,
                           instances: &wgpu::Buffer| {
-            let mut data = [0u32; 12 + 4 * DRAW_CONSTANTS];
+            let mut data = [0u32; DRAW_HEADER + 4 * DRAW_CONSTANTS];
             for i in 0..4 {
                 data[i] = model[i].to_bits();
                 data[8 + i] = rotation.to_array()[i].to_bits();
             }
             data[4] = kind;
             data[5] = id;
+            for i in 0..3 {
+                data[12 + i] = clip.0[i].to_bits();
+                data[16 + i] = clip.1[i].to_bits();
+            }
             if let Some(k) = k {
                 for (i, v) in k.iter().take(4 * DRAW_CONSTANTS).enumerate() {
-                    data[12 + i] = v.to_bits();
+                    data[DRAW_HEADER + i] = v.to_bits();
                 }
             }
             let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -669,63 +772,105 @@ impl Renderer {
             })
         };
         let identity = [0.0, 0.0, 0.0, 1.0];
-        draws.push((
-            &self.mesh_pipeline,
-            draw_group(
-                identity,
-                Quat::IDENTITY,
-                SHADE_VOLUME_PER_PIXEL,
-                0,
-                None,
-                &self.scene.vertices,
-                &self.probes,
-            ),
-            self.scene.count,
-            1,
-        ));
-        match frame.view {
-            View::Probes | View::Validity => {
-                let kind = if matches!(frame.view, View::Probes) {
-                    SHADE_PROBE_IRRADIANCE
-                } else {
-                    SHADE_PROBE_FLAGS
-                };
-                draws.push((
-                    &self.probe_pipeline,
-                    draw_group(
-                        identity,
-                        Quat::IDENTITY,
-                        kind,
-                        0,
-                        None,
-                        &self.probe_sphere.vertices,
-                        &self.probes,
-                    ),
-                    self.probe_sphere.count,
-                    self.probe_count,
-                ));
-            }
-            View::Cells => draws.push((
-                &self.line_pipeline,
+        for (l, (layer, tile)) in self.layers.iter().zip(tiles).enumerate() {
+            let clip = tile.clip();
+            draws.push((
+                l,
+                &self.mesh_pipeline,
                 draw_group(
                     identity,
                     Quat::IDENTITY,
-                    SHADE_UNLIT,
+                    SHADE_VOLUME_PER_PIXEL,
                     0,
+                    clip,
                     None,
-                    &self.probe_sphere.vertices,
-                    &self.cells,
+                    &self.scene.vertices,
+                    &layer.probes,
                 ),
-                self.cell_vertices,
+                self.scene.count,
                 1,
-            )),
-            View::Slice(slice) => {
-                let mesh =
-                    debug::slice_mesh(volume, &slice, frame.mode, exposure, frame.camera.eye);
-                owned_meshes.push(GpuMesh::new(device, &mesh, "slice"));
+            ));
+            match frame.view {
+                View::Probes | View::Validity => {
+                    let kind = if matches!(frame.view, View::Probes) {
+                        SHADE_PROBE_IRRADIANCE
+                    } else {
+                        SHADE_PROBE_FLAGS
+                    };
+                    draws.push((
+                        l,
+                        &self.probe_pipeline,
+                        draw_group(
+                            identity,
+                            Quat::IDENTITY,
+                            kind,
+                            0,
+                            UNCLIPPED,
+                            None,
+                            &self.probe_sphere.vertices,
+                            &layer.probes,
+                        ),
+                        self.probe_sphere.count,
+                        layer.probe_count,
+                    ));
+                }
+                View::Cells => draws.push((
+                    l,
+                    &self.line_pipeline,
+                    draw_group(
+                        identity,
+                        Quat::IDENTITY,
+                        SHADE_UNLIT,
+                        0,
+                        UNCLIPPED,
+                        None,
+                        &self.probe_sphere.vertices,
+                        &layer.cells,
+                    ),
+                    layer.cell_vertices,
+                    1,
+                )),
+                View::Slice(slice) => {
+                    // Each tile draws the plane over its own bounds, kept to its box; a
+                    // tile the plane misses draws none (its bounds would move it).
+                    let (lo, hi) = tile.volume.bounds();
+                    let a = slice.axis.min(2);
+                    let spans = tiles.len() == 1
+                        || (slice.at >= tile.min[a]
+                            && slice.at < tile.max[a]
+                            && slice.at >= lo[a]
+                            && slice.at <= hi[a]);
+                    if spans {
+                        let mesh = debug::slice_mesh(
+                            tile.volume,
+                            &slice,
+                            frame.mode,
+                            exposure,
+                            frame.camera.eye,
+                        );
+                        let mesh = GpuMesh::new(device, &mesh, "slice");
+                        draws.push((
+                            l,
+                            &self.mesh_pipeline,
+                            draw_group(
+                                identity,
+                                Quat::IDENTITY,
+                                SHADE_UNLIT,
+                                0,
+                                clip,
+                                None,
+                                &mesh.vertices,
+                                &layer.probes,
+                            ),
+                            mesh.count,
+                            1,
+                        ));
+                    }
+                }
+                View::Lit => {}
             }
-            View::Lit => {}
         }
+        let rotator = irv_sh::ShRotator::new(3).expect("3 bands");
         for (k, object) in frame.objects.iter().enumerate() {
             if !object.position.is_finite() || !object.rotation.is_finite() {
                 return Err(RenderError::BadSettings(format!(
@@ -742,13 +887,9 @@ impl Renderer {
                     object.mesh.len()
                 )));
             }
-            owned_meshes.push(GpuMesh::new(device, &object.mesh, "object"));
-        }
-        // PRT objects read their transfer vectors where other draws read instances.
-        let transfers: Vec<Option<wgpu::Buffer>> = frame
-            .objects
-            .iter()
-            .map(|o| match (&o.shading, &o.transfer) {
+            let mesh = GpuMesh::new(device, &object.mesh, "object");
+            // PRT objects read their transfer vectors where other draws read instances.
+            let transfer = match (&object.shading, &object.transfer) {
                 (ObjectShading::Prt, Some(t)) if !t.is_empty() => {
                     // 7 vec4 per vertex: 27 floats and one of padding.
                     let mut padded = Vec::with_capacity(t.len() / 27 * 28);
@@ -765,31 +906,16 @@ impl Renderer {
                     )
                 }
                 _ => None,
-            })
-            .collect();
-        let rotator = irv_sh::ShRotator::new(3).expect("3 bands");
-        // Draws over the owned meshes, now that they no longer move.
-        let mut owned = owned_meshes.iter();
-        if let View::Slice(_) = frame.view {
-            let mesh = owned.next().expect("the slice mesh was pushed first");
-            draws.push((
-                &self.mesh_pipeline,
-                draw_group(
-                    identity,
-                    Quat::IDENTITY,
-                    SHADE_UNLIT,
-                    0,
-                    None,
-                    &mesh.vertices,
-                    &self.probes,
-                ),
-                mesh.count,
-                1,
-            ));
-        }
-        let path = irv_runtime::PathLighting::new(volume.file());
-        for (k, (object, mesh)) in frame.objects.iter().zip(owned).enumerate() {
+            };
+            // Lit as a whole from the tile holding its centre (the one a
+            // `VolumeSet` answers from there).
+            let home = tiles
+                .iter()
+                .position(|t| t.holds(object.position))
+                .unwrap_or(0);
+            let volume = tiles[home].volume;
             // The object's lighting: from the volume at its centroid, or from the path.
+            let path = irv_runtime::PathLighting::new(volume.file());
             let lighting = match (object.path_time, &path) {
                 (None, _) => volume.object_lighting::<9>(object.position, frame.mode),
                 (Some(t), Some(p)) if t.is_finite() => {
@@ -806,7 +932,7 @@ impl Renderer {
                     )));
                 }
             };
-            let (kind, constants) = match (object.shading, &transfers[k]) {
+            let (kind, constants) = match (object.shading, &transfer) {
                 (ObjectShading::PerVertex, _) | (ObjectShading::Prt, None) => (
                     SHADE_OBJECT_PER_VERTEX,
                     Some(lighting.constants().to_floats().to_vec()),
@@ -833,20 +959,31 @@ impl Renderer {
                 }
             };
             let p = object.position;
-            draws.push((
-                &self.mesh_pipeline,
-                draw_group(
-                    [p.x, p.y, p.z, 1.0],
-                    object.rotation.normalize(),
-                    kind,
-                    k as u32 + 1,
-                    constants.as_deref(),
-                    &mesh.vertices,
-                    transfers[k].as_ref().unwrap_or(&self.probes),
-                ),
-                mesh.count,
-                1,
-            ));
+            // Per pixel, like the scene, each tile shades the part in its box; otherwise
+            // the object is drawn once, from its home tile.
+            let passes: Vec<(usize, (Vec3, Vec3))> = if kind == SHADE_VOLUME_PER_PIXEL {
+                tiles.iter().map(|t| t.clip()).enumerate().collect()
+            } else {
+                vec![(home, UNCLIPPED)]
+            };
+            for (l, clip) in passes {
+                draws.push((
+                    l,
+                    &self.mesh_pipeline,
+                    draw_group(
+                        [p.x, p.y, p.z, 1.0],
+                        object.rotation.normalize(),
+                        kind,
+                        k as u32 + 1,
+                        clip,
+                        constants.as_deref(),
+                        &mesh.vertices,
+                        transfer.as_ref().unwrap_or(&self.layers[l].probes),
+                    ),
+                    mesh.count,
+                    1,
+                ));
+            }
         }
 
         let texture = |format, usage, what| {
@@ -924,11 +1061,15 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_bind_group(0, &self.volume.bind_group, &[]);
             pass.set_bind_group(1, &frame_group, &[]);
-            for (pipeline, group, vertices, instances) in &draws {
+            let mut bound = None;
+            for (layer, pipeline, group, vertices, instances) in &draws {
                 if *vertices == 0 || *instances == 0 {
                     continue;
+                }
+                if bound != Some(*layer) {
+                    pass.set_bind_group(0, &self.layers[*layer].volume.bind_group, &[]);
+                    bound = Some(*layer);
                 }
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(2, group, &[]);
@@ -952,6 +1093,20 @@ impl Renderer {
         volume: &Volume<'_>,
         frame: &FrameSettings<'_>,
     ) -> Result<Image, RenderError> {
+        self.render_tiled(gpu, &[Tile::everywhere(volume)], frame)
+    }
+
+    /// [`render`](Self::render) for a renderer made by [`tiled`](Self::tiled): `tiles`
+    /// are the ones it was made with, in the same order. Each tile draws the scene's
+    /// points in its box; the depth test keeps the nearest, so the tiles together draw
+    /// each pixel once. An object lit per vertex or by PRT is lit as a whole from the tile
+    /// holding its centre.
+    pub fn render_tiled(
+        &self,
+        gpu: &Gpu,
+        tiles: &[Tile<'_>],
+        frame: &FrameSettings<'_>,
+    ) -> Result<Image, RenderError> {
         let bgra = match self.display_format {
             wgpu::TextureFormat::Rgba8UnormSrgb | wgpu::TextureFormat::Rgba8Unorm => false,
             wgpu::TextureFormat::Bgra8UnormSrgb | wgpu::TextureFormat::Bgra8Unorm => true,
@@ -968,7 +1123,7 @@ impl Renderer {
             linear,
             exposure,
             scope,
-        } = self.record(gpu, volume, frame, None)?;
+        } = self.record(gpu, tiles, frame, None)?;
         let display = display.expect("record made the display target");
         let (w, h) = (frame.width, frame.height);
         let device = &gpu.device;

@@ -8,7 +8,7 @@ use irv_format::layout::validity;
 use irv_format::{AlignedBytes, Coefficients, Encoding, Metadata, VolumeData};
 use irv_render::{
     Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, RenderError, Renderer, Slice,
-    SliceShows, View,
+    SliceShows, Tile, View,
 };
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
@@ -699,4 +699,120 @@ fn objects_can_be_lit_from_path_samples_instead_of_the_volume() {
         render_with(None, Some(1.0)),
         Err(RenderError::BadSettings(_))
     ));
+}
+
+/// Tiles lighting `x < 2` and `x >= 2`, from `left` and `right`.
+fn halves<'v>(left: &'v Volume<'v>, right: &'v Volume<'v>) -> [Tile<'v>; 2] {
+    let split = Vec3::new(2.0, f32::INFINITY, f32::INFINITY);
+    [
+        Tile {
+            volume: left,
+            min: Vec3::NEG_INFINITY,
+            max: split,
+        },
+        Tile {
+            volume: right,
+            min: Vec3::new(2.0, f32::NEG_INFINITY, f32::NEG_INFINITY),
+            max: Vec3::INFINITY,
+        },
+    ]
+}
+
+#[test]
+fn one_volume_split_into_tiles_renders_the_same_image() {
+    let Some(gpu) = gpu() else { return };
+    let bytes = volume(sloped, |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let scene = floor(0.0, Vec3::new(0.8, 0.6, 0.4));
+    let whole = Renderer::new(&gpu, &vol, &scene).unwrap();
+    let tiles = halves(&vol, &vol);
+    let tiled = Renderer::tiled(&gpu, &tiles, &scene).unwrap();
+    // Objects on the split: per pixel (shaded by both tiles) and per vertex (from its
+    // centre's tile).
+    let objects = vec![
+        Object::sphere(Vec3::new(2.0, 1.0, 2.5), 0.5, ObjectShading::PerPixel),
+        Object::sphere(Vec3::new(2.1, 1.6, 1.5), 0.4, ObjectShading::PerVertex),
+    ];
+    let slice = Slice {
+        axis: 1,
+        at: 0.8,
+        shows: SliceShows::Irradiance,
+        resolution: 16,
+    };
+    for view in [View::Lit, View::Probes, View::Slice(slice)] {
+        let s = FrameSettings {
+            view,
+            ..settings(objects.clone())
+        };
+        let a = whole.render(&gpu, &vol, &s).unwrap();
+        let b = tiled.render_tiled(&gpu, &tiles, &s).unwrap();
+        assert_eq!(a.rgba8, b.rgba8, "{view:?}");
+        assert_eq!(a.linear, b.linear, "{view:?}");
+    }
+    // A frame takes the tiles the renderer was made with.
+    assert!(matches!(
+        tiled.render(&gpu, &vol, &settings(vec![])),
+        Err(RenderError::BadSettings(_))
+    ));
+}
+
+#[test]
+fn each_tile_lights_only_the_scene_in_its_box() {
+    let Some(gpu) = gpu() else { return };
+    let (red, blue) = (Vec3::new(0.5, 0.0, 0.0), Vec3::new(0.0, 0.0, 0.5));
+    let left_bytes = volume(|_| constant(red), |_| false);
+    let right_bytes = volume(|_| constant(blue), |_| false);
+    let left = Volume::from_bytes(left_bytes.as_bytes()).unwrap();
+    let right = Volume::from_bytes(right_bytes.as_bytes()).unwrap();
+    let scene = floor(0.0, Vec3::ONE);
+    let tiles = halves(&left, &right);
+    let r = Renderer::tiled(&gpu, &tiles, &scene).unwrap();
+    let objects = vec![
+        Object::sphere(Vec3::new(1.0, 1.0, 2.0), 0.3, ObjectShading::PerVertex),
+        Object::sphere(Vec3::new(3.0, 1.0, 2.0), 0.3, ObjectShading::PerVertex),
+    ];
+    let img = r
+        .render_tiled(&gpu, &tiles, &settings(objects.clone()))
+        .unwrap();
+    let whole = Renderer::new(&gpu, &left, &scene).unwrap();
+    let reference = whole.render(&gpu, &left, &settings(objects)).unwrap();
+    let floor_pixels = |img: &irv_render::Image| {
+        img.linear
+            .iter()
+            .filter(|p| p[3] == 0.0 && p[0] + p[2] > 0.0)
+            .count()
+    };
+    // No floor pixel is lost or lit twice (a mixture would show red and blue).
+    assert_eq!(floor_pixels(&img), floor_pixels(&reference));
+    let w = img.width as usize;
+    let (mut reds, mut blues) = (0, 0);
+    for (y, row) in img.linear.chunks_exact(w).enumerate() {
+        let (mut last_red, mut first_blue) = (None, None);
+        for (x, p) in row.iter().enumerate().filter(|(_, p)| p[3] == 0.0) {
+            match (p[0] > 0.0, p[2] > 0.0) {
+                (true, false) => {
+                    last_red = Some(x);
+                    reds += 1;
+                }
+                (false, true) => {
+                    first_blue = first_blue.or(Some(x));
+                    blues += 1;
+                }
+                (false, false) => {}
+                (true, true) => panic!("row {y}, column {x}: lit by both tiles: {p:?}"),
+            }
+        }
+        // The camera looks down -z: world x to the right of the image.
+        if let (Some(r), Some(b)) = (last_red, first_blue) {
+            assert!(r < b, "row {y}: red up to column {r}, blue from {b}");
+        }
+    }
+    assert!(
+        reds > 100 && blues > 100,
+        "{reds} red, {blues} blue floor pixels"
+    );
+    // Objects lit per vertex take their centre's tile.
+    let (a, b) = (img.object_mean(0).unwrap(), img.object_mean(1).unwrap());
+    assert!(a.x > 0.0 && a.z == 0.0, "{a}");
+    assert!(b.z > 0.0 && b.x == 0.0, "{b}");
 }

@@ -265,6 +265,12 @@ impl VolumeSet {
         self.slots.get(tile).is_some_and(|s| s.loaded.is_some())
     }
 
+    /// Tile `tile`'s volume, where it is loaded.
+    pub fn volume(&self, tile: usize) -> Option<&Volume<'_>> {
+        let loaded = self.slots.get(tile)?.loaded.as_ref()?;
+        Some(shorten(&loaded.volume))
+    }
+
     /// The number of the tile whose box holds `p` (half-open boxes, the last along each
     /// axis closed, as `TileSet::tile_at`), if any.
     #[inline]
