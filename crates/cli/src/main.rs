@@ -9,6 +9,7 @@ use irv_runtime::Mode;
 
 mod bake;
 mod env_sh;
+mod export;
 mod query;
 mod render;
 mod show;
@@ -49,6 +50,10 @@ enum Command {
     },
     /// Sample a volume at points read from a CSV file (`x,y,z` per line).
     Query(QueryArgs),
+    /// Convert a volume for an engine: `irv export bevy` writes Bevy's irradiance volume
+    /// (a KTX2 texture of ambient cubes) and the transform that places it.
+    #[command(subcommand)]
+    Export(export::ExportCommand),
     /// Render a baked volume (or a tiled bake's index) lighting its scene to a PNG
     /// (headless): the lit scene, moving objects, and the debug views (probes, cells,
     /// validity, slice).
@@ -198,6 +203,7 @@ fn main() -> ExitCode {
         },
         Command::Info { file, json } => volume_cmds::info(&file, json),
         Command::Query(args) => query::run(&args),
+        Command::Export(command) => export::run(&command),
         Command::Render(args) => render::run(&args),
         #[cfg(feature = "view")]
         Command::View(args) => view::run(&args),

@@ -153,6 +153,12 @@ pub enum FormatError {
         /// What is wrong.
         what: &'static str,
     },
+    /// A texture to export (KTX2, [`crate::ktx2`]) is not one the writer can encode.
+    /// Code 27.
+    Texture {
+        /// What is wrong.
+        what: &'static str,
+    },
     /// A file could not be read or written. Code 21.
     #[cfg(feature = "std")]
     Io {
@@ -192,6 +198,7 @@ impl FormatError {
             FormatError::Transfer { .. } => 24,
             FormatError::Visibility { .. } => 25,
             FormatError::TileSet { .. } => 26,
+            FormatError::Texture { .. } => 27,
             #[cfg(feature = "std")]
             FormatError::Io { .. } => 21,
         }
@@ -315,6 +322,7 @@ impl fmt::Display for FormatError {
                 what,
             } => write!(f, "tile index: {what}"),
             FormatError::TileSet { tile, what } => write!(f, "tile index, tile {tile}: {what}"),
+            FormatError::Texture { what } => write!(f, "texture: {what}"),
             #[cfg(feature = "std")]
             FormatError::Io { path, .. } => write!(f, "{}: input/output error", path.display()),
         }

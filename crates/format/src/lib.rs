@@ -26,6 +26,7 @@ mod container;
 mod crc;
 pub mod encoding;
 mod error;
+pub mod ktx2;
 pub mod layout;
 mod octree;
 mod read;

@@ -344,3 +344,91 @@ fn half_packing_saturates_and_reports_error() {
         assert!(irv_sh::half::f16_to_f32(h).is_finite());
     }
 }
+
+#[test]
+fn ambient_cube_fit_is_the_least_squares_cube_over_the_sphere() {
+    // The normal equations by brute force: a fine product rule over the six blend
+    // functions n_a² [±n_a > 0], solved by Gaussian elimination in f64.
+    let rule = irv_sh::quadrature::sphere_rule(96);
+    let basis = |n: DVec3| -> [f64; 6] {
+        let mut b = [0.0; 6];
+        for a in 0..3 {
+            let v = n[a];
+            b[2 * a + usize::from(v < 0.0)] = v * v;
+        }
+        b
+    };
+    let mut rng = Rng(29);
+    for _ in 0..5 {
+        let mut radiance = ShRgbL4::ZERO;
+        for (i, c) in rng.coeffs(25).into_iter().enumerate() {
+            radiance[i] = c * if i == 0 { 1.0 } else { 0.3 };
+        }
+        radiance[0] += Vec3::splat(3.0);
+        let fit = AmbientCube::fit(&radiance);
+        for channel in 0..3 {
+            let mut g = [[0.0f64; 7]; 6];
+            for (d, w) in &rule {
+                let b = basis(*d);
+                // Only the bands the fit uses: l <= 2 of the irradiance.
+                let e2 = radiance.resize::<9>().irradiance(d.as_vec3())[channel] as f64;
+                for i in 0..6 {
+                    for j in 0..6 {
+                        g[i][j] += w * b[i] * b[j];
+                    }
+                    g[i][6] += w * b[i] * e2;
+                }
+            }
+            for col in 0..6 {
+                let pivot = (col..6)
+                    .max_by(|&a, &b| g[a][col].abs().total_cmp(&g[b][col].abs()))
+                    .unwrap();
+                g.swap(col, pivot);
+                for row in 0..6 {
+                    if row != col {
+                        let f = g[row][col] / g[col][col];
+                        for k in col..7 {
+                            g[row][k] -= f * g[col][k];
+                        }
+                    }
+                }
+            }
+            for k in 0..6 {
+                let brute = g[k][6] / g[k][k];
+                let closed = fit.faces[k][channel] as f64;
+                assert!(
+                    (brute - closed).abs() < 2e-3 * brute.abs().max(1.0),
+                    "face {k} channel {channel}: brute force {brute}, closed form {closed}"
+                );
+            }
+        }
+        // Nearer the irradiance than the cube that samples the axes.
+        let sampled = AmbientCube::from_radiance(&radiance);
+        assert!(
+            fit.fit_error(&radiance) <= sampled.fit_error(&radiance) + 1e-4,
+            "fit {} against sampled {}",
+            fit.fit_error(&radiance),
+            sampled.fit_error(&radiance)
+        );
+    }
+    // A cube the blend represents exactly (symmetric faces: the even part only) is fitted
+    // back exactly, with no error.
+    let sym = AmbientCube {
+        faces: [
+            Vec3::splat(2.0),
+            Vec3::splat(2.0),
+            Vec3::new(5.0, 4.0, 3.0),
+            Vec3::new(5.0, 4.0, 3.0),
+            Vec3::splat(1.0),
+            Vec3::splat(1.0),
+        ],
+    };
+    let back = AmbientCube::fit(&sym.to_radiance());
+    for k in 0..6 {
+        assert!(
+            (back.faces[k] - sym.faces[k]).abs().max_element() < 1e-4,
+            "face {k}"
+        );
+    }
+    assert!(back.fit_error(&sym.to_radiance()) < 1e-4);
+}
