@@ -15,7 +15,7 @@ struct Frame {
     // x: interpolation mode, y: unused.
     mode: vec4<u32>,
     // x: exposure, y: surface bias (m), z: scale of the scene's brightness (1 in the
-    // lit view, lower under debug overlays), w: unused.
+    // lit view, lower under debug overlays), w: 1 to clamp instead of the tone curve.
     params: vec4<f32>,
 }
 
@@ -90,7 +90,12 @@ fn in_clip(p: vec3<f32>) -> bool {
 
 fn out_radiance(radiance: vec3<f32>, scale: f32) -> Targets {
     var t: Targets;
-    t.display = vec4<f32>(tonemap(radiance * frame.params.x * scale), 1.0);
+    let exposed = radiance * frame.params.x * scale;
+    if frame.params.w > 0.5 {
+        t.display = vec4<f32>(clamp(exposed, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
+    } else {
+        t.display = vec4<f32>(tonemap(exposed), 1.0);
+    }
     t.linear = vec4<f32>(radiance, f32(draw.kind.y));
     return t;
 }

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use irv_render::{FrameSettings, Gpu, Object, Renderer, Tile};
+use irv_render::{FrameSettings, Gpu, Object, Renderer, Tile, ToneMap};
 use irv_sh::glam::{Quat, Vec3};
 use serde::Serialize;
 
@@ -49,10 +49,23 @@ pub(crate) struct RenderArgs {
     /// The slice plane's coordinate (default: the middle of the bounds).
     #[arg(long, allow_hyphen_values = true)]
     slice_at: Option<f32>,
+    /// How exposed radiance becomes the PNG's values: the ACES filmic fit, or clamped (an
+    /// engine's view with tone mapping off, e.g. `cargo xtask bevy`'s comparison).
+    #[arg(long, value_enum, default_value_t = ToneMapArg::Aces)]
+    tone_map: ToneMapArg,
     /// Print per frame, as JSON lines, the exposure and each object's position, pixel
     /// count and mean linear radiance.
     #[arg(long)]
     stats: bool,
+}
+
+/// `--tone-map`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ToneMapArg {
+    /// Narkowicz's fit of the ACES filmic curve.
+    Aces,
+    /// Clamped to [0, 1].
+    Clamp,
 }
 
 #[derive(Serialize)]
@@ -177,6 +190,10 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
         exposure: show.exposure,
         objects,
         surface_bias: show.surface_bias,
+        tone_map: match args.tone_map {
+            ToneMapArg::Aces => ToneMap::Aces,
+            ToneMapArg::Clamp => ToneMap::Clamp,
+        },
         ..FrameSettings::new(camera)
     };
     for frame in 0..args.frames {

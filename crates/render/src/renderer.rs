@@ -234,6 +234,18 @@ pub struct FrameSettings<'r> {
     /// How far above a surface the static scene samples the volume (metres), so that
     /// samples behind a wall do not leak through it.
     pub surface_bias: f32,
+    /// How exposed radiance becomes the displayed image.
+    pub tone_map: ToneMap,
+}
+
+/// How exposed radiance becomes display values (the linear target is never tone-mapped).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ToneMap {
+    /// Narkowicz's fit of the ACES filmic curve: highlights roll off.
+    #[default]
+    Aces,
+    /// Clamped to [0, 1], as an engine with tone mapping off shows it.
+    Clamp,
 }
 
 impl FrameSettings<'_> {
@@ -248,6 +260,7 @@ impl FrameSettings<'_> {
             exposure: None,
             objects: Vec::new(),
             surface_bias: 0.02,
+            tone_map: ToneMap::Aces,
         }
     }
 }
@@ -700,7 +713,11 @@ impl Renderer {
             frame_data[16 + i] = v.to_bits();
         }
         frame_data[20] = frame.mode.wgsl_index();
-        for (i, v) in [exposure, frame.surface_bias, scene_scale, 0.0]
+        let clamp = match frame.tone_map {
+            ToneMap::Aces => 0.0,
+            ToneMap::Clamp => 1.0,
+        };
+        for (i, v) in [exposure, frame.surface_bias, scene_scale, clamp]
             .iter()
             .enumerate()
         {

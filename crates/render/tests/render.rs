@@ -8,7 +8,7 @@ use irv_format::layout::validity;
 use irv_format::{AlignedBytes, Coefficients, Encoding, Metadata, VolumeData};
 use irv_render::{
     Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, RenderError, Renderer, Slice,
-    SliceShows, Tile, View,
+    SliceShows, Tile, ToneMap, View,
 };
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
@@ -815,4 +815,57 @@ fn each_tile_lights_only_the_scene_in_its_box() {
     let (a, b) = (img.object_mean(0).unwrap(), img.object_mean(1).unwrap());
     assert!(a.x > 0.0 && a.z == 0.0, "{a}");
     assert!(b.z > 0.0 && b.x == 0.0, "{b}");
+}
+
+#[test]
+fn clamped_tone_mapping_shows_exposed_radiance_as_it_is() {
+    let Some(gpu) = gpu() else { return };
+    let l = Vec3::new(0.5, 0.25, 0.125);
+    let bytes = volume(|_| constant(l), |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let albedo = Vec3::new(0.8, 0.6, 0.4);
+    let r = Renderer::new(&gpu, &vol, &floor(0.0, albedo)).unwrap();
+    let srgb = |x: f32| {
+        let c = if x <= 0.003_130_8 {
+            12.92 * x
+        } else {
+            1.055 * x.powf(1.0 / 2.4) - 0.055
+        };
+        (c * 255.0).round() as i32
+    };
+    for (exposure, tone_map) in [
+        (1.5, ToneMap::Clamp),
+        (6.0, ToneMap::Clamp),
+        (1.5, ToneMap::Aces),
+    ] {
+        let img = r
+            .render(
+                &gpu,
+                &vol,
+                &FrameSettings {
+                    exposure: Some(exposure),
+                    tone_map,
+                    ..settings(vec![])
+                },
+            )
+            .unwrap();
+        // The floor's exposed radiance, clamped, in sRGB; the ACES curve darkens it.
+        let exposed = (albedo * l * exposure).min(Vec3::ONE);
+        let expect = [srgb(exposed.x), srgb(exposed.y), srgb(exposed.z)];
+        let floor: Vec<[i32; 3]> = img
+            .linear
+            .iter()
+            .zip(img.rgba8.chunks_exact(4))
+            .filter(|(p, _)| p[3] == 0.0 && p[0] > 0.0)
+            .map(|(_, c)| [c[0] as i32, c[1] as i32, c[2] as i32])
+            .collect();
+        assert!(floor.len() > 1000);
+        for c in floor {
+            let off = (0..3).map(|i| (c[i] - expect[i]).abs()).max().unwrap();
+            match tone_map {
+                ToneMap::Clamp => assert!(off <= 1, "{exposure}: {c:?} vs {expect:?}"),
+                ToneMap::Aces => assert!(off > 5, "the curve changes {c:?} from {expect:?}"),
+            }
+        }
+    }
 }
