@@ -373,7 +373,11 @@ fn object_means(stdout: &str) -> Result<Vec<f64>> {
 
 /// Compares `actual` with `reference`: `Ok(Ok(ssim))` when it passes, `Ok(Err(why))`
 /// when it does not (the actual and difference images written beside the reference).
-fn compare(reference: &Path, actual: &Path, min_ssim: f64) -> Result<Result<f64, String>> {
+pub(crate) fn compare(
+    reference: &Path,
+    actual: &Path,
+    min_ssim: f64,
+) -> Result<Result<f64, String>> {
     let a = image::open(actual)
         .with_context(|| format!("cannot read {}", actual.display()))?
         .to_rgba8();

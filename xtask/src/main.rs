@@ -14,6 +14,8 @@
 //!   `tests/golden/*.png` (part of `test`).
 //! - `slurm`: a tiled bake as a Slurm job array on a one-node cluster started here
 //!   (`slurm.rs`; part of `test`).
+//! - `bevy`: the Cornell box exported to Bevy and rendered in a real Bevy app
+//!   (`examples/bevy`), compared with `irv render` (`bevy.rs`; not part of `test`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -22,6 +24,7 @@ use anyhow::{Context, Result, bail};
 
 mod assets;
 mod benchtable;
+mod bevy;
 mod golden;
 mod hashes;
 mod instructions;
@@ -45,9 +48,10 @@ fn main() -> Result<()> {
         Some("tidy") => tidy::run(&root),
         Some("hashes") => hashes::run(&root, args.get(1).map(String::as_str) == Some("--bless")),
         Some("slurm") => slurm::run(&root),
+        Some("bevy") => bevy::run(&root),
         _ => {
             eprintln!(
-                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|set|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless] | hashes [--bless] | slurm>\n\n\
+                "usage: cargo xtask <bake | test | tidy | bench [sh|format|runtime|tracer|vulkan|octree|sweep|near|probes|embree|prt|set|instructions|all] | fuzz [--seconds N] | assets [--check] | golden [--bless] | hashes [--bless] | slurm | bevy>\n\n\
                  bake    bake a bundled scene (cornell-box, doorway-room, open-yard) to target/irv/\n\
                  test    install missing prerequisites, then fmt, tidy, clippy and every test\n\
                  tidy    check layering, module docs and file sizes\n\
@@ -55,7 +59,9 @@ fn main() -> Result<()> {
                  fuzz    fuzz the volume reader (cargo-fuzz; default 60 s)\n\
                  assets  regenerate the procedural assets (--check: fail if they are stale)\n\
                  golden  render the bundled scenes and compare with tests/golden (--bless: accept)\n\
-                 hashes  bake fixed outputs and compare their hashes with tests/hashes (--bless: accept)"
+                 hashes  bake fixed outputs and compare their hashes with tests/hashes (--bless: accept)\n\
+                 slurm   a tiled bake as a Slurm job array on a one-node cluster started here\n\
+                 bevy    export the Cornell box to Bevy, render it there and compare with irv render"
             );
             bail!("no or unknown verb");
         }

@@ -53,6 +53,12 @@ pub(crate) struct BevyArgs {
     /// side.
     #[arg(long)]
     spacing: Option<f32>,
+    /// How far the texture's box reaches past the volume's bounds on every side (metres;
+    /// default: one voxel): Bevy lights only what lies inside the box, and a bake box
+    /// commonly stops short of the walls, floors and ceilings it is fitted to. The volume answers there as it
+    /// does outside its bounds, from the nearest samples.
+    #[arg(long)]
+    margin: Option<f32>,
     /// Texel format.
     #[arg(long, value_enum, default_value_t = FormatArg::Rgba16f)]
     format: FormatArg,
@@ -140,15 +146,27 @@ pub(crate) fn run(command: &ExportCommand) -> Result<()> {
     }
 }
 
-/// The voxel counts: `--resolution`, `--spacing`, or the default.
-fn resolution(args: &BevyArgs, volume: &Volume<'_>) -> Result<[u32; 3]> {
+/// The box the texture covers and its voxel counts: the volume's bounds grown by
+/// `--margin` (default: one voxel), in voxels from `--resolution`, `--spacing`, or the
+/// volume's finest cell size.
+fn grid(args: &BevyArgs, volume: &Volume<'_>) -> Result<(Vec3, Vec3, [u32; 3])> {
     let (min, max) = volume.bounds();
     let size = max - min;
+    if let Some(m) = args.margin
+        && !(m.is_finite() && m >= 0.0)
+    {
+        bail!("--margin must be a non-negative number of metres");
+    }
     let fits = |r: [u32; 3]| {
         r[0] <= MAX_TEXTURE_SIDE && 2 * r[1] <= MAX_TEXTURE_SIDE && 3 * r[2] <= MAX_TEXTURE_SIDE
     };
-    let from_spacing =
-        |s: f32| -> [u32; 3] { core::array::from_fn(|a| ((size[a] / s).round() as u32).max(1)) };
+    // The grown box and its counts for voxels of about `s` metres.
+    let with_spacing = |s: f32| -> (Vec3, Vec3, [u32; 3]) {
+        let m = Vec3::splat(args.margin.unwrap_or(s));
+        let grown = size + 2.0 * m;
+        let r = core::array::from_fn(|a| ((grown[a] / s).round() as u32).max(1));
+        (min - m, max + m, r)
+    };
     if let Some(text) = &args.resolution {
         let r: Vec<u32> = text
             .split(',')
@@ -172,20 +190,25 @@ fn resolution(args: &BevyArgs, volume: &Volume<'_>) -> Result<[u32; 3]> {
                 3 * r[2]
             );
         }
-        return Ok(r);
+        let voxel = (0..3)
+            .map(|a| size[a] / r[a] as f32)
+            .fold(f32::INFINITY, f32::min);
+        let m = Vec3::splat(args.margin.unwrap_or(voxel));
+        return Ok((min - m, max + m, r));
     }
     if let Some(s) = args.spacing {
         if !(s.is_finite() && s > 0.0) {
             bail!("--spacing must be a positive number of metres");
         }
-        let r = from_spacing(s);
-        if !fits(r) {
+        let g = with_spacing(s);
+        if !fits(g.2) {
             bail!(
-                "--spacing {s}: {r:?} voxels would exceed {MAX_TEXTURE_SIDE} texels a side \
-                 (X, 2Y, 3Z); give a larger spacing"
+                "--spacing {s}: {:?} voxels would exceed {MAX_TEXTURE_SIDE} texels a side \
+                 (X, 2Y, 3Z); give a larger spacing",
+                g.2
             );
         }
-        return Ok(r);
+        return Ok(g);
     }
     let rec = volume.file().record();
     let dims = rec.root_dims;
@@ -193,18 +216,17 @@ fn resolution(args: &BevyArgs, volume: &Volume<'_>) -> Result<[u32; 3]> {
         .map(|a| size[a] / dims[a] as f32 / (1u32 << rec.max_level) as f32)
         .fold(f32::INFINITY, f32::min);
     let mut s = finest;
-    while !fits(from_spacing(s)) {
+    while !fits(with_spacing(s).2) {
         s *= 1.25;
     }
-    Ok(from_spacing(s))
+    Ok(with_spacing(s))
 }
 
 fn bevy(args: &BevyArgs) -> Result<()> {
     let bytes = irv_format::AlignedBytes::read_file(&args.volume)?;
     let volume = Volume::from_bytes(bytes.as_bytes())
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.volume.display()))?;
-    let res = resolution(args, &volume)?;
-    let (min, max) = volume.bounds();
+    let (min, max, res) = grid(args, &volume)?;
     let size = max - min;
     let cell = size / Vec3::new(res[0] as f32, res[1] as f32, res[2] as f32);
     let [nx, ny, nz] = res.map(|r| r as usize);
