@@ -15,6 +15,8 @@ use anyhow::{Context, Result, bail};
 const MIN_SSIM: f64 = 0.95;
 
 const CAMERA: &str = "2.78,2.74,0.3:2.78,2.5,5.5:70";
+/// A sphere standing in for a character, shaded per pixel by both.
+const CHARACTER: &str = "1.8,1.2,2.8,0.45";
 const W: &str = "256";
 const H: &str = "192";
 
@@ -53,6 +55,7 @@ pub(crate) fn run(root: &Path) -> Result<()> {
         .arg("--volume")
         .arg(&volume)
         .args(["--camera", CAMERA, "--width", W, "--height", H])
+        .args(["--object", CHARACTER, "--object-shading", "pixel"])
         .args([
             "--tone-map",
             "clamp",
@@ -96,7 +99,13 @@ pub(crate) fn run(root: &Path) -> Result<()> {
             .arg(&assets)
             .args(["--scene", "cornell-box.gltf", "--volume", "cornell.ktx2"])
             .args(["--camera", CAMERA, "--width", W, "--height", H])
-            .args(["--exposure", &exposure.to_string(), "-o"])
+            .args([
+                "--exposure",
+                &exposure.to_string(),
+                "--character",
+                CHARACTER,
+                "-o",
+            ])
             .arg(&bevy_png)
             .env("WGPU_BACKEND", "vulkan"),
     )?;

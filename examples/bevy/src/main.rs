@@ -4,7 +4,8 @@
 //!
 //! ```sh
 //! irv-bevy-example --assets DIR --scene cornell-box.gltf --volume cornell.ktx2 \
-//!     --camera EX,EY,EZ:TX,TY,TZ:FOV --width W --height H --exposure E -o out.png
+//!     --camera EX,EY,EZ:TX,TY,TZ:FOV --width W --height H --exposure E \
+//!     [--character X,Y,Z,RADIUS] -o out.png
 //! ```
 //!
 //! `DIR` holds the scene, the texture and its sidecar (`cornell.json`: the transform and
@@ -37,6 +38,8 @@ struct Args {
     width: u32,
     height: u32,
     exposure: f32,
+    /// A grey sphere standing in for a character: centre and radius.
+    character: Option<(Vec3, f32)>,
     output: PathBuf,
 }
 
@@ -60,6 +63,7 @@ fn args() -> Args {
         width: 256,
         height: 192,
         exposure: 1.0,
+        character: None,
         output: PathBuf::from("bevy.png"),
     };
     let mut it = std::env::args().skip(1);
@@ -80,6 +84,14 @@ fn args() -> Args {
             "--width" => a.width = value.parse().expect("a width"),
             "--height" => a.height = value.parse().expect("a height"),
             "--exposure" => a.exposure = value.parse().expect("an exposure"),
+            "--character" => {
+                let v: Vec<f32> = value
+                    .split(',')
+                    .map(|x| x.trim().parse().expect("a number"))
+                    .collect();
+                assert_eq!(v.len(), 4, "--character X,Y,Z,RADIUS");
+                a.character = Some((Vec3::new(v[0], v[1], v[2]), v[3]));
+            }
             "-o" | "--output" => a.output = PathBuf::from(value),
             other => panic!("unknown argument {other}"),
         }
@@ -186,7 +198,24 @@ fn setup(
     args: Res<Args>,
     asset_server: Res<AssetServer>,
     mut images: ResMut<Assets<Image>>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
+    if let Some((centre, radius)) = args.character {
+        // Grey 0.8 (linear), rough, no specular: lit by the volume alone, like irv's
+        // objects shaded per pixel.
+        commands.spawn((
+            Mesh3d(meshes.add(Sphere::new(radius).mesh().uv(48, 24))),
+            MeshMaterial3d(materials.add(StandardMaterial {
+                base_color: Color::linear_rgb(0.8, 0.8, 0.8),
+                perceptual_roughness: 1.0,
+                metallic: 0.0,
+                reflectance: 0.0,
+                ..default()
+            })),
+            Transform::from_translation(centre),
+        ));
+    }
     let scene: Handle<WorldAsset> =
         asset_server.load(GltfAssetLabel::Scene(0).from_asset(args.scene.clone()));
     commands.spawn(WorldAssetRoot(scene.clone()));
