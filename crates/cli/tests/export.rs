@@ -6,7 +6,6 @@
 //! Bevy's face layout; and a uniform sky lights a white surface in Bevy as in irv.
 
 use std::path::{Path, PathBuf};
-use std::process::Output;
 
 use irv_format::layout::validity;
 use irv_format::{Coefficients, Encoding, Metadata, VolumeData};
@@ -14,23 +13,13 @@ use irv_sh::glam::Vec3;
 use irv_sh::{AmbientCube, ShRgbL2};
 
 mod common;
-use common::{irv, quick_bake};
+use common::{irv, ok, quick_bake};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("irv-cli-export-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn ok(run: Output) -> String {
-    assert!(
-        run.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    String::from_utf8_lossy(&run.stdout).into_owned()
 }
 
 /// The decoded texture and its sidecar.

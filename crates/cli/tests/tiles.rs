@@ -8,7 +8,7 @@ use std::process::Output;
 use irv_format::{TileEntry, TileSet};
 
 mod common;
-use common::{irv, root};
+use common::{irv, ok, root};
 
 const CONFIG: &str = "\
 [grid]
@@ -58,16 +58,6 @@ fn bake(config: &Path, out: &Path, options: &[&str]) -> Output {
     ];
     args.extend_from_slice(options);
     irv(&args)
-}
-
-fn ok(run: Output) -> String {
-    assert!(
-        run.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    String::from_utf8_lossy(&run.stdout).into_owned()
 }
 
 /// The volumes and the index in `dir`, by name, with their bytes.

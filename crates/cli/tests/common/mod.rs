@@ -16,6 +16,18 @@ pub(crate) fn irv(args: &[&str]) -> Output {
         .expect("irv runs")
 }
 
+/// The stdout of a run that must succeed; otherwise fails the test with both outputs.
+#[allow(dead_code)] // not every test file checks runs this way
+pub(crate) fn ok(run: Output) -> String {
+    assert!(
+        run.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    String::from_utf8_lossy(&run.stdout).into_owned()
+}
+
 /// A coarse, quick CPU bake of the bundled Cornell box to `out` (1 m spacing, 64 rays,
 /// two bounces), for tests that need some volume.
 #[allow(dead_code)] // not every test file bakes
