@@ -1,9 +1,10 @@
 // render.wgsl: irv-render's scene, object and debug-view passes. Compiled after
 // irv_sample.wgsl (the same module: group 0 is the volume).
 //
-// Group 1: the frame (camera, interpolation mode, exposure). Group 2: one draw — its
-// uniforms and its geometry in storage buffers read by vertex_index / instance_index
-// (no vertex buffers, so every pass shares one layout).
+// Group 1: the frame (camera, interpolation mode, exposure, sun). Group 2: one draw —
+// its uniforms and its geometry in storage buffers read by vertex_index / instance_index
+// (no vertex buffers, so every pass shares one layout). Group 3: the sun's shadow map,
+// which a depth-only pass of vs_mesh under the sun's projection renders first.
 //
 // Two colour targets: 0 is the displayed image (tone-mapped, the target's sRGB encoding
 // applied by the hardware), 1 the linear radiance before exposure with the draw's id in
@@ -17,6 +18,12 @@ struct Frame {
     // x: exposure, y: surface bias (m), z: scale of the scene's brightness (1 in the
     // lit view, lower under debug overlays), w: 1 to clamp instead of the tone curve.
     params: vec4<f32>,
+    // The sun the renderer draws itself (irv_render::Sun): its shadow map's projection,
+    // the unit direction towards it (w: 1 when there is a sun), its illuminance (w: one
+    // shadow-map texel in metres).
+    sun_view_proj: mat4x4<f32>,
+    sun_to: vec4<f32>,
+    sun_light: vec4<f32>,
 }
 
 struct Vertex {
@@ -57,6 +64,32 @@ struct Draw {
 // as bit patterns. Lines: (position, 1) and (linear colour, 1) per vertex. PRT objects:
 // the L2 transfer vector per vertex, 7 vec4 (27 floats, RGB per coefficient, then 0).
 @group(2) @binding(2) var<storage, read> instances: array<vec4<f32>>;
+@group(3) @binding(0) var shadow_map: texture_depth_2d;
+@group(3) @binding(1) var shadow_sampler: sampler_comparison;
+
+// Irradiance from the sun on a surface at p of unit normal n, shadowed by the shadow
+// map (3 x 3 comparisons, each filtered), looked up a texel and a half off the surface.
+fn sun_irradiance(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    if frame.sun_to.w < 0.5 {
+        return vec3<f32>(0.0);
+    }
+    let c = dot(n, frame.sun_to.xyz);
+    if c <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    let q = frame.sun_view_proj * vec4<f32>(p + n * (1.5 * frame.sun_light.w), 1.0);
+    let ndc = q.xyz / q.w;
+    let uv = ndc.xy * vec2<f32>(0.5, -0.5) + vec2<f32>(0.5);
+    let texel = 1.0 / vec2<f32>(textureDimensions(shadow_map));
+    var lit = 0.0;
+    for (var y = -1; y <= 1; y += 1) {
+        for (var x = -1; x <= 1; x += 1) {
+            lit += textureSampleCompareLevel(
+                shadow_map, shadow_sampler, uv + vec2<f32>(f32(x), f32(y)) * texel, ndc.z);
+        }
+    }
+    return frame.sun_light.xyz * (c * lit / 9.0);
+}
 
 struct Varyings {
     @builtin(position) clip: vec4<f32>,
@@ -171,7 +204,8 @@ fn fs_mesh(in: Varyings) -> Targets {
         n = -n;
     }
     if draw.kind.x == SHADE_OBJECT_PRT {
-        return out_radiance(in.vertex_colour + in.emission, 1.0);
+        let sun = in.albedo * sun_irradiance(in.world, n) / 3.14159265358979;
+        return out_radiance(in.vertex_colour + sun + in.emission, 1.0);
     }
     var e: vec3<f32>;
     if draw.kind.x == SHADE_OBJECT_PER_VERTEX {
@@ -184,6 +218,7 @@ fn fs_mesh(in: Varyings) -> Targets {
         }
         e = max(irv_irradiance(p, n, frame.mode.x), vec3<f32>(0.0));
     }
+    e += sun_irradiance(in.world, n);
     let radiance = in.albedo * e / 3.14159265358979 + in.emission;
     return out_radiance(radiance, select(frame.params.z, 1.0, draw.kind.y != 0u));
 }

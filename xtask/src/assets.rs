@@ -33,8 +33,9 @@ bounces = 4
 
 const DOORWAY_TOML: &str = "\
 # The doorway room: sunlight (a KHR directional light in the scene) and a blue sky
-# outside; the interior is lit through the doorway only. An adaptive octree: fine at
-# the threshold, in the sunbeam and at the walls, coarse in the open air.
+# outside; the interior is lit through the doorway only. The sun's direct light is the
+# renderer's (the [lights] default), its bounces are baked. An adaptive octree: fine at
+# the threshold and at the walls, coarse in the open air.
 [grid]
 spacing = 0.25
 

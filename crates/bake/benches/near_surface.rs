@@ -79,8 +79,8 @@ struct Reader<'v> {
 }
 
 impl Reader<'_> {
-    fn read(&mut self, p: Vec3, how: Read) -> [Vec3; 6] {
-        let sh: ShRgbL2 = match how {
+    fn read(&mut self, p: Vec3, how: Read) -> ShRgbL2 {
+        match how {
             Read::Plain(mode) => self.vol.sample::<9>(p, mode),
             Read::Oracle | Read::Lattice(_) => {
                 let mut st = self.vol.stencil(p, Mode::Trilinear);
@@ -121,8 +121,7 @@ impl Reader<'_> {
                     self.vol.sample::<9>(p, Mode::Trilinear)
                 }
             }
-        };
-        near_surface::axis_irradiance(&sh)
+        }
     }
 
     /// The eight corners' visibility at the leaf's point from its lattice, or `None`
@@ -434,6 +433,13 @@ fn main() {
                 g.invalid,
                 t.elapsed().as_secs_f64()
             );
+            // What the renderer adds: the direct light of the lights the probes leave to it,
+            // with exact shadows (a shadow ray per point).
+            let direct_tracer = Tracer::new(&scene, &bvh, &probe.sky, probe.path, 0x0e57)
+                .with_lights(config.lights);
+            let direct = near_surface::runtime_direct(&direct_tracer, &points);
+            let with_direct =
+                |i: usize, sh: ShRgbL2| near_surface::axis_irradiance(&(sh + direct[i]));
             let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(bake.volume()).unwrap());
             let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
             let mut reader = Reader {
@@ -451,7 +457,11 @@ fn main() {
                 Read::Lattice(4),
                 Read::Lattice(8),
             ] {
-                let read: Vec<[Vec3; 6]> = points.iter().map(|p| reader.read(p.p, how)).collect();
+                let read: Vec<[Vec3; 6]> = points
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| with_direct(i, reader.read(p.p, how)))
+                    .collect();
                 let scores = near_surface::score(&points, &reference, &read, FLOOR);
                 print_scores(&how.name(), &scores);
             }
@@ -465,7 +475,8 @@ fn main() {
             for mode in [Mode::Trilinear, Mode::Taylor, Mode::Tricubic] {
                 let read: Vec<[Vec3; 6]> = points
                     .iter()
-                    .map(|p| near_surface::axis_irradiance(&vol.sample::<9>(p.p, mode)))
+                    .enumerate()
+                    .map(|(i, p)| with_direct(i, vol.sample::<9>(p.p, mode)))
                     .collect();
                 let scores = near_surface::score(&points, &reference, &read, FLOOR);
                 print_scores(&format!("{}, stored lattice", mode.name()), &scores);

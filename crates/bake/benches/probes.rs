@@ -196,6 +196,9 @@ fn main() {
         grid.probe.path.bounces = env_or("IRV_PROBES_BOUNCES", grid.probe.path.bounces);
         grid.probe.cache.texel = env_or("IRV_PROBES_CACHE_TEXEL", grid.probe.cache.texel);
         grid.probe.cache.rays = env_or("IRV_PROBES_CACHE_RAYS", grid.probe.cache.rays);
+        // Probes hold the sun here, to compare with the whole reference: the delta a
+        // probe leaves to the renderer is exact either way (`tests/lights.rs`).
+        grid.probe.lights.directional = irv_bake::trace::integrator::DirectLight::Baked;
         let probe = &grid.probe;
         let (bounds, _) = sc.config.bake_box(&scene);
         // Candidates, twice as many as wanted; the reference keeps the open ones.

@@ -106,6 +106,8 @@ struct Reference {
     point_mean: Vec<f32>,
     /// Mean over every pair.
     mean: f32,
+    /// Per pair: the irradiance of the lights the bakes leave to the renderer (a read adds it).
+    direct: Vec<Vec3>,
     seconds: f64,
     cached: bool,
 }
@@ -146,6 +148,7 @@ impl Reference {
             .collect();
         let mean = pairs.iter().map(|p| luma(p.2)).sum::<f32>() / pairs.len().max(1) as f32;
         Self {
+            direct: vec![Vec3::ZERO; pairs.len()],
             pairs,
             point_mean,
             mean,
@@ -231,7 +234,7 @@ impl Reference {
 
     /// (RMS, max) of the relative irradiance error of `vol` in `mode`.
     fn error(&self, vol: &Volume<'_>, mode: Mode) -> (f32, f32) {
-        self.score(|_, p, n| vol.sample::<25>(p, mode).irradiance(n))
+        self.score(|k, p, n| vol.sample::<25>(p, mode).irradiance(n) + self.direct[k])
     }
 
     /// (RMS, max) over the pairs of the relative error of `got(pair, point, normal)`.
@@ -297,6 +300,8 @@ fn cached_rows(text: &str, width: usize) -> Option<Vec<Vec<f32>>> {
 struct NearReference {
     points: Vec<NearPoint>,
     reference: Vec<[Vec3; 6]>,
+    /// Per point: the radiance SH of the lights the bakes leave to the renderer.
+    direct: Vec<irv_sh::ShRgbL2>,
     cached: bool,
 }
 
@@ -332,6 +337,7 @@ impl NearReference {
                 .unzip();
             return Self {
                 points,
+                direct: Vec::new(),
                 reference,
                 cached: true,
             };
@@ -359,6 +365,7 @@ impl NearReference {
         }
         Self {
             points,
+            direct: Vec::new(),
             reference,
             cached: false,
         }
@@ -370,7 +377,8 @@ impl NearReference {
         let read: Vec<[Vec3; 6]> = self
             .points
             .iter()
-            .map(|p| near_surface::axis_irradiance(&vol.sample::<9>(p.p, mode)))
+            .zip(&self.direct)
+            .map(|(p, d)| near_surface::axis_irradiance(&(vol.sample::<9>(p.p, mode) + *d)))
             .collect();
         let scores = near_surface::score(&self.points, &self.reference, &read, ERROR_FLOOR);
         let n: usize = scores.iter().map(|(_, s)| s.points).sum();
@@ -728,7 +736,7 @@ fn main() {
         let cache =
             (!smoke).then(|| root.join(format!("target/irv/reference/{}-{h:016x}.csv", sc.name)));
         let tracer = grid.probe.tracer(&scene, &bvh);
-        let reference = Reference::load_or_trace(
+        let mut reference = Reference::load_or_trace(
             cache.as_deref(),
             &tracer,
             (bounds.min, bounds.max),
@@ -778,7 +786,7 @@ fn main() {
                 sc.name
             ))
         });
-        let near = NearReference::load_or_trace(
+        let mut near = NearReference::load_or_trace(
             near_cache.as_deref(),
             &scene,
             &bvh,
@@ -787,6 +795,15 @@ fn main() {
             near_per_group,
             near_rays,
         );
+        // What the renderer adds to every read: the direct light the scene's settings
+        // leave to it (the sun, by default).
+        let direct = grid
+            .probe
+            .tracer(&scene, &bvh)
+            .with_lights(grid.probe.lights);
+        let sun = |(p, n, _): &(Vec3, Vec3, Vec3)| direct.runtime_light_sh::<9>(*p).irradiance(*n);
+        reference.direct = reference.pairs.iter().map(sun).collect();
+        near.direct = near_surface::runtime_direct(&direct, &near.points);
         eprintln!(
             "{}: near-surface reference at {} points, {near_rays} rays{}",
             sc.name,

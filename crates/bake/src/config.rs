@@ -10,7 +10,7 @@
 //!
 //! Sections are the settings types themselves: `[grid]` is [`GridSettings`] (its own
 //! keys), `[probes]` [`ProbeSettings`], `[validity]` [`ValiditySettings`], `[octree]`
-//! [`OctreeSettings`]. `[sky]` names files, which [`BakeConfig::sky`] loads, and
+//! [`OctreeSettings`], `[lights]` [`LightSettings`]. `[sky]` names files, which [`BakeConfig::sky`] loads, and
 //! [`BakeConfig::grid_settings`] puts the grid's parts together.
 
 use std::path::{Path, PathBuf};
@@ -28,7 +28,7 @@ use crate::place::path::PathSampleSettings;
 use crate::scene::animation::AnimationPath;
 use crate::scene::sky::Sky;
 use crate::scene::{Aabb, Scene};
-use crate::trace::probe::{CacheSettings, ProbeSettings};
+use crate::trace::probe::{CacheSettings, LightSettings, ProbeSettings};
 
 /// A parsed bake configuration; see the module docs for the file format.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -48,6 +48,8 @@ pub struct BakeConfig {
     pub validity: ValiditySettings,
     /// What escaping rays see.
     pub sky: SkyConfig,
+    /// Which lights' direct light the renderer draws instead of the probes.
+    pub lights: LightSettings,
     /// The box to fill (overrides the scene's).
     pub bake_box: Option<BoxConfig>,
     /// How the bake runs.
@@ -148,6 +150,7 @@ impl Default for BakeConfig {
             cache: CacheSettings::default(),
             validity: ValiditySettings::default(),
             sky: SkyConfig::default(),
+            lights: LightSettings::default(),
             bake_box: None,
             run: RunConfig::default(),
             path: None,
@@ -324,6 +327,7 @@ impl BakeConfig {
             probe: ProbeSettings {
                 sky,
                 cache: self.cache,
+                lights: self.lights,
                 ..self.probes.clone()
             },
             validity: self.validity,

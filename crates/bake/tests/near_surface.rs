@@ -1,7 +1,8 @@
 //! Where objects go (issue 27): the doorway room's default grid read at points 0.05–0.3 m
 //! from floors and both sides of its walls against `trace_points` at 65,536 rays, with
-//! and without the visibility lattices; and its double-sided variant finding the same
-//! probes inside geometry as the single-sided scene.
+//! and without the visibility lattices, with the sun baked and left to the renderer (read
+//! with its direct light added as a renderer with exact shadows adds it); and its
+//! double-sided variant finding the same probes inside geometry as the single-sided scene.
 
 mod common;
 
@@ -9,7 +10,7 @@ use std::path::Path;
 
 use common::near_surface::{self, Group, GroupScore};
 use irv_bake::control::BakeControl;
-use irv_bake::trace::integrator::Tracer;
+use irv_bake::trace::integrator::{DirectLight, Tracer};
 use irv_bake::{BakeConfig, Bvh, Scene};
 use irv_format::AlignedBytes;
 use irv_runtime::{Mode, Volume};
@@ -28,6 +29,50 @@ fn doorway() -> (Scene, BakeConfig) {
     (scene, config)
 }
 
+/// The points and their reference for the doorway room's bake box.
+fn doorway_points(
+    scene: &Scene,
+    config: &BakeConfig,
+    bvh: &Bvh,
+    tracer: &Tracer<'_>,
+) -> (Vec<near_surface::NearPoint>, Vec<[Vec3; 6]>) {
+    let (bounds, _) = config.bake_box(scene);
+    let mut points =
+        near_surface::near_surface_points(scene, bvh, tracer, bounds.min, bounds.max, 24, 7);
+    points.extend(near_surface::open_space_points(
+        bvh, tracer, bounds.min, bounds.max, 16, 11,
+    ));
+    let reference = near_surface::reference(tracer, &points, 65_536);
+    near_surface::assign_sides(&mut points, &reference);
+    (points, reference)
+}
+
+/// `config`'s bake read trilinearly at `points`, with the direct light it leaves to the
+/// renderer added (exact shadows), scored against `reference`.
+fn read_bake(
+    scene: &Scene,
+    config: &BakeConfig,
+    bvh: &Bvh,
+    points: &[near_surface::NearPoint],
+    reference: &[[Vec3; 6]],
+) -> Vec<(Group, GroupScore)> {
+    let bake = irv_bake::bake(config, scene, BakeControl::default()).unwrap();
+    assert_eq!(
+        bake.volume().visibility.is_some(),
+        config.validity.visibility
+    );
+    let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(bake.volume()).unwrap());
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let probe = config.grid_settings(config.sky().unwrap()).probe;
+    let direct = Tracer::new(scene, bvh, &probe.sky, probe.path, 0x0e57).with_lights(probe.lights);
+    let read: Vec<[Vec3; 6]> = points
+        .iter()
+        .zip(near_surface::runtime_direct(&direct, points))
+        .map(|(p, d)| near_surface::axis_irradiance(&(vol.sample::<9>(p.p, Mode::Trilinear) + d)))
+        .collect();
+    near_surface::score(points, reference, &read, 0.05)
+}
+
 fn group(scores: &[(Group, GroupScore)], g: Group) -> GroupScore {
     match scores.iter().find(|(x, _)| *x == g) {
         Some((_, s)) => *s,
@@ -41,26 +86,11 @@ fn visibility_keeps_the_sun_on_its_side_of_the_doorway_wall() {
     let bvh = Bvh::build(&scene.triangles);
     let probe = config.grid_settings(config.sky().unwrap()).probe;
     let tracer = Tracer::new(&scene, &bvh, &probe.sky, probe.path, 0x0e57);
-    let (bounds, _) = config.bake_box(&scene);
-    let mut points =
-        near_surface::near_surface_points(&scene, &bvh, &tracer, bounds.min, bounds.max, 24, 7);
-    points.extend(near_surface::open_space_points(
-        &bvh, &tracer, bounds.min, bounds.max, 16, 11,
-    ));
-    let reference = near_surface::reference(&tracer, &points, 65_536);
-    near_surface::assign_sides(&mut points, &reference);
+    let (points, reference) = doorway_points(&scene, &config, &bvh, &tracer);
     let read = |visibility: bool| {
         let mut c = config.clone();
         c.validity.visibility = visibility;
-        let bake = irv_bake::bake(&c, &scene, BakeControl::default()).unwrap();
-        assert_eq!(bake.volume().visibility.is_some(), visibility);
-        let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(bake.volume()).unwrap());
-        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
-        let read: Vec<[Vec3; 6]> = points
-            .iter()
-            .map(|p| near_surface::axis_irradiance(&vol.sample::<9>(p.p, Mode::Trilinear)))
-            .collect();
-        near_surface::score(&points, &reference, &read, 0.05)
+        read_bake(&scene, &c, &bvh, &points, &reference)
     };
     let (with, without) = (read(true), read(false));
     let dark = (
@@ -86,6 +116,48 @@ fn visibility_keeps_the_sun_on_its_side_of_the_doorway_wall() {
     // Open space is not touched.
     let open = (group(&with, Group::Open), group(&without, Group::Open));
     assert_eq!(open.0, open.1);
+}
+
+#[test]
+fn leaving_the_sun_to_the_renderer_keeps_its_shadow_edge_off_the_dark_side() {
+    let (scene, config) = doorway();
+    assert_eq!(config.lights.directional, DirectLight::Runtime);
+    let bvh = Bvh::build(&scene.triangles);
+    let probe = config.grid_settings(config.sky().unwrap()).probe;
+    let tracer = Tracer::new(&scene, &bvh, &probe.sky, probe.path, 0x0e57);
+    let (points, reference) = doorway_points(&scene, &config, &bvh, &tracer);
+    let mut baked = config.clone();
+    baked.lights.directional = DirectLight::Baked;
+    let (runtime, baked) = (
+        read_bake(&scene, &config, &bvh, &points, &reference),
+        read_bake(&scene, &baked, &bvh, &points, &reference),
+    );
+    // Inside the room beside the doorway wall, probes in the sunbeam lit points in its
+    // shadow; drawn by the renderer, the beam's edge is exact and the excess at least
+    // halves, on the darkest points too.
+    let dark = (
+        group(&runtime, Group::DarkSide),
+        group(&baked, Group::DarkSide),
+    );
+    assert!(dark.1.energy_ratio > 1.4, "{baked:?}");
+    assert!(
+        dark.0.energy_ratio - 1.0 < 0.5 * (dark.1.energy_ratio - 1.0),
+        "dark side {} against {}",
+        dark.0.energy_ratio,
+        dark.1.energy_ratio
+    );
+    assert!(
+        dark.0.max_point_ratio - 1.0 < 0.5 * (dark.1.max_point_ratio - 1.0),
+        "{runtime:?} against {baked:?}"
+    );
+    for g in [Group::Floor, Group::Wall, Group::LitSide, Group::Open] {
+        let (a, b) = (group(&runtime, g), group(&baked, g));
+        assert!(
+            a.mean_error <= b.mean_error * 1.05 + 0.01,
+            "{}: {a:?} against {b:?}",
+            g.name()
+        );
+    }
 }
 
 #[test]

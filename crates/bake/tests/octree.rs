@@ -39,6 +39,9 @@ fn doorway(rays: u32) -> Doorway {
     let mut settings = config.grid_settings(config.sky().unwrap());
     settings.spacing = 0.25;
     settings.probe.rays = rays;
+    // The sunbeam's edge in the probes: the sharp change these tests refine at and score
+    // against the whole reference.
+    settings.probe.lights.directional = irv_bake::trace::integrator::DirectLight::Baked;
     Doorway {
         scene,
         bvh,

@@ -431,6 +431,7 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         Some(o) => print_octree_summary(bake, o),
     }
     print_unreachable(&bake.unreachable);
+    print_runtime_lights(&bake.volume.metadata.runtime_lights);
     if let Some(vis) = &bake.volume.visibility {
         println!(
             "visibility: {} leaves with geometry carry a lattice of {}^3 points (no light from behind their surfaces)",
@@ -513,6 +514,20 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
 }
 
 /// Where the samples nobody can reach are: how many, and the largest groups' boxes.
+fn print_runtime_lights(lights: &[irv_format::RuntimeLight]) {
+    let suns = lights
+        .iter()
+        .filter(|l| matches!(l, irv_format::RuntimeLight::Directional { .. }))
+        .count();
+    if suns > 0 {
+        println!(
+            "lights: {suns} directional light{} left to the renderer (its bounces are baked; \
+             `[lights] directional = \"baked\"` bakes its direct light too)",
+            if suns == 1 { "" } else { "s" }
+        );
+    }
+}
+
 fn print_unreachable(regions: &[irv_bake::fixup::UnreachableRegion]) {
     if regions.is_empty() {
         return;

@@ -194,6 +194,7 @@ pub(crate) fn run(args: &RenderArgs) -> Result<()> {
             ToneMapArg::Aces => ToneMap::Aces,
             ToneMapArg::Clamp => ToneMap::Clamp,
         },
+        sun: (!show.no_sun).then(|| loaded.runtime_sun()).flatten(),
         ..FrameSettings::new(camera)
     };
     for frame in 0..args.frames {

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use irv_format::AlignedBytes;
-use irv_render::{Camera, Mesh, ObjectShading, Slice, SliceShows, View};
+use irv_format::{AlignedBytes, RuntimeLight};
+use irv_render::{Camera, Mesh, ObjectShading, Slice, SliceShows, Sun, View};
 use irv_runtime::{Mode, Volume, VolumeSet};
 use irv_sh::glam::{Vec2, Vec3};
 
@@ -58,6 +58,10 @@ pub(crate) struct ShowArgs {
     /// Relative error at the top of the slice's colour ramp.
     #[arg(long, default_value_t = 0.5)]
     pub(crate) max_error: f32,
+    /// Leave out the sun the volume leaves to the renderer (a bake with `[lights]
+    /// directional = "runtime"`, the default): show the volume's light alone.
+    #[arg(long)]
+    pub(crate) no_sun: bool,
 }
 
 /// What is drawn (`--view`; keys 1–5 in `irv view`).
@@ -245,6 +249,36 @@ impl Loaded {
                     .expect("every tile loaded")
             }
         }
+    }
+
+    /// The sun the volume leaves to the renderer (its metadata's first runtime
+    /// directional light), warning about any further ones, which are not drawn.
+    pub(crate) fn runtime_sun(&self) -> Option<Sun> {
+        let volume = self.central_volume();
+        let mut suns = volume
+            .file()
+            .metadata()
+            .runtime_lights
+            .iter()
+            .filter_map(|l| match *l {
+                RuntimeLight::Directional {
+                    direction,
+                    illuminance,
+                } => Some(Sun {
+                    direction: Vec3::from_array(direction),
+                    illuminance: Vec3::from_array(illuminance),
+                }),
+                _ => None,
+            });
+        let sun = suns.next();
+        let more = suns.count();
+        if more > 0 {
+            eprintln!(
+                "irv: warning: the volume leaves {} directional lights to the renderer; only the first is drawn",
+                more + 1
+            );
+        }
+        sun
     }
 
     /// The reference volume, when given.

@@ -380,6 +380,8 @@ struct App<'a> {
     reference: Option<&'a Volume<'a>>,
     scene: &'a Mesh,
     object: Object,
+    /// The sun the volume leaves to the renderer, unless `--no-sun`.
+    sun: Option<irv_render::Sun>,
     state: ViewerState,
     base_exposure: Option<f32>,
     gfx: Option<Graphics>,
@@ -462,13 +464,14 @@ impl App<'_> {
     }
 
     fn settings(&self, size: (u32, u32)) -> FrameSettings<'_> {
-        self.state.frame(
-            size,
-            self.base_exposure.unwrap_or(1.0),
-            &self.object,
-            self.reference.map(|r| (r, self.args.show.max_error)),
-            self.args.show.surface_bias,
-        )
+        let show = &self.args.show;
+        let reference = self.reference.map(|r| (r, show.max_error));
+        let base = self.base_exposure.unwrap_or(1.0);
+        let mut frame = self
+            .state
+            .frame(size, base, &self.object, reference, show.surface_bias);
+        frame.sun = self.sun;
+        frame
     }
 
     /// Handles an action the state does not: screenshot, help, quit.
@@ -789,6 +792,7 @@ pub(crate) fn run(args: &ViewArgs) -> Result<()> {
         reference: reference.as_ref(),
         scene: mesh,
         object,
+        sun: (!show.no_sun).then(|| loaded.runtime_sun()).flatten(),
         state,
         base_exposure: show.exposure,
         gfx: None,

@@ -48,7 +48,7 @@ pub use transfer::write_transfer_atomic;
 pub use transfer::{
     Transfer, TransferData, TransferKind, TransferMesh, TransferMetadata, transfer_to_bytes,
 };
-pub use volume::{Gradients, Metadata, PathSamples, Visibility, VolumeData};
+pub use volume::{Gradients, Metadata, PathSamples, RuntimeLight, Visibility, VolumeData};
 pub use write::to_bytes;
 #[cfg(feature = "std")]
 pub use write::write_atomic;

@@ -85,6 +85,22 @@ pub struct PathSamples {
     pub gradients: Option<Vec<f32>>,
 }
 
+/// A light a volume leaves to the renderer ([`Metadata::runtime_lights`]), in the
+/// scene's units (lux for a directional light's illuminance).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum RuntimeLight {
+    /// A sun: parallel light of `illuminance` (RGB) on a surface facing it, travelling
+    /// along the unit `direction`.
+    Directional {
+        /// Unit direction the light travels (from the light into the scene).
+        direction: [f32; 3],
+        /// Illuminance on a surface facing the light, per channel.
+        illuminance: [f32; 3],
+    },
+}
+
 /// Bake provenance, stored as JSON.
 #[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct Metadata {
@@ -95,6 +111,10 @@ pub struct Metadata {
     /// Bake settings by name (sorted, so the bytes are deterministic).
     #[serde(default)]
     pub settings: BTreeMap<String, serde_json::Value>,
+    /// Lights whose direct light the volume leaves out, for the renderer to draw with its
+    /// own shadows (their bounced light is in the samples).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub runtime_lights: Vec<RuntimeLight>,
     /// Fields written by newer versions, kept so a rewrite preserves them.
     #[serde(flatten)]
     pub extra: BTreeMap<String, serde_json::Value>,

@@ -25,7 +25,8 @@ pub use camera::Camera;
 pub use debug::{Slice, SliceShows};
 pub use mesh::Mesh;
 pub use renderer::{
-    FrameSettings, Gpu, Image, Object, ObjectShading, RENDER_WGSL, Renderer, Tile, ToneMap, View,
+    FrameSettings, Gpu, Image, Object, ObjectShading, RENDER_WGSL, Renderer, Sun, Tile, ToneMap,
+    View,
 };
 /// The wgpu the renderer is built on, so that callers drawing into their own targets use
 /// the same version.

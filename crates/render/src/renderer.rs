@@ -2,7 +2,7 @@
 //! lit per object (or per pixel), and the debug views, into an image read back to the CPU.
 
 use irv_runtime::{Mode, Volume};
-use irv_sh::glam::{Mat4, Quat, Vec3};
+use irv_sh::glam::{Mat4, Quat, Vec3, Vec4};
 use wgpu::util::DeviceExt;
 
 use crate::debug::{self, Slice};
@@ -236,6 +236,19 @@ pub struct FrameSettings<'r> {
     pub surface_bias: f32,
     /// How exposed radiance becomes the displayed image.
     pub tone_map: ToneMap,
+    /// A sun drawn in real time, shadowed by a shadow map of the scene and the objects:
+    /// the direct light a volume baked with `[lights] directional = "runtime"` leaves
+    /// out (its `Metadata::runtime_lights`). `None`: the volume's light alone.
+    pub sun: Option<Sun>,
+}
+
+/// A directional light the renderer draws itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sun {
+    /// Unit direction the light travels (from the sun into the scene).
+    pub direction: Vec3,
+    /// Illuminance on a surface facing the sun (the scene's units, per channel).
+    pub illuminance: Vec3,
 }
 
 /// How exposed radiance becomes display values (the linear target is never tone-mapped).
@@ -261,6 +274,7 @@ impl FrameSettings<'_> {
             objects: Vec::new(),
             surface_bias: 0.02,
             tone_map: ToneMap::Aces,
+            sun: None,
         }
     }
 }
@@ -361,6 +375,10 @@ const DRAW_HEADER: usize = 20;
 const DISPLAY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Texels a side of the sun's shadow map, which covers the scene's bounding sphere.
+const SHADOW_SIZE: u32 = 2048;
+/// Floats in the frame uniform (`Frame` in render.wgsl).
+const FRAME_FLOATS: usize = 52;
 
 /// Probe spheres' radius as a fraction of the smallest leaf side at the probe.
 const PROBE_SCALE: f32 = 0.12;
@@ -423,6 +441,12 @@ pub struct Renderer {
     layers: Vec<Layer>,
     frame_layout: wgpu::BindGroupLayout,
     draw_layout: wgpu::BindGroupLayout,
+    shadow_layout: wgpu::BindGroupLayout,
+    shadow_sampler: wgpu::Sampler,
+    /// Depth only, from the sun: `vs_mesh` under the sun's projection.
+    shadow_pipeline: wgpu::RenderPipeline,
+    /// The scene's bounds, which the shadow map covers.
+    scene_bounds: (Vec3, Vec3),
     mesh_pipeline: wgpu::RenderPipeline,
     probe_pipeline: wgpu::RenderPipeline,
     line_pipeline: wgpu::RenderPipeline,
@@ -515,15 +539,48 @@ impl Renderer {
             label: Some("irv draw"),
             entries: &[uniform(0), storage(1), storage(2)],
         });
+        // Its own group: the shadow pass renders into the map the other passes read.
+        let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("irv shadow map"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+            ],
+        });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("irv render"),
             bind_group_layouts: &[
                 Some(&volume_layout),
                 Some(&frame_layout),
                 Some(&draw_layout),
+                Some(&shadow_layout),
             ],
             immediate_size: 0,
         });
+        let shadow_pipeline_layout =
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("irv shadow pass"),
+                bind_group_layouts: &[
+                    Some(&volume_layout),
+                    Some(&frame_layout),
+                    Some(&draw_layout),
+                ],
+                immediate_size: 0,
+            });
         let source = format!("{IRV_SAMPLE_WGSL}\n{RENDER_WGSL}");
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("irv_sample.wgsl + render.wgsl"),
@@ -581,6 +638,44 @@ impl Renderer {
             wgpu::PrimitiveTopology::TriangleList,
         );
         let line_pipeline = pipeline("vs_line", "fs_line", wgpu::PrimitiveTopology::LineList);
+        let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow"),
+            layout: Some(&shadow_pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_mesh"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: Default::default(),
+                // Against acne on surfaces the sun grazes.
+                bias: wgpu::DepthBiasState {
+                    constant: 2,
+                    slope_scale: 2.0,
+                    clamp: 0.0,
+                },
+            }),
+            multisample: Default::default(),
+            fragment: None,
+            multiview_mask: None,
+            cache: None,
+        });
+        let shadow_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
         let storage_buffer = |what: &str, data: &[[f32; 8]]| {
             let bytes: &[u8] = if data.is_empty() {
                 &[0u8; 32]
@@ -612,6 +707,10 @@ impl Renderer {
             layers,
             frame_layout,
             draw_layout,
+            shadow_layout,
+            shadow_sampler,
+            shadow_pipeline,
+            scene_bounds: scene.bounds().unwrap_or((Vec3::ZERO, Vec3::ZERO)),
             mesh_pipeline,
             probe_pipeline,
             line_pipeline,
@@ -624,6 +723,41 @@ impl Renderer {
             return Err(RenderError::Gpu(e.to_string()));
         }
         Ok(renderer)
+    }
+
+    /// The sun's view and projection for its shadow map, travelling along unit `d`: an
+    /// orthographic box around the bounding sphere of the scene and `objects`, and the
+    /// size of one texel in metres.
+    fn sun_view_proj(&self, d: Vec3, objects: &[Object]) -> (Mat4, f32) {
+        let (mut lo, mut hi) = self.scene_bounds;
+        for o in objects {
+            if let Some((a, b)) = o.mesh.bounds() {
+                lo = lo.min(a + o.position - (b - a).length());
+                hi = hi.max(b + o.position + (b - a).length());
+            }
+        }
+        let centre = 0.5 * (lo + hi);
+        let r = (0.5 * (hi - lo).length()).max(1e-3);
+        let up = if d.y.abs() < 0.99 { Vec3::Y } else { Vec3::X };
+        let eye = centre - d * (2.0 * r);
+        // Right-handed, looking down -z, as `Camera::view_proj`; depth [0, 1] from
+        // `near` to `far`.
+        let side = d.cross(up).normalize();
+        let u = side.cross(d);
+        let view = Mat4::from_cols(
+            Vec4::new(side.x, u.x, -d.x, 0.0),
+            Vec4::new(side.y, u.y, -d.y, 0.0),
+            Vec4::new(side.z, u.z, -d.z, 0.0),
+            Vec4::new(-side.dot(eye), -u.dot(eye), d.dot(eye), 1.0),
+        );
+        let (near, far) = (0.5 * r, 3.5 * r);
+        let proj = Mat4::from_cols(
+            Vec4::new(1.0 / r, 0.0, 0.0, 0.0),
+            Vec4::new(0.0, 1.0 / r, 0.0, 0.0),
+            Vec4::new(0.0, 0.0, -1.0 / (far - near), 0.0),
+            Vec4::new(0.0, 0.0, -near / (far - near), 1.0),
+        );
+        (proj * view, 2.0 * r / SHADOW_SIZE as f32)
     }
 
     /// The exposure [`FrameSettings::exposure`] `None` stands for.
@@ -705,9 +839,36 @@ impl Renderer {
             View::Cells => 0.6,
             _ => 0.35,
         };
-        let mut frame_data = [0u32; 28];
+        let sun = match frame.sun {
+            Some(sun) => {
+                let d = sun.direction.normalize_or_zero();
+                if d == Vec3::ZERO
+                    || !sun.illuminance.is_finite()
+                    || sun.illuminance.min_element() < 0.0
+                {
+                    return Err(RenderError::BadSettings(format!(
+                        "sun {sun:?}: the direction must be non-zero and the illuminance finite \
+                         and non-negative"
+                    )));
+                }
+                Some((self.sun_view_proj(d, &frame.objects), d, sun.illuminance))
+            }
+            None => None,
+        };
+        let mut frame_data = [0u32; FRAME_FLOATS];
         for (i, v) in view_proj.to_cols_array().iter().enumerate() {
             frame_data[i] = v.to_bits();
+        }
+        if let Some(((sun_view_proj, texel), d, e)) = sun {
+            for (i, v) in sun_view_proj.to_cols_array().iter().enumerate() {
+                frame_data[28 + i] = v.to_bits();
+            }
+            for (i, v) in (-d).extend(1.0).to_array().iter().enumerate() {
+                frame_data[44 + i] = v.to_bits();
+            }
+            for (i, v) in e.extend(texel).to_array().iter().enumerate() {
+                frame_data[48 + i] = v.to_bits();
+            }
         }
         for (i, v) in frame.camera.eye.extend(1.0).to_array().iter().enumerate() {
             frame_data[16 + i] = v.to_bits();
@@ -736,10 +897,63 @@ impl Renderer {
                 resource: frame_buffer.as_entire_binding(),
             }],
         });
+        // The shadow pass sees the frame from the sun.
+        let mut shadow_frame = frame_data;
+        shadow_frame[..16].copy_from_slice(&frame_data[28..44]);
+        let shadow_frame_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("shadow frame"),
+            contents: bytemuck::cast_slice(&shadow_frame),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let shadow_frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shadow frame"),
+            layout: &self.frame_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: shadow_frame_buffer.as_entire_binding(),
+            }],
+        });
+        let shadow_side = if sun.is_some() { SHADOW_SIZE } else { 1 };
+        let shadow_map = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow map"),
+            size: wgpu::Extent3d {
+                width: shadow_side,
+                height: shadow_side,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let shadow_view = shadow_map.create_view(&Default::default());
+        let shadow_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shadow map"),
+            layout: &self.shadow_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(&shadow_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::Sampler(&self.shadow_sampler),
+                },
+            ],
+        });
 
-        // The draws: (layer, pipeline, bind group, vertices, instances), the layer's
-        // volume at group 0.
-        let mut draws: Vec<(usize, &wgpu::RenderPipeline, wgpu::BindGroup, u32, u32)> = Vec::new();
+        // The layer's volume is at group 0.
+        // The draws: (layer, pipeline, bind group, vertices, instances, casts a shadow).
+        let mut draws: Vec<(
+            usize,
+            &wgpu::RenderPipeline,
+            wgpu::BindGroup,
+            u32,
+            u32,
+            bool,
+        )> = Vec::new();
         let draw_group = |model: [f32; 4],
                           rotation: Quat,
                           kind: u32,
@@ -806,6 +1020,7 @@ impl Renderer {
                 ),
                 self.scene.count,
                 1,
+                l == 0,
             ));
             match frame.view {
                 View::Probes | View::Validity => {
@@ -829,6 +1044,7 @@ impl Renderer {
                         ),
                         self.probe_sphere.count,
                         layer.probe_count,
+                        false,
                     ));
                 }
                 View::Cells => draws.push((
@@ -846,6 +1062,7 @@ impl Renderer {
                     ),
                     layer.cell_vertices,
                     1,
+                    false,
                 )),
                 View::Slice(slice) => {
                     // Each tile draws the plane over its own bounds, kept to its box; a
@@ -881,6 +1098,7 @@ impl Renderer {
                             ),
                             mesh.count,
                             1,
+                            false,
                         ));
                     }
                 }
@@ -983,7 +1201,8 @@ impl Renderer {
             } else {
                 vec![(home, UNCLIPPED)]
             };
-            for (l, clip) in passes {
+            for (pass, (l, clip)) in passes.into_iter().enumerate() {
+                let first = pass == 0;
                 draws.push((
                     l,
                     &self.mesh_pipeline,
@@ -999,6 +1218,7 @@ impl Renderer {
                     ),
                     mesh.count,
                     1,
+                    first,
                 ));
             }
         }
@@ -1037,6 +1257,32 @@ impl Renderer {
         let linear_view = linear.create_view(&Default::default());
         let depth_view = depth.create_view(&Default::default());
         let mut encoder = device.create_command_encoder(&Default::default());
+        if sun.is_some() {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("irv shadow map"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &shadow_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow_pipeline);
+            pass.set_bind_group(0, &self.layers[0].volume.bind_group, &[]);
+            pass.set_bind_group(1, &shadow_frame_group, &[]);
+            for (_, _, group, vertices, instances, casts) in &draws {
+                if *casts && *vertices > 0 && *instances > 0 {
+                    pass.set_bind_group(2, group, &[]);
+                    pass.draw(0..*vertices, 0..*instances);
+                }
+            }
+        }
         {
             let background = wgpu::Color {
                 r: 0.02,
@@ -1079,8 +1325,9 @@ impl Renderer {
                 multiview_mask: None,
             });
             pass.set_bind_group(1, &frame_group, &[]);
+            pass.set_bind_group(3, &shadow_group, &[]);
             let mut bound = None;
-            for (layer, pipeline, group, vertices, instances) in &draws {
+            for (layer, pipeline, group, vertices, instances, _) in &draws {
                 if *vertices == 0 || *instances == 0 {
                     continue;
                 }

@@ -3,11 +3,11 @@
 
 use std::collections::BTreeMap;
 
-use irv_format::{Coefficients, Encoding, Metadata};
+use irv_format::{Coefficients, Encoding, Metadata, RuntimeLight};
 
-use crate::scene::Scene;
+use crate::scene::{Light, Scene};
 use crate::trace::integrator::hash64;
-use crate::trace::probe::ProbeSettings;
+use crate::trace::probe::{DirectLight, ProbeSettings};
 
 /// Encodes the baked coefficients, warning where f16 saturated some of them.
 pub(crate) fn encode_coefficients(
@@ -29,8 +29,9 @@ pub(crate) fn encode_coefficients(
 }
 
 /// The file's metadata: the generator, the scene's hash, and the settings every bake
-/// records (bounces, rays, seed, spacing, the firefly clamp and gradient step when set)
-/// with a strategy's own `extra` keys.
+/// records (bounces, rays, seed, spacing, the firefly clamp and gradient step when set,
+/// who draws the sun where the scene has one) with a strategy's own `extra` keys, and
+/// the lights left to the renderer.
 pub(crate) fn metadata(
     scene: &Scene,
     probe: &ProbeSettings,
@@ -51,13 +52,42 @@ pub(crate) fn metadata(
     if let Some(h) = gradient_step {
         settings.insert("gradient_step".to_owned(), json!(h));
     }
+    if scene
+        .lights
+        .iter()
+        .any(|l| matches!(l, Light::Directional { .. }))
+    {
+        settings.insert(
+            "directional_lights".to_owned(),
+            json!(match probe.lights.directional {
+                DirectLight::Runtime => "runtime",
+                DirectLight::Baked => "baked",
+            }),
+        );
+    }
     settings.extend(extra.into_iter().map(|(k, v)| (k.to_owned(), v)));
-    Metadata {
+    let mut metadata = Metadata {
         generator: format!("irv-bake {}", env!("CARGO_PKG_VERSION")),
         scene_hash: format!("{:016x}", scene_hash(scene)),
         settings,
         ..Default::default()
-    }
+    };
+    metadata.runtime_lights = scene
+        .lights
+        .iter()
+        .filter(|l| probe.lights.at_runtime(l))
+        .filter_map(|l| match *l {
+            Light::Directional {
+                direction,
+                illuminance,
+            } => Some(RuntimeLight::Directional {
+                direction: direction.to_array(),
+                illuminance: illuminance.to_array(),
+            }),
+            _ => None,
+        })
+        .collect();
+    metadata
 }
 
 /// A hash of what the bake depends on (geometry and emission), so a stale volume can be

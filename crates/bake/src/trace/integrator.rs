@@ -31,6 +31,7 @@ use crate::trace::estimator::{
     Emitters, LightTables, NOISE_GROUPS, NoiseGroups, Rng, SkyTable, irradiance_noise, luminance,
 };
 pub use crate::trace::estimator::{hash32, hash64, probe_rotation, seed32};
+pub use crate::trace::lights::{DirectLight, LightSettings};
 use irv_sh::env::EnvMap;
 
 use core::f32::consts::PI;
@@ -104,6 +105,8 @@ pub struct Tracer<'a> {
     probe_lights: f32,
     /// What probe rays read where they hit ([`Tracer::with_cache`]).
     cache: Option<RadianceCache>,
+    /// Lights whose direct light probes leave to the renderer ([`Tracer::with_lights`]).
+    lights: LightSettings,
     /// The spherical Fibonacci sets of the ray counts probes asked for (the bake's, an
     /// octree's error tests'), each made once: a probe only rotates its set.
     fibonacci: RwLock<Vec<Arc<[Vec3]>>>,
@@ -197,6 +200,9 @@ impl<'a> Tracer<'a> {
             sky_table: SkyTable::build(sky),
             probe_lights: 0.0,
             cache: None,
+            lights: LightSettings {
+                directional: DirectLight::Baked,
+            },
             fibonacci: RwLock::new(Vec::new()),
         }
     }
@@ -212,6 +218,39 @@ impl<'a> Tracer<'a> {
     /// The radiance cache probe rays read, if any.
     pub fn cache(&self) -> Option<&RadianceCache> {
         self.cache.as_ref()
+    }
+
+    /// The same tracer, its probes leaving the direct light of the lights `lights` puts
+    /// at run time to the renderer (what [`Tracer::new`] makes counts every light, as
+    /// `irv reference` does). Only the delta a probe sees is left out: paths and cache
+    /// records still see every light.
+    pub fn with_lights(mut self, lights: LightSettings) -> Self {
+        self.lights = lights;
+        self
+    }
+
+    /// The scene's lights whose direct light the probes leave to the renderer.
+    pub fn runtime_lights(&self) -> impl Iterator<Item = &Light> {
+        self.scene
+            .lights
+            .iter()
+            .filter(|l| self.lights.at_runtime(l))
+    }
+
+    /// The radiance SH of the direct light the probes leave to the renderer, as a probe
+    /// at `p` would have held it (each light's delta, projected exactly, where nothing
+    /// lies between): what a renderer with exact shadows adds back, and what a volume
+    /// baked this way is compared with `irv reference` after.
+    pub fn runtime_light_sh<const N: usize>(&self, p: Vec3) -> ShRgb<N> {
+        let mut acc = [DVec3::ZERO; N];
+        for light in self.runtime_lights() {
+            self.add_delta(light, p, &mut acc);
+        }
+        let mut sh = ShRgb::<N>::ZERO;
+        for k in 0..N {
+            sh.coeffs[k] = acc[k].as_vec3();
+        }
+        sh
     }
 
     /// The same tracer, each probe of `N` rays also drawing `⌈per_ray · N⌉` points on
@@ -457,15 +496,24 @@ impl<'a> Tracer<'a> {
     /// Adds the punctual lights the probe at `position` sees (deltas, projected exactly);
     /// returns the shadow rays traced.
     fn add_punctual<const N: usize>(&self, position: Vec3, acc: &mut [DVec3; N]) -> u64 {
+        let mut traced = 0;
         for light in &self.scene.lights {
-            if let Some((to_light, e)) = self.punctual_irradiance(light, position, None) {
-                let y: [f32; N] = basis::eval_basis_fixed(to_light);
-                for k in 0..N {
-                    acc[k] += e.as_dvec3() * y[k] as f64;
-                }
+            if !self.lights.at_runtime(light) {
+                self.add_delta(light, position, acc);
+                traced += 1;
             }
         }
-        self.scene.lights.len() as u64
+        traced
+    }
+
+    /// Adds `light`'s delta as seen from `p`, if it is unoccluded.
+    fn add_delta<const N: usize>(&self, light: &Light, p: Vec3, acc: &mut [DVec3; N]) {
+        if let Some((to_light, e)) = self.punctual_irradiance(light, p, None) {
+            let y: [f32; N] = basis::eval_basis_fixed(to_light);
+            for k in 0..N {
+                acc[k] += e.as_dvec3() * y[k] as f64;
+            }
+        }
     }
 
     /// Adds the probe's own light samples ([`with_probe_lights`](Self::with_probe_lights))

@@ -21,6 +21,7 @@ pub mod cpu;
 pub mod estimator;
 pub mod fallback;
 pub mod integrator;
+pub mod lights;
 pub mod probe;
 pub mod vulkan;
 

@@ -16,7 +16,9 @@ use crate::control::BakeControl;
 use crate::scene::Scene;
 use crate::scene::sky::Sky;
 pub use crate::trace::cache::{CacheSettings, CacheStats, RadianceCache};
-pub use crate::trace::integrator::{PathSettings, ProbeResult, Tracer, hash64, probe_rotation};
+pub use crate::trace::integrator::{
+    DirectLight, LightSettings, PathSettings, ProbeResult, Tracer, hash64, probe_rotation,
+};
 
 /// What a probe bake needs beyond the scene; `[probes]` in a bake config (the sky is
 /// `[sky]`, loaded by `BakeConfig::sky`).
@@ -40,6 +42,10 @@ pub struct ProbeSettings {
     /// Bounces, Russian roulette and the firefly clamp (keys of `[probes]` itself).
     #[serde(flatten)]
     pub path: PathSettings,
+    /// Which lights' direct light the probes leave to the renderer (`[lights]`, filled
+    /// in by `BakeConfig::grid_settings`).
+    #[serde(skip)]
+    pub lights: LightSettings,
 }
 
 impl Default for ProbeSettings {
@@ -51,6 +57,7 @@ impl Default for ProbeSettings {
             seed: 0,
             cache: CacheSettings::default(),
             path: PathSettings::default(),
+            lights: LightSettings::default(),
         }
     }
 }
@@ -63,7 +70,8 @@ impl ProbeSettings {
     }
 
     /// The estimator a bake traces its probes with: [`tracer`](Self::tracer) with the
-    /// probe's own light samples and, where [`CacheSettings::enabled`], the radiance
+    /// probe's own light samples, the direct light of [`lights`](Self::lights) at run
+    /// time left out, and, where [`CacheSettings::enabled`], the radiance
     /// cache solved for a bake of `spacing` (its records `texel × spacing` apart).
     pub fn bake_tracer<'a>(
         &'a self,
@@ -106,7 +114,8 @@ impl ProbeSettings {
     ) -> Result<Tracer<'a>, BakeError> {
         let tracer = self
             .tracer(scene, bvh)
-            .with_probe_lights(self.light_samples_per_ray);
+            .with_probe_lights(self.light_samples_per_ray)
+            .with_lights(self.lights);
         if !self.cache.enabled {
             return Ok(tracer);
         }

@@ -329,3 +329,12 @@ pub fn score(
         })
         .collect()
 }
+
+/// Per point, the radiance SH of the lights `tracer` leaves to the renderer, as a renderer
+/// with exact shadows adds it to what the volume reads there.
+pub fn runtime_direct(tracer: &Tracer<'_>, points: &[NearPoint]) -> Vec<ShRgbL2> {
+    points
+        .iter()
+        .map(|p| tracer.runtime_light_sh::<9>(p.p))
+        .collect()
+}
