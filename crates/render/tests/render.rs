@@ -8,7 +8,7 @@ use irv_format::layout::validity;
 use irv_format::{AlignedBytes, Coefficients, Encoding, Metadata, VolumeData};
 use irv_render::{
     Camera, FrameSettings, Gpu, Mesh, Object, ObjectShading, RenderError, Renderer, Slice,
-    SliceShows, Tile, ToneMap, View,
+    SliceShows, Sun, Tile, ToneMap, View,
 };
 use irv_runtime::{Mode, Volume};
 use irv_sh::glam::Vec3;
@@ -868,4 +868,64 @@ fn clamped_tone_mapping_shows_exposed_radiance_as_it_is() {
             }
         }
     }
+}
+
+#[test]
+fn a_sun_lights_what_it_sees_and_leaves_the_volumes_light_in_its_shadow() {
+    let Some(gpu) = gpu() else { return };
+    let l = Vec3::new(0.5, 0.25, 0.125);
+    let bytes = volume(|_| constant(l), |_| false);
+    let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+    let albedo = Vec3::new(0.8, 0.6, 0.4);
+    let r = Renderer::new(&gpu, &vol, &floor(0.0, albedo)).unwrap();
+    // Slanted towards the camera, so the sphere's shadow falls where the camera sees it.
+    let direction = Vec3::new(0.0, -1.0, 1.0).normalize();
+    let illuminance = Vec3::new(2.0, 3.0, 4.0);
+    let sphere = Object::sphere(Vec3::new(2.0, 1.0, 1.5), 0.5, ObjectShading::PerVertex);
+    let frame = |sun| FrameSettings {
+        sun,
+        ..settings(vec![sphere.clone()])
+    };
+    let sun = Sun {
+        direction,
+        illuminance,
+    };
+    let (lit, unlit) = (
+        r.render(&gpu, &vol, &frame(Some(sun))).unwrap(),
+        r.render(&gpu, &vol, &frame(None)).unwrap(),
+    );
+    // A floor pixel reads albedo · (E_volume + E_sun · cos θ) / π in the sun and the
+    // volume's light alone in the sphere's shadow; only the filtered edge is between.
+    let in_shadow = albedo * l;
+    let in_sun = albedo * (l + illuminance * (-direction.y) / std::f32::consts::PI);
+    let (mut sunny, mut shaded, mut edge) = (0, 0, 0);
+    for p in lit.linear.iter().filter(|p| p[3] == 0.0 && p[0] > 0.0) {
+        let got = Vec3::new(p[0], p[1], p[2]);
+        if (got - in_sun).abs().max_element() < 1e-3 * in_sun.max_element() {
+            sunny += 1;
+        } else if (got - in_shadow).abs().max_element() < 1e-4 {
+            shaded += 1;
+        } else {
+            edge += 1;
+        }
+    }
+    assert!(sunny > 1000, "{sunny} sunlit floor pixels");
+    assert!(shaded > 30, "{shaded} floor pixels in the sphere's shadow");
+    assert!(
+        edge < shaded,
+        "{edge} pixels on the edge for {shaded} in the shadow"
+    );
+    // The sphere's top, in the sun (the camera sees it past the sphere's shaded side):
+    // brighter than by the volume alone.
+    let (a, b) = (lit.object_mean(0).unwrap(), unlit.object_mean(0).unwrap());
+    assert!(a.x > b.x * 1.05, "{a} with the sun, {b} without");
+    // A sun with no direction is an error, not a black frame.
+    let bad = Sun {
+        direction: Vec3::ZERO,
+        illuminance,
+    };
+    assert!(matches!(
+        r.render(&gpu, &vol, &frame(Some(bad))),
+        Err(RenderError::BadSettings(_))
+    ));
 }
