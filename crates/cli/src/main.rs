@@ -91,6 +91,11 @@ struct QueryArgs {
     /// Print JSON: `[{"p": [x,y,z], "sh": [[r,g,b], ...], "irradiance": [r,g,b]}, ...]`.
     #[arg(long)]
     json: bool,
+    /// The scene the volume was baked from: adds the direct light of the lights the volume
+    /// leaves to the renderer (the sun, by default), with a shadow ray per point, as a
+    /// renderer with exact shadows adds it; the rows then compare with `irv reference`.
+    #[arg(long)]
+    scene: Option<PathBuf>,
 }
 
 /// `--mode`: one of the runtime's mode names ([`Mode::ALL`]), listed in `--help`.

@@ -3,6 +3,8 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
+use irv_bake::trace::integrator::{DirectLight, LightSettings, PathSettings, Tracer};
+use irv_bake::{Bvh, Scene, Sky};
 use irv_format::AlignedBytes;
 use irv_runtime::{Volume, VolumeSet};
 use irv_sh::glam::Vec3;
@@ -47,15 +49,28 @@ pub(crate) fn read_vectors(path: &Path) -> Result<Vec<Vec3>> {
     Ok(out)
 }
 
+/// `$vol`'s SH at `$p`, plus what `$direct` (a [`Tracer`], if any) leaves to the renderer
+/// there, as `[r, g, b]` per coefficient.
 macro_rules! sample_dyn {
-    ($vol:expr, $p:expr, $mode:expr, $bands:expr, $($b:literal => $n:literal),*) => {
+    ($vol:expr, $direct:expr, $p:expr, $mode:expr, $bands:expr, $($b:literal => $n:literal),*) => {
         match $bands {
             $($b => {
-                $vol.sample::<$n>($p, $mode).coeffs.iter().map(|c| c.to_array()).collect::<Vec<_>>()
+                let mut sh = $vol.sample::<$n>($p, $mode);
+                if let Some(t) = $direct {
+                    sh += t.runtime_light_sh::<$n>($p);
+                }
+                sh.coeffs.iter().map(|c| c.to_array()).collect::<Vec<_>>()
             })*
             other => bail!("unsupported band count {other}"),
         }
     };
+}
+
+/// The scene at `path` and its BVH, for `--scene`.
+fn load_scene(path: &Path) -> Result<(Scene, Bvh)> {
+    let scene = Scene::load(path).with_context(|| format!("{}: cannot load", path.display()))?;
+    let bvh = Bvh::build(&scene.triangles);
+    Ok((scene, bvh))
 }
 
 pub(crate) fn run(args: &QueryArgs) -> Result<()> {
@@ -76,9 +91,20 @@ pub(crate) fn run(args: &QueryArgs) -> Result<()> {
         None => None,
     };
     let mode = args.mode;
+    let scene = args.scene.as_deref().map(load_scene).transpose()?;
+    let sky = Sky::default();
+    let tracer = scene.as_ref().map(|(scene, bvh)| {
+        Tracer::new(scene, bvh, &sky, PathSettings::default(), 0).with_lights(LightSettings {
+            directional: DirectLight::Runtime,
+        })
+    });
     let row = |vol: &Volume<'_>, i: usize, p: &Vec3| -> Result<Row> {
         let bands = vol.file().bands();
-        let sh = sample_dyn!(vol, *p, mode, bands,
+        // Only a volume that left its lights to the renderer gets them added.
+        let direct = tracer
+            .as_ref()
+            .filter(|_| !vol.file().metadata().runtime_lights.is_empty());
+        let sh = sample_dyn!(vol, direct, *p, mode, bands,
             1 => 1, 2 => 4, 3 => 9, 4 => 16, 5 => 25, 6 => 36, 7 => 49, 8 => 64,
             9 => 81, 10 => 100, 11 => 121, 12 => 144, 13 => 169, 14 => 196, 15 => 225, 16 => 256);
         let irradiance = normals.as_ref().map(|n| {
