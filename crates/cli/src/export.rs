@@ -109,6 +109,10 @@ struct BevySidecar {
     /// What Bevy reads (the fitted cubes) against the volume, at the same points; at
     /// most the sum of the two above.
     total_error: ErrorStats,
+    /// Lights the volume leaves out (its metadata's `runtime_lights`): Bevy must draw
+    /// them, a sun as a `DirectionalLight` with shadows.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    runtime_lights: Vec<irv_format::RuntimeLight>,
 }
 
 #[derive(Serialize)]
@@ -359,6 +363,7 @@ fn bevy(args: &BevyArgs) -> Result<()> {
         fit_error: ErrorStats::of(fit),
         resample_error: ErrorStats::of(resample),
         total_error: ErrorStats::of(total),
+        runtime_lights: volume.file().metadata().runtime_lights.clone(),
     };
     write_file(&args.output, &ktx2)?;
     let json_path = args.output.with_extension("json");
@@ -386,6 +391,22 @@ fn bevy(args: &BevyArgs) -> Result<()> {
         sidecar.scale[2],
         intensity
     );
+    for light in &sidecar.runtime_lights {
+        if let irv_format::RuntimeLight::Directional {
+            direction,
+            illuminance,
+        } = light
+        {
+            let lux = luma(Vec3::from_array(*illuminance));
+            let colour = Vec3::from_array(*illuminance) / lux.max(1e-12);
+            println!(
+                "Bevy: the volume leaves out a sun: DirectionalLight {{ illuminance: {lux}, \
+                 color: Color::linear_rgb({}, {}, {}), shadows_enabled: true }} with a \
+                 Transform looking along ({}, {}, {})",
+                colour.x, colour.y, colour.z, direction[0], direction[1], direction[2]
+            );
+        }
+    }
     println!(
         "errors (relative to the mean irradiance): ambient-cube fit mean {:.4} p95 {:.4}; \
          resampling mean {:.4} p95 {:.4}; as Bevy reads it mean {:.4} p95 {:.4}",

@@ -1,6 +1,6 @@
 //! The sun a volume leaves to the renderer: `irv query --scene` adds it back, so that at
 //! its samples a volume baked with `[lights] directional = "runtime"` (the default) reads
-//! what a bake with `"baked"` holds.
+//! what a bake with `"baked"` holds; `irv export bevy` names the sun Bevy must draw.
 
 mod common;
 
@@ -97,5 +97,22 @@ fn query_with_the_scene_adds_the_sun_the_volume_left_to_the_renderer() {
         "{sunlit} of {} samples in the sun",
         positions.len()
     );
+    // The Bevy export names the sun Bevy must draw, and only where the volume left it out.
+    let export = |volume: &std::path::Path| {
+        let out = volume.with_extension("ktx2");
+        ok(irv(&[
+            "export",
+            "bevy",
+            volume.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ]));
+        let text = std::fs::read_to_string(out.with_extension("json")).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+    };
+    let lights = &export(&runtime)["runtime_lights"];
+    assert_eq!(lights.as_array().map(Vec::len), Some(1), "{lights}");
+    assert_eq!(lights[0]["kind"], "directional");
+    assert!(export(&baked).get("runtime_lights").is_none());
     let _ = std::fs::remove_dir_all(&dir);
 }
