@@ -193,3 +193,33 @@ fn chain(e: &dyn std::error::Error) -> String {
     }
     out
 }
+
+#[test]
+fn the_lights_section_reaches_the_probes_and_names_its_mistakes() {
+    use irv_bake::trace::integrator::DirectLight;
+    let c = BakeConfig::parse("[lights]\ndirectional = \"baked\"\n", PathBuf::new()).unwrap();
+    assert_eq!(c.lights.directional, DirectLight::Baked);
+    let s = c.grid_settings(Sky::default());
+    assert_eq!(s.probe.lights.directional, DirectLight::Baked);
+    assert_eq!(
+        BakeConfig::default().lights.directional,
+        DirectLight::Runtime
+    );
+    for bad in [
+        "[lights]\ndirectional = \"shadowed\"\n",
+        "[lights]\npoint = \"runtime\"\n",
+    ] {
+        let e = BakeConfig::parse(bad, PathBuf::new()).unwrap_err();
+        // The message and its sources, as `irv bake` prints them.
+        let mut text = e.to_string();
+        let mut source = std::error::Error::source(&e);
+        while let Some(s) = source {
+            text += &format!(": {s}");
+            source = s.source();
+        }
+        assert!(
+            text.contains("shadowed") || text.contains("point"),
+            "{bad}: {text}"
+        );
+    }
+}
