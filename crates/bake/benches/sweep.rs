@@ -801,7 +801,9 @@ fn main() {
             .probe
             .tracer(&scene, &bvh)
             .with_lights(grid.probe.lights);
-        let sun = |(p, n, _): &(Vec3, Vec3, Vec3)| direct.runtime_light_sh::<9>(*p).irradiance(*n);
+        // Projected at the reference's bands, so that it cancels the reference's own
+        // share of the light, which the renderer draws exactly.
+        let sun = |(p, n, _): &(Vec3, Vec3, Vec3)| direct.runtime_light_sh::<49>(*p).irradiance(*n);
         reference.direct = reference.pairs.iter().map(sun).collect();
         near.direct = near_surface::runtime_direct(&direct, &near.points);
         eprintln!(
