@@ -7,7 +7,7 @@
 //! file bytes, query time and the irradiance error against a reference.
 //!
 //! The reference is `trace_points` (what `irv reference` runs) at K random points in
-//! open space with many rays and L6, cached under `target/irv/reference/` by a hash of
+//! open space with many rays (the doorway room four times as many) and L6, cached under `target/irv/reference/` by a hash of
 //! the scene, its settings and the reference's own settings. The error is measured at
 //! those points for random unit normals: per (point, normal), the largest channel's
 //! |E − E_ref| over the reference's mean irradiance at that point plus 5 % of the
@@ -73,29 +73,29 @@ const MODES: [(Mode, &str); 5] = [
     (Mode::Tricubic, "tricubic"),
 ];
 
-/// A scene of the sweep: its finest spacing and octree depth for the layout sweep.
+/// A scene of the sweep: its finest spacing and octree depth for the layout sweep, and
+/// how many times the base reference rays its reference needs to stay under a third of
+/// the errors the sweep scores there.
 struct SweepScene {
     name: &'static str,
     finest: f32,
     levels: u8,
+    ref_scale: u32,
+}
+
+const fn scene(name: &'static str, finest: f32, levels: u8, ref_scale: u32) -> SweepScene {
+    SweepScene {
+        name,
+        finest,
+        levels,
+        ref_scale,
+    }
 }
 
 const SCENES: [SweepScene; 3] = [
-    SweepScene {
-        name: "cornell-box",
-        finest: 0.25,
-        levels: 2,
-    },
-    SweepScene {
-        name: "doorway-room",
-        finest: 0.25,
-        levels: 3,
-    },
-    SweepScene {
-        name: "open-yard",
-        finest: 0.5,
-        levels: 4,
-    },
+    scene("cornell-box", 0.25, 2, 1),
+    scene("doorway-room", 0.25, 3, 4),
+    scene("open-yard", 0.5, 4, 1),
 ];
 
 /// The reference: irradiance at points for normals.
@@ -684,7 +684,7 @@ fn main() {
     let only: Option<Vec<String>> = std::env::var("IRV_SWEEP_SCENES")
         .ok()
         .map(|s| s.split(',').map(str::to_owned).collect());
-    let (points, reference_rays) = if smoke { (8, 64) } else { (256, 65_536) };
+    let (points, base_reference_rays) = if smoke { (8, 64) } else { (256, 65_536) };
     let near_rays: u32 = std::env::var("IRV_SWEEP_NEAR_RAYS")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -706,6 +706,7 @@ fn main() {
         })
         .collect();
     for sc in scenes {
+        let reference_rays = base_reference_rays * sc.ref_scale;
         let gltf = assets.join(format!("{}.gltf", sc.name));
         let toml = assets.join(format!("{}.toml", sc.name));
         let scene = Scene::load(&gltf).unwrap();
