@@ -41,7 +41,9 @@ spacing = 0.25
 
 [octree]
 max_level = 3
-tolerance = 0.2
+# Within 1.1x the error of the 0.25 m grid at 4x fewer samples (`cargo xtask bench
+# sweep`'s layout rows); 0.2 was 1.14x once the sun left the probes.
+tolerance = 0.1
 
 [probes]
 rays = 2048

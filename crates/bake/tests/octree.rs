@@ -128,7 +128,8 @@ struct DoorwayBakes {
     weighted_errors: Vec<f32>,
 }
 
-/// The weighted bake's tolerance: the doorway room's own (`assets/scenes/doorway-room.toml`).
+/// The weighted bake's tolerance: the doorway room's own while its probes held the sun (its
+/// config's is 0.1 since, for the field without the sun's edge).
 const WEIGHTED_TOLERANCE: f32 = 0.2;
 
 fn doorway_bakes() -> &'static DoorwayBakes {
