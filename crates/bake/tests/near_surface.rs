@@ -7,6 +7,7 @@
 mod common;
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use common::near_surface::{self, Group, GroupScore};
 use irv_bake::control::BakeControl;
@@ -29,8 +30,19 @@ fn doorway() -> (Scene, BakeConfig) {
     (scene, config)
 }
 
-/// The points and their reference for the doorway room's bake box.
+/// The points and their reference for the doorway room's bake box, traced once for the
+/// tests that read bakes there.
 fn doorway_points(
+    scene: &Scene,
+    config: &BakeConfig,
+    bvh: &Bvh,
+    tracer: &Tracer<'_>,
+) -> &'static (Vec<near_surface::NearPoint>, Vec<[Vec3; 6]>) {
+    static POINTS: OnceLock<(Vec<near_surface::NearPoint>, Vec<[Vec3; 6]>)> = OnceLock::new();
+    POINTS.get_or_init(|| trace_doorway_points(scene, config, bvh, tracer))
+}
+
+fn trace_doorway_points(
     scene: &Scene,
     config: &BakeConfig,
     bvh: &Bvh,
@@ -90,7 +102,7 @@ fn visibility_keeps_the_sun_on_its_side_of_the_doorway_wall() {
     let read = |visibility: bool| {
         let mut c = config.clone();
         c.validity.visibility = visibility;
-        read_bake(&scene, &c, &bvh, &points, &reference)
+        read_bake(&scene, &c, &bvh, points, reference)
     };
     let (with, without) = (read(true), read(false));
     let dark = (
@@ -100,7 +112,7 @@ fn visibility_keeps_the_sun_on_its_side_of_the_doorway_wall() {
     let wall = (group(&with, Group::Wall), group(&without, Group::Wall));
     let floor = (group(&with, Group::Floor), group(&without, Group::Floor));
     assert!(dark.0.points >= 4 && wall.0.points >= 4, "{with:?}");
-    // Without lattices the sun leaks through the wall: several times the reference.
+    // Without lattices light leaks through the wall: several times the reference.
     assert!(dark.1.energy_ratio > 4.0, "{without:?}");
     assert!(wall.1.energy_ratio > 2.0, "{without:?}");
     // With them the excess on the dark side shrinks by at least four times, and the
@@ -129,8 +141,8 @@ fn leaving_the_sun_to_the_renderer_keeps_its_shadow_edge_off_the_dark_side() {
     let mut baked = config.clone();
     baked.lights.directional = DirectLight::Baked;
     let (runtime, baked) = (
-        read_bake(&scene, &config, &bvh, &points, &reference),
-        read_bake(&scene, &baked, &bvh, &points, &reference),
+        read_bake(&scene, &config, &bvh, points, reference),
+        read_bake(&scene, &baked, &bvh, points, reference),
     );
     // Inside the room beside the doorway wall, probes in the sunbeam lit points in its
     // shadow; drawn by the renderer, the beam's edge is exact and the excess at least

@@ -884,35 +884,29 @@ impl Renderer {
         {
             frame_data[24 + i] = v.to_bits();
         }
-        let frame_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("frame"),
-            contents: bytemuck::cast_slice(&frame_data),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        let frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("frame"),
-            layout: &self.frame_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: frame_buffer.as_entire_binding(),
-            }],
-        });
+        // One frame's uniforms as the bind group every draw of a pass shares.
+        let frame_group = |label: &str, data: &[u32; FRAME_FLOATS]| {
+            let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytemuck::cast_slice(data),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(label),
+                layout: &self.frame_layout,
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: buffer.as_entire_binding(),
+                }],
+            })
+        };
         // The shadow pass sees the frame from the sun.
-        let mut shadow_frame = frame_data;
-        shadow_frame[..16].copy_from_slice(&frame_data[28..44]);
-        let shadow_frame_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("shadow frame"),
-            contents: bytemuck::cast_slice(&shadow_frame),
-            usage: wgpu::BufferUsages::UNIFORM,
+        let shadow_frame_group = sun.is_some().then(|| {
+            let mut shadow_frame = frame_data;
+            shadow_frame[..16].copy_from_slice(&frame_data[28..44]);
+            frame_group("shadow frame", &shadow_frame)
         });
-        let shadow_frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("shadow frame"),
-            layout: &self.frame_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: shadow_frame_buffer.as_entire_binding(),
-            }],
-        });
+        let frame_group = frame_group("frame", &frame_data);
         let shadow_side = if sun.is_some() { SHADOW_SIZE } else { 1 };
         let shadow_map = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("shadow map"),
@@ -1257,7 +1251,7 @@ impl Renderer {
         let linear_view = linear.create_view(&Default::default());
         let depth_view = depth.create_view(&Default::default());
         let mut encoder = device.create_command_encoder(&Default::default());
-        if sun.is_some() {
+        if let Some(shadow_frame_group) = &shadow_frame_group {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("irv shadow map"),
                 color_attachments: &[],
@@ -1275,7 +1269,7 @@ impl Renderer {
             });
             pass.set_pipeline(&self.shadow_pipeline);
             pass.set_bind_group(0, &self.layers[0].volume.bind_group, &[]);
-            pass.set_bind_group(1, &shadow_frame_group, &[]);
+            pass.set_bind_group(1, shadow_frame_group, &[]);
             for (_, _, group, vertices, instances, casts) in &draws {
                 if *casts && *vertices > 0 && *instances > 0 {
                     pass.set_bind_group(2, group, &[]);
