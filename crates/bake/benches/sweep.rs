@@ -30,6 +30,8 @@
 
 #[path = "../tests/common/accuracy.rs"]
 mod accuracy;
+#[path = "sweep/near.rs"]
+mod near;
 #[path = "../tests/common/near_surface.rs"]
 mod near_surface;
 
@@ -52,7 +54,7 @@ use irv_format::{AlignedBytes, Coefficients, Encoding, VolumeData};
 use irv_runtime::{Mode, Volume};
 use irv_sh::ShRgb;
 use irv_sh::glam::Vec3;
-use near_surface::{Group, NearPoint};
+use near::NearReference;
 
 /// Bumped when the reference's meaning changes, so that old caches are not reused.
 const REFERENCE_VERSION: u32 = 2;
@@ -279,10 +281,9 @@ fn query_ns(vol: &Volume<'_>, mode: Mode, bands: u8, points: &[(Vec3, Vec3)]) ->
     }
 }
 
-/// One bake's settings.
 /// A reference cache's rows of `width` numbers (lines starting `#` skipped); `None` if
 /// any row does not parse or has another width (the cache is then traced again).
-fn cached_rows(text: &str, width: usize) -> Option<Vec<Vec<f32>>> {
+pub(crate) fn cached_rows(text: &str, width: usize) -> Option<Vec<Vec<f32>>> {
     text.lines()
         .filter(|l| !l.starts_with('#'))
         .map(|l| {
@@ -295,106 +296,7 @@ fn cached_rows(text: &str, width: usize) -> Option<Vec<Vec<f32>>> {
         .collect()
 }
 
-/// The near-surface points of a scene with their reference (irradiance for the six
-/// axis normals), groups assigned.
-struct NearReference {
-    points: Vec<NearPoint>,
-    reference: Vec<[Vec3; 6]>,
-    /// Per point: the radiance SH of the lights the bakes leave to the renderer.
-    direct: Vec<irv_sh::ShRgbL2>,
-    cached: bool,
-}
-
-impl NearReference {
-    /// Loads the cached points and reference for `cache`, or places and traces them and
-    /// writes the cache.
-    fn load_or_trace(
-        cache: Option<&Path>,
-        scene: &Scene,
-        bvh: &Bvh,
-        tracer: &irv_bake::trace::integrator::Tracer<'_>,
-        bounds: (Vec3, Vec3),
-        per_group: usize,
-        rays: u32,
-    ) -> Self {
-        if let Some(text) = cache.and_then(|c| std::fs::read_to_string(c).ok())
-            && let Some(rows) = cached_rows(&text, 23).filter(|r| !r.is_empty())
-        {
-            let (points, reference) = rows
-                .iter()
-                .map(|v| {
-                    let point = NearPoint {
-                        p: Vec3::new(v[0], v[1], v[2]),
-                        group: Group::ALL[(v[3] as usize).min(Group::ALL.len() - 1)],
-                        distance: v[4],
-                        pair: None,
-                    };
-                    let e: [Vec3; 6] = std::array::from_fn(|k| {
-                        Vec3::new(v[5 + 3 * k], v[6 + 3 * k], v[7 + 3 * k])
-                    });
-                    (point, e)
-                })
-                .unzip();
-            return Self {
-                points,
-                direct: Vec::new(),
-                reference,
-                cached: true,
-            };
-        }
-        let mut points =
-            near_surface::near_surface_points(scene, bvh, tracer, bounds.0, bounds.1, per_group, 7);
-        let reference = near_surface::reference(tracer, &points, rays);
-        near_surface::assign_sides(&mut points, &reference);
-        if let Some(c) = cache {
-            let mut text = format!(
-                "# irv sweep near-surface reference v{REFERENCE_VERSION}: {per_group} points a group, {rays} rays\n# px,py,pz,group,distance,then (r,g,b) for +x,-x,+y,-y,+z,-z\n"
-            );
-            for (p, e) in points.iter().zip(&reference) {
-                let group = Group::ALL.iter().position(|g| *g == p.group).unwrap_or(0);
-                let _ = write!(text, "{},{},{},{group},{}", p.p.x, p.p.y, p.p.z, p.distance);
-                for v in e {
-                    let _ = write!(text, ",{},{},{}", v.x, v.y, v.z);
-                }
-                text.push('\n');
-            }
-            if let Some(d) = c.parent() {
-                std::fs::create_dir_all(d).unwrap();
-            }
-            std::fs::write(c, text).unwrap();
-        }
-        Self {
-            points,
-            direct: Vec::new(),
-            reference,
-            cached: false,
-        }
-    }
-
-    /// (mean, max) error over the points and the least and largest group energy ratio,
-    /// reading `vol` in `mode`.
-    fn error(&self, vol: &Volume<'_>, mode: Mode) -> (f32, f32, f32, f32) {
-        let read: Vec<[Vec3; 6]> = self
-            .points
-            .iter()
-            .zip(&self.direct)
-            .map(|(p, d)| near_surface::axis_irradiance(&(vol.sample::<9>(p.p, mode) + *d)))
-            .collect();
-        let scores = near_surface::score(&self.points, &self.reference, &read, ERROR_FLOOR);
-        let n: usize = scores.iter().map(|(_, s)| s.points).sum();
-        let mean = scores
-            .iter()
-            .map(|(_, s)| s.mean_error * s.points as f32)
-            .sum::<f32>()
-            / n.max(1) as f32;
-        let max = scores.iter().map(|(_, s)| s.max_error).fold(0.0, f32::max);
-        let ratios = scores.iter().map(|(_, s)| s.energy_ratio);
-        let least = ratios.clone().fold(f32::INFINITY, f32::min);
-        let most = ratios.fold(0.0, f32::max);
-        (mean, max, least, most)
-    }
-}
-
+/// One bake's settings.
 #[derive(Clone)]
 struct Setting {
     sweep: &'static str,
@@ -426,6 +328,7 @@ struct Row {
     near_max: f32,
     near_energy_min: f32,
     near_energy_max: f32,
+    near_rms: f32,
 }
 
 fn encoding_name(e: Encoding) -> &'static str {
@@ -862,7 +765,7 @@ fn main() {
             };
             for (mode, mode_name) in modes {
                 let (err_rms, err_max) = reference.error(&vol, mode);
-                let (near_mean, near_max, near_energy_min, near_energy_max) =
+                let (near_mean, near_max, near_energy_min, near_energy_max, near_rms) =
                     near.error(&vol, mode);
                 let ns = query_ns(&vol, mode, volume.bands, &queries);
                 let row = Row {
@@ -886,9 +789,10 @@ fn main() {
                     near_max,
                     near_energy_min,
                     near_energy_max,
+                    near_rms,
                 };
                 eprintln!(
-                    "  {:<9} {:<22} {:<9} {:>7} samples {:>9} B {:>7.2} s {:>6.1} ns  error rms {:.4} max {:.3}; near surfaces mean {:.3} max {:.3}, energy x{:.2}..x{:.2}",
+                    "  {:<9} {:<22} {:<9} {:>7} samples {:>9} B {:>7.2} s {:>6.1} ns  error rms {:.4} max {:.3}; near surfaces rms {:.4} mean {:.3} max {:.3}, energy x{:.2}..x{:.2}",
                     row.sweep,
                     row.label,
                     row.mode,
@@ -898,6 +802,7 @@ fn main() {
                     row.query_ns,
                     row.err_rms,
                     row.err_max,
+                    row.near_rms,
                     row.near_mean,
                     row.near_max,
                     row.near_energy_min,
@@ -921,14 +826,14 @@ fn main() {
         return;
     }
     let mut csv = String::from(
-        "scene,sweep,setting,rays,bounces,bands,layout,encoding,backend,mode,samples,bytes,bake_s,query_ns,err_rms,err_max,near_mean,near_max,near_energy_min,near_energy_max\n",
+        "scene,sweep,setting,rays,bounces,bands,layout,encoding,backend,mode,samples,bytes,bake_s,query_ns,err_rms,err_max,near_mean,near_max,near_energy_min,near_energy_max,near_rms\n",
     );
     // Fields are plain text without commas (a device name may have them).
     let field = |s: &str| s.replace(',', ";");
     for r in &rows {
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.1},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.1},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5}",
             r.scene,
             r.sweep,
             field(&r.label),
@@ -948,19 +853,20 @@ fn main() {
             r.near_mean,
             r.near_max,
             r.near_energy_min,
-            r.near_energy_max
+            r.near_energy_max,
+            r.near_rms
         );
     }
     let out = root.join("target/irv/sweep.csv");
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();
     std::fs::write(&out, csv).unwrap();
     println!(
-        "\n| scene | sweep | setting | mode | samples | bytes | bake s | query ns | error rms | error max | near mean | near max | near energy |"
+        "\n| scene | sweep | setting | mode | samples | bytes | bake s | query ns | error rms | error max | near rms | near ÷ open | near mean | near max | near energy |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {} | {} | {} | {:.2} | {:.1} | {:.4} | {:.3} | {:.3} | {:.3} | ×{:.2}–{:.2} |",
+            "| {} | {} | {} | {} | {} | {} | {:.2} | {:.1} | {:.4} | {:.3} | {:.4} | {:.2} | {:.3} | {:.3} | ×{:.2}–{:.2} |",
             r.scene,
             r.sweep,
             r.label,
@@ -971,6 +877,8 @@ fn main() {
             r.query_ns,
             r.err_rms,
             r.err_max,
+            r.near_rms,
+            r.near_rms / r.err_rms,
             r.near_mean,
             r.near_max,
             r.near_energy_min,

@@ -272,6 +272,10 @@ pub struct GroupScore {
     /// every point.
     pub mean_error: f32,
     pub max_error: f32,
+    /// RMS over the group's (point, normal) pairs of the largest channel's |E − E_ref|
+    /// over the same denominator: the sweep's open-space measure, for a like-for-like
+    /// ratio.
+    pub pair_rms: f32,
     /// Σ luminance read / Σ luminance of the reference, over the points and normals.
     pub energy_ratio: f32,
     /// The largest ratio of a point's mean luminance read to its reference's.
@@ -304,17 +308,17 @@ pub fn score(
                 points: members.len(),
                 ..Default::default()
             };
-            let (mut got_sum, mut want_sum) = (0.0f64, 0.0f64);
+            let (mut got_sum, mut want_sum, mut square_sum) = (0.0f64, 0.0f64, 0.0f64);
             for &k in &members {
                 let want_mean = reference[k].iter().map(|e| luma(*e)).sum::<f32>() / 6.0;
                 let got_mean = read[k].iter().map(|e| luma(*e)).sum::<f32>() / 6.0;
                 let denominator = want_mean.max(0.0) + floor * overall;
-                let e = reference[k]
+                let errors = reference[k]
                     .iter()
                     .zip(&read[k])
-                    .map(|(w, g)| (*g - *w).abs().max_element())
-                    .fold(0.0f32, f32::max)
-                    / denominator;
+                    .map(|(w, g)| (*g - *w).abs().max_element() / denominator);
+                square_sum += errors.clone().map(|e| (e as f64).powi(2)).sum::<f64>();
+                let e = errors.fold(0.0f32, f32::max);
                 s.mean_error += e;
                 s.max_error = s.max_error.max(e);
                 s.max_point_ratio = s
@@ -324,6 +328,7 @@ pub fn score(
                 want_sum += want_mean as f64;
             }
             s.mean_error /= members.len() as f32;
+            s.pair_rms = (square_sum / (6 * members.len()) as f64).sqrt() as f32;
             s.energy_ratio = (got_sum / want_sum.max(1e-30)) as f32;
             Some((g, s))
         })
