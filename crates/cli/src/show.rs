@@ -80,7 +80,8 @@ pub(crate) enum ViewKind {
 }
 
 impl ViewKind {
-    /// The name `--view` takes.
+    /// The name `--view` takes (`irv view`'s title and state file use it).
+    #[cfg_attr(not(feature = "view"), allow(dead_code))]
     pub(crate) fn name(self) -> &'static str {
         match self {
             Self::Lit => "lit",
