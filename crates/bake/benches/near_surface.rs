@@ -17,7 +17,9 @@
 //! Prints one table per scene: mean / max error and energy ratio per group.
 //! `IRV_NEAR_SCENES=a,b` limits the scenes, `IRV_NEAR_POINTS` sets the points per group
 //! (24), `IRV_NEAR_BAKE_RAYS` the bakes' rays per probe (to tell leaks from noise),
-//! `IRV_NEAR_WORST=n` lists each group's `n` points read furthest from the reference.
+//! `IRV_NEAR_WORST=n` lists each group's `n` points read furthest from the reference,
+//! `IRV_NEAR_DEFAULT=FILE` bakes the settings in `FILE` (a bake config) in place of the
+//! defaults, under each scene's sky, lights and bake box (to weigh new defaults).
 //! Under `cargo test` (no `--bench` argument) it makes a smoke run: one scene, few rays.
 
 #[path = "../tests/common/near_surface.rs"]
@@ -398,16 +400,26 @@ fn main() {
             points.len(),
             t.elapsed().as_secs_f64()
         );
+        // The defaults, or the candidate settings `IRV_NEAR_DEFAULT` names, under the
+        // scene's sky, lights and bake box.
+        let (label, base) = match std::env::var("IRV_NEAR_DEFAULT") {
+            Ok(path) => (
+                "IRV_NEAR_DEFAULT",
+                BakeConfig::load(Path::new(&path)).expect("config"),
+            ),
+            Err(_) => ("default grid", BakeConfig::default()),
+        };
         let mut default = BakeConfig {
             sky: own.sky.clone(),
+            lights: own.lights,
             base_dir: own.base_dir.clone(),
             bake_box: own.bake_box,
-            ..BakeConfig::default()
+            ..base
         };
         if smoke {
             default.probes.rays = 64;
         }
-        let configs = [("scene settings", own.clone()), ("default grid", default)];
+        let configs = [("scene settings", own.clone()), (label, default)];
         for (what, mut config) in configs {
             if smoke {
                 config.probes.rays = 64;
