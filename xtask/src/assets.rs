@@ -34,16 +34,16 @@ bounces = 4
 const DOORWAY_TOML: &str = "\
 # The doorway room: sunlight (a KHR directional light in the scene) and a blue sky
 # outside; the interior is lit through the doorway only. The sun's direct light is the
-# renderer's (the [lights] default), its bounces are baked. An adaptive octree: fine at
-# the threshold and at the walls, coarse in the open air.
+# renderer's (the [lights] default), its bounces are baked. An adaptive octree, 0.125 m
+# at its finest: fine at the threshold, the walls and the furniture, where objects
+# stand, coarse in the open air (`cargo xtask bench sweep`: near surfaces within 1.5x
+# the open-space error, and within 1.1x the finest grid's error at 4x fewer samples).
 [grid]
-spacing = 0.25
+spacing = 0.125
 
 [octree]
-max_level = 3
-# Within 1.1x the error of the 0.25 m grid at 4x fewer samples (`cargo xtask bench
-# sweep`'s layout rows); 0.2 was 1.14x once the sun left the probes.
-tolerance = 0.1
+max_level = 4
+tolerance = 0.2
 
 [probes]
 rays = 2048
@@ -51,17 +51,24 @@ bounces = 3
 
 [sky]
 color = [3000.0, 4500.0, 7000.0]
+
+[cache]
+# Records 0.125 m apart (1 x the spacing), as at the 0.25 m layout's default: finer
+# records cost time for no gain in the sweep.
+texel = 1.0
 ";
 
 const YARD_TOML: &str = "\
 # The open yard: sun (in the scene) and the bundled sky map, mostly empty space, which
-# the adaptive octree leaves coarse.
+# the adaptive octree leaves coarse. Root cells of 8 m, 0.25 m at the finest: the
+# finest level is reached next to the walls and the crates, where objects stand and the
+# light changes within a metre (`cargo xtask bench sweep`'s near-surface columns).
 [grid]
-spacing = 0.5
+spacing = 0.25
 
 [octree]
-max_level = 4
-tolerance = 0.2
+max_level = 5
+tolerance = 0.4
 
 [probes]
 rays = 512
@@ -72,9 +79,9 @@ map = \"../env/sky.hdr\"
 intensity = 300.0
 
 [cache]
-# Records 0.5 m apart (1 x the spacing) on its 40 m floor instead of 0.25 m: the sky
-# and the sun vary slowly there, and the finer cache only costs time (the sweep's
-# \"cache texel\" rows, `cargo xtask bench sweep`).
+# Records 0.25 m apart (1 x the spacing) instead of 0.125 m: the sky and the sun vary
+# slowly on the floor, and the finer cache only costs time; at 0.5 m the crates' tops
+# read worse (the sweep's \"cache texel\" rows, `cargo xtask bench sweep`).
 texel = 1.0
 ";
 

@@ -422,7 +422,9 @@ fn main() {
         let configs = [("scene settings", own.clone()), (label, default)];
         for (what, mut config) in configs {
             if smoke {
+                // Code paths, not accuracy: one level of 0.25 m cells at the finest.
                 config.probes.rays = 64;
+                config.grid.spacing = config.grid.spacing.max(0.25);
                 config.octree.max_level = config.octree.max_level.min(1);
             }
             // The candidates are read from the bake without its own lattices.

@@ -96,8 +96,8 @@ const fn scene(name: &'static str, finest: f32, levels: u8, ref_scale: u32) -> S
 
 const SCENES: [SweepScene; 3] = [
     scene("cornell-box", 0.25, 2, 1),
-    scene("doorway-room", 0.25, 3, 4),
-    scene("open-yard", 0.5, 4, 1),
+    scene("doorway-room", 0.125, 4, 4),
+    scene("open-yard", 0.25, 5, 1),
 ];
 
 /// The reference: irradiance at points for normals.
