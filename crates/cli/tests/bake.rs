@@ -482,7 +482,13 @@ fn an_octree_bake_reports_its_levels_and_loads_in_the_runtime() {
     let bytes = AlignedBytes::read_file(&out).unwrap();
     let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
     let file = vol.file();
-    assert_eq!(file.record().max_level, 3);
+    // As deep as the scene's config asks.
+    let depth = irv_bake::BakeConfig::load(&config)
+        .unwrap()
+        .octree
+        .max_level;
+    assert!(depth >= 2, "the doorway room's config bakes an octree");
+    assert_eq!(file.record().max_level, depth);
     assert_eq!(file.metadata().settings["layout"], "octree");
     // Coarse somewhere, fine somewhere.
     let levels: std::collections::BTreeSet<u8> = file
@@ -491,7 +497,7 @@ fn an_octree_bake_reports_its_levels_and_loads_in_the_runtime() {
         .filter(|n| n.first_child == irv_format::layout::NO_CHILD)
         .map(|n| n.level)
         .collect();
-    assert!(levels.len() >= 2 && levels.contains(&3), "{levels:?}");
+    assert!(levels.len() >= 2 && levels.contains(&depth), "{levels:?}");
     // Continuous lighting across the threshold, through the links.
     let a = vol.sample::<9>(irv_sh::glam::Vec3::new(3.0, 1.0, 4.5), Mode::Trilinear);
     assert!(a[0].min_element() > 0.0, "{a:?}");
