@@ -75,29 +75,22 @@ const MODES: [(Mode, &str); 5] = [
     (Mode::Tricubic, "tricubic"),
 ];
 
-/// A scene of the sweep: its finest spacing and octree depth for the layout sweep, and
-/// how many times the base reference rays its reference needs to stay under a third of
-/// the errors the sweep scores there.
+/// A scene of the sweep, and how many times the base reference rays its reference needs
+/// to stay under a third of the errors the sweep scores there. Its layout rows vary the
+/// finest spacing and octree depth of its own config.
 struct SweepScene {
     name: &'static str,
-    finest: f32,
-    levels: u8,
     ref_scale: u32,
 }
 
-const fn scene(name: &'static str, finest: f32, levels: u8, ref_scale: u32) -> SweepScene {
-    SweepScene {
-        name,
-        finest,
-        levels,
-        ref_scale,
-    }
+const fn scene(name: &'static str, ref_scale: u32) -> SweepScene {
+    SweepScene { name, ref_scale }
 }
 
 const SCENES: [SweepScene; 3] = [
-    scene("cornell-box", 0.25, 2, 1),
-    scene("doorway-room", 0.125, 4, 4),
-    scene("open-yard", 0.25, 5, 1),
+    scene("cornell-box", 1),
+    scene("doorway-room", 4),
+    scene("open-yard", 1),
 ];
 
 /// The reference: irradiance at points for normals.
@@ -392,7 +385,6 @@ fn bake(
 }
 
 fn settings_for(
-    sc: &SweepScene,
     base_grid: &GridSettings,
     base_octree: &Option<OctreeSettings>,
     smoke: bool,
@@ -433,11 +425,15 @@ fn settings_for(
         out.push(with("bands", format!("L{}", b - 1), &|s| s.grid.bands = b));
     }
     let octree_base = base_octree.clone().unwrap_or_default();
-    // The smoke run: two coarse levels.
+    // The scene's finest spacing and depth (a grid config: one level, as its octree
+    // would be); the smoke run: two coarse levels.
     let (finest, levels) = if smoke {
         (2.0, 1)
     } else {
-        (sc.finest, sc.levels)
+        (
+            base_grid.spacing,
+            base_octree.as_ref().map_or(1, |o| o.max_level),
+        )
     };
     for k in 0..3u8.min(levels + 1) {
         let level = levels - k;
@@ -732,7 +728,7 @@ fn main() {
             })
             .collect();
         let mut base_volume: Option<(VolumeData, f64, String)> = None;
-        for s in settings_for(sc, &grid, &octree, smoke) {
+        for s in settings_for(&grid, &octree, smoke) {
             // Encodings re-encode the base bake; everything else bakes.
             let (volume, bake_s, backend) = if s.sweep == "encoding" {
                 let (v, t, b) = base_volume.as_ref().expect("the base comes first");
