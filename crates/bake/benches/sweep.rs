@@ -425,8 +425,8 @@ fn settings_for(
         out.push(with("bands", format!("L{}", b - 1), &|s| s.grid.bands = b));
     }
     let octree_base = base_octree.clone().unwrap_or_default();
-    // The scene's finest spacing and depth (a grid config: one level, as its octree
-    // would be); the smoke run: two coarse levels.
+    // The scene's own finest spacing and depth (a grid config's rows: one level below
+    // roots of twice its spacing); the smoke run: two coarse levels.
     let (finest, levels) = if smoke {
         (2.0, 1)
     } else {
@@ -761,8 +761,7 @@ fn main() {
             };
             for (mode, mode_name) in modes {
                 let (err_rms, err_max) = reference.error(&vol, mode);
-                let (near_mean, near_max, near_energy_min, near_energy_max, near_rms) =
-                    near.error(&vol, mode);
+                let near_score = near.error(&vol, mode);
                 let ns = query_ns(&vol, mode, volume.bands, &queries);
                 let row = Row {
                     scene: sc.name,
@@ -781,11 +780,11 @@ fn main() {
                     query_ns: ns,
                     err_rms,
                     err_max,
-                    near_mean,
-                    near_max,
-                    near_energy_min,
-                    near_energy_max,
-                    near_rms,
+                    near_mean: near_score.mean,
+                    near_max: near_score.max,
+                    near_energy_min: near_score.energy_min,
+                    near_energy_max: near_score.energy_max,
+                    near_rms: near_score.rms,
                 };
                 eprintln!(
                     "  {:<9} {:<22} {:<9} {:>7} samples {:>9} B {:>7.2} s {:>6.1} ns  error rms {:.4} max {:.3}; near surfaces rms {:.4} mean {:.3} max {:.3}, energy x{:.2}..x{:.2}",

@@ -21,6 +21,19 @@ pub(crate) struct NearReference {
     pub(crate) cached: bool,
 }
 
+/// How a volume reads at the near-surface points.
+pub(crate) struct NearScore {
+    /// Mean over the points of each point's largest error over the six normals.
+    pub(crate) mean: f32,
+    /// The largest of those.
+    pub(crate) max: f32,
+    /// The least and the largest group energy ratio (Σ read ÷ Σ reference).
+    pub(crate) energy_min: f32,
+    pub(crate) energy_max: f32,
+    /// RMS over (point, normal) pairs: the open-space measure, for `near ÷ open`.
+    pub(crate) rms: f32,
+}
+
 impl NearReference {
     /// Loads the cached points and reference for `cache`, or places and traces them and
     /// writes the cache.
@@ -87,9 +100,8 @@ impl NearReference {
         }
     }
 
-    /// (mean, max) error over the points, the least and largest group energy ratio and
-    /// the RMS over (point, normal) pairs (the open-space measure), reading `vol` in `mode`.
-    pub(crate) fn error(&self, vol: &Volume<'_>, mode: Mode) -> (f32, f32, f32, f32, f32) {
+    /// The scores of `vol` read in `mode`.
+    pub(crate) fn error(&self, vol: &Volume<'_>, mode: Mode) -> NearScore {
         let read: Vec<[Vec3; 6]> = self
             .points
             .iter()
@@ -109,8 +121,12 @@ impl NearReference {
             .map(|(_, s)| s.pair_rms.powi(2) * s.points as f32);
         let rms = (squares.sum::<f32>() / n.max(1) as f32).sqrt();
         let ratios = scores.iter().map(|(_, s)| s.energy_ratio);
-        let least = ratios.clone().fold(f32::INFINITY, f32::min);
-        let most = ratios.fold(0.0, f32::max);
-        (mean, max, least, most, rms)
+        NearScore {
+            mean,
+            max,
+            energy_min: ratios.clone().fold(f32::INFINITY, f32::min),
+            energy_max: ratios.fold(0.0, f32::max),
+            rms,
+        }
     }
 }
