@@ -407,7 +407,7 @@ fn main() {
                 "IRV_NEAR_DEFAULT",
                 BakeConfig::load(Path::new(&path)).expect("config"),
             ),
-            Err(_) => ("default grid", BakeConfig::default()),
+            Err(_) => ("defaults", BakeConfig::default()),
         };
         let mut default = BakeConfig {
             sky: own.sky.clone(),

@@ -38,7 +38,7 @@ pub struct BakeConfig {
     /// [`GridSettings`] comes from `[probes]`, `[validity]`, `[sky]` and `[run]`
     /// ([`grid_settings`](Self::grid_settings)).
     pub grid: GridSettings,
-    /// Adaptive refinement (`max_level = 0`, the default: a uniform grid).
+    /// Adaptive refinement (`max_level = 0`: a uniform grid instead).
     pub octree: OctreeSettings,
     /// Per-probe tracing (the sky is `[sky]`).
     pub probes: ProbeSettings,
@@ -137,15 +137,12 @@ pub struct RunConfig {
 }
 
 impl Default for BakeConfig {
-    /// What `irv bake` uses without `--config`: `default-bake.toml`. A uniform grid:
-    /// `octree.max_level` is 0 here, while [`OctreeSettings::default`] is for octrees.
+    /// What `irv bake` uses without `--config`: `default-bake.toml`, each section its
+    /// settings type's [`Default`]. An adaptive octree, 0.25 m finest in 1 m root cells.
     fn default() -> Self {
         Self {
             grid: GridSettings::default(),
-            octree: OctreeSettings {
-                max_level: 0,
-                ..OctreeSettings::default()
-            },
+            octree: OctreeSettings::default(),
             probes: ProbeSettings::default(),
             cache: CacheSettings::default(),
             validity: ValiditySettings::default(),

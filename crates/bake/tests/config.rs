@@ -34,14 +34,26 @@ fn keys_override_and_mistakes_are_named() {
     assert_eq!(s.probe.path.firefly_clamp, Some(50.0));
     assert_eq!(s.validity.invalid, irv_bake::fixup::InvalidProbes::Dilate);
 
-    // `[octree]` is `OctreeSettings` itself; without `max_level` it stays a grid.
+    // `[octree]` is `OctreeSettings` itself, an octree unless `max_level = 0`; a spacing
+    // alone is the finest of the default octree.
     let c = BakeConfig::parse("[octree]\ntolerance = 0.2\n", PathBuf::new()).unwrap();
-    assert_eq!(c.octree_settings(), None);
-    let c = BakeConfig::parse("[octree]\nmax_level = 2\n", PathBuf::new()).unwrap();
     assert_eq!(
         c.octree_settings(),
         Some(irv_bake::OctreeSettings {
-            max_level: 2,
+            tolerance: 0.2,
+            ..Default::default()
+        })
+    );
+    let c = BakeConfig::parse("[grid]\nspacing = 0.5\n", PathBuf::new()).unwrap();
+    assert_eq!(c.octree_settings(), Some(Default::default()));
+    let c = BakeConfig::parse("[octree]\nmax_level = 0\n", PathBuf::new()).unwrap();
+    assert_eq!(c.octree_settings(), None);
+    assert_eq!(c.grid.spacing, GridSettings::default().spacing);
+    let c = BakeConfig::parse("[octree]\nmax_level = 3\n", PathBuf::new()).unwrap();
+    assert_eq!(
+        c.octree_settings(),
+        Some(irv_bake::OctreeSettings {
+            max_level: 3,
             ..Default::default()
         })
     );

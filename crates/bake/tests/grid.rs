@@ -369,6 +369,7 @@ fn l6_bakes_project_exactly_and_stay_on_the_cpu() {
             max: Vec3::new(0.5, 1.0, 0.5),
         },
         &GridSettings {
+            spacing: 0.5,
             bands: 7,
             probe: ProbeSettings {
                 rays: 64,

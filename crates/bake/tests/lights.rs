@@ -20,6 +20,7 @@ fn a_sun_left_to_the_renderer_is_exactly_what_the_probes_leave_out() {
         ..BakeConfig::default()
     };
     config.grid.spacing = 1.0;
+    config.octree.max_level = 0;
     config.probes.rays = 64;
     // Every probe where it was placed: the two bakes hold the same positions.
     config.validity.invalid = InvalidProbes::Keep;

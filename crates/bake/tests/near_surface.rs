@@ -1,8 +1,9 @@
-//! Where objects go (issue 27): the doorway room's default grid read at points 0.05–0.3 m
-//! from floors and both sides of its walls against `trace_points` at 65,536 rays, with
-//! and without the visibility lattices, with the sun baked and left to the renderer (read
-//! with its direct light added as a renderer with exact shadows adds it); and its
-//! double-sided variant finding the same probes inside geometry as the single-sided scene.
+//! Where objects go (issue 27): the doorway room's config-less bake read at points
+//! 0.05–0.3 m from floors and both sides of its walls against `trace_points` at 65,536
+//! rays; a 0.5 m grid, coarse enough for light to leak, with and without the visibility
+//! lattices and with the sun baked and left to the renderer (read with its direct light
+//! added as a renderer with exact shadows adds it); and the double-sided variant finding
+//! the same probes inside geometry as the single-sided scene.
 
 mod common;
 
@@ -28,6 +29,15 @@ fn doorway() -> (Scene, BakeConfig) {
         ..BakeConfig::default()
     };
     (scene, config)
+}
+
+/// A uniform 0.5 m grid (the config-less bake until the octree replaced it): its samples
+/// stand on both sides of 0.2 m walls, so what the lattices and the runtime sun do shows.
+fn coarse_grid(config: &BakeConfig) -> BakeConfig {
+    let mut c = config.clone();
+    c.grid.spacing = 0.5;
+    c.octree.max_level = 0;
+    c
 }
 
 /// The points and their reference for the doorway room's bake box, traced once for the
@@ -95,12 +105,13 @@ fn group(scores: &[(Group, GroupScore)], g: Group) -> GroupScore {
 #[test]
 fn visibility_keeps_the_sun_on_its_side_of_the_doorway_wall() {
     let (scene, config) = doorway();
+    let grid = coarse_grid(&config);
     let bvh = Bvh::build(&scene.triangles);
     let probe = config.grid_settings(config.sky().unwrap()).probe;
     let tracer = Tracer::new(&scene, &bvh, &probe.sky, probe.path, 0x0e57);
     let (points, reference) = doorway_points(&scene, &config, &bvh, &tracer);
     let read = |visibility: bool| {
-        let mut c = config.clone();
+        let mut c = grid.clone();
         c.validity.visibility = visibility;
         read_bake(&scene, &c, &bvh, points, reference)
     };
@@ -138,10 +149,11 @@ fn leaving_the_sun_to_the_renderer_keeps_its_shadow_edge_off_the_dark_side() {
     let probe = config.grid_settings(config.sky().unwrap()).probe;
     let tracer = Tracer::new(&scene, &bvh, &probe.sky, probe.path, 0x0e57);
     let (points, reference) = doorway_points(&scene, &config, &bvh, &tracer);
-    let mut baked = config.clone();
+    let grid = coarse_grid(&config);
+    let mut baked = grid.clone();
     baked.lights.directional = DirectLight::Baked;
     let (runtime, baked) = (
-        read_bake(&scene, &config, &bvh, points, reference),
+        read_bake(&scene, &grid, &bvh, points, reference),
         read_bake(&scene, &baked, &bvh, points, reference),
     );
     // Inside the room beside the doorway wall, probes in the sunbeam lit points in its
@@ -172,6 +184,30 @@ fn leaving_the_sun_to_the_renderer_keeps_its_shadow_edge_off_the_dark_side() {
     }
 }
 
+/// Issue 27's goals where they are absolute, on what `irv bake` does without a config: no
+/// point on the dark side of a wall reads more than 1.3 × its reference, and every group
+/// reads its energy to 10 %.
+#[test]
+fn the_config_less_bake_keeps_the_dark_side_dark_and_every_group_within_ten_percent() {
+    let (scene, config) = doorway();
+    assert!(config.octree_settings().is_some());
+    let bvh = Bvh::build(&scene.triangles);
+    let probe = config.grid_settings(config.sky().unwrap()).probe;
+    let tracer = Tracer::new(&scene, &bvh, &probe.sky, probe.path, 0x0e57);
+    let (points, reference) = doorway_points(&scene, &config, &bvh, &tracer);
+    let scores = read_bake(&scene, &config, &bvh, points, reference);
+    let dark = group(&scores, Group::DarkSide);
+    assert!(dark.points >= 4, "{scores:?}");
+    assert!(dark.max_point_ratio <= 1.3, "{scores:?}");
+    for (g, s) in &scores {
+        assert!((s.energy_ratio - 1.0).abs() <= 0.1, "{}: {s:?}", g.name());
+    }
+}
+
+/// Validity reads a hit's winding, not its material's `doubleSided`: on a grid both bakes
+/// hold the same samples and flags; in the octree (whose refinement follows the light,
+/// and double-sided surfaces are lit on both sides) every position both trace has the
+/// same flags, and as many samples are moved out of the walls.
 #[test]
 fn the_double_sided_doorway_room_finds_the_same_probes_inside_walls() {
     let (scene, config) = doorway();
@@ -179,9 +215,10 @@ fn the_double_sided_doorway_room_finds_the_same_probes_inside_walls() {
     for m in &mut double.materials {
         m.double_sided = true;
     }
-    let bake = |s: &Scene| irv_bake::bake(&config, s, BakeControl::default()).unwrap();
-    let (single, double) = (bake(&scene), bake(&double));
-    let (a, b) = (single.grid(), double.grid());
+    let bake = |c: &BakeConfig, s: &Scene| irv_bake::bake(c, s, BakeControl::default()).unwrap();
+    let grid = coarse_grid(&config);
+    let (single, double_grid) = (bake(&grid, &scene), bake(&grid, &double));
+    let (a, b) = (single.grid(), double_grid.grid());
     assert!(a.relocated > 100, "{} relocated", a.relocated);
     assert_eq!(
         (a.relocated, a.dilated, a.invalid),
@@ -189,4 +226,32 @@ fn the_double_sided_doorway_room_finds_the_same_probes_inside_walls() {
     );
     assert_eq!(a.volume.validity, b.volume.validity);
     assert_eq!(a.volume.positions, b.volume.positions);
+
+    let (single, double) = (bake(&config, &scene), bake(&config, &double));
+    let (a, b) = (single.grid(), double.grid());
+    assert!(a.relocated > 20, "{} relocated", a.relocated);
+    assert_eq!(
+        (a.relocated, a.dilated, a.invalid),
+        (b.relocated, b.dilated, b.invalid)
+    );
+    let flags = |v: &irv_format::VolumeData| {
+        v.positions
+            .iter()
+            .map(|p| p.map(f32::to_bits))
+            .zip(v.validity.iter().copied())
+            .collect::<std::collections::HashMap<_, _>>()
+    };
+    let (fa, fb) = (flags(&a.volume), flags(&b.volume));
+    let mut shared = 0;
+    for (p, f) in &fa {
+        if let Some(g) = fb.get(p) {
+            assert_eq!(f, g, "{:?}", p.map(f32::from_bits));
+            shared += 1;
+        }
+    }
+    assert!(
+        shared * 10 >= fa.len() * 9,
+        "{shared} of {} shared",
+        fa.len()
+    );
 }

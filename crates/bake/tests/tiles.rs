@@ -79,7 +79,8 @@ fn shared(samples: &Samples) -> (usize, usize) {
 
 #[test]
 fn grid_tiles_share_their_faces_bit_for_bit() {
-    let (scene, bvh, config) = doorway("[grid]\nspacing = 0.5\n\n[tiles]\nsize = 2.0\n");
+    let (scene, bvh, config) =
+        doorway("[grid]\nspacing = 0.5\n\n[octree]\nmax_level = 0\n\n[tiles]\nsize = 2.0\n");
     let plan = TilePlan::new(&config, &scene, &bvh).unwrap();
     assert!(plan.tiles.len() >= 8, "{:?}", plan.tiles_per_axis);
     // The tiles tile the box: along each axis, each tile starts where the one before it

@@ -48,7 +48,7 @@ pub(crate) struct BakeArgs {
     /// vulkan` prints).
     #[arg(long)]
     device: Option<String>,
-    /// Overrides `grid.spacing` (metres).
+    /// Overrides `grid.spacing` (metres; an octree's finest).
     #[arg(long)]
     spacing: Option<f32>,
     /// Overrides `probes.rays`.

@@ -32,7 +32,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Bake a glTF scene into a volume: a uniform grid of path-traced SH probes.
+    /// Bake a glTF scene into a volume: an adaptive octree (or a uniform grid) of
+    /// path-traced SH probes.
     Bake(bake::BakeArgs),
     /// Brute-force radiance SH at points (`x,y,z` per line), no volume: the ground truth
     /// that baked volumes are measured against.

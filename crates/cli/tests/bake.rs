@@ -41,6 +41,8 @@ fn encoding_option_stores_f16() {
     let options = [
         "--spacing",
         "1.0",
+        "--max-level",
+        "0",
         "--rays",
         "32",
         "--bounces",
@@ -98,6 +100,8 @@ fn bake_writes_a_volume_whose_probes_equal_the_reference_tracer() {
             config.to_str().unwrap(),
             "--spacing",
             "1.0",
+            "--max-level",
+            "0",
             "--rays",
             "64",
             "--bounces",
@@ -512,7 +516,7 @@ fn the_summary_says_which_samples_nobody_can_reach() {
     let config = scratch("outside.toml");
     std::fs::write(
         &config,
-        "[grid]\nspacing = 0.4\n[probes]\nrays = 32\nbounces = 1\n",
+        "[grid]\nspacing = 0.4\n[octree]\nmax_level = 0\n[probes]\nrays = 32\nbounces = 1\n",
     )
     .unwrap();
     let out = scratch("outside.irv");

@@ -24,7 +24,7 @@ fn query_with_the_scene_adds_the_sun_the_volume_left_to_the_renderer() {
     let scene = scene.to_str().unwrap();
     // Every sample where it was placed and used as it is, so both bakes hold the same
     // samples and a query at one reads it alone.
-    let common = "[grid]\nspacing = 1.0\n[probes]\nrays = 64\nbounces = 1\n\
+    let common = "[grid]\nspacing = 1.0\n[octree]\nmax_level = 0\n[probes]\nrays = 64\nbounces = 1\n\
                   [validity]\ninvalid = \"keep\"\nvisibility = false\nunreachable = false\n\
                   [sky]\ncolor = [3000.0, 4500.0, 7000.0]\n";
     let bake = |name: &str, extra: &str| {

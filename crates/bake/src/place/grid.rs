@@ -39,7 +39,7 @@ pub const MAX_PROBES: u64 = 1 << 24;
 #[derive(Clone, Debug, PartialEq, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GridSettings {
-    /// Distance between neighbouring probes (metres).
+    /// Distance between neighbouring probes (metres); an octree's finest spacing.
     pub spacing: f32,
     /// SH bands per probe, 1..=[`MAX_BANDS`](crate::trace::MAX_BANDS) (the Vulkan
     /// backend projects up to [`GPU_MAX_BANDS`](crate::trace::vulkan::GPU_MAX_BANDS);
@@ -68,7 +68,7 @@ pub struct GridSettings {
 impl Default for GridSettings {
     fn default() -> Self {
         Self {
-            spacing: 0.5,
+            spacing: 0.25,
             bands: 3,
             probe: ProbeSettings::default(),
             validity: ValiditySettings::default(),

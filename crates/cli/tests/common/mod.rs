@@ -40,6 +40,8 @@ pub(crate) fn quick_bake(out: &Path) {
         out.to_str().unwrap(),
         "--spacing",
         "1.0",
+        "--max-level",
+        "0",
         "--rays",
         "64",
         "--bounces",

@@ -71,13 +71,12 @@ pub const MAX_SAMPLES: usize = 1 << 22;
 
 /// How to refine, cull and store an adaptive bake. Spacing, bands, probes, validity and
 /// gradients come from [`GridSettings`]; its `spacing` is the finest spacing. It is the
-/// bake config's `[octree]` section as it stands, where `max_level` defaults to 0 (a
-/// uniform grid) and every other key to [`Default`]'s value.
+/// bake config's `[octree]` section as it stands, [`Default`] included (`max_level = 0`
+/// there bakes a uniform grid instead).
 #[derive(Clone, Debug, PartialEq, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OctreeSettings {
     /// Levels below the root cells (≥ 1; the root cells are `spacing · 2^max_level`).
-    #[serde(default)]
     pub max_level: u8,
     /// Every cell is refined at least to this level.
     pub min_level: u8,
@@ -123,7 +122,10 @@ pub struct OctreeSettings {
 impl Default for OctreeSettings {
     fn default() -> Self {
         Self {
-            max_level: 3,
+            // With the grid's 0.25 m: 1 m root cells, so open space costs a sample a
+            // cubic metre while every cell holding geometry reaches 0.25 m, which the
+            // dark side of a wall needs (docs/BENCHMARKS.md, the near-surface bench).
+            max_level: 2,
             min_level: 0,
             tolerance: 0.1,
             error_floor: 0.05,
