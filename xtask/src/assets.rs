@@ -14,21 +14,27 @@ const SKY_SIZE: (u32, u32) = (256, 128);
 /// The bake settings that go with each scene (`assets/scenes/NAME.toml`).
 const CORNELL_TOML: &str = "\
 # The Cornell box: a closed interior lit by its ceiling light (no sky). An adaptive
-# octree, 0.25 m at its finest: fine around the blocks and their shadows, coarse in the
+# octree, 0.125 m at its finest: fine around the blocks and their shadows, coarse in the
 # air above them (`cargo xtask bench sweep`: the finest grid's error within 1.1x at
-# under a quarter of its samples).
+# under a quarter of its samples). Next to surfaces, where objects stand, a tighter
+# tolerance: the lamp's shadow edges on the floor cross its cells.
 [grid]
-spacing = 0.25
+spacing = 0.125
 
 [octree]
-max_level = 2
+max_level = 3
 tolerance = 0.6
+surface_tolerance = 0.4
 # The error tests at an eighth of the rays; the kept samples are traced again at 2048.
 test_rays = 256
 
 [probes]
 rays = 2048
 bounces = 4
+
+[cache]
+# Records 0.125 m apart (1 x the spacing), as at the 0.25 m layout's default.
+texel = 1.0
 ";
 
 const DOORWAY_TOML: &str = "\
@@ -69,6 +75,8 @@ spacing = 0.25
 [octree]
 max_level = 5
 tolerance = 0.4
+# Beside the walls and crates each cell's own error, not its share of the 40 m of air.
+surface_tolerance = 0.05
 
 [probes]
 rays = 512

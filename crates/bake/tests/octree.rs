@@ -495,6 +495,96 @@ fn a_point_light_is_refined_near_the_light_and_interpolated_within_the_tolerance
     assert!(mean(&e) <= 0.5 * tolerance, "mean {}", mean(&e));
 }
 
+/// `surface_tolerance` holds the cells near geometry to their own bound: over a small
+/// tile under a point light (the field exact above the tile, which shadows only what is
+/// under it) the error falls to about that bound, while a loose `tolerance` keeps the
+/// rest of the volume coarse.
+#[test]
+fn the_surface_tolerance_refines_beside_geometry() {
+    let light = Vec3::new(1.1, 2.3, 1.1);
+    let bounds = Aabb {
+        min: Vec3::ZERO,
+        max: Vec3::splat(4.0),
+    };
+    let mut scene = point_light(light, 50.0);
+    scene.triangles = common::emitter_scene(0.3, 0.3).triangles;
+    for t in &mut scene.triangles {
+        for p in &mut t.p {
+            *p += Vec3::new(1.1, 0.0, 1.1);
+        }
+    }
+    scene.materials[0].emissive = Vec3::ZERO;
+    let bvh = Bvh::build(&scene.triangles);
+    let grid = settings(16, 0, Vec3::ZERO);
+    let bake = |surface_tolerance| {
+        let octree = OctreeSettings {
+            max_level: 4,
+            tolerance: 0.3,
+            volume_weight: false,
+            error_floor: 0.0,
+            surface_tolerance,
+            // Only the error tests: cells holding the tile are not forced deeper.
+            geometry: false,
+            ..Default::default()
+        };
+        let o = octree_bake(&scene, &bvh, bounds, &grid, &octree);
+        let bytes = AlignedBytes::copy_from(&irv_format::to_bytes(&o.bake.volume).unwrap());
+        (o, bytes)
+    };
+    let surface_tolerance = 0.03;
+    let (plain, plain_bytes) = bake(None);
+    let (near, near_bytes) = bake(Some(surface_tolerance));
+    // Beside the tile, within half a metre of its edge and above its plane (out of its
+    // shadow), and in the air far from it.
+    let mut r = rng(11);
+    let (lo, hi) = (Vec3::new(1.3, 0.35, 0.95), Vec3::new(1.8, 0.85, 1.25));
+    let beside: Vec<Vec3> = (0..400)
+        .map(|_| lo + (hi - lo) * Vec3::new(r(), r(), r()))
+        .collect();
+    let air: Vec<Vec3> = (0..400)
+        .map(|_| Vec3::new(2.5 + 1.5 * r(), 2.5 + 1.5 * r(), 2.5 + 1.5 * r()))
+        .collect();
+    let errors = |bytes: &AlignedBytes, points: &[Vec3]| -> Vec<f32> {
+        let vol = Volume::from_bytes(bytes.as_bytes()).unwrap();
+        points
+            .iter()
+            .map(|&p| analytic_error(&vol, p, light, 50.0, Mode::Trilinear))
+            .collect()
+    };
+    let (plain_beside, near_beside) = (errors(&plain_bytes, &beside), errors(&near_bytes, &beside));
+    let (plain_air, near_air) = (errors(&plain_bytes, &air), errors(&near_bytes, &air));
+    let (level_plain, _) = leaf_levels(&plain.bake.volume, |p| {
+        p.cmpge(lo).all() && p.cmple(hi).all()
+    });
+    let (level_near, _) = leaf_levels(&near.bake.volume, |p| {
+        p.cmpge(lo).all() && p.cmple(hi).all()
+    });
+    eprintln!(
+        "tile: {} samples plain, {} with the surface tolerance; leaf level beside the tile {level_plain:.2} / {level_near:.2}; error there mean {:.4} / {:.4}, max {:.4} / {:.4}; in the air mean {:.4} / {:.4}",
+        plain.bake.probes,
+        near.bake.probes,
+        mean(&plain_beside),
+        mean(&near_beside),
+        percentile(&plain_beside, 1.0),
+        percentile(&near_beside, 1.0),
+        mean(&plain_air),
+        mean(&near_air),
+    );
+    assert!(
+        level_near >= level_plain + 0.5,
+        "{level_near} against {level_plain}"
+    );
+    assert!(
+        mean(&near_beside) <= surface_tolerance,
+        "mean {} beside the tile",
+        mean(&near_beside)
+    );
+    assert!(mean(&near_beside) < 0.5 * mean(&plain_beside));
+    // Away from the tile the loose tolerance still holds sway.
+    assert!(mean(&near_air) > 0.5 * mean(&plain_air));
+    assert!(near.bake.probes < 17 * 17 * 17 / 2, "{}", near.bake.probes);
+}
+
 #[test]
 fn octree_gradients_are_shared_stored_where_they_help_and_make_tricubic_better() {
     let light = Vec3::new(1.0, 2.6, 1.0);
@@ -823,9 +913,10 @@ fn the_cornell_octree_refines_at_the_blocks_and_stays_coarse_in_the_air_above() 
     );
     assert!(blocks >= above + 0.5, "blocks {blocks}, above {above}");
     // Not everywhere: under a third of the finest grid's samples (the same lattice).
+    let fine = 1u32 << octree.max_level;
     let finest: u32 = (0..3)
-        .map(|a| (bounds.max[a] - bounds.min[a]) / (settings.spacing * 4.0))
-        .map(|cells| cells.round() as u32 * 4 + 1)
+        .map(|a| (bounds.max[a] - bounds.min[a]) / (settings.spacing * fine as f32))
+        .map(|cells| cells.round() as u32 * fine + 1)
         .product();
     assert!(
         3 * o.bake.probes < finest as usize,

@@ -54,7 +54,10 @@ pub(super) fn cull_and_build(
             }
             let f = cell.first_child as usize;
             let leaves = (f..f + 8).all(|k| cells[k].first_child == NO_CHILD);
-            if leaves && cell.error <= octree.threshold(cell.level) && !keep(&cell) {
+            if leaves
+                && cell.error <= octree.threshold(cell.level, cell.near_surface)
+                && !keep(&cell)
+            {
                 cells[c].first_child = NO_CHILD;
             }
         }

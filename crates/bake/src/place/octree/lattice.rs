@@ -25,6 +25,9 @@ pub(super) struct Cell {
     /// Largest error of the children's points predicted from this cell; NaN: untested.
     pub(super) error: f32,
     pub(super) geometry: bool,
+    /// Geometry within one cell size of it: where objects stand, for the surface
+    /// tolerance.
+    pub(super) near_surface: bool,
 }
 
 /// Every traced position and what it saw.

@@ -14,7 +14,8 @@
 //! 2. The error test: the 19 points its children would add are traced and compared with
 //!    the parent's trilinear interpolation. The cell is refined when it is a candidate or
 //!    when that error exceeds `tolerance` (with `volume_weight`, a tolerance scaled down
-//!    for coarser cells by the volume they cover; [`OctreeSettings::volume_weight`]).
+//!    for coarser cells by the volume they cover; [`OctreeSettings::volume_weight`]; at
+//!    most `surface_tolerance` in cells near geometry).
 //! 3. After the deepest level, culling works bottom-up: a refined cell whose children are
 //!    all leaves and whose own error test passed loses its children again. Heuristics
 //!    thus say where to look deeper; the error says what to keep.
@@ -111,6 +112,12 @@ pub struct OctreeSettings {
     pub gradient_threshold: f32,
     /// Remove children that the parent predicts within `tolerance`.
     pub cull: bool,
+    /// The most a cell near geometry (holding some, or beside a cell that does: where
+    /// objects stand) may have where that is below its `tolerance`: what an object
+    /// there reads is that cell's error, whatever share of the volume it covers, and a
+    /// shadow edge or a corner needs finer samples than the air around it. `None`: the
+    /// same tolerance everywhere.
+    pub surface_tolerance: Option<f32>,
     /// Store a sample's gradient only where it moves the interpolated value by more than
     /// this fraction of `tolerance` (relative error units) somewhere in its cells.
     pub gradient_gain: f32,
@@ -144,6 +151,7 @@ impl Default for OctreeSettings {
             // (the cull removes what it forces), and sooner (docs/BENCHMARKS.md).
             gradient_threshold: 0.0,
             cull: true,
+            surface_tolerance: None,
             gradient_gain: 0.25,
             band_target: None,
         }
@@ -158,8 +166,17 @@ impl OctreeSettings {
 
     /// The largest error a cell of `level` may have without being refined (or with its
     /// children culled): `tolerance` at the deepest tested level; with `volume_weight`,
-    /// `tolerance · (s₁/s)^{3/2}` for a cell of size `s` against that level's `s₁`.
-    pub(crate) fn threshold(&self, level: u8) -> f32 {
+    /// `tolerance · (s₁/s)^{3/2}` for a cell of size `s` against that level's `s₁`; and
+    /// at most `surface_tolerance` in a cell `near_surface`.
+    pub(crate) fn threshold(&self, level: u8, near_surface: bool) -> f32 {
+        let t = self.volume_threshold(level);
+        match self.surface_tolerance {
+            Some(s) if near_surface => t.min(s),
+            _ => t,
+        }
+    }
+
+    fn volume_threshold(&self, level: u8) -> f32 {
         if !self.volume_weight {
             return self.tolerance;
         }
@@ -285,6 +302,13 @@ fn bake_octree_in(
     }
     if octree.tolerance <= 0.0 {
         return Err(bad("octree tolerance must be positive".into()));
+    }
+    if let Some(t) = octree.surface_tolerance
+        && !(t.is_finite() && t > 0.0)
+    {
+        return Err(bad(format!(
+            "octree surface_tolerance {t} must be finite and positive"
+        )));
     }
     if octree.test_rays == Some(0) {
         return Err(bad("octree test_rays must be at least 1".into()));
@@ -518,7 +542,13 @@ fn bake_octree_in(
             ("noise_margin", json!(octree.noise_margin)),
             ("noise_mean", json!(noise.mean)),
             ("noise_max", json!(noise.max)),
-        ],
+        ]
+        .into_iter()
+        .chain(
+            octree
+                .surface_tolerance
+                .map(|t| ("surface_tolerance", json!(t))),
+        ),
     );
     let probes = keys.len();
 

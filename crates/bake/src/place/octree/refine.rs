@@ -70,6 +70,7 @@ pub(super) fn refine(
             first_child: NO_CHILD,
             error: f32::NAN,
             geometry: false,
+            near_surface: false,
         });
     }
     {
@@ -111,6 +112,9 @@ pub(super) fn refine(
             let hi = ctx.world(cell.min.map(|v| v + size));
             let geometry = bvh.overlaps_box(lo, hi);
             cells[c].geometry = geometry;
+            // The cell and its 26 neighbours, at their size.
+            cells[c].near_surface = octree.surface_tolerance.is_some()
+                && (geometry || bvh.overlaps_box(lo - (hi - lo), hi + (hi - lo)));
             let corners: Vec<[u32; 3]> = (0..8).map(|k| corner(cell.min, size, k)).collect();
             if !geometry && corners.iter().all(|&p| !store.valid(p)) {
                 continue; // solid: nothing to see inside
@@ -214,7 +218,7 @@ pub(super) fn refine(
                 worst = worst.max(e);
             }
             cells[c].error = worst;
-            if forced || worst > octree.threshold(level) {
+            if forced || worst > octree.threshold(level, cells[c].near_surface) {
                 cells[c].first_child = cells.len() as u32;
                 for k in 0..8 {
                     next.push(cells.len());
@@ -224,6 +228,7 @@ pub(super) fn refine(
                         first_child: NO_CHILD,
                         error: f32::NAN,
                         geometry: false,
+                        near_surface: false,
                     });
                 }
             }
