@@ -348,7 +348,9 @@ impl ShowArgs {
 /// from inside the volume, the valid sample nearest the centre finds the horizontal axis
 /// direction with the most open space in front of it, and the eye steps back from there
 /// to a valid sample near the surface behind, looking across (a closed room seen from
-/// inside, never its outer wall).
+/// inside, never its outer wall). Where that space is an open side (no surface before
+/// the volume's edge, a surface the other way: a Cornell box's front) the view turns
+/// round and looks in from that side.
 pub(crate) fn default_camera(scene: &irv_bake::Scene, volume: &Volume<'_>) -> Camera {
     if let Some(c) = scene.cameras.first() {
         let camera = Camera {
@@ -378,15 +380,21 @@ pub(crate) fn default_camera(scene: &irv_bake::Scene, volume: &Volume<'_>) -> Ca
 /// [`default_camera`] without a glTF camera: a view from inside `bounds`, at one of the
 /// `valid` sample positions, across the most open horizontal extent.
 fn frame_inside(bvh: &irv_bake::Bvh, (min, max): (Vec3, Vec3), valid: &[Vec3]) -> Camera {
-    // Open space from `p` along unit `d`: to the first surface or the volume's side.
-    let free = |p: Vec3, d: Vec3| -> f32 {
+    // Open space from `p` along unit `d`: to the first surface or the volume's side, and
+    // whether a surface closes that way (bake boxes stop short of walls, so it looks a
+    // quarter of the volume past its side).
+    let reach = |p: Vec3, d: Vec3| -> (f32, bool) {
         let exit = (0..3)
             .filter(|&a| d[a] != 0.0)
             .map(|a| ((if d[a] > 0.0 { max[a] } else { min[a] }) - p[a]) / d[a])
             .fold(f32::INFINITY, f32::min)
             .max(0.0);
-        bvh.closest_hit(p, d, exit).map_or(exit, |h| h.t)
+        match bvh.closest_hit(p, d, exit) {
+            Some(h) => (h.t, true),
+            None => (exit, bvh.any_hit(p, d, exit + 0.25 * (max - min).length())),
+        }
     };
+    let free = |p: Vec3, d: Vec3| reach(p, d).0;
     // The valid sample nearest `to` that sees `seen_from` (nothing in between).
     let nearest = |to: Vec3, seen_from: Option<Vec3>| -> Option<Vec3> {
         let mut by_distance: Vec<(f32, Vec3)> =
@@ -412,7 +420,10 @@ fn frame_inside(bvh: &irv_bake::Bvh, (min, max): (Vec3, Vec3), valid: &[Vec3]) -
             best = (dir, f);
         }
     }
-    let (dir, _) = best;
+    let (mut dir, _) = best;
+    if !reach(middle, dir).1 && reach(middle, -dir).1 {
+        dir = -dir;
+    }
     let behind = free(middle, -dir);
     let eye = nearest(middle - dir * (0.8 * behind), Some(middle)).unwrap_or(middle);
     let ahead = free(eye, dir).max(1e-3);
@@ -613,5 +624,34 @@ mod tests {
         };
         assert!(behind < 0.25 * (hi.x - lo.x), "{c:?}");
         assert!(!bvh.any_hit(c.eye, c.target - c.eye, 0.999), "{c:?}");
+    }
+
+    #[test]
+    fn a_room_open_at_its_front_is_seen_from_the_opening_looking_in() {
+        // A Cornell-box-like room without its -z wall, the bake box a metre out of the
+        // opening: the most open way from the middle is out of it, at nothing.
+        // A pillar stands in the middle, a little back, as a Cornell box's blocks do.
+        let (lo, hi) = (Vec3::ZERO, Vec3::new(4.0, 3.0, 4.0));
+        let mut walls: Vec<Triangle> = room(lo, hi)
+            .into_iter()
+            .filter(|t| !t.p.iter().all(|p| p.z == lo.z))
+            .collect();
+        walls.extend(room(Vec3::new(1.5, 0.0, 2.0), Vec3::new(2.5, 3.0, 2.5)));
+        let bvh = Bvh::build(&walls);
+        let bounds = (Vec3::new(0.1, 0.1, -0.1), Vec3::new(3.9, 2.9, 3.9));
+        let pillar = |p: Vec3| (1.5..=2.5).contains(&p.x) && (2.0..=2.5).contains(&p.z);
+        let valid: Vec<Vec3> = (0..=8)
+            .flat_map(|i| (0..=6).flat_map(move |j| (0..=8).map(move |k| (i, j, k))))
+            .map(|(i, j, k)| {
+                bounds.0 + Vec3::new(0.475 * i as f32, 0.467 * j as f32, 0.5 * k as f32)
+            })
+            .filter(|&p| !pillar(p))
+            .collect();
+        let c = frame_inside(&bvh, bounds, &valid);
+        assert!(c.is_valid(), "{c:?}");
+        let view = (c.target - c.eye).normalize();
+        assert!(view.z > 0.9, "looks into the room: {view}");
+        assert!(c.eye.z < 1.0, "from the opening: {c:?}");
+        assert!(bvh.any_hit(c.eye, view, 10.0), "a surface ahead: {c:?}");
     }
 }
