@@ -90,7 +90,7 @@ const fn scene(name: &'static str, ref_scale: u32) -> SweepScene {
 const SCENES: [SweepScene; 3] = [
     scene("cornell-box", 1),
     scene("doorway-room", 4),
-    scene("open-yard", 1),
+    scene("open-yard", 4),
 ];
 
 /// The reference: irradiance at points for normals.
