@@ -30,8 +30,10 @@ use crate::scene::sky::Sky;
 use crate::scene::{Aabb, Scene};
 use crate::trace::probe::{CacheSettings, LightSettings, ProbeSettings};
 
-/// A parsed bake configuration; see the module docs for the file format.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+/// A parsed bake configuration; see the module docs for the file format. Its
+/// [`Default`], each section its settings type's, is what `irv bake` uses without
+/// `--config` (`default-bake.toml`): an adaptive octree, 0.25 m finest in 1 m root cells.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BakeConfig {
     /// `[grid]`: spacing, bands, gradients and encoding; the rest of the
@@ -134,27 +136,6 @@ pub struct RunConfig {
     /// --backend`), since the file describes the scene's bake, not the machine.
     #[serde(skip)]
     pub backend: crate::trace::Backend,
-}
-
-impl Default for BakeConfig {
-    /// What `irv bake` uses without `--config`: `default-bake.toml`, each section its
-    /// settings type's [`Default`]. An adaptive octree, 0.25 m finest in 1 m root cells.
-    fn default() -> Self {
-        Self {
-            grid: GridSettings::default(),
-            octree: OctreeSettings::default(),
-            probes: ProbeSettings::default(),
-            cache: CacheSettings::default(),
-            validity: ValiditySettings::default(),
-            sky: SkyConfig::default(),
-            lights: LightSettings::default(),
-            bake_box: None,
-            run: RunConfig::default(),
-            path: None,
-            tiles: None,
-            base_dir: PathBuf::new(),
-        }
-    }
 }
 
 impl Default for SkyConfig {

@@ -216,24 +216,22 @@ fn the_double_sided_doorway_room_finds_the_same_probes_inside_walls() {
         m.double_sided = true;
     }
     let bake = |c: &BakeConfig, s: &Scene| irv_bake::bake(c, s, BakeControl::default()).unwrap();
-    let grid = coarse_grid(&config);
-    let (single, double_grid) = (bake(&grid, &scene), bake(&grid, &double));
-    let (a, b) = (single.grid(), double_grid.grid());
-    assert!(a.relocated > 100, "{} relocated", a.relocated);
-    assert_eq!(
-        (a.relocated, a.dilated, a.invalid),
-        (b.relocated, b.dilated, b.invalid)
-    );
-    assert_eq!(a.volume.validity, b.volume.validity);
-    assert_eq!(a.volume.positions, b.volume.positions);
+    // Both bakes of `c`, with as many samples moved, filled and left invalid.
+    let pair = |c: &BakeConfig, least_relocated: usize| {
+        let (single, double) = (bake(c, &scene), bake(c, &double));
+        let (a, b) = (single.grid(), double.grid());
+        assert!(a.relocated > least_relocated, "{} relocated", a.relocated);
+        assert_eq!(
+            (a.relocated, a.dilated, a.invalid),
+            (b.relocated, b.dilated, b.invalid)
+        );
+        (a.volume.clone(), b.volume.clone())
+    };
+    let (a, b) = pair(&coarse_grid(&config), 100);
+    assert_eq!(a.validity, b.validity);
+    assert_eq!(a.positions, b.positions);
 
-    let (single, double) = (bake(&config, &scene), bake(&config, &double));
-    let (a, b) = (single.grid(), double.grid());
-    assert!(a.relocated > 20, "{} relocated", a.relocated);
-    assert_eq!(
-        (a.relocated, a.dilated, a.invalid),
-        (b.relocated, b.dilated, b.invalid)
-    );
+    let (a, b) = pair(&config, 20);
     let flags = |v: &irv_format::VolumeData| {
         v.positions
             .iter()
@@ -241,7 +239,7 @@ fn the_double_sided_doorway_room_finds_the_same_probes_inside_walls() {
             .zip(v.validity.iter().copied())
             .collect::<std::collections::HashMap<_, _>>()
     };
-    let (fa, fb) = (flags(&a.volume), flags(&b.volume));
+    let (fa, fb) = (flags(&a), flags(&b));
     let mut shared = 0;
     for (p, f) in &fa {
         if let Some(g) = fb.get(p) {
