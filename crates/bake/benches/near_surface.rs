@@ -14,6 +14,9 @@
 //!   trilinearly at the point, a corner's weight scaled by its visibility (links are
 //!   tested exactly, as in `oracle`).
 //!
+//! Segments end where each sample was traced (a relocated one where it was moved), as
+//! the stored lattices' do.
+//!
 //! Prints one table per scene: mean / max error and energy ratio per group.
 //! `IRV_NEAR_SCENES=a,b` limits the scenes, `IRV_NEAR_POINTS` sets the points per group
 //! (24), `IRV_NEAR_BAKE_RAYS` the bakes' rays per probe (to tell leaks from noise),
@@ -73,20 +76,35 @@ fn blocked(bvh: &Bvh, a: Vec3, b: Vec3) -> bool {
     len > 1e-4 && bvh.any_hit(a, d / len, len - 1e-4)
 }
 
+/// Where sample `s` was traced: its relocated point if it was moved, else its position.
+fn traced_at(moved: &HashMap<u32, Vec3>, positions: &[[f32; 3]], s: u32) -> Vec3 {
+    moved
+        .get(&s)
+        .copied()
+        .unwrap_or_else(|| Vec3::from_array(positions[s as usize]))
+}
+
 struct Reader<'v> {
     vol: Volume<'v>,
     bvh: &'v Bvh,
+    /// Where each relocated sample was traced (the bake's `traced_at`): segments go
+    /// there, as the stored lattices' do, since that is the light its value holds.
+    traced_at: &'v HashMap<u32, Vec3>,
     /// Per leaf node and lattice size: the lattice's corner bits.
     lattices: HashMap<(u32, u32), Vec<u8>>,
 }
 
 impl Reader<'_> {
+    /// Where sample `s`'s light was traced.
+    fn traced(&self, s: u32) -> Vec3 {
+        traced_at(self.traced_at, self.vol.file().positions(), s)
+    }
+
     fn read(&mut self, p: Vec3, how: Read) -> ShRgbL2 {
         match how {
             Read::Plain(mode) => self.vol.sample::<9>(p, mode),
             Read::Oracle | Read::Lattice(_) => {
                 let mut st = self.vol.stencil(p, Mode::Trilinear);
-                let positions = self.vol.file().positions();
                 let leaf = self.vol.locate(p);
                 let corner_visibility = match how {
                     Read::Lattice(s) => self.lattice_visibility(leaf, s),
@@ -98,7 +116,7 @@ impl Reader<'_> {
                     if st.weights[j] == 0.0 {
                         continue;
                     }
-                    let q = Vec3::from_array(positions[st.samples[j] as usize]);
+                    let q = self.traced(st.samples[j]);
                     let v = match (&corner_visibility, j < 8) {
                         (Some(c), true) => c[j],
                         (None, true) if matches!(how, Read::Lattice(_)) => 1.0,
@@ -135,7 +153,7 @@ impl Reader<'_> {
             return None;
         }
         let positions = self.vol.file().positions();
-        let bvh = self.bvh;
+        let (bvh, moved) = (self.bvh, self.traced_at);
         let bits = self.lattices.entry((leaf.node, s)).or_insert_with(|| {
             let n = s + 1;
             let mut bits = Vec::with_capacity((n * n * n) as usize);
@@ -146,8 +164,7 @@ impl Reader<'_> {
                             + leaf.size * Vec3::new(i as f32, j as f32, k as f32) / s as f32;
                         let mut b = 0u8;
                         for (c, &sample) in node.corners.iter().enumerate() {
-                            let q = Vec3::from_array(positions[sample as usize]);
-                            if !blocked(bvh, at, q) {
+                            if !blocked(bvh, at, traced_at(moved, positions, sample)) {
                                 b |= 1 << c;
                             }
                         }
@@ -185,7 +202,7 @@ impl Reader<'_> {
 /// What lattices of each size would take in the file: every leaf that contains
 /// geometry, a byte per lattice point, and how many of those bytes say "every corner
 /// visible".
-fn lattice_sizes(vol: &Volume<'_>, bvh: &Bvh) {
+fn lattice_sizes(vol: &Volume<'_>, bvh: &Bvh, moved: &HashMap<u32, Vec3>) {
     let file = vol.file();
     let samples = file.positions().len();
     let r = file.record();
@@ -244,7 +261,7 @@ fn lattice_sizes(vol: &Volume<'_>, bvh: &Bvh) {
                         let at = *min + *size * Vec3::new(i as f32, j as f32, k as f32) / s as f32;
                         let mut b = 0u8;
                         for (c, &sample) in corners.iter().enumerate() {
-                            if !blocked(bvh, at, Vec3::from_array(positions[sample as usize])) {
+                            if !blocked(bvh, at, traced_at(moved, positions, sample)) {
                                 b |= 1 << c;
                             }
                         }
@@ -459,6 +476,7 @@ fn main() {
             let mut reader = Reader {
                 vol,
                 bvh: &bvh,
+                traced_at: &g.traced_at,
                 lattices: HashMap::new(),
             };
             println!("| read | groups: mean/max error, energy ratio |\n|---|---|");
@@ -513,7 +531,7 @@ fn main() {
                 (bytes_with.as_bytes().len() as f64 - bytes.as_bytes().len() as f64)
                     / bake.volume().positions.len() as f64
             );
-            lattice_sizes(&reader.vol, &bvh);
+            lattice_sizes(&reader.vol, &bvh, &g.traced_at);
         }
         let _: &[NearPoint] = &points;
     }

@@ -252,7 +252,21 @@ fn probes_inside_geometry_are_relocated_or_dilated() {
         // Relocated probes see the sky around the block: positive L0.
         both.volume.coefficients.decode_sample(2, s, &mut sh);
         assert!(!inside(p) || sh[0] > 0.1, "{p:?}: {}", sh[0]);
+        // Where it was traced: out of the block, within the 0.25 m limit; the others
+        // where they stand.
+        match both.traced_at.get(&(s as u32)) {
+            Some(at) => {
+                assert_eq!(want, validity::VALID | validity::RELOCATED, "{p:?}");
+                assert!(!inside(&at.to_array()), "{p:?} traced at {at}");
+                assert!(
+                    at.distance(Vec3::from_array(*p)) <= 0.25 + 1e-4,
+                    "{p:?}: {at}"
+                );
+            }
+            None => assert_ne!(want, validity::VALID | validity::RELOCATED, "{p:?}"),
+        }
     }
+    assert_eq!(both.traced_at.len(), both.relocated);
 
     let relocate = run(InvalidProbes::Relocate);
     assert_eq!(

@@ -221,6 +221,11 @@ fn the_double_sided_doorway_room_finds_the_same_probes_inside_walls() {
         let (single, double) = (bake(c, &scene), bake(c, &double));
         let (a, b) = (single.grid(), double.grid());
         assert!(a.relocated > least_relocated, "{} relocated", a.relocated);
+        // Each moved sample says where it was traced (the lattices test segments there).
+        assert_eq!(
+            (a.traced_at.len(), b.traced_at.len()),
+            (a.relocated, b.relocated)
+        );
         assert_eq!(
             (a.relocated, a.dilated, a.invalid),
             (b.relocated, b.dilated, b.invalid)

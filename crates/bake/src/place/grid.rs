@@ -119,6 +119,10 @@ pub struct GridBake {
     pub noise: NoiseStats,
     /// Things the user should know (a device that failed and what took over).
     pub warnings: Vec<String>,
+    /// Where each relocated sample (by index into the volume's positions) was traced:
+    /// the point whose light its value holds, which the visibility lattices test
+    /// segments to (for tools that do the same).
+    pub traced_at: HashMap<u32, Vec3>,
 }
 
 /// Bakes probes at the corners of a grid of `spacing` covering `bounds` (the box grows to
@@ -387,6 +391,7 @@ fn bake_grid_in(
     let unreachable =
         crate::fixup::surface_passes(&mut volume, bvh, &traced_at, &settings.validity, control)?;
     Ok(GridBake {
+        traced_at,
         volume,
         probes: positions.len(),
         invalid,

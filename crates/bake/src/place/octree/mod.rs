@@ -600,6 +600,7 @@ fn bake_octree_in(
             band_errors: band_errors.clone(),
             noise,
             warnings,
+            traced_at,
         },
         samples_per_level,
         leaves_per_level,
