@@ -886,7 +886,7 @@ fn the_noise_margin_leaves_noise_unrefined() {
 }
 
 #[test]
-fn the_cornell_octree_refines_at_the_blocks_and_stays_coarse_in_the_air_above() {
+fn the_cornell_octree_refines_at_the_blocks_lamp_and_floor_not_in_the_air() {
     // The scene's own layout (`assets/scenes/cornell-box.toml`) at fewer rays: with the
     // radiance cache and light samples their noise is small next to the lighting.
     let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
@@ -907,6 +907,23 @@ fn the_cornell_octree_refines_at_the_blocks_and_stays_coarse_in_the_air_above() 
         p.y < 3.3 && (1.0..4.5).contains(&p.x) && (0.5..4.7).contains(&p.z)
     });
     let (above, n_above) = leaf_levels(v, |p| p.y > 4.0);
+    // Under the lamp (the bake box's top 0.5 m, which ends short of the ceiling) and
+    // over the floor (its shadows) the light changes within a cell; in the air above the
+    // blocks, away from walls and lamp, it does not.
+    let (lo, hi) = (bounds.min, bounds.max);
+    let (lamp, n_lamp) = leaf_levels(v, |p| {
+        hi.y - p.y < 0.5 && (p.x - 2.78).abs() < 0.8 && (p.z - 2.78).abs() < 0.8
+    });
+    let (floor, n_floor) = leaf_levels(v, |p| p.y - lo.y < 0.35);
+    let (air, n_air) = leaf_levels(v, |p| {
+        let wall = (p - lo).min_element().min((hi - p).min_element());
+        p.y > 3.5 && wall > 0.8
+    });
+    eprintln!(
+        "cornell: mean leaf level under the lamp {lamp:.2} ({n_lamp}), on the floor {floor:.2} ({n_floor}), in the air above the blocks {air:.2} ({n_air})"
+    );
+    assert!(lamp >= air + 0.5, "lamp {lamp}, air {air}");
+    assert!(floor >= air + 0.5, "floor {floor}, air {air}");
     eprintln!(
         "cornell: {} samples, leaves {:?}; mean leaf level at the blocks {blocks:.2} ({n_blocks}), above them {above:.2} ({n_above})",
         o.bake.probes, o.leaves_per_level
