@@ -472,6 +472,13 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
         "probe noise (relative standard error, an upper estimate from each probe's own rays; the radiance cache's not included): mean {:.4}, max {:.4}",
         bake.noise.mean, bake.noise.max
     );
+    if let Some(target) = settings.probe.noise_target {
+        println!(
+            "noise target {target}: {} probes over it traced again at {} rays",
+            bake.noisy.samples,
+            settings.probe.noisy_probe_rays()
+        );
+    }
     if settings.probe.path.firefly_clamp.is_some() {
         println!(
             "firefly clamp removed {:.3} % of the energy",

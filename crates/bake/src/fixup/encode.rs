@@ -29,8 +29,8 @@ pub(crate) fn encode_coefficients(
 }
 
 /// The file's metadata: the generator, the scene's hash, and the settings every bake
-/// records (bounces, rays, seed, spacing, the firefly clamp and gradient step when set,
-/// who draws the sun where the scene has one) with a strategy's own `extra` keys, and
+/// records (bounces, rays, seed, spacing, the firefly clamp, gradient step and noise
+/// target when set, who draws the sun where the scene has one) with a strategy's own `extra` keys, and
 /// the lights left to the renderer.
 pub(crate) fn metadata(
     scene: &Scene,
@@ -51,6 +51,13 @@ pub(crate) fn metadata(
     }
     if let Some(h) = gradient_step {
         settings.insert("gradient_step".to_owned(), json!(h));
+    }
+    if let Some(t) = probe.noise_target {
+        settings.insert("noise_target".to_owned(), json!(t));
+        settings.insert(
+            "noisy_probe_rays".to_owned(),
+            json!(probe.noisy_probe_rays()),
+        );
     }
     if scene
         .lights

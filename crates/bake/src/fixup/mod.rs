@@ -1,6 +1,7 @@
 //! The passes every placement strategy runs on traced samples, written once: validity
 //! (relocation and dilation of probes inside geometry), SH gradients by differences,
-//! band truncation errors, the file's encoding and scene identity, and the visibility
+//! band truncation errors, probes traced again where they are noisier than asked, the
+//! file's encoding and scene identity, and the visibility
 //! lattices and the samples nobody can reach (segment tests against the BVH, after
 //! relocation).
 //!
@@ -11,6 +12,7 @@
 pub(crate) mod bands;
 pub(crate) mod encode;
 pub(crate) mod gradients;
+pub(crate) mod noise;
 pub(crate) mod reach;
 pub(crate) mod validity;
 pub(crate) mod visibility;
@@ -20,6 +22,7 @@ use irv_sh::glam::Vec3;
 use crate::BakeError;
 
 pub use bands::{NoiseStats, band_truncation_errors, noise_stats};
+pub use noise::NoiseRetrace;
 pub use reach::UnreachableRegion;
 pub use validity::{InvalidProbes, ValiditySettings};
 

@@ -94,9 +94,10 @@ pub(crate) fn relocation_target(t: &Traced, p: Vec3, limit: f32, push: f32) -> O
 }
 
 /// Traces the moved probes again (`moves[k]`: a sample and its new position, traced as
-/// probe `ids[k]`) and keeps those that came out valid: their coefficients replace the
-/// sample's (`width` values each) and their flag becomes `VALID | RELOCATED`. Returns
-/// how many moved and the rays traced.
+/// probe `ids[k]`) and keeps those that came out valid: their coefficients and noise
+/// replace the sample's (`width` values each) and their flag becomes
+/// `VALID | RELOCATED`. Returns how many moved and the rays traced.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn relocate(
     run: &mut Session<'_, '_>,
     moves: &[(usize, Vec3)],
@@ -104,6 +105,7 @@ pub(crate) fn relocate(
     max_back_face_fraction: f32,
     values: &mut [f32],
     flags: &mut [u8],
+    noise: &mut [f32],
     width: usize,
 ) -> Result<(usize, u64), BakeError> {
     let at: Vec<Vec3> = moves.iter().map(|m| m.1).collect();
@@ -114,6 +116,7 @@ pub(crate) fn relocate(
         if t.back_face_fraction <= max_back_face_fraction {
             check_finite(&t.coeffs, *s, *p)?;
             values[s * width..(s + 1) * width].copy_from_slice(&t.coeffs);
+            noise[*s] = t.noise;
             flags[*s] = validity::VALID | validity::RELOCATED;
             relocated += 1;
         }

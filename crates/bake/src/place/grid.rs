@@ -20,7 +20,7 @@ use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::gradients::{difference, usable_side};
 use crate::fixup::validity::{ValiditySettings, dilate, flag, relocate, relocation_target};
 use crate::fixup::{
-    NoiseStats, UnreachableRegion, band_truncation_errors, check_finite, noise_stats,
+    NoiseRetrace, NoiseStats, UnreachableRegion, band_truncation_errors, check_finite, noise_stats,
 };
 use crate::place::{InTile, TileFrame, check_settings, start_session, tile_or_own_tracer};
 use crate::scene::{Aabb, Scene};
@@ -123,6 +123,8 @@ pub struct GridBake {
     /// the point whose light its value holds, which the visibility lattices test
     /// segments to (for tools that do the same).
     pub traced_at: HashMap<u32, Vec3>,
+    /// The probes traced again for `[probes] noise_target`.
+    pub noisy: NoiseRetrace,
 }
 
 /// Bakes probes at the corners of a grid of `spacing` covering `bounds` (the box grows to
@@ -225,7 +227,7 @@ fn bake_grid_in(
     let width = nb * 3;
     let mut values: Vec<f32> = Vec::with_capacity(positions.len() * width);
     let mut flags = Vec::with_capacity(positions.len());
-    let noise: Vec<f32> = traced.iter().map(|t| t.noise).collect();
+    let mut noise: Vec<f32> = traced.iter().map(|t| t.noise).collect();
     let (mut total_rays, mut clamped, mut energy) = (0u64, 0.0f64, 0.0f64);
     for (s, t) in traced.iter().enumerate() {
         check_finite(&t.coeffs, s, positions[s])?;
@@ -260,6 +262,7 @@ fn bake_grid_in(
             settings.validity.max_back_face_fraction,
             &mut values,
             &mut flags,
+            &mut noise,
             width,
         )?;
         relocated = moved;
@@ -270,6 +273,33 @@ fn bake_grid_in(
             .map(|&(s, p)| (s as u32, p))
             .collect();
     }
+
+    let noisy_start = Instant::now();
+    let noisy = match settings.probe.noise_target {
+        Some(target) => {
+            let at = |s: usize| {
+                let p = traced_at.get(&(s as u32)).copied();
+                (p.unwrap_or(positions[s]), ids[s])
+            };
+            let noisy = crate::fixup::noise::trace_noisy_again(
+                &mut run,
+                &mut values,
+                &flags,
+                &mut noise,
+                settings.bands,
+                crate::place::octree::OctreeSettings::default().error_floor,
+                target,
+                settings.probe.noisy_probe_rays(),
+                settings.validity.max_back_face_fraction,
+                at,
+            )?;
+            total_rays += noisy.rays_traced;
+            noisy
+        }
+        None => NoiseRetrace::default(),
+    };
+    let noisy_time = noisy_start.elapsed();
+    let trace_time = trace_time + noisy_time;
 
     // Dilation: fill from the mean of valid face neighbours on the grid.
     let mut dilated = 0;
@@ -309,7 +339,7 @@ fn bake_grid_in(
         );
     }
     let invalid = flags.iter().filter(|f| **f & validity::VALID == 0).count();
-    let fix_time = start.elapsed();
+    let fix_time = start.elapsed() - noisy_time;
 
     // Gradients at the probes that were traced where they stand (not relocated or
     // dilated: their values do not belong to their grid position's neighbourhood).
@@ -392,6 +422,7 @@ fn bake_grid_in(
         crate::fixup::surface_passes(&mut volume, bvh, &traced_at, &settings.validity, control)?;
     Ok(GridBake {
         traced_at,
+        noisy,
         volume,
         probes: positions.len(),
         invalid,

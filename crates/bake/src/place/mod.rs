@@ -146,6 +146,20 @@ pub(crate) fn check_settings(settings: &GridSettings, bounds: Aabb) -> Result<()
     if settings.probe.rays == 0 {
         return bad("rays per probe must be at least 1".into());
     }
+    if let Some(t) = settings.probe.noise_target {
+        if !(t.is_finite() && t > 0.0) {
+            return bad(format!(
+                "probes.noise_target {t} must be finite and positive"
+            ));
+        }
+        let more = settings.probe.noisy_probe_rays();
+        if more <= settings.probe.rays {
+            return bad(format!(
+                "probes.noisy_probe_rays {more} must be more than probes.rays {}",
+                settings.probe.rays
+            ));
+        }
+    }
     if bounds.is_empty() || !bounds.min.is_finite() || !bounds.max.is_finite() {
         return bad("the bake box is empty or not finite".into());
     }

@@ -30,6 +30,13 @@ pub struct ProbeSettings {
     /// Light samples each probe draws itself per ray, towards emitters and a peaked
     /// sky, weighted against its rays ([`Tracer::with_probe_lights`]); 0: rays only.
     pub light_samples_per_ray: f32,
+    /// Probes whose own noise is above this (their standard error over their mean
+    /// irradiance plus 5 % of the volume's mean: the bake summary's "probe noise") are
+    /// traced again with [`noisy_probe_rays`](Self::noisy_probe_rays). `None`: every
+    /// probe keeps `rays`.
+    pub noise_target: Option<f32>,
+    /// Rays a probe over `noise_target` is traced again with; `None`: 4 × `rays`.
+    pub noisy_probe_rays: Option<u32>,
     /// What rays that escape the scene see.
     #[serde(skip)]
     pub sky: Sky,
@@ -53,6 +60,8 @@ impl Default for ProbeSettings {
         Self {
             rays: 2048,
             light_samples_per_ray: 0.25,
+            noise_target: None,
+            noisy_probe_rays: None,
             sky: Sky::default(),
             seed: 0,
             cache: CacheSettings::default(),
@@ -63,6 +72,11 @@ impl Default for ProbeSettings {
 }
 
 impl ProbeSettings {
+    /// The rays of a probe traced again for [`noise_target`](Self::noise_target).
+    pub fn noisy_probe_rays(&self) -> u32 {
+        self.noisy_probe_rays.unwrap_or(self.rays.saturating_mul(4))
+    }
+
     /// The unbiased path tracer for `scene` with these settings' sky, seed and paths:
     /// rays only, what `irv reference` runs and every estimator is measured against.
     pub fn tracer<'a>(&'a self, scene: &'a Scene, bvh: &'a Bvh) -> Tracer<'a> {

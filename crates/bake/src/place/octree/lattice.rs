@@ -137,6 +137,7 @@ impl Store {
                 ctx.settings.validity.max_back_face_fraction,
                 &mut self.coeffs,
                 &mut self.flags,
+                &mut self.noise,
                 self.nb * 3,
             )?;
             self.rays += rays;

@@ -57,7 +57,7 @@ use crate::control::BakeControl;
 use crate::fixup::bands::Measure;
 use crate::fixup::encode::{encode_coefficients, metadata};
 use crate::fixup::validity::dilate;
-use crate::fixup::{band_truncation_errors, noise_stats};
+use crate::fixup::{NoiseRetrace, band_truncation_errors, noise_stats};
 use crate::place::grid::{GridBake, GridSettings};
 use crate::place::{InTile, TileFrame, check_settings, start_session, tile_or_own_tracer};
 use crate::scene::{Aabb, Scene};
@@ -412,6 +412,32 @@ fn bake_octree_in(
         flags.push(store.flags[s]);
         noise.push(store.noise[s]);
     }
+    let noisy_start = Instant::now();
+    let noisy = match settings.probe.noise_target {
+        Some(target) => {
+            let at = |i: usize| {
+                let s = sample_of[i];
+                let p = store.relocated_to.get(&(s as u32)).copied();
+                // Common random numbers: every sample is traced as probe 0.
+                (p.unwrap_or_else(|| ctx.world(keys[i])), 0)
+            };
+            crate::fixup::noise::trace_noisy_again(
+                &mut run,
+                &mut values,
+                &flags,
+                &mut noise,
+                settings.bands,
+                octree.error_floor,
+                target,
+                settings.probe.noisy_probe_rays(),
+                settings.validity.max_back_face_fraction,
+                at,
+            )?
+        }
+        None => NoiseRetrace::default(),
+    };
+    let noisy_time = noisy_start.elapsed();
+    let trace_time = trace_time + noisy_time;
     let relocated_kept = flags
         .iter()
         .filter(|f| **f & validity::RELOCATED != 0)
@@ -584,7 +610,7 @@ fn bake_octree_in(
             relocated: relocated_kept,
             dilated,
             unreachable,
-            rays: store.rays + grads.rays,
+            rays: store.rays + grads.rays + noisy.rays_traced,
             clamped_fraction: if store.energy > 0.0 {
                 store.clamped / store.energy
             } else {
@@ -601,6 +627,7 @@ fn bake_octree_in(
             noise,
             warnings,
             traced_at,
+            noisy,
         },
         samples_per_level,
         leaves_per_level,
@@ -614,6 +641,6 @@ fn bake_octree_in(
         band_errors,
         baked_bands,
         heuristic_time,
-        tree_time: tree_start.elapsed() - fix_time - gradient_time - retrace_time,
+        tree_time: tree_start.elapsed() - fix_time - gradient_time - retrace_time - noisy_time,
     })
 }
