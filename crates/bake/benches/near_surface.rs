@@ -17,7 +17,10 @@
 //! Segments end where each sample was traced (a relocated one where it was moved), as
 //! the stored lattices' do.
 //!
-//! Prints one table per scene: mean / max error and energy ratio per group.
+//! Prints one table per scene: mean / max error and energy ratio per group, and the
+//! sweep's RMS measure near surfaces and in open space; its last row traces the bake's
+//! estimator at each point itself (`IRV_NEAR_POINT_RAYS` rays, the bake's by default),
+//! what the volume would read with no interpolation.
 //! `IRV_NEAR_SCENES=a,b` limits the scenes, `IRV_NEAR_POINTS` sets the points per group
 //! (24), `IRV_NEAR_BAKE_RAYS` the bakes' rays per probe (to tell leaks from noise),
 //! `IRV_NEAR_WORST=n` lists each group's `n` points read furthest from the reference,
@@ -356,7 +359,23 @@ fn print_scores(label: &str, scores: &[(Group, GroupScore)]) {
             )
         })
         .collect();
-    println!("| {label} | {} |", cells.join(" | "));
+    // The sweep's measure: RMS over (point, axis normal) pairs, near surfaces and in
+    // open space.
+    let (mut near, mut n) = (0.0f64, 0usize);
+    let mut open = 0.0f32;
+    for (g, s) in scores {
+        if *g == Group::Open {
+            open = s.pair_rms;
+        } else {
+            near += s.points as f64 * (s.pair_rms as f64).powi(2);
+            n += s.points;
+        }
+    }
+    let near = (near / n.max(1) as f64).sqrt();
+    println!(
+        "| {label} | {} | rms near {near:.4} / open {open:.4} |",
+        cells.join(" | ")
+    );
 }
 
 fn main() {
@@ -516,6 +535,24 @@ fn main() {
                     print_worst(&points, &reference, &read, worst);
                 }
             }
+            // The bake's estimator traced at each point itself: what the volume would
+            // read with no interpolation (its probes' noise and the cache's bias).
+            let settings = config.grid_settings(config.sky().expect("sky"));
+            let estimator = settings
+                .probe
+                .bake_tracer(&scene, &bvh, settings.spacing, BakeControl::default())
+                .expect("the bake's tracer");
+            let point_rays = env_or("IRV_NEAR_POINT_RAYS", settings.probe.rays);
+            let read: Vec<[Vec3; 6]> = points
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let sh = estimator.trace_probe::<9>(p.p, i as u64, point_rays).sh;
+                    with_direct(i, ShRgbL2 { coeffs: sh.coeffs })
+                })
+                .collect();
+            let scores = near_surface::score(&points, &reference, &read, FLOOR);
+            print_scores(&format!("probe at the point, {point_rays} rays"), &scores);
             let (plain_ns, stored_ns) = (
                 query_ns(&reader.vol, bounds.min, bounds.max),
                 query_ns(&vol, bounds.min, bounds.max),
