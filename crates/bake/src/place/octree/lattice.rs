@@ -197,6 +197,54 @@ impl Store {
         Ok(())
     }
 
+    /// Traces each kept sample `i` (store sample `sample_of[i]`, lattice point
+    /// `keys[i]`) that is valid again at the session's rays with random numbers of its
+    /// own ([`Ctx::probe_id`]), where it was traced, and takes its values and noise; one
+    /// that now comes out inside geometry is marked so (dilation may fill it). The
+    /// store keeps the error tests' values. Returns the rays traced.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn trace_kept_own(
+        &self,
+        run: &mut Session<'_, '_>,
+        ctx: &Ctx<'_>,
+        keys: &[[u32; 3]],
+        sample_of: &[usize],
+        values: &mut [f32],
+        flags: &mut [u8],
+        noise: &mut [f32],
+    ) -> Result<u64, BakeError> {
+        let which: Vec<usize> = (0..keys.len())
+            .filter(|&i| flags[i] & validity::VALID != 0)
+            .collect();
+        let positions: Vec<Vec3> = which
+            .iter()
+            .map(|&i| self.traced_at(sample_of[i], ctx))
+            .collect();
+        let ids: Vec<u64> = which.iter().map(|&i| ctx.probe_id(keys[i])).collect();
+        let traced = run.trace(&positions, &ids, "octree samples")?;
+        let width = self.nb * 3;
+        let max_back = ctx.settings.validity.max_back_face_fraction;
+        let mut rays = 0;
+        for ((&i, t), &p) in which.iter().zip(&traced).zip(&positions) {
+            check_finite(&t.coeffs, i, p)?;
+            rays += t.rays;
+            values[i * width..(i + 1) * width].copy_from_slice(&t.coeffs);
+            noise[i] = t.noise;
+            if flag(t, max_back) != validity::VALID {
+                flags[i] = validity::INSIDE_GEOMETRY;
+            }
+        }
+        Ok(rays)
+    }
+
+    /// Where store sample `s` was traced: where relocation moved it, or its point.
+    pub(super) fn traced_at(&self, s: usize, ctx: &Ctx<'_>) -> Vec3 {
+        self.relocated_to
+            .get(&(s as u32))
+            .copied()
+            .unwrap_or_else(|| ctx.world(self.keys[s]))
+    }
+
     /// Whether `p` was traced and is valid.
     pub(super) fn valid(&self, p: [u32; 3]) -> bool {
         self.index
@@ -238,6 +286,14 @@ impl Ctx<'_> {
             [0, 1, 2]
                 .map(|a| (self.bmin[a] + (self.offset[a] + p[a]) as f64 * self.step[a]) as f32),
         )
+    }
+
+    /// The probe id of the sample at lattice point `p` for its own random numbers:
+    /// its point in the whole bake's lattice (a tile's samples as the untiled bake's),
+    /// never 0, the error tests' shared id.
+    pub(super) fn probe_id(&self, p: [u32; 3]) -> u64 {
+        let g = [0, 1, 2].map(|a| (self.offset[a] + p[a]) as u64);
+        1 + (g[0] | g[1] << 21 | g[2] << 42)
     }
 
     /// Whether the cell at lattice `min` of `size` steps touches a face the box shares

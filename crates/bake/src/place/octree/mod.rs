@@ -28,10 +28,13 @@
 //! [`Traced::noise`](crate::trace::Traced), the point's and its prediction's, taken as
 //! independent), so noise is not refined.
 //!
-//! All samples use the same directions and random numbers (common random numbers), so
-//! Monte Carlo noise is smooth across the volume and the error test measures lighting,
-//! not noise. With `test_rays` below the probes' rays the tests trace at that count and
-//! the samples the tree keeps are traced again at the probes' rays.
+//! The error tests trace every position with the same directions and random numbers
+//! (common random numbers), so Monte Carlo noise is smooth across the volume and a test
+//! measures lighting, not noise. Noise alike in neighbouring samples is also noise that
+//! interpolation cannot average away, so the samples the tree keeps are traced again,
+//! each with random numbers of its own (from its lattice point, as a grid's probes are),
+//! at the probes' rays (the tests trace at `test_rays` where that is fewer); the
+//! gradients' differences keep the shared ones.
 //!
 //! The phases live in their own files: `lattice.rs` (cells, the store of traced
 //! positions, tracing new ones), `refine.rs` (the level loop), `cull.rs` (culling and the
@@ -397,7 +400,11 @@ fn bake_octree_in(
         }
     }
     let retrace_start = Instant::now();
-    store.retrace(&mut run, &tree.sample_of, &ctx)?;
+    if settings.gradient_step.is_some() {
+        // The gradients' differences take the kept samples' values at the probes'
+        // rays with the error tests' random numbers.
+        store.retrace(&mut run, &tree.sample_of, &ctx)?;
+    }
     let retrace_time = retrace_start.elapsed();
     let trace_time = trace_start.elapsed() - heuristic_time - (retrace_start - tree_start);
     let nodes = tree.nodes;
@@ -412,15 +419,24 @@ fn bake_octree_in(
         flags.push(store.flags[s]);
         noise.push(store.noise[s]);
     }
+    // The error tests share one set of random numbers, so that their comparisons
+    // cancel its noise; neighbouring samples' noise is then alike, and interpolation
+    // cannot average it away. Each kept sample is traced again with its own (as a
+    // grid's probes are); the gradients' differences keep the shared ones.
     let noisy_start = Instant::now();
+    let shared_values = values.clone();
+    let own_rays = store.trace_kept_own(
+        &mut run,
+        &ctx,
+        &keys,
+        &sample_of,
+        &mut values,
+        &mut flags,
+        &mut noise,
+    )?;
     let noisy = match settings.probe.noise_target {
         Some(target) => {
-            let at = |i: usize| {
-                let s = sample_of[i];
-                let p = store.relocated_to.get(&(s as u32)).copied();
-                // Common random numbers: every sample is traced as probe 0.
-                (p.unwrap_or_else(|| ctx.world(keys[i])), 0)
-            };
+            let at = |i: usize| (store.traced_at(sample_of[i], &ctx), ctx.probe_id(keys[i]));
             crate::fixup::noise::trace_noisy_again(
                 &mut run,
                 &mut values,
@@ -479,7 +495,15 @@ fn bake_octree_in(
     // touching them; evaluations on lattice points already traced are shared.
     let gradient_start = Instant::now();
     let grads = gradients::octree_gradients(
-        &mut run, &store, &ctx, bvh, octree, &nodes, &keys, &flags, &values,
+        &mut run,
+        &store,
+        &ctx,
+        bvh,
+        octree,
+        &nodes,
+        &keys,
+        &flags,
+        &shared_values,
     )?;
     let gradients = grads.gradients;
     let (gradient_samples, gradients_dropped, gradient_shared) =
@@ -610,7 +634,7 @@ fn bake_octree_in(
             relocated: relocated_kept,
             dilated,
             unreachable,
-            rays: store.rays + grads.rays + noisy.rays_traced,
+            rays: store.rays + own_rays + grads.rays + noisy.rays_traced,
             clamped_fraction: if store.energy > 0.0 {
                 store.clamped / store.energy
             } else {
