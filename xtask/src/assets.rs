@@ -66,14 +66,14 @@ texel = 1.0
 
 const YARD_TOML: &str = "\
 # The open yard: sun (in the scene) and the bundled sky map, mostly empty space, which
-# the adaptive octree leaves coarse. Root cells of 8 m, 0.25 m at the finest: the
-# finest level is reached next to the walls and the crates, where objects stand and the
-# light changes within a metre (`cargo xtask bench sweep`'s near-surface columns).
+# the adaptive octree leaves coarse. Root cells of 8 m, 0.125 m at the finest: the
+# finest levels are reached next to the walls and the crates, where objects stand and
+# the light changes within a metre (`cargo xtask bench sweep`'s near-surface columns).
 [grid]
-spacing = 0.25
+spacing = 0.125
 
 [octree]
-max_level = 5
+max_level = 6
 tolerance = 0.4
 # Beside the walls and crates each cell's own error, not its share of the 40 m of air.
 surface_tolerance = 0.05
@@ -81,16 +81,19 @@ surface_tolerance = 0.05
 [probes]
 rays = 512
 bounces = 2
+# The probes in the wall's shadow and beside the crates, whose own noise is largest
+# next to their light, traced again at 4x the rays (about a tenth of them).
+noise_target = 0.08
 
 [sky]
 map = \"../env/sky.hdr\"
 intensity = 300.0
 
 [cache]
-# Records 0.25 m apart (1 x the spacing) instead of 0.125 m: the sky and the sun vary
-# slowly on the floor, and the finer cache only costs time; at 0.5 m the crates' tops
-# read worse (the sweep's \"cache texel\" rows, `cargo xtask bench sweep`).
-texel = 1.0
+# Records 0.25 m apart (2 x the spacing): the sky and the sun vary slowly on the
+# floor, and finer records only cost time (0.125 m: the same error); at 0.5 m the
+# crates' tops read worse (the sweep's \"cache texel\" rows, `cargo xtask bench sweep`).
+texel = 2.0
 ";
 
 const TOWN_TOML: &str = "\

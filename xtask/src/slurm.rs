@@ -249,11 +249,17 @@ pub(crate) fn run(root: &Path) -> Result<()> {
     let irv = root.join("target/debug/irv");
     let cluster = start(root)?;
     let dir = cluster.dir.clone();
-    // The open yard's own settings at fewer rays, in tiles of 8 m: 25 tiles.
+    // The open yard's own settings at fewer rays and without its noise target (at 64
+    // rays every probe is over it), in tiles of 8 m: 25 tiles.
     let scene = root.join("assets/scenes/open-yard.gltf");
     let yard = std::fs::read_to_string(root.join("assets/scenes/open-yard.toml"))?;
     let config = dir.join("yard-tiles.toml");
     let sky = root.join("assets/env/sky.hdr");
+    let yard: String = yard
+        .lines()
+        .filter(|l| !l.starts_with("noise_target") && !l.starts_with("noisy_probe_rays"))
+        .map(|l| format!("{l}\n"))
+        .collect();
     let text = yard.replace("rays = 512", "rays = 64").replace(
         "\"../env/sky.hdr\"",
         &format!("{:?}", sky.display().to_string()),

@@ -22,6 +22,11 @@
 //! largest over six axis normals) and the range of the groups' energy ratios (Σ read ÷
 //! Σ reference per group: floor, furniture, walls, lit side, dark side).
 //!
+//! A scene whose config sets `[probes] noise_target` keeps it in every row, its noisy
+//! probes traced again at the same multiple of the row's rays; `paths only` (the
+//! estimator before issue 28) goes without it. A uniform layout whose octree would hold
+//! more samples than an octree may is baked as a grid of that spacing.
+//!
 //! Writes `target/irv/sweep.csv` (one row per setting and mode) and prints Markdown
 //! tables; `cargo xtask bench sweep` then draws the Pareto plots from the CSV.
 //! `IRV_SWEEP_SCENES=a,b` limits the scenes, `IRV_SWEEP_ONLY=layout,budget` the
@@ -44,7 +49,7 @@ use accuracy::open_points;
 use irv_bake::Backend;
 use irv_bake::control::BakeControl;
 use irv_bake::place::grid::{GridBake, GridSettings, bake_grid};
-use irv_bake::place::octree::{OctreeSettings, bake_octree};
+use irv_bake::place::octree::{MAX_SAMPLES, OctreeSettings, bake_octree};
 use irv_bake::place::points::trace_points;
 use irv_bake::trace::cpu::CpuBackend;
 use irv_bake::trace::integrator::hash64;
@@ -387,6 +392,7 @@ fn bake(
 fn settings_for(
     base_grid: &GridSettings,
     base_octree: &Option<OctreeSettings>,
+    bounds: irv_bake::scene::Aabb,
     smoke: bool,
 ) -> Vec<Setting> {
     let base = Setting {
@@ -438,10 +444,17 @@ fn settings_for(
     for k in 0..3u8.min(levels + 1) {
         let level = levels - k;
         let spacing = finest * (1 << k) as f32;
+        // The same root cells at every spacing: a uniform octree `level` deep, or a grid
+        // of that spacing where the octree would hold more samples than it may.
+        let root = spacing * (1u32 << level) as f32;
+        let samples: f64 = (0..3)
+            .map(|a| ((bounds.max[a] - bounds.min[a]) / root).ceil().max(1.0) as f64)
+            .map(|cells| cells * (1u32 << level) as f64 + 1.0)
+            .product();
+        let as_octree = level > 0 && samples <= MAX_SAMPLES as f64;
         out.push(with("layout", format!("uniform {spacing} m"), &|s| {
-            // The same root cells at every spacing: a uniform octree `level` deep.
             s.grid.spacing = spacing;
-            s.octree = (level > 0).then(|| OctreeSettings {
+            s.octree = as_octree.then(|| OctreeSettings {
                 max_level: level,
                 min_level: level,
                 ..octree_base.clone()
@@ -507,6 +520,7 @@ fn settings_for(
                 &|s| {
                     s.grid.probe.cache.enabled = false;
                     s.grid.probe.light_samples_per_ray = 0.0;
+                    s.grid.probe.noise_target = None;
                     s.grid.probe.rays *= k;
                     if let Some(o) = &mut s.octree {
                         // As before issue 28: the error tests at the probes' rays.
@@ -573,6 +587,15 @@ fn settings_for(
     if !smoke {
         out.push(with("backend", "vulkan".into(), &|s| s.vulkan = true));
     }
+    // A scene's noise target traces its noisy probes again at the same multiple of
+    // each row's rays as of its own.
+    let base_rays = base_grid.probe.rays.max(1);
+    let multiple = base_grid.probe.noisy_probe_rays() / base_rays;
+    for s in &mut out {
+        if s.grid.probe.noise_target.is_some() {
+            s.grid.probe.noisy_probe_rays = Some(s.grid.probe.rays.saturating_mul(multiple.max(2)));
+        }
+    }
     out
 }
 
@@ -616,6 +639,7 @@ fn main() {
         let mut octree = config.octree_settings();
         if smoke {
             grid.probe.rays = 16;
+            grid.probe.noise_target = None;
             grid.spacing = 2.0;
             octree = None;
         }
@@ -728,7 +752,7 @@ fn main() {
             })
             .collect();
         let mut base_volume: Option<(VolumeData, f64, String)> = None;
-        for s in settings_for(&grid, &octree, smoke) {
+        for s in settings_for(&grid, &octree, bounds, smoke) {
             // Encodings re-encode the base bake; everything else bakes.
             let (volume, bake_s, backend) = if s.sweep == "encoding" {
                 let (v, t, b) = base_volume.as_ref().expect("the base comes first");
