@@ -82,7 +82,7 @@ surface_tolerance = 0.05
 rays = 512
 bounces = 2
 # The probes in the wall's shadow and beside the crates, whose own noise is largest
-# next to their light, traced again at 4x the rays (about a tenth of them).
+# next to their light, traced again at 4x the rays (about one in seven).
 noise_target = 0.08
 
 [sky]
