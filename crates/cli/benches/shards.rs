@@ -21,10 +21,25 @@ fn scratch() -> PathBuf {
     root().join("target/irv/bench-shards")
 }
 
-/// The scene's config with `[tiles] size = size` and its sky map's path made absolute.
-fn config(scene: &str, size: f32) -> PathBuf {
+/// The scene's config with `[tiles] size = size` and its sky map's path made absolute;
+/// for a smoke run at 64 rays and without a noise target (at 64 rays every probe is
+/// over it), which are the code paths without the bake's cost.
+fn config(scene: &str, size: f32, smoke: bool) -> PathBuf {
     let assets = root().join("assets/scenes");
-    let text = std::fs::read_to_string(assets.join(format!("{scene}.toml"))).unwrap();
+    let mut text = std::fs::read_to_string(assets.join(format!("{scene}.toml"))).unwrap();
+    if smoke {
+        text = text
+            .lines()
+            .filter(|l| !l.starts_with("noise_target") && !l.starts_with("noisy_probe_rays"))
+            .map(|l| {
+                if l.starts_with("rays = ") {
+                    "rays = 64\n".to_owned()
+                } else {
+                    format!("{l}\n")
+                }
+            })
+            .collect();
+    }
     let sky = root().join("assets/env/sky.hdr");
     let text = text.replace(
         "\"../env/sky.hdr\"",
@@ -144,7 +159,7 @@ fn main() {
         &[("open-yard", 8.0)]
     };
     for &(scene, size) in scenes {
-        let c = config(scene, size);
+        let c = config(scene, size, !bench);
         let dir = scratch().join(scene);
         let out = dir.join("w.irvset");
         let (mut one, mut two, mut prepared, mut merge) = (vec![], vec![], vec![], vec![]);
@@ -209,7 +224,7 @@ fn main() {
             let dir = scratch().join(format!("{scene}-mem"));
             let (c, out, label) = match size {
                 Some(size) => (
-                    config(scene, size),
+                    config(scene, size, false),
                     dir.join("w.irvset"),
                     format!("{size} m"),
                 ),
