@@ -23,17 +23,7 @@ fn probes_over_the_noise_target_are_traced_again_and_come_closer() {
         max: Vec3::new(3.5, 2.05, 2.5),
     };
     let run = |rays: u32, noise_target: Option<f32>| {
-        let settings = GridSettings {
-            spacing: 0.5,
-            bands: 3,
-            probe: ProbeSettings {
-                rays,
-                noise_target,
-                sky: irv_bake::Sky::Constant(Vec3::ONE),
-                ..Default::default()
-            },
-            ..Default::default()
-        };
+        let settings = under_sky(0.5, rays, noise_target);
         bake_grid(&scene, &bvh, bounds, &settings, BakeControl::default()).unwrap()
     };
     let (plain, targeted, reference) = (run(64, None), run(64, Some(0.31)), run(8192, None));
@@ -45,45 +35,9 @@ fn probes_over_the_noise_target_are_traced_again_and_come_closer() {
     );
     assert_eq!(targeted.noisy.rays, 256);
     assert_eq!(plain.noisy, Default::default());
-    let coeffs = |b: &GridBake, s: usize| {
-        let mut c = [0.0f32; 27];
-        b.volume.coefficients.decode_sample(3, s, &mut c);
-        c
-    };
     // The others bit for bit as without a target; the ones traced again nearer the
     // reference.
-    let (mut changed, mut before, mut after) = (0, 0.0f64, 0.0f64);
-    for s in 0..n {
-        // Filled from neighbours that may have been traced again.
-        if targeted.volume.validity[s] & validity::DILATED != 0 {
-            continue;
-        }
-        let (a, b, r) = (
-            coeffs(&plain, s),
-            coeffs(&targeted, s),
-            coeffs(&reference, s),
-        );
-        if a == b {
-            continue;
-        }
-        changed += 1;
-        // A moved probe goes where its own rays found the nearest back face, which
-        // differs between ray counts: no reference for it here.
-        if [&plain, &targeted, &reference]
-            .iter()
-            .any(|b| b.volume.validity[s] != validity::VALID)
-        {
-            continue;
-        }
-        let error = |c: &[f32; 27]| {
-            c.iter()
-                .zip(&r)
-                .map(|(x, y)| ((x - y) as f64).powi(2))
-                .sum::<f64>()
-        };
-        before += error(&a);
-        after += error(&b);
-    }
+    let (changed, before, after) = compare(&plain, &targeted, &reference);
     assert_eq!(changed, targeted.noisy.samples, "{:?}", targeted.noisy);
     assert!(after < 0.25 * before, "squared error {before} -> {after}");
     assert!(
@@ -139,17 +93,7 @@ fn octree_samples_over_the_noise_target_are_traced_again() {
         ..Default::default()
     };
     let run = |rays: u32, noise_target: Option<f32>| {
-        let grid = GridSettings {
-            spacing: 0.25,
-            bands: 3,
-            probe: ProbeSettings {
-                rays,
-                noise_target,
-                sky: irv_bake::Sky::Constant(Vec3::ONE),
-                ..Default::default()
-            },
-            ..Default::default()
-        };
+        let grid = under_sky(0.25, rays, noise_target);
         bake_octree(&scene, &bvh, bounds, &grid, &octree, BakeControl::default())
             .unwrap()
             .bake
@@ -163,25 +107,39 @@ fn octree_samples_over_the_noise_target_are_traced_again() {
         "{} of {n}",
         targeted.noisy.samples
     );
+    let (changed, before, after) = compare(&plain, &targeted, &reference);
+    assert_eq!(changed, targeted.noisy.samples);
+    assert!(after < 0.25 * before, "squared error {before} -> {after}");
+    assert!(targeted.noise.max < plain.noise.max);
+}
+
+/// Over the samples not filled from neighbours (whose neighbours may have been traced
+/// again): how many differ between `plain` and `targeted`, and the squared error of
+/// those, before and after, against `reference` (only where all three traced the
+/// sample where it stands: a moved probe goes where its own rays found the nearest
+/// back face, which differs between ray counts).
+fn compare(plain: &GridBake, targeted: &GridBake, reference: &GridBake) -> (usize, f64, f64) {
     let coeffs = |b: &GridBake, s: usize| {
         let mut c = [0.0f32; 27];
         b.volume.coefficients.decode_sample(3, s, &mut c);
         c
     };
     let (mut changed, mut before, mut after) = (0, 0.0f64, 0.0f64);
-    for s in 0..n {
+    for s in 0..plain.volume.positions.len() {
         if targeted.volume.validity[s] & validity::DILATED != 0 {
             continue;
         }
-        let (a, b, r) = (
-            coeffs(&plain, s),
-            coeffs(&targeted, s),
-            coeffs(&reference, s),
-        );
+        let (a, b, r) = (coeffs(plain, s), coeffs(targeted, s), coeffs(reference, s));
         if a == b {
             continue;
         }
         changed += 1;
+        if [plain, targeted, reference]
+            .iter()
+            .any(|b| b.volume.validity[s] != validity::VALID)
+        {
+            continue;
+        }
         let error = |c: &[f32; 27]| {
             c.iter()
                 .zip(&r)
@@ -191,7 +149,20 @@ fn octree_samples_over_the_noise_target_are_traced_again() {
         before += error(&a);
         after += error(&b);
     }
-    assert_eq!(changed, targeted.noisy.samples);
-    assert!(after < 0.25 * before, "squared error {before} -> {after}");
-    assert!(targeted.noise.max < plain.noise.max);
+    (changed, before, after)
+}
+
+/// L2 probes of `rays` rays at `spacing` under a uniform white sky.
+fn under_sky(spacing: f32, rays: u32, noise_target: Option<f32>) -> GridSettings {
+    GridSettings {
+        spacing,
+        bands: 3,
+        probe: ProbeSettings {
+            rays,
+            noise_target,
+            sky: irv_bake::Sky::Constant(Vec3::ONE),
+            ..Default::default()
+        },
+        ..Default::default()
+    }
 }
