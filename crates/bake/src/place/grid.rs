@@ -274,6 +274,8 @@ fn bake_grid_in(
             .collect();
     }
 
+    // The octree's error measure, whose floor the noise target and the summary share.
+    let floor = crate::place::octree::OctreeSettings::default().error_floor;
     let noisy_start = Instant::now();
     let noisy = match settings.probe.noise_target {
         Some(target) => {
@@ -287,7 +289,7 @@ fn bake_grid_in(
                 &flags,
                 &mut noise,
                 settings.bands,
-                crate::place::octree::OctreeSettings::default().error_floor,
+                floor,
                 target,
                 settings.probe.noisy_probe_rays(),
                 settings.validity.max_back_face_fraction,
@@ -390,7 +392,6 @@ fn bake_grid_in(
     let report = run.finish();
     let mut warnings = report.warnings;
 
-    let floor = crate::place::octree::OctreeSettings::default().error_floor;
     let band_errors = band_truncation_errors(&values, &flags, settings.bands, floor);
     let noise = noise_stats(&values, &flags, &noise, settings.bands, floor);
     let coefficients =

@@ -423,7 +423,7 @@ fn bake_octree_in(
     // cancel its noise; neighbouring samples' noise is then alike, and interpolation
     // cannot average it away. Each kept sample is traced again with its own (as a
     // grid's probes are); the gradients' differences keep the shared ones.
-    let noisy_start = Instant::now();
+    let kept_start = Instant::now();
     let shared_values = values.clone();
     let own_rays = store.trace_kept_own(
         &mut run,
@@ -452,8 +452,8 @@ fn bake_octree_in(
         }
         None => NoiseRetrace::default(),
     };
-    let noisy_time = noisy_start.elapsed();
-    let trace_time = trace_time + noisy_time;
+    let kept_time = kept_start.elapsed();
+    let trace_time = trace_time + kept_time;
     let relocated_kept = flags
         .iter()
         .filter(|f| **f & validity::RELOCATED != 0)
@@ -665,6 +665,6 @@ fn bake_octree_in(
         band_errors,
         baked_bands,
         heuristic_time,
-        tree_time: tree_start.elapsed() - fix_time - gradient_time - retrace_time - noisy_time,
+        tree_time: tree_start.elapsed() - fix_time - gradient_time - retrace_time - kept_time,
     })
 }
