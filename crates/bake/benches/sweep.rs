@@ -2,7 +2,7 @@
 //! per setting around the scene's own settings (`assets/scenes/NAME.toml`), varying one
 //! thing at a time — rays per probe, bounces, bands, uniform spacing against adaptive
 //! tolerance, interpolation mode, gradient step, the probe estimator (paths only, the
-//! radiance cache's texel and gather rays), encoding, backend, and a few cheap
+//! radiance cache's texel and gather rays), the noise target, encoding, backend, and a few cheap
 //! combinations of them ("budget") — and for each: bake time,
 //! file bytes, query time and the irradiance error against a reference.
 //!
@@ -540,8 +540,26 @@ fn settings_for(
             }));
         }
     }
+    // Probes traced again where their own noise is over a target (`[probes]
+    // noise_target`): none, the scene's own, and tighter and looser ones.
+    if !smoke {
+        let own = base_grid.probe.noise_target;
+        if own.is_some() {
+            out.push(with("noise", "no noise target".into(), &|s| {
+                s.grid.probe.noise_target = None
+            }));
+        }
+        for target in [0.02f32, 0.04, 0.08, 0.16] {
+            if own != Some(target) {
+                out.push(with("noise", format!("noise target {target}"), &|s| {
+                    s.grid.probe.noise_target = Some(target)
+                }));
+            }
+        }
+    }
     // Cheap combinations (issue 28's ¼-time goal): fewer rays with a coarser cache, more
-    // bands for the same rays, and gradients on a layout of twice the spacing.
+    // bands for the same rays, and a layout of twice the spacing, with gradients and
+    // without (trilinear does not read them).
     if !smoke {
         let cache = base_grid.probe.cache;
         // `rays` rays a probe, the cache's records twice as far apart with half the gathers.
@@ -563,17 +581,30 @@ fn settings_for(
                 },
             ));
         }
+        // Twice the spacing: the same root cells, one level less deep.
+        let coarser = |s: &mut Setting| {
+            s.grid.spacing *= 2.0;
+            if let Some(o) = &mut s.octree {
+                o.max_level = o.max_level.saturating_sub(1).max(1);
+                o.min_level = o.min_level.min(o.max_level);
+            }
+        };
+        out.push(with(
+            "budget",
+            "64 rays, coarse cache, 2x spacing".into(),
+            &|s| {
+                coarse_cache(s, 64);
+                coarser(s);
+            },
+        ));
         out.push(with(
             "budget",
             "64 rays, coarse cache, gradients, 2x spacing".into(),
             &|s| {
                 coarse_cache(s, 64);
+                coarser(s);
                 s.grid.gradient_step = Some(0.25);
-                s.grid.spacing *= 2.0;
                 if let Some(o) = &mut s.octree {
-                    // The same root cells, one level less deep.
-                    o.max_level = o.max_level.saturating_sub(1).max(1);
-                    o.min_level = o.min_level.min(o.max_level);
                     o.gradient_gain = 0.0;
                 }
             },
