@@ -1,7 +1,7 @@
 //! Run time against error (`cargo xtask bench sweep`): for every bundled scene, one bake
 //! per setting around the scene's own settings (`assets/scenes/NAME.toml`), varying one
 //! thing at a time — rays per probe, bounces, bands, uniform spacing against adaptive
-//! tolerance, interpolation mode, gradient step, the probe estimator (paths only, the
+//! tolerance, one octree level deeper, interpolation mode, gradient step, the probe estimator (paths only, the
 //! radiance cache's texel and gather rays), the noise target, encoding, backend, and a few cheap
 //! combinations of them ("budget") — and for each: bake time,
 //! file bytes, query time and the irradiance error against a reference.
@@ -477,6 +477,17 @@ fn settings_for(
             });
         }));
     }
+    // One level deeper than the scene's octree, under the same root cells (the cache's
+    // records, sized from the spacing, finer with it): what finer samples buy where the
+    // tolerances ask for them, which near surfaces is most places.
+    if !smoke && base_octree.is_some() {
+        out.push(with("depth", "one level deeper".into(), &|s| {
+            s.grid.spacing = finest * 0.5;
+            if let Some(o) = &mut s.octree {
+                o.max_level = levels + 1;
+            }
+        }));
+    }
     out.push(with("modes", "with gradients".into(), &|s| {
         s.grid.gradient_step = Some(0.25);
         if let Some(o) = &mut s.octree {
@@ -610,13 +621,13 @@ fn settings_for(
             },
         ));
     }
-    if let Ok(only) = std::env::var("IRV_SWEEP_ONLY") {
-        // The base stays: the encodings re-encode it.
-        out.retain(|s| s.sweep == "base" || only.split(',').any(|o| o == s.sweep));
-    }
     // The smoke run leaves Vulkan to tests/vulkan.rs (device start-up is most of it).
     if !smoke {
         out.push(with("backend", "vulkan".into(), &|s| s.vulkan = true));
+    }
+    if let Ok(only) = std::env::var("IRV_SWEEP_ONLY") {
+        // The base stays: the encodings re-encode it.
+        out.retain(|s| s.sweep == "base" || only.split(',').any(|o| o == s.sweep));
     }
     // A scene's noise target traces its noisy probes again at the same multiple of
     // each row's rays as of its own.
