@@ -1,5 +1,5 @@
-//! Probe noise against bake time (`cargo xtask bench probes`): on every bundled scene
-//! (its own settings) and the real Cornell box from `../shared` (the default settings),
+//! Probe noise against bake time (`cargo xtask bench probes`): on every bundled scene,
+//! the town too (each with its own settings), and the real Cornell box from `../shared` (the default settings),
 //! single probes traced as a bake traces them, scored against `irv reference`'s
 //! estimator (`trace_points`, the unbiased path tracer) at many more rays.
 //!
@@ -102,7 +102,7 @@ struct BenchScene {
 fn scenes(root: &Path) -> Vec<BenchScene> {
     let mut out = Vec::new();
     let assets = root.join("assets/scenes");
-    for name in ["cornell-box", "doorway-room", "open-yard"] {
+    for name in ["cornell-box", "doorway-room", "open-yard", "town"] {
         let gltf = assets.join(format!("{name}.gltf"));
         let toml = assets.join(format!("{name}.toml"));
         let config = BakeConfig::load(&toml).expect("bundled config");
