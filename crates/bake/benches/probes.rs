@@ -1,7 +1,8 @@
 //! Probe noise against bake time (`cargo xtask bench probes`): on every bundled scene,
-//! the town too (each with its own settings), and the real Cornell box from `../shared` (the default settings),
-//! single probes traced as a bake traces them, scored against `irv reference`'s
-//! estimator (`trace_points`, the unbiased path tracer) at many more rays.
+//! the town too (each with its own settings), and the real Cornell box from `../shared`
+//! (the default settings), single probes traced as a bake traces them, scored against
+//! `irv reference`'s estimator (`trace_points`, the unbiased path tracer) at many more
+//! rays.
 //!
 //! Points: random in the bake box, kept where the reference saw no back face (where a
 //! bake keeps its probes). Per point, on the luminance of each coefficient's error:
