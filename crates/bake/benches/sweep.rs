@@ -1,10 +1,10 @@
 //! Run time against error (`cargo xtask bench sweep`): for every bundled scene, one bake
 //! per setting around the scene's own settings (`assets/scenes/NAME.toml`), varying one
 //! thing at a time — rays per probe, bounces, bands, uniform spacing against adaptive
-//! tolerance, one octree level deeper, interpolation mode, gradient step, the probe estimator (paths only, the
-//! radiance cache's texel and gather rays), the noise target, encoding, backend, and a few cheap
-//! combinations of them ("budget") — and for each: bake time,
-//! file bytes, query time and the irradiance error against a reference.
+//! tolerance, one octree level deeper, interpolation mode, gradient step, the probe
+//! estimator (paths only, the radiance cache's texel and gather rays), the noise
+//! target, encoding, backend, and a few cheap combinations of them ("budget") — and for
+//! each: bake time, file bytes, query time and the irradiance error against a reference.
 //!
 //! The reference is `trace_points` (what `irv reference` runs) at K random points in
 //! open space with many rays (the doorway room four times as many) and L6, cached under `target/irv/reference/` by a hash of
@@ -479,7 +479,7 @@ fn settings_for(
     }
     // One level deeper than the scene's octree, under the same root cells (the cache's
     // records, sized from the spacing, finer with it): what finer samples buy where the
-    // tolerances ask for them, which near surfaces is most places.
+    // tolerances ask for them, mostly near surfaces.
     if !smoke && base_octree.is_some() {
         out.push(with("depth", "one level deeper".into(), &|s| {
             s.grid.spacing = finest * 0.5;
