@@ -1,6 +1,6 @@
 //! Accuracy where objects go (`cargo xtask bench near`): for every bundled scene and a
 //! double-sided variant of the doorway room, a bake with the scene's own settings and
-//! one with the default grid, read at points 0.05–0.3 m from floors, walls (both sides)
+//! (but the town) one with the defaults, read at points 0.05–0.3 m from floors, walls (both sides)
 //! and furniture tops and in open space, against `irv reference`'s estimator
 //! (`trace_points`) at `IRV_NEAR_RAYS` rays (65,536 by default).
 //!
@@ -387,17 +387,20 @@ fn main() {
     let wanted: Option<Vec<String>> = std::env::var("IRV_NEAR_SCENES")
         .ok()
         .map(|s| s.split(',').map(str::to_owned).collect());
-    let scenes: &[(&str, bool)] = if smoke {
-        &[("doorway-room", true)]
+    // (scene, double-sided, baked with the defaults too): the town's 260 m at the
+    // defaults' 0.25 m would be tens of millions of samples.
+    let scenes: &[(&str, bool, bool)] = if smoke {
+        &[("doorway-room", true, true)]
     } else {
         &[
-            ("cornell-box", false),
-            ("doorway-room", false),
-            ("doorway-room", true),
-            ("open-yard", false),
+            ("cornell-box", false, true),
+            ("doorway-room", false, true),
+            ("doorway-room", true, true),
+            ("open-yard", false, true),
+            ("town", false, false),
         ]
     };
-    for &(name, double_sided) in scenes {
+    for &(name, double_sided, with_defaults) in scenes {
         if wanted
             .as_ref()
             .is_some_and(|w| !w.iter().any(|x| x == name))
@@ -455,7 +458,10 @@ fn main() {
         if smoke {
             default.probes.rays = 64;
         }
-        let configs = [("scene settings", own.clone()), (label, default)];
+        let mut configs = vec![("scene settings", own.clone())];
+        if with_defaults {
+            configs.push((label, default));
+        }
         for (what, mut config) in configs {
             if smoke {
                 // Code paths, not accuracy: one level of 0.25 m cells at the finest.
