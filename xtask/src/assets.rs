@@ -66,15 +66,18 @@ texel = 1.0
 
 const YARD_TOML: &str = "\
 # The open yard: sun (in the scene) and the bundled sky map, mostly empty space, which
-# the adaptive octree leaves coarse. Root cells of 8 m, 0.125 m at the finest: the
+# the adaptive octree leaves coarse. Root cells of 8 m, 0.0625 m at the finest: the
 # finest levels are reached next to the walls and the crates, where objects stand and
-# the light changes within a metre (`cargo xtask bench sweep`'s near-surface columns).
+# the light changes within a few centimetres (`cargo xtask bench sweep`'s near-surface
+# columns; at 0.125 m they read twice the open-space error).
 [grid]
-spacing = 0.125
+spacing = 0.0625
 
 [octree]
-max_level = 6
-tolerance = 0.4
+max_level = 7
+# In the open: 0.4 reads the same error with half as many samples again (the sweep's
+# tolerance rows).
+tolerance = 0.8
 # Beside the walls and crates each cell's own error, not its share of the 40 m of air.
 surface_tolerance = 0.05
 
@@ -90,9 +93,9 @@ map = \"../env/sky.hdr\"
 intensity = 300.0
 
 [cache]
-# Records 0.25 m apart (2 x the spacing): the sky and the sun vary slowly on the
-# floor, and finer records only cost time (0.125 m: the same error); at 0.5 m the
-# crates' tops read worse (the sweep's \"cache texel\" rows, `cargo xtask bench sweep`).
+# Records 0.125 m apart (2 x the spacing): the sky and the sun vary slowly on the
+# floor, and finer records only cost time; coarser ones read worse at the crates' tops
+# (the sweep's \"cache texel\" rows, `cargo xtask bench sweep`).
 texel = 2.0
 ";
 

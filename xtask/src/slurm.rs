@@ -249,8 +249,9 @@ pub(crate) fn run(root: &Path) -> Result<()> {
     let irv = root.join("target/debug/irv");
     let cluster = start(root)?;
     let dir = cluster.dir.clone();
-    // The open yard's own settings at fewer rays and without its noise target (at 64
-    // rays every probe is over it), in tiles of 8 m: 25 tiles.
+    // The open yard's own settings at fewer rays, without its noise target (at 64 rays
+    // every probe is over it) and one level less deep (the tiles' agreement does not
+    // need its finest level; CI's time does), in tiles of 8 m: 25 tiles.
     let scene = root.join("assets/scenes/open-yard.gltf");
     let yard = std::fs::read_to_string(root.join("assets/scenes/open-yard.toml"))?;
     let config = dir.join("yard-tiles.toml");
@@ -260,12 +261,24 @@ pub(crate) fn run(root: &Path) -> Result<()> {
         .filter(|l| !l.starts_with("noise_target") && !l.starts_with("noisy_probe_rays"))
         .map(|l| format!("{l}\n"))
         .collect();
-    let text = yard.replace("rays = 512", "rays = 64").replace(
-        "\"../env/sky.hdr\"",
-        &format!("{:?}", sky.display().to_string()),
-    ) + "\n[tiles]\nsize = 8.0\n";
-    if !text.contains("rays = 64") || text.contains("../env/sky.hdr") {
-        bail!("the yard's config no longer says `rays = 512` and `map = \"../env/sky.hdr\"`");
+    let text = yard
+        .replace("rays = 512", "rays = 64")
+        .replace("spacing = 0.0625", "spacing = 0.125")
+        .replace("max_level = 7", "max_level = 6")
+        .replace(
+            "\"../env/sky.hdr\"",
+            &format!("{:?}", sky.display().to_string()),
+        )
+        + "\n[tiles]\nsize = 8.0\n";
+    if !text.contains("rays = 64")
+        || !text.contains("spacing = 0.125")
+        || !text.contains("max_level = 6")
+        || text.contains("../env/sky.hdr")
+    {
+        bail!(
+            "the yard's config no longer says `rays = 512`, `spacing = 0.0625`, \
+             `max_level = 7` and `map = \"../env/sky.hdr\"`"
+        );
     }
     std::fs::write(&config, text)?;
     let result = (|| -> Result<()> {

@@ -22,8 +22,9 @@ fn scratch() -> PathBuf {
 }
 
 /// The scene's config with `[tiles] size = size` and its sky map's path made absolute;
-/// for a smoke run at 64 rays and without a noise target (at 64 rays every probe is
-/// over it), which are the code paths without the bake's cost.
+/// for a smoke run at 64 rays, without a noise target (at 64 rays every probe is over
+/// it) and one octree level less deep at twice the spacing (the same roots): the code
+/// paths without the bake's cost.
 fn config(scene: &str, size: f32, smoke: bool) -> PathBuf {
     let assets = root().join("assets/scenes");
     let mut text = std::fs::read_to_string(assets.join(format!("{scene}.toml"))).unwrap();
@@ -32,8 +33,15 @@ fn config(scene: &str, size: f32, smoke: bool) -> PathBuf {
             .lines()
             .filter(|l| !l.starts_with("noise_target") && !l.starts_with("noisy_probe_rays"))
             .map(|l| {
+                let value = |key: &str| l.strip_prefix(key).map(str::trim);
+                let spacing = value("spacing = ").and_then(|v| v.parse::<f32>().ok());
+                let level = value("max_level = ").and_then(|v| v.parse::<u8>().ok());
                 if l.starts_with("rays = ") {
                     "rays = 64\n".to_owned()
+                } else if let Some(spacing) = spacing {
+                    format!("spacing = {}\n", spacing * 2.0)
+                } else if let Some(level) = level.filter(|&k| k > 1) {
+                    format!("max_level = {}\n", level - 1)
                 } else {
                     format!("{l}\n")
                 }
