@@ -93,8 +93,9 @@ struct Emitter {
 @group(0) @binding(11) var<storage, read> primary: array<PrimaryRay>;
 @group(0) @binding(12) var<storage, read_write> result: array<RayResult>;
 // The radiance cache: per scene triangle and side (2·t front, 2·t + 1 back) its first
-// record and lattice steps k (first NO_ENTRY: none); per record irradiance and 1 where
-// usable. One dummy entry each where there is no cache.
+// record and lattice steps k (first NO_ENTRY: none); per record two vec4s: irradiance
+// and 1 where usable, then the side of its triangle it holds on ((a, b, c, 0): where
+// a·b1 + b·b2 + c ≥ 0). One dummy entry each where there is no cache.
 @group(0) @binding(13) var<storage, read> cache_spans: array<vec2<u32>>;
 @group(0) @binding(14) var<storage, read> cache_records: array<vec4<f32>>;
 
@@ -534,7 +535,8 @@ fn lattice_index(k: u32, i: u32, j: u32) -> u32 {
 }
 
 // `RadianceCache::irradiance`: the three records of the lattice cell around b,
-// interpolated linearly, those not usable left out where a neighbour is usable.
+// interpolated linearly, those a wall cuts off from b left out, then those not usable,
+// where others remain. Two vec4s a record: irradiance and usability, then its side.
 fn cache_irradiance(span: u32, b: vec2<f32>) -> vec3<f32> {
     if span >= arrayLength(&cache_spans) {
         return vec3<f32>(0.0);
@@ -545,7 +547,7 @@ fn cache_irradiance(span: u32, b: vec2<f32>) -> vec3<f32> {
         return vec3<f32>(0.0);
     }
     if k == 0u {
-        return cache_records[first].xyz;
+        return cache_records[2u * first].xyz;
     }
     let kf = f32(k);
     let u = clamp(b.x * kf, 0.0, kf);
@@ -567,15 +569,27 @@ fn cache_irradiance(span: u32, b: vec2<f32>) -> vec3<f32> {
     }
     var sum = vec3<f32>(0.0);
     var wsum = 0.0;
+    var seen = vec3<f32>(0.0);
+    var seen_w = 0.0;
     var plain = vec3<f32>(0.0);
     for (var c = 0u; c < 3u; c++) {
-        let r = cache_records[first + idx[c]];
+        let r = cache_records[2u * (first + idx[c])];
+        let side = cache_records[2u * (first + idx[c]) + 1u];
         plain += r.xyz * w[c];
-        sum += r.xyz * (w[c] * r.w);
-        wsum += w[c] * r.w;
+        var wc = w[c];
+        if side.x * b.x + side.y * b.y + side.z < 0.0 {
+            wc = 0.0;
+        }
+        seen += r.xyz * wc;
+        seen_w += wc;
+        sum += r.xyz * (wc * r.w);
+        wsum += wc * r.w;
     }
     if wsum > 1e-6 {
         return sum / wsum;
+    }
+    if seen_w > 1e-6 {
+        return seen / seen_w;
     }
     return plain;
 }

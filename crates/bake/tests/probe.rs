@@ -176,6 +176,47 @@ fn the_radiance_cache_holds_a_furnace_exactly() {
     }
 }
 
+#[test]
+fn the_radiance_cache_keeps_the_sky_out_of_a_closed_room_on_a_shared_ground() {
+    // No light gets into the room, so a probe inside must read nothing; but the ground's
+    // two triangles, and their records 1 m apart, run on under the walls into the sunlit
+    // ground outside, which lookups near the walls inside would interpolate (and records
+    // straddling a wall would gather from) if walls did not cut the records' lattice.
+    let scene = common::room_on_ground();
+    let bvh = Bvh::build(&scene.triangles);
+    let mut settings = ProbeSettings {
+        rays: 1024,
+        sky: irv_bake::Sky::Constant(Vec3::ONE),
+        path: PathSettings {
+            bounces: 2,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    settings.cache.texel = 2.0;
+    let tracer = settings
+        .bake_tracer(&scene, &bvh, 0.5, BakeControl::default())
+        .unwrap();
+    let stats = tracer.cache().expect("a cache").stats();
+    assert!(stats.walled > 0, "{stats:?}");
+    let l0 = |p: Vec3| -> f32 {
+        let sh: ShRgbL1 = tracer.trace_probe(p, 0, settings.rays).sh;
+        sh[0].x
+    };
+    let outside = l0(Vec3::new(-3.0, 0.3, 1.5));
+    for p in [
+        Vec3::new(1.5, 0.3, 1.5),
+        Vec3::new(0.25, 0.1, 1.5),
+        Vec3::new(2.8, 0.2, 2.8),
+    ] {
+        let inside = l0(p);
+        assert!(
+            inside.abs() < 1e-3 * outside,
+            "inside at {p}: L0 {inside} against {outside} outside"
+        );
+    }
+}
+
 /// The RMS irradiance over the sphere (lux, luminance, bands 0–2) of the difference of
 /// two L2 radiance estimates: what `ProbeResult::noise` is the standard error of.
 fn irradiance_rms_difference(a: &irv_sh::ShRgbL2, b: &irv_sh::ShRgbL2) -> f64 {

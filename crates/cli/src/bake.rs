@@ -502,8 +502,8 @@ pub(crate) fn run_bake(args: &BakeArgs) -> Result<()> {
     }
     if let Some(c) = &bake.cache {
         println!(
-            "radiance cache: {} records {:.3} m apart ({} unusable: under or inside geometry), {} gather rays each, {} bounces, {} rays",
-            c.records, c.texel, c.unusable, c.rays_per_record, c.passes, c.rays
+            "radiance cache: {} records {:.3} m apart ({} unusable: under or inside geometry; {} beside a face standing on their surface, kept to their side of it), {} gather rays each, {} bounces, {} rays",
+            c.records, c.texel, c.unusable, c.walled, c.rays_per_record, c.passes, c.rays
         );
     }
     println!(

@@ -15,6 +15,14 @@
 //! gather rays mostly met back faces (under a wall that stands on the floor, inside a
 //! solid) are left out of the interpolation where a neighbour is usable.
 //!
+//! Walls standing on a surface cut its lattice: a record whose segment to a neighbour
+//! (just off the surface) meets a face keeps that face's plane, as a line across its
+//! triangle, and holds only on its own side of it: its gather rays start there, and a
+//! lookup on the other side leaves it out, as it leaves out unusable records. So a
+//! room's floor does not read the sunlit street its floor triangle runs out under the
+//! wall to, nor does the street gather from the room. One line a record (the nearest
+//! face): a cell cut twice within a record's reach still mixes the far side.
+//!
 //! The solve, for `B` = [`PathSettings::bounces`](super::integrator::PathSettings):
 //! each record traces `[cache] rays` cosine-distributed gather rays (a Hammersley set,
 //! shifted per record), with next-event estimation at the record exactly as a path
@@ -92,6 +100,9 @@ const MAX_STEPS: u32 = 256;
 /// A record whose gather rays met back faces more often than this is not interpolated
 /// where a neighbour is usable.
 const MAX_BACK_FACES: f32 = 0.5;
+/// The least |cos| between a record's segment to a neighbour and the normal of a face
+/// it meets for that face to cut the lattice (below: the face runs along the segment).
+const MIN_CROSSING: f32 = 0.1;
 /// Salt of the gather rays' random numbers, apart from every probe's.
 const GATHER_SALT: u32 = 0x6a7e_c4c3;
 /// No records on this side of this triangle.
@@ -112,6 +123,9 @@ pub struct CacheStats {
     pub passes: u32,
     /// The texel size in metres.
     pub texel: f32,
+    /// Records that a face standing on their surface cuts off from a neighbour (their
+    /// gather rays and lookups kept to their side of it).
+    pub walled: usize,
 }
 
 /// Irradiance on the scene's surfaces ([module docs](self)).
@@ -122,7 +136,18 @@ pub struct RadianceCache {
     spans: Vec<[u32; 2]>,
     /// Per record: irradiance (lux, RGB) and 1 where usable, 0 where not.
     records: Vec<[f32; 4]>,
+    /// Per record: the side it holds on, `(a, b, c, 0)` with `a·b1 + b·b2 + c ≥ 0` at
+    /// the barycentrics `(b1, b2)` it covers; `(0, 0, 1, 0)` where nothing cuts it.
+    sides: Vec<[f32; 4]>,
     stats: CacheStats,
+}
+
+/// The side of a record nothing cuts: every point of its triangle.
+const UNCUT: [f32; 4] = [0.0, 0.0, 1.0, 0.0];
+
+/// Whether barycentrics `b` lie on the side `side` holds on.
+fn holds(side: &[f32; 4], b: Vec2) -> bool {
+    side[0] * b.x + side[1] * b.y + side[2] >= 0.0
 }
 
 /// Where a record gathers from.
@@ -145,13 +170,14 @@ enum Site {
 const AROUND: [(i32, i32); 6] = [(1, 0), (0, 1), (-1, 1), (-1, 0), (0, -1), (1, -1)];
 
 impl Site {
-    /// A gather ray's origin (off the surface) and normal. A lattice record gathers
+    /// A gather ray's origin (off the surface), normal and barycentrics (zero for a
+    /// cluster's record, whose side nothing cuts). A lattice record gathers
     /// from points spread as its interpolation weight (one at the record, falling
     /// linearly to zero at its neighbours): the weights sum to one everywhere, so
     /// records that hold weighted means interpolate to the triangle's own total.
-    fn origin(&self, triangles: &[Triangle], rng: &mut Rng) -> (Vec3, Vec3) {
+    fn origin(&self, triangles: &[Triangle], rng: &mut Rng) -> (Vec3, Vec3, Vec2) {
         match *self {
-            Site::Point { p, n, extent } => (offset_ray_origin(p, n, extent), n),
+            Site::Point { p, n, extent } => (offset_ray_origin(p, n, extent), n, Vec2::ZERO),
             Site::Lattice {
                 triangle,
                 n,
@@ -186,8 +212,80 @@ impl Site {
                 let (b1, b2) = (u / k as f32, v / k as f32);
                 let tri = &triangles[triangle as usize].p;
                 let q = tri[0] * (1.0 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
-                (offset_ray_origin(q, n, triangle_extent(tri, q)), n)
+                (
+                    offset_ray_origin(q, n, triangle_extent(tri, q)),
+                    n,
+                    Vec2::new(b1, b2),
+                )
             }
+        }
+    }
+
+    /// The side a lattice record holds on ([`RadianceCache`]'s `sides`): the plane of
+    /// the nearest face met on a segment, just off the surface, to one of its
+    /// neighbours, as a line in its triangle's barycentrics, oriented away from that
+    /// neighbour; [`UNCUT`] for a cluster's record or where no segment meets a face.
+    fn side(&self, triangles: &[Triangle], tracer: &Tracer<'_>) -> [f32; 4] {
+        let Site::Lattice {
+            triangle,
+            n,
+            k,
+            i,
+            j,
+        } = *self
+        else {
+            return UNCUT;
+        };
+        let tri = &triangles[triangle as usize].p;
+        let at = |a: f32, b: f32| {
+            let (b1, b2) = (a / k as f32, b / k as f32);
+            (
+                tri[0] * (1.0 - b1 - b2) + tri[1] * b1 + tri[2] * b2,
+                Vec2::new(b1, b2),
+            )
+        };
+        let (p, _) = at(i as f32, j as f32);
+        let o = offset_ray_origin(p, n, triangle_extent(tri, p));
+        let mut nearest: Option<(f32, Vec3, Vec3, Vec2)> = None;
+        for (di, dj) in AROUND {
+            let (a, b) = (i as i32 + di, j as i32 + dj);
+            if a < 0 || b < 0 || a + b > k as i32 {
+                continue;
+            }
+            let (q, bq) = at(a as f32, b as f32);
+            let end = offset_ray_origin(q, n, triangle_extent(tri, q));
+            let len = (end - o).length();
+            if !(len > 0.0 && len.is_finite()) {
+                continue;
+            }
+            let dir = (end - o) / len;
+            // Short of both ends: a face through a record itself (a wall standing on the
+            // triangle's edge) does not cut it from the cell inside.
+            let (t0, t1) = (1e-3 * len, (1.0 - 2e-3) * len);
+            // A face the segment grazes (an edge of the triangle along a wall's foot)
+            // lies along it, not across: it cuts nothing.
+            if let Some((h, hn)) = tracer.blocker(o + dir * t0, dir, t1)
+                && hn.dot(dir).abs() > MIN_CROSSING
+                && nearest.is_none_or(|(d, ..)| (h - o).length() < d)
+            {
+                nearest = Some(((h - o).length(), h, hn, bq));
+            }
+        }
+        let Some((_, h, hn, bq)) = nearest else {
+            return UNCUT;
+        };
+        // The face's plane `hn·(x − h) = 0` at x = v0 + b1·e1 + b2·e2.
+        let (e1, e2) = (tri[1] - tri[0], tri[2] - tri[0]);
+        let mut line = [hn.dot(e1), hn.dot(e2), hn.dot(tri[0] - h), 0.0];
+        if holds(&line, bq) {
+            line = line.map(|c| -c);
+        }
+        // The record itself on the side it keeps, or the face is not between them.
+        let own = Vec2::new(i as f32 / k as f32, j as f32 / k as f32);
+        if line.iter().all(|c| c.is_finite()) && holds(&line, own) {
+            line
+        } else {
+            UNCUT
         }
     }
 }
@@ -253,14 +351,14 @@ fn radical_inverse(i: u32) -> f32 {
 }
 
 /// The first bytes of a saved cache ([`RadianceCache::to_bytes`]).
-const SAVED_MAGIC: &[u8; 8] = b"IRVCACH1";
+const SAVED_MAGIC: &[u8; 8] = b"IRVCACH2";
 
 impl RadianceCache {
-    /// The cache as bytes (little-endian): the magic `IRVCACH1`, `key` (what it was solved
-    /// for: the caller's hash of the scene and settings), the counts and stats, the spans
-    /// and the records. What a tiled bake's `--prepare` writes for its shards to read.
+    /// The cache as bytes (little-endian): the magic `IRVCACH2`, `key` (what it was solved
+    /// for: the caller's hash of the scene and settings), the counts and stats, the spans,
+    /// the records and their sides. What a tiled bake's `--prepare` writes for its shards to read.
     pub fn to_bytes(&self, key: u64) -> Vec<u8> {
-        let mut out = Vec::with_capacity(64 + self.spans.len() * 8 + self.records.len() * 16);
+        let mut out = Vec::with_capacity(72 + self.spans.len() * 8 + self.records.len() * 32);
         out.extend_from_slice(SAVED_MAGIC);
         let s = &self.stats;
         for v in [
@@ -270,6 +368,7 @@ impl RadianceCache {
             s.records as u64,
             s.unusable as u64,
             s.rays,
+            s.walled as u64,
         ] {
             out.extend_from_slice(&v.to_le_bytes());
         }
@@ -278,6 +377,7 @@ impl RadianceCache {
         }
         out.extend_from_slice(bytemuck::cast_slice(&self.spans));
         out.extend_from_slice(bytemuck::cast_slice(&self.records));
+        out.extend_from_slice(bytemuck::cast_slice(&self.sides));
         out
     }
 
@@ -293,7 +393,7 @@ impl RadianceCache {
         };
         let u32_at = |k: usize| -> Option<u32> {
             Some(u32::from_le_bytes(
-                rest.get(48 + 4 * k..52 + 4 * k)?.try_into().ok()?,
+                rest.get(56 + 4 * k..60 + 4 * k)?.try_into().ok()?,
             ))
         };
         if u64_at(0)? != key {
@@ -306,9 +406,10 @@ impl RadianceCache {
         if spans != 2 * triangles {
             return None;
         }
-        let body = rest.get(60..)?;
+        let body = rest.get(68..)?;
         let span_bytes = spans.checked_mul(8)?;
-        if body.len() != span_bytes.checked_add(records.checked_mul(16)?)? {
+        let record_bytes = records.checked_mul(16)?;
+        if body.len() != span_bytes.checked_add(record_bytes.checked_mul(2)?)? {
             return None;
         }
         let spans: Vec<[u32; 2]> = body[..span_bytes]
@@ -318,24 +419,35 @@ impl RadianceCache {
                 [w(0), w(4)]
             })
             .collect();
-        let records: Vec<[f32; 4]> = body[span_bytes..]
-            .chunks_exact(16)
-            .map(|c| {
-                core::array::from_fn(|k| {
-                    f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]])
+        let vec4s = |bytes: &[u8]| -> Vec<[f32; 4]> {
+            bytes
+                .chunks_exact(16)
+                .map(|c| {
+                    core::array::from_fn(|k| {
+                        f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]])
+                    })
                 })
-            })
-            .collect();
+                .collect()
+        };
+        let records = vec4s(&body[span_bytes..span_bytes + record_bytes]);
+        let sides = vec4s(&body[span_bytes + record_bytes..]);
         let fits = |&[first, k]: &[u32; 2]| {
             first == NONE
                 || (k <= MAX_STEPS && first as u64 + lattice_len(k) as u64 <= records.len() as u64)
         };
-        if !spans.iter().all(fits) || !records.iter().flatten().all(|v| v.is_finite()) {
+        if !spans.iter().all(fits)
+            || !records
+                .iter()
+                .chain(&sides)
+                .flatten()
+                .all(|v| v.is_finite())
+        {
             return None;
         }
         Some(Self {
             spans,
             records,
+            sides,
             stats: CacheStats {
                 records: usize::try_from(u64_at(3)?).ok()?,
                 unusable: usize::try_from(u64_at(4)?).ok()?,
@@ -343,6 +455,7 @@ impl RadianceCache {
                 rays_per_record: u32_at(0)?,
                 passes: u32_at(1)?,
                 texel: f32::from_bits(u32_at(2)?),
+                walled: usize::try_from(u64_at(6)?).ok()?,
             },
         })
     }
@@ -424,6 +537,11 @@ impl RadianceCache {
                 }
             }
         }
+        let sides = parallel_map(sites.len(), control, "cache walls", |r| {
+            let side = sites[r].side(&scene.triangles, tracer);
+            (side, 0)
+        })?;
+        let walled = sides.iter().filter(|s| **s != UNCUT).count();
         let g = settings.rays;
         let seed = seed32(tracer.seed()) ^ GATHER_SALT;
         // The first pass: direct irradiance and the hits, per record.
@@ -433,11 +551,17 @@ impl RadianceCache {
             let shift = Vec2::new(rng.uniform(), rng.uniform());
             let mut traced = 0u64;
             let (mut direct, mut direct_all) = (Vec3::ZERO, Vec3::ZERO);
-            let (mut back, mut inside) = (0u32, 0u32);
+            let (mut back, mut inside, mut cut) = (0u32, 0u32, 0u32);
             let mut hits = Vec::with_capacity(g as usize);
             for j in 0..g {
                 let mut ray_rng = Rng::new(seed, r as u32, j + 1, 0);
-                let (o, n) = site.origin(&scene.triangles, &mut Rng::new(seed, r as u32, j + 1, 1));
+                let (o, n, b) =
+                    site.origin(&scene.triangles, &mut Rng::new(seed, r as u32, j + 1, 1));
+                if !holds(&sides[r], b) {
+                    // Beyond the wall that cuts this record off: another room's floor.
+                    cut += 1;
+                    continue;
+                }
                 let u1 = ((j as f32 + 0.5) / g as f32 + shift.x).fract();
                 let u2 = (radical_inverse(j) + shift.y).fract();
                 let gather = tracer.gather(o, n, u1, u2, &mut ray_rng, &mut traced);
@@ -454,13 +578,15 @@ impl RadianceCache {
                     hits.push(GatherHit { span, b, albedo });
                 }
             }
-            let usable = (back as f32) <= MAX_BACK_FACES * g as f32;
+            // Its own side's rays (at least the one at the record, which is on it).
+            let own = (g - cut).max(1);
+            let usable = (back as f32) <= MAX_BACK_FACES * own as f32;
             // A usable record averages the rays from its surface; an unusable one (read
             // only where no neighbour is usable) keeps every ray, as a point inside would.
-            let (d, kept) = if usable && inside < g {
-                (direct / (g - inside) as f32, g - inside)
+            let (d, kept) = if usable && inside < own {
+                (direct / (own - inside) as f32, own - inside)
             } else {
-                (direct_all / g as f32, g)
+                (direct_all / own as f32, own)
             };
             ((d, usable, hits, kept, traced), traced)
         })?;
@@ -472,6 +598,7 @@ impl RadianceCache {
         let mut cache = Self {
             spans,
             records,
+            sides,
             stats: CacheStats {
                 records: sites.len(),
                 unusable: gathered.iter().filter(|x| !x.1).count(),
@@ -479,6 +606,7 @@ impl RadianceCache {
                 rays,
                 passes,
                 texel,
+                walled,
             },
         };
         for _ in 1..passes {
@@ -502,7 +630,9 @@ impl RadianceCache {
     }
 
     /// Irradiance on side `span & 1` of scene triangle `span >> 1` at barycentric `b`
-    /// (of its second and third vertex); zero where the side has no records.
+    /// (of its second and third vertex); zero where the side has no records. Records
+    /// a wall cuts off from `b` are left out, then those not usable; where that leaves
+    /// none, the cell's own side's records, then all three.
     pub fn irradiance(&self, span: u32, b: Vec2) -> Vec3 {
         let Some(&[first, k]) = self.spans.get(span as usize) else {
             return Vec3::ZERO;
@@ -516,15 +646,26 @@ impl RadianceCache {
             return Vec3::new(r[0], r[1], r[2]);
         }
         let (idx, w) = lattice_cell(k, b);
-        let (mut sum, mut wsum, mut plain) = (Vec3::ZERO, 0.0f32, Vec3::ZERO);
+        let (mut sum, mut wsum) = (Vec3::ZERO, 0.0f32);
+        let (mut usable, mut usable_w, mut plain) = (Vec3::ZERO, 0.0f32, Vec3::ZERO);
         for (i, w) in idx.into_iter().zip(w) {
             let r = rec(i);
             let e = Vec3::new(r[0], r[1], r[2]);
             plain += e * w;
-            sum += e * (w * r[3]);
-            wsum += w * r[3];
+            usable += e * (w * r[3]);
+            usable_w += w * r[3];
+            if holds(&self.sides[(first + i) as usize], b) {
+                sum += e * (w * r[3]);
+                wsum += w * r[3];
+            }
         }
-        if wsum > 1e-6 { sum / wsum } else { plain }
+        if wsum > 1e-6 {
+            sum / wsum
+        } else if usable_w > 1e-6 {
+            usable / usable_w
+        } else {
+            plain
+        }
     }
 
     /// Per triangle side, first record and lattice steps, for a device to upload.
@@ -535,6 +676,12 @@ impl RadianceCache {
     /// Per record, irradiance and usability, for a device to upload.
     pub fn records(&self) -> &[[f32; 4]] {
         &self.records
+    }
+
+    /// Per record, the side of its triangle it holds on (`(a, b, c, 0)`: where
+    /// `a·b1 + b·b2 + c ≥ 0`), for a device to upload.
+    pub fn sides(&self) -> &[[f32; 4]] {
+        &self.sides
     }
 }
 
@@ -600,7 +747,7 @@ mod tests {
                 let draws = 20_000;
                 let sum: f64 = (0..draws)
                     .map(|_| {
-                        let (o, n) = site.origin(&[tri], &mut rng);
+                        let (o, n, _) = site.origin(&[tri], &mut rng);
                         assert_eq!(n, Vec3::Z);
                         assert!(o.x >= -1e-6 && o.y >= -1e-6 && o.x + o.y <= 1.0 + 1e-5);
                         f(o) as f64

@@ -718,6 +718,15 @@ impl<'a> Tracer<'a> {
         ProbeHit::Surface(first, back_distance, emission)
     }
 
+    /// The first opaque surface within `t_max` along unit `dir` from `origin`: its point
+    /// and geometric normal (cut-outs passed through, as every ray does).
+    pub(crate) fn blocker(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<(Vec3, Vec3)> {
+        let mut traced = 0;
+        self.hit(origin, dir, &mut traced)
+            .filter(|h| h.t <= t_max)
+            .map(|h| (h.p, h.n))
+    }
+
     /// One gather ray of a cache record at `o` (already off its surface) with normal
     /// `n`: next-event estimation there and a cosine-distributed ray from `(u1, u2)`.
     pub(crate) fn gather(

@@ -139,6 +139,51 @@ pub fn solids_on_a_floor() -> Scene {
     s
 }
 
+/// The inside of [`room_on_ground`]: 3 × 2.5 × 3 m from the origin.
+pub const GROUND_ROOM: (Vec3, Vec3) = (Vec3::ZERO, Vec3::new(3.0, 2.5, 3.0));
+
+/// A closed room ([`GROUND_ROOM`]) of four walls 0.2 m thick, closed boxes without
+/// their bottoms, and a roof slab, standing on a 12 m [`ground_plane`] (albedo 0.5)
+/// that runs on under the walls and out of the room, as a town's street does; all
+/// single-sided, faces pointing out of their solids.
+pub fn room_on_ground() -> Scene {
+    let (lo, hi) = GROUND_ROOM;
+    let w = 0.2;
+    let mut tris = ground_plane(12.0, 0.5).triangles;
+    let walls = [
+        (
+            Vec3::new(lo.x - w, 0.0, lo.z - w),
+            Vec3::new(lo.x, hi.y, hi.z + w),
+        ),
+        (
+            Vec3::new(hi.x, 0.0, lo.z - w),
+            Vec3::new(hi.x + w, hi.y, hi.z + w),
+        ),
+        (Vec3::new(lo.x, 0.0, lo.z - w), Vec3::new(hi.x, hi.y, lo.z)),
+        (Vec3::new(lo.x, 0.0, hi.z), Vec3::new(hi.x, hi.y, hi.z + w)),
+    ];
+    for (min, max) in walls {
+        // Triangles 4 and 5 are the y = min face ([0, 1, 5, 4] in `closed_box`).
+        let wall = closed_box(min, max).triangles;
+        tris.extend(
+            wall.iter()
+                .enumerate()
+                .filter(|(k, _)| *k != 4 && *k != 5)
+                .map(|(_, tri)| *tri),
+        );
+    }
+    tris.extend(
+        closed_box(
+            Vec3::new(lo.x - w, hi.y, lo.z - w),
+            Vec3::new(hi.x + w, hi.y + w, hi.z + w),
+        )
+        .triangles,
+    );
+    let mut s = scene(tris, Vec3::ZERO);
+    s.materials[0].base_color = Vec4::new(0.5, 0.5, 0.5, 1.0);
+    s
+}
+
 /// The closed block of [`solids_on_a_floor`]: min and max corners.
 pub const SOLID_BLOCK: (Vec3, Vec3) = (Vec3::new(0.3, 0.0, 0.3), Vec3::new(1.3, 1.0, 1.3));
 /// Its open-bottomed box.

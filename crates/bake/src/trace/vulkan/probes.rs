@@ -360,14 +360,21 @@ impl<'t> GpuProbeTracer<'t> {
             buffers.push(gpu.upload(bytes, storage)?);
         }
         let no_spans = [[u32::MAX, 0u32]];
-        let no_records = [[0.0f32; 4]];
-        let (spans, records) = match tracer.cache() {
-            Some(c) if !c.spans().is_empty() && !c.records().is_empty() => (c.spans(), c.records()),
-            _ => (&no_spans[..], &no_records[..]),
+        // Per record two vec4s: irradiance and usability, then the side it holds on.
+        let (spans, records): (&[[u32; 2]], Vec<[f32; 4]>) = match tracer.cache() {
+            Some(c) if !c.spans().is_empty() && !c.records().is_empty() => (
+                c.spans(),
+                c.records()
+                    .iter()
+                    .zip(c.sides())
+                    .flat_map(|(r, s)| [*r, *s])
+                    .collect(),
+            ),
+            _ => (&no_spans[..], vec![[0.0f32; 4]; 2]),
         };
         let cache = vec![
             gpu.upload(bytemuck::cast_slice(spans), storage)?,
-            gpu.upload(bytemuck::cast_slice(records), storage)?,
+            gpu.upload(bytemuck::cast_slice(&records), storage)?,
         ];
         let kernel = Kernel::new(gpu, BAKE_PROBE_SPV, PROBE_BINDINGS)?;
         let project = match Kernel::new(gpu, BAKE_PROJECT_SPV, 4) {
