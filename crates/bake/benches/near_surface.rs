@@ -469,8 +469,10 @@ fn main() {
                 config.grid.spacing = config.grid.spacing.max(0.25);
                 config.octree.max_level = config.octree.max_level.min(1);
             }
-            // The candidates are read from the bake without its own lattices.
+            // The candidates are read from the bake without its own lattices; a tiled
+            // config (the town) is baked as one volume, as the sweep bakes it.
             config.validity.visibility = false;
+            config.tiles = None;
             // Separating leaks from Monte Carlo noise: the same bakes with more rays.
             if let Some(rays) = std::env::var("IRV_NEAR_BAKE_RAYS")
                 .ok()
